@@ -1,0 +1,217 @@
+//! `voxray bench`: the benchmark scene of shared/bench/peers/SCENE.md (or any
+//! volume), timed per mode. Frame 0 (building the empty-space blocks, first
+//! touch of the volume) is reported apart; then `--frames` frames, each after
+//! turning the camera by 360/frames degrees.
+
+use crate::args::{parse_size, RenderArgs, VolumeArgs};
+use clap::{Args, ValueEnum};
+use serde_json::json;
+use std::time::Instant;
+use voxray_core::{Camera, Mode, Phong, RenderSettings, Result, TransferFunction, Vec3, Volume};
+
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BenchMode {
+    Composite,
+    CompositeShaded,
+    Mip,
+    Iso,
+    Xray,
+    Minip,
+}
+
+impl BenchMode {
+    fn name(self) -> &'static str {
+        match self {
+            BenchMode::Composite => "composite",
+            BenchMode::CompositeShaded => "composite-shaded",
+            BenchMode::Mip => "mip",
+            BenchMode::Iso => "iso",
+            BenchMode::Xray => "xray",
+            BenchMode::Minip => "minip",
+        }
+    }
+    fn mode(self) -> Mode {
+        match self {
+            BenchMode::Composite | BenchMode::CompositeShaded => Mode::Composite,
+            BenchMode::Mip => Mode::Mip,
+            BenchMode::Iso => Mode::Iso,
+            BenchMode::Xray => Mode::Xray,
+            BenchMode::Minip => Mode::Minip,
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// A volume to time instead of the benchmark scene (with the rendering options given).
+    #[command(flatten)]
+    pub volume: VolumeArgs,
+    /// One mode only (default: composite, composite-shaded, mip, iso).
+    #[arg(long = "mode", value_enum)]
+    pub bench_mode: Option<BenchMode>,
+    /// Frames timed after frame 0.
+    #[arg(long, default_value_t = 20)]
+    pub frames: u32,
+    /// Edge of the Marschner–Lobb volume of the benchmark scene.
+    #[arg(long, default_value_t = 256)]
+    pub volume_size: usize,
+    /// Save frame 0 of each mode as DIR/bench_MODE.png.
+    #[arg(long, value_name = "DIR")]
+    pub png_dir: Option<std::path::PathBuf>,
+    /// Rendering options (used with a given volume; the scene fixes its own).
+    #[command(flatten)]
+    pub render: RenderArgs,
+}
+
+/// The scene's transfer function (SCENE.md), in data units over 0..255.
+fn scene_tf(mip: bool) -> TransferFunction {
+    let colors = [
+        (0.0, [0.5, 0.5, 0.5]),
+        (128.0, [0.6, 0.6, 0.6]),
+        (192.0, [0.2, 0.45, 1.0]),
+        (255.0, [1.0, 0.45, 0.1]),
+    ];
+    let opacity: &[(f32, f32)] = if mip { &[(0.0, 0.0), (255.0, 1.0)] } else { &[(0.0, 0.0), (128.0, 0.0), (255.0, 0.1)] };
+    TransferFunction::from_data_points("bench", (0.0, 255.0), &colors, opacity)
+}
+
+/// Settings of the benchmark scene for one mode.
+pub fn scene_settings(mode: BenchMode) -> RenderSettings {
+    RenderSettings {
+        mode: mode.mode(),
+        step: 0.5,
+        window: Some((0.0, 255.0)),
+        transfer_function: Some(scene_tf(mode == BenchMode::Mip)),
+        shade: mode == BenchMode::CompositeShaded,
+        phong: Phong { ambient: 0.2, diffuse: 0.7, specular: 0.3, shininess: 20.0 },
+        iso_value: Some(128.0),
+        ..RenderSettings::default()
+    }
+}
+
+/// The scene's first camera: from centre + (1.6, 0.9, 1.2)·n, view up +z,
+/// 30° perspective, moved along that line until the bounding sphere fits.
+pub fn scene_camera(volume: &Volume) -> (Camera, Vec3) {
+    let size = volume.box_size();
+    let centre = size * 0.5;
+    let n = volume.dims[0] as f32;
+    let dir = Vec3::new(1.6 * n, 0.9 * n, 1.2 * n).normalize();
+    let distance = Camera::fit_distance(size.length() * 0.5, 30.0, 1.0);
+    (Camera::look_at(centre + dir * distance, centre, Vec3::new(0.0, 0.0, 1.0), 30.0), centre)
+}
+
+pub fn run(args: &BenchArgs) -> Result<()> {
+    args.render.install_threads()?;
+    let custom = args.volume.has_input();
+    let t = Instant::now();
+    let volume = if custom { args.volume.load()? } else { voxray_core::synth::marschner_lobb(args.volume_size) };
+    let prep_ms = t.elapsed().as_secs_f64() * 1e3;
+    let (w, h) = if custom { parse_size(&args.render.size)? } else { (512, 512) };
+    let modes: Vec<BenchMode> = match args.bench_mode {
+        Some(m) => vec![m],
+        None => vec![BenchMode::Composite, BenchMode::CompositeShaded, BenchMode::Mip, BenchMode::Iso],
+    };
+    let threads = rayon::current_num_threads();
+    let [x, y, z] = volume.dims;
+    eprintln!(
+        "voxray bench: {} {x}×{y}×{z} {} ({:.0} ms to {}), {w}×{h}, {} frames + frame 0, cpu backend, {threads} threads",
+        volume.name,
+        volume.scalar_type(),
+        prep_ms,
+        if custom { "load" } else { "generate" },
+        args.frames
+    );
+    let mut rows = Vec::new();
+    for mode in modes {
+        let (settings, camera, focal, axis) = if custom {
+            let mut s = args.render.settings()?;
+            s.mode = mode.mode();
+            s.shade = s.shade || mode == BenchMode::CompositeShaded;
+            let cam = args.render.camera(&volume, w, h)?;
+            (s, cam, volume.box_size() * 0.5, cam.up)
+        } else {
+            let (cam, focal) = scene_camera(&volume);
+            (scene_settings(mode), cam, focal, Vec3::new(0.0, 0.0, 1.0))
+        };
+        let t0 = Instant::now();
+        let renderer = voxray_cpu::CpuRenderer::new(&volume);
+        let first = renderer.render(&settings, &camera, w, h)?;
+        let first_ms = t0.elapsed().as_secs_f64() * 1e3;
+        if let Some(dir) = &args.png_dir {
+            std::fs::create_dir_all(dir).map_err(|e| voxray_core::Error::io(dir, e))?;
+            first.image.save_png(dir.join(format!("bench_{}.png", mode.name())))?;
+        }
+        let mut times = Vec::new();
+        let (mut samples, mut evaluated) = (0u64, 0u64);
+        let mut cam = camera;
+        let step = 360.0 / args.frames.max(1) as f32;
+        for _ in 0..args.frames {
+            cam = cam.rotate_about(focal, axis, step);
+            let t = Instant::now();
+            let out = renderer.render(&settings, &cam, w, h)?;
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+            samples += out.stats.samples;
+            evaluated += out.stats.evaluated;
+        }
+        let frames = args.frames.max(1) as f64;
+        let median = median(&mut times.clone()).unwrap_or(first_ms);
+        let total_s: f64 = times.iter().sum::<f64>() / 1e3;
+        let row = json!({
+            "mode": mode.name(),
+            "backend": "cpu",
+            "volume": volume.name,
+            "dims": volume.dims,
+            "image": [w, h],
+            "step": settings.step,
+            "interp": settings.interpolation.name(),
+            "frames": args.frames,
+            "threads": threads,
+            "first_ms": round3(first_ms),
+            "median_ms": round3(median),
+            "min_ms": round3(times.iter().copied().fold(f64::INFINITY, f64::min)),
+            "samples_per_frame": (samples as f64 / frames).round(),
+            "evaluated_per_frame": (evaluated as f64 / frames).round(),
+            // Samples the frames span per second of rendering (what a renderer
+            // without skipping would have to take to make the same image).
+            "samples_per_s": if total_s > 0.0 { (samples as f64 / total_s).round() } else { 0.0 },
+            "evaluated_per_s": if total_s > 0.0 { (evaluated as f64 / total_s).round() } else { 0.0 },
+            "first_frame_samples": first.stats.samples,
+        });
+        eprintln!("  {:<18} median {:>9.2} ms   first {:>9.2} ms", mode.name(), median, first_ms);
+        rows.push(row);
+    }
+    println!();
+    println!("| mode | backend | median ms/frame | min ms | first frame ms | samples/frame | Msamples/s | evaluated/frame |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for r in &rows {
+        println!(
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.0} |",
+            r["mode"].as_str().unwrap(),
+            r["backend"].as_str().unwrap(),
+            r["median_ms"].as_f64().unwrap(),
+            r["min_ms"].as_f64().unwrap(),
+            r["first_ms"].as_f64().unwrap(),
+            r["samples_per_frame"].as_f64().unwrap(),
+            r["samples_per_s"].as_f64().unwrap() / 1e6,
+            r["evaluated_per_frame"].as_f64().unwrap(),
+        );
+    }
+    println!();
+    for r in &rows {
+        println!("{r}");
+    }
+    Ok(())
+}
+
+fn median(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+}
+
+fn round3(x: f64) -> f64 {
+    (x * 1000.0).round() / 1000.0
+}

@@ -1,0 +1,88 @@
+//! `voxray`: render volumes to pictures, inspect them, list and draw transfer
+//! functions, and measure speed.
+
+mod args;
+mod bench;
+mod info;
+mod progress;
+mod tfcmd;
+
+use args::{RenderArgs, VolumeArgs};
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use voxray_core::Result;
+
+#[derive(Parser)]
+#[command(name = "voxray", version, about = "A fast and correct volume renderer for scalar 3-D data")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a volume to a PNG, or to a float32 H×W×4 RGBA .npy.
+    Render {
+        #[command(flatten)]
+        volume: VolumeArgs,
+        /// Output image (.png or .npy).
+        #[arg(short, long)]
+        output: PathBuf,
+        #[command(flatten)]
+        render: RenderArgs,
+    },
+    /// Describe a volume: dimensions, type, spacing, value range, histogram.
+    Info {
+        #[command(flatten)]
+        volume: VolumeArgs,
+        /// One JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Transfer functions: list the presets, draw one, export one as ParaView JSON.
+    Tf {
+        #[command(subcommand)]
+        command: tfcmd::TfCommand,
+    },
+    /// Time the benchmark scene (or a given volume) in each mode.
+    Bench(bench::BenchArgs),
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Render { volume, output, render } => render_command(&volume, &output, &render),
+        Command::Info { volume, json } => info::run(&volume, json),
+        Command::Tf { command } => tfcmd::run(command),
+        Command::Bench(args) => bench::run(&args),
+    }
+}
+
+fn render_command(volume_args: &VolumeArgs, output: &std::path::Path, args: &RenderArgs) -> Result<()> {
+    // Check what can be checked before a slow load.
+    let ext = output.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
+    if !matches!(ext.as_deref(), Some("png") | Some("npy")) {
+        return Err(voxray_core::Error::file(output, "output must end in .png or .npy"));
+    }
+    let settings = args.settings()?;
+    let (w, h) = args::parse_size(&args.size)?;
+    args.install_threads()?;
+    let volume = volume_args.load()?;
+    let camera = args.camera(&volume, w, h)?;
+    let renderer = voxray_cpu::CpuRenderer::new(&volume);
+    let bar = progress::Progress::new("rendering", args.quiet);
+    let out = renderer.render_with_progress(&settings, &camera, w, h, &|done, total| bar.update(done, total))?;
+    bar.finish();
+    out.image.save(output)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("voxray: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,35 @@
+//! Errors. Every error that comes from a file names the file, so a user who
+//! passed ten paths knows which one is bad and why.
+
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A problem with one input file: it could not be opened, or its contents
+    /// are not what its header (or the flags) promise.
+    #[error("{}: {message}", path.display())]
+    File { path: PathBuf, message: String },
+    /// A setting or argument that cannot be used (bad window, zero step, ...).
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl Error {
+    pub fn file(path: impl AsRef<Path>, message: impl Into<String>) -> Self {
+        Error::File { path: path.as_ref().to_path_buf(), message: message.into() }
+    }
+    pub fn invalid(message: impl Into<String>) -> Self {
+        Error::Invalid(message.into())
+    }
+    /// Wraps an I/O error with the file it happened on, in words a user can act on.
+    pub fn io(path: impl AsRef<Path>, err: std::io::Error) -> Self {
+        let message = match err.kind() {
+            std::io::ErrorKind::NotFound => "no such file".to_string(),
+            std::io::ErrorKind::PermissionDenied => "permission denied".to_string(),
+            _ => err.to_string(),
+        };
+        Error::file(path, message)
+    }
+}
+
+pub type Result<T> = std::result::Result<T, Error>;

@@ -1,0 +1,54 @@
+//! Headerless raw volumes, described by flags.
+
+use crate::error::{Error, Result};
+use crate::volume::{ScalarType, VoxelData, Volume};
+use std::io::{Read, Seek, SeekFrom};
+use std::path::Path;
+
+/// The layout of a headerless raw file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawSpec {
+    pub dims: [u64; 3],
+    pub scalar_type: ScalarType,
+    pub spacing: [f64; 3],
+    pub big_endian: bool,
+    /// Bytes to skip at the start of the file (a header of another format).
+    pub offset: u64,
+}
+
+impl RawSpec {
+    pub fn new(dims: [u64; 3], scalar_type: ScalarType) -> Self {
+        RawSpec { dims, scalar_type, spacing: [1.0; 3], big_endian: false, offset: 0 }
+    }
+}
+
+/// Reads a raw file. The file must hold exactly `offset + X·Y·Z·size` bytes:
+/// fewer means it is truncated, more means the flags are wrong.
+pub fn read(path: impl AsRef<Path>, spec: &RawSpec) -> Result<Volume> {
+    let path = path.as_ref();
+    if let Some(s) = spec.spacing.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+        return Err(Error::file(path, format!("spacing must be positive, got {s}")));
+    }
+    let (_, bytes) = super::checked_sizes(path, spec.dims, spec.scalar_type.size())?;
+    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let needed = spec.offset.checked_add(bytes as u64).unwrap_or(u64::MAX);
+    let [x, y, z] = spec.dims;
+    if len != needed {
+        let what = if len < needed { "too short" } else { "too long" };
+        return Err(Error::file(
+            path,
+            format!(
+                "file is {what}: {x}×{y}×{z} {} voxels after an offset of {} need {needed} bytes, the file has {len}",
+                spec.scalar_type.short_name(),
+                spec.offset
+            ),
+        ));
+    }
+    file.seek(SeekFrom::Start(spec.offset)).map_err(|e| Error::io(path, e))?;
+    let mut buf = vec![0u8; bytes];
+    file.read_exact(&mut buf).map_err(|e| Error::io(path, e))?;
+    let data = VoxelData::from_bytes(spec.scalar_type, &buf, spec.big_endian);
+    drop(buf);
+    Ok(Volume::new(super::volume_name(path), [x as usize, y as usize, z as usize], spec.spacing, data))
+}

@@ -1,0 +1,33 @@
+//! voxray-core: the data model every voxray renderer shares, with no GPU
+//! dependency: volumes and their readers, transfer functions, the camera,
+//! render settings, the shared ray math, and images.
+
+pub mod camera;
+pub mod error;
+pub mod formats;
+pub mod image;
+pub mod math;
+pub mod sample;
+pub mod settings;
+pub mod synth;
+pub mod tf;
+pub mod volume;
+
+pub use camera::{Camera, Projection, View};
+pub use error::{Error, Result};
+pub use image::Image;
+pub use math::{Phong, Vec3};
+pub use settings::{Interpolation, Mode, RenderSettings, Resolved};
+pub use tf::TransferFunction;
+pub use volume::{Scalar, ScalarType, VoxelData, Volume};
+
+/// Where the shared data sets live (`VOXRAY_SHARED_DATA`, else `../shared/data`
+/// beside the workspace), or None when they are not on this machine.
+pub fn shared_data_dir() -> Option<std::path::PathBuf> {
+    if let Ok(p) = std::env::var("VOXRAY_SHARED_DATA") {
+        let p = std::path::PathBuf::from(p);
+        return p.is_dir().then_some(p);
+    }
+    let here = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    here.ancestors().map(|a| a.join("../shared/data")).find(|p| p.join("volumes").is_dir())
+}

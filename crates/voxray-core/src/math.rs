@@ -1,0 +1,402 @@
+//! The math both renderers share: vectors, ray–box entry and exit points, the
+//! sampling scheme along a ray, opacity correction, transfer-function lookup,
+//! Phong shading and the jitter hash. The GPU renderer mirrors these functions
+//! in WGSL; keep the two in step (see ARCHITECTURE.md).
+
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Vec3 {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+}
+
+impl Vec3 {
+    pub const ZERO: Vec3 = Vec3 { x: 0.0, y: 0.0, z: 0.0 };
+    pub const fn new(x: f32, y: f32, z: f32) -> Self {
+        Vec3 { x, y, z }
+    }
+    pub fn splat(v: f32) -> Self {
+        Vec3 { x: v, y: v, z: v }
+    }
+    pub fn from_array(a: [f32; 3]) -> Self {
+        Vec3::new(a[0], a[1], a[2])
+    }
+    pub fn to_array(self) -> [f32; 3] {
+        [self.x, self.y, self.z]
+    }
+    pub fn dot(self, o: Vec3) -> f32 {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+    pub fn cross(self, o: Vec3) -> Vec3 {
+        Vec3::new(self.y * o.z - self.z * o.y, self.z * o.x - self.x * o.z, self.x * o.y - self.y * o.x)
+    }
+    pub fn length(self) -> f32 {
+        self.dot(self).sqrt()
+    }
+    pub fn normalize(self) -> Vec3 {
+        let l = self.length();
+        if l > 0.0 {
+            self / l
+        } else {
+            self
+        }
+    }
+    pub fn mul_elem(self, o: Vec3) -> Vec3 {
+        Vec3::new(self.x * o.x, self.y * o.y, self.z * o.z)
+    }
+    pub fn div_elem(self, o: Vec3) -> Vec3 {
+        Vec3::new(self.x / o.x, self.y / o.y, self.z / o.z)
+    }
+    pub fn min_elem(self) -> f32 {
+        self.x.min(self.y).min(self.z)
+    }
+    pub fn max_elem(self) -> f32 {
+        self.x.max(self.y).max(self.z)
+    }
+    pub fn get(self, axis: usize) -> f32 {
+        match axis {
+            0 => self.x,
+            1 => self.y,
+            _ => self.z,
+        }
+    }
+}
+
+impl Add for Vec3 {
+    type Output = Vec3;
+    fn add(self, o: Vec3) -> Vec3 {
+        Vec3::new(self.x + o.x, self.y + o.y, self.z + o.z)
+    }
+}
+impl Sub for Vec3 {
+    type Output = Vec3;
+    fn sub(self, o: Vec3) -> Vec3 {
+        Vec3::new(self.x - o.x, self.y - o.y, self.z - o.z)
+    }
+}
+impl Mul<f32> for Vec3 {
+    type Output = Vec3;
+    fn mul(self, s: f32) -> Vec3 {
+        Vec3::new(self.x * s, self.y * s, self.z * s)
+    }
+}
+impl Div<f32> for Vec3 {
+    type Output = Vec3;
+    fn div(self, s: f32) -> Vec3 {
+        Vec3::new(self.x / s, self.y / s, self.z / s)
+    }
+}
+impl Neg for Vec3 {
+    type Output = Vec3;
+    fn neg(self) -> Vec3 {
+        Vec3::new(-self.x, -self.y, -self.z)
+    }
+}
+
+/// Entry and exit distances of the ray `origin + t·dir` through the box
+/// `[lo, hi]` (slab method), clipped to `t ≥ 0` so an eye inside the box
+/// starts at the eye. `None` when the ray misses or only grazes the box.
+pub fn ray_box(origin: Vec3, dir: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32)> {
+    let mut t_entry = 0.0f32;
+    let mut t_exit = f32::INFINITY;
+    for axis in 0..3 {
+        let o = origin.get(axis);
+        let d = dir.get(axis);
+        let (l, h) = (lo.get(axis), hi.get(axis));
+        if d == 0.0 {
+            // Parallel to this pair of faces: inside the slab or never.
+            if o < l || o > h {
+                return None;
+            }
+            continue;
+        }
+        let (mut t1, mut t2) = ((l - o) / d, (h - o) / d);
+        if t1 > t2 {
+            std::mem::swap(&mut t1, &mut t2);
+        }
+        t_entry = t_entry.max(t1);
+        t_exit = t_exit.min(t2);
+    }
+    (t_exit > t_entry).then_some((t_entry, t_exit))
+}
+
+/// The samples of one ray. The stretch from entry to exit is cut into segments
+/// of one step each, the last one shorter; each segment is represented by one
+/// sample at `offset` (0.5 = its middle; a random fraction with jitter) of its
+/// length, and weighs its own length. This makes the X-ray sum exact for a
+/// constant box and the composited opacity of a constant slab independent of
+/// the step (with opacity correction), whatever the box length.
+#[derive(Clone, Copy, Debug)]
+pub struct RaySegments {
+    /// Distance of the entry point (world units).
+    pub t_entry: f32,
+    /// Step in world units.
+    pub dt: f32,
+    /// Number of segments (= samples).
+    pub count: u32,
+    /// Length of the last segment in world units (0 < last ≤ dt).
+    pub last: f32,
+    /// Where in its segment each sample sits, in [0, 1).
+    pub offset: f32,
+}
+
+impl RaySegments {
+    pub fn new(t_entry: f32, t_exit: f32, dt: f32, offset: f32) -> Self {
+        let length = (t_exit - t_entry).max(0.0);
+        let count = ((length / dt).ceil() as u32).max(1);
+        let last = (length - (count - 1) as f32 * dt).clamp(0.0, dt);
+        RaySegments { t_entry, dt, count, last, offset }
+    }
+    /// Distance along the ray of sample `k`.
+    #[inline(always)]
+    pub fn t(&self, k: u32) -> f32 {
+        let start = self.t_entry + k as f32 * self.dt;
+        if k + 1 < self.count {
+            start + self.offset * self.dt
+        } else {
+            start + self.offset * self.last
+        }
+    }
+    /// Length of segment `k` in world units.
+    #[inline(always)]
+    pub fn length(&self, k: u32) -> f32 {
+        if k + 1 < self.count {
+            self.dt
+        } else {
+            self.last
+        }
+    }
+    /// The first index k whose full-segment sample distance
+    /// `t_entry + (k + offset)·dt` is at or beyond `t` (used to split a ray's
+    /// samples among the blocks it crosses).
+    #[inline(always)]
+    pub fn first_at_or_after(&self, t: f32) -> u32 {
+        let x = (t - self.t_entry) / self.dt - self.offset;
+        // ceil by hand: baseline x86-64 has no rounding instruction, and this
+        // runs once per block a ray crosses.
+        let k = if x > 0.0 {
+            let x = x.min(4.0e9);
+            let i = x as u32;
+            if (i as f32) < x {
+                i + 1
+            } else {
+                i
+            }
+        } else {
+            0
+        };
+        k
+    }
+}
+
+/// Opacity correction: an opacity `alpha` given per unit step, applied over a
+/// segment of `length` steps: α' = 1 − (1 − α)^length.
+#[inline]
+pub fn correct_opacity(alpha: f32, length: f32) -> f32 {
+    1.0 - (1.0 - alpha.clamp(0.0, 1.0)).powf(length)
+}
+
+/// Linear lookup in a 256-entry RGBA table at table coordinate `x` in
+/// [0, 255] (entry i sits at x = i), the same rule as a linearly filtered 1-D
+/// texture whose texel centres sit at the ends.
+#[inline(always)]
+pub fn table_lookup(table: &[[f32; 4]; 256], x: f32) -> [f32; 4] {
+    let x = x.clamp(0.0, 255.0);
+    let i = (x as i32).min(254) as usize;
+    let f = x - i as f32;
+    let (a, b) = (table[i], table[i + 1]);
+    [
+        a[0] + (b[0] - a[0]) * f,
+        a[1] + (b[1] - a[1]) * f,
+        a[2] + (b[2] - a[2]) * f,
+        a[3] + (b[3] - a[3]) * f,
+    ]
+}
+
+/// Maps data values onto the table through a window: values in [lo, hi]
+/// land on table coordinates [0, 255]; values outside are outside the window.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindowMap {
+    pub lo: f32,
+    pub hi: f32,
+    /// 255 / (hi − lo), or 0 for a window of zero width.
+    pub scale: f32,
+}
+
+impl WindowMap {
+    pub fn new(lo: f32, hi: f32) -> Self {
+        WindowMap { lo, hi, scale: if hi > lo { 255.0 / (hi - lo) } else { 0.0 } }
+    }
+    #[inline(always)]
+    pub fn contains(&self, v: f32) -> bool {
+        v >= self.lo && v <= self.hi
+    }
+    /// The table coordinate of `v`, clamped to [0, 255]. A zero-width window
+    /// is a threshold: 255 at or above it, 0 below.
+    #[inline(always)]
+    pub fn coord(&self, v: f32) -> f32 {
+        if self.scale > 0.0 {
+            ((v - self.lo) * self.scale).clamp(0.0, 255.0)
+        } else if v >= self.hi {
+            255.0
+        } else {
+            0.0
+        }
+    }
+}
+
+/// A value mapped through a window to [0, 1], clamped. A window of zero width
+/// is a threshold.
+#[inline(always)]
+pub fn window_unit(v: f32, lo: f32, hi: f32) -> f32 {
+    if hi > lo {
+        ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
+    } else if v >= hi {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+/// Phong terms, headlight: the light and the eye both sit on the ray, so the
+/// light direction and the half vector are both −dir. Two-sided: |n·l|.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Phong {
+    pub ambient: f32,
+    pub diffuse: f32,
+    pub specular: f32,
+    pub shininess: f32,
+}
+
+impl Default for Phong {
+    fn default() -> Self {
+        // The benchmark scene's terms, which look right on most data.
+        Phong { ambient: 0.2, diffuse: 0.7, specular: 0.3, shininess: 20.0 }
+    }
+}
+
+impl Phong {
+    /// Shades `color` at a point whose gradient is `gradient` (any length),
+    /// seen along the unit ray direction `dir`. Where the gradient vanishes
+    /// there is no surface to shade: the colour counts as fully lit
+    /// (ambient + diffuse) with no highlight, so homogeneous regions do not go dark.
+    #[inline]
+    pub fn shade(&self, color: [f32; 3], gradient: Vec3, dir: Vec3) -> [f32; 3] {
+        let g2 = gradient.dot(gradient);
+        let (diffuse, specular) = if g2 > 1e-12 {
+            let cos = (gradient.dot(dir) / g2.sqrt()).abs().min(1.0);
+            (cos, if self.specular > 0.0 { cos.powf(self.shininess) } else { 0.0 })
+        } else {
+            (1.0, 0.0)
+        };
+        let k = self.ambient + self.diffuse * diffuse;
+        let s = self.specular * specular;
+        [color[0] * k + s, color[1] * k + s, color[2] * k + s]
+    }
+}
+
+/// A reproducible per-pixel random fraction in [0, 1) for jitter: an integer
+/// hash of the seed and the pixel (u32 arithmetic only, so WGSL gives the same bits).
+#[inline]
+pub fn jitter_fraction(seed: u32, x: u32, y: u32) -> f32 {
+    let mut h = seed ^ x.wrapping_mul(0x9E37_79B1) ^ y.wrapping_mul(0x85EB_CA77);
+    for _ in 0..2 {
+        h ^= h >> 16;
+        h = h.wrapping_mul(0x7FEB_352D);
+        h ^= h >> 15;
+        h = h.wrapping_mul(0x846C_A68B);
+        h ^= h >> 16;
+    }
+    (h >> 8) as f32 / 16_777_216.0
+}
+
+/// Folds a 64-bit user seed into the 32 bits the shaders use.
+pub fn fold_seed(seed: u64) -> u32 {
+    (seed as u32) ^ ((seed >> 32) as u32) ^ 0x2545_F491
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ray_box_axis_aligned() {
+        let lo = Vec3::ZERO;
+        let hi = Vec3::new(10.0, 20.0, 30.0);
+        let (a, b) = ray_box(Vec3::new(5.0, 5.0, -10.0), Vec3::new(0.0, 0.0, 1.0), lo, hi).unwrap();
+        assert_eq!((a, b), (10.0, 40.0));
+        assert!(ray_box(Vec3::new(-1.0, 5.0, -10.0), Vec3::new(0.0, 0.0, 1.0), lo, hi).is_none());
+        // Eye inside: entry clipped to 0.
+        let (a, b) = ray_box(Vec3::new(5.0, 5.0, 5.0), Vec3::new(1.0, 0.0, 0.0), lo, hi).unwrap();
+        assert_eq!((a, b), (0.0, 5.0));
+        // Box behind the eye.
+        assert!(ray_box(Vec3::new(5.0, 5.0, 50.0), Vec3::new(0.0, 0.0, 1.0), lo, hi).is_none());
+    }
+
+    #[test]
+    fn ray_box_diagonal() {
+        let d = Vec3::new(1.0, 1.0, 1.0).normalize();
+        let (a, b) = ray_box(Vec3::splat(-1.0), d, Vec3::ZERO, Vec3::splat(1.0)).unwrap();
+        assert!((a - 3f32.sqrt()).abs() < 1e-5 && (b - 2.0 * 3f32.sqrt()).abs() < 1e-5);
+    }
+
+    #[test]
+    fn segments_cover_the_ray_exactly() {
+        for &(len, dt) in &[(10.0f32, 0.3f32), (10.0, 0.5), (10.0, 2.0), (0.1, 1.0), (7.25, 5.0)] {
+            let s = RaySegments::new(2.0, 2.0 + len, dt, 0.5);
+            let total: f32 = (0..s.count).map(|k| s.length(k)).sum();
+            assert!((total - len).abs() < 1e-4, "len {len} dt {dt}: {total}");
+            for k in 0..s.count {
+                let t = s.t(k);
+                assert!(t >= 2.0 && t <= 2.0 + len);
+            }
+        }
+    }
+
+    #[test]
+    fn first_at_or_after_is_consistent() {
+        let s = RaySegments::new(1.0, 50.0, 0.5, 0.25);
+        for target in [1.0f32, 3.3, 10.0, 49.9] {
+            let k = s.first_at_or_after(target);
+            assert!(s.t(k) >= target || k >= s.count);
+            if k > 1 {
+                assert!(s.t(k - 1) < target);
+            }
+        }
+    }
+
+    #[test]
+    fn opacity_correction_composes() {
+        let a = 0.3;
+        let half = correct_opacity(a, 0.5);
+        let two = 1.0 - (1.0 - half) * (1.0 - half);
+        assert!((two - a).abs() < 1e-6);
+        assert_eq!(correct_opacity(a, 1.0), a);
+    }
+
+    #[test]
+    fn table_lookup_interpolates() {
+        let mut t = [[0.0f32; 4]; 256];
+        for (i, e) in t.iter_mut().enumerate() {
+            *e = [i as f32, 0.0, 0.0, 1.0];
+        }
+        assert_eq!(table_lookup(&t, 0.0)[0], 0.0);
+        assert_eq!(table_lookup(&t, 255.0)[0], 255.0);
+        assert!((table_lookup(&t, 127.5)[0] - 127.5).abs() < 1e-4);
+        let w = WindowMap::new(100.0, 355.0);
+        assert_eq!(w.coord(100.0), 0.0);
+        assert_eq!(w.coord(355.0), 255.0);
+        assert_eq!(w.coord(1000.0), 255.0);
+        assert!(!w.contains(99.0) && w.contains(200.0));
+    }
+
+    #[test]
+    fn jitter_is_uniform_enough() {
+        let n = 10000;
+        let mean: f32 = (0..n).map(|i| jitter_fraction(7, i % 100, i / 100)).sum::<f32>() / n as f32;
+        assert!((mean - 0.5).abs() < 0.02);
+        assert!((0..n).all(|i| (0.0..1.0).contains(&jitter_fraction(3, i, 0))));
+    }
+}

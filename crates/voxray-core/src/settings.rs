@@ -1,0 +1,223 @@
+//! Render settings: one type drives every renderer. `resolve` turns the
+//! user's settings into what a renderer needs (defaults filled in from the
+//! volume, the transfer function baked with alpha exponent and opacity
+//! correction), so each renderer applies the same rules.
+
+use crate::error::{Error, Result};
+use crate::math::Phong;
+use crate::tf::{self, TransferFunction};
+use crate::volume::Volume;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Mode {
+    /// Line integral of the samples (Riemann sum), windowed to grey.
+    Xray,
+    /// Maximum intensity projection.
+    Mip,
+    /// Minimum intensity projection.
+    Minip,
+    /// Front-to-back alpha compositing through the transfer function.
+    Composite,
+    /// First crossing of the isovalue, Phong shaded.
+    Iso,
+}
+
+impl Mode {
+    pub const ALL: [Mode; 5] = [Mode::Xray, Mode::Mip, Mode::Minip, Mode::Composite, Mode::Iso];
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Xray => "xray",
+            Mode::Mip => "mip",
+            Mode::Minip => "minip",
+            Mode::Composite => "composite",
+            Mode::Iso => "iso",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Mode> {
+        Some(match s.to_ascii_lowercase().as_str() {
+            "xray" | "x-ray" => Mode::Xray,
+            "mip" => Mode::Mip,
+            "minip" => Mode::Minip,
+            "composite" | "compositing" | "dvr" => Mode::Composite,
+            "iso" | "isosurface" => Mode::Iso,
+            _ => return None,
+        })
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Interpolation {
+    Nearest,
+    Linear,
+}
+
+impl Interpolation {
+    pub fn name(self) -> &'static str {
+        match self {
+            Interpolation::Nearest => "nearest",
+            Interpolation::Linear => "linear",
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderSettings {
+    pub mode: Mode,
+    pub interpolation: Interpolation,
+    /// Step along the ray in voxel units (1 = the smallest spacing).
+    pub step: f32,
+    /// Value window in data units. xray: the line-integral range shown as
+    /// black..white (default 0..the image's maximum); mip/minip: the value range
+    /// shown (default the data range); composite: the active value interval
+    /// that the transfer function spans (outside it samples are transparent).
+    pub window: Option<(f32, f32)>,
+    /// mip/minip: only samples in this range take part.
+    pub clip_range: Option<(f32, f32)>,
+    /// Colour and opacity. None: grey (xray, mip, minip show grey; composite
+    /// uses the "grey" preset).
+    pub transfer_function: Option<TransferFunction>,
+    /// α' = 1 − (1 − α)^step; off applies the table's α per sample as is.
+    pub opacity_correction: bool,
+    /// α^X before correction: above 1 makes the volume more transparent.
+    pub alpha_exponent: f32,
+    /// Stop a ray once its accumulated opacity reaches this (1 = never).
+    pub early_termination: f32,
+    /// Composite: gradient Phong shading.
+    pub shade: bool,
+    pub phong: Phong,
+    /// Iso: the isovalue in data units (default the middle of the value range).
+    pub iso_value: Option<f32>,
+    /// Iso: surface colour (default the transfer function's colour at the isovalue).
+    pub iso_color: Option<[f32; 3]>,
+    pub background: [f32; 3],
+    /// Seed for jittering each ray's first sample; None = no jitter.
+    pub jitter: Option<u64>,
+    /// Jump over space that cannot change the picture. The image is the same
+    /// either way; off exists to test that.
+    pub empty_space_skipping: bool,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            mode: Mode::Composite,
+            interpolation: Interpolation::Linear,
+            step: 0.5,
+            window: None,
+            clip_range: None,
+            transfer_function: None,
+            opacity_correction: true,
+            alpha_exponent: 1.0,
+            early_termination: 0.99,
+            shade: false,
+            phong: Phong::default(),
+            iso_value: None,
+            iso_color: None,
+            background: [0.0; 3],
+            jitter: None,
+            empty_space_skipping: true,
+        }
+    }
+}
+
+/// Settings resolved against a volume: what a renderer reads.
+#[derive(Clone, Debug)]
+pub struct Resolved {
+    pub mode: Mode,
+    pub linear: bool,
+    pub step: f32,
+    /// The window; for xray None means "0 to the image's maximum", found by the renderer.
+    pub window: Option<(f32, f32)>,
+    pub clip_range: (f32, f32),
+    /// Baked table. For composite, α has the exponent and the step's opacity
+    /// correction applied per entry; the renderer corrects only the last,
+    /// shorter segment of each ray further.
+    pub table: [[f32; 4]; tf::TABLE_SIZE],
+    /// xray/mip/minip: colour the windowed value through the table (a
+    /// transfer function was given) rather than grey.
+    pub colorize: bool,
+    pub opacity_correction: bool,
+    pub early_termination: f32,
+    pub shade: bool,
+    pub phong: Phong,
+    pub iso_value: f32,
+    pub iso_color: [f32; 3],
+    pub background: [f32; 3],
+    pub jitter_seed: Option<u32>,
+    pub empty_space_skipping: bool,
+}
+
+impl RenderSettings {
+    pub fn new(mode: Mode) -> Self {
+        RenderSettings { mode, ..Default::default() }
+    }
+
+    pub fn resolve(&self, volume: &Volume) -> Result<Resolved> {
+        if volume.dims.iter().any(|&d| d < 2) {
+            return Err(Error::invalid(format!(
+                "{}: cannot render a volume of {}×{}×{} voxels: it needs at least 2 along each axis",
+                volume.name, volume.dims[0], volume.dims[1], volume.dims[2]
+            )));
+        }
+        if !(self.step.is_finite() && self.step > 0.0 && self.step <= 1000.0) {
+            return Err(Error::invalid(format!("step size must be above 0 (and at most 1000), got {}", self.step)));
+        }
+        let check_range = |what: &str, r: Option<(f32, f32)>| -> Result<()> {
+            match r {
+                Some((lo, hi)) if !(lo.is_finite() && hi.is_finite() && lo <= hi) => {
+                    Err(Error::invalid(format!("{what} must be MIN:MAX with MIN ≤ MAX, got {lo}:{hi}")))
+                }
+                _ => Ok(()),
+            }
+        };
+        check_range("window", self.window)?;
+        check_range("clip range", self.clip_range)?;
+        if !(self.alpha_exponent.is_finite() && self.alpha_exponent > 0.0) {
+            return Err(Error::invalid(format!("alpha exponent must be above 0, got {}", self.alpha_exponent)));
+        }
+        if !(self.early_termination > 0.0 && self.early_termination <= 1.0) {
+            return Err(Error::invalid(format!(
+                "early termination must be in (0, 1], got {}",
+                self.early_termination
+            )));
+        }
+        let (vmin, vmax) = (volume.value_range.0 as f32, volume.value_range.1 as f32);
+        let window = match (self.window, self.mode) {
+            (Some(w), _) => Some(w),
+            (None, Mode::Xray) => None,
+            (None, _) => Some((vmin, vmax)),
+        };
+        let tf_used = self.transfer_function.clone().unwrap_or_else(|| tf::preset("grey").unwrap());
+        let mut table = tf_used.bake();
+        if self.mode == Mode::Composite {
+            for e in table.iter_mut() {
+                let a = e[3].powf(self.alpha_exponent);
+                e[3] = if self.opacity_correction { crate::math::correct_opacity(a, self.step) } else { a };
+            }
+        }
+        let iso_value = self.iso_value.unwrap_or(0.5 * (vmin + vmax));
+        let iso_color = self.iso_color.unwrap_or_else(|| {
+            let (lo, hi) = window.unwrap_or((vmin, vmax));
+            let c = crate::math::table_lookup(&tf_used.bake(), crate::math::WindowMap::new(lo, hi).coord(iso_value));
+            [c[0], c[1], c[2]]
+        });
+        Ok(Resolved {
+            mode: self.mode,
+            linear: self.interpolation == Interpolation::Linear,
+            step: self.step,
+            window,
+            clip_range: self.clip_range.unwrap_or((f32::NEG_INFINITY, f32::INFINITY)),
+            table,
+            colorize: self.transfer_function.is_some(),
+            opacity_correction: self.opacity_correction,
+            early_termination: self.early_termination,
+            shade: self.shade,
+            phong: self.phong,
+            iso_value,
+            iso_color,
+            background: self.background,
+            jitter_seed: self.jitter.map(crate::math::fold_seed),
+            empty_space_skipping: self.empty_space_skipping,
+        })
+    }
+}

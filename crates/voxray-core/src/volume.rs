@@ -1,0 +1,297 @@
+//! The volume: a regular grid of scalar samples in data units.
+
+use crate::math::Vec3;
+
+/// The scalar types voxray reads, named as NRRD names them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ScalarType {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl ScalarType {
+    pub const ALL: [ScalarType; 8] = [
+        ScalarType::I8,
+        ScalarType::U8,
+        ScalarType::I16,
+        ScalarType::U16,
+        ScalarType::I32,
+        ScalarType::U32,
+        ScalarType::F32,
+        ScalarType::F64,
+    ];
+    pub fn size(self) -> usize {
+        match self {
+            ScalarType::I8 | ScalarType::U8 => 1,
+            ScalarType::I16 | ScalarType::U16 => 2,
+            ScalarType::I32 | ScalarType::U32 | ScalarType::F32 => 4,
+            ScalarType::F64 => 8,
+        }
+    }
+    /// The NRRD type name (`uint8`, `int16`, `float`, ...).
+    pub fn nrrd_name(self) -> &'static str {
+        match self {
+            ScalarType::I8 => "int8",
+            ScalarType::U8 => "uint8",
+            ScalarType::I16 => "int16",
+            ScalarType::U16 => "uint16",
+            ScalarType::I32 => "int32",
+            ScalarType::U32 => "uint32",
+            ScalarType::F32 => "float",
+            ScalarType::F64 => "double",
+        }
+    }
+    /// The short name used by the raw reader's `--type` flag.
+    pub fn short_name(self) -> &'static str {
+        match self {
+            ScalarType::I8 => "i8",
+            ScalarType::U8 => "u8",
+            ScalarType::I16 => "i16",
+            ScalarType::U16 => "u16",
+            ScalarType::I32 => "i32",
+            ScalarType::U32 => "u32",
+            ScalarType::F32 => "f32",
+            ScalarType::F64 => "f64",
+        }
+    }
+    /// Parses a short name (`u8`) or any NRRD spelling (`uchar`, `unsigned short`, `float`).
+    pub fn parse(name: &str) -> Option<ScalarType> {
+        let n = name.trim().to_ascii_lowercase();
+        let n = n.split_whitespace().collect::<Vec<_>>().join(" ");
+        Some(match n.as_str() {
+            "i8" | "int8" | "int8_t" | "signed char" | "char" => ScalarType::I8,
+            "u8" | "uint8" | "uint8_t" | "uchar" | "unsigned char" => ScalarType::U8,
+            "i16" | "int16" | "int16_t" | "short" | "short int" | "signed short" | "signed short int" => {
+                ScalarType::I16
+            }
+            "u16" | "uint16" | "uint16_t" | "ushort" | "unsigned short" | "unsigned short int" => ScalarType::U16,
+            "i32" | "int32" | "int32_t" | "int" | "signed int" => ScalarType::I32,
+            "u32" | "uint32" | "uint32_t" | "uint" | "unsigned int" => ScalarType::U32,
+            "f32" | "float" | "float32" => ScalarType::F32,
+            "f64" | "double" | "float64" => ScalarType::F64,
+            _ => return None,
+        })
+    }
+    pub fn is_float(self) -> bool {
+        matches!(self, ScalarType::F32 | ScalarType::F64)
+    }
+}
+
+impl std::fmt::Display for ScalarType {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.nrrd_name())
+    }
+}
+
+/// The voxels, in their stored type, x fastest, then y, then z.
+#[derive(Clone, Debug, PartialEq)]
+pub enum VoxelData {
+    I8(Vec<i8>),
+    U8(Vec<u8>),
+    I16(Vec<i16>),
+    U16(Vec<u16>),
+    I32(Vec<i32>),
+    U32(Vec<u32>),
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+}
+
+/// Calls `$body` with `$v` bound to the typed voxel slice, whatever the type.
+#[macro_export]
+macro_rules! with_voxels {
+    ($data:expr, $v:ident => $body:expr) => {
+        match $data {
+            $crate::VoxelData::I8($v) => $body,
+            $crate::VoxelData::U8($v) => $body,
+            $crate::VoxelData::I16($v) => $body,
+            $crate::VoxelData::U16($v) => $body,
+            $crate::VoxelData::I32($v) => $body,
+            $crate::VoxelData::U32($v) => $body,
+            $crate::VoxelData::F32($v) => $body,
+            $crate::VoxelData::F64($v) => $body,
+        }
+    };
+}
+
+/// A stored scalar that the renderers read as f32 (data units).
+pub trait Scalar: Copy + Send + Sync + 'static {
+    fn to_f32(self) -> f32;
+    fn to_f64(self) -> f64;
+    fn write_le(self, out: &mut Vec<u8>);
+}
+
+macro_rules! impl_scalar {
+    ($($t:ty),*) => {$(
+        impl Scalar for $t {
+            #[inline(always)]
+            fn to_f32(self) -> f32 { self as f32 }
+            #[inline(always)]
+            fn to_f64(self) -> f64 { self as f64 }
+            fn write_le(self, out: &mut Vec<u8>) { out.extend_from_slice(&self.to_le_bytes()) }
+        }
+    )*};
+}
+impl_scalar!(i8, u8, i16, u16, i32, u32, f32, f64);
+
+impl VoxelData {
+    pub fn scalar_type(&self) -> ScalarType {
+        match self {
+            VoxelData::I8(_) => ScalarType::I8,
+            VoxelData::U8(_) => ScalarType::U8,
+            VoxelData::I16(_) => ScalarType::I16,
+            VoxelData::U16(_) => ScalarType::U16,
+            VoxelData::I32(_) => ScalarType::I32,
+            VoxelData::U32(_) => ScalarType::U32,
+            VoxelData::F32(_) => ScalarType::F32,
+            VoxelData::F64(_) => ScalarType::F64,
+        }
+    }
+    pub fn len(&self) -> usize {
+        with_voxels!(self, v => v.len())
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Value of voxel `i` (linear index) in data units.
+    pub fn get_f64(&self, i: usize) -> f64 {
+        with_voxels!(self, v => v[i].to_f64())
+    }
+    /// The voxels as little-endian bytes, x fastest (what `voxels_sha256` hashes).
+    pub fn to_le_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.len() * self.scalar_type().size());
+        with_voxels!(self, v => v.iter().for_each(|x| x.write_le(&mut out)));
+        out
+    }
+    /// Builds typed voxels from raw bytes of the given type and endianness.
+    /// `bytes.len()` must be `count × size` (checked by the callers against the header).
+    pub fn from_bytes(ty: ScalarType, bytes: &[u8], big_endian: bool) -> VoxelData {
+        macro_rules! conv {
+            ($t:ty, $variant:ident) => {{
+                const N: usize = std::mem::size_of::<$t>();
+                VoxelData::$variant(
+                    bytes
+                        .chunks_exact(N)
+                        .map(|c| {
+                            let a: [u8; N] = c.try_into().unwrap();
+                            if big_endian {
+                                <$t>::from_be_bytes(a)
+                            } else {
+                                <$t>::from_le_bytes(a)
+                            }
+                        })
+                        .collect(),
+                )
+            }};
+        }
+        match ty {
+            ScalarType::I8 => VoxelData::I8(bytes.iter().map(|&b| b as i8).collect()),
+            ScalarType::U8 => VoxelData::U8(bytes.to_vec()),
+            ScalarType::I16 => conv!(i16, I16),
+            ScalarType::U16 => conv!(u16, U16),
+            ScalarType::I32 => conv!(i32, I32),
+            ScalarType::U32 => conv!(u32, U32),
+            ScalarType::F32 => conv!(f32, F32),
+            ScalarType::F64 => conv!(f64, F64),
+        }
+    }
+    /// Smallest and largest finite value (NaN and infinities are ignored).
+    fn range(&self) -> (f64, f64) {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        with_voxels!(self, v => for x in v.iter() {
+            let x = x.to_f64();
+            if x.is_finite() {
+                lo = lo.min(x);
+                hi = hi.max(x);
+            }
+        });
+        if lo > hi {
+            (0.0, 0.0)
+        } else {
+            (lo, hi)
+        }
+    }
+}
+
+/// A scalar volume on a regular grid.
+///
+/// Voxel (i, j, k) sits at the point (i·sx, j·sy, k·sz): the volume's box
+/// spans from the first to the last voxel centre, so its physical size is
+/// (dims − 1) × spacing (the VTK convention).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Volume {
+    /// A short name for messages and titles (the file stem).
+    pub name: String,
+    pub dims: [usize; 3],
+    pub spacing: [f64; 3],
+    pub data: VoxelData,
+    /// Smallest and largest finite voxel value, in data units.
+    pub value_range: (f64, f64),
+}
+
+impl Volume {
+    /// Builds a volume; panics only on a programming error (voxel count not
+    /// matching `dims`), which the readers rule out before they call this.
+    pub fn new(name: impl Into<String>, dims: [usize; 3], spacing: [f64; 3], data: VoxelData) -> Volume {
+        assert_eq!(dims[0] * dims[1] * dims[2], data.len(), "voxel count must match dims");
+        let value_range = data.range();
+        Volume { name: name.into(), dims, spacing, data, value_range }
+    }
+    pub fn from_f32(name: &str, dims: [usize; 3], spacing: [f64; 3], f: impl Fn(usize, usize, usize) -> f32) -> Volume {
+        let mut v = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
+        for k in 0..dims[2] {
+            for j in 0..dims[1] {
+                for i in 0..dims[0] {
+                    v.push(f(i, j, k));
+                }
+            }
+        }
+        Volume::new(name, dims, spacing, VoxelData::F32(v))
+    }
+    pub fn scalar_type(&self) -> ScalarType {
+        self.data.scalar_type()
+    }
+    pub fn voxel_count(&self) -> usize {
+        self.dims[0] * self.dims[1] * self.dims[2]
+    }
+    pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
+        i + self.dims[0] * (j + self.dims[1] * k)
+    }
+    pub fn value(&self, i: usize, j: usize, k: usize) -> f64 {
+        self.data.get_f64(self.index(i, j, k))
+    }
+    /// Physical size of the box: (dims − 1) × spacing.
+    pub fn physical_size(&self) -> [f64; 3] {
+        [0, 1, 2].map(|a| (self.dims[a].saturating_sub(1)) as f64 * self.spacing[a])
+    }
+    pub fn box_size(&self) -> Vec3 {
+        let s = self.physical_size();
+        Vec3::new(s[0] as f32, s[1] as f32, s[2] as f32)
+    }
+    pub fn spacing_vec(&self) -> Vec3 {
+        Vec3::new(self.spacing[0] as f32, self.spacing[1] as f32, self.spacing[2] as f32)
+    }
+    /// The length of one unit step: the smallest spacing.
+    pub fn unit_step(&self) -> f64 {
+        self.spacing[0].min(self.spacing[1]).min(self.spacing[2])
+    }
+    /// A histogram of `bins` equal bins over the value range.
+    pub fn histogram(&self, bins: usize) -> Vec<u64> {
+        let mut h = vec![0u64; bins.max(1)];
+        let (lo, hi) = self.value_range;
+        let scale = if hi > lo { bins as f64 / (hi - lo) } else { 0.0 };
+        with_voxels!(&self.data, v => for x in v.iter() {
+            let x = x.to_f64();
+            if x.is_finite() {
+                let b = (((x - lo) * scale) as usize).min(bins - 1);
+                h[b] += 1;
+            }
+        });
+        h
+    }
+}

@@ -1,0 +1,551 @@
+//! voxray-cpu: the CPU reference raycaster. Every other renderer is checked
+//! against it. Rays run in parallel in tiles with rayon; each pixel depends
+//! only on its own ray, so the image is the same bytes whatever the thread count.
+
+pub mod blocks;
+pub mod sampler;
+
+use blocks::{Blocks, Dda};
+use rayon::prelude::*;
+use sampler::{gradient, Grid, Sampler};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use voxray_core::math::{jitter_fraction, ray_box, table_lookup, window_unit, RaySegments, WindowMap};
+use voxray_core::{with_voxels, Camera, Image, Mode, RenderSettings, Resolved, Result, Vec3, Volume};
+
+/// Tile edge in pixels: neighbouring rays read neighbouring voxels.
+const TILE: u32 = 16;
+
+/// Counts from one frame, for benchmarks.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Stats {
+    /// Rays that met the box.
+    pub rays: u64,
+    /// Samples the rays span from entry to exit at this step (what a renderer
+    /// without early termination or skipping would take).
+    pub samples: u64,
+    /// Samples actually read from the volume.
+    pub evaluated: u64,
+}
+
+impl std::ops::AddAssign for Stats {
+    fn add_assign(&mut self, o: Stats) {
+        self.rays += o.rays;
+        self.samples += o.samples;
+        self.evaluated += o.evaluated;
+    }
+}
+
+pub struct Rendered {
+    pub image: Image,
+    pub stats: Stats,
+}
+
+/// A renderer for one volume: holds what can be computed once per volume
+/// (the empty-space blocks) so that successive frames reuse it.
+pub struct CpuRenderer<'a> {
+    volume: &'a Volume,
+    blocks: Blocks,
+}
+
+impl<'a> CpuRenderer<'a> {
+    pub fn new(volume: &'a Volume) -> Self {
+        CpuRenderer { volume, blocks: Blocks::new(volume) }
+    }
+
+    pub fn render(&self, settings: &RenderSettings, camera: &Camera, width: u32, height: u32) -> Result<Rendered> {
+        self.render_with_progress(settings, camera, width, height, &|_, _| {})
+    }
+
+    /// As `render`, calling `progress(done, total)` (in tiles) as tiles finish.
+    pub fn render_with_progress(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<Rendered> {
+        if width == 0 || height == 0 {
+            return Err(voxray_core::Error::invalid(format!("image size must be positive, got {width}×{height}")));
+        }
+        let r = settings.resolve(self.volume)?;
+        let dims = self.volume.dims;
+        with_voxels!(&self.volume.data, v => {
+            if r.linear {
+                Ok(self.run(&Grid::<_, true>::new(v, dims), &r, camera, width, height, progress))
+            } else {
+                Ok(self.run(&Grid::<_, false>::new(v, dims), &r, camera, width, height, progress))
+            }
+        })
+    }
+
+    fn run<S: Sampler>(
+        &self,
+        sampler: &S,
+        r: &Resolved,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Rendered {
+        let transparent = match (r.mode, r.window) {
+            (Mode::Composite, Some(w)) if r.empty_space_skipping => self.blocks.transparent_mask(&r.table, w),
+            _ => Vec::new(),
+        };
+        let ctx = RayContext::new(self.volume, &self.blocks, &transparent, r, sampler);
+        let tiles_x = width.div_ceil(TILE);
+        let tiles = (tiles_x * height.div_ceil(TILE)) as usize;
+        let done = AtomicUsize::new(0);
+        let results: Vec<(Vec<[f32; 4]>, Stats)> = (0..tiles)
+            .into_par_iter()
+            .map(|t| {
+                let (x0, y0) = ((t as u32 % tiles_x) * TILE, (t as u32 / tiles_x) * TILE);
+                let mut out = Vec::with_capacity((TILE * TILE) as usize);
+                let mut stats = Stats::default();
+                for y in y0..(y0 + TILE).min(height) {
+                    for x in x0..(x0 + TILE).min(width) {
+                        let (o, d) = camera.ray(x, y, width, height);
+                        let offset = r.jitter_seed.map_or(0.5, |s| jitter_fraction(s, x, y));
+                        out.push(ctx.trace(o, d, offset, &mut stats));
+                    }
+                }
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, tiles);
+                (out, stats)
+            })
+            .collect();
+        let mut image = Image::new(width, height);
+        let mut stats = Stats::default();
+        for (t, (px, s)) in results.into_iter().enumerate() {
+            stats += s;
+            let (x0, y0) = ((t as u32 % tiles_x) * TILE, (t as u32 / tiles_x) * TILE);
+            let w = (x0 + TILE).min(width) - x0;
+            for (i, p) in px.into_iter().enumerate() {
+                let (x, y) = (x0 + i as u32 % w, y0 + i as u32 / w);
+                image.pixels[(y * width + x) as usize] = p;
+            }
+        }
+        if r.mode == Mode::Xray {
+            finish_xray(&mut image, r);
+        }
+        Rendered { image, stats }
+    }
+}
+
+/// Renders one frame (builds the empty-space blocks each call; keep a
+/// `CpuRenderer` for several frames of one volume).
+pub fn render(volume: &Volume, settings: &RenderSettings, camera: &Camera, width: u32, height: u32) -> Result<Rendered> {
+    CpuRenderer::new(volume).render(settings, camera, width, height)
+}
+
+/// X-ray rays return the raw line integral in red and the hit in alpha; the
+/// window (by default 0 to the image's largest integral) maps them to grey.
+fn finish_xray(image: &mut Image, r: &Resolved) {
+    let (lo, hi) = r.window.unwrap_or_else(|| {
+        let max = image.pixels.iter().filter(|p| p[3] > 0.0).map(|p| p[0]).fold(0.0f32, f32::max);
+        (0.0, max)
+    });
+    for p in image.pixels.iter_mut() {
+        *p = if p[3] > 0.0 { r.value_color(window_unit(p[0], lo, hi)) } else { r.background_pixel() };
+    }
+}
+
+trait ResolvedExt {
+    fn value_color(&self, t: f32) -> [f32; 4];
+    fn background_pixel(&self) -> [f32; 4];
+}
+
+impl ResolvedExt for Resolved {
+    /// The colour of a windowed value in xray, mip and minip: grey, or the
+    /// transfer function's colour when one was given; opaque.
+    #[inline]
+    fn value_color(&self, t: f32) -> [f32; 4] {
+        if self.colorize {
+            let c = table_lookup(&self.table, t * 255.0);
+            [c[0], c[1], c[2], 1.0]
+        } else {
+            [t, t, t, 1.0]
+        }
+    }
+    fn background_pixel(&self) -> [f32; 4] {
+        let b = self.background;
+        [b[0], b[1], b[2], 0.0]
+    }
+}
+
+/// Everything a ray needs, fixed for the frame.
+struct RayContext<'a, S> {
+    sampler: &'a S,
+    blocks: &'a Blocks,
+    transparent: &'a [bool],
+    r: &'a Resolved,
+    /// World → index space: divide by the spacing.
+    inv_spacing: Vec3,
+    inv_two_spacing: Vec3,
+    box_size: Vec3,
+    /// One unit step in world units (the smallest spacing).
+    unit: f32,
+    /// Table coordinates at or below `.0` and at or above `.1` have opacity 0.
+    opaque: (f32, f32),
+}
+
+impl<'a, S: Sampler> RayContext<'a, S> {
+    fn new(volume: &Volume, blocks: &'a Blocks, transparent: &'a [bool], r: &'a Resolved, sampler: &'a S) -> Self {
+        let sp = volume.spacing_vec();
+        RayContext {
+            sampler,
+            blocks,
+            transparent,
+            r,
+            inv_spacing: Vec3::new(1.0 / sp.x, 1.0 / sp.y, 1.0 / sp.z),
+            inv_two_spacing: Vec3::new(0.5 / sp.x, 0.5 / sp.y, 0.5 / sp.z),
+            box_size: volume.box_size(),
+            unit: volume.unit_step() as f32,
+            opaque: opaque_stretch(&r.table),
+        }
+    }
+
+    /// One ray: world origin `o`, unit direction `d`, sample offset in its segment.
+    fn trace(&self, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> [f32; 4] {
+        let Some((t0, t1)) = ray_box(o, d, Vec3::ZERO, self.box_size) else {
+            return self.r.background_pixel();
+        };
+        let seg = RaySegments::new(t0, t1, self.r.step * self.unit, offset);
+        stats.rays += 1;
+        stats.samples += seg.count as u64;
+        let ray = IndexRay::new(o.mul_elem(self.inv_spacing), d.mul_elem(self.inv_spacing), &seg);
+        match self.r.mode {
+            Mode::Xray => self.xray(&seg, &ray, stats),
+            Mode::Mip | Mode::Minip => self.extremum(&seg, &ray, stats),
+            Mode::Composite => self.composite(&seg, &ray, d, stats),
+            Mode::Iso => self.iso(&seg, &ray, d, stats),
+        }
+    }
+
+    /// Walks the samples of a ray through `op`, block by block along the
+    /// ray (DDA): a sample belongs to the block whose stretch of the ray holds
+    /// its distance; a block that `op` finds skippable is jumped over whole,
+    /// the samples of the others are taken in a tight loop. Exact thanks to
+    /// the blocks' one-voxel apron. Returns the samples taken.
+    #[inline(always)]
+    fn march<O: RayOp>(&self, seg: &RaySegments, ray: &IndexRay, skip: bool, op: &mut O) -> u64 {
+        let n = seg.count;
+        if !skip {
+            return self.run(seg, ray, 0, n, op).1;
+        }
+        let mut evaluated = 0u64;
+        let mut dda = Dda::new(self.blocks, ray.o, ray.d, seg.t_entry);
+        let mut k = 0;
+        while k < n {
+            let t_out = dda.exit();
+            // Samples up to `end` lie before the block's exit: the full
+            // segments by the index formula, the last one by its own distance.
+            let mut end = seg.first_at_or_after(t_out).min(n - 1);
+            if end == n - 1 && seg.t(n - 1) < t_out {
+                end = n;
+            }
+            if end > k {
+                if op.skippable(dda.index()) {
+                    op.skipped(seg, end - 1);
+                    k = end;
+                } else {
+                    let (next, taken, go_on) = {
+                        let (next, taken) = self.run(seg, ray, k, end, op);
+                        (next, taken, next == end)
+                    };
+                    evaluated += taken;
+                    if !go_on {
+                        return evaluated;
+                    }
+                    k = next;
+                }
+            }
+            if !dda.advance() {
+                // Rounding at the far face: take what is left without skipping.
+                evaluated += self.run(seg, ray, k, n, op).1;
+                break;
+            }
+        }
+        evaluated
+    }
+
+    /// Takes samples `k..end` through `op`; returns where it stopped (`end`
+    /// unless `op` ended the ray) and how many it took.
+    #[inline(always)]
+    fn run<O: RayOp>(&self, seg: &RaySegments, ray: &IndexRay, mut k: u32, end: u32, op: &mut O) -> (u32, u64) {
+        let start = k;
+        let full_end = end.min(seg.count - 1);
+        if k < full_end {
+            let mut p = ray.base + ray.dp * k as f32;
+            while k < full_end {
+                if !op.visit(k, p) {
+                    return (k, (k - start + 1) as u64);
+                }
+                // Stepping by adding keeps the loop short; the drift over a
+                // block is far below the apron.
+                p = p + ray.dp;
+                k += 1;
+            }
+        }
+        if k < end {
+            // The last, shorter segment.
+            if !op.visit(k, ray.last) {
+                return (k, (k - start + 1) as u64);
+            }
+            k += 1;
+        }
+        (k, (k - start) as u64)
+    }
+
+    fn xray(&self, seg: &RaySegments, ray: &IndexRay, stats: &mut Stats) -> [f32; 4] {
+        let mut op = XrayOp { ctx: self, full: 0.0, last: 0.0, count: seg.count };
+        stats.evaluated += self.march(seg, ray, self.r.empty_space_skipping, &mut op);
+        // Riemann sum in data units × voxel units: full segments weigh one
+        // step, the last its own length.
+        let sum = op.full * self.r.step + op.last * (seg.last / self.unit);
+        [sum, 0.0, 0.0, 1.0]
+    }
+
+    fn extremum(&self, seg: &RaySegments, ray: &IndexRay, stats: &mut Stats) -> [f32; 4] {
+        let max_mode = self.r.mode == Mode::Mip;
+        let (lo, hi) = self.r.clip_range;
+        let best = if max_mode { f32::NEG_INFINITY } else { f32::INFINITY };
+        let mut op = ExtremumOp { ctx: self, max_mode, lo, hi, best };
+        stats.evaluated += self.march(seg, ray, self.r.empty_space_skipping, &mut op);
+        let (wlo, whi) = self.r.window.unwrap_or((0.0, 1.0));
+        // No sample in the clip range: the ray shows the bottom of the window.
+        let t = if op.best.is_finite() { window_unit(op.best, wlo, whi) } else { 0.0 };
+        self.r.value_color(t)
+    }
+
+    fn composite(&self, seg: &RaySegments, ray: &IndexRay, d: Vec3, stats: &mut Stats) -> [f32; 4] {
+        let r = self.r;
+        let (lo, hi) = r.window.unwrap_or((0.0, 1.0));
+        let mut op = CompositeOp { ctx: self, map: WindowMap::new(lo, hi), seg, d, rgb: [0.0; 3], acc: 0.0 };
+        let skip = r.empty_space_skipping && !self.transparent.is_empty();
+        stats.evaluated += self.march(seg, ray, skip, &mut op);
+        let (bg, t) = (r.background, 1.0 - op.acc);
+        [
+            (op.rgb[0] + t * bg[0]).clamp(0.0, 1.0),
+            (op.rgb[1] + t * bg[1]).clamp(0.0, 1.0),
+            (op.rgb[2] + t * bg[2]).clamp(0.0, 1.0),
+            op.acc,
+        ]
+    }
+
+    fn iso(&self, seg: &RaySegments, ray: &IndexRay, d: Vec3, stats: &mut Stats) -> [f32; 4] {
+        let mut op = IsoOp { ctx: self, seg, ray, d, prev: None, hit: None };
+        stats.evaluated += self.march(seg, ray, self.r.empty_space_skipping, &mut op);
+        op.hit.unwrap_or_else(|| self.r.background_pixel())
+    }
+}
+
+/// Where a linearly interpolated table can have opacity: strictly between
+/// the entry before the first opaque one and the entry after the last.
+fn opaque_stretch(table: &[[f32; 4]; 256]) -> (f32, f32) {
+    match (table.iter().position(|e| e[3] > 0.0), table.iter().rposition(|e| e[3] > 0.0)) {
+        (Some(first), Some(last)) => (first as f32 - 1.0, last as f32 + 1.0),
+        _ => (f32::INFINITY, f32::NEG_INFINITY),
+    }
+}
+
+/// A ray in voxel-index space, parametrised by world distance, with the
+/// points of its samples: sample k of a full segment sits at `base + dp·k`,
+/// the last sample at `last`. Every walk over the samples uses these points.
+struct IndexRay {
+    o: Vec3,
+    d: Vec3,
+    base: Vec3,
+    dp: Vec3,
+    last: Vec3,
+}
+
+impl IndexRay {
+    fn new(o: Vec3, d: Vec3, seg: &RaySegments) -> Self {
+        IndexRay {
+            o,
+            d,
+            base: o + d * (seg.t_entry + seg.offset * seg.dt),
+            dp: d * seg.dt,
+            last: o + d * seg.t(seg.count - 1),
+        }
+    }
+    #[inline(always)]
+    fn at(&self, t: f32) -> Vec3 {
+        self.o + self.d * t
+    }
+}
+
+/// What a mode does with the samples of one ray; `RayContext::march` drives it.
+trait RayOp {
+    /// Nothing in block `b` can change this ray's result from here on.
+    fn skippable(&self, b: usize) -> bool;
+    /// Takes sample `k` at index-space point `p`; false ends the ray.
+    fn visit(&mut self, k: u32, p: Vec3) -> bool;
+    /// Samples up to `last` were jumped over.
+    #[inline(always)]
+    fn skipped(&mut self, _seg: &RaySegments, _last: u32) {}
+}
+
+struct XrayOp<'c, 'a, S> {
+    ctx: &'c RayContext<'a, S>,
+    /// Sum of the samples of the full segments, and the last sample.
+    full: f32,
+    last: f32,
+    count: u32,
+}
+
+impl<S: Sampler> RayOp for XrayOp<'_, '_, S> {
+    #[inline(always)]
+    fn skippable(&self, b: usize) -> bool {
+        self.ctx.blocks.zero[b]
+    }
+    #[inline(always)]
+    fn visit(&mut self, k: u32, p: Vec3) -> bool {
+        let v = self.ctx.sampler.sample(p);
+        if k + 1 < self.count {
+            self.full += v;
+        } else {
+            self.last = v;
+        }
+        true
+    }
+}
+
+struct ExtremumOp<'c, 'a, S> {
+    ctx: &'c RayContext<'a, S>,
+    max_mode: bool,
+    /// The clip range: only samples in it take part.
+    lo: f32,
+    hi: f32,
+    best: f32,
+}
+
+impl<S: Sampler> RayOp for ExtremumOp<'_, '_, S> {
+    #[inline(always)]
+    fn skippable(&self, b: usize) -> bool {
+        let blocks = self.ctx.blocks;
+        let (bmin, bmax) = (blocks.min[b].max(self.lo), blocks.max[b].min(self.hi));
+        // Nothing in the block takes part, or nothing in it can beat the best so far.
+        bmin > bmax || (self.max_mode && bmax <= self.best) || (!self.max_mode && bmin >= self.best)
+    }
+    #[inline(always)]
+    fn visit(&mut self, _k: u32, p: Vec3) -> bool {
+        let v = self.ctx.sampler.sample(p);
+        if v >= self.lo && v <= self.hi && (if self.max_mode { v > self.best } else { v < self.best }) {
+            self.best = v;
+        }
+        true
+    }
+}
+
+struct CompositeOp<'c, 'a, S> {
+    ctx: &'c RayContext<'a, S>,
+    map: WindowMap,
+    seg: &'c RaySegments,
+    /// World ray direction, for shading.
+    d: Vec3,
+    /// Accumulated colour (premultiplied) and opacity, front to back.
+    rgb: [f32; 3],
+    acc: f32,
+}
+
+impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
+    #[inline(always)]
+    fn skippable(&self, b: usize) -> bool {
+        self.ctx.transparent[b]
+    }
+    #[inline(always)]
+    fn visit(&mut self, k: u32, p: Vec3) -> bool {
+        let ctx = self.ctx;
+        let r = ctx.r;
+        let v = ctx.sampler.sample(p);
+        if !self.map.contains(v) {
+            return true;
+        }
+        let x = self.map.coord(v);
+        // Outside the table's opaque stretch the lookup's opacity is exactly 0.
+        if x <= self.ctx.opaque.0 || x >= self.ctx.opaque.1 {
+            return true;
+        }
+        let e = table_lookup(&r.table, x);
+        let mut a = e[3];
+        if a <= 0.0 {
+            return true;
+        }
+        if k + 1 == self.seg.count && r.opacity_correction {
+            // The last segment is shorter than a step: correct the step's
+            // opacity down to its length.
+            a = 1.0 - (1.0 - a).powf(self.seg.last / self.seg.dt);
+        }
+        let c = if r.shade {
+            r.phong.shade([e[0], e[1], e[2]], gradient(ctx.sampler, p, ctx.inv_two_spacing), self.d)
+        } else {
+            [e[0], e[1], e[2]]
+        };
+        let w = (1.0 - self.acc) * a;
+        self.rgb[0] += w * c[0];
+        self.rgb[1] += w * c[1];
+        self.rgb[2] += w * c[2];
+        self.acc += w;
+        self.acc < r.early_termination
+    }
+}
+
+struct IsoOp<'c, 'a, S> {
+    ctx: &'c RayContext<'a, S>,
+    seg: &'c RaySegments,
+    ray: &'c IndexRay,
+    d: Vec3,
+    /// Distance of the previous sample and whether it was at or above the isovalue.
+    prev: Option<(f32, bool)>,
+    hit: Option<[f32; 4]>,
+}
+
+impl<S: Sampler> RayOp for IsoOp<'_, '_, S> {
+    #[inline(always)]
+    fn skippable(&self, b: usize) -> bool {
+        // Every value of the block lies on the side of the isovalue the ray is on.
+        let (blocks, iso) = (self.ctx.blocks, self.ctx.r.iso_value);
+        match self.prev {
+            Some((_, true)) => blocks.min[b] >= iso,
+            Some((_, false)) => blocks.max[b] < iso,
+            None => false,
+        }
+    }
+    #[inline(always)]
+    fn skipped(&mut self, seg: &RaySegments, last: u32) {
+        if let Some((t, _)) = &mut self.prev {
+            *t = seg.t(last);
+        }
+    }
+    #[inline(always)]
+    fn visit(&mut self, k: u32, p: Vec3) -> bool {
+        let ctx = self.ctx;
+        let iso = ctx.r.iso_value;
+        let above = ctx.sampler.sample(p) >= iso;
+        let t = self.seg.t(k);
+        match self.prev {
+            Some((prev_t, prev_above)) if prev_above != above => {
+                // Bisection: the crossing to 1/1024 of a step.
+                let (mut a, mut b) = (prev_t, t);
+                for _ in 0..10 {
+                    let m = 0.5 * (a + b);
+                    if (ctx.sampler.sample(self.ray.at(m)) >= iso) == prev_above {
+                        a = m;
+                    } else {
+                        b = m;
+                    }
+                }
+                let hit = self.ray.at(0.5 * (a + b));
+                let g = gradient(ctx.sampler, hit, ctx.inv_two_spacing);
+                let c = ctx.r.phong.shade(ctx.r.iso_color, g, self.d);
+                self.hit = Some([c[0].clamp(0.0, 1.0), c[1].clamp(0.0, 1.0), c[2].clamp(0.0, 1.0), 1.0]);
+                false
+            }
+            _ => {
+                self.prev = Some((t, above));
+                true
+            }
+        }
+    }
+}
