@@ -274,17 +274,13 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     fn run<O: RayOp>(&self, seg: &RaySegments, ray: &IndexRay, mut k: u32, end: u32, op: &mut O) -> (u32, u64) {
         let start = k;
         let full_end = end.min(seg.count - 1);
-        if k < full_end {
-            let mut p = ray.base + ray.dp * k as f32;
-            while k < full_end {
-                if !op.visit(k, p) {
-                    return (k, (k - start + 1) as u64);
-                }
-                // Stepping by adding keeps the loop short; the drift over a
-                // block is far below the apron.
-                p = p + ray.dp;
-                k += 1;
+        while k < full_end {
+            // Each point from its index, not by adding steps: the samples then
+            // do not depend on where a run starts, so skipping cannot move them.
+            if !op.visit(k, ray.base + ray.dp * k as f32) {
+                return (k, (k - start + 1) as u64);
             }
+            k += 1;
         }
         if k < end {
             // The last, shorter segment.
