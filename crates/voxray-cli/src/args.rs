@@ -58,13 +58,11 @@ impl VolumeArgs {
         match (&self.dims, &self.scalar_type) {
             (None, None) => {
                 if self.spacing.is_some() || self.offset != 0 || self.endian != Endian::Little {
-                    return Err(Error::invalid("--spacing, --endian and --offset describe raw files: give --dims and --type too"));
+                    return Err(Error::file(path, "--spacing, --endian and --offset describe raw files: give --dims and --type too"));
                 }
                 voxray_core::formats::load(path)
             }
-            (Some(_), None) | (None, Some(_)) => {
-                Err(Error::invalid("a raw file needs both --dims X,Y,Z and --type TYPE"))
-            }
+            (Some(_), None) | (None, Some(_)) => Err(Error::file(path, "a raw file needs both --dims X,Y,Z and --type TYPE")),
             (Some(dims), Some(ty)) => {
                 let d = parse_list::<i64>(dims, 3, "--dims")?;
                 if d.iter().any(|&x| x <= 0) {

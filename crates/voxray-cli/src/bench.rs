@@ -180,11 +180,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         eprintln!("  {:<18} median {:>9.2} ms   first {:>9.2} ms", mode.name(), median, first_ms);
         rows.push(row);
     }
-    println!();
-    println!("| mode | backend | median ms/frame | min ms | first frame ms | samples/frame | Msamples/s | evaluated/frame |");
-    println!("|---|---|---|---|---|---|---|---|");
+    outln!();
+    outln!("| mode | backend | median ms/frame | min ms | first frame ms | samples/frame | Msamples/s | evaluated/frame |");
+    outln!("|---|---|---|---|---|---|---|---|");
     for r in &rows {
-        println!(
+        outln!(
             "| {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.0} |",
             r["mode"].as_str().unwrap(),
             r["backend"].as_str().unwrap(),
@@ -196,9 +196,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             r["evaluated_per_frame"].as_f64().unwrap(),
         );
     }
-    println!();
+    outln!();
     for r in &rows {
-        println!("{r}");
+        outln!("{r}");
     }
     Ok(())
 }

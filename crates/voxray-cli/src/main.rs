@@ -1,6 +1,13 @@
 //! `voxray`: render volumes to pictures, inspect them, list and draw transfer
 //! functions, and measure speed.
 
+/// println! that ends quietly when stdout is closed (`voxray info x | head -1`)
+/// instead of panicking.
+macro_rules! outln {
+    () => { $crate::emit(format_args!("")) };
+    ($($arg:tt)*) => { $crate::emit(format_args!($($arg)*)) };
+}
+
 mod args;
 mod bench;
 mod info;
@@ -74,6 +81,18 @@ fn render_command(volume_args: &VolumeArgs, output: &std::path::Path, args: &Ren
     let out = renderer.render_with_progress(&settings, &camera, w, h, &|done, total| bar.update(done, total))?;
     bar.finish();
     out.image.save(output)
+}
+
+pub(crate) fn emit(args: std::fmt::Arguments) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_fmt(args).and_then(|_| out.write_all(b"\n")) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("voxray: error: cannot write to standard output: {e}");
+        std::process::exit(1);
+    }
 }
 
 fn main() -> ExitCode {

@@ -30,13 +30,13 @@ pub fn run(cmd: TfCommand) -> Result<()> {
     match cmd {
         TfCommand::List => {
             for name in tf::preset_names() {
-                println!("{name:<16} {}", tf::preset_description(name).unwrap_or(""));
+                outln!("{name:<16} {}", tf::preset_description(name).unwrap_or(""));
             }
             Ok(())
         }
         TfCommand::Show { name, output } => {
             let t = TransferFunction::resolve(&name)?;
-            if output.extension().and_then(|e| e.to_str()) != Some("png") {
+            if !output.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png")) {
                 return Err(Error::file(&output, "output must end in .png"));
             }
             let (w, h) = (512u32, 160u32);

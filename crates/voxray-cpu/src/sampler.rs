@@ -17,8 +17,9 @@ pub struct Grid<'a, T, const LINEAR: bool> {
     sz: usize,
     /// Largest index coordinate per axis (dims − 1).
     max: [f32; 3],
-    /// Largest lower cell corner per axis (dims − 2).
-    max_cell: [usize; 3],
+    /// Largest lower cell corner per axis (dims − 2). i32, so that the
+    /// fraction's int-to-float conversion is one instruction (usize's is not).
+    max_cell: [i32; 3],
 }
 
 impl<'a, T: Scalar, const LINEAR: bool> Grid<'a, T, LINEAR> {
@@ -32,7 +33,7 @@ impl<'a, T: Scalar, const LINEAR: bool> Grid<'a, T, LINEAR> {
             sy: dims[0],
             sz: dims[0] * dims[1],
             max: dims.map(|d| (d - 1) as f32),
-            max_cell: dims.map(|d| d - 2),
+            max_cell: dims.map(|d| (d - 2) as i32),
         }
     }
 
@@ -53,11 +54,11 @@ impl<T: Scalar, const LINEAR: bool> Sampler for Grid<'_, T, LINEAR> {
         if LINEAR {
             // The cell's lower corner, kept one below the last voxel so the
             // upper corner exists; the fraction then reaches 1 at the far face.
-            let ix = floor_index(x).min(self.max_cell[0]);
-            let iy = floor_index(y).min(self.max_cell[1]);
-            let iz = floor_index(z).min(self.max_cell[2]);
+            let ix = floor_i32(x).min(self.max_cell[0]);
+            let iy = floor_i32(y).min(self.max_cell[1]);
+            let iz = floor_i32(z).min(self.max_cell[2]);
             let (fx, fy, fz) = (x - ix as f32, y - iy as f32, z - iz as f32);
-            let b = ix + iy * self.sy + iz * self.sz;
+            let b = ix as usize + iy as usize * self.sy + iz as usize * self.sz;
             let (sy, sz) = (self.sy, self.sz);
             let c000 = self.at(b);
             let c100 = self.at(b + 1);
@@ -98,10 +99,15 @@ pub fn clamp(v: f32, hi: f32) -> f32 {
 
 /// floor of a value already clamped to [0, 2^24]: one conversion instruction.
 #[inline(always)]
-pub fn floor_index(v: f32) -> usize {
+pub fn floor_i32(v: f32) -> i32 {
     debug_assert!((0.0..=16_777_216.0).contains(&v));
     // SAFETY: callers pass values clamped to [0, dims], finite and far below i32::MAX.
-    unsafe { v.to_int_unchecked::<i32>() as usize }
+    unsafe { v.to_int_unchecked::<i32>() }
+}
+
+#[inline(always)]
+pub fn floor_index(v: f32) -> usize {
+    floor_i32(v) as usize
 }
 
 /// Central differences one voxel each way, in data units per world unit:

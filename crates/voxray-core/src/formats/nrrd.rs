@@ -206,6 +206,9 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
     let data_file = match field(&["data file", "datafile"]) {
         None => None,
         Some(name) => {
+            if name.is_empty() {
+                return Err(err("header field 'data file' is empty: it names no data file".into()));
+            }
             if name.starts_with("LIST") || name.split_whitespace().count() > 1 {
                 return Err(err(format!("data file '{name}': multi-file data is not supported")));
             }
@@ -292,17 +295,33 @@ fn decode(path: &Path, h: &Header, data: &[u8]) -> Result<VoxelData> {
                     format!("{}, more than {} bytes of gzip data can hold (file truncated or sizes wrong)", declared(), data.len()),
                 ));
             }
-            // Read at most one byte more than needed: enough to tell "too much data".
-            let mut out = Vec::with_capacity(wanted);
-            flate2::read::MultiGzDecoder::new(data)
-                .take(wanted as u64 + 1)
-                .read_to_end(&mut out)
-                .map_err(|e| Error::file(path, format!("corrupt gzip data: {e}")))?;
+            let out = gunzip(path, data, wanted)?;
             let decoded = out.get(skip..).unwrap_or(&[]);
             check_length(path, decoded.len(), bytes, &declared())?;
             Ok(VoxelData::from_bytes(h.scalar_type, decoded, h.big_endian))
         }
         Encoding::Ascii => decode_ascii(path, h.scalar_type, data, count),
+    }
+}
+
+/// Decompresses gzip members until `wanted` bytes are out, reading at most one
+/// byte more (enough to tell "too much data"). Each member's CRC is checked;
+/// bytes after the last member that are not another member (a stray newline
+/// some writers add) are ignored.
+fn gunzip(path: &Path, data: &[u8], wanted: usize) -> Result<Vec<u8>> {
+    let mut out = Vec::with_capacity(wanted);
+    let mut rest = data;
+    loop {
+        let mut member = flate2::bufread::GzDecoder::new(rest);
+        let budget = (wanted + 1 - out.len()) as u64;
+        (&mut member).take(budget).read_to_end(&mut out).map_err(|e| {
+            let what = if e.kind() == std::io::ErrorKind::UnexpectedEof { "truncated" } else { "corrupt" };
+            Error::file(path, format!("{what} gzip data after {} of {wanted} bytes: {e}", out.len()))
+        })?;
+        rest = member.into_inner();
+        if out.len() > wanted || rest.is_empty() || !rest.starts_with(&[0x1f, 0x8b]) {
+            return Ok(out);
+        }
     }
 }
 
@@ -353,7 +372,12 @@ fn decode_ascii(path: &Path, ty: ScalarType, data: &[u8], count: usize) -> Resul
         ScalarType::U16 => ints!(u16, U16),
         ScalarType::I32 => ints!(i32, I32),
         ScalarType::U32 => ints!(u32, U32),
-        ScalarType::F32 => VoxelData::F32(vals.into_iter().map(|v| v as f32).collect()),
+        ScalarType::F32 => {
+            if let Some(v) = vals.iter().find(|v| v.is_finite() && v.abs() > f32::MAX as f64) {
+                return Err(Error::file(path, format!("ascii data: {v} does not fit float")));
+            }
+            VoxelData::F32(vals.into_iter().map(|v| v as f32).collect())
+        }
         ScalarType::F64 => VoxelData::F64(vals),
     })
 }

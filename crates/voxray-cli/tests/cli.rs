@@ -1,0 +1,370 @@
+//! End-to-end tests of the `voxray` binary: info, render (PNG and .npy, every
+//! mode), error exits, tf list/show/export, bench.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+// ---------------------------------------------------------------- helpers
+
+/// A fresh folder under the system temp dir, removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(test: &str) -> TempDir {
+        static COUNTER: AtomicUsize = AtomicUsize::new(0);
+        let nanos =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+        let dir = std::env::temp_dir().join(format!(
+            "voxray-cli-{test}-{}-{nanos}-{}",
+            std::process::id(),
+            COUNTER.fetch_add(1, Ordering::Relaxed)
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+    fn path(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+    fn write(&self, name: &str, bytes: &[u8]) -> PathBuf {
+        let p = self.path(name);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn voxray(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_voxray"))
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .expect("cannot run the voxray binary")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// Runs voxray, which must succeed; returns stdout.
+fn ok(args: &[&str]) -> String {
+    let out = voxray(args);
+    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+    assert!(out.status.success(), "voxray {args:?} failed ({}):\nstdout: {stdout}\nstderr: {stderr}", out.status);
+    assert!(!stderr.contains("panicked"), "voxray {args:?} panicked: {stderr}");
+    stdout
+}
+
+/// Runs voxray, which must fail with a message on stderr that says "error"
+/// and contains each of `needles`, and no panic. Returns stderr.
+fn fails(args: &[&str], needles: &[&str]) -> String {
+    let out = voxray(args);
+    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+    assert!(!out.status.success(), "voxray {args:?} should fail:\nstdout: {stdout}\nstderr: {stderr}");
+    assert!(!stderr.contains("panicked") && !stdout.contains("panicked"), "voxray {args:?} panicked: {stderr}");
+    assert_ne!(out.status.code(), Some(101), "voxray {args:?} exited as from a panic: {stderr}");
+    assert!(out.status.code().is_some(), "voxray {args:?} was killed by a signal: {stderr}");
+    assert!(stderr.to_lowercase().contains("error"), "voxray {args:?}: stderr should say error: {stderr}");
+    for n in needles {
+        assert!(stderr.contains(n), "voxray {args:?}: stderr should contain '{n}': {stderr}");
+    }
+    stderr
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("temp paths are UTF-8")
+}
+
+/// Width and height from a PNG's IHDR chunk (the first 24 bytes).
+fn png_size(path: &Path) -> (u32, u32) {
+    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(b.len() >= 24, "{}: too short for a PNG", path.display());
+    assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{}: not a PNG signature", path.display());
+    assert_eq!(&b[8..12], &13u32.to_be_bytes(), "IHDR length");
+    assert_eq!(&b[12..16], b"IHDR", "first chunk must be IHDR");
+    let w = u32::from_be_bytes(b[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(b[20..24].try_into().unwrap());
+    (w, h)
+}
+
+fn json_of(line: &str) -> serde_json::Value {
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}"))
+}
+
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array().unwrap_or_else(|| panic!("not an array: {v}")).iter().map(|x| x.as_f64().unwrap()).collect()
+}
+
+// ------------------------------------------------------------------- info
+
+#[test]
+fn info_sample_json() {
+    let out = ok(&["info", "--sample", "--json"]);
+    let lines: Vec<&str> = out.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "one JSON object on one line: {out}");
+    let v = json_of(lines[0]);
+    assert!(v.is_object(), "{v}");
+    assert_eq!(floats(&v["dims"]), [301.0, 324.0, 56.0]);
+    let sp = floats(&v["spacing"]);
+    assert_eq!(sp.len(), 3);
+    for (got, want) in sp.iter().zip([1.0, 1.0, 1.4]) {
+        assert!((got - want).abs() < 1e-9, "spacing {sp:?}");
+    }
+    assert_eq!(v["type"], "uint8");
+    assert_eq!(floats(&v["value_range"]), [0.0, 255.0]);
+    assert_eq!(v["voxels"].as_u64(), Some(301 * 324 * 56));
+}
+
+#[test]
+fn info_sample_text() {
+    let out = ok(&["info", "--sample"]);
+    assert!(out.contains("301 × 324 × 56"), "{out}");
+    assert!(out.contains("uint8"), "{out}");
+}
+
+#[test]
+fn info_of_a_written_nrrd_and_a_raw_file() {
+    let dir = TempDir::new("info-files");
+    let mut nrrd =
+        b"NRRD0004\ntype: int16\ndimension: 3\nsizes: 3 2 2\nspacings: 0.5 1 2\nendian: little\nencoding: raw\n\n"
+            .to_vec();
+    for v in [-5i16, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 1000] {
+        nrrd.extend_from_slice(&v.to_le_bytes());
+    }
+    let p = dir.write("small.nrrd", &nrrd);
+    let v = json_of(ok(&["info", s(&p), "--json"]).trim());
+    assert_eq!(floats(&v["dims"]), [3.0, 2.0, 2.0]);
+    assert_eq!(floats(&v["spacing"]), [0.5, 1.0, 2.0]);
+    assert_eq!(v["type"], "int16");
+    assert_eq!(floats(&v["value_range"]), [-5.0, 1000.0]);
+    assert_eq!(v["name"], "small");
+
+    let raw: Vec<u8> = (0..24u16).flat_map(|v| (v * 100).to_be_bytes()).collect();
+    let p = dir.write("small.raw", &raw);
+    let v = json_of(
+        ok(&["info", s(&p), "--dims", "4,3,2", "--type", "u16", "--endian", "big", "--spacing", "1,2,3", "--json"])
+            .trim(),
+    );
+    assert_eq!(floats(&v["dims"]), [4.0, 3.0, 2.0]);
+    assert_eq!(floats(&v["spacing"]), [1.0, 2.0, 3.0]);
+    assert_eq!(v["type"], "uint16");
+    assert_eq!(floats(&v["value_range"]), [0.0, 2300.0]);
+}
+
+// ----------------------------------------------------------------- render
+
+#[test]
+fn render_png_size() {
+    let dir = TempDir::new("render-png");
+    let out = dir.path("x.png");
+    ok(&["render", "--sample", "-o", s(&out), "--size", "64x48", "--quiet"]);
+    assert_eq!(png_size(&out), (64, 48));
+}
+
+#[test]
+fn render_npy_header_and_length() {
+    let dir = TempDir::new("render-npy");
+    let out = dir.path("x.npy");
+    ok(&["render", "--sample", "-o", s(&out), "--size", "64x48", "--quiet"]);
+    let b = std::fs::read(&out).unwrap();
+    assert!(b.len() >= 10, "too short for .npy");
+    assert_eq!(&b[..6], b"\x93NUMPY", "npy magic");
+    assert_eq!(b[6], 1, "npy version 1.0");
+    let hlen = u16::from_le_bytes([b[8], b[9]]) as usize;
+    let header = std::str::from_utf8(&b[10..10 + hlen]).expect("npy header is text");
+    assert!(header.contains("'descr': '<f4'"), "{header}");
+    assert!(header.contains("'fortran_order': False"), "{header}");
+    assert!(header.contains("'shape': (48, 64, 4)"), "{header}");
+    assert!(header.ends_with('\n'), "{header:?}");
+    assert_eq!((10 + hlen) % 16, 0, "npy data should be aligned");
+    assert_eq!(b.len(), 10 + hlen + 48 * 64 * 4 * 4, "file length = header + H·W·4 float32");
+    // The pixels are finite RGBA in [0, 1].
+    for c in b[10 + hlen..].chunks_exact(4) {
+        let v = f32::from_le_bytes(c.try_into().unwrap());
+        assert!(v.is_finite() && (-1e-6..=1.0 + 1e-6).contains(&v), "pixel component {v}");
+    }
+}
+
+#[test]
+fn render_every_mode() {
+    let dir = TempDir::new("render-modes");
+    for mode in ["xray", "mip", "minip", "composite", "iso"] {
+        let out = dir.path(&format!("{mode}.png"));
+        ok(&["render", "--sample", "--mode", mode, "--size", "32x32", "-o", s(&out), "--quiet"]);
+        assert_eq!(png_size(&out), (32, 32), "mode {mode}");
+    }
+}
+
+// ----------------------------------------------------------------- errors
+
+#[test]
+fn error_missing_input_file() {
+    let dir = TempDir::new("err-missing");
+    let p = dir.path("nosuch.nrrd");
+    let out = dir.path("o.png");
+    fails(&["info", s(&p)], &["nosuch.nrrd", "no such file"]);
+    fails(&["render", s(&p), "-o", s(&out), "--size", "8x8"], &["nosuch.nrrd", "no such file"]);
+    assert!(!out.exists(), "no output for a failed render");
+}
+
+#[test]
+fn error_text_file_as_input() {
+    let dir = TempDir::new("err-text");
+    let p = dir.write("notes.txt", b"hello, this is not a volume\n");
+    fails(&["info", s(&p)], &["notes.txt", "unknown volume format"]);
+    let p = dir.write("notes.nrrd", b"hello, this is not a volume\n");
+    fails(&["info", s(&p)], &["notes.nrrd", "not a NRRD file"]);
+}
+
+#[test]
+fn error_raw_without_dims() {
+    let dir = TempDir::new("err-raw");
+    let p = dir.write("scan.raw", &[0u8; 1000]);
+    fails(&["info", s(&p)], &["scan.raw", "--dims"]);
+    // With --type but no --dims: an error, though it does not name the file
+    // (see raw_type_without_dims_names_the_file below).
+    fails(&["info", s(&p), "--type", "u8"], &["--dims"]);
+}
+
+/// The --dims/--type pairing error names the input file.
+#[test]
+fn raw_type_without_dims_names_the_file() {
+    let dir = TempDir::new("err-raw2");
+    let p = dir.write("scan.raw", &[0u8; 1000]);
+    fails(&["info", s(&p), "--type", "u8"], &["scan.raw", "--dims"]);
+    fails(&["info", s(&p), "--dims", "10,10,10"], &["scan.raw", "--type"]);
+}
+
+#[test]
+fn error_raw_wrong_length() {
+    let dir = TempDir::new("err-rawlen");
+    let p = dir.write("scan.raw", &[0u8; 999]);
+    fails(&["info", s(&p), "--dims", "10,10,10", "--type", "u8"], &["scan.raw", "too short", "1000", "999"]);
+    let p = dir.write("long.raw", &[0u8; 1001]);
+    let out = dir.path("o.png");
+    fails(&["render", s(&p), "--dims", "10,10,10", "--type", "u8", "-o", s(&out)], &["long.raw", "too long"]);
+    fails(&["info", s(&p), "--dims", "10,0,10", "--type", "u8"], &["--dims"]);
+    fails(&["info", s(&p), "--dims", "10,10,10", "--type", "u64"], &["--type"]);
+}
+
+#[test]
+fn error_bad_window() {
+    let dir = TempDir::new("err-window");
+    let out = dir.path("o.png");
+    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--window", "5:1"], &["--window", "5:1"]);
+    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--window", "nonsense"], &["--window"]);
+    assert!(!out.exists());
+}
+
+#[test]
+fn error_zero_step() {
+    let dir = TempDir::new("err-step");
+    let out = dir.path("o.png");
+    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--step", "0"], &["step"]);
+    assert!(!out.exists());
+}
+
+#[test]
+fn error_output_extension() {
+    let dir = TempDir::new("err-ext");
+    let out = dir.path("picture.jpg");
+    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8"], &["picture.jpg", ".png"]);
+    assert!(!out.exists());
+}
+
+#[test]
+fn error_unknown_transfer_function() {
+    let dir = TempDir::new("err-tf");
+    let out = dir.path("o.png");
+    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--tf", "nosuch"], &["nosuch", "transfer function"]);
+    let missing = dir.path("missing.json");
+    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--tf", s(&missing)], &["missing.json"]);
+    let bad = dir.write("bad.json", b"{ this is not json");
+    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--tf", s(&bad)], &["bad.json"]);
+    fails(&["tf", "show", "nosuch", "-o", s(&dir.path("t.png"))], &["nosuch"]);
+    assert!(!out.exists());
+}
+
+#[test]
+fn error_usage() {
+    // clap's usage errors (exit 2) also say "error".
+    fails(&["render", "--sample"], &[]);
+    fails(&["render", "--sample", "-o", "x.png", "--mode", "nosuch"], &["nosuch"]);
+    fails(&["nosuch-command"], &[]);
+    fails(&["render", "--sample", "-o", "x.png", "--size", "0x10"], &["--size"]);
+}
+
+/// A closed stdout (`voxray info x.nrrd | head -1`) ends the output quietly.
+#[test]
+fn closed_stdout_is_not_a_panic() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_voxray"))
+        .args(["info", "--sample"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // close the read end before voxray has loaded the sample
+    let out = child.wait_with_output().unwrap();
+    let stderr = text(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+// --------------------------------------------------------------------- tf
+
+#[test]
+fn tf_list() {
+    let out = ok(&["tf", "list"]);
+    let names: Vec<&str> = out.lines().filter_map(|l| l.split_whitespace().next()).collect();
+    for want in ["grey", "ct-bone", "ct-skin-muscle", "mr-default", "hot-metal", "viridis"] {
+        assert!(names.contains(&want), "tf list lacks {want}: {out}");
+    }
+}
+
+#[test]
+fn tf_show_writes_png() {
+    let dir = TempDir::new("tf-show");
+    let out = dir.path("tf.png");
+    ok(&["tf", "show", "viridis", "-o", s(&out)]);
+    let (w, h) = png_size(&out);
+    assert!(w > 0 && h > 0);
+    fails(&["tf", "show", "viridis", "-o", s(&dir.path("tf.jpg"))], &["tf.jpg"]);
+}
+
+#[test]
+fn tf_export_then_render_with_it() {
+    let dir = TempDir::new("tf-export");
+    let json = dir.path("t.json");
+    ok(&["tf", "export", "ct-bone", "-o", s(&json), "--window", "-1000:2000"]);
+    let text = std::fs::read_to_string(&json).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("exported tf is not JSON ({e}): {text}"));
+    assert!(v.is_array() || v.is_object(), "{v}");
+    let img = dir.path("y.png");
+    ok(&["render", "--sample", "--tf", s(&json), "-o", s(&img), "--size", "16x16", "--quiet"]);
+    assert_eq!(png_size(&img), (16, 16));
+    fails(&["tf", "export", "ct-bone", "-o", s(&json), "--window", "2000:-1000"], &["--window"]);
+}
+
+// ------------------------------------------------------------------ bench
+
+#[test]
+fn bench_small() {
+    let out = ok(&["bench", "--volume-size", "24", "--frames", "2", "--mode", "composite"]);
+    let rows: Vec<serde_json::Value> =
+        out.lines().filter(|l| l.trim_start().starts_with('{')).map(|l| json_of(l.trim())).collect();
+    assert_eq!(rows.len(), 1, "one JSON row for one mode: {out}");
+    let r = &rows[0];
+    for key in ["mode", "backend", "median_ms", "samples_per_s"] {
+        assert!(r.get(key).is_some(), "bench row lacks {key}: {r}");
+    }
+    assert_eq!(r["mode"], "composite");
+    assert_eq!(r["backend"], "cpu");
+    assert!(r["median_ms"].as_f64().is_some_and(|m| m >= 0.0), "{r}");
+    assert!(r["samples_per_s"].as_f64().is_some_and(|m| m >= 0.0), "{r}");
+}
