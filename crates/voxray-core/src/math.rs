@@ -204,9 +204,9 @@ pub fn correct_opacity(alpha: f32, length: f32) -> f32 {
 #[inline(always)]
 pub fn table_lookup(table: &[[f32; 4]; 256], x: f32) -> [f32; 4] {
     let x = x.clamp(0.0, 255.0);
-    let i = (x as i32).min(254) as usize;
+    let i = (x as i32).min(254);
     let f = x - i as f32;
-    let (a, b) = (table[i], table[i + 1]);
+    let (a, b) = (table[i as usize], table[i as usize + 1]);
     [
         a[0] + (b[0] - a[0]) * f,
         a[1] + (b[1] - a[1]) * f,

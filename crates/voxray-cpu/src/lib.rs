@@ -222,8 +222,9 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     }
 
     /// Walks the samples of a ray through `op`, block by block along the
-    /// ray (DDA): a sample belongs to the block whose stretch of the ray holds
-    /// its distance; a block that `op` finds skippable is jumped over whole,
+    /// ray (DDA). A sample belongs to the block whose stretch of the ray holds
+    /// its distance. Neighbouring blocks with the same verdict are merged into
+    /// one stretch; a stretch that `op` finds skippable is jumped over whole,
     /// the samples of the others are taken in a tight loop. Exact thanks to
     /// the blocks' one-voxel apron. Returns the samples taken.
     #[inline(always)]
@@ -232,40 +233,48 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         if !skip {
             return self.run(seg, ray, 0, n, op).1;
         }
+        let t_last = seg.t(n - 1);
         let mut evaluated = 0u64;
         let mut dda = Dda::new(self.blocks, ray.o, ray.d, seg.t_entry);
+        let mut skipping = op.skippable(dda.index());
         let mut k = 0;
-        while k < n {
-            let t_out = dda.exit();
-            // Samples up to `end` lie before the block's exit: the full
-            // segments by the index formula, the last one by its own distance.
+        loop {
+            // Extend the stretch while the next block has the same verdict
+            // (and the stretch has not passed the last sample).
+            let mut t_out = dda.exit();
+            let mut inside = dda.advance();
+            while inside && t_out <= t_last && op.skippable(dda.index()) == skipping {
+                t_out = dda.exit();
+                inside = dda.advance();
+            }
+            // Samples before the stretch's end: the full segments by the index
+            // formula, the last one by its own distance.
             let mut end = seg.first_at_or_after(t_out).min(n - 1);
-            if end == n - 1 && seg.t(n - 1) < t_out {
+            if end == n - 1 && t_last < t_out {
                 end = n;
             }
             if end > k {
-                if op.skippable(dda.index()) {
+                if skipping {
                     op.skipped(seg, end - 1);
                     k = end;
                 } else {
-                    let (next, taken, go_on) = {
-                        let (next, taken) = self.run(seg, ray, k, end, op);
-                        (next, taken, next == end)
-                    };
+                    let (next, taken) = self.run(seg, ray, k, end, op);
                     evaluated += taken;
-                    if !go_on {
-                        return evaluated;
+                    if next < end {
+                        return evaluated; // the ray ended (early termination, a hit)
                     }
                     k = next;
                 }
             }
-            if !dda.advance() {
-                // Rounding at the far face: take what is left without skipping.
-                evaluated += self.run(seg, ray, k, n, op).1;
-                break;
+            if k >= n {
+                return evaluated;
             }
+            if !inside {
+                // Rounding at the far face: take what is left without skipping.
+                return evaluated + self.run(seg, ray, k, n, op).1;
+            }
+            skipping = !skipping;
         }
-        evaluated
     }
 
     /// Takes samples `k..end` through `op`; returns where it stopped (`end`
@@ -333,6 +342,27 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         stats.evaluated += self.march(seg, ray, self.r.empty_space_skipping, &mut op);
         op.hit.unwrap_or_else(|| self.r.background_pixel())
     }
+}
+
+/// `table_lookup` for a coordinate already in [0, 255], with one vector
+/// interpolation for the four channels: the same bits.
+#[inline(always)]
+fn lookup(table: &[[f32; 4]; 256], x: f32) -> [f32; 4] {
+    debug_assert!((0.0..=255.0).contains(&x));
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: x in [0, 255] (the window map clamps it), so i ≤ 254 and i + 1 ≤ 255.
+    unsafe {
+        use std::arch::x86_64::*;
+        let i = x.to_int_unchecked::<i32>().min(254);
+        let f = _mm_set1_ps(x - i as f32);
+        let p = table.as_ptr().add(i as usize) as *const f32;
+        let (a, b) = (_mm_loadu_ps(p), _mm_loadu_ps(p.add(4)));
+        let mut out = [0.0f32; 4];
+        _mm_storeu_ps(out.as_mut_ptr(), _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(b, a), f)));
+        out
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    table_lookup(table, x)
 }
 
 /// Where a linearly interpolated table can have opacity: strictly between
@@ -463,7 +493,7 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
         if x <= self.ctx.opaque.0 || x >= self.ctx.opaque.1 {
             return true;
         }
-        let e = table_lookup(&r.table, x);
+        let e = lookup(&r.table, x);
         let mut a = e[3];
         if a <= 0.0 {
             return true;
@@ -542,6 +572,18 @@ impl<S: Sampler> RayOp for IsoOp<'_, '_, S> {
                 self.prev = Some((t, above));
                 true
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn fast_lookup_matches_the_shared_definition() {
+        let t = voxray_core::tf::preset("viridis").unwrap().bake();
+        for i in 0..=25500 {
+            let x = i as f32 / 100.0;
+            assert_eq!(super::lookup(&t, x), voxray_core::math::table_lookup(&t, x), "{x}");
         }
     }
 }

@@ -3,6 +3,9 @@
 
 use voxray_core::{Scalar, Vec3};
 
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::*;
+
 pub trait Sampler: Sync {
     fn sample(&self, p: Vec3) -> f32;
 }
@@ -10,6 +13,8 @@ pub trait Sampler: Sync {
 /// A typed view of the voxels. `LINEAR` picks trilinear over nearest at
 /// compile time so the per-sample loop has no branch for it.
 pub struct Grid<'a, T, const LINEAR: bool> {
+    /// Also the largest lower cell corner plus one half, as floats (see `sample_sse`).
+    cell_limit: [f32; 3],
     data: &'a [T],
     dims: [usize; 3],
     /// Strides of y and z.
@@ -22,7 +27,7 @@ pub struct Grid<'a, T, const LINEAR: bool> {
     max_cell: [i32; 3],
 }
 
-impl<'a, T: Scalar, const LINEAR: bool> Grid<'a, T, LINEAR> {
+impl<'a, T: CellLoad, const LINEAR: bool> Grid<'a, T, LINEAR> {
     /// `dims` must be at least 2 along each axis and match `data` (the
     /// renderer checks both before it builds a grid).
     pub fn new(data: &'a [T], dims: [usize; 3]) -> Self {
@@ -34,6 +39,7 @@ impl<'a, T: Scalar, const LINEAR: bool> Grid<'a, T, LINEAR> {
             sz: dims[0] * dims[1],
             max: dims.map(|d| (d - 1) as f32),
             max_cell: dims.map(|d| (d - 2) as i32),
+            cell_limit: dims.map(|d| d as f32 - 1.5),
         }
     }
 
@@ -45,9 +51,22 @@ impl<'a, T: Scalar, const LINEAR: bool> Grid<'a, T, LINEAR> {
     }
 }
 
-impl<T: Scalar, const LINEAR: bool> Sampler for Grid<'_, T, LINEAR> {
+impl<T: CellLoad, const LINEAR: bool> Sampler for Grid<'_, T, LINEAR> {
     #[inline(always)]
     fn sample(&self, p: Vec3) -> f32 {
+        #[cfg(target_arch = "x86_64")]
+        if LINEAR {
+            return self.sample_sse(p);
+        }
+        self.sample_scalar(p)
+    }
+}
+
+impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
+    /// The definition of both samplers, one value at a time. On x86-64 the
+    /// trilinear case runs as `sample_sse`, which gives the same bits.
+    #[inline(always)]
+    pub fn sample_scalar(&self, p: Vec3) -> f32 {
         let x = clamp(p.x, self.max[0]);
         let y = clamp(p.y, self.max[1]);
         let z = clamp(p.z, self.max[2]);
@@ -82,6 +101,114 @@ impl<T: Scalar, const LINEAR: bool> Sampler for Grid<'_, T, LINEAR> {
             let iz = floor_index(z + 0.5);
             self.at(ix.min(self.dims[0] - 1) + iy.min(self.dims[1] - 1) * self.sy + iz.min(self.dims[2] - 1) * self.sz)
         }
+    }
+}
+
+impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
+    /// Trilinear sampling with SSE2 (every x86-64 has it): the same operations
+    /// in the same order as `sample_scalar`, four lanes at a time, so the same
+    /// result to the bit. The lower corner is floor(min(x, n − 1.5)), which
+    /// equals min(floor(x), n − 2) for x in [0, n − 1].
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub fn sample_sse(&self, p: Vec3) -> f32 {
+        // SAFETY: SSE2 is part of x86-64; the corner index is clamped into the
+        // grid exactly as in `sample_scalar`, so every load is inside `data`.
+        unsafe {
+            let pv = _mm_set_ps(0.0, p.z, p.y, p.x);
+            let c = _mm_min_ps(_mm_max_ps(pv, _mm_setzero_ps()), _mm_set_ps(0.0, self.max[2], self.max[1], self.max[0]));
+            let corner = _mm_cvttps_epi32(_mm_min_ps(
+                c,
+                _mm_set_ps(0.0, self.cell_limit[2], self.cell_limit[1], self.cell_limit[0]),
+            ));
+            let f = _mm_sub_ps(c, _mm_cvtepi32_ps(corner));
+            let ix = _mm_cvtsi128_si32(corner) as usize;
+            let iy = _mm_cvtsi128_si32(_mm_shuffle_epi32(corner, 0x55)) as usize;
+            let iz = _mm_cvtsi128_si32(_mm_shuffle_epi32(corner, 0xAA)) as usize;
+            let b = ix + iy * self.sy + iz * self.sz;
+            // lo = [c000, c010, c001, c011], hi = [c100, c110, c101, c111]
+            let (lo, hi) = T::corners(self.data.as_ptr().add(b), self.sy, self.sz);
+            let fx = _mm_shuffle_ps(f, f, 0x00);
+            let v = _mm_add_ps(lo, _mm_mul_ps(_mm_sub_ps(hi, lo), fx)); // [c00, c10, c01, c11]
+            let a = _mm_shuffle_ps(v, v, 0b10_00_10_00); // [c00, c01, ..]
+            let bb = _mm_shuffle_ps(v, v, 0b11_01_11_01); // [c10, c11, ..]
+            let fy = _mm_shuffle_ps(f, f, 0x55);
+            let w = _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(bb, a), fy)); // [c0, c1, ..]
+            let c0 = _mm_cvtss_f32(w);
+            let c1 = _mm_cvtss_f32(_mm_shuffle_ps(w, w, 0x55));
+            let fz = _mm_cvtss_f32(_mm_shuffle_ps(f, f, 0xAA));
+            c0 + (c1 - c0) * fz
+        }
+    }
+}
+
+/// A voxel type whose eight cell corners can be loaded as two SSE vectors.
+pub trait CellLoad: Scalar {
+    /// The corners of the cell at `p` (its lower corner) as lo = [c000, c010,
+    /// c001, c011] and hi = [c100, c110, c101, c111], with y stride `sy` and z
+    /// stride `sz`.
+    ///
+    /// # Safety
+    /// `p`, `p + 1`, `p + sy (+1)`, `p + sz (+1)` and `p + sz + sy (+1)` must be in bounds.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn corners(p: *const Self, sy: usize, sz: usize) -> (__m128, __m128) {
+        let at = |i: usize| (*p.add(i)).to_f32();
+        (
+            _mm_set_ps(at(sz + sy), at(sz), at(sy), at(0)),
+            _mm_set_ps(at(sz + sy + 1), at(sz + 1), at(sy + 1), at(1)),
+        )
+    }
+}
+
+impl CellLoad for i8 {}
+impl CellLoad for i32 {}
+impl CellLoad for u32 {}
+impl CellLoad for f32 {}
+impl CellLoad for f64 {}
+
+impl CellLoad for u8 {
+    /// Four 2-byte loads (each an x pair), widened in the vector unit.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn corners(p: *const u8, sy: usize, sz: usize) -> (__m128, __m128) {
+        let pair = |i: usize| (p.add(i) as *const u16).read_unaligned() as u64;
+        let packed = pair(0) | pair(sy) << 16 | pair(sz) << 32 | pair(sz + sy) << 48;
+        // 8 bytes → 8 u16 → 4 lanes of (low, high) pairs.
+        let w = _mm_unpacklo_epi8(_mm_cvtsi64_si128(packed as i64), _mm_setzero_si128());
+        let lo = _mm_and_si128(w, _mm_set1_epi32(0xFFFF));
+        let hi = _mm_srli_epi32(w, 16);
+        (_mm_cvtepi32_ps(lo), _mm_cvtepi32_ps(hi))
+    }
+}
+
+/// Four 4-byte loads (each an x pair) for 16-bit types.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn pairs16(p: *const u8, sy: usize, sz: usize) -> __m128i {
+    let pair = |i: usize| (p.add(2 * i) as *const i32).read_unaligned();
+    _mm_set_epi32(pair(sz + sy), pair(sz), pair(sy), pair(0))
+}
+
+impl CellLoad for u16 {
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn corners(p: *const u16, sy: usize, sz: usize) -> (__m128, __m128) {
+        let w = pairs16(p as *const u8, sy, sz);
+        let lo = _mm_and_si128(w, _mm_set1_epi32(0xFFFF));
+        let hi = _mm_srli_epi32(w, 16);
+        (_mm_cvtepi32_ps(lo), _mm_cvtepi32_ps(hi))
+    }
+}
+
+impl CellLoad for i16 {
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn corners(p: *const i16, sy: usize, sz: usize) -> (__m128, __m128) {
+        let w = pairs16(p as *const u8, sy, sz);
+        let lo = _mm_srai_epi32(_mm_slli_epi32(w, 16), 16);
+        let hi = _mm_srai_epi32(w, 16);
+        (_mm_cvtepi32_ps(lo), _mm_cvtepi32_ps(hi))
     }
 }
 
@@ -127,6 +254,39 @@ pub fn gradient<S: Sampler>(s: &S, p: Vec3, inv_two_spacing: Vec3) -> Vec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The SSE path gives the scalar definition's bits, for every type.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn sse_sampling_matches_scalar_bit_for_bit() {
+        fn check<T: CellLoad>(make: impl Fn(usize) -> T) {
+            let dims = [7, 5, 6];
+            let v: Vec<T> = (0..7 * 5 * 6).map(|i| make(i)).collect();
+            let g: Grid<T, true> = Grid::new(&v, dims);
+            let mut s = 12345u32;
+            for _ in 0..20000 {
+                let mut r = || {
+                    s ^= s << 13;
+                    s ^= s >> 17;
+                    s ^= s << 5;
+                    (s % 10000) as f32 / 10000.0 * 8.0 - 0.5
+                };
+                let p = Vec3::new(r(), r() * 0.7, r() * 0.8);
+                assert_eq!(g.sample_sse(p).to_bits(), g.sample_scalar(p).to_bits(), "{p:?}");
+            }
+            for p in [Vec3::new(6.0, 4.0, 5.0), Vec3::ZERO, Vec3::new(f32::NAN, 1.0, 1.0), Vec3::new(5.5, 3.5, 4.5)] {
+                assert_eq!(g.sample_sse(p).to_bits(), g.sample_scalar(p).to_bits(), "{p:?}");
+            }
+        }
+        check(|i| (i * 37 % 256) as u8);
+        check(|i| (i * 37 % 256) as i8 - 100);
+        check(|i| (i * 4099 % 65536) as u16);
+        check(|i| (i * 4099 % 65536) as i16 - 30000);
+        check(|i| (i * 40999) as u32);
+        check(|i| (i * 40999) as i32 - 1_000_000);
+        check(|i| (i as f32 * 0.37).sin() * 1000.0);
+        check(|i| (i as f64 * 0.37).cos() * 1e6);
+    }
 
     #[test]
     fn trilinear_reproduces_a_linear_field() {
