@@ -7,7 +7,7 @@ pub mod sampler;
 
 use blocks::{Blocks, Dda};
 use rayon::prelude::*;
-use sampler::{gradient, Grid, Sampler};
+use sampler::{gradient, Grid, Point, Sampler};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use voxray_core::math::{jitter_fraction, ray_box, table_lookup, window_unit, RaySegments, WindowMap};
 use voxray_core::{with_voxels, Camera, Image, Mode, RenderSettings, Resolved, Result, Vec3, Volume};
@@ -286,7 +286,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         while k < full_end {
             // Each point from its index, not by adding steps: the samples then
             // do not depend on where a run starts, so skipping cannot move them.
-            if !op.visit(k, ray.base + ray.dp * k as f32) {
+            if !op.visit(k, Point::along(ray.base, ray.dp, k as f32)) {
                 return (k, (k - start + 1) as u64);
             }
             k += 1;
@@ -380,9 +380,9 @@ fn opaque_stretch(table: &[[f32; 4]; 256]) -> (f32, f32) {
 struct IndexRay {
     o: Vec3,
     d: Vec3,
-    base: Vec3,
-    dp: Vec3,
-    last: Vec3,
+    base: Point,
+    dp: Point,
+    last: Point,
 }
 
 impl IndexRay {
@@ -390,9 +390,9 @@ impl IndexRay {
         IndexRay {
             o,
             d,
-            base: o + d * (seg.t_entry + seg.offset * seg.dt),
-            dp: d * seg.dt,
-            last: o + d * seg.t(seg.count - 1),
+            base: Point::new(o + d * (seg.t_entry + seg.offset * seg.dt)),
+            dp: Point::new(d * seg.dt),
+            last: Point::new(o + d * seg.t(seg.count - 1)),
         }
     }
     #[inline(always)]
@@ -406,7 +406,7 @@ trait RayOp {
     /// Nothing in block `b` can change this ray's result from here on.
     fn skippable(&self, b: usize) -> bool;
     /// Takes sample `k` at index-space point `p`; false ends the ray.
-    fn visit(&mut self, k: u32, p: Vec3) -> bool;
+    fn visit(&mut self, k: u32, p: Point) -> bool;
     /// Samples up to `last` were jumped over.
     #[inline(always)]
     fn skipped(&mut self, _seg: &RaySegments, _last: u32) {}
@@ -426,8 +426,8 @@ impl<S: Sampler> RayOp for XrayOp<'_, '_, S> {
         self.ctx.blocks.zero[b]
     }
     #[inline(always)]
-    fn visit(&mut self, k: u32, p: Vec3) -> bool {
-        let v = self.ctx.sampler.sample(p);
+    fn visit(&mut self, k: u32, p: Point) -> bool {
+        let v = self.ctx.sampler.sample_at(p);
         if k + 1 < self.count {
             self.full += v;
         } else {
@@ -455,8 +455,8 @@ impl<S: Sampler> RayOp for ExtremumOp<'_, '_, S> {
         bmin > bmax || (self.max_mode && bmax <= self.best) || (!self.max_mode && bmin >= self.best)
     }
     #[inline(always)]
-    fn visit(&mut self, _k: u32, p: Vec3) -> bool {
-        let v = self.ctx.sampler.sample(p);
+    fn visit(&mut self, _k: u32, p: Point) -> bool {
+        let v = self.ctx.sampler.sample_at(p);
         if v >= self.lo && v <= self.hi && (if self.max_mode { v > self.best } else { v < self.best }) {
             self.best = v;
         }
@@ -481,10 +481,10 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
         self.ctx.transparent[b]
     }
     #[inline(always)]
-    fn visit(&mut self, k: u32, p: Vec3) -> bool {
+    fn visit(&mut self, k: u32, p: Point) -> bool {
         let ctx = self.ctx;
         let r = ctx.r;
-        let v = ctx.sampler.sample(p);
+        let v = ctx.sampler.sample_at(p);
         if !self.map.contains(v) {
             return true;
         }
@@ -504,7 +504,7 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
             a = 1.0 - (1.0 - a).powf(self.seg.last / self.seg.dt);
         }
         let c = if r.shade {
-            r.phong.shade([e[0], e[1], e[2]], gradient(ctx.sampler, p, ctx.inv_two_spacing), self.d)
+            r.phong.shade([e[0], e[1], e[2]], gradient(ctx.sampler, p.vec3(), ctx.inv_two_spacing), self.d)
         } else {
             [e[0], e[1], e[2]]
         };
@@ -545,10 +545,10 @@ impl<S: Sampler> RayOp for IsoOp<'_, '_, S> {
         }
     }
     #[inline(always)]
-    fn visit(&mut self, k: u32, p: Vec3) -> bool {
+    fn visit(&mut self, k: u32, p: Point) -> bool {
         let ctx = self.ctx;
         let iso = ctx.r.iso_value;
-        let above = ctx.sampler.sample(p) >= iso;
+        let above = ctx.sampler.sample_at(p) >= iso;
         let t = self.seg.t(k);
         match self.prev {
             Some((prev_t, prev_above)) if prev_above != above => {

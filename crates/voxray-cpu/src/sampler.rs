@@ -8,13 +8,68 @@ use std::arch::x86_64::*;
 
 pub trait Sampler: Sync {
     fn sample(&self, p: Vec3) -> f32;
+    /// The same value for a point already in the sampler's own form.
+    #[inline(always)]
+    fn sample_at(&self, p: Point) -> f32 {
+        self.sample(p.vec3())
+    }
+}
+
+/// A point in index space in the form the samplers take fastest: an SSE
+/// vector (x, y, z, 0) on x86-64, a `Vec3` elsewhere.
+#[derive(Clone, Copy, Debug)]
+pub struct Point {
+    #[cfg(target_arch = "x86_64")]
+    v: __m128,
+    #[cfg(not(target_arch = "x86_64"))]
+    v: Vec3,
+}
+
+impl Point {
+    #[inline(always)]
+    pub fn new(p: Vec3) -> Point {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: SSE2 is part of x86-64.
+        unsafe {
+            Point { v: _mm_set_ps(0.0, p.z, p.y, p.x) }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        Point { v: p }
+    }
+    #[inline(always)]
+    pub fn vec3(self) -> Vec3 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: SSE2 is part of x86-64.
+        unsafe {
+            let mut a = [0.0f32; 4];
+            _mm_storeu_ps(a.as_mut_ptr(), self.v);
+            Vec3::new(a[0], a[1], a[2])
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        self.v
+    }
+    /// `base + step · k`, each component as `Vec3` arithmetic computes it (same bits).
+    #[inline(always)]
+    pub fn along(base: Point, step: Point, k: f32) -> Point {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: SSE2 is part of x86-64.
+        unsafe {
+            Point { v: _mm_add_ps(base.v, _mm_mul_ps(step.v, _mm_set1_ps(k))) }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        Point { v: base.v + step.v * k }
+    }
 }
 
 /// A typed view of the voxels. `LINEAR` picks trilinear over nearest at
 /// compile time so the per-sample loop has no branch for it.
 pub struct Grid<'a, T, const LINEAR: bool> {
-    /// Also the largest lower cell corner plus one half, as floats (see `sample_sse`).
-    cell_limit: [f32; 3],
+    /// `max` and the largest lower cell corner plus one half (see
+    /// `sample_sse`) as vectors.
+    #[cfg(target_arch = "x86_64")]
+    max_v: __m128,
+    #[cfg(target_arch = "x86_64")]
+    limit_v: __m128,
     data: &'a [T],
     dims: [usize; 3],
     /// Strides of y and z.
@@ -39,7 +94,11 @@ impl<'a, T: CellLoad, const LINEAR: bool> Grid<'a, T, LINEAR> {
             sz: dims[0] * dims[1],
             max: dims.map(|d| (d - 1) as f32),
             max_cell: dims.map(|d| (d - 2) as i32),
-            cell_limit: dims.map(|d| d as f32 - 1.5),
+            // SAFETY: SSE2 is part of x86-64.
+            #[cfg(target_arch = "x86_64")]
+            max_v: unsafe { _mm_set_ps(0.0, (dims[2] - 1) as f32, (dims[1] - 1) as f32, (dims[0] - 1) as f32) },
+            #[cfg(target_arch = "x86_64")]
+            limit_v: unsafe { _mm_set_ps(0.0, dims[2] as f32 - 1.5, dims[1] as f32 - 1.5, dims[0] as f32 - 1.5) },
         }
     }
 
@@ -59,6 +118,14 @@ impl<T: CellLoad, const LINEAR: bool> Sampler for Grid<'_, T, LINEAR> {
             return self.sample_sse(p);
         }
         self.sample_scalar(p)
+    }
+    #[inline(always)]
+    fn sample_at(&self, p: Point) -> f32 {
+        #[cfg(target_arch = "x86_64")]
+        if LINEAR {
+            return self.sample_sse_v(p.v);
+        }
+        self.sample_scalar(p.vec3())
     }
 }
 
@@ -112,15 +179,17 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     pub fn sample_sse(&self, p: Vec3) -> f32 {
+        self.sample_sse_v(Point::new(p).v)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn sample_sse_v(&self, pv: __m128) -> f32 {
         // SAFETY: SSE2 is part of x86-64; the corner index is clamped into the
         // grid exactly as in `sample_scalar`, so every load is inside `data`.
         unsafe {
-            let pv = _mm_set_ps(0.0, p.z, p.y, p.x);
-            let c = _mm_min_ps(_mm_max_ps(pv, _mm_setzero_ps()), _mm_set_ps(0.0, self.max[2], self.max[1], self.max[0]));
-            let corner = _mm_cvttps_epi32(_mm_min_ps(
-                c,
-                _mm_set_ps(0.0, self.cell_limit[2], self.cell_limit[1], self.cell_limit[0]),
-            ));
+            let c = _mm_min_ps(_mm_max_ps(pv, _mm_setzero_ps()), self.max_v);
+            let corner = _mm_cvttps_epi32(_mm_min_ps(c, self.limit_v));
             let f = _mm_sub_ps(c, _mm_cvtepi32_ps(corner));
             let ix = _mm_cvtsi128_si32(corner) as usize;
             let iy = _mm_cvtsi128_si32(_mm_shuffle_epi32(corner, 0x55)) as usize;
