@@ -4,8 +4,8 @@ use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 use voxray_core::formats::RawSpec;
 use voxray_core::{
-    Camera, Error, Interpolation, Mode, Phong, Projection, RenderSettings, Result, ScalarType, TransferFunction, View,
-    Volume,
+    Camera, Error, Interpolation, Mode, Phong, Projection, RenderSettings, Result, ScalarType,
+    TransferFunction, View, Volume,
 };
 
 /// Where the volume comes from: a file, the bundled sample, or a raw file described by flags.
@@ -53,7 +53,9 @@ impl VolumeArgs {
             return Ok(voxray_core::sample::lobster());
         }
         let Some(path) = &self.input else {
-            return Err(Error::invalid("no volume given: pass a file, or --sample for the bundled lobster"));
+            return Err(Error::invalid(
+                "no volume given: pass a file, or --sample for the bundled lobster",
+            ));
         };
         match (&self.dims, &self.scalar_type) {
             (None, None) => {
@@ -62,14 +64,22 @@ impl VolumeArgs {
                 }
                 voxray_core::formats::load(path)
             }
-            (Some(_), None) | (None, Some(_)) => Err(Error::file(path, "a raw file needs both --dims X,Y,Z and --type TYPE")),
+            (Some(_), None) | (None, Some(_)) => Err(Error::file(
+                path,
+                "a raw file needs both --dims X,Y,Z and --type TYPE",
+            )),
             (Some(dims), Some(ty)) => {
                 let d = parse_list::<i64>(dims, 3, "--dims")?;
                 if d.iter().any(|&x| x <= 0) {
-                    return Err(Error::invalid(format!("--dims must be positive, got {dims}")));
+                    return Err(Error::invalid(format!(
+                        "--dims must be positive, got {dims}"
+                    )));
                 }
-                let scalar_type = ScalarType::parse(ty)
-                    .ok_or_else(|| Error::invalid(format!("unknown --type '{ty}' (u8, i8, u16, i16, u32, i32, f32, f64)")))?;
+                let scalar_type = ScalarType::parse(ty).ok_or_else(|| {
+                    Error::invalid(format!(
+                        "unknown --type '{ty}' (u8, i8, u16, i16, u32, i32, f32, f64)"
+                    ))
+                })?;
                 let spacing = match &self.spacing {
                     Some(s) => {
                         let v = parse_list::<f64>(s, 3, "--spacing")?;
@@ -215,16 +225,23 @@ pub fn parse_list<T: std::str::FromStr>(s: &str, n: usize, what: &str) -> Result
     let v: Option<Vec<T>> = s.split(',').map(|x| x.trim().parse().ok()).collect();
     match v {
         Some(v) if v.len() == n => Ok(v),
-        _ => Err(Error::invalid(format!("{what} needs {n} comma-separated numbers, got '{s}'"))),
+        _ => Err(Error::invalid(format!(
+            "{what} needs {n} comma-separated numbers, got '{s}'"
+        ))),
     }
 }
 
 pub fn parse_range(s: &str, what: &str) -> Result<(f32, f32)> {
     let bad = || Error::invalid(format!("{what} must be MIN:MAX, got '{s}'"));
     let (a, b) = s.split_once(':').ok_or_else(bad)?;
-    let (a, b): (f32, f32) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+    let (a, b): (f32, f32) = (
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    );
     if !(a.is_finite() && b.is_finite()) || a > b {
-        return Err(Error::invalid(format!("{what} must be MIN:MAX with MIN ≤ MAX, got '{s}'")));
+        return Err(Error::invalid(format!(
+            "{what} must be MIN:MAX with MIN ≤ MAX, got '{s}'"
+        )));
     }
     Ok((a, b))
 }
@@ -232,17 +249,28 @@ pub fn parse_range(s: &str, what: &str) -> Result<(f32, f32)> {
 pub fn parse_color(s: &str, what: &str) -> Result<[f32; 3]> {
     let v = parse_list::<f32>(s, 3, what)?;
     if v.iter().any(|c| !(0.0..=1.0).contains(c)) {
-        return Err(Error::invalid(format!("{what} components must be in [0, 1], got '{s}'")));
+        return Err(Error::invalid(format!(
+            "{what} components must be in [0, 1], got '{s}'"
+        )));
     }
     Ok([v[0], v[1], v[2]])
 }
 
 pub fn parse_size(s: &str) -> Result<(u32, u32)> {
-    let bad = || Error::invalid(format!("--size must be WxH (for example 512x512), got '{s}'"));
+    let bad = || {
+        Error::invalid(format!(
+            "--size must be WxH (for example 512x512), got '{s}'"
+        ))
+    };
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let (w, h): (u32, u32) = (w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?);
+    let (w, h): (u32, u32) = (
+        w.trim().parse().map_err(|_| bad())?,
+        h.trim().parse().map_err(|_| bad())?,
+    );
     if w == 0 || h == 0 || w > 16384 || h > 16384 {
-        return Err(Error::invalid(format!("--size must be between 1x1 and 16384x16384, got '{s}'")));
+        return Err(Error::invalid(format!(
+            "--size must be between 1x1 and 16384x16384, got '{s}'"
+        )));
     }
     Ok((w, h))
 }
@@ -256,16 +284,37 @@ impl RenderArgs {
                 InterpArg::Linear => Interpolation::Linear,
             },
             step: self.step,
-            window: self.window.as_deref().map(|w| parse_range(w, "--window")).transpose()?,
-            clip_range: self.clip_range.as_deref().map(|w| parse_range(w, "--clip-range")).transpose()?,
-            transfer_function: self.tf.as_deref().map(TransferFunction::resolve).transpose()?,
+            window: self
+                .window
+                .as_deref()
+                .map(|w| parse_range(w, "--window"))
+                .transpose()?,
+            clip_range: self
+                .clip_range
+                .as_deref()
+                .map(|w| parse_range(w, "--clip-range"))
+                .transpose()?,
+            transfer_function: self
+                .tf
+                .as_deref()
+                .map(TransferFunction::resolve)
+                .transpose()?,
             opacity_correction: self.opacity_correction == OnOff::On,
             alpha_exponent: self.alpha_exponent,
             early_termination: self.early_termination,
             shade: self.shade,
-            phong: Phong { ambient: self.ambient, diffuse: self.diffuse, specular: self.specular, shininess: self.shininess },
+            phong: Phong {
+                ambient: self.ambient,
+                diffuse: self.diffuse,
+                specular: self.specular,
+                shininess: self.shininess,
+            },
             iso_value: self.iso,
-            iso_color: self.iso_color.as_deref().map(|c| parse_color(c, "--iso-color")).transpose()?,
+            iso_color: self
+                .iso_color
+                .as_deref()
+                .map(|c| parse_color(c, "--iso-color"))
+                .transpose()?,
             background: parse_color(&self.background, "--background")?,
             jitter: self.jitter,
             empty_space_skipping: true,
@@ -287,12 +336,22 @@ impl RenderArgs {
 
     pub fn camera(&self, volume: &Volume, width: u32, height: u32) -> Result<Camera> {
         if !(self.zoom.is_finite() && self.zoom > 0.0) {
-            return Err(Error::invalid(format!("--zoom must be above 0, got {}", self.zoom)));
+            return Err(Error::invalid(format!(
+                "--zoom must be above 0, got {}",
+                self.zoom
+            )));
         }
         if !(self.fov > 0.0 && self.fov < 180.0) {
-            return Err(Error::invalid(format!("--fov must be between 0 and 180 degrees, got {}", self.fov)));
+            return Err(Error::invalid(format!(
+                "--fov must be between 0 and 180 degrees, got {}",
+                self.fov
+            )));
         }
-        Ok(Camera::orbit(volume.box_size(), &self.view(), width as f32 / height as f32))
+        Ok(Camera::orbit(
+            volume.box_size(),
+            &self.view(),
+            width as f32 / height as f32,
+        ))
     }
 
     pub fn install_threads(&self) -> Result<()> {

@@ -71,7 +71,11 @@ fn scene_tf(mip: bool) -> TransferFunction {
         (192.0, [0.2, 0.45, 1.0]),
         (255.0, [1.0, 0.45, 0.1]),
     ];
-    let opacity: &[(f32, f32)] = if mip { &[(0.0, 0.0), (255.0, 1.0)] } else { &[(0.0, 0.0), (128.0, 0.0), (255.0, 0.1)] };
+    let opacity: &[(f32, f32)] = if mip {
+        &[(0.0, 0.0), (255.0, 1.0)]
+    } else {
+        &[(0.0, 0.0), (128.0, 0.0), (255.0, 0.1)]
+    };
     TransferFunction::from_data_points("bench", (0.0, 255.0), &colors, opacity)
 }
 
@@ -83,7 +87,12 @@ pub fn scene_settings(mode: BenchMode) -> RenderSettings {
         window: Some((0.0, 255.0)),
         transfer_function: Some(scene_tf(mode == BenchMode::Mip)),
         shade: mode == BenchMode::CompositeShaded,
-        phong: Phong { ambient: 0.2, diffuse: 0.7, specular: 0.3, shininess: 20.0 },
+        phong: Phong {
+            ambient: 0.2,
+            diffuse: 0.7,
+            specular: 0.3,
+            shininess: 20.0,
+        },
         iso_value: Some(128.0),
         ..RenderSettings::default()
     }
@@ -97,19 +106,40 @@ pub fn scene_camera(volume: &Volume) -> (Camera, Vec3) {
     let n = volume.dims[0] as f32;
     let dir = Vec3::new(1.6 * n, 0.9 * n, 1.2 * n).normalize();
     let distance = Camera::fit_distance(size.length() * 0.5, 30.0, 1.0);
-    (Camera::look_at(centre + dir * distance, centre, Vec3::new(0.0, 0.0, 1.0), 30.0), centre)
+    (
+        Camera::look_at(
+            centre + dir * distance,
+            centre,
+            Vec3::new(0.0, 0.0, 1.0),
+            30.0,
+        ),
+        centre,
+    )
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
     args.render.install_threads()?;
     let custom = args.volume.has_input();
     let t = Instant::now();
-    let volume = if custom { args.volume.load()? } else { voxray_core::synth::marschner_lobb(args.volume_size) };
+    let volume = if custom {
+        args.volume.load()?
+    } else {
+        voxray_core::synth::marschner_lobb(args.volume_size)
+    };
     let prep_ms = t.elapsed().as_secs_f64() * 1e3;
-    let (w, h) = if custom { parse_size(&args.render.size)? } else { (512, 512) };
+    let (w, h) = if custom {
+        parse_size(&args.render.size)?
+    } else {
+        (512, 512)
+    };
     let modes: Vec<BenchMode> = match args.bench_mode {
         Some(m) => vec![m],
-        None => vec![BenchMode::Composite, BenchMode::CompositeShaded, BenchMode::Mip, BenchMode::Iso],
+        None => vec![
+            BenchMode::Composite,
+            BenchMode::CompositeShaded,
+            BenchMode::Mip,
+            BenchMode::Iso,
+        ],
     };
     let threads = rayon::current_num_threads();
     let [x, y, z] = volume.dims;
@@ -139,7 +169,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         let first_ms = t0.elapsed().as_secs_f64() * 1e3;
         if let Some(dir) = &args.png_dir {
             std::fs::create_dir_all(dir).map_err(|e| voxray_core::Error::io(dir, e))?;
-            first.image.save_png(dir.join(format!("bench_{}.png", mode.name())))?;
+            first
+                .image
+                .save_png(dir.join(format!("bench_{}.png", mode.name())))?;
         }
         let mut times = Vec::new();
         let (mut samples, mut evaluated) = (0u64, 0u64);
@@ -177,7 +209,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             "evaluated_per_s": if total_s > 0.0 { (evaluated as f64 / total_s).round() } else { 0.0 },
             "first_frame_samples": first.stats.samples,
         });
-        eprintln!("  {:<18} median {:>9.2} ms   first {:>9.2} ms", mode.name(), median, first_ms);
+        eprintln!(
+            "  {:<18} median {:>9.2} ms   first {:>9.2} ms",
+            mode.name(),
+            median,
+            first_ms
+        );
         rows.push(row);
     }
     outln!();
@@ -209,7 +246,11 @@ fn median(v: &mut [f64]) -> Option<f64> {
     }
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
-    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
 }
 
 fn round3(x: f64) -> f64 {

@@ -28,18 +28,35 @@ pub fn run(args: &VolumeArgs, as_json: bool) -> Result<()> {
     let [x, y, z] = v.dims;
     let [sx, sy, sz] = v.spacing;
     outln!("{}", v.name);
-    outln!("  dimensions   {x} × {y} × {z}  ({} voxels)", v.voxel_count());
+    outln!(
+        "  dimensions   {x} × {y} × {z}  ({} voxels)",
+        v.voxel_count()
+    );
     outln!("  type         {}", v.scalar_type());
     outln!("  spacing      {sx} × {sy} × {sz}");
-    outln!("  physical     {:.4} × {:.4} × {:.4}", phys[0], phys[1], phys[2]);
+    outln!(
+        "  physical     {:.4} × {:.4} × {:.4}",
+        phys[0],
+        phys[1],
+        phys[2]
+    );
     outln!("  value range  {lo} .. {hi}");
     outln!("  histogram    ({BINS} bins, bar length on a log scale)");
     let max = hist.iter().copied().max().unwrap_or(1).max(1) as f64;
     let width = (hi - lo) / BINS as f64;
     for (i, &n) in hist.iter().enumerate() {
-        let len = if n == 0 { 0 } else { (1.0 + (n as f64).ln() / max.ln().max(1e-9) * 39.0).round() as usize };
+        let len = if n == 0 {
+            0
+        } else {
+            (1.0 + (n as f64).ln() / max.ln().max(1e-9) * 39.0).round() as usize
+        };
         let from = lo + i as f64 * width;
-        outln!("    {:>12.4} .. {:<12.4} {:<40} {n}", from, from + width, "#".repeat(len.min(40)));
+        outln!(
+            "    {:>12.4} .. {:<12.4} {:<40} {n}",
+            from,
+            from + width,
+            "#".repeat(len.min(40))
+        );
     }
     Ok(())
 }

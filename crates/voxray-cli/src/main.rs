@@ -21,7 +21,11 @@ use std::process::ExitCode;
 use voxray_core::Result;
 
 #[derive(Parser)]
-#[command(name = "voxray", version, about = "A fast and correct volume renderer for scalar 3-D data")]
+#[command(
+    name = "voxray",
+    version,
+    about = "A fast and correct volume renderer for scalar 3-D data"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -58,18 +62,32 @@ enum Command {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Render { volume, output, render } => render_command(&volume, &output, &render),
+        Command::Render {
+            volume,
+            output,
+            render,
+        } => render_command(&volume, &output, &render),
         Command::Info { volume, json } => info::run(&volume, json),
         Command::Tf { command } => tfcmd::run(command),
         Command::Bench(args) => bench::run(&args),
     }
 }
 
-fn render_command(volume_args: &VolumeArgs, output: &std::path::Path, args: &RenderArgs) -> Result<()> {
+fn render_command(
+    volume_args: &VolumeArgs,
+    output: &std::path::Path,
+    args: &RenderArgs,
+) -> Result<()> {
     // Check what can be checked before a slow load.
-    let ext = output.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
+    let ext = output
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
     if !matches!(ext.as_deref(), Some("png") | Some("npy")) {
-        return Err(voxray_core::Error::file(output, "output must end in .png or .npy"));
+        return Err(voxray_core::Error::file(
+            output,
+            "output must end in .png or .npy",
+        ));
     }
     let settings = args.settings()?;
     let (w, h) = args::parse_size(&args.size)?;
@@ -78,7 +96,9 @@ fn render_command(volume_args: &VolumeArgs, output: &std::path::Path, args: &Ren
     let camera = args.camera(&volume, w, h)?;
     let renderer = voxray_cpu::CpuRenderer::new(&volume);
     let bar = progress::Progress::new("rendering", args.quiet);
-    let out = renderer.render_with_progress(&settings, &camera, w, h, &|done, total| bar.update(done, total))?;
+    let out = renderer.render_with_progress(&settings, &camera, w, h, &|done, total| {
+        bar.update(done, total)
+    })?;
     bar.finish();
     out.image.save(output)
 }

@@ -17,12 +17,19 @@ impl Progress {
     pub fn new(message: &'static str, quiet: bool) -> Self {
         let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::hidden());
         bar.set_style(
-            ProgressStyle::with_template("{msg} [{bar:40}] {percent:>3}% {elapsed_precise} (eta {eta})")
-                .unwrap()
-                .progress_chars("=> "),
+            ProgressStyle::with_template(
+                "{msg} [{bar:40}] {percent:>3}% {elapsed_precise} (eta {eta})",
+            )
+            .unwrap()
+            .progress_chars("=> "),
         );
         bar.set_message(message);
-        Progress { bar, start: Instant::now(), enabled: !quiet && std::io::stderr().is_terminal(), shown: AtomicBool::new(false) }
+        Progress {
+            bar,
+            start: Instant::now(),
+            enabled: !quiet && std::io::stderr().is_terminal(),
+            shown: AtomicBool::new(false),
+        }
     }
 
     pub fn update(&self, done: usize, total: usize) {

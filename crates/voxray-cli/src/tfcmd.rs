@@ -36,16 +36,28 @@ pub fn run(cmd: TfCommand) -> Result<()> {
         }
         TfCommand::Show { name, output } => {
             let t = TransferFunction::resolve(&name)?;
-            if !output.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png")) {
+            if !output
+                .extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+            {
                 return Err(Error::file(&output, "output must end in .png"));
             }
             let (w, h) = (512u32, 160u32);
             let rgb = draw(&t, w, h);
             image::write_png_rgb8(&output, w, h, &rgb)
         }
-        TfCommand::Export { name, output, window } => {
+        TfCommand::Export {
+            name,
+            output,
+            window,
+        } => {
             let t = TransferFunction::resolve(&name)?;
-            let (lo, hi) = window.as_deref().map(|w| parse_range(w, "--window")).transpose()?.unwrap_or((0.0, 1.0));
+            let (lo, hi) = window
+                .as_deref()
+                .map(|w| parse_range(w, "--window"))
+                .transpose()?
+                .unwrap_or((0.0, 1.0));
             t.save_paraview(&output, (lo as f64, hi as f64))
         }
     }
@@ -66,7 +78,11 @@ pub fn draw(t: &TransferFunction, w: u32, h: u32) -> Vec<u8> {
                 [0.0; 3]
             } else {
                 let level = 1.0 - (y - bar - 1) as f32 / (h - bar - 2) as f32;
-                let checker = if ((x / 8) + (y / 8)) % 2 == 0 { 0.35 } else { 0.25 };
+                let checker = if ((x / 8) + (y / 8)) % 2 == 0 {
+                    0.35
+                } else {
+                    0.25
+                };
                 let line = (level - e[3]).abs() < 1.5 / (h - bar) as f32;
                 if line {
                     [1.0; 3]

@@ -13,8 +13,10 @@ struct TempDir(PathBuf);
 impl TempDir {
     fn new(test: &str) -> TempDir {
         static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let nanos =
-            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
         let dir = std::env::temp_dir().join(format!(
             "voxray-cli-{test}-{}-{nanos}-{}",
             std::process::id(),
@@ -55,8 +57,15 @@ fn text(b: &[u8]) -> String {
 fn ok(args: &[&str]) -> String {
     let out = voxray(args);
     let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
-    assert!(out.status.success(), "voxray {args:?} failed ({}):\nstdout: {stdout}\nstderr: {stderr}", out.status);
-    assert!(!stderr.contains("panicked"), "voxray {args:?} panicked: {stderr}");
+    assert!(
+        out.status.success(),
+        "voxray {args:?} failed ({}):\nstdout: {stdout}\nstderr: {stderr}",
+        out.status
+    );
+    assert!(
+        !stderr.contains("panicked"),
+        "voxray {args:?} panicked: {stderr}"
+    );
     stdout
 }
 
@@ -65,13 +74,32 @@ fn ok(args: &[&str]) -> String {
 fn fails(args: &[&str], needles: &[&str]) -> String {
     let out = voxray(args);
     let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
-    assert!(!out.status.success(), "voxray {args:?} should fail:\nstdout: {stdout}\nstderr: {stderr}");
-    assert!(!stderr.contains("panicked") && !stdout.contains("panicked"), "voxray {args:?} panicked: {stderr}");
-    assert_ne!(out.status.code(), Some(101), "voxray {args:?} exited as from a panic: {stderr}");
-    assert!(out.status.code().is_some(), "voxray {args:?} was killed by a signal: {stderr}");
-    assert!(stderr.to_lowercase().contains("error"), "voxray {args:?}: stderr should say error: {stderr}");
+    assert!(
+        !out.status.success(),
+        "voxray {args:?} should fail:\nstdout: {stdout}\nstderr: {stderr}"
+    );
+    assert!(
+        !stderr.contains("panicked") && !stdout.contains("panicked"),
+        "voxray {args:?} panicked: {stderr}"
+    );
+    assert_ne!(
+        out.status.code(),
+        Some(101),
+        "voxray {args:?} exited as from a panic: {stderr}"
+    );
+    assert!(
+        out.status.code().is_some(),
+        "voxray {args:?} was killed by a signal: {stderr}"
+    );
+    assert!(
+        stderr.to_lowercase().contains("error"),
+        "voxray {args:?}: stderr should say error: {stderr}"
+    );
     for n in needles {
-        assert!(stderr.contains(n), "voxray {args:?}: stderr should contain '{n}': {stderr}");
+        assert!(
+            stderr.contains(n),
+            "voxray {args:?}: stderr should contain '{n}': {stderr}"
+        );
     }
     stderr
 }
@@ -84,7 +112,12 @@ fn s(p: &Path) -> &str {
 fn png_size(path: &Path) -> (u32, u32) {
     let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     assert!(b.len() >= 24, "{}: too short for a PNG", path.display());
-    assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{}: not a PNG signature", path.display());
+    assert_eq!(
+        &b[..8],
+        b"\x89PNG\r\n\x1a\n",
+        "{}: not a PNG signature",
+        path.display()
+    );
     assert_eq!(&b[8..12], &13u32.to_be_bytes(), "IHDR length");
     assert_eq!(&b[12..16], b"IHDR", "first chunk must be IHDR");
     let w = u32::from_be_bytes(b[16..20].try_into().unwrap());
@@ -97,7 +130,11 @@ fn json_of(line: &str) -> serde_json::Value {
 }
 
 fn floats(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array().unwrap_or_else(|| panic!("not an array: {v}")).iter().map(|x| x.as_f64().unwrap()).collect()
+    v.as_array()
+        .unwrap_or_else(|| panic!("not an array: {v}"))
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
 }
 
 // ------------------------------------------------------------------- info
@@ -147,8 +184,20 @@ fn info_of_a_written_nrrd_and_a_raw_file() {
     let raw: Vec<u8> = (0..24u16).flat_map(|v| (v * 100).to_be_bytes()).collect();
     let p = dir.write("small.raw", &raw);
     let v = json_of(
-        ok(&["info", s(&p), "--dims", "4,3,2", "--type", "u16", "--endian", "big", "--spacing", "1,2,3", "--json"])
-            .trim(),
+        ok(&[
+            "info",
+            s(&p),
+            "--dims",
+            "4,3,2",
+            "--type",
+            "u16",
+            "--endian",
+            "big",
+            "--spacing",
+            "1,2,3",
+            "--json",
+        ])
+        .trim(),
     );
     assert_eq!(floats(&v["dims"]), [4.0, 3.0, 2.0]);
     assert_eq!(floats(&v["spacing"]), [1.0, 2.0, 3.0]);
@@ -162,7 +211,15 @@ fn info_of_a_written_nrrd_and_a_raw_file() {
 fn render_png_size() {
     let dir = TempDir::new("render-png");
     let out = dir.path("x.png");
-    ok(&["render", "--sample", "-o", s(&out), "--size", "64x48", "--quiet"]);
+    ok(&[
+        "render",
+        "--sample",
+        "-o",
+        s(&out),
+        "--size",
+        "64x48",
+        "--quiet",
+    ]);
     assert_eq!(png_size(&out), (64, 48));
 }
 
@@ -170,7 +227,15 @@ fn render_png_size() {
 fn render_npy_header_and_length() {
     let dir = TempDir::new("render-npy");
     let out = dir.path("x.npy");
-    ok(&["render", "--sample", "-o", s(&out), "--size", "64x48", "--quiet"]);
+    ok(&[
+        "render",
+        "--sample",
+        "-o",
+        s(&out),
+        "--size",
+        "64x48",
+        "--quiet",
+    ]);
     let b = std::fs::read(&out).unwrap();
     assert!(b.len() >= 10, "too short for .npy");
     assert_eq!(&b[..6], b"\x93NUMPY", "npy magic");
@@ -182,11 +247,18 @@ fn render_npy_header_and_length() {
     assert!(header.contains("'shape': (48, 64, 4)"), "{header}");
     assert!(header.ends_with('\n'), "{header:?}");
     assert_eq!((10 + hlen) % 16, 0, "npy data should be aligned");
-    assert_eq!(b.len(), 10 + hlen + 48 * 64 * 4 * 4, "file length = header + H·W·4 float32");
+    assert_eq!(
+        b.len(),
+        10 + hlen + 48 * 64 * 4 * 4,
+        "file length = header + H·W·4 float32"
+    );
     // The pixels are finite RGBA in [0, 1].
     for c in b[10 + hlen..].chunks_exact(4) {
         let v = f32::from_le_bytes(c.try_into().unwrap());
-        assert!(v.is_finite() && (-1e-6..=1.0 + 1e-6).contains(&v), "pixel component {v}");
+        assert!(
+            v.is_finite() && (-1e-6..=1.0 + 1e-6).contains(&v),
+            "pixel component {v}"
+        );
     }
 }
 
@@ -195,7 +267,17 @@ fn render_every_mode() {
     let dir = TempDir::new("render-modes");
     for mode in ["xray", "mip", "minip", "composite", "iso"] {
         let out = dir.path(&format!("{mode}.png"));
-        ok(&["render", "--sample", "--mode", mode, "--size", "32x32", "-o", s(&out), "--quiet"]);
+        ok(&[
+            "render",
+            "--sample",
+            "--mode",
+            mode,
+            "--size",
+            "32x32",
+            "-o",
+            s(&out),
+            "--quiet",
+        ]);
         assert_eq!(png_size(&out), (32, 32), "mode {mode}");
     }
 }
@@ -208,7 +290,10 @@ fn error_missing_input_file() {
     let p = dir.path("nosuch.nrrd");
     let out = dir.path("o.png");
     fails(&["info", s(&p)], &["nosuch.nrrd", "no such file"]);
-    fails(&["render", s(&p), "-o", s(&out), "--size", "8x8"], &["nosuch.nrrd", "no such file"]);
+    fails(
+        &["render", s(&p), "-o", s(&out), "--size", "8x8"],
+        &["nosuch.nrrd", "no such file"],
+    );
     assert!(!out.exists(), "no output for a failed render");
 }
 
@@ -237,27 +322,75 @@ fn raw_type_without_dims_names_the_file() {
     let dir = TempDir::new("err-raw2");
     let p = dir.write("scan.raw", &[0u8; 1000]);
     fails(&["info", s(&p), "--type", "u8"], &["scan.raw", "--dims"]);
-    fails(&["info", s(&p), "--dims", "10,10,10"], &["scan.raw", "--type"]);
+    fails(
+        &["info", s(&p), "--dims", "10,10,10"],
+        &["scan.raw", "--type"],
+    );
 }
 
 #[test]
 fn error_raw_wrong_length() {
     let dir = TempDir::new("err-rawlen");
     let p = dir.write("scan.raw", &[0u8; 999]);
-    fails(&["info", s(&p), "--dims", "10,10,10", "--type", "u8"], &["scan.raw", "too short", "1000", "999"]);
+    fails(
+        &["info", s(&p), "--dims", "10,10,10", "--type", "u8"],
+        &["scan.raw", "too short", "1000", "999"],
+    );
     let p = dir.write("long.raw", &[0u8; 1001]);
     let out = dir.path("o.png");
-    fails(&["render", s(&p), "--dims", "10,10,10", "--type", "u8", "-o", s(&out)], &["long.raw", "too long"]);
-    fails(&["info", s(&p), "--dims", "10,0,10", "--type", "u8"], &["--dims"]);
-    fails(&["info", s(&p), "--dims", "10,10,10", "--type", "u64"], &["--type"]);
+    fails(
+        &[
+            "render",
+            s(&p),
+            "--dims",
+            "10,10,10",
+            "--type",
+            "u8",
+            "-o",
+            s(&out),
+        ],
+        &["long.raw", "too long"],
+    );
+    fails(
+        &["info", s(&p), "--dims", "10,0,10", "--type", "u8"],
+        &["--dims"],
+    );
+    fails(
+        &["info", s(&p), "--dims", "10,10,10", "--type", "u64"],
+        &["--type"],
+    );
 }
 
 #[test]
 fn error_bad_window() {
     let dir = TempDir::new("err-window");
     let out = dir.path("o.png");
-    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--window", "5:1"], &["--window", "5:1"]);
-    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--window", "nonsense"], &["--window"]);
+    fails(
+        &[
+            "render",
+            "--sample",
+            "-o",
+            s(&out),
+            "--size",
+            "8x8",
+            "--window",
+            "5:1",
+        ],
+        &["--window", "5:1"],
+    );
+    fails(
+        &[
+            "render",
+            "--sample",
+            "-o",
+            s(&out),
+            "--size",
+            "8x8",
+            "--window",
+            "nonsense",
+        ],
+        &["--window"],
+    );
     assert!(!out.exists());
 }
 
@@ -265,7 +398,19 @@ fn error_bad_window() {
 fn error_zero_step() {
     let dir = TempDir::new("err-step");
     let out = dir.path("o.png");
-    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--step", "0"], &["step"]);
+    fails(
+        &[
+            "render",
+            "--sample",
+            "-o",
+            s(&out),
+            "--size",
+            "8x8",
+            "--step",
+            "0",
+        ],
+        &["step"],
+    );
     assert!(!out.exists());
 }
 
@@ -273,7 +418,10 @@ fn error_zero_step() {
 fn error_output_extension() {
     let dir = TempDir::new("err-ext");
     let out = dir.path("picture.jpg");
-    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8"], &["picture.jpg", ".png"]);
+    fails(
+        &["render", "--sample", "-o", s(&out), "--size", "8x8"],
+        &["picture.jpg", ".png"],
+    );
     assert!(!out.exists());
 }
 
@@ -281,12 +429,51 @@ fn error_output_extension() {
 fn error_unknown_transfer_function() {
     let dir = TempDir::new("err-tf");
     let out = dir.path("o.png");
-    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--tf", "nosuch"], &["nosuch", "transfer function"]);
+    fails(
+        &[
+            "render",
+            "--sample",
+            "-o",
+            s(&out),
+            "--size",
+            "8x8",
+            "--tf",
+            "nosuch",
+        ],
+        &["nosuch", "transfer function"],
+    );
     let missing = dir.path("missing.json");
-    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--tf", s(&missing)], &["missing.json"]);
+    fails(
+        &[
+            "render",
+            "--sample",
+            "-o",
+            s(&out),
+            "--size",
+            "8x8",
+            "--tf",
+            s(&missing),
+        ],
+        &["missing.json"],
+    );
     let bad = dir.write("bad.json", b"{ this is not json");
-    fails(&["render", "--sample", "-o", s(&out), "--size", "8x8", "--tf", s(&bad)], &["bad.json"]);
-    fails(&["tf", "show", "nosuch", "-o", s(&dir.path("t.png"))], &["nosuch"]);
+    fails(
+        &[
+            "render",
+            "--sample",
+            "-o",
+            s(&out),
+            "--size",
+            "8x8",
+            "--tf",
+            s(&bad),
+        ],
+        &["bad.json"],
+    );
+    fails(
+        &["tf", "show", "nosuch", "-o", s(&dir.path("t.png"))],
+        &["nosuch"],
+    );
     assert!(!out.exists());
 }
 
@@ -294,9 +481,15 @@ fn error_unknown_transfer_function() {
 fn error_usage() {
     // clap's usage errors (exit 2) also say "error".
     fails(&["render", "--sample"], &[]);
-    fails(&["render", "--sample", "-o", "x.png", "--mode", "nosuch"], &["nosuch"]);
+    fails(
+        &["render", "--sample", "-o", "x.png", "--mode", "nosuch"],
+        &["nosuch"],
+    );
     fails(&["nosuch-command"], &[]);
-    fails(&["render", "--sample", "-o", "x.png", "--size", "0x10"], &["--size"]);
+    fails(
+        &["render", "--sample", "-o", "x.png", "--size", "0x10"],
+        &["--size"],
+    );
 }
 
 /// A closed stdout (`voxray info x.nrrd | head -1`) ends the output quietly.
@@ -320,8 +513,18 @@ fn closed_stdout_is_not_a_panic() {
 #[test]
 fn tf_list() {
     let out = ok(&["tf", "list"]);
-    let names: Vec<&str> = out.lines().filter_map(|l| l.split_whitespace().next()).collect();
-    for want in ["grey", "ct-bone", "ct-skin-muscle", "mr-default", "hot-metal", "viridis"] {
+    let names: Vec<&str> = out
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    for want in [
+        "grey",
+        "ct-bone",
+        "ct-skin-muscle",
+        "mr-default",
+        "hot-metal",
+        "viridis",
+    ] {
         assert!(names.contains(&want), "tf list lacks {want}: {out}");
     }
 }
@@ -333,31 +536,74 @@ fn tf_show_writes_png() {
     ok(&["tf", "show", "viridis", "-o", s(&out)]);
     let (w, h) = png_size(&out);
     assert!(w > 0 && h > 0);
-    fails(&["tf", "show", "viridis", "-o", s(&dir.path("tf.jpg"))], &["tf.jpg"]);
+    fails(
+        &["tf", "show", "viridis", "-o", s(&dir.path("tf.jpg"))],
+        &["tf.jpg"],
+    );
 }
 
 #[test]
 fn tf_export_then_render_with_it() {
     let dir = TempDir::new("tf-export");
     let json = dir.path("t.json");
-    ok(&["tf", "export", "ct-bone", "-o", s(&json), "--window", "-1000:2000"]);
+    ok(&[
+        "tf",
+        "export",
+        "ct-bone",
+        "-o",
+        s(&json),
+        "--window",
+        "-1000:2000",
+    ]);
     let text = std::fs::read_to_string(&json).unwrap();
-    let v: serde_json::Value =
-        serde_json::from_str(&text).unwrap_or_else(|e| panic!("exported tf is not JSON ({e}): {text}"));
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .unwrap_or_else(|e| panic!("exported tf is not JSON ({e}): {text}"));
     assert!(v.is_array() || v.is_object(), "{v}");
     let img = dir.path("y.png");
-    ok(&["render", "--sample", "--tf", s(&json), "-o", s(&img), "--size", "16x16", "--quiet"]);
+    ok(&[
+        "render",
+        "--sample",
+        "--tf",
+        s(&json),
+        "-o",
+        s(&img),
+        "--size",
+        "16x16",
+        "--quiet",
+    ]);
     assert_eq!(png_size(&img), (16, 16));
-    fails(&["tf", "export", "ct-bone", "-o", s(&json), "--window", "2000:-1000"], &["--window"]);
+    fails(
+        &[
+            "tf",
+            "export",
+            "ct-bone",
+            "-o",
+            s(&json),
+            "--window",
+            "2000:-1000",
+        ],
+        &["--window"],
+    );
 }
 
 // ------------------------------------------------------------------ bench
 
 #[test]
 fn bench_small() {
-    let out = ok(&["bench", "--volume-size", "24", "--frames", "2", "--mode", "composite"]);
-    let rows: Vec<serde_json::Value> =
-        out.lines().filter(|l| l.trim_start().starts_with('{')).map(|l| json_of(l.trim())).collect();
+    let out = ok(&[
+        "bench",
+        "--volume-size",
+        "24",
+        "--frames",
+        "2",
+        "--mode",
+        "composite",
+    ]);
+    let rows: Vec<serde_json::Value> = out
+        .lines()
+        .filter(|l| l.trim_start().starts_with('{'))
+        .map(|l| json_of(l.trim()))
+        .collect();
     assert_eq!(rows.len(), 1, "one JSON row for one mode: {out}");
     let r = &rows[0];
     for key in ["mode", "backend", "median_ms", "samples_per_s"] {

@@ -26,7 +26,13 @@ pub struct View {
 
 impl Default for View {
     fn default() -> Self {
-        View { azimuth: 0.0, elevation: 0.0, zoom: 1.0, projection: Projection::Perspective, fov: 30.0 }
+        View {
+            azimuth: 0.0,
+            elevation: 0.0,
+            zoom: 1.0,
+            projection: Projection::Perspective,
+            fov: 30.0,
+        }
     }
 }
 
@@ -69,7 +75,14 @@ impl Camera {
             Projection::Perspective => (view.fov.to_radians() * 0.5).tan() / zoom,
             Projection::Orthographic => radius / zoom / aspect.min(1.0),
         };
-        Camera { eye: centre + back * distance, forward, right, up, projection: view.projection, half_height }
+        Camera {
+            eye: centre + back * distance,
+            forward,
+            right,
+            up,
+            projection: view.projection,
+            half_height,
+        }
     }
 
     /// A perspective camera at `eye` looking at `focal` with `view_up` (as VTK sets one).
@@ -110,7 +123,10 @@ impl Camera {
         let u = ((x as f32 + 0.5) / width as f32 * 2.0 - 1.0) * aspect * self.half_height;
         let v = (1.0 - (y as f32 + 0.5) / height as f32 * 2.0) * self.half_height;
         match self.projection {
-            Projection::Perspective => (self.eye, (self.forward + self.right * u + self.up * v).normalize()),
+            Projection::Perspective => (
+                self.eye,
+                (self.forward + self.right * u + self.up * v).normalize(),
+            ),
             Projection::Orthographic => (self.eye + self.right * u + self.up * v, self.forward),
         }
     }
@@ -132,10 +148,30 @@ mod tests {
         assert!(close(c.up, Vec3::new(0.0, 1.0, 0.0)));
         assert!(close(c.right, Vec3::new(1.0, 0.0, 0.0)));
         assert!(c.eye.z > 10.0);
-        let c = Camera::orbit(size, &View { azimuth: 90.0, ..View::default() }, 1.0);
-        assert!(close(c.forward, Vec3::new(-1.0, 0.0, 0.0)), "azimuth 90 looks from +x");
-        let c = Camera::orbit(size, &View { elevation: 90.0, ..View::default() }, 1.0);
-        assert!(close(c.forward, Vec3::new(0.0, -1.0, 0.0)), "elevation 90 looks down from +y");
+        let c = Camera::orbit(
+            size,
+            &View {
+                azimuth: 90.0,
+                ..View::default()
+            },
+            1.0,
+        );
+        assert!(
+            close(c.forward, Vec3::new(-1.0, 0.0, 0.0)),
+            "azimuth 90 looks from +x"
+        );
+        let c = Camera::orbit(
+            size,
+            &View {
+                elevation: 90.0,
+                ..View::default()
+            },
+            1.0,
+        );
+        assert!(
+            close(c.forward, Vec3::new(0.0, -1.0, 0.0)),
+            "elevation 90 looks down from +y"
+        );
         assert!(close(c.up, Vec3::new(0.0, 0.0, -1.0)));
     }
 
@@ -153,10 +189,20 @@ mod tests {
 
     #[test]
     fn rays_cover_the_view() {
-        let c = Camera::orbit(Vec3::splat(2.0), &View { projection: Projection::Orthographic, ..View::default() }, 1.0);
+        let c = Camera::orbit(
+            Vec3::splat(2.0),
+            &View {
+                projection: Projection::Orthographic,
+                ..View::default()
+            },
+            1.0,
+        );
         let (o0, d0) = c.ray(0, 0, 2, 2);
         let (o1, _) = c.ray(1, 1, 2, 2);
         assert!(close(d0, Vec3::new(0.0, 0.0, -1.0)));
-        assert!(o0.x < o1.x && o0.y > o1.y, "row 0 at the top, x to the right");
+        assert!(
+            o0.x < o1.x && o0.y > o1.y,
+            "row 0 at the top, x to the right"
+        );
     }
 }

@@ -19,7 +19,7 @@ pub use image::Image;
 pub use math::{Phong, Vec3};
 pub use settings::{Interpolation, Mode, RenderSettings, Resolved};
 pub use tf::TransferFunction;
-pub use volume::{Scalar, ScalarType, VoxelData, Volume};
+pub use volume::{Scalar, ScalarType, Volume, VoxelData};
 
 /// Where the shared data sets live (`VOXRAY_SHARED_DATA`, else `../shared/data`
 /// beside the workspace), or None when they are not on this machine.
@@ -29,5 +29,7 @@ pub fn shared_data_dir() -> Option<std::path::PathBuf> {
         return p.is_dir().then_some(p);
     }
     let here = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    here.ancestors().map(|a| a.join("../shared/data")).find(|p| p.join("volumes").is_dir())
+    here.ancestors()
+        .map(|a| a.join("../shared/data"))
+        .find(|p| p.join("volumes").is_dir())
 }

@@ -13,7 +13,11 @@ pub struct Vec3 {
 }
 
 impl Vec3 {
-    pub const ZERO: Vec3 = Vec3 { x: 0.0, y: 0.0, z: 0.0 };
+    pub const ZERO: Vec3 = Vec3 {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+    };
     pub const fn new(x: f32, y: f32, z: f32) -> Self {
         Vec3 { x, y, z }
     }
@@ -30,7 +34,11 @@ impl Vec3 {
         self.x * o.x + self.y * o.y + self.z * o.z
     }
     pub fn cross(self, o: Vec3) -> Vec3 {
-        Vec3::new(self.y * o.z - self.z * o.y, self.z * o.x - self.x * o.z, self.x * o.y - self.y * o.x)
+        Vec3::new(
+            self.y * o.z - self.z * o.y,
+            self.z * o.x - self.x * o.z,
+            self.x * o.y - self.y * o.x,
+        )
     }
     pub fn length(self) -> f32 {
         self.dot(self).sqrt()
@@ -147,7 +155,13 @@ impl RaySegments {
         let length = (t_exit - t_entry).max(0.0);
         let count = ((length / dt).ceil() as u32).max(1);
         let last = (length - (count - 1) as f32 * dt).clamp(0.0, dt);
-        RaySegments { t_entry, dt, count, last, offset }
+        RaySegments {
+            t_entry,
+            dt,
+            count,
+            last,
+            offset,
+        }
     }
     /// Distance along the ray of sample `k`.
     #[inline(always)]
@@ -227,7 +241,11 @@ pub struct WindowMap {
 
 impl WindowMap {
     pub fn new(lo: f32, hi: f32) -> Self {
-        WindowMap { lo, hi, scale: if hi > lo { 255.0 / (hi - lo) } else { 0.0 } }
+        WindowMap {
+            lo,
+            hi,
+            scale: if hi > lo { 255.0 / (hi - lo) } else { 0.0 },
+        }
     }
     #[inline(always)]
     pub fn contains(&self, v: f32) -> bool {
@@ -273,7 +291,12 @@ pub struct Phong {
 impl Default for Phong {
     fn default() -> Self {
         // The benchmark scene's terms, which look right on most data.
-        Phong { ambient: 0.2, diffuse: 0.7, specular: 0.3, shininess: 20.0 }
+        Phong {
+            ambient: 0.2,
+            diffuse: 0.7,
+            specular: 0.3,
+            shininess: 20.0,
+        }
     }
 }
 
@@ -287,7 +310,14 @@ impl Phong {
         let g2 = gradient.dot(gradient);
         let (diffuse, specular) = if g2 > 1e-12 {
             let cos = (gradient.dot(dir) / g2.sqrt()).abs().min(1.0);
-            (cos, if self.specular > 0.0 { cos.powf(self.shininess) } else { 0.0 })
+            (
+                cos,
+                if self.specular > 0.0 {
+                    cos.powf(self.shininess)
+                } else {
+                    0.0
+                },
+            )
         } else {
             (1.0, 0.0)
         };
@@ -327,7 +357,13 @@ mod tests {
         let hi = Vec3::new(10.0, 20.0, 30.0);
         let (a, b) = ray_box(Vec3::new(5.0, 5.0, -10.0), Vec3::new(0.0, 0.0, 1.0), lo, hi).unwrap();
         assert_eq!((a, b), (10.0, 40.0));
-        assert!(ray_box(Vec3::new(-1.0, 5.0, -10.0), Vec3::new(0.0, 0.0, 1.0), lo, hi).is_none());
+        assert!(ray_box(
+            Vec3::new(-1.0, 5.0, -10.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            lo,
+            hi
+        )
+        .is_none());
         // Eye inside: entry clipped to 0.
         let (a, b) = ray_box(Vec3::new(5.0, 5.0, 5.0), Vec3::new(1.0, 0.0, 0.0), lo, hi).unwrap();
         assert_eq!((a, b), (0.0, 5.0));
@@ -344,7 +380,13 @@ mod tests {
 
     #[test]
     fn segments_cover_the_ray_exactly() {
-        for &(len, dt) in &[(10.0f32, 0.3f32), (10.0, 0.5), (10.0, 2.0), (0.1, 1.0), (7.25, 5.0)] {
+        for &(len, dt) in &[
+            (10.0f32, 0.3f32),
+            (10.0, 0.5),
+            (10.0, 2.0),
+            (0.1, 1.0),
+            (7.25, 5.0),
+        ] {
             let s = RaySegments::new(2.0, 2.0 + len, dt, 0.5);
             let total: f32 = (0..s.count).map(|k| s.length(k)).sum();
             assert!((total - len).abs() < 1e-4, "len {len} dt {dt}: {total}");
@@ -395,7 +437,10 @@ mod tests {
     #[test]
     fn jitter_is_uniform_enough() {
         let n = 10000;
-        let mean: f32 = (0..n).map(|i| jitter_fraction(7, i % 100, i / 100)).sum::<f32>() / n as f32;
+        let mean: f32 = (0..n)
+            .map(|i| jitter_fraction(7, i % 100, i / 100))
+            .sum::<f32>()
+            / n as f32;
         assert!((mean - 0.5).abs() < 0.02);
         assert!((0..n).all(|i| (0.0..1.0).contains(&jitter_fraction(3, i, 0))));
     }

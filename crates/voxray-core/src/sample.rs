@@ -8,7 +8,8 @@ use std::path::Path;
 const LOBSTER_NRRD: &[u8] = include_bytes!("../data/lobster.nrrd");
 
 /// The credit to print wherever an image of the sample is published.
-pub const LOBSTER_CREDIT: &str = "Lobster: VolVis distribution of SUNY Stony Brook, NY, USA (http://www.volvis.org)";
+pub const LOBSTER_CREDIT: &str =
+    "Lobster: VolVis distribution of SUNY Stony Brook, NY, USA (http://www.volvis.org)";
 
 pub fn lobster() -> Volume {
     crate::formats::nrrd::from_bytes(Path::new("lobster.nrrd"), LOBSTER_NRRD.to_vec())

@@ -23,7 +23,13 @@ pub enum Mode {
 }
 
 impl Mode {
-    pub const ALL: [Mode; 5] = [Mode::Xray, Mode::Mip, Mode::Minip, Mode::Composite, Mode::Iso];
+    pub const ALL: [Mode; 5] = [
+        Mode::Xray,
+        Mode::Mip,
+        Mode::Minip,
+        Mode::Composite,
+        Mode::Iso,
+    ];
     pub fn name(self) -> &'static str {
         match self {
             Mode::Xray => "xray",
@@ -149,7 +155,10 @@ pub struct Resolved {
 
 impl RenderSettings {
     pub fn new(mode: Mode) -> Self {
-        RenderSettings { mode, ..Default::default() }
+        RenderSettings {
+            mode,
+            ..Default::default()
+        }
     }
 
     pub fn resolve(&self, volume: &Volume) -> Result<Resolved> {
@@ -160,12 +169,17 @@ impl RenderSettings {
             )));
         }
         if !(self.step.is_finite() && self.step > 0.0 && self.step <= 1000.0) {
-            return Err(Error::invalid(format!("step size must be above 0 (and at most 1000), got {}", self.step)));
+            return Err(Error::invalid(format!(
+                "step size must be above 0 (and at most 1000), got {}",
+                self.step
+            )));
         }
         let check_range = |what: &str, r: Option<(f32, f32)>| -> Result<()> {
             match r {
                 Some((lo, hi)) if !(lo.is_finite() && hi.is_finite() && lo <= hi) => {
-                    Err(Error::invalid(format!("{what} must be MIN:MAX with MIN ≤ MAX, got {lo}:{hi}")))
+                    Err(Error::invalid(format!(
+                        "{what} must be MIN:MAX with MIN ≤ MAX, got {lo}:{hi}"
+                    )))
                 }
                 _ => Ok(()),
             }
@@ -173,7 +187,10 @@ impl RenderSettings {
         check_range("window", self.window)?;
         check_range("clip range", self.clip_range)?;
         if !(self.alpha_exponent.is_finite() && self.alpha_exponent > 0.0) {
-            return Err(Error::invalid(format!("alpha exponent must be above 0, got {}", self.alpha_exponent)));
+            return Err(Error::invalid(format!(
+                "alpha exponent must be above 0, got {}",
+                self.alpha_exponent
+            )));
         }
         if !(self.early_termination > 0.0 && self.early_termination <= 1.0) {
             return Err(Error::invalid(format!(
@@ -187,18 +204,28 @@ impl RenderSettings {
             (None, Mode::Xray) => None,
             (None, _) => Some((vmin, vmax)),
         };
-        let tf_used = self.transfer_function.clone().unwrap_or_else(|| tf::preset("grey").unwrap());
+        let tf_used = self
+            .transfer_function
+            .clone()
+            .unwrap_or_else(|| tf::preset("grey").unwrap());
         let mut table = tf_used.bake();
         if self.mode == Mode::Composite {
             for e in table.iter_mut() {
                 let a = e[3].powf(self.alpha_exponent);
-                e[3] = if self.opacity_correction { crate::math::correct_opacity(a, self.step) } else { a };
+                e[3] = if self.opacity_correction {
+                    crate::math::correct_opacity(a, self.step)
+                } else {
+                    a
+                };
             }
         }
         let iso_value = self.iso_value.unwrap_or(0.5 * (vmin + vmax));
         let iso_color = self.iso_color.unwrap_or_else(|| {
             let (lo, hi) = window.unwrap_or((vmin, vmax));
-            let c = crate::math::table_lookup(&tf_used.bake(), crate::math::WindowMap::new(lo, hi).coord(iso_value));
+            let c = crate::math::table_lookup(
+                &tf_used.bake(),
+                crate::math::WindowMap::new(lo, hi).coord(iso_value),
+            );
             [c[0], c[1], c[2]]
         });
         Ok(Resolved {
@@ -206,7 +233,9 @@ impl RenderSettings {
             linear: self.interpolation == Interpolation::Linear,
             step: self.step,
             window,
-            clip_range: self.clip_range.unwrap_or((f32::NEG_INFINITY, f32::INFINITY)),
+            clip_range: self
+                .clip_range
+                .unwrap_or((f32::NEG_INFINITY, f32::INFINITY)),
             table,
             colorize: self.transfer_function.is_some(),
             opacity_correction: self.opacity_correction,

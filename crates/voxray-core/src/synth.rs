@@ -1,7 +1,7 @@
 //! Volumes made from formulas: the exact test scenes (constant box, sphere,
 //! ramp, slab) and the Marschner–Lobb benchmark volume.
 
-use crate::volume::{VoxelData, Volume};
+use crate::volume::{Volume, VoxelData};
 
 /// Every voxel `value`.
 pub fn constant(dims: [usize; 3], spacing: [f64; 3], value: f32) -> Volume {
@@ -15,14 +15,20 @@ pub fn constant(dims: [usize; 3], spacing: [f64; 3], value: f32) -> Volume {
 pub fn sphere_distance(dims: [usize; 3], spacing: [f64; 3], radius: f32) -> Volume {
     let c = [0, 1, 2].map(|a| (dims[a] - 1) as f64 * spacing[a] * 0.5);
     Volume::from_f32("sphere", dims, spacing, |i, j, k| {
-        let p = [i as f64 * spacing[0] - c[0], j as f64 * spacing[1] - c[1], k as f64 * spacing[2] - c[2]];
+        let p = [
+            i as f64 * spacing[0] - c[0],
+            j as f64 * spacing[1] - c[1],
+            k as f64 * spacing[2] - c[2],
+        ];
         radius - (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() as f32
     })
 }
 
 /// A linear ramp along `axis`: the voxel index along that axis times `slope`, plus `offset`.
 pub fn ramp(dims: [usize; 3], axis: usize, slope: f32, offset: f32) -> Volume {
-    Volume::from_f32("ramp", dims, [1.0; 3], |i, j, k| [i, j, k][axis] as f32 * slope + offset)
+    Volume::from_f32("ramp", dims, [1.0; 3], |i, j, k| {
+        [i, j, k][axis] as f32 * slope + offset
+    })
 }
 
 /// The Marschner–Lobb test signal (fM = 6, α = 0.25) on [−1, 1]³ as uint8,
@@ -31,7 +37,13 @@ pub fn ramp(dims: [usize; 3], axis: usize, slope: f32, offset: f32) -> Volume {
 pub fn marschner_lobb(n: usize) -> Volume {
     let (fm, alpha) = (6.0f64, 0.25f64);
     let step = 2.0 / (n as f64 - 1.0);
-    let coord = |i: usize| if i + 1 == n { 1.0 } else { i as f64 * step - 1.0 };
+    let coord = |i: usize| {
+        if i + 1 == n {
+            1.0
+        } else {
+            i as f64 * step - 1.0
+        }
+    };
     let pi = std::f64::consts::PI;
     let mut radial = vec![0.0f64; n * n];
     for j in 0..n {
@@ -50,5 +62,10 @@ pub fn marschner_lobb(n: usize) -> Volume {
             v.push((rho * 255.0).round_ties_even().clamp(0.0, 255.0) as u8);
         }
     }
-    Volume::new(format!("marschner_lobb_{n}"), [n, n, n], [1.0; 3], VoxelData::U8(v))
+    Volume::new(
+        format!("marschner_lobb_{n}"),
+        [n, n, n],
+        [1.0; 3],
+        VoxelData::U8(v),
+    )
 }

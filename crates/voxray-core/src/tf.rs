@@ -31,7 +31,12 @@ pub struct OpacityPoint {
 
 impl OpacityPoint {
     pub fn new(x: f32, alpha: f32) -> Self {
-        OpacityPoint { x, alpha, midpoint: 0.5, sharpness: 0.0 }
+        OpacityPoint {
+            x,
+            alpha,
+            midpoint: 0.5,
+            sharpness: 0.0,
+        }
     }
 }
 
@@ -47,12 +52,29 @@ pub struct TransferFunction {
 impl TransferFunction {
     /// Builds a transfer function from points in data units over `range`
     /// (the window they are meant for); positions are normalised onto it.
-    pub fn from_data_points(name: &str, range: (f32, f32), colors: &[(f32, [f32; 3])], opacity: &[(f32, f32)]) -> Self {
-        let n = |x: f32| if range.1 > range.0 { (x - range.0) / (range.1 - range.0) } else { 0.0 };
+    pub fn from_data_points(
+        name: &str,
+        range: (f32, f32),
+        colors: &[(f32, [f32; 3])],
+        opacity: &[(f32, f32)],
+    ) -> Self {
+        let n = |x: f32| {
+            if range.1 > range.0 {
+                (x - range.0) / (range.1 - range.0)
+            } else {
+                0.0
+            }
+        };
         let mut tf = TransferFunction {
             name: name.to_string(),
-            colors: colors.iter().map(|&(x, rgb)| ColorPoint { x: n(x), rgb }).collect(),
-            opacity: opacity.iter().map(|&(x, a)| OpacityPoint::new(n(x), a)).collect(),
+            colors: colors
+                .iter()
+                .map(|&(x, rgb)| ColorPoint { x: n(x), rgb })
+                .collect(),
+            opacity: opacity
+                .iter()
+                .map(|&(x, a)| OpacityPoint::new(n(x), a))
+                .collect(),
         };
         tf.sort();
         tf
@@ -73,7 +95,11 @@ impl TransferFunction {
             _ => {
                 let i = c.windows(2).position(|w| t < w[1].x).unwrap_or(c.len() - 2);
                 let (a, b) = (c[i], c[i + 1]);
-                let f = if b.x > a.x { (t - a.x) / (b.x - a.x) } else { 1.0 };
+                let f = if b.x > a.x {
+                    (t - a.x) / (b.x - a.x)
+                } else {
+                    1.0
+                };
                 [0, 1, 2].map(|k| a.rgb[k] + (b.rgb[k] - a.rgb[k]) * f)
             }
         }
@@ -89,7 +115,11 @@ impl TransferFunction {
             _ => {
                 let i = p.windows(2).position(|w| t < w[1].x).unwrap_or(p.len() - 2);
                 let (a, b) = (p[i], p[i + 1]);
-                let f = if b.x > a.x { (t - a.x) / (b.x - a.x) } else { 1.0 };
+                let f = if b.x > a.x {
+                    (t - a.x) / (b.x - a.x)
+                } else {
+                    1.0
+                };
                 shaped(f, a.alpha, b.alpha, a.midpoint, a.sharpness)
             }
         }
@@ -136,7 +166,10 @@ impl TransferFunction {
                 None => Ok(None),
                 Some(Value::Array(a)) => a
                     .iter()
-                    .map(|x| x.as_f64().ok_or(format!("{key} holds something that is not a number")))
+                    .map(|x| {
+                        x.as_f64()
+                            .ok_or(format!("{key} holds something that is not a number"))
+                    })
                     .collect::<std::result::Result<Vec<_>, _>>()
                     .map(Some),
                 Some(_) => Err(format!("{key} is not a list of numbers")),
@@ -144,23 +177,47 @@ impl TransferFunction {
         };
         let rgb = nums("RGBPoints")?.ok_or("preset has no RGBPoints")?;
         if rgb.is_empty() || rgb.len() % 4 != 0 {
-            return Err(format!("RGBPoints must hold x, r, g, b quadruples, it has {} numbers", rgb.len()));
+            return Err(format!(
+                "RGBPoints must hold x, r, g, b quadruples, it has {} numbers",
+                rgb.len()
+            ));
         }
         let opacity = nums("Points")?;
         if let Some(o) = &opacity {
             if o.is_empty() || o.len() % 4 != 0 {
-                return Err(format!("Points must hold x, alpha, midpoint, sharpness quadruples, it has {} numbers", o.len()));
+                return Err(format!(
+                    "Points must hold x, alpha, midpoint, sharpness quadruples, it has {} numbers",
+                    o.len()
+                ));
             }
         }
         // ParaView rescales every point to the data range; voxray rescales to the window.
-        let xs = rgb.chunks(4).map(|c| c[0]).chain(opacity.iter().flat_map(|o| o.chunks(4).map(|c| c[0])));
-        let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| (l.min(x), h.max(x)));
-        let norm = |x: f64| if hi > lo { ((x - lo) / (hi - lo)) as f32 } else { 0.0 };
+        let xs = rgb
+            .chunks(4)
+            .map(|c| c[0])
+            .chain(opacity.iter().flat_map(|o| o.chunks(4).map(|c| c[0])));
+        let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
+            (l.min(x), h.max(x))
+        });
+        let norm = |x: f64| {
+            if hi > lo {
+                ((x - lo) / (hi - lo)) as f32
+            } else {
+                0.0
+            }
+        };
         let mut tf = TransferFunction {
-            name: preset.get("Name").and_then(Value::as_str).unwrap_or("unnamed").to_string(),
+            name: preset
+                .get("Name")
+                .and_then(Value::as_str)
+                .unwrap_or("unnamed")
+                .to_string(),
             colors: rgb
                 .chunks(4)
-                .map(|c| ColorPoint { x: norm(c[0]), rgb: [c[1] as f32, c[2] as f32, c[3] as f32] })
+                .map(|c| ColorPoint {
+                    x: norm(c[0]),
+                    rgb: [c[1] as f32, c[2] as f32, c[3] as f32],
+                })
                 .collect(),
             opacity: match opacity {
                 Some(o) => o
@@ -184,13 +241,25 @@ impl TransferFunction {
     /// units over `range` (the window it is used with).
     pub fn to_paraview_json(&self, range: (f64, f64)) -> String {
         let d = |x: f32| range.0 + x as f64 * (range.1 - range.0);
-        let rgb: Vec<f64> = self.colors.iter().flat_map(|c| [d(c.x), c.rgb[0] as f64, c.rgb[1] as f64, c.rgb[2] as f64]).collect();
+        let rgb: Vec<f64> = self
+            .colors
+            .iter()
+            .flat_map(|c| [d(c.x), c.rgb[0] as f64, c.rgb[1] as f64, c.rgb[2] as f64])
+            .collect();
         let pts: Vec<f64> = self
             .opacity
             .iter()
-            .flat_map(|p| [d(p.x), p.alpha as f64, p.midpoint as f64, p.sharpness as f64])
+            .flat_map(|p| {
+                [
+                    d(p.x),
+                    p.alpha as f64,
+                    p.midpoint as f64,
+                    p.sharpness as f64,
+                ]
+            })
             .collect();
-        let v = json!([{ "ColorSpace": "RGB", "Name": self.name, "RGBPoints": rgb, "Points": pts }]);
+        let v =
+            json!([{ "ColorSpace": "RGB", "Name": self.name, "RGBPoints": rgb, "Points": pts }]);
         serde_json::to_string_pretty(&v).unwrap()
     }
 
@@ -223,7 +292,11 @@ impl TransferFunction {
 /// curve from linear (0) toward a step (1) with a Hermite curve.
 fn shaped(f: f32, v1: f32, v2: f32, midpoint: f32, sharpness: f32) -> f32 {
     let m = midpoint.clamp(1e-5, 1.0 - 1e-5);
-    let mut x = if f < m { 0.5 * f / m } else { 0.5 + 0.5 * (f - m) / (1.0 - m) };
+    let mut x = if f < m {
+        0.5 * f / m
+    } else {
+        0.5 + 0.5 * (f - m) / (1.0 - m)
+    };
     if sharpness > 0.99 {
         return if x < 0.5 { v1 } else { v2 };
     }
@@ -254,11 +327,22 @@ fn o(x: f32, a: f32) -> OpacityPoint {
 
 /// Points given over a range in data units, as the presets of ParaView and
 /// 3D Slicer are, normalised onto [0, 1].
-fn over(lo: f32, hi: f32, colors: &[ColorPoint], opacity: &[OpacityPoint]) -> (Vec<ColorPoint>, Vec<OpacityPoint>) {
+fn over(
+    lo: f32,
+    hi: f32,
+    colors: &[ColorPoint],
+    opacity: &[OpacityPoint],
+) -> (Vec<ColorPoint>, Vec<OpacityPoint>) {
     let n = |x: f32| (x - lo) / (hi - lo);
     (
-        colors.iter().map(|p| ColorPoint { x: n(p.x), ..*p }).collect(),
-        opacity.iter().map(|p| OpacityPoint { x: n(p.x), ..*p }).collect(),
+        colors
+            .iter()
+            .map(|p| ColorPoint { x: n(p.x), ..*p })
+            .collect(),
+        opacity
+            .iter()
+            .map(|p| OpacityPoint { x: n(p.x), ..*p })
+            .collect(),
     )
 }
 
@@ -269,12 +353,27 @@ pub fn preset_names() -> Vec<&'static str> {
 
 const PRESETS: &[(&str, &str)] = &[
     ("grey", "black to white, opacity a linear ramp"),
-    ("ct-bone", "CT bone: soft tissue faint and red, bone opaque ivory (window e.g. -1000:2000 HU)"),
-    ("ct-skin-muscle", "CT skin and muscle: skin pale, muscle red, bone white (window e.g. -1000:1000 HU)"),
-    ("mr-default", "MR: dark background transparent, tissue warm to white"),
+    (
+        "ct-bone",
+        "CT bone: soft tissue faint and red, bone opaque ivory (window e.g. -1000:2000 HU)",
+    ),
+    (
+        "ct-skin-muscle",
+        "CT skin and muscle: skin pale, muscle red, bone white (window e.g. -1000:1000 HU)",
+    ),
+    (
+        "mr-default",
+        "MR: dark background transparent, tissue warm to white",
+    ),
     ("hot-metal", "black, red, yellow, white; opacity a ramp"),
-    ("viridis", "perceptually uniform blue-green-yellow; opacity a ramp"),
-    ("cool-warm", "diverging blue-white-red (Moreland); opacity a ramp"),
+    (
+        "viridis",
+        "perceptually uniform blue-green-yellow; opacity a ramp",
+    ),
+    (
+        "cool-warm",
+        "diverging blue-white-red (Moreland); opacity a ramp",
+    ),
 ];
 
 /// A one-line description of a preset.
@@ -291,8 +390,18 @@ pub fn preset(name: &str) -> Option<TransferFunction> {
         "ct-bone" => over(
             -1024.0,
             3071.0,
-            &[c(-1024.0, 0.0, 0.0, 0.0), c(-16.0, 0.73, 0.25, 0.30), c(641.0, 0.91, 0.82, 0.55), c(3071.0, 1.0, 1.0, 1.0)],
-            &[o(-1024.0, 0.0), o(-16.0, 0.0), o(641.0, 0.72), o(3071.0, 0.71)],
+            &[
+                c(-1024.0, 0.0, 0.0, 0.0),
+                c(-16.0, 0.73, 0.25, 0.30),
+                c(641.0, 0.91, 0.82, 0.55),
+                c(3071.0, 1.0, 1.0, 1.0),
+            ],
+            &[
+                o(-1024.0, 0.0),
+                o(-16.0, 0.0),
+                o(641.0, 0.72),
+                o(3071.0, 0.71),
+            ],
         ),
         // After 3D Slicer's CT-Muscle.
         "ct-skin-muscle" => over(
@@ -305,7 +414,13 @@ pub fn preset(name: &str) -> Option<TransferFunction> {
                 c(420.0, 1.0, 0.94, 0.95),
                 c(3071.0, 0.83, 0.66, 1.0),
             ],
-            &[o(-1024.0, 0.0), o(-155.0, 0.0), o(218.0, 0.68), o(420.0, 0.83), o(3071.0, 0.80)],
+            &[
+                o(-1024.0, 0.0),
+                o(-155.0, 0.0),
+                o(218.0, 0.68),
+                o(420.0, 0.83),
+                o(3071.0, 0.80),
+            ],
         ),
         // After 3D Slicer's MR-Default on [0, 1024].
         "mr-default" => over(
@@ -319,10 +434,22 @@ pub fn preset(name: &str) -> Option<TransferFunction> {
                 c(220.0, 0.85, 0.84, 0.79),
                 c(1024.0, 1.0, 1.0, 1.0),
             ],
-            &[o(0.0, 0.0), o(20.0, 0.0), o(40.0, 0.15), o(120.0, 0.3), o(220.0, 0.375), o(1024.0, 0.5)],
+            &[
+                o(0.0, 0.0),
+                o(20.0, 0.0),
+                o(40.0, 0.15),
+                o(120.0, 0.3),
+                o(220.0, 0.375),
+                o(1024.0, 0.5),
+            ],
         ),
         "hot-metal" => (
-            vec![c(0.0, 0.0, 0.0, 0.0), c(0.4, 0.8, 0.0, 0.0), c(0.7, 1.0, 0.7, 0.0), c(1.0, 1.0, 1.0, 1.0)],
+            vec![
+                c(0.0, 0.0, 0.0, 0.0),
+                c(0.4, 0.8, 0.0, 0.0),
+                c(0.7, 1.0, 0.7, 0.0),
+                c(1.0, 1.0, 1.0, 1.0),
+            ],
             ramp(),
         ),
         // Samples of matplotlib's viridis.
@@ -344,13 +471,21 @@ pub fn preset(name: &str) -> Option<TransferFunction> {
             ramp(),
         ),
         "cool-warm" => (
-            vec![c(0.0, 0.23, 0.299, 0.754), c(0.5, 0.865, 0.865, 0.865), c(1.0, 0.706, 0.016, 0.150)],
+            vec![
+                c(0.0, 0.23, 0.299, 0.754),
+                c(0.5, 0.865, 0.865, 0.865),
+                c(1.0, 0.706, 0.016, 0.150),
+            ],
             ramp(),
         ),
         _ => return None,
     };
     let name = if name == "gray" { "grey" } else { name };
-    let mut tf = TransferFunction { name: name.to_string(), colors, opacity };
+    let mut tf = TransferFunction {
+        name: name.to_string(),
+        colors,
+        opacity,
+    };
     tf.sort();
     Some(tf)
 }
@@ -363,7 +498,10 @@ mod tests {
     fn every_preset_bakes_to_valid_table() {
         for name in preset_names() {
             let t = preset(name).unwrap().bake();
-            assert!(t.iter().flatten().all(|v| (0.0..=1.0).contains(v)), "{name}");
+            assert!(
+                t.iter().flatten().all(|v| (0.0..=1.0).contains(v)),
+                "{name}"
+            );
             assert!(t[255][3] > 0.0, "{name} has some opacity");
         }
     }
@@ -382,7 +520,11 @@ mod tests {
         let tf = TransferFunction::from_data_points(
             "bench",
             (0.0, 255.0),
-            &[(0.0, [0.5, 0.5, 0.5]), (128.0, [0.6, 0.6, 0.6]), (255.0, [1.0, 0.45, 0.1])],
+            &[
+                (0.0, [0.5, 0.5, 0.5]),
+                (128.0, [0.6, 0.6, 0.6]),
+                (255.0, [1.0, 0.45, 0.1]),
+            ],
             &[(0.0, 0.0), (128.0, 0.0), (255.0, 0.1)],
         );
         let text = tf.to_paraview_json((0.0, 255.0));
@@ -409,9 +551,20 @@ mod tests {
 
     #[test]
     fn paraview_errors_are_clear() {
-        assert!(TransferFunction::parse_paraview("{", None).unwrap_err().contains("JSON"));
-        assert!(TransferFunction::parse_paraview(r#"[{"RGBPoints":[0,1,1]}]"#, None).unwrap_err().contains("quadruples"));
-        assert!(TransferFunction::parse_paraview(r#"[{"Name":"a","RGBPoints":[0,1,1,1]}]"#, Some("b")).unwrap_err().contains("'b'"));
+        assert!(TransferFunction::parse_paraview("{", None)
+            .unwrap_err()
+            .contains("JSON"));
+        assert!(
+            TransferFunction::parse_paraview(r#"[{"RGBPoints":[0,1,1]}]"#, None)
+                .unwrap_err()
+                .contains("quadruples")
+        );
+        assert!(TransferFunction::parse_paraview(
+            r#"[{"Name":"a","RGBPoints":[0,1,1,1]}]"#,
+            Some("b")
+        )
+        .unwrap_err()
+        .contains("'b'"));
     }
 
     #[test]

@@ -67,10 +67,11 @@ impl ScalarType {
         Some(match n.as_str() {
             "i8" | "int8" | "int8_t" | "signed char" | "char" => ScalarType::I8,
             "u8" | "uint8" | "uint8_t" | "uchar" | "unsigned char" => ScalarType::U8,
-            "i16" | "int16" | "int16_t" | "short" | "short int" | "signed short" | "signed short int" => {
-                ScalarType::I16
+            "i16" | "int16" | "int16_t" | "short" | "short int" | "signed short"
+            | "signed short int" => ScalarType::I16,
+            "u16" | "uint16" | "uint16_t" | "ushort" | "unsigned short" | "unsigned short int" => {
+                ScalarType::U16
             }
-            "u16" | "uint16" | "uint16_t" | "ushort" | "unsigned short" | "unsigned short int" => ScalarType::U16,
             "i32" | "int32" | "int32_t" | "int" | "signed int" => ScalarType::I32,
             "u32" | "uint32" | "uint32_t" | "uint" | "unsigned int" => ScalarType::U32,
             "f32" | "float" | "float32" => ScalarType::F32,
@@ -237,12 +238,32 @@ pub struct Volume {
 impl Volume {
     /// Builds a volume; panics only on a programming error (voxel count not
     /// matching `dims`), which the readers rule out before they call this.
-    pub fn new(name: impl Into<String>, dims: [usize; 3], spacing: [f64; 3], data: VoxelData) -> Volume {
-        assert_eq!(dims[0] * dims[1] * dims[2], data.len(), "voxel count must match dims");
+    pub fn new(
+        name: impl Into<String>,
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        data: VoxelData,
+    ) -> Volume {
+        assert_eq!(
+            dims[0] * dims[1] * dims[2],
+            data.len(),
+            "voxel count must match dims"
+        );
         let value_range = data.range();
-        Volume { name: name.into(), dims, spacing, data, value_range }
+        Volume {
+            name: name.into(),
+            dims,
+            spacing,
+            data,
+            value_range,
+        }
     }
-    pub fn from_f32(name: &str, dims: [usize; 3], spacing: [f64; 3], f: impl Fn(usize, usize, usize) -> f32) -> Volume {
+    pub fn from_f32(
+        name: &str,
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        f: impl Fn(usize, usize, usize) -> f32,
+    ) -> Volume {
         let mut v = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
         for k in 0..dims[2] {
             for j in 0..dims[1] {
@@ -274,7 +295,11 @@ impl Volume {
         Vec3::new(s[0] as f32, s[1] as f32, s[2] as f32)
     }
     pub fn spacing_vec(&self) -> Vec3 {
-        Vec3::new(self.spacing[0] as f32, self.spacing[1] as f32, self.spacing[2] as f32)
+        Vec3::new(
+            self.spacing[0] as f32,
+            self.spacing[1] as f32,
+            self.spacing[2] as f32,
+        )
     }
     /// The length of one unit step: the smallest spacing.
     pub fn unit_step(&self) -> f64 {
@@ -284,7 +309,11 @@ impl Volume {
     pub fn histogram(&self, bins: usize) -> Vec<u64> {
         let mut h = vec![0u64; bins.max(1)];
         let (lo, hi) = self.value_range;
-        let scale = if hi > lo { bins as f64 / (hi - lo) } else { 0.0 };
+        let scale = if hi > lo {
+            bins as f64 / (hi - lo)
+        } else {
+            0.0
+        };
         with_voxels!(&self.data, v => for x in v.iter() {
             let x = x.to_f64();
             if x.is_finite() {

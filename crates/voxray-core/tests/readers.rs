@@ -18,8 +18,10 @@ struct TempDir(PathBuf);
 impl TempDir {
     fn new(test: &str) -> TempDir {
         static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let nanos =
-            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
         let dir = std::env::temp_dir().join(format!(
             "voxray-readers-{test}-{}-{nanos}-{}",
             std::process::id(),
@@ -82,16 +84,29 @@ fn load_ok(path: &Path) -> Volume {
 
 /// Runs a reader that must fail: no panic, an error whose text names `named`
 /// (the file at fault) and contains `needle`. Returns the message.
-fn expect_err_with<T>(named: &Path, needle: &str, f: impl FnOnce() -> voxray_core::Result<T>) -> String {
+fn expect_err_with<T>(
+    named: &Path,
+    needle: &str,
+    f: impl FnOnce() -> voxray_core::Result<T>,
+) -> String {
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
     let msg = match result {
-        Err(_) => panic!("reader panicked on {} (expected an error containing '{needle}')", named.display()),
-        Ok(Ok(_)) => panic!("{} was read, expected an error containing '{needle}'", named.display()),
+        Err(_) => panic!(
+            "reader panicked on {} (expected an error containing '{needle}')",
+            named.display()
+        ),
+        Ok(Ok(_)) => panic!(
+            "{} was read, expected an error containing '{needle}'",
+            named.display()
+        ),
         Ok(Err(e)) => e.to_string(),
     };
     let shown = named.display().to_string();
     assert!(msg.contains(&shown), "error should name {shown}: {msg}");
-    assert!(msg.contains(needle), "error should contain '{needle}': {msg}");
+    assert!(
+        msg.contains(needle),
+        "error should contain '{needle}': {msg}"
+    );
     msg
 }
 
@@ -103,7 +118,11 @@ fn expect_load_err(path: &Path, needle: &str) -> String {
 fn assert_same_voxels(got: &VoxelData, want: &VoxelData, what: &str) {
     assert_eq!(got.scalar_type(), want.scalar_type(), "{what}: type");
     // Compare bytes, so NaN and -0.0 count as read back exactly.
-    assert_eq!(got.to_le_bytes(), want.to_le_bytes(), "{what}: voxels differ");
+    assert_eq!(
+        got.to_le_bytes(),
+        want.to_le_bytes(),
+        "{what}: voxels differ"
+    );
 }
 
 /// Per type: the voxels as VoxelData, little-endian bytes and big-endian bytes.
@@ -122,10 +141,53 @@ fn typed_values(ty: ScalarType) -> (VoxelData, Vec<u8>, Vec<u8>) {
         ScalarType::U8 => make!(u8, U8, [0, 1, 2, 3, 100, 128, 200, u8::MAX]),
         ScalarType::I16 => make!(i16, I16, [i16::MIN, -1000, -1, 0, 1, 258, 12345, i16::MAX]),
         ScalarType::U16 => make!(u16, U16, [0, 1, 255, 256, 258, 4095, 40000, u16::MAX]),
-        ScalarType::I32 => make!(i32, I32, [i32::MIN, -70000, -1, 0, 1, 16909060, 70000, i32::MAX]),
-        ScalarType::U32 => make!(u32, U32, [0, 1, 255, 65536, 16909060, 3_000_000_000, u32::MAX - 1, u32::MAX]),
-        ScalarType::F32 => make!(f32, F32, [-1.5, -0.0, 0.0, 0.1, 3.25, 1e-30, f32::MAX, f32::MIN_POSITIVE]),
-        ScalarType::F64 => make!(f64, F64, [-1.5, -0.0, 0.0, 0.1, 3.25, 1e-300, f64::MAX, std::f64::consts::PI]),
+        ScalarType::I32 => make!(
+            i32,
+            I32,
+            [i32::MIN, -70000, -1, 0, 1, 16909060, 70000, i32::MAX]
+        ),
+        ScalarType::U32 => make!(
+            u32,
+            U32,
+            [
+                0,
+                1,
+                255,
+                65536,
+                16909060,
+                3_000_000_000,
+                u32::MAX - 1,
+                u32::MAX
+            ]
+        ),
+        ScalarType::F32 => make!(
+            f32,
+            F32,
+            [
+                -1.5,
+                -0.0,
+                0.0,
+                0.1,
+                3.25,
+                1e-30,
+                f32::MAX,
+                f32::MIN_POSITIVE
+            ]
+        ),
+        ScalarType::F64 => make!(
+            f64,
+            F64,
+            [
+                -1.5,
+                -0.0,
+                0.0,
+                0.1,
+                3.25,
+                1e-300,
+                f64::MAX,
+                std::f64::consts::PI
+            ]
+        ),
     }
 }
 
@@ -157,7 +219,11 @@ fn every_shared_volume_matches_its_checksum() {
         .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).map(String::from))
         .collect();
     names.sort();
-    assert!(!names.is_empty(), "no volumes in {}", shared.join("volumes").display());
+    assert!(
+        !names.is_empty(),
+        "no volumes in {}",
+        shared.join("volumes").display()
+    );
 
     let mut failures: Vec<String> = Vec::new();
     let mut checked = 0;
@@ -188,26 +254,42 @@ fn every_shared_volume_matches_its_checksum() {
         };
         match info["voxels_sha256"].as_str() {
             Some(want) if want.eq_ignore_ascii_case(&digest) => {}
-            Some(want) => failures.push(format!("{name}: voxels_sha256 {digest}, info.json says {want}")),
+            Some(want) => failures.push(format!(
+                "{name}: voxels_sha256 {digest}, info.json says {want}"
+            )),
             None => failures.push(format!("{name}: info.json has no voxels_sha256")),
         }
-        let dims: Option<Vec<usize>> =
-            info["dims"].as_array().map(|a| a.iter().filter_map(|d| d.as_u64().map(|d| d as usize)).collect());
+        let dims: Option<Vec<usize>> = info["dims"].as_array().map(|a| {
+            a.iter()
+                .filter_map(|d| d.as_u64().map(|d| d as usize))
+                .collect()
+        });
         if dims.as_deref() != Some(&volume.dims[..]) {
-            failures.push(format!("{name}: dims {:?}, info.json says {:?}", volume.dims, info["dims"]));
+            failures.push(format!(
+                "{name}: dims {:?}, info.json says {:?}",
+                volume.dims, info["dims"]
+            ));
         }
-        let spacing: Option<Vec<f64>> =
-            info["spacing"].as_array().map(|a| a.iter().filter_map(|s| s.as_f64()).collect());
+        let spacing: Option<Vec<f64>> = info["spacing"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|s| s.as_f64()).collect());
         match spacing {
             // The shared .nrrd headers store spacing to 6 significant digits
             // (backpack: 2.49332 for 2.4933155...), so allow half a unit in
             // the 6th digit where that is more than 1e-6.
             Some(s) if s.len() == 3 => {
-                if (0..3).any(|a| (volume.spacing[a] - s[a]).abs() > 1e-6f64.max(5e-6 * s[a].abs())) {
-                    failures.push(format!("{name}: spacing {:?}, info.json says {s:?}", volume.spacing));
+                if (0..3).any(|a| (volume.spacing[a] - s[a]).abs() > 1e-6f64.max(5e-6 * s[a].abs()))
+                {
+                    failures.push(format!(
+                        "{name}: spacing {:?}, info.json says {s:?}",
+                        volume.spacing
+                    ));
                 }
             }
-            _ => failures.push(format!("{name}: info.json spacing {:?} is not 3 numbers", info["spacing"])),
+            _ => failures.push(format!(
+                "{name}: info.json spacing {:?} is not 3 numbers",
+                info["spacing"]
+            )),
         }
         let dtype = info["dtype"].as_str().unwrap_or("");
         match nrrd_type_of_dtype(dtype) {
@@ -216,7 +298,9 @@ fn every_shared_volume_matches_its_checksum() {
                 "{name}: type {}, expected {want} (info.json dtype '{dtype}')",
                 volume.scalar_type().nrrd_name()
             )),
-            None => failures.push(format!("{name}: cannot interpret info.json dtype '{dtype}'")),
+            None => failures.push(format!(
+                "{name}: cannot interpret info.json dtype '{dtype}'"
+            )),
         }
         drop(volume);
         checked += 1;
@@ -240,7 +324,10 @@ fn attached_raw_little_endian() {
     let bytes: Vec<u8> = vals.iter().flat_map(|v| v.to_le_bytes()).collect();
     let p = dir.write(
         "le.nrrd",
-        &nrrd_file("type: unsigned short\ndimension: 3\nsizes: 3 2 2\nendian: little\nencoding: raw", &bytes),
+        &nrrd_file(
+            "type: unsigned short\ndimension: 3\nsizes: 3 2 2\nendian: little\nencoding: raw",
+            &bytes,
+        ),
     );
     let v = load_ok(&p);
     assert_eq!(v.dims, [3, 2, 2]);
@@ -266,11 +353,20 @@ fn attached_raw_crlf_comments_and_key_values() {
 #[test]
 fn big_endian_int16_float_double_read_back_exactly() {
     let dir = TempDir::new("be");
-    for (type_name, ty) in [("int16", ScalarType::I16), ("float", ScalarType::F32), ("double", ScalarType::F64)] {
+    for (type_name, ty) in [
+        ("int16", ScalarType::I16),
+        ("float", ScalarType::F32),
+        ("double", ScalarType::F64),
+    ] {
         let (want, _le, be) = typed_values(ty);
         let p = dir.write(
             &format!("be_{type_name}.nrrd"),
-            &nrrd_file(&format!("type: {type_name}\ndimension: 3\nsizes: 2 2 2\nendian: big\nencoding: raw"), &be),
+            &nrrd_file(
+                &format!(
+                    "type: {type_name}\ndimension: 3\nsizes: 2 2 2\nendian: big\nencoding: raw"
+                ),
+                &be,
+            ),
         );
         let v = load_ok(&p);
         assert_eq!(v.dims, [2, 2, 2]);
@@ -279,12 +375,18 @@ fn big_endian_int16_float_double_read_back_exactly() {
     // Known values spelled out, in case typed_values and the reader share a mistake.
     let p = dir.write(
         "be_known.nrrd",
-        &nrrd_file("type: short\ndimension: 3\nsizes: 2 1 1\nendian: big\nencoding: raw", &[0x01, 0x02, 0xff, 0xfe]),
+        &nrrd_file(
+            "type: short\ndimension: 3\nsizes: 2 1 1\nendian: big\nencoding: raw",
+            &[0x01, 0x02, 0xff, 0xfe],
+        ),
     );
     assert_eq!(load_ok(&p).data, VoxelData::I16(vec![0x0102, -2]));
     let p = dir.write(
         "be_known_f.nrrd",
-        &nrrd_file("type: float\ndimension: 3\nsizes: 1 1 1\nendian: big\nencoding: raw", &[0x40, 0x49, 0x0f, 0xdb]),
+        &nrrd_file(
+            "type: float\ndimension: 3\nsizes: 1 1 1\nendian: big\nencoding: raw",
+            &[0x40, 0x49, 0x0f, 0xdb],
+        ),
     );
     assert_eq!(load_ok(&p).data, VoxelData::F32(vec![std::f32::consts::PI]));
     let p = dir.write(
@@ -339,7 +441,9 @@ fn all_eight_types_and_their_aliases() {
             let p = dir.write(
                 &format!("t{i}_{endian}.nrrd"),
                 &nrrd_file(
-                    &format!("type: {name}\ndimension: 3\nsizes: 2 2 2\nendian: {endian}\nencoding: raw"),
+                    &format!(
+                        "type: {name}\ndimension: 3\nsizes: 2 2 2\nendian: {endian}\nencoding: raw"
+                    ),
                     bytes,
                 ),
             );
@@ -359,7 +463,10 @@ fn gzip_encoding() {
         let p = dir.write(
             &format!("gz_{}.nrrd", ty.nrrd_name()),
             &nrrd_file(
-                &format!("type: {}\ndimension: 3\nsizes: 2 2 2\nendian: little\nencoding: gzip", ty.nrrd_name()),
+                &format!(
+                    "type: {}\ndimension: 3\nsizes: 2 2 2\nendian: little\nencoding: gzip",
+                    ty.nrrd_name()
+                ),
                 &gzip(&le),
             ),
         );
@@ -370,7 +477,10 @@ fn gzip_encoding() {
     let be: Vec<u8> = vals.iter().flat_map(|v| v.to_be_bytes()).collect();
     let p = dir.write(
         "big.nrrd",
-        &nrrd_file("type: uint16\ndimension: 3\nsizes: 40 30 20\nendian: big\nencoding: gz", &gzip(&be)),
+        &nrrd_file(
+            "type: uint16\ndimension: 3\nsizes: 40 30 20\nendian: big\nencoding: gz",
+            &gzip(&be),
+        ),
     );
     let v = load_ok(&p);
     assert_eq!(v.dims, [40, 30, 20]);
@@ -380,9 +490,15 @@ fn gzip_encoding() {
     skipped.extend_from_slice(&[10, 20, 30, 40, 50, 60, 70, 80]);
     let p = dir.write(
         "skip.nrrd",
-        &nrrd_file("type: uint8\ndimension: 3\nsizes: 2 2 2\nbyte skip: 3\nencoding: gzip", &gzip(&skipped)),
+        &nrrd_file(
+            "type: uint8\ndimension: 3\nsizes: 2 2 2\nbyte skip: 3\nencoding: gzip",
+            &gzip(&skipped),
+        ),
     );
-    assert_eq!(load_ok(&p).data, VoxelData::U8(vec![10, 20, 30, 40, 50, 60, 70, 80]));
+    assert_eq!(
+        load_ok(&p).data,
+        VoxelData::U8(vec![10, 20, 30, 40, 50, 60, 70, 80])
+    );
 }
 
 #[test]
@@ -390,18 +506,32 @@ fn ascii_encoding() {
     let dir = TempDir::new("ascii");
     let p = dir.write(
         "a.nrrd",
-        &nrrd_file("type: int16\ndimension: 3\nsizes: 3 2 1\nencoding: ascii", b"-5 0 7\n12\t-32768   32767\n"),
+        &nrrd_file(
+            "type: int16\ndimension: 3\nsizes: 3 2 1\nencoding: ascii",
+            b"-5 0 7\n12\t-32768   32767\n",
+        ),
     );
     let v = load_ok(&p);
     assert_eq!(v.dims, [3, 2, 1]);
     assert_eq!(v.data, VoxelData::I16(vec![-5, 0, 7, 12, -32768, 32767]));
     let p = dir.write(
         "f.nrrd",
-        &nrrd_file("type: float\ndimension: 3\nsizes: 2 2 1\nencoding: text", b"0.5, -1.25, 3e2, 0\n"),
+        &nrrd_file(
+            "type: float\ndimension: 3\nsizes: 2 2 1\nencoding: text",
+            b"0.5, -1.25, 3e2, 0\n",
+        ),
     );
-    assert_eq!(load_ok(&p).data, VoxelData::F32(vec![0.5, -1.25, 300.0, 0.0]));
-    let p =
-        dir.write("d.nrrd", &nrrd_file("type: double\ndimension: 3\nsizes: 1 1 2\nencoding: ascii", b"0.1 -2.5e-300"));
+    assert_eq!(
+        load_ok(&p).data,
+        VoxelData::F32(vec![0.5, -1.25, 300.0, 0.0])
+    );
+    let p = dir.write(
+        "d.nrrd",
+        &nrrd_file(
+            "type: double\ndimension: 3\nsizes: 1 1 2\nencoding: ascii",
+            b"0.1 -2.5e-300",
+        ),
+    );
     assert_eq!(load_ok(&p).data, VoxelData::F64(vec![0.1, -2.5e-300]));
 
     // Bad ascii: not a number, not an integer, out of range, too few, too many.
@@ -417,7 +547,10 @@ fn ascii_encoding() {
     {
         let p = dir.write(
             &format!("bad{i}.nrrd"),
-            &nrrd_file("type: uint8\ndimension: 3\nsizes: 2 2 1\nencoding: ascii", data),
+            &nrrd_file(
+                "type: uint8\ndimension: 3\nsizes: 2 2 1\nencoding: ascii",
+                data,
+            ),
         );
         expect_load_err(&p, needle);
     }
@@ -462,7 +595,10 @@ fn spacings_and_space_directions() {
     let data = [0u8; 8];
     let p = dir.write(
         "s.nrrd",
-        &nrrd_file("type: uint8\ndimension: 3\nsizes: 2 2 2\nspacings: 0.5 0.25 2\nencoding: raw", &data),
+        &nrrd_file(
+            "type: uint8\ndimension: 3\nsizes: 2 2 2\nspacings: 0.5 0.25 2\nencoding: raw",
+            &data,
+        ),
     );
     assert_eq!(load_ok(&p).spacing, [0.5, 0.25, 2.0]);
     let p = dir.write(
@@ -498,11 +634,21 @@ fn spacings_and_space_directions() {
     assert_eq!(v.spacing, [1.0, 2.0, 3.5]);
     assert_eq!(v.data, VoxelData::U8(vec![1, 2, 3, 4, 5, 6, 7, 8]));
     // Zero, negative-by-direction is fine, but zero length is not.
-    let p = dir
-        .write("z.nrrd", &nrrd_file("type: uint8\ndimension: 3\nsizes: 2 2 2\nspacings: 1 0 1\nencoding: raw", &data));
+    let p = dir.write(
+        "z.nrrd",
+        &nrrd_file(
+            "type: uint8\ndimension: 3\nsizes: 2 2 2\nspacings: 1 0 1\nencoding: raw",
+            &data,
+        ),
+    );
     expect_load_err(&p, "spacing must be positive");
-    let p = dir
-        .write("n.nrrd", &nrrd_file("type: uint8\ndimension: 3\nsizes: 2 2 2\nspacings: 1 -2 1\nencoding: raw", &data));
+    let p = dir.write(
+        "n.nrrd",
+        &nrrd_file(
+            "type: uint8\ndimension: 3\nsizes: 2 2 2\nspacings: 1 -2 1\nencoding: raw",
+            &data,
+        ),
+    );
     assert_eq!(load_ok(&p).spacing, [1.0, 2.0, 1.0]);
 }
 
@@ -513,7 +659,11 @@ fn write_round_trip_gzip_and_raw() {
         let (data, _, _) = typed_values(ty);
         let vol = Volume::new("orig", [2, 2, 2], [0.5, 1.25, 3.0], data);
         for gz in [false, true] {
-            let p = dir.path(&format!("rt_{}_{}.nrrd", ty.nrrd_name(), if gz { "gz" } else { "raw" }));
+            let p = dir.path(&format!(
+                "rt_{}_{}.nrrd",
+                ty.nrrd_name(),
+                if gz { "gz" } else { "raw" }
+            ));
             nrrd::write(&p, &vol, gz).unwrap();
             let back = load_ok(&p);
             assert_eq!(back.dims, vol.dims);
@@ -523,9 +673,12 @@ fn write_round_trip_gzip_and_raw() {
         }
     }
     // A bigger one with awkward spacing.
-    let vol = Volume::from_f32("f", [17, 9, 5], [0.1, 1.0 / 3.0, 2.4933155080213902], |i, j, k| {
-        (i as f32).sin() * 100.0 + j as f32 - k as f32 * 0.5
-    });
+    let vol = Volume::from_f32(
+        "f",
+        [17, 9, 5],
+        [0.1, 1.0 / 3.0, 2.4933155080213902],
+        |i, j, k| (i as f32).sin() * 100.0 + j as f32 - k as f32 * 0.5,
+    );
     for gz in [false, true] {
         let p = dir.path(&format!("f_{gz}.nrrd"));
         nrrd::write(&p, &vol, gz).unwrap();
@@ -552,8 +705,10 @@ fn missing_file() {
 #[test]
 fn not_nrrd() {
     let dir = TempDir::new("notnrrd");
-    let png: &[u8] =
-        &[0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n', 0, 0, 0, 13, b'I', b'H', b'D', b'R', 0, 0, 0, 1];
+    let png: &[u8] = &[
+        0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n', 0, 0, 0, 13, b'I', b'H', b'D', b'R', 0,
+        0, 0, 1,
+    ];
     for (name, bytes, needle) in [
         ("image.nrrd", png, "not a NRRD file"),
         ("image.png", png, "unknown volume format"),
@@ -632,7 +787,10 @@ fn bad_header_fields() {
         expect_load_err(&p, needle);
     }
     // No empty line ending the header and no data file.
-    let p = dir.write("noend.nrrd", b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 4 4\nencoding: raw\n");
+    let p = dir.write(
+        "noend.nrrd",
+        b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 4 4\nencoding: raw\n",
+    );
     expect_load_err(&p, "no empty line");
     // A header line that is not text.
     let p = dir.write("binary.nrrd", b"NRRD0004\ntype: \xff\xfe\ndimension: 3\n\n");
@@ -640,13 +798,19 @@ fn bad_header_fields() {
     // Line skip past the end of the data.
     let p = dir.write(
         "skipend.nrrd",
-        &nrrd_file("type: uint8\ndimension: 3\nsizes: 2 2 2\nline skip: 3\nencoding: raw", b"ab\ncd"),
+        &nrrd_file(
+            "type: uint8\ndimension: 3\nsizes: 2 2 2\nline skip: 3\nencoding: raw",
+            b"ab\ncd",
+        ),
     );
     expect_load_err(&p, "line skip 3");
     // Byte skip past the end of the data.
     let p = dir.write(
         "byteend.nrrd",
-        &nrrd_file("type: uint8\ndimension: 3\nsizes: 2 2 2\nbyte skip: 100\nencoding: raw", &[0; 8]),
+        &nrrd_file(
+            "type: uint8\ndimension: 3\nsizes: 2 2 2\nbyte skip: 100\nencoding: raw",
+            &[0; 8],
+        ),
     );
     expect_load_err(&p, "past the end");
 }
@@ -657,10 +821,16 @@ fn truncated_and_oversized_raw_data() {
     let fields = "type: uint8\ndimension: 3\nsizes: 4 4 4\nencoding: raw";
     let p = dir.write("short.nrrd", &nrrd_file(fields, &[1u8; 63]));
     let msg = expect_load_err(&p, "truncated");
-    assert!(msg.contains("64") && msg.contains("63"), "should give both byte counts: {msg}");
+    assert!(
+        msg.contains("64") && msg.contains("63"),
+        "should give both byte counts: {msg}"
+    );
     let p = dir.write("long.nrrd", &nrrd_file(fields, &[1u8; 65]));
     let msg = expect_load_err(&p, "does not match the sizes");
-    assert!(msg.contains("64") && msg.contains("65"), "should give both byte counts: {msg}");
+    assert!(
+        msg.contains("64") && msg.contains("65"),
+        "should give both byte counts: {msg}"
+    );
     // Detached data file too short: the error names the data file.
     let data = dir.write("short.raw", &[0u8; 10]);
     let h = dir.write(
@@ -671,7 +841,10 @@ fn truncated_and_oversized_raw_data() {
     // byte skip -1: data at the end, too short.
     let p = dir.write(
         "tail.nrrd",
-        &nrrd_file("type: uint8\ndimension: 3\nsizes: 4 4 4\nbyte skip: -1\nencoding: raw", &[0; 10]),
+        &nrrd_file(
+            "type: uint8\ndimension: 3\nsizes: 4 4 4\nbyte skip: -1\nencoding: raw",
+            &[0; 10],
+        ),
     );
     expect_load_err(&p, "truncated");
     // ... and long enough: the last 8 bytes.
@@ -679,9 +852,15 @@ fn truncated_and_oversized_raw_data() {
     data.extend_from_slice(&[1, 2, 3, 4, 5, 6, 7, 8]);
     let p = dir.write(
         "tail2.nrrd",
-        &nrrd_file("type: uint8\ndimension: 3\nsizes: 2 2 2\nbyte skip: -1\nencoding: raw", &data),
+        &nrrd_file(
+            "type: uint8\ndimension: 3\nsizes: 2 2 2\nbyte skip: -1\nencoding: raw",
+            &data,
+        ),
     );
-    assert_eq!(load_ok(&p).data, VoxelData::U8(vec![1, 2, 3, 4, 5, 6, 7, 8]));
+    assert_eq!(
+        load_ok(&p).data,
+        VoxelData::U8(vec![1, 2, 3, 4, 5, 6, 7, 8])
+    );
 }
 
 #[test]
@@ -695,9 +874,12 @@ fn truncated_corrupt_and_oversized_gzip() {
     let p = dir.write("ok.nrrd", &nrrd_file(fields, &gz));
     assert_eq!(load_ok(&p).data, VoxelData::U8(voxels.clone()));
     // Cut in the middle of the deflate data, and just before the trailer.
-    for (name, cut) in
-        [("half.nrrd", gz.len() / 2), ("notrailer.nrrd", gz.len() - 8), ("headeronly.nrrd", 10), ("fewbytes.nrrd", 3)]
-    {
+    for (name, cut) in [
+        ("half.nrrd", gz.len() / 2),
+        ("notrailer.nrrd", gz.len() - 8),
+        ("headeronly.nrrd", 10),
+        ("fewbytes.nrrd", 3),
+    ] {
         let p = dir.write(name, &nrrd_file(fields, &gz[..cut]));
         let msg = expect_load_err(&p, "");
         assert!(
@@ -726,8 +908,13 @@ fn truncated_corrupt_and_oversized_gzip() {
     expect_load_err(&p, "truncated");
     // Zeros compress ~1000:1; a stream of 1 MiB of zeros is about 1 kB and must still read.
     let zeros = vec![0u8; 1 << 20];
-    let p = dir
-        .write("zeros.nrrd", &nrrd_file("type: uint8\ndimension: 3\nsizes: 128 128 64\nencoding: gzip", &gzip(&zeros)));
+    let p = dir.write(
+        "zeros.nrrd",
+        &nrrd_file(
+            "type: uint8\ndimension: 3\nsizes: 128 128 64\nencoding: gzip",
+            &gzip(&zeros),
+        ),
+    );
     assert_eq!(load_ok(&p).voxel_count(), 1 << 20);
 }
 
@@ -737,13 +924,26 @@ fn huge_sizes_in_a_small_file_fail_fast() {
     let raw_fields = "type: uint8\ndimension: 3\nsizes: 100000 100000 100000\nencoding: raw";
     let gz_fields = "type: uint8\ndimension: 3\nsizes: 100000 100000 100000\nencoding: gzip";
     let ascii_fields = "type: float\ndimension: 3\nsizes: 100000 100000 100000\nencoding: ascii";
-    let int_fields = "type: int32\ndimension: 3\nsizes: 100000 100000 100000\nendian: little\nencoding: raw";
+    let int_fields =
+        "type: int32\ndimension: 3\nsizes: 100000 100000 100000\nendian: little\nencoding: raw";
     let cases = [
         ("raw.nrrd", nrrd_file(raw_fields, &[0u8; 1000]), "truncated"),
         ("int.nrrd", nrrd_file(int_fields, &[0u8; 1000]), "truncated"),
-        ("gzip.nrrd", nrrd_file(gz_fields, &gzip(&noise(1000, 5))), "gzip"),
-        ("gzipzeros.nrrd", nrrd_file(gz_fields, &gzip(&[0u8; 100_000])), "gzip"),
-        ("ascii.nrrd", nrrd_file(ascii_fields, "1 2 3\n".repeat(150).as_bytes()), "truncated"),
+        (
+            "gzip.nrrd",
+            nrrd_file(gz_fields, &gzip(&noise(1000, 5))),
+            "gzip",
+        ),
+        (
+            "gzipzeros.nrrd",
+            nrrd_file(gz_fields, &gzip(&[0u8; 100_000])),
+            "gzip",
+        ),
+        (
+            "ascii.nrrd",
+            nrrd_file(ascii_fields, "1 2 3\n".repeat(150).as_bytes()),
+            "truncated",
+        ),
     ];
     for (name, bytes, needle) in cases {
         assert!(bytes.len() < 2000, "{name} should be a small file");
@@ -751,7 +951,10 @@ fn huge_sizes_in_a_small_file_fail_fast() {
         let t = Instant::now();
         expect_load_err(&p, needle);
         let took = t.elapsed();
-        assert!(took < Duration::from_secs(1), "{name}: took {took:?} to reject");
+        assert!(
+            took < Duration::from_secs(1),
+            "{name}: took {took:?} to reject"
+        );
     }
     // The same with a detached header.
     dir.write("huge.raw", &[0u8; 1000]);
@@ -767,12 +970,17 @@ fn huge_sizes_in_a_small_file_fail_fast() {
 #[test]
 fn missing_data_file_for_nhdr() {
     let dir = TempDir::new("nodata");
-    let h = dir
-        .write("lost.nhdr", b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: lost.raw\n");
+    let h = dir.write(
+        "lost.nhdr",
+        b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: lost.raw\n",
+    );
     let msg = expect_err_with(&dir.path("lost.raw"), "no such file", || formats::load(&h));
     assert!(msg.contains("lost.raw"), "{msg}");
     // An empty 'data file' must name the header, not an empty path or the folder.
-    let h = dir.write("empty.nhdr", b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: \n");
+    let h = dir.write(
+        "empty.nhdr",
+        b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: \n",
+    );
     expect_load_err(&h, "'data file' is empty");
     let p = dir.write(
         "empty.nrrd",
@@ -786,24 +994,45 @@ fn one_two_and_four_dimensional_headers() {
     let dir = TempDir::new("dims");
     let p = dir.write(
         "img.nrrd",
-        &nrrd_file("type: uint8\ndimension: 2\nsizes: 3 2\nspacings: 0.5 2\nencoding: raw", &[0, 1, 2, 3, 4, 5]),
+        &nrrd_file(
+            "type: uint8\ndimension: 2\nsizes: 3 2\nspacings: 0.5 2\nencoding: raw",
+            &[0, 1, 2, 3, 4, 5],
+        ),
     );
     let v = load_ok(&p);
     assert_eq!(v.dims, [3, 2, 1]);
     assert_eq!(v.spacing, [0.5, 2.0, 1.0]);
     assert_eq!(v.value(2, 1, 0), 5.0);
-    let p = dir.write("line.nrrd", &nrrd_file("type: uint8\ndimension: 1\nsizes: 5\nencoding: raw", &[9, 8, 7, 6, 5]));
+    let p = dir.write(
+        "line.nrrd",
+        &nrrd_file(
+            "type: uint8\ndimension: 1\nsizes: 5\nencoding: raw",
+            &[9, 8, 7, 6, 5],
+        ),
+    );
     assert_eq!(load_ok(&p).dims, [5, 1, 1]);
     // NaN spacing means "unknown": 1.
     let p = dir.write(
         "nan.nrrd",
-        &nrrd_file("type: uint8\ndimension: 3\nsizes: 1 1 2\nspacings: nan 2 NaN\nencoding: raw", &[0, 0]),
+        &nrrd_file(
+            "type: uint8\ndimension: 3\nsizes: 1 1 2\nspacings: nan 2 NaN\nencoding: raw",
+            &[0, 0],
+        ),
     );
     assert_eq!(load_ok(&p).spacing, [1.0, 2.0, 1.0]);
     // Vector data (a leading axis longer than 1) is not a scalar volume.
-    let p = dir.write("vec.nrrd", &nrrd_file("type: uint8\ndimension: 4\nsizes: 3 2 2 2\nencoding: raw", &[0; 24]));
+    let p = dir.write(
+        "vec.nrrd",
+        &nrrd_file(
+            "type: uint8\ndimension: 4\nsizes: 3 2 2 2\nencoding: raw",
+            &[0; 24],
+        ),
+    );
     expect_load_err(&p, "dimension 4 is not supported");
-    let p = dir.write("dim0.nrrd", &nrrd_file("type: uint8\ndimension: 0\nsizes: 1\nencoding: raw", &[0]));
+    let p = dir.write(
+        "dim0.nrrd",
+        &nrrd_file("type: uint8\ndimension: 0\nsizes: 1\nencoding: raw", &[0]),
+    );
     expect_load_err(&p, "");
 }
 
@@ -834,7 +1063,10 @@ fn raw_u16_big_endian_with_offset() {
         let (want, le, be) = typed_values(ty);
         for (big, bytes) in [(false, &le), (true, &be)] {
             let p = dir.write(&format!("{}_{big}.raw", ty.short_name()), bytes);
-            let spec = RawSpec { big_endian: big, ..RawSpec::new([2, 2, 2], ty) };
+            let spec = RawSpec {
+                big_endian: big,
+                ..RawSpec::new([2, 2, 2], ty)
+            };
             let v = raw::read(&p, &spec).unwrap();
             assert_same_voxels(&v.data, &want, &format!("raw {ty} big={big}"));
         }
@@ -844,14 +1076,23 @@ fn raw_u16_big_endian_with_offset() {
 #[test]
 fn raw_wrong_length() {
     let dir = TempDir::new("rawlen2");
-    let spec = RawSpec { offset: 4, ..RawSpec::new([4, 3, 2], ScalarType::I16) };
+    let spec = RawSpec {
+        offset: 4,
+        ..RawSpec::new([4, 3, 2], ScalarType::I16)
+    };
     // Needs 4 + 4·3·2·2 = 52 bytes.
     let p = dir.write("short.raw", &[0u8; 51]);
     let msg = expect_err_with(&p, "too short", || raw::read(&p, &spec));
-    assert!(msg.contains("52") && msg.contains("51"), "should give both byte counts: {msg}");
+    assert!(
+        msg.contains("52") && msg.contains("51"),
+        "should give both byte counts: {msg}"
+    );
     let p = dir.write("long.raw", &[0u8; 53]);
     let msg = expect_err_with(&p, "too long", || raw::read(&p, &spec));
-    assert!(msg.contains("52") && msg.contains("53"), "should give both byte counts: {msg}");
+    assert!(
+        msg.contains("52") && msg.contains("53"),
+        "should give both byte counts: {msg}"
+    );
     let p = dir.write("exact.raw", &[0u8; 52]);
     assert_eq!(raw::read(&p, &spec).unwrap().voxel_count(), 24);
     // Huge dims, small file: an error, fast.
@@ -861,11 +1102,16 @@ fn raw_wrong_length() {
     assert!(msg.contains("4000000000000000"), "{msg}");
     assert!(t.elapsed() < Duration::from_secs(1));
     // Offset that overflows with the data size.
-    let spec = RawSpec { offset: u64::MAX - 2, ..RawSpec::new([2, 2, 2], ScalarType::U8) };
+    let spec = RawSpec {
+        offset: u64::MAX - 2,
+        ..RawSpec::new([2, 2, 2], ScalarType::U8)
+    };
     expect_err_with(&p, "too short", || raw::read(&p, &spec));
     // A missing file.
     let p = dir.path("nosuch.raw");
-    expect_err_with(&p, "no such file", || raw::read(&p, &RawSpec::new([2, 2, 2], ScalarType::U8)));
+    expect_err_with(&p, "no such file", || {
+        raw::read(&p, &RawSpec::new([2, 2, 2], ScalarType::U8))
+    });
 }
 
 #[test]
@@ -873,12 +1119,17 @@ fn raw_bad_dims_and_spacing() {
     let dir = TempDir::new("rawspec");
     let p = dir.write("v.raw", &[0u8; 8]);
     for dims in [[0, 2, 2], [2, 0, 2], [2, 2, 0]] {
-        expect_err_with(&p, "sizes must be positive", || raw::read(&p, &RawSpec::new(dims, ScalarType::U8)));
+        expect_err_with(&p, "sizes must be positive", || {
+            raw::read(&p, &RawSpec::new(dims, ScalarType::U8))
+        });
     }
     let spec = RawSpec::new([u64::MAX, 2, 2], ScalarType::U8);
     expect_err_with(&p, "overflows", || raw::read(&p, &spec));
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-        let spec = RawSpec { spacing: [1.0, bad, 1.0], ..RawSpec::new([2, 2, 2], ScalarType::U8) };
+        let spec = RawSpec {
+            spacing: [1.0, bad, 1.0],
+            ..RawSpec::new([2, 2, 2], ScalarType::U8)
+        };
         expect_err_with(&p, "spacing must be positive", || raw::read(&p, &spec));
     }
 }
@@ -903,7 +1154,13 @@ fn gzip_members_and_a_trailing_newline() {
 #[test]
 fn ascii_float_out_of_range_is_an_error() {
     let dir = TempDir::new("ascii-range");
-    let p = dir.write("big.nrrd", &nrrd_file("type: float\ndimension: 3\nsizes: 2 1 1\nencoding: ascii", b"1 1e300\n"));
+    let p = dir.write(
+        "big.nrrd",
+        &nrrd_file(
+            "type: float\ndimension: 3\nsizes: 2 1 1\nencoding: ascii",
+            b"1 1e300\n",
+        ),
+    );
     let e = formats::load(&p).unwrap_err().to_string();
     assert!(e.contains("big.nrrd") && e.contains("does not fit"), "{e}");
 }

@@ -7,8 +7,8 @@
 //! reads only values in that range: the image is the same as without
 //! skipping, and tests check it.
 
-use rayon::prelude::*;
 use crate::sampler::{clamp, floor_index};
+use rayon::prelude::*;
 use voxray_core::math::WindowMap;
 use voxray_core::{with_voxels, Scalar, ScalarType, Vec3, Volume};
 
@@ -38,16 +38,29 @@ impl Blocks {
             (0..count[2]).into_par_iter().map(|bz| slab_ranges(v, dims, count, bz)).collect()
         });
         let n = count[0] * count[1] * count[2];
-        let (mut min, mut max, mut zero) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        let (mut min, mut max, mut zero) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
         for (lo, hi, z) in per_slab.into_iter().flatten() {
             // Integers up to 16 bits are exact in f32, and so is their
             // trilinear interpolation's range; other types get a margin.
-            let m = if exact { 0.0 } else { 1e-6 * lo.abs().max(hi.abs()) + f32::MIN_POSITIVE };
+            let m = if exact {
+                0.0
+            } else {
+                1e-6 * lo.abs().max(hi.abs()) + f32::MIN_POSITIVE
+            };
             min.push(lo - m);
             max.push(hi + m);
             zero.push(z);
         }
-        Blocks { count, min, max, zero }
+        Blocks {
+            count,
+            min,
+            max,
+            zero,
+        }
     }
 
     /// The block holding index-space point `p`: its coordinates and linear index.
@@ -55,7 +68,8 @@ impl Blocks {
     pub fn locate(&self, p: Vec3) -> ([usize; 3], usize) {
         // Positions lie in the box up to rounding; the clamp keeps the index
         // conversion in range for any input.
-        let at = |v: f32, axis: usize| (floor_index(clamp(v, 1.0e7)) / BLOCK).min(self.count[axis] - 1);
+        let at =
+            |v: f32, axis: usize| (floor_index(clamp(v, 1.0e7)) / BLOCK).min(self.count[axis] - 1);
         let b = [at(p.x, 0), at(p.y, 1), at(p.z, 2)];
         (b, b[0] + self.count[0] * (b[1] + self.count[1] * b[2]))
     }
@@ -158,11 +172,21 @@ impl Dda {
 }
 
 /// Ranges of the blocks in one z-slab of blocks.
-fn slab_ranges<T: Scalar>(v: &[T], dims: [usize; 3], count: [usize; 3], bz: usize) -> Vec<(f32, f32, bool)> {
+fn slab_ranges<T: Scalar>(
+    v: &[T],
+    dims: [usize; 3],
+    count: [usize; 3],
+    bz: usize,
+) -> Vec<(f32, f32, bool)> {
     // The block's cells plus an apron of one voxel: any sample within a voxel
     // of the block reads only these, so a ray's samples can be assigned to
     // blocks by distance along the ray, with no exact test per sample.
-    let span = |b: usize, axis: usize| ((b * BLOCK).saturating_sub(1), ((b + 1) * BLOCK + 1).min(dims[axis] - 1));
+    let span = |b: usize, axis: usize| {
+        (
+            (b * BLOCK).saturating_sub(1),
+            ((b + 1) * BLOCK + 1).min(dims[axis] - 1),
+        )
+    };
     let mut out = Vec::with_capacity(count[0] * count[1]);
     let (z0, z1) = span(bz, 2);
     for by in 0..count[1] {

@@ -9,8 +9,12 @@ use blocks::{Blocks, Dda};
 use rayon::prelude::*;
 use sampler::{gradient, Grid, Point, Sampler};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use voxray_core::math::{jitter_fraction, ray_box, table_lookup, window_unit, RaySegments, WindowMap};
-use voxray_core::{with_voxels, Camera, Image, Mode, RenderSettings, Resolved, Result, Vec3, Volume};
+use voxray_core::math::{
+    jitter_fraction, ray_box, table_lookup, window_unit, RaySegments, WindowMap,
+};
+use voxray_core::{
+    with_voxels, Camera, Image, Mode, RenderSettings, Resolved, Result, Vec3, Volume,
+};
 
 /// Tile edge in pixels: neighbouring rays read neighbouring voxels.
 const TILE: u32 = 16;
@@ -49,10 +53,19 @@ pub struct CpuRenderer<'a> {
 
 impl<'a> CpuRenderer<'a> {
     pub fn new(volume: &'a Volume) -> Self {
-        CpuRenderer { volume, blocks: Blocks::new(volume) }
+        CpuRenderer {
+            volume,
+            blocks: Blocks::new(volume),
+        }
     }
 
-    pub fn render(&self, settings: &RenderSettings, camera: &Camera, width: u32, height: u32) -> Result<Rendered> {
+    pub fn render(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<Rendered> {
         self.render_with_progress(settings, camera, width, height, &|_, _| {})
     }
 
@@ -66,7 +79,9 @@ impl<'a> CpuRenderer<'a> {
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<Rendered> {
         if width == 0 || height == 0 {
-            return Err(voxray_core::Error::invalid(format!("image size must be positive, got {width}×{height}")));
+            return Err(voxray_core::Error::invalid(format!(
+                "image size must be positive, got {width}×{height}"
+            )));
         }
         let r = settings.resolve(self.volume)?;
         let dims = self.volume.dims;
@@ -89,7 +104,9 @@ impl<'a> CpuRenderer<'a> {
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Rendered {
         let transparent = match (r.mode, r.window) {
-            (Mode::Composite, Some(w)) if r.empty_space_skipping => self.blocks.transparent_mask(&r.table, w),
+            (Mode::Composite, Some(w)) if r.empty_space_skipping => {
+                self.blocks.transparent_mask(&r.table, w)
+            }
             _ => Vec::new(),
         };
         let ctx = RayContext::new(self.volume, &self.blocks, &transparent, r, sampler);
@@ -133,7 +150,13 @@ impl<'a> CpuRenderer<'a> {
 
 /// Renders one frame (builds the empty-space blocks each call; keep a
 /// `CpuRenderer` for several frames of one volume).
-pub fn render(volume: &Volume, settings: &RenderSettings, camera: &Camera, width: u32, height: u32) -> Result<Rendered> {
+pub fn render(
+    volume: &Volume,
+    settings: &RenderSettings,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+) -> Result<Rendered> {
     CpuRenderer::new(volume).render(settings, camera, width, height)
 }
 
@@ -141,11 +164,20 @@ pub fn render(volume: &Volume, settings: &RenderSettings, camera: &Camera, width
 /// window (by default 0 to the image's largest integral) maps them to grey.
 fn finish_xray(image: &mut Image, r: &Resolved) {
     let (lo, hi) = r.window.unwrap_or_else(|| {
-        let max = image.pixels.iter().filter(|p| p[3] > 0.0).map(|p| p[0]).fold(0.0f32, f32::max);
+        let max = image
+            .pixels
+            .iter()
+            .filter(|p| p[3] > 0.0)
+            .map(|p| p[0])
+            .fold(0.0f32, f32::max);
         (0.0, max)
     });
     for p in image.pixels.iter_mut() {
-        *p = if p[3] > 0.0 { r.value_color(window_unit(p[0], lo, hi)) } else { r.background_pixel() };
+        *p = if p[3] > 0.0 {
+            r.value_color(window_unit(p[0], lo, hi))
+        } else {
+            r.background_pixel()
+        };
     }
 }
 
@@ -189,7 +221,13 @@ struct RayContext<'a, S> {
 }
 
 impl<'a, S: Sampler> RayContext<'a, S> {
-    fn new(volume: &Volume, blocks: &'a Blocks, transparent: &'a [bool], r: &'a Resolved, sampler: &'a S) -> Self {
+    fn new(
+        volume: &Volume,
+        blocks: &'a Blocks,
+        transparent: &'a [bool],
+        r: &'a Resolved,
+        sampler: &'a S,
+    ) -> Self {
         let sp = volume.spacing_vec();
         RayContext {
             sampler,
@@ -212,7 +250,11 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         let seg = RaySegments::new(t0, t1, self.r.step * self.unit, offset);
         stats.rays += 1;
         stats.samples += seg.count as u64;
-        let ray = IndexRay::new(o.mul_elem(self.inv_spacing), d.mul_elem(self.inv_spacing), &seg);
+        let ray = IndexRay::new(
+            o.mul_elem(self.inv_spacing),
+            d.mul_elem(self.inv_spacing),
+            &seg,
+        );
         match self.r.mode {
             Mode::Xray => self.xray(&seg, &ray, stats),
             Mode::Mip | Mode::Minip => self.extremum(&seg, &ray, stats),
@@ -243,7 +285,13 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             // (and the stretch has not passed the last sample).
             let mut t_out = dda.exit();
             let mut inside = dda.advance();
-            while inside && t_out <= t_last && op.skippable(dda.index()) == skipping {
+            // An op whose verdicts change as it takes samples (mip, iso) is
+            // asked again after each block it takes.
+            while inside
+                && t_out <= t_last
+                && (skipping || O::STATIC)
+                && op.skippable(dda.index()) == skipping
+            {
                 t_out = dda.exit();
                 inside = dda.advance();
             }
@@ -273,14 +321,25 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 // Rounding at the far face: take what is left without skipping.
                 return evaluated + self.run(seg, ray, k, n, op).1;
             }
-            skipping = !skipping;
+            skipping = if O::STATIC {
+                !skipping
+            } else {
+                op.skippable(dda.index())
+            };
         }
     }
 
     /// Takes samples `k..end` through `op`; returns where it stopped (`end`
     /// unless `op` ended the ray) and how many it took.
     #[inline(always)]
-    fn run<O: RayOp>(&self, seg: &RaySegments, ray: &IndexRay, mut k: u32, end: u32, op: &mut O) -> (u32, u64) {
+    fn run<O: RayOp>(
+        &self,
+        seg: &RaySegments,
+        ray: &IndexRay,
+        mut k: u32,
+        end: u32,
+        op: &mut O,
+    ) -> (u32, u64) {
         let start = k;
         let full_end = end.min(seg.count - 1);
         while k < full_end {
@@ -302,7 +361,12 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     }
 
     fn xray(&self, seg: &RaySegments, ray: &IndexRay, stats: &mut Stats) -> [f32; 4] {
-        let mut op = XrayOp { ctx: self, full: 0.0, last: 0.0, count: seg.count };
+        let mut op = XrayOp {
+            ctx: self,
+            full: 0.0,
+            last: 0.0,
+            count: seg.count,
+        };
         stats.evaluated += self.march(seg, ray, self.r.empty_space_skipping, &mut op);
         // Riemann sum in data units × voxel units: full segments weigh one
         // step, the last its own length.
@@ -313,19 +377,40 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     fn extremum(&self, seg: &RaySegments, ray: &IndexRay, stats: &mut Stats) -> [f32; 4] {
         let max_mode = self.r.mode == Mode::Mip;
         let (lo, hi) = self.r.clip_range;
-        let best = if max_mode { f32::NEG_INFINITY } else { f32::INFINITY };
-        let mut op = ExtremumOp { ctx: self, max_mode, lo, hi, best };
+        let best = if max_mode {
+            f32::NEG_INFINITY
+        } else {
+            f32::INFINITY
+        };
+        let mut op = ExtremumOp {
+            ctx: self,
+            max_mode,
+            lo,
+            hi,
+            best,
+        };
         stats.evaluated += self.march(seg, ray, self.r.empty_space_skipping, &mut op);
         let (wlo, whi) = self.r.window.unwrap_or((0.0, 1.0));
         // No sample in the clip range: the ray shows the bottom of the window.
-        let t = if op.best.is_finite() { window_unit(op.best, wlo, whi) } else { 0.0 };
+        let t = if op.best.is_finite() {
+            window_unit(op.best, wlo, whi)
+        } else {
+            0.0
+        };
         self.r.value_color(t)
     }
 
     fn composite(&self, seg: &RaySegments, ray: &IndexRay, d: Vec3, stats: &mut Stats) -> [f32; 4] {
         let r = self.r;
         let (lo, hi) = r.window.unwrap_or((0.0, 1.0));
-        let mut op = CompositeOp { ctx: self, map: WindowMap::new(lo, hi), seg, d, rgb: [0.0; 3], acc: 0.0 };
+        let mut op = CompositeOp {
+            ctx: self,
+            map: WindowMap::new(lo, hi),
+            seg,
+            d,
+            rgb: [0.0; 3],
+            acc: 0.0,
+        };
         let skip = r.empty_space_skipping && !self.transparent.is_empty();
         stats.evaluated += self.march(seg, ray, skip, &mut op);
         let (bg, t) = (r.background, 1.0 - op.acc);
@@ -338,7 +423,14 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     }
 
     fn iso(&self, seg: &RaySegments, ray: &IndexRay, d: Vec3, stats: &mut Stats) -> [f32; 4] {
-        let mut op = IsoOp { ctx: self, seg, ray, d, prev: None, hit: None };
+        let mut op = IsoOp {
+            ctx: self,
+            seg,
+            ray,
+            d,
+            prev: None,
+            hit: None,
+        };
         stats.evaluated += self.march(seg, ray, self.r.empty_space_skipping, &mut op);
         op.hit.unwrap_or_else(|| self.r.background_pixel())
     }
@@ -358,7 +450,10 @@ fn lookup(table: &[[f32; 4]; 256], x: f32) -> [f32; 4] {
         let p = table.as_ptr().add(i as usize) as *const f32;
         let (a, b) = (_mm_loadu_ps(p), _mm_loadu_ps(p.add(4)));
         let mut out = [0.0f32; 4];
-        _mm_storeu_ps(out.as_mut_ptr(), _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(b, a), f)));
+        _mm_storeu_ps(
+            out.as_mut_ptr(),
+            _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(b, a), f)),
+        );
         out
     }
     #[cfg(not(target_arch = "x86_64"))]
@@ -368,7 +463,10 @@ fn lookup(table: &[[f32; 4]; 256], x: f32) -> [f32; 4] {
 /// Where a linearly interpolated table can have opacity: strictly between
 /// the entry before the first opaque one and the entry after the last.
 fn opaque_stretch(table: &[[f32; 4]; 256]) -> (f32, f32) {
-    match (table.iter().position(|e| e[3] > 0.0), table.iter().rposition(|e| e[3] > 0.0)) {
+    match (
+        table.iter().position(|e| e[3] > 0.0),
+        table.iter().rposition(|e| e[3] > 0.0),
+    ) {
         (Some(first), Some(last)) => (first as f32 - 1.0, last as f32 + 1.0),
         _ => (f32::INFINITY, f32::NEG_INFINITY),
     }
@@ -403,6 +501,8 @@ impl IndexRay {
 
 /// What a mode does with the samples of one ray; `RayContext::march` drives it.
 trait RayOp {
+    /// Whether `skippable` depends only on the block, not on the samples taken.
+    const STATIC: bool;
     /// Nothing in block `b` can change this ray's result from here on.
     fn skippable(&self, b: usize) -> bool;
     /// Takes sample `k` at index-space point `p`; false ends the ray.
@@ -421,6 +521,7 @@ struct XrayOp<'c, 'a, S> {
 }
 
 impl<S: Sampler> RayOp for XrayOp<'_, '_, S> {
+    const STATIC: bool = true;
     #[inline(always)]
     fn skippable(&self, b: usize) -> bool {
         self.ctx.blocks.zero[b]
@@ -447,6 +548,7 @@ struct ExtremumOp<'c, 'a, S> {
 }
 
 impl<S: Sampler> RayOp for ExtremumOp<'_, '_, S> {
+    const STATIC: bool = false;
     #[inline(always)]
     fn skippable(&self, b: usize) -> bool {
         let blocks = self.ctx.blocks;
@@ -457,7 +559,14 @@ impl<S: Sampler> RayOp for ExtremumOp<'_, '_, S> {
     #[inline(always)]
     fn visit(&mut self, _k: u32, p: Point) -> bool {
         let v = self.ctx.sampler.sample_at(p);
-        if v >= self.lo && v <= self.hi && (if self.max_mode { v > self.best } else { v < self.best }) {
+        if v >= self.lo
+            && v <= self.hi
+            && (if self.max_mode {
+                v > self.best
+            } else {
+                v < self.best
+            })
+        {
             self.best = v;
         }
         true
@@ -476,6 +585,7 @@ struct CompositeOp<'c, 'a, S> {
 }
 
 impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
+    const STATIC: bool = true;
     #[inline(always)]
     fn skippable(&self, b: usize) -> bool {
         self.ctx.transparent[b]
@@ -504,7 +614,11 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
             a = 1.0 - (1.0 - a).powf(self.seg.last / self.seg.dt);
         }
         let c = if r.shade {
-            r.phong.shade([e[0], e[1], e[2]], gradient(ctx.sampler, p.vec3(), ctx.inv_two_spacing), self.d)
+            r.phong.shade(
+                [e[0], e[1], e[2]],
+                gradient(ctx.sampler, p.vec3(), ctx.inv_two_spacing),
+                self.d,
+            )
         } else {
             [e[0], e[1], e[2]]
         };
@@ -528,6 +642,7 @@ struct IsoOp<'c, 'a, S> {
 }
 
 impl<S: Sampler> RayOp for IsoOp<'_, '_, S> {
+    const STATIC: bool = false;
     #[inline(always)]
     fn skippable(&self, b: usize) -> bool {
         // Every value of the block lies on the side of the isovalue the ray is on.
@@ -565,7 +680,12 @@ impl<S: Sampler> RayOp for IsoOp<'_, '_, S> {
                 let hit = self.ray.at(0.5 * (a + b));
                 let g = gradient(ctx.sampler, hit, ctx.inv_two_spacing);
                 let c = ctx.r.phong.shade(ctx.r.iso_color, g, self.d);
-                self.hit = Some([c[0].clamp(0.0, 1.0), c[1].clamp(0.0, 1.0), c[2].clamp(0.0, 1.0), 1.0]);
+                self.hit = Some([
+                    c[0].clamp(0.0, 1.0),
+                    c[1].clamp(0.0, 1.0),
+                    c[2].clamp(0.0, 1.0),
+                    1.0,
+                ]);
                 false
             }
             _ => {
@@ -583,7 +703,11 @@ mod tests {
         let t = voxray_core::tf::preset("viridis").unwrap().bake();
         for i in 0..=25500 {
             let x = i as f32 / 100.0;
-            assert_eq!(super::lookup(&t, x), voxray_core::math::table_lookup(&t, x), "{x}");
+            assert_eq!(
+                super::lookup(&t, x),
+                voxray_core::math::table_lookup(&t, x),
+                "{x}"
+            );
         }
     }
 }

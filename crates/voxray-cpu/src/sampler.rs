@@ -31,7 +31,9 @@ impl Point {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: SSE2 is part of x86-64.
         unsafe {
-            Point { v: _mm_set_ps(0.0, p.z, p.y, p.x) }
+            Point {
+                v: _mm_set_ps(0.0, p.z, p.y, p.x),
+            }
         }
         #[cfg(not(target_arch = "x86_64"))]
         Point { v: p }
@@ -54,10 +56,14 @@ impl Point {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: SSE2 is part of x86-64.
         unsafe {
-            Point { v: _mm_add_ps(base.v, _mm_mul_ps(step.v, _mm_set1_ps(k))) }
+            Point {
+                v: _mm_add_ps(base.v, _mm_mul_ps(step.v, _mm_set1_ps(k))),
+            }
         }
         #[cfg(not(target_arch = "x86_64"))]
-        Point { v: base.v + step.v * k }
+        Point {
+            v: base.v + step.v * k,
+        }
     }
 }
 
@@ -96,9 +102,23 @@ impl<'a, T: CellLoad, const LINEAR: bool> Grid<'a, T, LINEAR> {
             max_cell: dims.map(|d| (d - 2) as i32),
             // SAFETY: SSE2 is part of x86-64.
             #[cfg(target_arch = "x86_64")]
-            max_v: unsafe { _mm_set_ps(0.0, (dims[2] - 1) as f32, (dims[1] - 1) as f32, (dims[0] - 1) as f32) },
+            max_v: unsafe {
+                _mm_set_ps(
+                    0.0,
+                    (dims[2] - 1) as f32,
+                    (dims[1] - 1) as f32,
+                    (dims[0] - 1) as f32,
+                )
+            },
             #[cfg(target_arch = "x86_64")]
-            limit_v: unsafe { _mm_set_ps(0.0, dims[2] as f32 - 1.5, dims[1] as f32 - 1.5, dims[0] as f32 - 1.5) },
+            limit_v: unsafe {
+                _mm_set_ps(
+                    0.0,
+                    dims[2] as f32 - 1.5,
+                    dims[1] as f32 - 1.5,
+                    dims[0] as f32 - 1.5,
+                )
+            },
         }
     }
 
@@ -166,7 +186,9 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
             let ix = floor_index(x + 0.5);
             let iy = floor_index(y + 0.5);
             let iz = floor_index(z + 0.5);
-            self.at(ix.min(self.dims[0] - 1) + iy.min(self.dims[1] - 1) * self.sy + iz.min(self.dims[2] - 1) * self.sz)
+            self.at(ix.min(self.dims[0] - 1)
+                + iy.min(self.dims[1] - 1) * self.sy
+                + iz.min(self.dims[2] - 1) * self.sz)
         }
     }
 }
@@ -341,10 +363,23 @@ mod tests {
                     (s % 10000) as f32 / 10000.0 * 8.0 - 0.5
                 };
                 let p = Vec3::new(r(), r() * 0.7, r() * 0.8);
-                assert_eq!(g.sample_sse(p).to_bits(), g.sample_scalar(p).to_bits(), "{p:?}");
+                assert_eq!(
+                    g.sample_sse(p).to_bits(),
+                    g.sample_scalar(p).to_bits(),
+                    "{p:?}"
+                );
             }
-            for p in [Vec3::new(6.0, 4.0, 5.0), Vec3::ZERO, Vec3::new(f32::NAN, 1.0, 1.0), Vec3::new(5.5, 3.5, 4.5)] {
-                assert_eq!(g.sample_sse(p).to_bits(), g.sample_scalar(p).to_bits(), "{p:?}");
+            for p in [
+                Vec3::new(6.0, 4.0, 5.0),
+                Vec3::ZERO,
+                Vec3::new(f32::NAN, 1.0, 1.0),
+                Vec3::new(5.5, 3.5, 4.5),
+            ] {
+                assert_eq!(
+                    g.sample_sse(p).to_bits(),
+                    g.sample_scalar(p).to_bits(),
+                    "{p:?}"
+                );
             }
         }
         check(|i| (i * 37 % 256) as u8);

@@ -1,18 +1,28 @@
 //! Scenes whose picture is known exactly, each at several step sizes.
 
 use voxray_core::tf::{ColorPoint, OpacityPoint, TransferFunction};
-use voxray_core::{synth, Camera, Image, Interpolation, Mode, Phong, Projection, RenderSettings, Vec3, View, Volume};
+use voxray_core::{
+    synth, Camera, Image, Interpolation, Mode, Phong, Projection, RenderSettings, Vec3, View,
+    Volume,
+};
 use voxray_cpu::render;
 
 const STEPS: [f32; 7] = [0.1, 0.25, 0.5, 0.7, 1.0, 2.0, 5.0];
 
 fn ortho(volume: &Volume, azimuth: f32, elevation: f32) -> Camera {
-    let view = View { azimuth, elevation, projection: Projection::Orthographic, ..View::default() };
+    let view = View {
+        azimuth,
+        elevation,
+        projection: Projection::Orthographic,
+        ..View::default()
+    };
     Camera::orbit(volume.box_size(), &view, 1.0)
 }
 
 fn hits(img: &Image) -> impl Iterator<Item = (u32, u32, [f32; 4])> + '_ {
-    (0..img.height).flat_map(move |y| (0..img.width).map(move |x| (x, y, img.get(x, y)))).filter(|p| p.2[3] > 0.0)
+    (0..img.height)
+        .flat_map(move |y| (0..img.width).map(move |x| (x, y, img.get(x, y))))
+        .filter(|p| p.2[3] > 0.0)
 }
 
 /// A transfer function of one colour and one opacity everywhere.
@@ -31,11 +41,20 @@ fn xray_of_a_constant_box_is_its_length() {
     let v = synth::constant([11, 21, 31], [1.0; 3], 2.0);
     for step in STEPS {
         for (az, integral) in [(0.0, 60.0), (90.0, 20.0)] {
-            let s = RenderSettings { mode: Mode::Xray, step, window: Some((0.0, 100.0)), ..Default::default() };
+            let s = RenderSettings {
+                mode: Mode::Xray,
+                step,
+                window: Some((0.0, 100.0)),
+                ..Default::default()
+            };
             let img = render(&v, &s, &ortho(&v, az, 0.0), 48, 48).unwrap().image;
             let mut n = 0;
             for (x, y, p) in hits(&img) {
-                assert!((p[0] - integral / 100.0).abs() < 2e-5, "step {step} az {az} pixel {x},{y}: {}", p[0] * 100.0);
+                assert!(
+                    (p[0] - integral / 100.0).abs() < 2e-5,
+                    "step {step} az {az} pixel {x},{y}: {}",
+                    p[0] * 100.0
+                );
                 n += 1;
             }
             assert!(n > 100, "the box is in view");
@@ -48,7 +67,12 @@ fn xray_step_is_in_units_of_the_smallest_spacing() {
     // Spacing 1,1,3: the box is 30 long in z, i.e. 30 unit steps of 1.
     let v = synth::constant([11, 11, 11], [1.0, 1.0, 3.0], 2.0);
     for step in [0.3, 1.0, 4.0] {
-        let s = RenderSettings { mode: Mode::Xray, step, window: Some((0.0, 100.0)), ..Default::default() };
+        let s = RenderSettings {
+            mode: Mode::Xray,
+            step,
+            window: Some((0.0, 100.0)),
+            ..Default::default()
+        };
         let img = render(&v, &s, &ortho(&v, 0.0, 0.0), 32, 32).unwrap().image;
         for (_, _, p) in hits(&img) {
             assert!((p[0] - 0.6).abs() < 2e-5, "step {step}: {}", p[0] * 100.0);
@@ -59,14 +83,19 @@ fn xray_step_is_in_units_of_the_smallest_spacing() {
 #[test]
 fn xray_default_window_is_zero_to_the_image_maximum() {
     let v = synth::constant([11, 21, 31], [1.0; 3], 2.0);
-    let s = RenderSettings { mode: Mode::Xray, ..Default::default() };
+    let s = RenderSettings {
+        mode: Mode::Xray,
+        ..Default::default()
+    };
     let img = render(&v, &s, &ortho(&v, 0.0, 0.0), 32, 32).unwrap().image;
     assert!(hits(&img).all(|(_, _, p)| (p[0] - 1.0).abs() < 1e-6 && p[3] == 1.0));
 }
 
 /// Value x (the voxel's x index) everywhere, plus 50 on the plateau 10 ≤ z ≤ 20.
 fn plateau() -> Volume {
-    Volume::from_f32("plateau", [21, 9, 31], [1.0; 3], |i, _, k| i as f32 + if (10..=20).contains(&k) { 50.0 } else { 0.0 })
+    Volume::from_f32("plateau", [21, 9, 31], [1.0; 3], |i, _, k| {
+        i as f32 + if (10..=20).contains(&k) { 50.0 } else { 0.0 }
+    })
 }
 
 #[test]
@@ -75,14 +104,23 @@ fn mip_and_minip_of_a_known_field() {
     let cam = ortho(&v, 0.0, 0.0);
     for step in [0.1, 0.5, 1.0, 2.0, 4.0] {
         for (mode, offset) in [(Mode::Mip, 50.0), (Mode::Minip, 0.0)] {
-            let s = RenderSettings { mode, step, window: Some((0.0, 100.0)), ..Default::default() };
+            let s = RenderSettings {
+                mode,
+                step,
+                window: Some((0.0, 100.0)),
+                ..Default::default()
+            };
             let img = render(&v, &s, &cam, 40, 40).unwrap().image;
             let mut n = 0;
             for (x, y, p) in hits(&img) {
                 // The ray's x in index space is the expected base value.
                 let (o, _) = cam.ray(x, y, 40, 40);
                 let expected = (o.x + offset) / 100.0;
-                assert!((p[0] - expected).abs() < 1e-4, "{mode:?} step {step} at {x},{y}: {} vs {expected}", p[0]);
+                assert!(
+                    (p[0] - expected).abs() < 1e-4,
+                    "{mode:?} step {step} at {x},{y}: {} vs {expected}",
+                    p[0]
+                );
                 n += 1;
             }
             assert!(n > 100);
@@ -95,18 +133,36 @@ fn clip_range_limits_the_samples_that_take_part() {
     let v = plateau();
     let cam = ortho(&v, 0.0, 0.0);
     // Without the plateau's values (above 30), no ray reaches x + 50.
-    let s = RenderSettings { mode: Mode::Mip, step: 0.5, window: Some((0.0, 100.0)), clip_range: Some((0.0, 30.0)), ..Default::default() };
+    let s = RenderSettings {
+        mode: Mode::Mip,
+        step: 0.5,
+        window: Some((0.0, 100.0)),
+        clip_range: Some((0.0, 30.0)),
+        ..Default::default()
+    };
     let img = render(&v, &s, &cam, 40, 40).unwrap().image;
     for (x, y, p) in hits(&img) {
         let (o, _) = cam.ray(x, y, 40, 40);
-        assert!(p[0] <= 0.3 + 1e-6 && p[0] >= o.x / 100.0 - 1e-4, "{x},{y}: {}", p[0]);
+        assert!(
+            p[0] <= 0.3 + 1e-6 && p[0] >= o.x / 100.0 - 1e-4,
+            "{x},{y}: {}",
+            p[0]
+        );
     }
     // MinIP clipped from below ignores the base ramp and finds the plateau.
-    let s = RenderSettings { mode: Mode::Minip, clip_range: Some((50.0, 100.0)), ..s };
+    let s = RenderSettings {
+        mode: Mode::Minip,
+        clip_range: Some((50.0, 100.0)),
+        ..s
+    };
     let img = render(&v, &s, &cam, 40, 40).unwrap().image;
     for (x, y, p) in hits(&img) {
         let (o, _) = cam.ray(x, y, 40, 40);
-        assert!(p[0] >= 0.5 - 1e-6 && p[0] <= (o.x + 50.0) / 100.0 + 1e-4, "{x},{y}: {}", p[0]);
+        assert!(
+            p[0] >= 0.5 - 1e-6 && p[0] <= (o.x + 50.0) / 100.0 + 1e-4,
+            "{x},{y}: {}",
+            p[0]
+        );
     }
 }
 
@@ -125,7 +181,10 @@ fn slab_settings(step: f32, correction: bool) -> RenderSettings {
 /// Opacity of the centre pixel of a constant slab 30 voxels thick, seen along z.
 fn slab_opacity(s: &RenderSettings) -> f32 {
     let v = synth::constant([11, 11, 31], [1.0; 3], 0.5);
-    render(&v, s, &ortho(&v, 0.0, 0.0), 16, 16).unwrap().image.get(8, 8)[3]
+    render(&v, s, &ortho(&v, 0.0, 0.0), 16, 16)
+        .unwrap()
+        .image
+        .get(8, 8)[3]
 }
 
 #[test]
@@ -133,9 +192,15 @@ fn slab_opacity_does_not_depend_on_the_step_with_opacity_correction() {
     let expected = 1.0 - 0.9f32.powf(30.0);
     for step in [0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.3, 2.0] {
         let a = slab_opacity(&slab_settings(step, true));
-        assert!((a - expected).abs() < 0.01, "step {step}: {a} vs {expected}");
+        assert!(
+            (a - expected).abs() < 0.01,
+            "step {step}: {a} vs {expected}"
+        );
         // The segment scheme makes it exact, not just close.
-        assert!((a - expected).abs() < 1e-4, "step {step}: {a} vs {expected}");
+        assert!(
+            (a - expected).abs() < 1e-4,
+            "step {step}: {a} vs {expected}"
+        );
     }
 }
 
@@ -169,9 +234,15 @@ fn composite_colour_over_background() {
     let mut s = slab_settings(0.5, true);
     s.transfer_function = Some(flat_tf([1.0, 0.0, 0.0], 0.05));
     s.background = [0.0, 0.0, 1.0];
-    let p = render(&v, &s, &ortho(&v, 0.0, 0.0), 16, 16).unwrap().image.get(8, 8);
+    let p = render(&v, &s, &ortho(&v, 0.0, 0.0), 16, 16)
+        .unwrap()
+        .image
+        .get(8, 8);
     let a = 1.0 - 0.95f32.powf(30.0);
-    assert!((p[0] - a).abs() < 1e-4 && p[1].abs() < 1e-6 && (p[2] - (1.0 - a)).abs() < 1e-4, "{p:?}");
+    assert!(
+        (p[0] - a).abs() < 1e-4 && p[1].abs() < 1e-6 && (p[2] - (1.0 - a)).abs() < 1e-4,
+        "{p:?}"
+    );
 }
 
 #[test]
@@ -188,7 +259,12 @@ fn iso_settings(step: f32) -> RenderSettings {
         step,
         iso_value: Some(0.0),
         iso_color: Some([1.0; 3]),
-        phong: Phong { ambient: 0.0, diffuse: 1.0, specular: 0.0, shininess: 1.0 },
+        phong: Phong {
+            ambient: 0.0,
+            diffuse: 1.0,
+            specular: 0.0,
+            shininess: 1.0,
+        },
         ..Default::default()
     }
 }
@@ -198,7 +274,9 @@ fn iso_settings(step: f32) -> RenderSettings {
 fn check_sphere(v: &Volume, cam: &Camera, size: u32, radius: f32, what: &str) {
     let s_centre = v.box_size() * 0.5;
     for step in [0.25, 0.5, 1.0, 2.0] {
-        let img = render(v, &iso_settings(step), cam, size, size).unwrap().image;
+        let img = render(v, &iso_settings(step), cam, size, size)
+            .unwrap()
+            .image;
         let mut inside = 0;
         for y in 0..size {
             for x in 0..size {
@@ -207,13 +285,23 @@ fn check_sphere(v: &Volume, cam: &Camera, size: u32, radius: f32, what: &str) {
                 let dist = (to_c - d * to_c.dot(d)).length();
                 let p = img.get(x, y);
                 if dist < radius - 0.5 {
-                    assert_eq!(p[3], 1.0, "{what} step {step}: ({x},{y}) at {dist} from the centre is on the sphere");
+                    assert_eq!(
+                        p[3], 1.0,
+                        "{what} step {step}: ({x},{y}) at {dist} from the centre is on the sphere"
+                    );
                     let lambert = (1.0 - (dist / radius).powi(2)).sqrt();
                     let tol = if dist < radius - 2.0 { 0.03 } else { 0.15 };
-                    assert!((p[0] - lambert).abs() < tol, "{what} step {step}: ({x},{y}) shade {} vs {lambert}", p[0]);
+                    assert!(
+                        (p[0] - lambert).abs() < tol,
+                        "{what} step {step}: ({x},{y}) shade {} vs {lambert}",
+                        p[0]
+                    );
                     inside += 1;
                 } else if dist > radius + 0.5 {
-                    assert_eq!(p[3], 0.0, "{what} step {step}: ({x},{y}) at {dist} is off the sphere");
+                    assert_eq!(
+                        p[3], 0.0,
+                        "{what} step {step}: ({x},{y}) at {dist} is off the sphere"
+                    );
                 }
             }
         }
@@ -226,7 +314,14 @@ fn isosurface_of_a_sphere_has_the_right_silhouette_and_shading() {
     let v = synth::sphere_distance([41, 41, 41], [1.0; 3], 15.0);
     check_sphere(&v, &ortho(&v, 0.0, 0.0), 64, 15.0, "ortho");
     check_sphere(&v, &ortho(&v, 35.0, 20.0), 64, 15.0, "ortho oblique");
-    let persp = Camera::orbit(v.box_size(), &View { azimuth: 20.0, ..View::default() }, 1.0);
+    let persp = Camera::orbit(
+        v.box_size(),
+        &View {
+            azimuth: 20.0,
+            ..View::default()
+        },
+        1.0,
+    );
     check_sphere(&v, &persp, 64, 15.0, "perspective");
 }
 
@@ -236,12 +331,17 @@ fn anisotropic_sphere_renders_round() {
     let v = synth::sphere_distance([41, 41, 15], [1.0, 1.0, 3.0], 15.0);
     for az in [0.0, 90.0] {
         check_sphere(&v, &ortho(&v, az, 0.0), 64, 15.0, "anisotropic");
-        let img = render(&v, &iso_settings(0.5), &ortho(&v, az, 0.0), 64, 64).unwrap().image;
+        let img = render(&v, &iso_settings(0.5), &ortho(&v, az, 0.0), 64, 64)
+            .unwrap()
+            .image;
         let xs: Vec<u32> = hits(&img).map(|p| p.0).collect();
         let ys: Vec<u32> = hits(&img).map(|p| p.1).collect();
         let width = xs.iter().max().unwrap() - xs.iter().min().unwrap();
         let height = ys.iter().max().unwrap() - ys.iter().min().unwrap();
-        assert!(width.abs_diff(height) <= 1, "az {az}: {width} wide, {height} high");
+        assert!(
+            width.abs_diff(height) <= 1,
+            "az {az}: {width} wide, {height} high"
+        );
     }
 }
 
@@ -251,37 +351,55 @@ fn nearest_and_linear_differ_as_they_should() {
     // image; nearest gives two flat halves.
     let v = Volume::from_f32("tiny", [2, 2, 2], [1.0; 3], |i, _, _| i as f32);
     let cam = ortho(&v, 0.0, 0.0);
-    let row = |interp| {
-        let s = RenderSettings { mode: Mode::Mip, interpolation: interp, window: Some((0.0, 1.0)), ..Default::default() };
-        let img = render(&v, &s, &cam, 64, 64).unwrap().image;
-        hits(&img).filter(|p| p.1 == 32).map(|(x, y, p)| (cam.ray(x, y, 64, 64).0.x, p[0])).collect::<Vec<_>>()
-    };
-    let linear = row(Interpolation::Linear);
-    let nearest = row(Interpolation::Nearest);
-    assert!(linear.len() > 20);
-    for &(x, v) in &linear {
-        assert!((v - x).abs() < 1e-5, "linear at {x}: {v}");
+    for step in [0.3, 1.0, 2.5] {
+        let row = |interp| {
+            let s = RenderSettings {
+                mode: Mode::Mip,
+                interpolation: interp,
+                step,
+                window: Some((0.0, 1.0)),
+                ..Default::default()
+            };
+            let img = render(&v, &s, &cam, 64, 64).unwrap().image;
+            hits(&img)
+                .filter(|p| p.1 == 32)
+                .map(|(x, y, p)| (cam.ray(x, y, 64, 64).0.x, p[0]))
+                .collect::<Vec<_>>()
+        };
+        let linear = row(Interpolation::Linear);
+        let nearest = row(Interpolation::Nearest);
+        assert!(linear.len() > 20);
+        for &(x, v) in &linear {
+            assert!((v - x).abs() < 1e-5, "linear at {x}: {v}");
+        }
+        for &(x, v) in &nearest {
+            assert_eq!(v, if x >= 0.5 { 1.0 } else { 0.0 }, "nearest at {x}");
+        }
+        let distinct = |r: &[(f32, f32)]| {
+            let mut v: Vec<u32> = r.iter().map(|p| p.1.to_bits()).collect();
+            v.sort();
+            v.dedup();
+            v.len()
+        };
+        assert_eq!(distinct(&nearest), 2);
+        assert!(distinct(&linear) > 20);
     }
-    for &(x, v) in &nearest {
-        assert_eq!(v, if x >= 0.5 { 1.0 } else { 0.0 }, "nearest at {x}");
-    }
-    let distinct = |r: &[(f32, f32)]| {
-        let mut v: Vec<u32> = r.iter().map(|p| p.1.to_bits()).collect();
-        v.sort();
-        v.dedup();
-        v.len()
-    };
-    assert_eq!(distinct(&nearest), 2);
-    assert!(distinct(&linear) > 20);
 }
 
 #[test]
 fn rays_that_miss_show_the_background() {
     let v = synth::constant([5, 5, 5], [1.0; 3], 1.0);
-    let view = View { zoom: 0.25, ..View::default() };
+    let view = View {
+        zoom: 0.25,
+        ..View::default()
+    };
     let cam = Camera::orbit(v.box_size(), &view, 1.0);
     for mode in Mode::ALL {
-        let s = RenderSettings { mode, background: [0.2, 0.3, 0.4], ..Default::default() };
+        let s = RenderSettings {
+            mode,
+            background: [0.2, 0.3, 0.4],
+            ..Default::default()
+        };
         let img = render(&v, &s, &cam, 32, 32).unwrap().image;
         assert_eq!(img.get(0, 0), [0.2, 0.3, 0.4, 0.0], "{mode:?}");
     }
@@ -292,16 +410,33 @@ fn settings_errors_are_reported_not_panicked() {
     let v = synth::constant([5, 5, 5], [1.0; 3], 1.0);
     let cam = ortho(&v, 0.0, 0.0);
     for s in [
-        RenderSettings { step: 0.0, ..Default::default() },
-        RenderSettings { step: f32::NAN, ..Default::default() },
-        RenderSettings { window: Some((2.0, 1.0)), ..Default::default() },
-        RenderSettings { alpha_exponent: 0.0, ..Default::default() },
-        RenderSettings { early_termination: 0.0, ..Default::default() },
+        RenderSettings {
+            step: 0.0,
+            ..Default::default()
+        },
+        RenderSettings {
+            step: f32::NAN,
+            ..Default::default()
+        },
+        RenderSettings {
+            window: Some((2.0, 1.0)),
+            ..Default::default()
+        },
+        RenderSettings {
+            alpha_exponent: 0.0,
+            ..Default::default()
+        },
+        RenderSettings {
+            early_termination: 0.0,
+            ..Default::default()
+        },
     ] {
         assert!(render(&v, &s, &cam, 8, 8).is_err(), "{s:?}");
     }
     let flat = synth::constant([5, 5, 1], [1.0; 3], 1.0);
-    let e = render(&flat, &RenderSettings::default(), &cam, 8, 8).err().unwrap();
+    let e = render(&flat, &RenderSettings::default(), &cam, 8, 8)
+        .err()
+        .unwrap();
     assert!(e.to_string().contains("at least 2"), "{e}");
     assert!(render(&v, &RenderSettings::default(), &cam, 0, 8).is_err());
 }
@@ -309,10 +444,23 @@ fn settings_errors_are_reported_not_panicked() {
 #[test]
 fn orbit_camera_shows_x_right_and_y_up() {
     // A bright voxel column at high x, low y must appear at the right, bottom.
-    let v = Volume::from_f32("corner", [9, 9, 9], [1.0; 3], |i, j, _| if i >= 6 && j <= 2 { 1.0 } else { 0.0 });
-    let s = RenderSettings { mode: Mode::Mip, window: Some((0.0, 1.0)), ..Default::default() };
+    let v = Volume::from_f32("corner", [9, 9, 9], [1.0; 3], |i, j, _| {
+        if i >= 6 && j <= 2 {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let s = RenderSettings {
+        mode: Mode::Mip,
+        window: Some((0.0, 1.0)),
+        ..Default::default()
+    };
     let img = render(&v, &s, &ortho(&v, 0.0, 0.0), 32, 32).unwrap().image;
-    let bright: Vec<(u32, u32)> = hits(&img).filter(|p| p.2[0] > 0.5).map(|p| (p.0, p.1)).collect();
+    let bright: Vec<(u32, u32)> = hits(&img)
+        .filter(|p| p.2[0] > 0.5)
+        .map(|p| (p.0, p.1))
+        .collect();
     assert!(!bright.is_empty());
     assert!(bright.iter().all(|&(x, y)| x > 16 && y > 16), "{bright:?}");
 }
@@ -320,8 +468,21 @@ fn orbit_camera_shows_x_right_and_y_up() {
 #[test]
 fn same_image_whatever_the_thread_count_and_with_the_same_seed() {
     let v = voxray_core::sample::lobster();
-    let cam = Camera::orbit(v.box_size(), &View { azimuth: 30.0, elevation: 20.0, ..View::default() }, 1.0);
-    let s = RenderSettings { window: Some((40.0, 255.0)), jitter: Some(7), shade: true, ..Default::default() };
+    let cam = Camera::orbit(
+        v.box_size(),
+        &View {
+            azimuth: 30.0,
+            elevation: 20.0,
+            ..View::default()
+        },
+        1.0,
+    );
+    let s = RenderSettings {
+        window: Some((40.0, 255.0)),
+        jitter: Some(7),
+        shade: true,
+        ..Default::default()
+    };
     let at = |threads: usize| {
         rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -332,11 +493,42 @@ fn same_image_whatever_the_thread_count_and_with_the_same_seed() {
     let one = at(1);
     assert_eq!(one, at(3));
     assert_eq!(one, at(2));
-    let other = render(&v, &RenderSettings { jitter: Some(8), ..s.clone() }, &cam, 96, 96).unwrap().image;
+    let other = render(
+        &v,
+        &RenderSettings {
+            jitter: Some(8),
+            ..s.clone()
+        },
+        &cam,
+        96,
+        96,
+    )
+    .unwrap()
+    .image;
     assert_ne!(one, other, "another seed gives another jitter");
-    let plain = render(&v, &RenderSettings { jitter: None, ..s.clone() }, &cam, 96, 96).unwrap().image;
-    let mean: f32 = one.pixels.iter().zip(&plain.pixels).map(|(a, b)| (a[0] - b[0]).abs()).sum::<f32>() / one.pixels.len() as f32;
-    assert!(mean > 0.0 && mean < 0.02, "jitter moves samples within a step: mean diff {mean}");
+    let plain = render(
+        &v,
+        &RenderSettings {
+            jitter: None,
+            ..s.clone()
+        },
+        &cam,
+        96,
+        96,
+    )
+    .unwrap()
+    .image;
+    let mean: f32 = one
+        .pixels
+        .iter()
+        .zip(&plain.pixels)
+        .map(|(a, b)| (a[0] - b[0]).abs())
+        .sum::<f32>()
+        / one.pixels.len() as f32;
+    assert!(
+        mean > 0.0 && mean < 0.02,
+        "jitter moves samples within a step: mean diff {mean}"
+    );
 }
 
 #[test]
@@ -344,9 +536,21 @@ fn empty_space_skipping_does_not_change_the_image() {
     let lobster = voxray_core::sample::lobster();
     let ml = synth::marschner_lobb(48);
     let sphere = synth::sphere_distance([30, 30, 30], [1.0, 1.0, 1.5], 10.0);
-    for (v, window, iso) in [(&lobster, (40.0, 255.0), 60.0), (&ml, (128.0, 255.0), 128.0), (&sphere, (0.0, 15.0), 2.0)] {
+    for (v, window, iso) in [
+        (&lobster, (40.0, 255.0), 60.0),
+        (&ml, (128.0, 255.0), 128.0),
+        (&sphere, (0.0, 15.0), 2.0),
+    ] {
         for (az, el) in [(0.0, 0.0), (30.0, 20.0), (135.0, -50.0)] {
-            let cam = Camera::orbit(v.box_size(), &View { azimuth: az, elevation: el, ..View::default() }, 1.0);
+            let cam = Camera::orbit(
+                v.box_size(),
+                &View {
+                    azimuth: az,
+                    elevation: el,
+                    ..View::default()
+                },
+                1.0,
+            );
             for mode in Mode::ALL {
                 for interpolation in [Interpolation::Linear, Interpolation::Nearest] {
                     let s = RenderSettings {
@@ -354,13 +558,31 @@ fn empty_space_skipping_does_not_change_the_image() {
                         interpolation,
                         window: Some(window),
                         iso_value: Some(iso),
-                        clip_range: if mode == Mode::Mip { Some((0.0, window.1 * 0.8)) } else { None },
+                        clip_range: if mode == Mode::Mip {
+                            Some((0.0, window.1 * 0.8))
+                        } else {
+                            None
+                        },
                         step: 0.7,
                         ..Default::default()
                     };
                     let on = render(v, &s, &cam, 48, 48).unwrap();
-                    let off = render(v, &RenderSettings { empty_space_skipping: false, ..s.clone() }, &cam, 48, 48).unwrap();
-                    assert_eq!(on.image, off.image, "{} {mode:?} {interpolation:?} az {az}", v.name);
+                    let off = render(
+                        v,
+                        &RenderSettings {
+                            empty_space_skipping: false,
+                            ..s.clone()
+                        },
+                        &cam,
+                        48,
+                        48,
+                    )
+                    .unwrap();
+                    assert_eq!(
+                        on.image, off.image,
+                        "{} {mode:?} {interpolation:?} az {az}",
+                        v.name
+                    );
                     assert!(on.stats.evaluated <= off.stats.evaluated);
                 }
             }

@@ -7,7 +7,10 @@ use std::path::{Path, PathBuf};
 use voxray_core::image::{check_golden, Tolerance};
 use voxray_core::{Camera, Interpolation, Mode, RenderSettings, TransferFunction, View};
 
-const TOL: Tolerance = Tolerance { channel_delta: 3, max_share: 0.005 };
+const TOL: Tolerance = Tolerance {
+    channel_delta: 3,
+    max_share: 0.005,
+};
 const SIZE: u32 = 192;
 
 fn golden_dir() -> PathBuf {
@@ -21,20 +24,56 @@ fn failures_dir() -> PathBuf {
 /// The golden scenes: name, settings, view.
 fn scenes() -> Vec<(&'static str, RenderSettings, View)> {
     let front = View::default();
-    let oblique = View { azimuth: 30.0, elevation: 30.0, ..View::default() };
+    let oblique = View {
+        azimuth: 30.0,
+        elevation: 30.0,
+        ..View::default()
+    };
     let bone = || Some(TransferFunction::resolve("ct-bone").unwrap());
     vec![
-        ("lobster_xray", RenderSettings { mode: Mode::Xray, ..Default::default() }, front),
-        ("lobster_mip", RenderSettings { mode: Mode::Mip, ..Default::default() }, front),
-        ("lobster_minip", RenderSettings { mode: Mode::Minip, window: Some((30.0, 150.0)), clip_range: Some((30.0, 255.0)), ..Default::default() }, front),
+        (
+            "lobster_xray",
+            RenderSettings {
+                mode: Mode::Xray,
+                ..Default::default()
+            },
+            front,
+        ),
+        (
+            "lobster_mip",
+            RenderSettings {
+                mode: Mode::Mip,
+                ..Default::default()
+            },
+            front,
+        ),
+        (
+            "lobster_minip",
+            RenderSettings {
+                mode: Mode::Minip,
+                window: Some((30.0, 150.0)),
+                clip_range: Some((30.0, 255.0)),
+                ..Default::default()
+            },
+            front,
+        ),
         (
             "lobster_mip_hot_metal",
-            RenderSettings { mode: Mode::Mip, transfer_function: Some(TransferFunction::resolve("hot-metal").unwrap()), ..Default::default() },
+            RenderSettings {
+                mode: Mode::Mip,
+                transfer_function: Some(TransferFunction::resolve("hot-metal").unwrap()),
+                ..Default::default()
+            },
             oblique,
         ),
         (
             "lobster_composite",
-            RenderSettings { mode: Mode::Composite, window: Some((40.0, 255.0)), transfer_function: bone(), ..Default::default() },
+            RenderSettings {
+                mode: Mode::Composite,
+                window: Some((40.0, 255.0)),
+                transfer_function: bone(),
+                ..Default::default()
+            },
             oblique,
         ),
         (
@@ -50,12 +89,23 @@ fn scenes() -> Vec<(&'static str, RenderSettings, View)> {
         ),
         (
             "lobster_composite_shaded",
-            RenderSettings { mode: Mode::Composite, window: Some((40.0, 255.0)), transfer_function: bone(), shade: true, ..Default::default() },
+            RenderSettings {
+                mode: Mode::Composite,
+                window: Some((40.0, 255.0)),
+                transfer_function: bone(),
+                shade: true,
+                ..Default::default()
+            },
             oblique,
         ),
         (
             "lobster_iso",
-            RenderSettings { mode: Mode::Iso, iso_value: Some(60.0), iso_color: Some([0.9, 0.75, 0.6]), ..Default::default() },
+            RenderSettings {
+                mode: Mode::Iso,
+                iso_value: Some(60.0),
+                iso_color: Some([0.9, 0.75, 0.6]),
+                ..Default::default()
+            },
             oblique,
         ),
     ]
@@ -69,12 +119,26 @@ fn lobster_golden_images() {
     for (name, settings, view) in scenes() {
         let cam = Camera::orbit(v.box_size(), &view, 1.0);
         let img = renderer.render(&settings, &cam, SIZE, SIZE).unwrap().image;
-        match check_golden(&img, &golden_dir().join(format!("{name}.png")), &failures_dir(), TOL) {
-            Ok(c) => println!("{name}: max delta {}, {:.4}% past {}", c.max_delta, c.share_over * 100.0, TOL.channel_delta),
+        match check_golden(
+            &img,
+            &golden_dir().join(format!("{name}.png")),
+            &failures_dir(),
+            TOL,
+        ) {
+            Ok(c) => println!(
+                "{name}: max delta {}, {:.4}% past {}",
+                c.max_delta,
+                c.share_over * 100.0,
+                TOL.channel_delta
+            ),
             Err(e) => failures.push(e),
         }
     }
-    assert!(failures.is_empty(), "golden images differ:\n{}", failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "golden images differ:\n{}",
+        failures.join("\n")
+    );
 }
 
 #[test]
@@ -85,7 +149,9 @@ fn a_failing_comparison_writes_rendered_expected_and_diff_images() {
     let v = voxray_core::sample::lobster();
     let (name, settings, view) = scenes().remove(1);
     let cam = Camera::orbit(v.box_size(), &view, 1.0);
-    let mut img = voxray_cpu::render(&v, &settings, &cam, SIZE, SIZE).unwrap().image;
+    let mut img = voxray_cpu::render(&v, &settings, &cam, SIZE, SIZE)
+        .unwrap()
+        .image;
     // Spoil 2 % of the pixels.
     for p in img.pixels.iter_mut().step_by(50) {
         p[1] = 1.0 - p[1];
@@ -95,6 +161,9 @@ fn a_failing_comparison_writes_rendered_expected_and_diff_images() {
     let err = check_golden(&img, &golden_dir().join(format!("{name}.png")), &dir, TOL).unwrap_err();
     assert!(err.contains("differ by more than"), "{err}");
     for suffix in ["rendered", "expected", "diff"] {
-        assert!(dir.join(format!("{name}.{suffix}.png")).is_file(), "{suffix} image written");
+        assert!(
+            dir.join(format!("{name}.{suffix}.png")).is_file(),
+            "{suffix} image written"
+        );
     }
 }

@@ -15,7 +15,11 @@ pub use raw::RawSpec;
 /// Opens a volume file, choosing the reader by extension, then by content.
 pub fn load(path: impl AsRef<Path>) -> Result<Volume> {
     let path = path.as_ref();
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     match ext.as_str() {
         "nrrd" | "nhdr" => nrrd::read(path),
         "raw" => Err(Error::file(
@@ -41,22 +45,41 @@ pub fn load(path: impl AsRef<Path>) -> Result<Volume> {
 
 /// The name a volume gets from its file: the stem without `.nrrd`, `.raw`, ...
 pub(crate) fn volume_name(path: &Path) -> String {
-    path.file_stem().and_then(|s| s.to_str()).unwrap_or("volume").to_string()
+    path.file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("volume")
+        .to_string()
 }
 
 /// Checks that `dims` are all positive and that their product, times the
 /// voxel size, fits in memory arithmetic; returns (voxel count, byte count).
-pub(crate) fn checked_sizes(path: &Path, dims: [u64; 3], voxel_size: usize) -> Result<(usize, usize)> {
+pub(crate) fn checked_sizes(
+    path: &Path,
+    dims: [u64; 3],
+    voxel_size: usize,
+) -> Result<(usize, usize)> {
     if dims.iter().any(|&d| d == 0) {
-        return Err(Error::file(path, format!("sizes must be positive, got {} {} {}", dims[0], dims[1], dims[2])));
+        return Err(Error::file(
+            path,
+            format!(
+                "sizes must be positive, got {} {} {}",
+                dims[0], dims[1], dims[2]
+            ),
+        ));
     }
     let overflow = || {
         Error::file(
             path,
-            format!("sizes {} × {} × {} are too large (the voxel count overflows)", dims[0], dims[1], dims[2]),
+            format!(
+                "sizes {} × {} × {} are too large (the voxel count overflows)",
+                dims[0], dims[1], dims[2]
+            ),
         )
     };
-    let count = dims[0].checked_mul(dims[1]).and_then(|n| n.checked_mul(dims[2])).ok_or_else(overflow)?;
+    let count = dims[0]
+        .checked_mul(dims[1])
+        .and_then(|n| n.checked_mul(dims[2]))
+        .ok_or_else(overflow)?;
     let bytes = count.checked_mul(voxel_size as u64).ok_or_else(overflow)?;
     if bytes > isize::MAX as u64 {
         return Err(overflow());

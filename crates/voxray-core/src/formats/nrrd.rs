@@ -3,7 +3,7 @@
 //! both endians, `spacings` and `space directions`.
 
 use crate::error::{Error, Result};
-use crate::volume::{ScalarType, VoxelData, Volume};
+use crate::volume::{ScalarType, Volume, VoxelData};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
@@ -39,9 +39,14 @@ pub fn read(path: impl AsRef<Path>) -> Result<Volume> {
     let path = path.as_ref();
     // Check the magic on a few bytes before reading a file that may be huge and not NRRD at all.
     let mut magic = [0u8; 8];
-    let n = std::fs::File::open(path).and_then(|mut f| f.read(&mut magic)).map_err(|e| Error::io(path, e))?;
+    let n = std::fs::File::open(path)
+        .and_then(|mut f| f.read(&mut magic))
+        .map_err(|e| Error::io(path, e))?;
     if !magic[..n].starts_with(b"NRRD") {
-        return Err(Error::file(path, "not a NRRD file (it does not start with the NRRD000x magic)"));
+        return Err(Error::file(
+            path,
+            "not a NRRD file (it does not start with the NRRD000x magic)",
+        ));
     }
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     from_bytes(path, bytes)
@@ -62,7 +67,12 @@ pub fn from_bytes(path: &Path, bytes: Vec<u8>) -> Result<Volume> {
     let data = skip_lines(&data_path, &file_bytes[start..], header.line_skip)?;
     let voxels = decode(&data_path, &header, data)?;
     let [x, y, z] = header.dims.map(|d| d as usize);
-    Ok(Volume::new(super::volume_name(path), [x, y, z], header.spacing, voxels))
+    Ok(Volume::new(
+        super::volume_name(path),
+        [x, y, z],
+        header.spacing,
+        voxels,
+    ))
 }
 
 /// Parses the header at the start of `bytes` (the whole header file).
@@ -75,9 +85,15 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
     let mut data_offset = None;
     while pos < bytes.len() {
         if pos > MAX_HEADER_BYTES {
-            return Err(err("header is longer than 1 MiB without an empty line ending it".into()));
+            return Err(err(
+                "header is longer than 1 MiB without an empty line ending it".into(),
+            ));
         }
-        let end = bytes[pos..].iter().position(|&b| b == b'\n').map(|i| pos + i).unwrap_or(bytes.len());
+        let end = bytes[pos..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map(|i| pos + i)
+            .unwrap_or(bytes.len());
         let line = &bytes[pos..end];
         let line = line.strip_suffix(b"\r").unwrap_or(line);
         pos = (end + 1).min(bytes.len());
@@ -91,7 +107,9 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
     }
     let magic = lines.first().map(String::as_str).unwrap_or("");
     if !(magic.starts_with("NRRD000") && magic.len() == 8) {
-        return Err(err("not a NRRD file (it does not start with the NRRD000x magic)".into()));
+        return Err(err(
+            "not a NRRD file (it does not start with the NRRD000x magic)".into(),
+        ));
     }
 
     let mut fields: Vec<(String, String)> = Vec::new();
@@ -100,14 +118,20 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
             continue; // comments and key/value pairs carry nothing voxray needs
         }
         let Some((key, value)) = line.split_once(": ") else {
-            return Err(err(format!("header line '{line}' is not a 'field: value' line")));
+            return Err(err(format!(
+                "header line '{line}' is not a 'field: value' line"
+            )));
         };
         fields.push((key.trim().to_ascii_lowercase(), value.trim().to_string()));
     }
     let field = |names: &[&str]| -> Option<&str> {
-        fields.iter().find(|(k, _)| names.contains(&k.as_str())).map(|(_, v)| v.as_str())
+        fields
+            .iter()
+            .find(|(k, _)| names.contains(&k.as_str()))
+            .map(|(_, v)| v.as_str())
     };
-    let required = |name: &str| field(&[name]).ok_or_else(|| err(format!("header has no '{name}' field")));
+    let required =
+        |name: &str| field(&[name]).ok_or_else(|| err(format!("header has no '{name}' field")));
 
     let type_name = required("type")?;
     let scalar_type = ScalarType::parse(type_name).ok_or_else(|| {
@@ -115,20 +139,28 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
             "unsupported type '{type_name}' (voxray reads int8, uint8, int16, uint16, int32, uint32, float, double)"
         ))
     })?;
-    let dimension: usize = required("dimension")?
-        .parse()
-        .map_err(|_| err(format!("dimension '{}' is not a number", field(&["dimension"]).unwrap_or(""))))?;
+    let dimension: usize = required("dimension")?.parse().map_err(|_| {
+        err(format!(
+            "dimension '{}' is not a number",
+            field(&["dimension"]).unwrap_or("")
+        ))
+    })?;
     let sizes_text = required("sizes")?;
     let mut sizes = Vec::new();
     for tok in sizes_text.split_whitespace() {
-        let v: i128 = tok.parse().map_err(|_| err(format!("sizes '{sizes_text}': '{tok}' is not an integer")))?;
+        let v: i128 = tok
+            .parse()
+            .map_err(|_| err(format!("sizes '{sizes_text}': '{tok}' is not an integer")))?;
         if v <= 0 {
             return Err(err(format!("sizes must be positive, got '{sizes_text}'")));
         }
         sizes.push(u64::try_from(v).map_err(|_| err(format!("size {v} is too large")))?);
     }
     if sizes.len() != dimension {
-        return Err(err(format!("dimension is {dimension} but sizes has {} entries ('{sizes_text}')", sizes.len())));
+        return Err(err(format!(
+            "dimension is {dimension} but sizes has {} entries ('{sizes_text}')",
+            sizes.len()
+        )));
     }
     // Scalar volumes only; a leading axis of length 1 (a one-component
     // "vector") and 1-D or 2-D images are accepted and padded to 3-D.
@@ -136,7 +168,9 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
     if dimension == 4 && sizes[0] == 1 {
         spatial.remove(0);
     } else if dimension > 3 || dimension == 0 {
-        return Err(err(format!("dimension {dimension} is not supported: voxray reads scalar volumes (dimension 3)")));
+        return Err(err(format!(
+            "dimension {dimension} is not supported: voxray reads scalar volumes (dimension 3)"
+        )));
     }
     let mut dims = [1u64; 3];
     for (a, &s) in spatial.iter().enumerate() {
@@ -147,16 +181,25 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
     if let Some(text) = field(&["spacings"]) {
         let vals: Vec<&str> = text.split_whitespace().collect();
         if vals.len() != dimension {
-            return Err(err(format!("spacings '{text}' has {} entries for dimension {dimension}", vals.len())));
+            return Err(err(format!(
+                "spacings '{text}' has {} entries for dimension {dimension}",
+                vals.len()
+            )));
         }
         for (a, &s) in spatial.iter().enumerate() {
-            let v: f64 = vals[s].parse().map_err(|_| err(format!("spacings '{text}': '{}' is not a number", vals[s])))?;
+            let v: f64 = vals[s]
+                .parse()
+                .map_err(|_| err(format!("spacings '{text}': '{}' is not a number", vals[s])))?;
             spacing[a] = if v.is_nan() { 1.0 } else { v.abs() };
         }
     } else if let Some(text) = field(&["space directions"]) {
-        let dirs = parse_space_directions(text).ok_or_else(|| err(format!("cannot parse space directions '{text}'")))?;
+        let dirs = parse_space_directions(text)
+            .ok_or_else(|| err(format!("cannot parse space directions '{text}'")))?;
         if dirs.len() != dimension {
-            return Err(err(format!("space directions '{text}' has {} entries for dimension {dimension}", dirs.len())));
+            return Err(err(format!(
+                "space directions '{text}' has {} entries for dimension {dimension}",
+                dirs.len()
+            )));
         }
         for (a, &s) in spatial.iter().enumerate() {
             // Orientation is not kept: voxray renders in index order; the
@@ -176,48 +219,73 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
         "gzip" | "gz" => Encoding::Gzip,
         "ascii" | "text" | "txt" => Encoding::Ascii,
         "bzip2" | "bz2" | "hex" | "zrl" => {
-            return Err(err(format!("encoding '{enc_name}' is not supported (voxray reads raw, gzip and ascii)")))
+            return Err(err(format!(
+                "encoding '{enc_name}' is not supported (voxray reads raw, gzip and ascii)"
+            )))
         }
-        _ => return Err(err(format!("unknown encoding '{enc_name}' (voxray reads raw, gzip and ascii)"))),
+        _ => {
+            return Err(err(format!(
+                "unknown encoding '{enc_name}' (voxray reads raw, gzip and ascii)"
+            )))
+        }
     };
     let big_endian = match field(&["endian"]).map(|e| e.to_ascii_lowercase()) {
         Some(e) if e == "little" => false,
         Some(e) if e == "big" => true,
         Some(e) => return Err(err(format!("unknown endian '{e}' (little or big)"))),
         None if scalar_type.size() > 1 && encoding != Encoding::Ascii => {
-            return Err(err(format!("header has no 'endian' field, which a {scalar_type} volume needs")))
+            return Err(err(format!(
+                "header has no 'endian' field, which a {scalar_type} volume needs"
+            )))
         }
         None => false,
     };
     let parse_skip = |names: &[&str]| -> Result<i64> {
         match field(names) {
             None => Ok(0),
-            Some(t) => t.parse::<i64>().map_err(|_| err(format!("{} '{t}' is not an integer", names[0]))),
+            Some(t) => t
+                .parse::<i64>()
+                .map_err(|_| err(format!("{} '{t}' is not an integer", names[0]))),
         }
     };
     let line_skip = parse_skip(&["line skip", "lineskip"])?;
     let byte_skip = parse_skip(&["byte skip", "byteskip"])?;
     if line_skip < 0 {
-        return Err(err(format!("line skip must not be negative, got {line_skip}")));
+        return Err(err(format!(
+            "line skip must not be negative, got {line_skip}"
+        )));
     }
     if byte_skip < -1 || (byte_skip == -1 && encoding != Encoding::Raw) {
-        return Err(err(format!("byte skip {byte_skip} is not allowed with {enc_name} encoding")));
+        return Err(err(format!(
+            "byte skip {byte_skip} is not allowed with {enc_name} encoding"
+        )));
     }
     let data_file = match field(&["data file", "datafile"]) {
         None => None,
         Some(name) => {
             if name.is_empty() {
-                return Err(err("header field 'data file' is empty: it names no data file".into()));
+                return Err(err(
+                    "header field 'data file' is empty: it names no data file".into(),
+                ));
             }
             if name.starts_with("LIST") || name.split_whitespace().count() > 1 {
-                return Err(err(format!("data file '{name}': multi-file data is not supported")));
+                return Err(err(format!(
+                    "data file '{name}': multi-file data is not supported"
+                )));
             }
             let p = Path::new(name);
-            Some(if p.is_absolute() { p.to_path_buf() } else { path.parent().unwrap_or(Path::new(".")).join(p) })
+            Some(if p.is_absolute() {
+                p.to_path_buf()
+            } else {
+                path.parent().unwrap_or(Path::new(".")).join(p)
+            })
         }
     };
     if data_file.is_none() && data_offset.is_none() {
-        return Err(err("header has no 'data file' and no empty line before attached data (file truncated?)".into()));
+        return Err(err(
+            "header has no 'data file' and no empty line before attached data (file truncated?)"
+                .into(),
+        ));
     }
     super::checked_sizes(path, dims, scalar_type.size())?;
     Ok(Header {
@@ -243,7 +311,10 @@ fn parse_space_directions(text: &str) -> Option<Vec<Option<Vec<f64>>>> {
             rest = r.trim_start();
         } else if rest.starts_with('(') {
             let close = rest.find(')')?;
-            let v: Option<Vec<f64>> = rest[1..close].split(',').map(|c| c.trim().parse().ok()).collect();
+            let v: Option<Vec<f64>> = rest[1..close]
+                .split(',')
+                .map(|c| c.trim().parse().ok())
+                .collect();
             out.push(Some(v?));
             rest = rest[close + 1..].trim_start();
         } else {
@@ -258,7 +329,12 @@ fn skip_lines<'a>(path: &Path, data: &'a [u8], lines: usize) -> Result<&'a [u8]>
     for n in 0..lines {
         match data[pos..].iter().position(|&b| b == b'\n') {
             Some(i) => pos += i + 1,
-            None => return Err(Error::file(path, format!("line skip {lines}: the data ends after {n} lines"))),
+            None => {
+                return Err(Error::file(
+                    path,
+                    format!("line skip {lines}: the data ends after {n} lines"),
+                ))
+            }
         }
     }
     Ok(&data[pos..])
@@ -273,13 +349,19 @@ fn decode(path: &Path, h: &Header, data: &[u8]) -> Result<VoxelData> {
             let data = if h.byte_skip == -1 {
                 // Data sits at the end of the file, after whatever precedes it.
                 if data.len() < bytes {
-                    return Err(Error::file(path, format!("file is truncated: {}, it holds {}", declared(), data.len())));
+                    return Err(Error::file(
+                        path,
+                        format!("file is truncated: {}, it holds {}", declared(), data.len()),
+                    ));
                 }
                 &data[data.len() - bytes..]
             } else {
                 let skip = h.byte_skip as usize;
                 if skip > data.len() {
-                    return Err(Error::file(path, format!("byte skip {skip} is past the end of the data")));
+                    return Err(Error::file(
+                        path,
+                        format!("byte skip {skip} is past the end of the data"),
+                    ));
                 }
                 &data[skip..]
             };
@@ -288,8 +370,15 @@ fn decode(path: &Path, h: &Header, data: &[u8]) -> Result<VoxelData> {
         }
         Encoding::Gzip => {
             let skip = h.byte_skip as usize;
-            let wanted = bytes.checked_add(skip).ok_or_else(|| Error::file(path, "byte skip too large"))?;
-            if wanted > data.len().saturating_mul(GZIP_MAX_RATIO).saturating_add(1024) {
+            let wanted = bytes
+                .checked_add(skip)
+                .ok_or_else(|| Error::file(path, "byte skip too large"))?;
+            if wanted
+                > data
+                    .len()
+                    .saturating_mul(GZIP_MAX_RATIO)
+                    .saturating_add(1024)
+            {
                 return Err(Error::file(
                     path,
                     format!("{}, more than {} bytes of gzip data can hold (file truncated or sizes wrong)", declared(), data.len()),
@@ -314,10 +403,23 @@ fn gunzip(path: &Path, data: &[u8], wanted: usize) -> Result<Vec<u8>> {
     loop {
         let mut member = flate2::bufread::GzDecoder::new(rest);
         let budget = (wanted + 1 - out.len()) as u64;
-        (&mut member).take(budget).read_to_end(&mut out).map_err(|e| {
-            let what = if e.kind() == std::io::ErrorKind::UnexpectedEof { "truncated" } else { "corrupt" };
-            Error::file(path, format!("{what} gzip data after {} of {wanted} bytes: {e}", out.len()))
-        })?;
+        (&mut member)
+            .take(budget)
+            .read_to_end(&mut out)
+            .map_err(|e| {
+                let what = if e.kind() == std::io::ErrorKind::UnexpectedEof {
+                    "truncated"
+                } else {
+                    "corrupt"
+                };
+                Error::file(
+                    path,
+                    format!(
+                        "{what} gzip data after {} of {wanted} bytes: {e}",
+                        out.len()
+                    ),
+                )
+            })?;
         rest = member.into_inner();
         if out.len() > wanted || rest.is_empty() || !rest.starts_with(&[0x1f, 0x8b]) {
             return Ok(out);
@@ -327,7 +429,10 @@ fn gunzip(path: &Path, data: &[u8], wanted: usize) -> Result<Vec<u8>> {
 
 fn check_length(path: &Path, have: usize, need: usize, declared: &str) -> Result<()> {
     if have < need {
-        Err(Error::file(path, format!("data is truncated: {declared}, the data holds {have}")))
+        Err(Error::file(
+            path,
+            format!("data is truncated: {declared}, the data holds {have}"),
+        ))
     } else if have > need {
         Err(Error::file(path, format!("data does not match the sizes: {declared}, the data holds {have} (sizes or type wrong?)")))
     } else {
@@ -336,29 +441,47 @@ fn check_length(path: &Path, have: usize, need: usize, declared: &str) -> Result
 }
 
 fn decode_ascii(path: &Path, ty: ScalarType, data: &[u8], count: usize) -> Result<VoxelData> {
-    let text = std::str::from_utf8(data).map_err(|_| Error::file(path, "ascii data is not text"))?;
+    let text =
+        std::str::from_utf8(data).map_err(|_| Error::file(path, "ascii data is not text"))?;
     // Every value takes at least two characters with its separator, so this
     // capacity is backed by the file's length.
     let mut vals: Vec<f64> = Vec::with_capacity(count.min(data.len() / 2 + 1));
-    for tok in text.split(|c: char| c.is_whitespace() || c == ',').filter(|t| !t.is_empty()) {
+    for tok in text
+        .split(|c: char| c.is_whitespace() || c == ',')
+        .filter(|t| !t.is_empty())
+    {
         if vals.len() == count {
-            return Err(Error::file(path, format!("ascii data holds more than the {count} values the sizes declare")));
+            return Err(Error::file(
+                path,
+                format!("ascii data holds more than the {count} values the sizes declare"),
+            ));
         }
-        let v: f64 = tok.parse().map_err(|_| Error::file(path, format!("ascii data: '{tok}' is not a number")))?;
+        let v: f64 = tok
+            .parse()
+            .map_err(|_| Error::file(path, format!("ascii data: '{tok}' is not a number")))?;
         if !ty.is_float() && v.fract() != 0.0 {
-            return Err(Error::file(path, format!("ascii data: '{tok}' is not an integer ({ty} data)")));
+            return Err(Error::file(
+                path,
+                format!("ascii data: '{tok}' is not an integer ({ty} data)"),
+            ));
         }
         vals.push(v);
     }
     if vals.len() != count {
-        return Err(Error::file(path, format!("ascii data is truncated: {} values of {count}", vals.len())));
+        return Err(Error::file(
+            path,
+            format!("ascii data is truncated: {} values of {count}", vals.len()),
+        ));
     }
     macro_rules! ints {
         ($t:ty, $variant:ident) => {{
             let mut out = Vec::with_capacity(count);
             for v in vals {
                 if v < <$t>::MIN as f64 || v > <$t>::MAX as f64 {
-                    return Err(Error::file(path, format!("ascii data: {v} does not fit {ty}")));
+                    return Err(Error::file(
+                        path,
+                        format!("ascii data: {v} does not fit {ty}"),
+                    ));
                 }
                 out.push(v as $t);
             }
@@ -373,8 +496,14 @@ fn decode_ascii(path: &Path, ty: ScalarType, data: &[u8], count: usize) -> Resul
         ScalarType::I32 => ints!(i32, I32),
         ScalarType::U32 => ints!(u32, U32),
         ScalarType::F32 => {
-            if let Some(v) = vals.iter().find(|v| v.is_finite() && v.abs() > f32::MAX as f64) {
-                return Err(Error::file(path, format!("ascii data: {v} does not fit float")));
+            if let Some(v) = vals
+                .iter()
+                .find(|v| v.is_finite() && v.abs() > f32::MAX as f64)
+            {
+                return Err(Error::file(
+                    path,
+                    format!("ascii data: {v} does not fit float"),
+                ));
             }
             VoxelData::F32(vals.into_iter().map(|v| v as f32).collect())
         }

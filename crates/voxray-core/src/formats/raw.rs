@@ -1,7 +1,7 @@
 //! Headerless raw volumes, described by flags.
 
 use crate::error::{Error, Result};
-use crate::volume::{ScalarType, VoxelData, Volume};
+use crate::volume::{ScalarType, Volume, VoxelData};
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
@@ -18,7 +18,13 @@ pub struct RawSpec {
 
 impl RawSpec {
     pub fn new(dims: [u64; 3], scalar_type: ScalarType) -> Self {
-        RawSpec { dims, scalar_type, spacing: [1.0; 3], big_endian: false, offset: 0 }
+        RawSpec {
+            dims,
+            scalar_type,
+            spacing: [1.0; 3],
+            big_endian: false,
+            offset: 0,
+        }
     }
 }
 
@@ -27,7 +33,10 @@ impl RawSpec {
 pub fn read(path: impl AsRef<Path>, spec: &RawSpec) -> Result<Volume> {
     let path = path.as_ref();
     if let Some(s) = spec.spacing.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
-        return Err(Error::file(path, format!("spacing must be positive, got {s}")));
+        return Err(Error::file(
+            path,
+            format!("spacing must be positive, got {s}"),
+        ));
     }
     let (_, bytes) = super::checked_sizes(path, spec.dims, spec.scalar_type.size())?;
     let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
@@ -35,7 +44,11 @@ pub fn read(path: impl AsRef<Path>, spec: &RawSpec) -> Result<Volume> {
     let needed = spec.offset.checked_add(bytes as u64).unwrap_or(u64::MAX);
     let [x, y, z] = spec.dims;
     if len != needed {
-        let what = if len < needed { "too short" } else { "too long" };
+        let what = if len < needed {
+            "too short"
+        } else {
+            "too long"
+        };
         return Err(Error::file(
             path,
             format!(
@@ -45,10 +58,16 @@ pub fn read(path: impl AsRef<Path>, spec: &RawSpec) -> Result<Volume> {
             ),
         ));
     }
-    file.seek(SeekFrom::Start(spec.offset)).map_err(|e| Error::io(path, e))?;
+    file.seek(SeekFrom::Start(spec.offset))
+        .map_err(|e| Error::io(path, e))?;
     let mut buf = vec![0u8; bytes];
     file.read_exact(&mut buf).map_err(|e| Error::io(path, e))?;
     let data = VoxelData::from_bytes(spec.scalar_type, &buf, spec.big_endian);
     drop(buf);
-    Ok(Volume::new(super::volume_name(path), [x as usize, y as usize, z as usize], spec.spacing, data))
+    Ok(Volume::new(
+        super::volume_name(path),
+        [x as usize, y as usize, z as usize],
+        spec.spacing,
+        data,
+    ))
 }
