@@ -256,7 +256,14 @@ impl WindowMap {
     #[inline(always)]
     pub fn coord(&self, v: f32) -> f32 {
         if self.scale > 0.0 {
-            ((v - self.lo) * self.scale).clamp(0.0, 255.0)
+            // Comparisons rather than f32::clamp: one max and one min.
+            let x = (v - self.lo) * self.scale;
+            let x = if x > 0.0 { x } else { 0.0 };
+            if x < 255.0 {
+                x
+            } else {
+                255.0
+            }
         } else if v >= self.hi {
             255.0
         } else {

@@ -13,7 +13,7 @@ use voxray_core::math::{
     jitter_fraction, ray_box, table_lookup, window_unit, RaySegments, WindowMap,
 };
 use voxray_core::{
-    with_voxels, Camera, Image, Mode, RenderSettings, Resolved, Result, Vec3, Volume,
+    with_voxels, Camera, Image, Mode, RenderSettings, Resolved, Result, ScalarType, Vec3, Volume,
 };
 
 /// Tile edge in pixels: neighbouring rays read neighbouring voxels.
@@ -218,6 +218,9 @@ struct RayContext<'a, S> {
     unit: f32,
     /// Table coordinates at or below `.0` and at or above `.1` have opacity 0.
     opaque: (f32, f32),
+    /// The volume's value range, where interpolated samples provably stay
+    /// inside it (integers up to 16 bits are exact in f32); None otherwise.
+    value_range: Option<(f32, f32)>,
 }
 
 impl<'a, S: Sampler> RayContext<'a, S> {
@@ -239,6 +242,11 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             box_size: volume.box_size(),
             unit: volume.unit_step() as f32,
             opaque: opaque_stretch(&r.table),
+            value_range: matches!(
+                volume.scalar_type(),
+                ScalarType::U8 | ScalarType::I8 | ScalarType::U16 | ScalarType::I16
+            )
+            .then_some((volume.value_range.0 as f32, volume.value_range.1 as f32)),
         }
     }
 
@@ -403,6 +411,9 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     fn composite(&self, seg: &RaySegments, ray: &IndexRay, d: Vec3, stats: &mut Stats) -> [f32; 4] {
         let r = self.r;
         let (lo, hi) = r.window.unwrap_or((0.0, 1.0));
+        let check_window = !self
+            .value_range
+            .is_some_and(|(vmin, vmax)| lo <= vmin && hi >= vmax);
         let mut op = CompositeOp {
             ctx: self,
             map: WindowMap::new(lo, hi),
@@ -410,6 +421,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             d,
             rgb: [0.0; 3],
             acc: 0.0,
+            check_window,
         };
         let skip = r.empty_space_skipping && !self.transparent.is_empty();
         stats.evaluated += self.march(seg, ray, skip, &mut op);
@@ -582,6 +594,8 @@ struct CompositeOp<'c, 'a, S> {
     /// Accumulated colour (premultiplied) and opacity, front to back.
     rgb: [f32; 3],
     acc: f32,
+    /// False when the window holds every value the volume has: no sample can fall outside it.
+    check_window: bool,
 }
 
 impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
@@ -595,7 +609,7 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
         let ctx = self.ctx;
         let r = ctx.r;
         let v = ctx.sampler.sample_at(p);
-        if !self.map.contains(v) {
+        if self.check_window && !self.map.contains(v) {
             return true;
         }
         let x = self.map.coord(v);
