@@ -320,7 +320,7 @@ impl Phong {
             (
                 cos,
                 if self.specular > 0.0 {
-                    cos.powf(self.shininess)
+                    specular_power(cos, self.shininess)
                 } else {
                     0.0
                 },
@@ -331,6 +331,17 @@ impl Phong {
         let k = self.ambient + self.diffuse * diffuse;
         let s = self.specular * specular;
         [color[0] * k + s, color[1] * k + s, color[2] * k + s]
+    }
+}
+
+/// cos^shininess: by repeated multiplication for whole exponents (the usual
+/// case, and several times faster than powf), by powf otherwise.
+#[inline]
+pub fn specular_power(cos: f32, shininess: f32) -> f32 {
+    if shininess.fract() == 0.0 && (0.0..=65536.0).contains(&shininess) {
+        cos.powi(shininess as i32)
+    } else {
+        cos.powf(shininess)
     }
 }
 

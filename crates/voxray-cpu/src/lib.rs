@@ -7,7 +7,7 @@ pub mod sampler;
 
 use blocks::{Blocks, Dda};
 use rayon::prelude::*;
-use sampler::{gradient, Grid, Point, Sampler};
+use sampler::{Grid, Point, Sampler};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use voxray_core::math::{
     jitter_fraction, ray_box, table_lookup, window_unit, RaySegments, WindowMap,
@@ -212,7 +212,6 @@ struct RayContext<'a, S> {
     r: &'a Resolved,
     /// World → index space: divide by the spacing.
     inv_spacing: Vec3,
-    inv_two_spacing: Vec3,
     box_size: Vec3,
     /// One unit step in world units (the smallest spacing).
     unit: f32,
@@ -238,7 +237,6 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             transparent,
             r,
             inv_spacing: Vec3::new(1.0 / sp.x, 1.0 / sp.y, 1.0 / sp.z),
-            inv_two_spacing: Vec3::new(0.5 / sp.x, 0.5 / sp.y, 0.5 / sp.z),
             box_size: volume.box_size(),
             unit: volume.unit_step() as f32,
             opaque: opaque_stretch(&r.table),
@@ -630,7 +628,7 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
         let c = if r.shade {
             r.phong.shade(
                 [e[0], e[1], e[2]],
-                gradient(ctx.sampler, p.vec3(), ctx.inv_two_spacing),
+                ctx.sampler.gradient(p.vec3(), ctx.inv_spacing),
                 self.d,
             )
         } else {
@@ -692,7 +690,7 @@ impl<S: Sampler> RayOp for IsoOp<'_, '_, S> {
                     }
                 }
                 let hit = self.ray.at(0.5 * (a + b));
-                let g = gradient(ctx.sampler, hit, ctx.inv_two_spacing);
+                let g = ctx.sampler.gradient(hit, ctx.inv_spacing);
                 let c = ctx.r.phong.shade(ctx.r.iso_color, g, self.d);
                 self.hit = Some([
                     c[0].clamp(0.0, 1.0),

@@ -13,6 +13,12 @@ pub trait Sampler: Sync {
     fn sample_at(&self, p: Point) -> f32 {
         self.sample(p.vec3())
     }
+    /// The gradient at `p` in data units per world unit (`inv_spacing` = 1 /
+    /// spacing): the shading normal's direction.
+    #[inline(always)]
+    fn gradient(&self, p: Vec3, inv_spacing: Vec3) -> Vec3 {
+        central_differences(self, p, inv_spacing)
+    }
 }
 
 /// A point in index space in the form the samplers take fastest: an SSE
@@ -146,6 +152,75 @@ impl<T: CellLoad, const LINEAR: bool> Sampler for Grid<'_, T, LINEAR> {
             return self.sample_sse_v(p.v);
         }
         self.sample_scalar(p.vec3())
+    }
+    #[inline(always)]
+    fn gradient(&self, p: Vec3, inv_spacing: Vec3) -> Vec3 {
+        if LINEAR {
+            self.gradient_linear(p, inv_spacing)
+        } else {
+            central_differences(self, p, inv_spacing)
+        }
+    }
+}
+
+impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
+    /// Trilinear interpolation in the cell whose lower corner is voxel `b`
+    /// (linear index), at fractions `f`: the operations of `sample_scalar`.
+    #[inline(always)]
+    fn cell(&self, b: usize, f: [f32; 3]) -> f32 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: callers pass the lower corner of a cell inside the grid.
+        unsafe {
+            let (lo, hi) = T::corners(self.data.as_ptr().add(b), self.sy, self.sz);
+            let v = _mm_add_ps(lo, _mm_mul_ps(_mm_sub_ps(hi, lo), _mm_set1_ps(f[0])));
+            let a = _mm_shuffle_ps(v, v, 0b10_00_10_00);
+            let bb = _mm_shuffle_ps(v, v, 0b11_01_11_01);
+            let w = _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(bb, a), _mm_set1_ps(f[1])));
+            let c0 = _mm_cvtss_f32(w);
+            let c1 = _mm_cvtss_f32(_mm_shuffle_ps(w, w, 0x55));
+            c0 + (c1 - c0) * f[2]
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let (sy, sz) = (self.sy, self.sz);
+            let c00 = self.at(b) + (self.at(b + 1) - self.at(b)) * f[0];
+            let c10 = self.at(b + sy) + (self.at(b + sy + 1) - self.at(b + sy)) * f[0];
+            let c01 = self.at(b + sz) + (self.at(b + sz + 1) - self.at(b + sz)) * f[0];
+            let c11 =
+                self.at(b + sz + sy) + (self.at(b + sz + sy + 1) - self.at(b + sz + sy)) * f[0];
+            let c0 = c00 + (c10 - c00) * f[1];
+            let c1 = c01 + (c11 - c01) * f[1];
+            c0 + (c1 - c0) * f[2]
+        }
+    }
+
+    /// The gradient of the trilinear field by central differences one voxel
+    /// each way: the neighbouring cells at the sample's own fractions, which in
+    /// the interior is exactly f(p ± e) − the same six values, read with six
+    /// cell loads instead of six full samples. At the border the neighbour
+    /// cell is clamped and the difference becomes one-sided.
+    #[inline(always)]
+    fn gradient_linear(&self, p: Vec3, inv_spacing: Vec3) -> Vec3 {
+        let c = [
+            clamp(p.x, self.max[0]),
+            clamp(p.y, self.max[1]),
+            clamp(p.z, self.max[2]),
+        ];
+        let i = [0, 1, 2].map(|a| floor_i32(c[a]).min(self.max_cell[a]));
+        let f = [0, 1, 2].map(|a| c[a] - i[a] as f32);
+        let b = i[0] as usize + i[1] as usize * self.sy + i[2] as usize * self.sz;
+        let strides = [1, self.sy, self.sz];
+        let inv = [inv_spacing.x, inv_spacing.y, inv_spacing.z];
+        let g = [0, 1, 2].map(|a| {
+            let (down, up) = ((i[a] > 0) as usize, (i[a] < self.max_cell[a]) as usize);
+            if down + up == 0 {
+                return 0.0; // two voxels along this axis: one cell, no neighbour
+            }
+            let hi = self.cell(b + up * strides[a], f);
+            let lo = self.cell(b - down * strides[a], f);
+            (hi - lo) * inv[a] / (down + up) as f32
+        });
+        Vec3::new(g[0], g[1], g[2])
     }
 }
 
@@ -328,17 +403,17 @@ pub fn floor_index(v: f32) -> usize {
     floor_i32(v) as usize
 }
 
-/// Central differences one voxel each way, in data units per world unit:
-/// the gradient whose direction is the shading normal.
+/// Central differences one voxel each way of the sampled field, in data
+/// units per world unit (the nearest sampler's gradient).
 #[inline(always)]
-pub fn gradient<S: Sampler>(s: &S, p: Vec3, inv_two_spacing: Vec3) -> Vec3 {
+pub fn central_differences<S: Sampler + ?Sized>(s: &S, p: Vec3, inv_spacing: Vec3) -> Vec3 {
     let dx = Vec3::new(1.0, 0.0, 0.0);
     let dy = Vec3::new(0.0, 1.0, 0.0);
     let dz = Vec3::new(0.0, 0.0, 1.0);
     Vec3::new(
-        (s.sample(p + dx) - s.sample(p - dx)) * inv_two_spacing.x,
-        (s.sample(p + dy) - s.sample(p - dy)) * inv_two_spacing.y,
-        (s.sample(p + dz) - s.sample(p - dz)) * inv_two_spacing.z,
+        (s.sample(p + dx) - s.sample(p - dx)) * (0.5 * inv_spacing.x),
+        (s.sample(p + dy) - s.sample(p - dy)) * (0.5 * inv_spacing.y),
+        (s.sample(p + dz) - s.sample(p - dz)) * (0.5 * inv_spacing.z),
     )
 }
 
@@ -390,6 +465,38 @@ mod tests {
         check(|i| (i * 40999) as i32 - 1_000_000);
         check(|i| (i as f32 * 0.37).sin() * 1000.0);
         check(|i| (i as f64 * 0.37).cos() * 1e6);
+    }
+
+    #[test]
+    fn gradient_is_central_differences_inside_and_one_sided_at_the_border() {
+        let dims = [6, 7, 8];
+        let f =
+            |i: usize, j: usize, k: usize| (i * i) as f32 + 3.0 * j as f32 - 0.5 * (k * k) as f32;
+        let mut v = Vec::new();
+        for k in 0..8 {
+            for j in 0..7 {
+                for i in 0..6 {
+                    v.push(f(i, j, k));
+                }
+            }
+        }
+        let g: Grid<f32, true> = Grid::new(&v, dims);
+        let inv = Vec3::new(1.0, 0.5, 0.25);
+        for p in [
+            Vec3::new(2.3, 3.7, 4.1),
+            Vec3::new(1.0, 1.0, 1.0),
+            Vec3::new(3.99, 4.5, 5.5),
+        ] {
+            let a = g.gradient(p, inv);
+            let b = central_differences(&g, p, inv);
+            assert!((a - b).length() < 1e-4, "{p:?}: {a:?} vs {b:?}");
+        }
+        // At x = 0 the difference is one-sided: (f(1) − f(0)) / 1 along x.
+        let a = g.gradient(Vec3::new(0.0, 3.0, 3.0), Vec3::splat(1.0));
+        assert!(
+            (a.x - 1.0).abs() < 1e-5 && (a.y - 3.0).abs() < 1e-5,
+            "{a:?}"
+        );
     }
 
     #[test]
