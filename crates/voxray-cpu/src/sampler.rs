@@ -171,14 +171,7 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: callers pass the lower corner of a cell inside the grid.
         unsafe {
-            let (lo, hi) = T::corners(self.data.as_ptr().add(b), self.sy, self.sz);
-            let v = _mm_add_ps(lo, _mm_mul_ps(_mm_sub_ps(hi, lo), _mm_set1_ps(f[0])));
-            let a = _mm_shuffle_ps(v, v, 0b10_00_10_00);
-            let bb = _mm_shuffle_ps(v, v, 0b11_01_11_01);
-            let w = _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(bb, a), _mm_set1_ps(f[1])));
-            let c0 = _mm_cvtss_f32(w);
-            let c1 = _mm_cvtss_f32(_mm_shuffle_ps(w, w, 0x55));
-            c0 + (c1 - c0) * f[2]
+            self.cell_sse(b, _mm_set1_ps(f[0]), _mm_set1_ps(f[1]), f[2])
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
@@ -292,19 +285,29 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
             let iy = _mm_cvtsi128_si32(_mm_shuffle_epi32(corner, 0x55)) as usize;
             let iz = _mm_cvtsi128_si32(_mm_shuffle_epi32(corner, 0xAA)) as usize;
             let b = ix + iy * self.sy + iz * self.sz;
-            // lo = [c000, c010, c001, c011], hi = [c100, c110, c101, c111]
-            let (lo, hi) = T::corners(self.data.as_ptr().add(b), self.sy, self.sz);
-            let fx = _mm_shuffle_ps(f, f, 0x00);
-            let v = _mm_add_ps(lo, _mm_mul_ps(_mm_sub_ps(hi, lo), fx)); // [c00, c10, c01, c11]
-            let a = _mm_shuffle_ps(v, v, 0b10_00_10_00); // [c00, c01, ..]
-            let bb = _mm_shuffle_ps(v, v, 0b11_01_11_01); // [c10, c11, ..]
-            let fy = _mm_shuffle_ps(f, f, 0x55);
-            let w = _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(bb, a), fy)); // [c0, c1, ..]
-            let c0 = _mm_cvtss_f32(w);
-            let c1 = _mm_cvtss_f32(_mm_shuffle_ps(w, w, 0x55));
-            let fz = _mm_cvtss_f32(_mm_shuffle_ps(f, f, 0xAA));
-            c0 + (c1 - c0) * fz
+            self.cell_sse(
+                b,
+                _mm_shuffle_ps(f, f, 0x00),
+                _mm_shuffle_ps(f, f, 0x55),
+                _mm_cvtss_f32(_mm_shuffle_ps(f, f, 0xAA)),
+            )
         }
+    }
+
+    /// The interpolation of one cell (lower corner `b`) with the fractions
+    /// broadcast in `fx`, `fy`, and `fz`: `sample_scalar`'s operations.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn cell_sse(&self, b: usize, fx: __m128, fy: __m128, fz: f32) -> f32 {
+        // lo = [c000, c010, c001, c011], hi = [c100, c110, c101, c111]
+        let (lo, hi) = T::corners(self.data.as_ptr().add(b), self.sy, self.sz);
+        let v = _mm_add_ps(lo, _mm_mul_ps(_mm_sub_ps(hi, lo), fx)); // [c00, c10, c01, c11]
+        let a = _mm_shuffle_ps(v, v, 0b10_00_10_00); // [c00, c01, ..]
+        let bb = _mm_shuffle_ps(v, v, 0b11_01_11_01); // [c10, c11, ..]
+        let w = _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(bb, a), fy)); // [c0, c1, ..]
+        let c0 = _mm_cvtss_f32(w);
+        let c1 = _mm_cvtss_f32(_mm_shuffle_ps(w, w, 0x55));
+        c0 + (c1 - c0) * fz
     }
 }
 
