@@ -141,7 +141,12 @@ pub enum OnOff {
 
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Backend {
+    /// The CPU reference raycaster.
     Cpu,
+    /// The GPU raycaster (wgpu: Vulkan, GL; software drivers included).
+    Gpu,
+    /// The GPU when an adapter exists, else the CPU (stderr says which).
+    Auto,
 }
 
 /// Rendering options, the same for `render` and `bench`.

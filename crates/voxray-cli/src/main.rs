@@ -9,6 +9,7 @@ macro_rules! outln {
 }
 
 mod args;
+mod backend;
 mod bench;
 mod info;
 mod progress;
@@ -94,13 +95,20 @@ fn render_command(
     args.install_threads()?;
     let volume = volume_args.load()?;
     let camera = args.camera(&volume, w, h)?;
-    let renderer = voxray_cpu::CpuRenderer::new(&volume);
-    let bar = progress::Progress::new("rendering", args.quiet);
-    let out = renderer.render_with_progress(&settings, &camera, w, h, &|done, total| {
-        bar.update(done, total)
-    })?;
-    bar.finish();
-    out.image.save(output)
+    let image = match backend::choose(args.backend, args.quiet)? {
+        backend::Chosen::Gpu(ctx) => voxray_gpu::GpuRenderer::new(&ctx, &volume)?
+            .render(&volume, &settings, &camera, w, h)?,
+        backend::Chosen::Cpu => {
+            let renderer = voxray_cpu::CpuRenderer::new(&volume);
+            let bar = progress::Progress::new("rendering", args.quiet);
+            let out = renderer.render_with_progress(&settings, &camera, w, h, &|done, total| {
+                bar.update(done, total)
+            })?;
+            bar.finish();
+            out.image
+        }
+    };
+    image.save(output)
 }
 
 pub(crate) fn emit(args: std::fmt::Arguments) {

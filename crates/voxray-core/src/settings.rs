@@ -250,3 +250,46 @@ impl RenderSettings {
         })
     }
 }
+
+impl Resolved {
+    /// The colour of a windowed value t in [0, 1] in xray, mip and minip:
+    /// grey, or the transfer function's colour when one was given; opaque.
+    #[inline]
+    pub fn value_color(&self, t: f32) -> [f32; 4] {
+        if self.colorize {
+            let c = crate::math::table_lookup(&self.table, t * 255.0);
+            [c[0], c[1], c[2], 1.0]
+        } else {
+            [t, t, t, 1.0]
+        }
+    }
+
+    /// A ray that misses: the background, transparent.
+    pub fn background_pixel(&self) -> [f32; 4] {
+        let b = self.background;
+        [b[0], b[1], b[2], 0.0]
+    }
+
+    /// X-ray renderers return the raw line integral in red and the hit in
+    /// alpha; this maps them through the window (by default 0 to the image's
+    /// largest integral) to the final colours. Shared so every renderer
+    /// finishes the same way.
+    pub fn finish_xray(&self, image: &mut crate::Image) {
+        let (lo, hi) = self.window.unwrap_or_else(|| {
+            let max = image
+                .pixels
+                .iter()
+                .filter(|p| p[3] > 0.0)
+                .map(|p| p[0])
+                .fold(0.0f32, f32::max);
+            (0.0, max)
+        });
+        for p in image.pixels.iter_mut() {
+            *p = if p[3] > 0.0 {
+                self.value_color(crate::math::window_unit(p[0], lo, hi))
+            } else {
+                self.background_pixel()
+            };
+        }
+    }
+}

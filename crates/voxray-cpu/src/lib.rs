@@ -9,9 +9,7 @@ use blocks::{Blocks, Dda};
 use rayon::prelude::*;
 use sampler::{Grid, Point, Sampler};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use voxray_core::math::{
-    jitter_fraction, ray_box, table_lookup, window_unit, RaySegments, WindowMap,
-};
+use voxray_core::math::{jitter_fraction, ray_box, window_unit, RaySegments, WindowMap};
 use voxray_core::{
     with_voxels, Camera, Image, Mode, RenderSettings, Resolved, Result, ScalarType, Vec3, Volume,
 };
@@ -142,7 +140,7 @@ impl<'a> CpuRenderer<'a> {
             }
         }
         if r.mode == Mode::Xray {
-            finish_xray(&mut image, r);
+            r.finish_xray(&mut image);
         }
         Rendered { image, stats }
     }
@@ -158,50 +156,6 @@ pub fn render(
     height: u32,
 ) -> Result<Rendered> {
     CpuRenderer::new(volume).render(settings, camera, width, height)
-}
-
-/// X-ray rays return the raw line integral in red and the hit in alpha; the
-/// window (by default 0 to the image's largest integral) maps them to grey.
-fn finish_xray(image: &mut Image, r: &Resolved) {
-    let (lo, hi) = r.window.unwrap_or_else(|| {
-        let max = image
-            .pixels
-            .iter()
-            .filter(|p| p[3] > 0.0)
-            .map(|p| p[0])
-            .fold(0.0f32, f32::max);
-        (0.0, max)
-    });
-    for p in image.pixels.iter_mut() {
-        *p = if p[3] > 0.0 {
-            r.value_color(window_unit(p[0], lo, hi))
-        } else {
-            r.background_pixel()
-        };
-    }
-}
-
-trait ResolvedExt {
-    fn value_color(&self, t: f32) -> [f32; 4];
-    fn background_pixel(&self) -> [f32; 4];
-}
-
-impl ResolvedExt for Resolved {
-    /// The colour of a windowed value in xray, mip and minip: grey, or the
-    /// transfer function's colour when one was given; opaque.
-    #[inline]
-    fn value_color(&self, t: f32) -> [f32; 4] {
-        if self.colorize {
-            let c = table_lookup(&self.table, t * 255.0);
-            [c[0], c[1], c[2], 1.0]
-        } else {
-            [t, t, t, 1.0]
-        }
-    }
-    fn background_pixel(&self) -> [f32; 4] {
-        let b = self.background;
-        [b[0], b[1], b[2], 0.0]
-    }
 }
 
 /// Everything a ray needs, fixed for the frame.
@@ -467,7 +421,7 @@ fn lookup(table: &[[f32; 4]; 256], x: f32) -> [f32; 4] {
         out
     }
     #[cfg(not(target_arch = "x86_64"))]
-    table_lookup(table, x)
+    voxray_core::math::table_lookup(table, x)
 }
 
 /// Where a linearly interpolated table can have opacity: strictly between

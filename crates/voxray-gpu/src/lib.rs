@@ -1,0 +1,379 @@
+//! voxray-gpu: the GPU raycaster (wgpu, a WGSL compute shader beside this
+//! module in `raycast.wgsl`). It reads the same `Resolved` settings as the
+//! CPU reference and mirrors its math function by function; the parity tests
+//! hold the two within a stated tolerance.
+//!
+//! Runs headless: one invocation per pixel writes float RGBA into a storage
+//! buffer that is read back. The volume lives in a 3-D `R32Float` texture read
+//! with `textureLoad`, and the shader interpolates itself, which works on
+//! every backend (float textures need not be filterable) and follows the CPU's
+//! interpolation operation for operation.
+
+mod params;
+
+pub use params::Params;
+pub use wgpu::Backends;
+
+use std::sync::mpsc;
+use voxray_core::{
+    with_voxels, Camera, Error, Image, Mode, RenderSettings, Result, Scalar, Volume,
+};
+
+/// An adapter and device, made once and shared by renderers.
+pub struct GpuContext {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub adapter_info: wgpu::AdapterInfo,
+    pub limits: wgpu::Limits,
+    pipeline: wgpu::ComputePipeline,
+    layout: wgpu::BindGroupLayout,
+}
+
+impl GpuContext {
+    /// Opens the first adapter the environment allows (`WGPU_BACKEND`,
+    /// `WGPU_ADAPTER_NAME` are honoured), falling back to software adapters.
+    pub fn new() -> Result<GpuContext> {
+        pollster::block_on(Self::new_async(None))
+    }
+
+    /// As `new`, on the given backends only (tests use it to check the GL
+    /// backend beside Vulkan).
+    pub fn with_backends(backends: wgpu::Backends) -> Result<GpuContext> {
+        pollster::block_on(Self::new_async(Some(backends)))
+    }
+
+    async fn new_async(backends: Option<wgpu::Backends>) -> Result<GpuContext> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        if let Some(b) = backends {
+            desc.backends = b;
+        }
+        let instance = wgpu::Instance::new(desc);
+        let adapter = match instance
+            .request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::HighPerformance,
+                force_fallback_adapter: false,
+                compatible_surface: None,
+                ..Default::default()
+            })
+            .await
+        {
+            Ok(a) => a,
+            Err(_) => instance
+                .request_adapter(&wgpu::RequestAdapterOptions {
+                    power_preference: wgpu::PowerPreference::HighPerformance,
+                    force_fallback_adapter: true,
+                    compatible_surface: None,
+                    ..Default::default()
+                })
+                .await
+                .map_err(|e| {
+                    Error::invalid(format!("no GPU adapter found ({e}); use --backend cpu"))
+                })?,
+        };
+        let adapter_info = adapter.get_info();
+        // Ask for everything the adapter offers: big volumes need its real limits.
+        let limits = adapter.limits();
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("voxray"),
+                required_features: wgpu::Features::empty(),
+                required_limits: limits.clone(),
+                experimental_features: wgpu::ExperimentalFeatures::disabled(),
+                memory_hints: wgpu::MemoryHints::Performance,
+                trace: wgpu::Trace::Off,
+            })
+            .await
+            .map_err(|e| {
+                Error::invalid(format!(
+                    "cannot open the GPU device {}: {e}",
+                    adapter_info.name
+                ))
+            })?;
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("raycast.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("raycast.wgsl").into()),
+        });
+        let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty,
+            count: None,
+        };
+        let uniform = wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("raycast"),
+            entries: &[
+                entry(0, uniform),
+                entry(
+                    1,
+                    wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                        view_dimension: wgpu::TextureViewDimension::D3,
+                        multisampled: false,
+                    },
+                ),
+                entry(2, uniform),
+                entry(
+                    3,
+                    wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: false },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                ),
+            ],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("raycast"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("raycast"),
+            layout: Some(&pipeline_layout),
+            module: &module,
+            entry_point: Some("main"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        Ok(GpuContext {
+            device,
+            queue,
+            adapter_info,
+            limits,
+            pipeline,
+            layout,
+        })
+    }
+
+    /// "name (backend)", for status lines and stderr.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} ({:?})",
+            self.adapter_info.name, self.adapter_info.backend
+        )
+    }
+}
+
+/// A volume uploaded to the GPU, ready to render frames.
+pub struct GpuRenderer<'c> {
+    ctx: &'c GpuContext,
+    volume_info: VolumeInfo,
+    texture_view: wgpu::TextureView,
+}
+
+struct VolumeInfo {
+    dims: [usize; 3],
+    spacing: voxray_core::Vec3,
+    unit: f32,
+    box_size: voxray_core::Vec3,
+    name: String,
+    value_range: (f64, f64),
+}
+
+impl<'c> GpuRenderer<'c> {
+    /// Uploads the volume once. A volume past the device's 3-D texture size
+    /// gets an error saying both sizes.
+    pub fn new(ctx: &'c GpuContext, volume: &Volume) -> Result<Self> {
+        let max = ctx.limits.max_texture_dimension_3d as usize;
+        let [x, y, z] = volume.dims;
+        if volume.dims.iter().any(|&d| d > max) {
+            return Err(Error::invalid(format!(
+                "{}: {x}×{y}×{z} voxels exceed this GPU's largest 3-D texture ({max} per side, {}); use --backend cpu",
+                volume.name,
+                ctx.describe()
+            )));
+        }
+        let bytes = (x * y * z) as u64 * 4;
+        if bytes > ctx.limits.max_buffer_size {
+            return Err(Error::invalid(format!(
+                "{}: {bytes} bytes of voxels exceed this GPU's largest buffer ({} bytes); use --backend cpu",
+                volume.name, ctx.limits.max_buffer_size
+            )));
+        }
+        let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("volume"),
+            size: wgpu::Extent3d {
+                width: x as u32,
+                height: y as u32,
+                depth_or_array_layers: z as u32,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: wgpu::TextureFormat::R32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        // Upload slab by slab so the f32 copy never doubles a large volume in memory.
+        let slice = x * y;
+        let slabs = (16 << 20) / (slice * 4).max(1);
+        let slabs = slabs.max(1);
+        let mut k = 0;
+        while k < z {
+            let n = slabs.min(z - k);
+            let values: Vec<f32> = with_voxels!(&volume.data, v => v[k * slice..(k + n) * slice].iter().map(|s| s.to_f32()).collect());
+            ctx.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d {
+                        x: 0,
+                        y: 0,
+                        z: k as u32,
+                    },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                bytemuck::cast_slice(&values),
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(x as u32 * 4),
+                    rows_per_image: Some(y as u32),
+                },
+                wgpu::Extent3d {
+                    width: x as u32,
+                    height: y as u32,
+                    depth_or_array_layers: n as u32,
+                },
+            );
+            k += n;
+        }
+        let texture_view = texture.create_view(&Default::default());
+        Ok(GpuRenderer {
+            ctx,
+            volume_info: VolumeInfo {
+                dims: volume.dims,
+                spacing: volume.spacing_vec(),
+                unit: volume.unit_step() as f32,
+                box_size: volume.box_size(),
+                name: volume.name.clone(),
+                value_range: volume.value_range,
+            },
+            texture_view,
+        })
+    }
+
+    /// Renders one frame and reads it back.
+    pub fn render(
+        &self,
+        volume: &Volume,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<Image> {
+        if width == 0 || height == 0 {
+            return Err(Error::invalid(format!(
+                "image size must be positive, got {width}×{height}"
+            )));
+        }
+        debug_assert_eq!(volume.dims, self.volume_info.dims);
+        let _ = (
+            &self.volume_info.name,
+            self.volume_info.value_range,
+            self.volume_info.spacing,
+        );
+        let r = settings.resolve(volume)?;
+        let out_bytes = width as u64 * height as u64 * 16;
+        if out_bytes > self.ctx.limits.max_storage_buffer_binding_size as u64 {
+            return Err(Error::invalid(format!(
+                "a {width}×{height} image needs {out_bytes} bytes, more than this GPU's largest storage buffer ({}); use --backend cpu or a smaller --size",
+                self.ctx.limits.max_storage_buffer_binding_size
+            )));
+        }
+        let params = Params::new(
+            &r,
+            camera,
+            &self.volume_info.box_size,
+            self.volume_info.spacing,
+            self.volume_info.unit,
+            self.volume_info.dims,
+            width,
+            height,
+        );
+        let device = &self.ctx.device;
+        use wgpu::util::DeviceExt;
+        let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("params"),
+            contents: bytemuck::bytes_of(&params),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let table_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("transfer function"),
+            contents: bytemuck::cast_slice(&r.table),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let out_buf = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("pixels"),
+            size: out_bytes,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: out_bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("raycast"),
+            layout: &self.ctx.layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: params_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&self.texture_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: table_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: out_buf.as_entire_binding(),
+                },
+            ],
+        });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(&self.ctx.pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
+        }
+        encoder.copy_buffer_to_buffer(&out_buf, 0, &staging, 0, out_bytes);
+        self.ctx.queue.submit([encoder.finish()]);
+        let (tx, rx) = mpsc::channel();
+        staging.map_async(wgpu::MapMode::Read, .., move |res| {
+            let _ = tx.send(res);
+        });
+        device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::invalid(format!("GPU failed while rendering: {e}")))?;
+        rx.recv()
+            .map_err(|_| Error::invalid("GPU read-back was dropped"))?
+            .map_err(|e| Error::invalid(format!("GPU read-back failed: {e}")))?;
+        let mut image = Image::new(width, height);
+        {
+            let data = staging
+                .get_mapped_range(..)
+                .map_err(|e| Error::invalid(format!("GPU read-back failed: {e}")))?;
+            let floats: &[f32] = bytemuck::cast_slice(&data);
+            for (p, c) in image.pixels.iter_mut().zip(floats.chunks_exact(4)) {
+                *p = [c[0], c[1], c[2], c[3]];
+            }
+        }
+        staging.unmap();
+        if r.mode == Mode::Xray {
+            r.finish_xray(&mut image);
+        }
+        Ok(image)
+    }
+}

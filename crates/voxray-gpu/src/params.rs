@@ -1,0 +1,184 @@
+//! The uniform block of `raycast.wgsl`, laid out as WGSL lays out `Params`
+//! (a vec3 takes 16 bytes with the scalar after it filling the last 4). A
+//! test parses the shader with naga and checks every member's offset.
+
+use voxray_core::math::WindowMap;
+use voxray_core::{Camera, Mode, Projection, Resolved, Vec3};
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Params {
+    pub eye: [f32; 3],
+    pub half_height: f32,
+    pub forward: [f32; 3],
+    pub projection: u32,
+    pub right: [f32; 3],
+    pub aspect: f32,
+    pub up: [f32; 3],
+    pub unit: f32,
+    pub box_size: [f32; 3],
+    pub dt: f32,
+    pub inv_spacing: [f32; 3],
+    pub mode: u32,
+    pub dims: [u32; 3],
+    pub linear: u32,
+    pub window: [f32; 2],
+    pub clip: [f32; 2],
+    pub background: [f32; 3],
+    pub early_termination: f32,
+    pub iso_color: [f32; 3],
+    pub iso_value: f32,
+    pub phong: [f32; 4],
+    pub width: u32,
+    pub height: u32,
+    pub flags: u32,
+    pub jitter_seed: u32,
+    pub scale: f32,
+    pub step: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+
+pub const FLAG_SHADE: u32 = 1;
+pub const FLAG_CORRECTION: u32 = 2;
+pub const FLAG_COLORIZE: u32 = 4;
+pub const FLAG_JITTER: u32 = 8;
+
+impl Params {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        r: &Resolved,
+        camera: &Camera,
+        box_size: &Vec3,
+        spacing: Vec3,
+        unit: f32,
+        dims: [usize; 3],
+        width: u32,
+        height: u32,
+    ) -> Params {
+        let (lo, hi) = r.window.unwrap_or((0.0, 1.0));
+        let flags = (r.shade as u32 * FLAG_SHADE)
+            | (r.opacity_correction as u32 * FLAG_CORRECTION)
+            | (r.colorize as u32 * FLAG_COLORIZE)
+            | (r.jitter_seed.is_some() as u32 * FLAG_JITTER);
+        Params {
+            eye: camera.eye.to_array(),
+            half_height: camera.half_height,
+            forward: camera.forward.to_array(),
+            projection: (camera.projection == Projection::Orthographic) as u32,
+            right: camera.right.to_array(),
+            aspect: width as f32 / height as f32,
+            up: camera.up.to_array(),
+            unit,
+            box_size: box_size.to_array(),
+            dt: r.step * unit,
+            inv_spacing: [1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z],
+            mode: match r.mode {
+                Mode::Xray => 0,
+                Mode::Mip => 1,
+                Mode::Minip => 2,
+                Mode::Composite => 3,
+                Mode::Iso => 4,
+            },
+            dims: dims.map(|d| d as u32),
+            linear: r.linear as u32,
+            window: [lo, hi],
+            clip: [r.clip_range.0, r.clip_range.1],
+            background: r.background,
+            early_termination: r.early_termination,
+            iso_color: r.iso_color,
+            iso_value: r.iso_value,
+            phong: [
+                r.phong.ambient,
+                r.phong.diffuse,
+                r.phong.specular,
+                r.phong.shininess,
+            ],
+            width,
+            height,
+            flags,
+            jitter_seed: r.jitter_seed.unwrap_or(0),
+            scale: WindowMap::new(lo, hi).scale,
+            step: r.step,
+            _pad0: 0,
+            _pad1: 0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{offset_of, size_of};
+
+    /// Every member of the WGSL `Params` sits where the Rust struct puts it.
+    #[test]
+    fn uniform_layout_matches_the_shader() {
+        let module = naga::front::wgsl::parse_str(include_str!("raycast.wgsl"))
+            .expect("raycast.wgsl parses");
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(module.to_ctx()).unwrap();
+        let (handle, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some("Params"))
+            .expect("Params in the shader");
+        let naga::TypeInner::Struct { members, span } = &ty.inner else {
+            panic!("Params is a struct")
+        };
+        let rust: &[(&str, usize)] = &[
+            ("eye", offset_of!(Params, eye)),
+            ("half_height", offset_of!(Params, half_height)),
+            ("forward", offset_of!(Params, forward)),
+            ("projection", offset_of!(Params, projection)),
+            ("right", offset_of!(Params, right)),
+            ("aspect", offset_of!(Params, aspect)),
+            ("up", offset_of!(Params, up)),
+            ("unit", offset_of!(Params, unit)),
+            ("box_size", offset_of!(Params, box_size)),
+            ("dt", offset_of!(Params, dt)),
+            ("inv_spacing", offset_of!(Params, inv_spacing)),
+            ("mode", offset_of!(Params, mode)),
+            ("dims", offset_of!(Params, dims)),
+            ("linear", offset_of!(Params, linear)),
+            ("window", offset_of!(Params, window)),
+            ("clip", offset_of!(Params, clip)),
+            ("background", offset_of!(Params, background)),
+            ("early_termination", offset_of!(Params, early_termination)),
+            ("iso_color", offset_of!(Params, iso_color)),
+            ("iso_value", offset_of!(Params, iso_value)),
+            ("phong", offset_of!(Params, phong)),
+            ("width", offset_of!(Params, width)),
+            ("height", offset_of!(Params, height)),
+            ("flags", offset_of!(Params, flags)),
+            ("jitter_seed", offset_of!(Params, jitter_seed)),
+            ("scale", offset_of!(Params, scale)),
+            ("step", offset_of!(Params, step)),
+            ("_pad0", offset_of!(Params, _pad0)),
+            ("_pad1", offset_of!(Params, _pad1)),
+        ];
+        assert_eq!(members.len(), rust.len(), "member count");
+        for (m, (name, offset)) in members.iter().zip(rust) {
+            assert_eq!(m.name.as_deref(), Some(*name), "member order");
+            assert_eq!(m.offset as usize, *offset, "offset of {name}");
+        }
+        assert_eq!(*span as usize, size_of::<Params>(), "size");
+        assert_eq!(layouter[handle].size as usize, size_of::<Params>());
+    }
+
+    #[test]
+    fn flags_match_the_shader() {
+        let src = include_str!("raycast.wgsl");
+        for (name, v) in [
+            ("FLAG_SHADE", FLAG_SHADE),
+            ("FLAG_CORRECTION", FLAG_CORRECTION),
+            ("FLAG_COLORIZE", FLAG_COLORIZE),
+            ("FLAG_JITTER", FLAG_JITTER),
+        ] {
+            assert!(
+                src.contains(&format!("const {name}: u32 = {v}u;")),
+                "{name}"
+            );
+        }
+    }
+}

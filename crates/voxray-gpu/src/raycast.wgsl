@@ -1,0 +1,405 @@
+// voxray's GPU raycaster: one invocation per pixel. Every function mirrors
+// its namesake in voxray_core::math or voxray_cpu (same operations, same
+// order); tests hold the two renderers together.
+
+struct Params {
+    eye: vec3<f32>,
+    half_height: f32,
+    forward: vec3<f32>,
+    projection: u32,        // 0 perspective, 1 orthographic
+    right: vec3<f32>,
+    aspect: f32,
+    up: vec3<f32>,
+    unit: f32,              // one unit step in world units (the smallest spacing)
+    box_size: vec3<f32>,
+    dt: f32,                // step in world units
+    inv_spacing: vec3<f32>,
+    mode: u32,              // 0 xray, 1 mip, 2 minip, 3 composite, 4 iso
+    dims: vec3<u32>,
+    linear: u32,
+    window: vec2<f32>,
+    clip: vec2<f32>,
+    background: vec3<f32>,
+    early_termination: f32,
+    iso_color: vec3<f32>,
+    iso_value: f32,
+    phong: vec4<f32>,       // ambient, diffuse, specular, shininess
+    width: u32,
+    height: u32,
+    flags: u32,             // FLAG_*
+    jitter_seed: u32,
+    scale: f32,             // WindowMap: 255 / (hi − lo), or 0
+    step: f32,              // step in voxel units
+    _pad0: u32,
+    _pad1: u32,
+};
+
+const FLAG_SHADE: u32 = 1u;
+const FLAG_CORRECTION: u32 = 2u;
+const FLAG_COLORIZE: u32 = 4u;
+const FLAG_JITTER: u32 = 8u;
+
+@group(0) @binding(0) var<uniform> P: Params;
+@group(0) @binding(1) var volume: texture_3d<f32>;
+@group(0) @binding(2) var<uniform> table: array<vec4<f32>, 256>;
+@group(0) @binding(3) var<storage, read_write> out_pixels: array<vec4<f32>>;
+
+// ---------------------------------------------------------------- math
+
+fn jitter_fraction(seed: u32, x: u32, y: u32) -> f32 {
+    var h = seed ^ (x * 0x9E3779B1u) ^ (y * 0x85EBCA77u);
+    for (var i = 0; i < 2; i++) {
+        h ^= h >> 16u;
+        h *= 0x7FEB352Du;
+        h ^= h >> 15u;
+        h *= 0x846CA68Bu;
+        h ^= h >> 16u;
+    }
+    return f32(h >> 8u) / 16777216.0;
+}
+
+// Entry and exit distances; x > y means a miss.
+fn ray_box(o: vec3<f32>, d: vec3<f32>, hi: vec3<f32>) -> vec2<f32> {
+    var t_entry = 0.0;
+    var t_exit = 3.0e38;
+    for (var a = 0; a < 3; a++) {
+        if (d[a] == 0.0) {
+            if (o[a] < 0.0 || o[a] > hi[a]) {
+                return vec2<f32>(1.0, 0.0);
+            }
+            continue;
+        }
+        var t1 = (0.0 - o[a]) / d[a];
+        var t2 = (hi[a] - o[a]) / d[a];
+        if (t1 > t2) {
+            let s = t1;
+            t1 = t2;
+            t2 = s;
+        }
+        t_entry = max(t_entry, t1);
+        t_exit = min(t_exit, t2);
+    }
+    if (t_exit > t_entry) {
+        return vec2<f32>(t_entry, t_exit);
+    }
+    return vec2<f32>(1.0, 0.0);
+}
+
+struct Segments {
+    t_entry: f32,
+    dt: f32,
+    count: u32,
+    last: f32,
+    offset: f32,
+};
+
+fn segments(t_entry: f32, t_exit: f32, dt: f32, offset: f32) -> Segments {
+    let length = max(t_exit - t_entry, 0.0);
+    let count = max(u32(ceil(length / dt)), 1u);
+    let last = clamp(length - f32(count - 1u) * dt, 0.0, dt);
+    return Segments(t_entry, dt, count, last, offset);
+}
+
+fn seg_t(s: Segments, k: u32) -> f32 {
+    let start = s.t_entry + f32(k) * s.dt;
+    if (k + 1u < s.count) {
+        return start + s.offset * s.dt;
+    }
+    return start + s.offset * s.last;
+}
+
+fn window_unit(v: f32, lo: f32, hi: f32) -> f32 {
+    if (hi > lo) {
+        return clamp((v - lo) / (hi - lo), 0.0, 1.0);
+    }
+    return select(0.0, 1.0, v >= hi);
+}
+
+// WindowMap::coord
+fn window_coord(v: f32) -> f32 {
+    if (P.scale > 0.0) {
+        var x = (v - P.window.x) * P.scale;
+        x = select(0.0, x, x > 0.0);
+        return select(255.0, x, x < 255.0);
+    }
+    return select(0.0, 255.0, v >= P.window.y);
+}
+
+fn table_lookup(x_in: f32) -> vec4<f32> {
+    let x = clamp(x_in, 0.0, 255.0);
+    let i = min(i32(x), 254);
+    let f = x - f32(i);
+    let a = table[i];
+    let b = table[i + 1];
+    return a + (b - a) * f;
+}
+
+fn value_color(t: f32) -> vec4<f32> {
+    if ((P.flags & FLAG_COLORIZE) != 0u) {
+        let c = table_lookup(t * 255.0);
+        return vec4<f32>(c.rgb, 1.0);
+    }
+    return vec4<f32>(t, t, t, 1.0);
+}
+
+fn specular_power(c: f32, shininess: f32) -> f32 {
+    if (c <= 0.0) {
+        return select(0.0, 1.0, shininess == 0.0);
+    }
+    return pow(c, shininess);
+}
+
+// Phong::shade: headlight, two-sided.
+fn shade(color: vec3<f32>, g: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
+    let g2 = dot(g, g);
+    var diffuse = 1.0;
+    var specular = 0.0;
+    if (g2 > 1e-12) {
+        let c = min(abs(dot(g, d) / sqrt(g2)), 1.0);
+        diffuse = c;
+        if (P.phong.z > 0.0) {
+            specular = specular_power(c, P.phong.w);
+        }
+    }
+    let k = P.phong.x + P.phong.y * diffuse;
+    let s = P.phong.z * specular;
+    return color * k + vec3<f32>(s);
+}
+
+// ---------------------------------------------------------------- sampling
+
+fn voxel(i: vec3<i32>) -> f32 {
+    return textureLoad(volume, i, 0).r;
+}
+
+// Trilinear interpolation in the cell with lower corner `c` at fractions `f`
+// (Grid::cell: x first, then y, then z).
+fn cell(c: vec3<i32>, f: vec3<f32>) -> f32 {
+    let c000 = voxel(c);
+    let c100 = voxel(c + vec3<i32>(1, 0, 0));
+    let c010 = voxel(c + vec3<i32>(0, 1, 0));
+    let c110 = voxel(c + vec3<i32>(1, 1, 0));
+    let c001 = voxel(c + vec3<i32>(0, 0, 1));
+    let c101 = voxel(c + vec3<i32>(1, 0, 1));
+    let c011 = voxel(c + vec3<i32>(0, 1, 1));
+    let c111 = voxel(c + vec3<i32>(1, 1, 1));
+    let c00 = c000 + (c100 - c000) * f.x;
+    let c10 = c010 + (c110 - c010) * f.x;
+    let c01 = c001 + (c101 - c001) * f.x;
+    let c11 = c011 + (c111 - c011) * f.x;
+    let c0 = c00 + (c10 - c00) * f.y;
+    let c1 = c01 + (c11 - c01) * f.y;
+    return c0 + (c1 - c0) * f.z;
+}
+
+fn max_coord() -> vec3<f32> {
+    return vec3<f32>(P.dims) - vec3<f32>(1.0);
+}
+
+// Grid::sample_scalar
+fn sample(p: vec3<f32>) -> f32 {
+    let c = clamp(p, vec3<f32>(0.0), max_coord());
+    if (P.linear != 0u) {
+        // floor(min(x, n − 1.5)) = min(floor(x), n − 2) on [0, n − 1]
+        let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
+        return cell(corner, c - vec3<f32>(corner));
+    }
+    let i = min(vec3<u32>(c + vec3<f32>(0.5)), P.dims - vec3<u32>(1u));
+    return voxel(vec3<i32>(i));
+}
+
+// Sampler::gradient: data units per world unit.
+fn gradient(p: vec3<f32>) -> vec3<f32> {
+    if (P.linear != 0u) {
+        let c = clamp(p, vec3<f32>(0.0), max_coord());
+        let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
+        let f = c - vec3<f32>(corner);
+        let max_cell = vec3<i32>(P.dims) - vec3<i32>(2);
+        var g = vec3<f32>(0.0);
+        for (var a = 0; a < 3; a++) {
+            var e = vec3<i32>(0);
+            e[a] = 1;
+            let down = select(0, 1, corner[a] > 0);
+            let up = select(0, 1, corner[a] < max_cell[a]);
+            if (down + up == 0) {
+                continue;
+            }
+            let hi = cell(corner + e * up, f);
+            let lo = cell(corner - e * down, f);
+            g[a] = (hi - lo) * P.inv_spacing[a] / f32(down + up);
+        }
+        return g;
+    }
+    let dx = vec3<f32>(1.0, 0.0, 0.0);
+    let dy = vec3<f32>(0.0, 1.0, 0.0);
+    let dz = vec3<f32>(0.0, 0.0, 1.0);
+    return vec3<f32>(
+        (sample(p + dx) - sample(p - dx)) * (0.5 * P.inv_spacing.x),
+        (sample(p + dy) - sample(p - dy)) * (0.5 * P.inv_spacing.y),
+        (sample(p + dz) - sample(p - dz)) * (0.5 * P.inv_spacing.z),
+    );
+}
+
+// ---------------------------------------------------------------- rays
+
+struct IndexRay {
+    o: vec3<f32>,
+    d: vec3<f32>,
+    base: vec3<f32>,
+    dp: vec3<f32>,
+    last: vec3<f32>,
+};
+
+fn point(r: IndexRay, s: Segments, k: u32) -> vec3<f32> {
+    if (k + 1u < s.count) {
+        return r.base + r.dp * f32(k);
+    }
+    return r.last;
+}
+
+fn background_pixel() -> vec4<f32> {
+    return vec4<f32>(P.background, 0.0);
+}
+
+fn xray(s: Segments, r: IndexRay) -> vec4<f32> {
+    var full = 0.0;
+    var last = 0.0;
+    for (var k = 0u; k < s.count; k++) {
+        let v = sample(point(r, s, k));
+        if (k + 1u < s.count) {
+            full += v;
+        } else {
+            last = v;
+        }
+    }
+    let sum = full * P.step + last * (s.last / P.unit);
+    return vec4<f32>(sum, 0.0, 0.0, 1.0);
+}
+
+fn extremum(s: Segments, r: IndexRay) -> vec4<f32> {
+    let max_mode = P.mode == 1u;
+    var found = false;
+    var best = 0.0;
+    for (var k = 0u; k < s.count; k++) {
+        let v = sample(point(r, s, k));
+        if (v >= P.clip.x && v <= P.clip.y) {
+            if (!found || (max_mode && v > best) || (!max_mode && v < best)) {
+                best = v;
+                found = true;
+            }
+        }
+    }
+    var t = 0.0;
+    if (found) {
+        t = window_unit(best, P.window.x, P.window.y);
+    }
+    return value_color(t);
+}
+
+fn composite(s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
+    var rgb = vec3<f32>(0.0);
+    var acc = 0.0;
+    for (var k = 0u; k < s.count; k++) {
+        let p = point(r, s, k);
+        let v = sample(p);
+        if (!(v >= P.window.x && v <= P.window.y)) {
+            continue;
+        }
+        let e = table_lookup(window_coord(v));
+        var a = e.a;
+        if (a <= 0.0) {
+            continue;
+        }
+        if (k + 1u == s.count && (P.flags & FLAG_CORRECTION) != 0u) {
+            a = 1.0 - pow(1.0 - a, s.last / s.dt);
+        }
+        var c = e.rgb;
+        if ((P.flags & FLAG_SHADE) != 0u) {
+            c = shade(c, gradient(p), d);
+        }
+        let w = (1.0 - acc) * a;
+        rgb += w * c;
+        acc += w;
+        if (acc >= P.early_termination) {
+            break;
+        }
+    }
+    let t = 1.0 - acc;
+    return vec4<f32>(clamp(rgb + t * P.background, vec3<f32>(0.0), vec3<f32>(1.0)), acc);
+}
+
+fn iso(s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
+    var prev_t = 0.0;
+    var prev_above = false;
+    for (var k = 0u; k < s.count; k++) {
+        let above = sample(point(r, s, k)) >= P.iso_value;
+        let t = seg_t(s, k);
+        if (k > 0u && above != prev_above) {
+            var a = prev_t;
+            var b = t;
+            for (var i = 0; i < 10; i++) {
+                let m = 0.5 * (a + b);
+                if ((sample(r.o + r.d * m) >= P.iso_value) == prev_above) {
+                    a = m;
+                } else {
+                    b = m;
+                }
+            }
+            let hit = r.o + r.d * (0.5 * (a + b));
+            let c = shade(P.iso_color, gradient(hit), d);
+            return vec4<f32>(clamp(c, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
+        }
+        prev_t = t;
+        prev_above = above;
+    }
+    return background_pixel();
+}
+
+fn normalize_like_cpu(v: vec3<f32>) -> vec3<f32> {
+    let l = sqrt(dot(v, v));
+    if (l > 0.0) {
+        return v / l;
+    }
+    return v;
+}
+
+@compute @workgroup_size(8, 8, 1)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.x >= P.width || gid.y >= P.height) {
+        return;
+    }
+    let x = gid.x;
+    let y = gid.y;
+    // Camera::ray
+    let u = ((f32(x) + 0.5) / f32(P.width) * 2.0 - 1.0) * P.aspect * P.half_height;
+    let v = (1.0 - (f32(y) + 0.5) / f32(P.height) * 2.0) * P.half_height;
+    var o = P.eye;
+    var d = P.forward;
+    if (P.projection == 0u) {
+        d = normalize_like_cpu(P.forward + P.right * u + P.up * v);
+    } else {
+        o = P.eye + P.right * u + P.up * v;
+    }
+    let idx = y * P.width + x;
+    let te = ray_box(o, d, P.box_size);
+    if (!(te.y > te.x)) {
+        out_pixels[idx] = background_pixel();
+        return;
+    }
+    var offset = 0.5;
+    if ((P.flags & FLAG_JITTER) != 0u) {
+        offset = jitter_fraction(P.jitter_seed, x, y);
+    }
+    let s = segments(te.x, te.y, P.dt, offset);
+    let oi = o * P.inv_spacing;
+    let di = d * P.inv_spacing;
+    let r = IndexRay(oi, di, oi + di * (s.t_entry + s.offset * s.dt), di * s.dt, oi + di * seg_t(s, s.count - 1u));
+    var px: vec4<f32>;
+    switch P.mode {
+        case 0u: { px = xray(s, r); }
+        case 1u, 2u: { px = extremum(s, r); }
+        case 3u: { px = composite(s, r, d); }
+        default: { px = iso(s, r, d); }
+    }
+    out_pixels[idx] = px;
+}
