@@ -142,9 +142,18 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         ],
     };
     let threads = rayon::current_num_threads();
+    let gpu = match crate::backend::choose(args.render.backend, true)? {
+        crate::backend::Chosen::Gpu(ctx) => Some(ctx),
+        crate::backend::Chosen::Cpu => None,
+    };
+    let backend_name = if gpu.is_some() { "gpu" } else { "cpu" };
+    let device = match &gpu {
+        Some(ctx) => format!("gpu backend on {}", ctx.describe()),
+        None => format!("cpu backend, {threads} threads"),
+    };
     let [x, y, z] = volume.dims;
     eprintln!(
-        "voxray bench: {} {x}×{y}×{z} {} ({:.0} ms to {}), {w}×{h}, {} frames + frame 0, cpu backend, {threads} threads",
+        "voxray bench: {} {x}×{y}×{z} {} ({:.0} ms to {}), {w}×{h}, {} frames + frame 0, {device}",
         volume.name,
         volume.scalar_type(),
         prep_ms,
@@ -164,33 +173,37 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             (scene_settings(mode), cam, focal, Vec3::new(0.0, 0.0, 1.0))
         };
         let t0 = Instant::now();
-        let renderer = voxray_cpu::CpuRenderer::new(&volume);
-        let first = renderer.render(&settings, &camera, w, h)?;
+        let renderer = match &gpu {
+            Some(ctx) => Renderer::Gpu(voxray_gpu::GpuRenderer::new(ctx, &volume)?),
+            None => Renderer::Cpu(voxray_cpu::CpuRenderer::new(&volume)),
+        };
+        let (first, _) = renderer.frame(&volume, &settings, &camera, w, h)?;
         let first_ms = t0.elapsed().as_secs_f64() * 1e3;
         if let Some(dir) = &args.png_dir {
             std::fs::create_dir_all(dir).map_err(|e| voxray_core::Error::io(dir, e))?;
-            first
-                .image
-                .save_png(dir.join(format!("bench_{}.png", mode.name())))?;
+            first.save_png(dir.join(format!("bench_{}_{backend_name}.png", mode.name())))?;
         }
         let mut times = Vec::new();
-        let (mut samples, mut evaluated) = (0u64, 0u64);
+        let (mut samples, mut evaluated) = (0u64, None::<u64>);
         let mut cam = camera;
         let step = 360.0 / args.frames.max(1) as f32;
+        let dt = settings.step * volume.unit_step() as f32;
         for _ in 0..args.frames {
             cam = cam.rotate_about(focal, axis, step);
             let t = Instant::now();
-            let out = renderer.render(&settings, &cam, w, h)?;
+            let (_, stats) = renderer.frame(&volume, &settings, &cam, w, h)?;
             times.push(t.elapsed().as_secs_f64() * 1e3);
-            samples += out.stats.samples;
-            evaluated += out.stats.evaluated;
+            samples += voxray_core::camera::count_samples(&cam, volume.box_size(), dt, w, h);
+            if let Some(s) = stats {
+                *evaluated.get_or_insert(0) += s.evaluated;
+            }
         }
         let frames = args.frames.max(1) as f64;
         let median = median(&mut times.clone()).unwrap_or(first_ms);
         let total_s: f64 = times.iter().sum::<f64>() / 1e3;
         let row = json!({
             "mode": mode.name(),
-            "backend": "cpu",
+            "backend": backend_name,
             "volume": volume.name,
             "dims": volume.dims,
             "image": [w, h],
@@ -202,12 +215,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             "median_ms": round3(median),
             "min_ms": round3(times.iter().copied().fold(f64::INFINITY, f64::min)),
             "samples_per_frame": (samples as f64 / frames).round(),
-            "evaluated_per_frame": (evaluated as f64 / frames).round(),
+            "evaluated_per_frame": evaluated.map(|e| (e as f64 / frames).round()),
             // Samples the frames span per second of rendering (what a renderer
             // without skipping would have to take to make the same image).
             "samples_per_s": if total_s > 0.0 { (samples as f64 / total_s).round() } else { 0.0 },
-            "evaluated_per_s": if total_s > 0.0 { (evaluated as f64 / total_s).round() } else { 0.0 },
-            "first_frame_samples": first.stats.samples,
+            "evaluated_per_s": evaluated.map(|e| if total_s > 0.0 { (e as f64 / total_s).round() } else { 0.0 }),
         });
         eprintln!(
             "  {:<18} median {:>9.2} ms   first {:>9.2} ms",
@@ -230,7 +242,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             r["first_ms"].as_f64().unwrap(),
             r["samples_per_frame"].as_f64().unwrap(),
             r["samples_per_s"].as_f64().unwrap() / 1e6,
-            r["evaluated_per_frame"].as_f64().unwrap(),
+            r["evaluated_per_frame"].as_f64().unwrap_or(f64::NAN),
         );
     }
     outln!();
@@ -238,6 +250,30 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         outln!("{r}");
     }
     Ok(())
+}
+
+/// A frame from either backend; the CPU also reports what it evaluated.
+enum Renderer<'a> {
+    Cpu(voxray_cpu::CpuRenderer<'a>),
+    Gpu(voxray_gpu::GpuRenderer<'a>),
+}
+
+impl Renderer<'_> {
+    fn frame(
+        &self,
+        volume: &Volume,
+        settings: &RenderSettings,
+        camera: &Camera,
+        w: u32,
+        h: u32,
+    ) -> Result<(voxray_core::Image, Option<voxray_cpu::Stats>)> {
+        match self {
+            Renderer::Cpu(r) => r
+                .render(settings, camera, w, h)
+                .map(|o| (o.image, Some(o.stats))),
+            Renderer::Gpu(r) => r.render(volume, settings, camera, w, h).map(|i| (i, None)),
+        }
+    }
 }
 
 fn median(v: &mut [f64]) -> Option<f64> {

@@ -132,6 +132,22 @@ impl Camera {
     }
 }
 
+/// How many samples the rays of a `width`×`height` image span through a box
+/// of `size` at world step `dt` (what a renderer that skips nothing takes):
+/// the figure behind samples per second, the same for every backend.
+pub fn count_samples(camera: &Camera, size: Vec3, dt: f32, width: u32, height: u32) -> u64 {
+    let mut n = 0u64;
+    for y in 0..height {
+        for x in 0..width {
+            let (o, d) = camera.ray(x, y, width, height);
+            if let Some((t0, t1)) = crate::math::ray_box(o, d, Vec3::ZERO, size) {
+                n += crate::math::RaySegments::new(t0, t1, dt, 0.5).count as u64;
+            }
+        }
+    }
+    n
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

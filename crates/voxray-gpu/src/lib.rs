@@ -14,7 +14,8 @@ mod params;
 pub use params::Params;
 pub use wgpu::Backends;
 
-use std::sync::mpsc;
+use std::collections::HashMap;
+use std::sync::{mpsc, Mutex};
 use voxray_core::{
     with_voxels, Camera, Error, Image, Mode, RenderSettings, Result, Scalar, Volume,
 };
@@ -25,8 +26,11 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     pub adapter_info: wgpu::AdapterInfo,
     pub limits: wgpu::Limits,
-    pipeline: wgpu::ComputePipeline,
+    module: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
     layout: wgpu::BindGroupLayout,
+    /// One pipeline per (mode, shading, linear), made on first use.
+    pipelines: Mutex<HashMap<(u32, bool, bool), wgpu::ComputePipeline>>,
 }
 
 impl GpuContext {
@@ -132,22 +136,43 @@ impl GpuContext {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("raycast"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
         Ok(GpuContext {
             device,
             queue,
             adapter_info,
             limits,
-            pipeline,
+            module,
+            pipeline_layout,
             layout,
+            pipelines: Mutex::new(HashMap::new()),
         })
+    }
+
+    /// The pipeline specialised for one mode, shading and interpolation.
+    fn pipeline(&self, mode: u32, shade: bool, linear: bool) -> wgpu::ComputePipeline {
+        let mut cache = self.pipelines.lock().unwrap_or_else(|e| e.into_inner());
+        cache
+            .entry((mode, shade, linear))
+            .or_insert_with(|| {
+                let constants = [
+                    ("MODE", mode as f64),
+                    ("SHADE", shade as u32 as f64),
+                    ("LINEAR", linear as u32 as f64),
+                ];
+                self.device
+                    .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                        label: Some("raycast"),
+                        layout: Some(&self.pipeline_layout),
+                        module: &self.module,
+                        entry_point: Some("main"),
+                        compilation_options: wgpu::PipelineCompilationOptions {
+                            constants: &constants,
+                            ..Default::default()
+                        },
+                        cache: None,
+                    })
+            })
+            .clone()
     }
 
     /// "name (backend)", for status lines and stderr.
@@ -344,7 +369,8 @@ impl<'c> GpuRenderer<'c> {
         let mut encoder = device.create_command_encoder(&Default::default());
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            pass.set_pipeline(&self.ctx.pipeline);
+            let shade = r.shade && r.mode == Mode::Composite;
+            pass.set_pipeline(&self.ctx.pipeline(params.mode, shade, r.linear));
             pass.set_bind_group(0, &bind, &[]);
             pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
         }

@@ -34,6 +34,14 @@ struct Params {
     _pad1: u32,
 };
 
+// Pipeline constants: each (mode, shading, interpolation) gets its own
+// pipeline, so the code of the others is not there at all. Software drivers
+// run both sides of a branch under a mask; a uniform flag would cost as much
+// as the work it turns off.
+override MODE: u32 = 3u;      // 0 xray, 1 mip, 2 minip, 3 composite, 4 iso
+override SHADE: bool = false;
+override LINEAR: bool = true;
+
 const FLAG_SHADE: u32 = 1u;
 const FLAG_CORRECTION: u32 = 2u;
 const FLAG_COLORIZE: u32 = 4u;
@@ -199,7 +207,7 @@ fn max_coord() -> vec3<f32> {
 // Grid::sample_scalar
 fn sample(p: vec3<f32>) -> f32 {
     let c = clamp(p, vec3<f32>(0.0), max_coord());
-    if (P.linear != 0u) {
+    if (LINEAR) {
         // floor(min(x, n − 1.5)) = min(floor(x), n − 2) on [0, n − 1]
         let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
         return cell(corner, c - vec3<f32>(corner));
@@ -210,7 +218,7 @@ fn sample(p: vec3<f32>) -> f32 {
 
 // Sampler::gradient: data units per world unit.
 fn gradient(p: vec3<f32>) -> vec3<f32> {
-    if (P.linear != 0u) {
+    if (LINEAR) {
         let c = clamp(p, vec3<f32>(0.0), max_coord());
         let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
         let f = c - vec3<f32>(corner);
@@ -277,7 +285,7 @@ fn xray(s: Segments, r: IndexRay) -> vec4<f32> {
 }
 
 fn extremum(s: Segments, r: IndexRay) -> vec4<f32> {
-    let max_mode = P.mode == 1u;
+    let max_mode = MODE == 1u;
     var found = false;
     var best = 0.0;
     for (var k = 0u; k < s.count; k++) {
@@ -314,7 +322,7 @@ fn composite(s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
             a = 1.0 - pow(1.0 - a, s.last / s.dt);
         }
         var c = e.rgb;
-        if ((P.flags & FLAG_SHADE) != 0u) {
+        if (SHADE) {
             c = shade(c, gradient(p), d);
         }
         let w = (1.0 - acc) * a;
@@ -329,30 +337,38 @@ fn composite(s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
 }
 
 fn iso(s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
+    // Find the first pair of samples on opposite sides of the isovalue; the
+    // bisection and shading run once, after the loop.
     var prev_t = 0.0;
     var prev_above = false;
+    var t = 0.0;
+    var found = false;
     for (var k = 0u; k < s.count; k++) {
         let above = sample(point(r, s, k)) >= P.iso_value;
-        let t = seg_t(s, k);
+        t = seg_t(s, k);
         if (k > 0u && above != prev_above) {
-            var a = prev_t;
-            var b = t;
-            for (var i = 0; i < 10; i++) {
-                let m = 0.5 * (a + b);
-                if ((sample(r.o + r.d * m) >= P.iso_value) == prev_above) {
-                    a = m;
-                } else {
-                    b = m;
-                }
-            }
-            let hit = r.o + r.d * (0.5 * (a + b));
-            let c = shade(P.iso_color, gradient(hit), d);
-            return vec4<f32>(clamp(c, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
+            found = true;
+            break;
         }
         prev_t = t;
         prev_above = above;
     }
-    return background_pixel();
+    if (!found) {
+        return background_pixel();
+    }
+    var a = prev_t;
+    var b = t;
+    for (var i = 0; i < 10; i++) {
+        let m = 0.5 * (a + b);
+        if ((sample(r.o + r.d * m) >= P.iso_value) == prev_above) {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    let hit = r.o + r.d * (0.5 * (a + b));
+    let c = shade(P.iso_color, gradient(hit), d);
+    return vec4<f32>(clamp(c, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
 }
 
 fn normalize_like_cpu(v: vec3<f32>) -> vec3<f32> {
@@ -395,11 +411,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let di = d * P.inv_spacing;
     let r = IndexRay(oi, di, oi + di * (s.t_entry + s.offset * s.dt), di * s.dt, oi + di * seg_t(s, s.count - 1u));
     var px: vec4<f32>;
-    switch P.mode {
-        case 0u: { px = xray(s, r); }
-        case 1u, 2u: { px = extremum(s, r); }
-        case 3u: { px = composite(s, r, d); }
-        default: { px = iso(s, r, d); }
+    if (MODE == 0u) {
+        px = xray(s, r);
+    } else if (MODE == 1u || MODE == 2u) {
+        px = extremum(s, r);
+    } else if (MODE == 3u) {
+        px = composite(s, r, d);
+    } else {
+        px = iso(s, r, d);
     }
     out_pixels[idx] = px;
 }
