@@ -2,6 +2,7 @@
 //! dependency: volumes and their readers, transfer functions, the camera,
 //! render settings, the shared ray math, and images.
 
+pub mod blocks;
 pub mod camera;
 pub mod error;
 pub mod formats;

@@ -2,7 +2,7 @@
 //! against it. Rays run in parallel in tiles with rayon; each pixel depends
 //! only on its own ray, so the image is the same bytes whatever the thread count.
 
-pub mod blocks;
+pub use voxray_core::blocks;
 pub mod sampler;
 
 use blocks::{Blocks, Dda};

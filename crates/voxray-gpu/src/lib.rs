@@ -129,6 +129,14 @@ impl GpuContext {
                         min_binding_size: None,
                     },
                 ),
+                entry(
+                    4,
+                    wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                ),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -189,6 +197,8 @@ pub struct GpuRenderer<'c> {
     ctx: &'c GpuContext,
     volume_info: VolumeInfo,
     texture_view: wgpu::TextureView,
+    /// The empty-space blocks, shared with the CPU renderer's rules.
+    blocks: voxray_core::blocks::Blocks,
 }
 
 struct VolumeInfo {
@@ -279,6 +289,7 @@ impl<'c> GpuRenderer<'c> {
                 value_range: volume.value_range,
             },
             texture_view,
+            blocks: voxray_core::blocks::Blocks::new(volume),
         })
     }
 
@@ -310,7 +321,23 @@ impl<'c> GpuRenderer<'c> {
                 self.ctx.limits.max_storage_buffer_binding_size
             )));
         }
-        let params = Params::new(
+        // Per block: range, all-zero, and transparent under this frame's table.
+        let transparent = match (r.mode, r.window) {
+            (Mode::Composite, Some(w)) => self.blocks.transparent_mask(&r.table, w),
+            _ => Vec::new(),
+        };
+        let info: Vec<[f32; 4]> = (0..self.blocks.min.len())
+            .map(|i| {
+                let t = transparent.get(i).copied().unwrap_or(false);
+                [
+                    self.blocks.min[i],
+                    self.blocks.max[i],
+                    self.blocks.zero[i] as u32 as f32,
+                    t as u32 as f32,
+                ]
+            })
+            .collect();
+        let mut params = Params::new(
             &r,
             camera,
             &self.volume_info.box_size,
@@ -320,8 +347,14 @@ impl<'c> GpuRenderer<'c> {
             width,
             height,
         );
+        params.blocks = self.blocks.count.map(|c| c as u32);
         let device = &self.ctx.device;
         use wgpu::util::DeviceExt;
+        let blocks_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("blocks"),
+            contents: bytemuck::cast_slice(&info),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
         let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params"),
             contents: bytemuck::bytes_of(&params),
@@ -363,6 +396,10 @@ impl<'c> GpuRenderer<'c> {
                 wgpu::BindGroupEntry {
                     binding: 3,
                     resource: out_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: blocks_buf.as_entire_binding(),
                 },
             ],
         });

@@ -35,7 +35,9 @@ pub struct Params {
     pub jitter_seed: u32,
     pub scale: f32,
     pub step: f32,
+    pub skip: u32,
     pub _pad0: u32,
+    pub blocks: [u32; 3],
     pub _pad1: u32,
 }
 
@@ -100,7 +102,9 @@ impl Params {
             jitter_seed: r.jitter_seed.unwrap_or(0),
             scale: WindowMap::new(lo, hi).scale,
             step: r.step,
+            skip: r.empty_space_skipping as u32,
             _pad0: 0,
+            blocks: [0; 3],
             _pad1: 0,
         }
     }
@@ -154,7 +158,9 @@ mod tests {
             ("jitter_seed", offset_of!(Params, jitter_seed)),
             ("scale", offset_of!(Params, scale)),
             ("step", offset_of!(Params, step)),
+            ("skip", offset_of!(Params, skip)),
             ("_pad0", offset_of!(Params, _pad0)),
+            ("blocks", offset_of!(Params, blocks)),
             ("_pad1", offset_of!(Params, _pad1)),
         ];
         assert_eq!(members.len(), rust.len(), "member count");
@@ -164,6 +170,15 @@ mod tests {
         }
         assert_eq!(*span as usize, size_of::<Params>(), "size");
         assert_eq!(layouter[handle].size as usize, size_of::<Params>());
+    }
+
+    #[test]
+    fn block_size_matches_the_shader() {
+        let src = include_str!("raycast.wgsl");
+        assert!(src.contains(&format!(
+            "const BLOCK: f32 = {}.0;",
+            voxray_core::blocks::BLOCK
+        )));
     }
 
     #[test]

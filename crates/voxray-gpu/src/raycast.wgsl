@@ -30,9 +30,13 @@ struct Params {
     jitter_seed: u32,
     scale: f32,             // WindowMap: 255 / (hi − lo), or 0
     step: f32,              // step in voxel units
+    skip: u32,              // 1: jump over blocks that cannot change the pixel
     _pad0: u32,
+    blocks: vec3<u32>,      // blocks per axis (voxray_core::blocks, BLOCK cells each)
     _pad1: u32,
 };
+
+const BLOCK: f32 = 8.0;
 
 // Pipeline constants: each (mode, shading, interpolation) gets its own
 // pipeline, so the code of the others is not there at all. Software drivers
@@ -51,6 +55,9 @@ const FLAG_JITTER: u32 = 8u;
 @group(0) @binding(1) var volume: texture_3d<f32>;
 @group(0) @binding(2) var<uniform> table: array<vec4<f32>, 256>;
 @group(0) @binding(3) var<storage, read_write> out_pixels: array<vec4<f32>>;
+// Per block: value range (with its one-voxel apron), all-zero flag,
+// transparent-under-this-frame's-table flag.
+@group(0) @binding(4) var<storage, read> block_info: array<vec4<f32>>;
 
 // ---------------------------------------------------------------- math
 
@@ -269,54 +276,95 @@ fn background_pixel() -> vec4<f32> {
     return vec4<f32>(P.background, 0.0);
 }
 
-fn xray(s: Segments, r: IndexRay) -> vec4<f32> {
-    var full = 0.0;
-    var last = 0.0;
-    for (var k = 0u; k < s.count; k++) {
-        let v = sample(point(r, s, k));
-        if (k + 1u < s.count) {
-            full += v;
-        } else {
-            last = v;
-        }
+// ---------------------------------------------------------------- the walk
+
+// RaySegments::first_at_or_after
+fn first_at_or_after(s: Segments, t: f32) -> u32 {
+    let x = (t - s.t_entry) / s.dt - s.offset;
+    if (x > 0.0) {
+        let xc = min(x, 4.0e9);
+        let i = u32(xc);
+        return select(i, i + 1u, f32(i) < xc);
     }
-    let sum = full * P.step + last * (s.last / P.unit);
-    return vec4<f32>(sum, 0.0, 0.0, 1.0);
+    return 0u;
 }
 
-fn extremum(s: Segments, r: IndexRay) -> vec4<f32> {
-    let max_mode = MODE == 1u;
-    var found = false;
-    var best = 0.0;
-    for (var k = 0u; k < s.count; k++) {
-        let v = sample(point(r, s, k));
+fn block_of(v: f32, count: u32) -> u32 {
+    let c = min(max(v, 0.0), 1.0e7);
+    return min(u32(c) / u32(BLOCK), count - 1u);
+}
+
+// The state of one ray, for every mode (the pipeline constant MODE leaves
+// only the parts its mode uses).
+struct Ray {
+    // xray
+    full: f32,
+    last: f32,
+    // mip, minip
+    found: bool,
+    best: f32,
+    // composite
+    rgb: vec3<f32>,
+    acc: f32,
+    // iso
+    has_prev: bool,
+    prev_t: f32,
+    prev_above: bool,
+    hit_t: f32,
+    hit: bool,
+};
+
+// Whether nothing in block `b` can change this ray's pixel from here on.
+fn skippable(st: Ray, b: u32) -> bool {
+    let info = block_info[b];
+    if (MODE == 0u) {
+        return info.z != 0.0;
+    }
+    if (MODE == 1u || MODE == 2u) {
+        let bmin = max(info.x, P.clip.x);
+        let bmax = min(info.y, P.clip.y);
+        return bmin > bmax || (MODE == 1u && st.found && bmax <= st.best) || (MODE == 2u && st.found && bmin >= st.best);
+    }
+    if (MODE == 3u) {
+        return info.w != 0.0;
+    }
+    if (!st.has_prev) {
+        return false;
+    }
+    if (st.prev_above) {
+        return info.x >= P.iso_value;
+    }
+    return info.y < P.iso_value;
+}
+
+// Takes sample k; false ends the ray.
+fn visit(st: ptr<function, Ray>, s: Segments, k: u32, p: vec3<f32>, d: vec3<f32>) -> bool {
+    let v = sample(p);
+    if (MODE == 0u) {
+        if (k + 1u < s.count) {
+            (*st).full += v;
+        } else {
+            (*st).last = v;
+        }
+        return true;
+    }
+    if (MODE == 1u || MODE == 2u) {
         if (v >= P.clip.x && v <= P.clip.y) {
-            if (!found || (max_mode && v > best) || (!max_mode && v < best)) {
-                best = v;
-                found = true;
+            if (!(*st).found || (MODE == 1u && v > (*st).best) || (MODE == 2u && v < (*st).best)) {
+                (*st).best = v;
+                (*st).found = true;
             }
         }
+        return true;
     }
-    var t = 0.0;
-    if (found) {
-        t = window_unit(best, P.window.x, P.window.y);
-    }
-    return value_color(t);
-}
-
-fn composite(s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
-    var rgb = vec3<f32>(0.0);
-    var acc = 0.0;
-    for (var k = 0u; k < s.count; k++) {
-        let p = point(r, s, k);
-        let v = sample(p);
+    if (MODE == 3u) {
         if (!(v >= P.window.x && v <= P.window.y)) {
-            continue;
+            return true;
         }
         let e = table_lookup(window_coord(v));
         var a = e.a;
         if (a <= 0.0) {
-            continue;
+            return true;
         }
         if (k + 1u == s.count && (P.flags & FLAG_CORRECTION) != 0u) {
             a = 1.0 - pow(1.0 - a, s.last / s.dt);
@@ -325,42 +373,132 @@ fn composite(s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
         if (SHADE) {
             c = shade(c, gradient(p), d);
         }
-        let w = (1.0 - acc) * a;
-        rgb += w * c;
-        acc += w;
-        if (acc >= P.early_termination) {
-            break;
-        }
+        let w = (1.0 - (*st).acc) * a;
+        (*st).rgb += w * c;
+        (*st).acc += w;
+        return (*st).acc < P.early_termination;
     }
-    let t = 1.0 - acc;
-    return vec4<f32>(clamp(rgb + t * P.background, vec3<f32>(0.0), vec3<f32>(1.0)), acc);
+    let above = v >= P.iso_value;
+    let t = seg_t(s, k);
+    if ((*st).has_prev && above != (*st).prev_above) {
+        (*st).hit = true;
+        (*st).hit_t = t;
+        return false;
+    }
+    (*st).has_prev = true;
+    (*st).prev_t = t;
+    (*st).prev_above = above;
+    return true;
 }
 
-fn iso(s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
-    // Find the first pair of samples on opposite sides of the isovalue; the
-    // bisection and shading run once, after the loop.
-    var prev_t = 0.0;
-    var prev_above = false;
-    var t = 0.0;
-    var found = false;
-    for (var k = 0u; k < s.count; k++) {
-        let above = sample(point(r, s, k)) >= P.iso_value;
-        t = seg_t(s, k);
-        if (k > 0u && above != prev_above) {
-            found = true;
+// Samples k..end; returns where it stopped (end unless the ray ended).
+fn run(st: ptr<function, Ray>, s: Segments, r: IndexRay, k0: u32, end: u32, d: vec3<f32>) -> u32 {
+    var k = k0;
+    for (; k < end; k++) {
+        if (!visit(st, s, k, point(r, s, k), d)) {
+            return k;
+        }
+    }
+    return k;
+}
+
+// RayContext::march: block by block along the ray (3-D DDA), jumping over
+// the blocks `skippable` allows. The same samples as a walk without skipping.
+fn march(s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
+    var st = Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 0.0, false, 0.0, false, 0.0, false);
+    let n = s.count;
+    if (P.skip == 0u) {
+        run(&st, s, r, 0u, n, d);
+        return st;
+    }
+    let t_last = seg_t(s, n - 1u);
+    // Dda::new
+    let p0 = r.o + r.d * s.t_entry;
+    var b = vec3<i32>(vec3<u32>(block_of(p0.x, P.blocks.x), block_of(p0.y, P.blocks.y), block_of(p0.z, P.blocks.z)));
+    var step = vec3<i32>(0);
+    var t_max = vec3<f32>(3.0e38);
+    var t_delta = vec3<f32>(3.0e38);
+    for (var a = 0; a < 3; a++) {
+        if (r.d[a] > 0.0) {
+            step[a] = 1;
+            t_max[a] = (f32(b[a] + 1) * BLOCK - r.o[a]) / r.d[a];
+            t_delta[a] = BLOCK / r.d[a];
+        } else if (r.d[a] < 0.0) {
+            step[a] = -1;
+            t_max[a] = (f32(b[a]) * BLOCK - r.o[a]) / r.d[a];
+            t_delta[a] = -BLOCK / r.d[a];
+        }
+    }
+    let count = vec3<i32>(P.blocks);
+    var k = 0u;
+    loop {
+        if (k >= n) {
             break;
         }
-        prev_t = t;
-        prev_above = above;
+        let t_out = min(min(t_max.x, t_max.y), t_max.z);
+        var end = min(first_at_or_after(s, t_out), n - 1u);
+        if (end == n - 1u && t_last < t_out) {
+            end = n;
+        }
+        if (end > k) {
+            let idx = u32(b.x + count.x * (b.y + count.y * b.z));
+            if (skippable(st, idx)) {
+                if (MODE == 4u) {
+                    st.prev_t = seg_t(s, end - 1u);
+                }
+                k = end;
+            } else {
+                let stop = run(&st, s, r, k, end, d);
+                if (stop < end) {
+                    return st;
+                }
+                k = end;
+            }
+        }
+        // Dda::advance
+        var a = 2;
+        if (t_max.x <= t_max.y) {
+            if (t_max.x <= t_max.z) {
+                a = 0;
+            }
+        } else if (t_max.y <= t_max.z) {
+            a = 1;
+        }
+        b[a] += step[a];
+        t_max[a] += t_delta[a];
+        if (b[a] < 0 || b[a] >= count[a] || t_max[a] >= 3.0e38) {
+            // Rounding at the far face: what is left, without skipping.
+            run(&st, s, r, k, n, d);
+            break;
+        }
     }
-    if (!found) {
+    return st;
+}
+
+fn finish(st: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
+    if (MODE == 0u) {
+        return vec4<f32>(st.full * P.step + st.last * (s.last / P.unit), 0.0, 0.0, 1.0);
+    }
+    if (MODE == 1u || MODE == 2u) {
+        var t = 0.0;
+        if (st.found) {
+            t = window_unit(st.best, P.window.x, P.window.y);
+        }
+        return value_color(t);
+    }
+    if (MODE == 3u) {
+        let t = 1.0 - st.acc;
+        return vec4<f32>(clamp(st.rgb + t * P.background, vec3<f32>(0.0), vec3<f32>(1.0)), st.acc);
+    }
+    if (!st.hit) {
         return background_pixel();
     }
-    var a = prev_t;
-    var b = t;
+    // Bisection: the crossing to 1/1024 of a step.
+    var a = st.prev_t;
+    var b = st.hit_t;
     for (var i = 0; i < 10; i++) {
         let m = 0.5 * (a + b);
-        if ((sample(r.o + r.d * m) >= P.iso_value) == prev_above) {
+        if ((sample(r.o + r.d * m) >= P.iso_value) == st.prev_above) {
             a = m;
         } else {
             b = m;
@@ -410,15 +548,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let oi = o * P.inv_spacing;
     let di = d * P.inv_spacing;
     let r = IndexRay(oi, di, oi + di * (s.t_entry + s.offset * s.dt), di * s.dt, oi + di * seg_t(s, s.count - 1u));
-    var px: vec4<f32>;
-    if (MODE == 0u) {
-        px = xray(s, r);
-    } else if (MODE == 1u || MODE == 2u) {
-        px = extremum(s, r);
-    } else if (MODE == 3u) {
-        px = composite(s, r, d);
-    } else {
-        px = iso(s, r, d);
-    }
-    out_pixels[idx] = px;
+    out_pixels[idx] = finish(march(s, r, d), s, r, d);
 }

@@ -7,10 +7,22 @@
 //! reads only values in that range: the image is the same as without
 //! skipping, and tests check it.
 
-use crate::sampler::{clamp, floor_index};
+//!
+//! Both renderers use these blocks: the CPU walks them in Rust, the GPU
+//! shader reads them from a buffer and walks them the same way.
+
+use crate::math::WindowMap;
+use crate::{with_voxels, Scalar, ScalarType, Vec3, Volume};
 use rayon::prelude::*;
-use voxray_core::math::WindowMap;
-use voxray_core::{with_voxels, Scalar, ScalarType, Vec3, Volume};
+
+/// The block index of a coordinate: clamped so that any input converts
+/// safely, then floored.
+#[inline(always)]
+fn block_of(v: f32, count: usize) -> usize {
+    let v = if v > 0.0 { v } else { 0.0 };
+    let v = if v < 1.0e7 { v } else { 1.0e7 };
+    ((v as u32 as usize) / BLOCK).min(count - 1)
+}
 
 /// Cells per block edge.
 pub const BLOCK: usize = 8;
@@ -68,9 +80,11 @@ impl Blocks {
     pub fn locate(&self, p: Vec3) -> ([usize; 3], usize) {
         // Positions lie in the box up to rounding; the clamp keeps the index
         // conversion in range for any input.
-        let at =
-            |v: f32, axis: usize| (floor_index(clamp(v, 1.0e7)) / BLOCK).min(self.count[axis] - 1);
-        let b = [at(p.x, 0), at(p.y, 1), at(p.z, 2)];
+        let b = [
+            block_of(p.x, self.count[0]),
+            block_of(p.y, self.count[1]),
+            block_of(p.z, self.count[2]),
+        ];
         (b, b[0] + self.count[0] * (b[1] + self.count[1] * b[2]))
     }
 
