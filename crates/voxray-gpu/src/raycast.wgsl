@@ -430,47 +430,64 @@ fn march(s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
         }
     }
     let count = vec3<i32>(P.blocks);
+    // One flat loop over the samples (software GPUs run nested divergent
+    // loops lane by lane): when a sample passes the current block's end, the
+    // DDA moves on to the block holding it and decides whether to jump.
     var k = 0u;
+    var end = 0u;
+    var inside = true;
     loop {
         if (k >= n) {
             break;
         }
-        let t_out = min(min(t_max.x, t_max.y), t_max.z);
-        var end = min(first_at_or_after(s, t_out), n - 1u);
-        if (end == n - 1u && t_last < t_out) {
-            end = n;
-        }
-        if (end > k) {
-            let idx = u32(b.x + count.x * (b.y + count.y * b.z));
-            if (skippable(st, idx)) {
-                if (MODE == 4u) {
-                    st.prev_t = seg_t(s, end - 1u);
-                }
-                k = end;
+        if (k >= end) {
+            if (!inside) {
+                end = n;
             } else {
-                let stop = run(&st, s, r, k, end, d);
-                if (stop < end) {
-                    return st;
+                // The stretch of the current block, then the next one, until one holds sample k.
+                loop {
+                    let t_out = min(min(t_max.x, t_max.y), t_max.z);
+                    end = min(first_at_or_after(s, t_out), n - 1u);
+                    if (end == n - 1u && t_last < t_out) {
+                        end = n;
+                    }
+                    if (end > k) {
+                        break;
+                    }
+                    // Dda::advance
+                    var a = 2;
+                    if (t_max.x <= t_max.y) {
+                        if (t_max.x <= t_max.z) {
+                            a = 0;
+                        }
+                    } else if (t_max.y <= t_max.z) {
+                        a = 1;
+                    }
+                    b[a] += step[a];
+                    t_max[a] += t_delta[a];
+                    if (b[a] < 0 || b[a] >= count[a] || t_max[a] >= 3.0e38) {
+                        // Rounding at the far face: what is left, without skipping.
+                        inside = false;
+                        end = n;
+                        break;
+                    }
                 }
-                k = end;
+                if (inside) {
+                    let idx = u32(b.x + count.x * (b.y + count.y * b.z));
+                    if (skippable(st, idx)) {
+                        if (MODE == 4u) {
+                            st.prev_t = seg_t(s, end - 1u);
+                        }
+                        k = end;
+                        continue;
+                    }
+                }
             }
         }
-        // Dda::advance
-        var a = 2;
-        if (t_max.x <= t_max.y) {
-            if (t_max.x <= t_max.z) {
-                a = 0;
-            }
-        } else if (t_max.y <= t_max.z) {
-            a = 1;
-        }
-        b[a] += step[a];
-        t_max[a] += t_delta[a];
-        if (b[a] < 0 || b[a] >= count[a] || t_max[a] >= 3.0e38) {
-            // Rounding at the far face: what is left, without skipping.
-            run(&st, s, r, k, n, d);
+        if (!visit(&st, s, k, point(r, s, k), d)) {
             break;
         }
+        k++;
     }
     return st;
 }
