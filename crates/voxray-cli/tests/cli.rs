@@ -614,3 +614,88 @@ fn bench_small() {
     assert!(r["median_ms"].as_f64().is_some_and(|m| m >= 0.0), "{r}");
     assert!(r["samples_per_s"].as_f64().is_some_and(|m| m >= 0.0), "{r}");
 }
+
+// ------------------------------------------------------------------ backends
+
+/// With no adapter (here: only a backend Linux does not have), `--backend gpu`
+/// fails with a clear message and `--backend auto` falls back to the CPU.
+#[test]
+fn no_gpu_adapter() {
+    let dir = TempDir::new("nogpu");
+    let out_png = dir.0.join("x.png");
+    let run = |backend: &str| {
+        Command::new(env!("CARGO_BIN_EXE_voxray"))
+            .args([
+                "render",
+                "--sample",
+                "--size",
+                "16x16",
+                "-o",
+                s(&out_png),
+                "--backend",
+                backend,
+            ])
+            .env("WGPU_BACKEND", "dx12")
+            .output()
+            .unwrap()
+    };
+    let gpu = run("gpu");
+    let err = text(&gpu.stderr);
+    assert!(
+        !gpu.status.success() && err.contains("no GPU adapter") && err.contains("--backend cpu"),
+        "{err}"
+    );
+    let auto = run("auto");
+    let err = text(&auto.stderr);
+    assert!(auto.status.success(), "{err}");
+    assert!(err.contains("rendering on the CPU"), "{err}");
+    assert!(out_png.is_file());
+}
+
+/// Where an adapter exists, the GPU backend renders the same PNG as the CPU.
+#[test]
+fn gpu_backend_renders_like_the_cpu() {
+    let dir = TempDir::new("gpu-png");
+    let (a, b) = (dir.0.join("cpu.png"), dir.0.join("gpu.png"));
+    ok(&[
+        "render",
+        "--sample",
+        "--size",
+        "48x40",
+        "--shade",
+        "--window",
+        "40:255",
+        "-o",
+        s(&a),
+        "--backend",
+        "cpu",
+    ]);
+    let out = voxray(&[
+        "render",
+        "--sample",
+        "--size",
+        "48x40",
+        "--shade",
+        "--window",
+        "40:255",
+        "-o",
+        s(&b),
+        "--backend",
+        "gpu",
+    ]);
+    if !out.status.success() {
+        let err = text(&out.stderr);
+        assert!(
+            std::env::var("VOXRAY_REQUIRE_GPU").as_deref() != Ok("1"),
+            "{err}"
+        );
+        eprintln!("skipping: {err}");
+        return;
+    }
+    let (wa, ha, pa) = voxray_core::image::read_png_rgb8(&a).unwrap();
+    let (wb, hb, pb) = voxray_core::image::read_png_rgb8(&b).unwrap();
+    assert_eq!((wa, ha, wb, hb), (48, 40, 48, 40));
+    let c = voxray_core::image::compare_rgb8(&pa, &pb, 8);
+    assert!(c.mean_abs <= 1.0 && c.share_over <= 0.005, "{c:?}");
+    assert!(pa.iter().any(|&v| v > 20), "the picture is not empty");
+}
