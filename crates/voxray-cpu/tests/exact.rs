@@ -2,8 +2,7 @@
 
 use voxray_core::tf::{ColorPoint, OpacityPoint, TransferFunction};
 use voxray_core::{
-    synth, Camera, Image, Interpolation, Mode, Phong, Projection, RenderSettings, Vec3, View,
-    Volume,
+    synth, Camera, Image, Interpolation, Mode, Phong, Projection, RenderSettings, View, Volume,
 };
 use voxray_cpu::render;
 
@@ -247,7 +246,6 @@ fn composite_colour_over_background() {
 
 #[test]
 fn composite_window_makes_values_outside_it_transparent() {
-    let v = synth::constant([11, 11, 31], [1.0; 3], 0.5);
     let mut s = slab_settings(0.5, true);
     s.window = Some((0.6, 1.0));
     assert_eq!(slab_opacity(&s), 0.0);
