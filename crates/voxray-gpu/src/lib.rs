@@ -31,6 +31,9 @@ pub struct GpuContext {
     layout: wgpu::BindGroupLayout,
     /// One pipeline per (mode, shading, linear), made on first use.
     pipelines: Mutex<HashMap<(u32, bool, bool), wgpu::ComputePipeline>>,
+    sampler: wgpu::Sampler,
+    /// Trilinear sampling by the texture unit (else in the shader).
+    pub hw_filter: bool,
 }
 
 impl GpuContext {
@@ -77,10 +80,19 @@ impl GpuContext {
         let adapter_info = adapter.get_info();
         // Ask for everything the adapter offers: big volumes need its real limits.
         let limits = adapter.limits();
+        // Filtering float textures in hardware (the texture unit, or llvmpipe's
+        // generated sampler) beats eight loads and seven lerps in the shader.
+        let hw_filter = adapter
+            .features()
+            .contains(wgpu::Features::FLOAT32_FILTERABLE);
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("voxray"),
-                required_features: wgpu::Features::empty(),
+                required_features: if hw_filter {
+                    wgpu::Features::FLOAT32_FILTERABLE
+                } else {
+                    wgpu::Features::empty()
+                },
                 required_limits: limits.clone(),
                 experimental_features: wgpu::ExperimentalFeatures::disabled(),
                 memory_hints: wgpu::MemoryHints::Performance,
@@ -93,10 +105,23 @@ impl GpuContext {
                     adapter_info.name
                 ))
             })?;
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("raycast.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("raycast.wgsl").into()),
-        });
+        // SAFETY (of skipping wgpu's injected bounds checks, which cost a
+        // clamp per texel load on software drivers): every index the shader
+        // forms is in range by construction. Texel coordinates are clamped
+        // into the volume before loading, table indices lie in 0..=255 (the
+        // coordinate is clamped to [0, 255], the entry to 254 + 1), block
+        // indices come from a DDA whose position is range-checked before use,
+        // and pixels past the image return before writing. Every loop runs
+        // over a finite sample count.
+        let module = unsafe {
+            device.create_shader_module_trusted(
+                wgpu::ShaderModuleDescriptor {
+                    label: Some("raycast.wgsl"),
+                    source: wgpu::ShaderSource::Wgsl(include_str!("raycast.wgsl").into()),
+                },
+                wgpu::ShaderRuntimeChecks::unchecked(),
+            )
+        };
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::COMPUTE,
@@ -115,7 +140,9 @@ impl GpuContext {
                 entry(
                     1,
                     wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                        sample_type: wgpu::TextureSampleType::Float {
+                            filterable: hw_filter,
+                        },
                         view_dimension: wgpu::TextureViewDimension::D3,
                         multisampled: false,
                     },
@@ -137,12 +164,37 @@ impl GpuContext {
                         min_binding_size: None,
                     },
                 ),
+                entry(
+                    5,
+                    wgpu::BindingType::Sampler(if hw_filter {
+                        wgpu::SamplerBindingType::Filtering
+                    } else {
+                        wgpu::SamplerBindingType::NonFiltering
+                    }),
+                ),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("raycast"),
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
+        });
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("volume"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            address_mode_w: wgpu::AddressMode::ClampToEdge,
+            mag_filter: if hw_filter {
+                wgpu::FilterMode::Linear
+            } else {
+                wgpu::FilterMode::Nearest
+            },
+            min_filter: if hw_filter {
+                wgpu::FilterMode::Linear
+            } else {
+                wgpu::FilterMode::Nearest
+            },
+            ..Default::default()
         });
         Ok(GpuContext {
             device,
@@ -153,6 +205,8 @@ impl GpuContext {
             pipeline_layout,
             layout,
             pipelines: Mutex::new(HashMap::new()),
+            sampler,
+            hw_filter,
         })
     }
 
@@ -166,6 +220,7 @@ impl GpuContext {
                     ("MODE", mode as f64),
                     ("SHADE", shade as u32 as f64),
                     ("LINEAR", linear as u32 as f64),
+                    ("HW_FILTER", self.hw_filter as u32 as f64),
                 ];
                 self.device
                     .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -197,6 +252,8 @@ pub struct GpuRenderer<'c> {
     ctx: &'c GpuContext,
     volume_info: VolumeInfo,
     texture_view: wgpu::TextureView,
+    /// Texel value × this = data value (255 for 8-bit unorm textures).
+    value_scale: f32,
     /// The empty-space blocks, shared with the CPU renderer's rules.
     blocks: voxray_core::blocks::Blocks,
 }
@@ -230,6 +287,13 @@ impl<'c> GpuRenderer<'c> {
                 volume.name, ctx.limits.max_buffer_size
             )));
         }
+        // 8-bit volumes stay 8-bit (filterable everywhere); others go up as f32.
+        let unorm8 = ctx.hw_filter && matches!(volume.data, voxray_core::VoxelData::U8(_));
+        let (format, texel_bytes, value_scale) = if unorm8 {
+            (wgpu::TextureFormat::R8Unorm, 1, 255.0)
+        } else {
+            (wgpu::TextureFormat::R32Float, 4, 1.0)
+        };
         let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("volume"),
             size: wgpu::Extent3d {
@@ -240,7 +304,7 @@ impl<'c> GpuRenderer<'c> {
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D3,
-            format: wgpu::TextureFormat::R32Float,
+            format,
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
@@ -251,7 +315,13 @@ impl<'c> GpuRenderer<'c> {
         let mut k = 0;
         while k < z {
             let n = slabs.min(z - k);
-            let values: Vec<f32> = with_voxels!(&volume.data, v => v[k * slice..(k + n) * slice].iter().map(|s| s.to_f32()).collect());
+            let bytes: Vec<u8> = match &volume.data {
+                voxray_core::VoxelData::U8(v) if unorm8 => v[k * slice..(k + n) * slice].to_vec(),
+                data => {
+                    let values: Vec<f32> = with_voxels!(data, v => v[k * slice..(k + n) * slice].iter().map(|s| s.to_f32()).collect());
+                    bytemuck::cast_slice(&values).to_vec()
+                }
+            };
             ctx.queue.write_texture(
                 wgpu::TexelCopyTextureInfo {
                     texture: &texture,
@@ -263,10 +333,10 @@ impl<'c> GpuRenderer<'c> {
                     },
                     aspect: wgpu::TextureAspect::All,
                 },
-                bytemuck::cast_slice(&values),
+                &bytes,
                 wgpu::TexelCopyBufferLayout {
                     offset: 0,
-                    bytes_per_row: Some(x as u32 * 4),
+                    bytes_per_row: Some(x as u32 * texel_bytes),
                     rows_per_image: Some(y as u32),
                 },
                 wgpu::Extent3d {
@@ -289,6 +359,7 @@ impl<'c> GpuRenderer<'c> {
                 value_range: volume.value_range,
             },
             texture_view,
+            value_scale,
             blocks: voxray_core::blocks::Blocks::new(volume),
         })
     }
@@ -348,6 +419,7 @@ impl<'c> GpuRenderer<'c> {
             height,
         );
         params.blocks = self.blocks.count.map(|c| c as u32);
+        params.value_scale = self.value_scale;
         let device = &self.ctx.device;
         use wgpu::util::DeviceExt;
         let blocks_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -400,6 +472,10 @@ impl<'c> GpuRenderer<'c> {
                 wgpu::BindGroupEntry {
                     binding: 4,
                     resource: blocks_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: wgpu::BindingResource::Sampler(&self.ctx.sampler),
                 },
             ],
         });

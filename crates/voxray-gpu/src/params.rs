@@ -36,7 +36,7 @@ pub struct Params {
     pub scale: f32,
     pub step: f32,
     pub skip: u32,
-    pub _pad0: u32,
+    pub value_scale: f32,
     pub blocks: [u32; 3],
     pub _pad1: u32,
 }
@@ -103,7 +103,7 @@ impl Params {
             scale: WindowMap::new(lo, hi).scale,
             step: r.step,
             skip: r.empty_space_skipping as u32,
-            _pad0: 0,
+            value_scale: 1.0,
             blocks: [0; 3],
             _pad1: 0,
         }
@@ -159,7 +159,7 @@ mod tests {
             ("scale", offset_of!(Params, scale)),
             ("step", offset_of!(Params, step)),
             ("skip", offset_of!(Params, skip)),
-            ("_pad0", offset_of!(Params, _pad0)),
+            ("value_scale", offset_of!(Params, value_scale)),
             ("blocks", offset_of!(Params, blocks)),
             ("_pad1", offset_of!(Params, _pad1)),
         ];

@@ -31,7 +31,7 @@ struct Params {
     scale: f32,             // WindowMap: 255 / (hi − lo), or 0
     step: f32,              // step in voxel units
     skip: u32,              // 1: jump over blocks that cannot change the pixel
-    _pad0: u32,
+    value_scale: f32,       // texel × this = data value (255 for 8-bit unorm)
     blocks: vec3<u32>,      // blocks per axis (voxray_core::blocks, BLOCK cells each)
     _pad1: u32,
 };
@@ -45,6 +45,9 @@ const BLOCK: f32 = 8.0;
 override MODE: u32 = 3u;      // 0 xray, 1 mip, 2 minip, 3 composite, 4 iso
 override SHADE: bool = false;
 override LINEAR: bool = true;
+// Trilinear filtering by the texture unit (textureSampleLevel) instead of in
+// the shader; the same field up to the unit's weight precision.
+override HW_FILTER: bool = false;
 
 const FLAG_SHADE: u32 = 1u;
 const FLAG_CORRECTION: u32 = 2u;
@@ -58,6 +61,7 @@ const FLAG_JITTER: u32 = 8u;
 // Per block: value range (with its one-voxel apron), all-zero flag,
 // transparent-under-this-frame's-table flag.
 @group(0) @binding(4) var<storage, read> block_info: array<vec4<f32>>;
+@group(0) @binding(5) var volume_sampler: sampler;
 
 // ---------------------------------------------------------------- math
 
@@ -184,7 +188,7 @@ fn shade(color: vec3<f32>, g: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
 // ---------------------------------------------------------------- sampling
 
 fn voxel(i: vec3<i32>) -> f32 {
-    return textureLoad(volume, i, 0).r;
+    return textureLoad(volume, i, 0).r * P.value_scale;
 }
 
 // Trilinear interpolation in the cell with lower corner `c` at fractions `f`
@@ -214,6 +218,11 @@ fn max_coord() -> vec3<f32> {
 // Grid::sample_scalar
 fn sample(p: vec3<f32>) -> f32 {
     let c = clamp(p, vec3<f32>(0.0), max_coord());
+    if (LINEAR && HW_FILTER) {
+        // Texel centres sit at (i + 0.5) / n.
+        let uvw = (c + vec3<f32>(0.5)) / vec3<f32>(P.dims);
+        return textureSampleLevel(volume, volume_sampler, uvw, 0.0).r * P.value_scale;
+    }
     if (LINEAR) {
         // floor(min(x, n − 1.5)) = min(floor(x), n − 2) on [0, n − 1]
         let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
@@ -225,7 +234,7 @@ fn sample(p: vec3<f32>) -> f32 {
 
 // Sampler::gradient: data units per world unit.
 fn gradient(p: vec3<f32>) -> vec3<f32> {
-    if (LINEAR) {
+    if (LINEAR && !HW_FILTER) {
         let c = clamp(p, vec3<f32>(0.0), max_coord());
         let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
         let f = c - vec3<f32>(corner);
