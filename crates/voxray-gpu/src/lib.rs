@@ -4,10 +4,10 @@
 //! hold the two within a stated tolerance.
 //!
 //! Runs headless: one invocation per pixel writes float RGBA into a storage
-//! buffer that is read back. The volume lives in a 3-D `R32Float` texture read
-//! with `textureLoad`, and the shader interpolates itself, which works on
-//! every backend (float textures need not be filterable) and follows the CPU's
-//! interpolation operation for operation.
+//! buffer that is read back. The volume lives in a 3-D texture (`R8Unorm` for
+//! 8-bit data, `R32Float` otherwise), filtered by the texture unit where the
+//! adapter filters float textures, else interpolated in the shader exactly as
+//! the CPU does (see ARCHITECTURE.md).
 
 mod params;
 
