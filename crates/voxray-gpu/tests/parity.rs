@@ -288,3 +288,27 @@ fn gl_backend_matches_the_cpu() {
         }
     }
 }
+
+/// A volume past the device's 3-D texture size gets an error that says the
+/// limit and the volume's size and suggests the CPU, not a crash.
+#[test]
+fn volume_past_the_texture_limit_is_a_clear_error() {
+    let Some(ctx) = context() else { return };
+    let max = ctx.limits.max_texture_dimension_3d as usize;
+    let v = Volume::new(
+        "wide",
+        [max + 1, 2, 2],
+        [1.0; 3],
+        voxray_core::VoxelData::U8(vec![0; (max + 1) * 4]),
+    );
+    let err = GpuRenderer::new(ctx, &v)
+        .err()
+        .expect("too wide for a 3-D texture")
+        .to_string();
+    assert!(
+        err.contains(&format!("{}", max + 1))
+            && err.contains(&max.to_string())
+            && err.contains("--backend cpu"),
+        "{err}"
+    );
+}
