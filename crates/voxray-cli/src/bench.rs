@@ -41,6 +41,12 @@ impl BenchMode {
     }
 }
 
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GpuStage {
+    Compute,
+    Fragment,
+}
+
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     /// A volume to time instead of the benchmark scene (with the rendering options given).
@@ -55,6 +61,9 @@ pub struct BenchArgs {
     /// Edge of the Marschner–Lobb volume of the benchmark scene.
     #[arg(long, default_value_t = 256)]
     pub volume_size: usize,
+    /// GPU backend: cast the rays in a compute or a fragment shader.
+    #[arg(long, value_enum, default_value = "compute")]
+    pub gpu_stage: GpuStage,
     /// Save frame 0 of each mode as DIR/bench_MODE.png.
     #[arg(long, value_name = "DIR")]
     pub png_dir: Option<std::path::PathBuf>,
@@ -174,7 +183,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         };
         let t0 = Instant::now();
         let renderer = match &gpu {
-            Some(ctx) => Renderer::Gpu(voxray_gpu::GpuRenderer::new(ctx, &volume)?),
+            Some(ctx) => Renderer::Gpu(
+                voxray_gpu::GpuRenderer::new(ctx, &volume)?,
+                match args.gpu_stage {
+                    GpuStage::Compute => voxray_gpu::Stage::Compute,
+                    GpuStage::Fragment => voxray_gpu::Stage::Fragment,
+                },
+            ),
             None => Renderer::Cpu(voxray_cpu::CpuRenderer::new(&volume)),
         };
         let (first, _) = renderer.frame(&volume, &settings, &camera, w, h)?;
@@ -255,7 +270,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
 /// A frame from either backend; the CPU also reports what it evaluated.
 enum Renderer<'a> {
     Cpu(voxray_cpu::CpuRenderer<'a>),
-    Gpu(voxray_gpu::GpuRenderer<'a>),
+    Gpu(voxray_gpu::GpuRenderer<'a>, voxray_gpu::Stage),
 }
 
 impl Renderer<'_> {
@@ -271,7 +286,9 @@ impl Renderer<'_> {
             Renderer::Cpu(r) => r
                 .render(settings, camera, w, h)
                 .map(|o| (o.image, Some(o.stats))),
-            Renderer::Gpu(r) => r.render(volume, settings, camera, w, h).map(|i| (i, None)),
+            Renderer::Gpu(r, stage) => r
+                .render_with(*stage, volume, settings, camera, w, h)
+                .map(|i| (i, None)),
         }
     }
 }

@@ -12,6 +12,7 @@
 mod params;
 
 pub use params::Params;
+
 pub use wgpu::Backends;
 
 use std::collections::HashMap;
@@ -31,6 +32,8 @@ pub struct GpuContext {
     layout: wgpu::BindGroupLayout,
     /// One pipeline per (mode, shading, linear), made on first use.
     pipelines: Mutex<HashMap<(u32, bool, bool), wgpu::ComputePipeline>>,
+    /// The same for the fragment-shader path.
+    render_pipelines: Mutex<HashMap<(u32, bool, bool), wgpu::RenderPipeline>>,
     sampler: wgpu::Sampler,
     /// Trilinear sampling by the texture unit (else in the shader).
     pub hw_filter: bool,
@@ -124,7 +127,7 @@ impl GpuContext {
         };
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
             binding,
-            visibility: wgpu::ShaderStages::COMPUTE,
+            visibility: wgpu::ShaderStages::COMPUTE | wgpu::ShaderStages::FRAGMENT,
             ty,
             count: None,
         };
@@ -205,6 +208,7 @@ impl GpuContext {
             pipeline_layout,
             layout,
             pipelines: Mutex::new(HashMap::new()),
+            render_pipelines: Mutex::new(HashMap::new()),
             sampler,
             hw_filter,
         })
@@ -238,6 +242,56 @@ impl GpuContext {
             .clone()
     }
 
+    /// The fragment-shader pipeline for one mode, shading and interpolation,
+    /// drawing into `Rgba32Float`.
+    fn render_pipeline(&self, mode: u32, shade: bool, linear: bool) -> wgpu::RenderPipeline {
+        let mut cache = self
+            .render_pipelines
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        cache
+            .entry((mode, shade, linear))
+            .or_insert_with(|| {
+                let constants = [
+                    ("MODE", mode as f64),
+                    ("SHADE", shade as u32 as f64),
+                    ("LINEAR", linear as u32 as f64),
+                    ("HW_FILTER", self.hw_filter as u32 as f64),
+                ];
+                let options = || wgpu::PipelineCompilationOptions {
+                    constants: &constants,
+                    ..Default::default()
+                };
+                self.device
+                    .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                        label: Some("raycast (fragment)"),
+                        layout: Some(&self.pipeline_layout),
+                        vertex: wgpu::VertexState {
+                            module: &self.module,
+                            entry_point: Some("vs_main"),
+                            compilation_options: options(),
+                            buffers: &[],
+                        },
+                        primitive: Default::default(),
+                        depth_stencil: None,
+                        multisample: Default::default(),
+                        fragment: Some(wgpu::FragmentState {
+                            module: &self.module,
+                            entry_point: Some("fs_main"),
+                            compilation_options: options(),
+                            targets: &[Some(wgpu::ColorTargetState {
+                                format: wgpu::TextureFormat::Rgba32Float,
+                                blend: None,
+                                write_mask: wgpu::ColorWrites::ALL,
+                            })],
+                        }),
+                        multiview_mask: None,
+                        cache: None,
+                    })
+            })
+            .clone()
+    }
+
     /// "name (backend)", for status lines and stderr.
     pub fn describe(&self) -> String {
         format!(
@@ -245,6 +299,16 @@ impl GpuContext {
             self.adapter_info.name, self.adapter_info.backend
         )
     }
+}
+
+/// Which shader stage casts the rays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Stage {
+    /// A compute shader writing a storage buffer (the default: faster on lavapipe).
+    #[default]
+    Compute,
+    /// A fragment shader over a full-screen triangle into an `Rgba32Float` target.
+    Fragment,
 }
 
 /// A volume uploaded to the GPU, ready to render frames.
@@ -364,9 +428,22 @@ impl<'c> GpuRenderer<'c> {
         })
     }
 
-    /// Renders one frame and reads it back.
+    /// Renders one frame with the compute shader and reads it back.
     pub fn render(
         &self,
+        volume: &Volume,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<Image> {
+        self.render_with(Stage::Compute, volume, settings, camera, width, height)
+    }
+
+    /// Renders one frame with the given stage and reads it back.
+    pub fn render_with(
+        &self,
+        stage: Stage,
         volume: &Volume,
         settings: &RenderSettings,
         camera: &Camera,
@@ -450,9 +527,14 @@ impl<'c> GpuRenderer<'c> {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
+        // Rows of a texture copy are padded to 256 bytes.
+        let row_bytes = match stage {
+            Stage::Compute => width as u64 * 16,
+            Stage::Fragment => (width as u64 * 16).div_ceil(256) * 256,
+        };
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
-            size: out_bytes,
+            size: row_bytes * height as u64,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -487,14 +569,67 @@ impl<'c> GpuRenderer<'c> {
             ],
         });
         let mut encoder = device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            let shade = r.shade && r.mode == Mode::Composite;
-            pass.set_pipeline(&self.ctx.pipeline(params.mode, shade, r.linear));
-            pass.set_bind_group(0, &bind, &[]);
-            pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
+        let shade = r.shade && r.mode == Mode::Composite;
+        match stage {
+            Stage::Compute => {
+                let mut pass = encoder.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&self.ctx.pipeline(params.mode, shade, r.linear));
+                pass.set_bind_group(0, &bind, &[]);
+                pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
+                drop(pass);
+                encoder.copy_buffer_to_buffer(&out_buf, 0, &staging, 0, out_bytes);
+            }
+            Stage::Fragment => {
+                let target = device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some("image"),
+                    size: wgpu::Extent3d {
+                        width,
+                        height,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: wgpu::TextureFormat::Rgba32Float,
+                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                    view_formats: &[],
+                });
+                let view = target.create_view(&Default::default());
+                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("raycast"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    ..Default::default()
+                });
+                pass.set_pipeline(&self.ctx.render_pipeline(params.mode, shade, r.linear));
+                pass.set_bind_group(0, &bind, &[]);
+                pass.draw(0..3, 0..1);
+                drop(pass);
+                encoder.copy_texture_to_buffer(
+                    target.as_image_copy(),
+                    wgpu::TexelCopyBufferInfo {
+                        buffer: &staging,
+                        layout: wgpu::TexelCopyBufferLayout {
+                            offset: 0,
+                            bytes_per_row: Some(row_bytes as u32),
+                            rows_per_image: Some(height),
+                        },
+                    },
+                    wgpu::Extent3d {
+                        width,
+                        height,
+                        depth_or_array_layers: 1,
+                    },
+                );
+            }
         }
-        encoder.copy_buffer_to_buffer(&out_buf, 0, &staging, 0, out_bytes);
         self.ctx.queue.submit([encoder.finish()]);
         let (tx, rx) = mpsc::channel();
         staging.map_async(wgpu::MapMode::Read, .., move |res| {
@@ -511,9 +646,12 @@ impl<'c> GpuRenderer<'c> {
             let data = staging
                 .get_mapped_range(..)
                 .map_err(|e| Error::invalid(format!("GPU read-back failed: {e}")))?;
-            let floats: &[f32] = bytemuck::cast_slice(&data);
-            for (p, c) in image.pixels.iter_mut().zip(floats.chunks_exact(4)) {
-                *p = [c[0], c[1], c[2], c[3]];
+            for (y, row) in data.chunks_exact(row_bytes as usize).enumerate() {
+                let floats: &[f32] = bytemuck::cast_slice(&row[..width as usize * 16]);
+                let out = &mut image.pixels[y * width as usize..(y + 1) * width as usize];
+                for (p, c) in out.iter_mut().zip(floats.chunks_exact(4)) {
+                    *p = [c[0], c[1], c[2], c[3]];
+                }
             }
         }
         staging.unmap();

@@ -543,13 +543,8 @@ fn normalize_like_cpu(v: vec3<f32>) -> vec3<f32> {
     return v;
 }
 
-@compute @workgroup_size(8, 8, 1)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if (gid.x >= P.width || gid.y >= P.height) {
-        return;
-    }
-    let x = gid.x;
-    let y = gid.y;
+// The colour of pixel (x, y): the body of both entry points.
+fn render_pixel(x: u32, y: u32) -> vec4<f32> {
     // Camera::ray
     let u = ((f32(x) + 0.5) / f32(P.width) * 2.0 - 1.0) * P.aspect * P.half_height;
     let v = (1.0 - (f32(y) + 0.5) / f32(P.height) * 2.0) * P.half_height;
@@ -560,11 +555,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     } else {
         o = P.eye + P.right * u + P.up * v;
     }
-    let idx = y * P.width + x;
     let te = ray_box(o, d, P.box_size);
     if (!(te.y > te.x)) {
-        out_pixels[idx] = background_pixel();
-        return;
+        return background_pixel();
     }
     var offset = 0.5;
     if ((P.flags & FLAG_JITTER) != 0u) {
@@ -574,5 +567,28 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let oi = o * P.inv_spacing;
     let di = d * P.inv_spacing;
     let r = IndexRay(oi, di, oi + di * (s.t_entry + s.offset * s.dt), di * s.dt, oi + di * seg_t(s, s.count - 1u));
-    out_pixels[idx] = finish(march(s, r, d), s, r, d);
+    return finish(march(s, r, d), s, r, d);
+}
+
+// Compute: one invocation per pixel into a storage buffer.
+@compute @workgroup_size(8, 8, 1)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.x >= P.width || gid.y >= P.height) {
+        return;
+    }
+    out_pixels[gid.y * P.width + gid.x] = render_pixel(gid.x, gid.y);
+}
+
+// Fragment: a full-screen triangle into an Rgba32Float target (or a window).
+@vertex
+fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+    let x = f32(i32(i & 1u) * 4 - 1);
+    let y = f32(i32(i >> 1u) * 4 - 1);
+    return vec4<f32>(x, y, 0.0, 1.0);
+}
+
+@fragment
+fn fs_main(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
+    // Fragment centres sit at (x + 0.5, y + 0.5), row 0 at the top.
+    return render_pixel(u32(pos.x), u32(pos.y));
 }

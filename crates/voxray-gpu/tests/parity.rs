@@ -312,3 +312,44 @@ fn volume_past_the_texture_limit_is_a_clear_error() {
         "{err}"
     );
 }
+
+/// The fragment-shader path draws the same images as the compute path.
+#[test]
+fn fragment_stage_matches_compute() {
+    let Some(ctx) = context() else { return };
+    let v = voxray_core::sample::lobster();
+    let gpu = GpuRenderer::new(ctx, &v).unwrap();
+    let cam = Camera::orbit(
+        v.box_size(),
+        &View {
+            azimuth: 30.0,
+            elevation: 25.0,
+            ..View::default()
+        },
+        1.0,
+    );
+    for mode in Mode::ALL {
+        let s = RenderSettings {
+            mode,
+            window: if mode == Mode::Xray {
+                None
+            } else {
+                Some((40.0, 255.0))
+            },
+            iso_value: Some(60.0),
+            ..Default::default()
+        };
+        // An odd width checks the padded rows of the texture read-back.
+        let a = gpu
+            .render_with(voxray_gpu::Stage::Compute, &v, &s, &cam, 77, 64)
+            .unwrap();
+        let b = gpu
+            .render_with(voxray_gpu::Stage::Fragment, &v, &s, &cam, 77, 64)
+            .unwrap();
+        let (mean, share) = difference(&a, &b);
+        assert!(
+            mean <= 1.0 / 255.0 && share <= 0.005,
+            "{mode:?}: mean {mean}, share {share}"
+        );
+    }
+}
