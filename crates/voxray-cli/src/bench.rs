@@ -62,7 +62,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 256)]
     pub volume_size: usize,
     /// GPU backend: cast the rays in a compute or a fragment shader.
-    #[arg(long, value_enum, default_value = "compute")]
+    #[arg(long, value_enum, default_value = "fragment")]
     pub gpu_stage: GpuStage,
     /// Save frame 0 of each mode as DIR/bench_MODE.png.
     #[arg(long, value_name = "DIR")]

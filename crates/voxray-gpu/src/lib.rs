@@ -304,10 +304,12 @@ impl GpuContext {
 /// Which shader stage casts the rays.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Stage {
-    /// A compute shader writing a storage buffer (the default: faster on lavapipe).
-    #[default]
+    /// A compute shader writing a storage buffer.
     Compute,
-    /// A fragment shader over a full-screen triangle into an `Rgba32Float` target.
+    /// A fragment shader over a full-screen triangle into an `Rgba32Float`
+    /// target: the default, about 1.25–1.35× faster than compute on lavapipe
+    /// for composite, shaded composite and iso (README gives the figures).
+    #[default]
     Fragment,
 }
 
@@ -428,7 +430,7 @@ impl<'c> GpuRenderer<'c> {
         })
     }
 
-    /// Renders one frame with the compute shader and reads it back.
+    /// Renders one frame with the default stage (fragment) and reads it back.
     pub fn render(
         &self,
         volume: &Volume,
@@ -437,7 +439,7 @@ impl<'c> GpuRenderer<'c> {
         width: u32,
         height: u32,
     ) -> Result<Image> {
-        self.render_with(Stage::Compute, volume, settings, camera, width, height)
+        self.render_with(Stage::default(), volume, settings, camera, width, height)
     }
 
     /// Renders one frame with the given stage and reads it back.
