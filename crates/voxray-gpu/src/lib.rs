@@ -37,6 +37,8 @@ pub struct GpuContext {
     sampler: wgpu::Sampler,
     /// Trilinear sampling by the texture unit (else in the shader).
     pub hw_filter: bool,
+    /// The adapter can draw into Rgba32Float (else the fragment stage falls back to compute).
+    pub fragment_ok: bool,
 }
 
 impl GpuContext {
@@ -88,6 +90,11 @@ impl GpuContext {
         let hw_filter = adapter
             .features()
             .contains(wgpu::Features::FLOAT32_FILTERABLE);
+        // The fragment path draws into Rgba32Float, which downlevel (GL) adapters cannot.
+        let fragment_ok = adapter
+            .get_texture_format_features(wgpu::TextureFormat::Rgba32Float)
+            .allowed_usages
+            .contains(wgpu::TextureUsages::RENDER_ATTACHMENT);
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("voxray"),
@@ -211,6 +218,7 @@ impl GpuContext {
             render_pipelines: Mutex::new(HashMap::new()),
             sampler,
             hw_filter,
+            fragment_ok,
         })
     }
 
@@ -442,7 +450,8 @@ impl<'c> GpuRenderer<'c> {
         self.render_with(Stage::default(), volume, settings, camera, width, height)
     }
 
-    /// Renders one frame with the given stage and reads it back.
+    /// Renders one frame with the given stage and reads it back. Where the
+    /// adapter cannot draw into Rgba32Float (GL), the fragment stage runs as compute.
     pub fn render_with(
         &self,
         stage: Stage,
@@ -464,6 +473,11 @@ impl<'c> GpuRenderer<'c> {
             self.volume_info.spacing,
         );
         let r = settings.resolve(volume)?;
+        let stage = if self.ctx.fragment_ok {
+            stage
+        } else {
+            Stage::Compute
+        };
         let out_bytes = width as u64 * height as u64 * 16;
         if out_bytes > self.ctx.limits.max_storage_buffer_binding_size as u64 {
             return Err(Error::invalid(format!(
