@@ -337,8 +337,6 @@ struct VolumeInfo {
     spacing: voxray_core::Vec3,
     unit: f32,
     box_size: voxray_core::Vec3,
-    name: String,
-    value_range: (f64, f64),
 }
 
 impl<'c> GpuRenderer<'c> {
@@ -429,8 +427,6 @@ impl<'c> GpuRenderer<'c> {
                 spacing: volume.spacing_vec(),
                 unit: volume.unit_step() as f32,
                 box_size: volume.box_size(),
-                name: volume.name.clone(),
-                value_range: volume.value_range,
             },
             texture_view,
             value_scale,
@@ -466,12 +462,14 @@ impl<'c> GpuRenderer<'c> {
                 "image size must be positive, got {width}×{height}"
             )));
         }
-        debug_assert_eq!(volume.dims, self.volume_info.dims);
-        let _ = (
-            &self.volume_info.name,
-            self.volume_info.value_range,
-            self.volume_info.spacing,
-        );
+        // `volume` supplies what settings resolve against; it must be the uploaded one.
+        if volume.dims != self.volume_info.dims || volume.spacing_vec() != self.volume_info.spacing
+        {
+            return Err(Error::invalid(format!(
+                "{}: not the volume this GPU renderer uploaded",
+                volume.name
+            )));
+        }
         let r = settings.resolve(volume)?;
         let stage = if self.ctx.fragment_ok {
             stage
