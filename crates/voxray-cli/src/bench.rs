@@ -208,9 +208,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             let t = Instant::now();
             let (_, stats) = renderer.frame(&volume, &settings, &cam, w, h)?;
             times.push(t.elapsed().as_secs_f64() * 1e3);
-            samples += voxray_core::camera::count_samples(&cam, volume.box_size(), dt, w, h);
-            if let Some(s) = stats {
-                *evaluated.get_or_insert(0) += s.evaluated;
+            // The CPU counts its samples as it renders; for the GPU count them here.
+            match stats {
+                Some(s) => {
+                    samples += s.samples;
+                    *evaluated.get_or_insert(0) += s.evaluated;
+                }
+                None => {
+                    samples += voxray_core::camera::count_samples(&cam, volume.box_size(), dt, w, h)
+                }
             }
         }
         let frames = args.frames.max(1) as f64;

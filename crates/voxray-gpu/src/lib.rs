@@ -222,18 +222,23 @@ impl GpuContext {
         })
     }
 
+    /// The shader's override constants for one pipeline.
+    fn constants(&self, mode: u32, shade: bool, linear: bool) -> [(&'static str, f64); 4] {
+        [
+            ("MODE", mode as f64),
+            ("SHADE", shade as u32 as f64),
+            ("LINEAR", linear as u32 as f64),
+            ("HW_FILTER", self.hw_filter as u32 as f64),
+        ]
+    }
+
     /// The pipeline specialised for one mode, shading and interpolation.
     fn pipeline(&self, mode: u32, shade: bool, linear: bool) -> wgpu::ComputePipeline {
         let mut cache = self.pipelines.lock().unwrap_or_else(|e| e.into_inner());
         cache
             .entry((mode, shade, linear))
             .or_insert_with(|| {
-                let constants = [
-                    ("MODE", mode as f64),
-                    ("SHADE", shade as u32 as f64),
-                    ("LINEAR", linear as u32 as f64),
-                    ("HW_FILTER", self.hw_filter as u32 as f64),
-                ];
+                let constants = self.constants(mode, shade, linear);
                 self.device
                     .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                         label: Some("raycast"),
@@ -260,12 +265,7 @@ impl GpuContext {
         cache
             .entry((mode, shade, linear))
             .or_insert_with(|| {
-                let constants = [
-                    ("MODE", mode as f64),
-                    ("SHADE", shade as u32 as f64),
-                    ("LINEAR", linear as u32 as f64),
-                    ("HW_FILTER", self.hw_filter as u32 as f64),
-                ];
+                let constants = self.constants(mode, shade, linear);
                 let options = || wgpu::PipelineCompilationOptions {
                     constants: &constants,
                     ..Default::default()
