@@ -1,0 +1,1 @@
+//! Speed versus quality studies (work in progress).
