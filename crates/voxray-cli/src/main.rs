@@ -13,6 +13,7 @@ mod backend;
 mod bench;
 mod info;
 mod progress;
+mod study;
 mod tfcmd;
 
 use args::{RenderArgs, VolumeArgs};
@@ -59,6 +60,8 @@ enum Command {
     },
     /// Time the benchmark scene (or a given volume) in each mode.
     Bench(bench::BenchArgs),
+    /// Speed against quality: render over a grid of settings, write an HTML report.
+    Study(study::StudyArgs),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -71,6 +74,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Info { volume, json } => info::run(&volume, json),
         Command::Tf { command } => tfcmd::run(command),
         Command::Bench(args) => bench::run(&args),
+        Command::Study(args) => study::run(&args),
     }
 }
 

@@ -1,0 +1,609 @@
+//! The grid of settings, and running it: every setting rendered, timed and
+//! compared with the reference.
+
+use crate::metrics;
+use crate::resample::{self, Rect};
+use serde::Serialize;
+use std::path::Path;
+use std::time::Instant;
+use voxray_core::{Camera, Error, Image, Interpolation, RenderSettings, Result, View, Volume};
+
+/// Step of the reference rendering, in voxel units.
+pub const REFERENCE_STEP: f32 = 0.05;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    Cpu,
+    Gpu,
+}
+
+impl Backend {
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Cpu => "cpu",
+            Backend::Gpu => "gpu",
+        }
+    }
+}
+
+/// One point of the grid: what differs from the base settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Setting {
+    pub backend: Backend,
+    pub linear: bool,
+    /// Ray step in voxel units.
+    pub step: f32,
+    /// Edge of the square image rendered, in pixels.
+    pub size: u32,
+    pub opacity_correction: bool,
+}
+
+impl Setting {
+    pub fn interp(&self) -> &'static str {
+        if self.linear {
+            "linear"
+        } else {
+            "nearest"
+        }
+    }
+    /// A file-name-safe identifier, unique within a grid.
+    pub fn id(&self) -> String {
+        format!(
+            "{}-{}-step{}-{}px{}",
+            self.backend.name(),
+            self.interp(),
+            fmt_step(self.step),
+            self.size,
+            if self.opacity_correction { "" } else { "-uncorrected" }
+        )
+    }
+    /// The setting in words, for tables and captions.
+    pub fn label(&self) -> String {
+        format!(
+            "{} {} step {} {}²{}",
+            self.backend.name().to_uppercase(),
+            self.interp(),
+            fmt_step(self.step),
+            self.size,
+            if self.opacity_correction {
+                ""
+            } else {
+                " no opacity correction"
+            }
+        )
+    }
+}
+
+/// A step as the shortest decimal that reads back as the same f32.
+pub fn fmt_step(s: f32) -> String {
+    format!("{s}")
+}
+
+/// What a series sweeps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sweep {
+    Step,
+    Size,
+}
+
+/// Settings that differ in one parameter, drawn as one line in the plots
+/// and one row of the image grids.
+#[derive(Clone, Debug, Serialize)]
+pub struct Series {
+    pub name: String,
+    pub sweep: Sweep,
+    /// Indices into the study's measurements, in sweep order.
+    pub members: Vec<usize>,
+}
+
+/// What to study.
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// Everything but the swept parameters (mode, transfer function, window, shading…).
+    pub base: RenderSettings,
+    pub view: View,
+    /// Edge of the full-size (native) square image.
+    pub native: u32,
+    pub steps: Vec<f32>,
+    /// Image edges as fractions of the native one.
+    pub size_factors: Vec<f32>,
+    /// Frames rendered and thrown away before timing.
+    pub warmup: usize,
+    /// Frames timed per setting (the median is reported).
+    pub frames: usize,
+    /// GPU series (when a GPU context is passed to `run`).
+    pub gpu: bool,
+    /// Region shown enlarged; None: found in the reference.
+    pub detail: Option<Rect>,
+    pub quick: bool,
+}
+
+impl Config {
+    /// The native edge for a volume: its largest dimension in voxels, so a
+    /// voxel spans about a pixel at zoom 1.
+    pub fn native_for(volume: &Volume) -> u32 {
+        volume.dims.iter().copied().max().unwrap_or(1) as u32
+    }
+
+    /// The full grid.
+    pub fn full(base: RenderSettings, view: View, native: u32) -> Config {
+        Config {
+            base,
+            view,
+            native,
+            steps: vec![0.1, 0.25, 0.5, 1.0, 2.0, 5.0],
+            size_factors: vec![0.25, 0.5, 1.0, 2.0],
+            warmup: 1,
+            frames: 5,
+            gpu: true,
+            detail: None,
+            quick: false,
+        }
+    }
+
+    /// A reduced grid that runs in well under a minute: fewer steps, no 2×
+    /// size, fewer frames, the GPU on linear sampling only.
+    pub fn quick(base: RenderSettings, view: View, native: u32) -> Config {
+        Config {
+            steps: vec![0.25, 0.5, 1.0, 2.0, 5.0],
+            size_factors: vec![0.25, 0.5, 1.0],
+            frames: 2,
+            quick: true,
+            ..Config::full(base, view, native)
+        }
+    }
+
+    pub fn size(&self, factor: f32) -> u32 {
+        ((self.native as f32 * factor).round() as u32).max(4)
+    }
+
+    /// The base point of the sweeps: the base settings' step and
+    /// interpolation on the CPU at native size, corrected.
+    pub fn base_setting(&self) -> Setting {
+        Setting {
+            backend: Backend::Cpu,
+            linear: self.base.interpolation == Interpolation::Linear,
+            step: self.base.step,
+            size: self.native,
+            opacity_correction: true,
+        }
+    }
+
+    /// The reference: step 0.05, linear, native size, corrected, on the CPU.
+    pub fn reference(&self) -> Setting {
+        Setting {
+            backend: Backend::Cpu,
+            linear: true,
+            step: REFERENCE_STEP,
+            size: self.native,
+            opacity_correction: true,
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if self.native < 4 || self.native > 4096 {
+            return Err(Error::invalid(format!(
+                "the native image edge must be between 4 and 4096 pixels, got {}",
+                self.native
+            )));
+        }
+        if self.steps.is_empty() || self.steps.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(Error::invalid("the steps must be positive numbers"));
+        }
+        if self.frames == 0 {
+            return Err(Error::invalid("--frames must be at least 1"));
+        }
+        if let Some(r) = self.detail {
+            if r.w == 0 || r.h == 0 || r.x + r.w > self.native || r.y + r.h > self.native {
+                return Err(Error::invalid(format!(
+                    "--detail {},{},{},{} does not fit in the {n}×{n} native image",
+                    r.x,
+                    r.y,
+                    r.w,
+                    r.h,
+                    n = self.native
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The grid: each setting once, grouped into series. GPU series only
+    /// when `gpu` is true.
+    pub fn grid(&self, gpu: bool) -> (Vec<Setting>, Vec<Series>) {
+        let mut settings: Vec<Setting> = Vec::new();
+        let mut series = Vec::new();
+        let add = |s: Setting, settings: &mut Vec<Setting>| -> usize {
+            match settings.iter().position(|x| *x == s) {
+                Some(i) => i,
+                None => {
+                    settings.push(s);
+                    settings.len() - 1
+                }
+            }
+        };
+        let base = self.base_setting();
+        let mut backends = vec![Backend::Cpu];
+        if gpu && self.gpu {
+            backends.push(Backend::Gpu);
+        }
+        for &backend in &backends {
+            for linear in [true, false] {
+                // The quick grid times the GPU with linear sampling only.
+                if backend == Backend::Gpu && !linear && self.quick {
+                    continue;
+                }
+                let members = self
+                    .steps
+                    .iter()
+                    .map(|&step| {
+                        let s = Setting {
+                            backend,
+                            linear,
+                            step,
+                            ..base
+                        };
+                        add(s, &mut settings)
+                    })
+                    .collect();
+                series.push(Series {
+                    name: format!("{} {}", backend.name().to_uppercase(), if linear { "linear" } else { "nearest" }),
+                    sweep: Sweep::Step,
+                    members,
+                });
+            }
+        }
+        // Opacity correction off, where it matters.
+        if self.base.mode == voxray_core::Mode::Composite {
+            let members = self
+                .steps
+                .iter()
+                .map(|&step| {
+                    let s = Setting {
+                        step,
+                        opacity_correction: false,
+                        ..base
+                    };
+                    add(s, &mut settings)
+                })
+                .collect();
+            series.push(Series {
+                name: format!("CPU {} uncorrected", base.interp()),
+                sweep: Sweep::Step,
+                members,
+            });
+        }
+        for &backend in &backends {
+            let members = self
+                .size_factors
+                .iter()
+                .map(|&f| {
+                    let s = Setting {
+                        backend,
+                        size: self.size(f),
+                        ..base
+                    };
+                    add(s, &mut settings)
+                })
+                .collect();
+            series.push(Series {
+                name: format!("{} {} sizes", backend.name().to_uppercase(), base.interp()),
+                sweep: Sweep::Size,
+                members,
+            });
+        }
+        (settings, series)
+    }
+
+    fn settings_for(&self, s: &Setting) -> RenderSettings {
+        RenderSettings {
+            step: s.step,
+            interpolation: if s.linear {
+                Interpolation::Linear
+            } else {
+                Interpolation::Nearest
+            },
+            opacity_correction: s.opacity_correction,
+            ..self.base.clone()
+        }
+    }
+}
+
+/// Files of one setting, relative to the report's folder.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Files {
+    /// As rendered, at its own size.
+    pub image: String,
+    /// Resized to the native size (what was compared); the same as `image` at native size.
+    pub compared: String,
+    pub diff: String,
+    pub detail: String,
+    pub detail_diff: String,
+}
+
+/// One setting's figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct Measurement {
+    pub id: String,
+    pub label: String,
+    pub setting: Setting,
+    /// Median time of the timed frames, in milliseconds.
+    pub median_ms: f64,
+    pub min_ms: f64,
+    pub max_ms: f64,
+    pub frames: usize,
+    /// Samples the rays span per frame (the CPU's count; the same formula for the GPU).
+    pub samples_per_frame: u64,
+    pub samples_per_s: f64,
+    /// Against the reference; +∞ for an identical image.
+    pub psnr_db: f64,
+    pub ssim: f64,
+    /// Mean opacity of the image, and its difference from the reference's.
+    pub mean_alpha: f64,
+    pub alpha_bias: f64,
+    /// Size series: PSNR of the resized image against the native rendering
+    /// with the same settings (None elsewhere).
+    pub psnr_vs_native_db: Option<f64>,
+    pub files: Files,
+}
+
+/// The reference rendering.
+#[derive(Clone, Debug, Serialize)]
+pub struct Reference {
+    pub setting: Setting,
+    pub ms: f64,
+    pub mean_alpha: f64,
+    pub image: String,
+    pub detail: String,
+}
+
+/// A finished study: what was run, on what, and the figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct Study {
+    pub volume: String,
+    pub dims: [usize; 3],
+    pub spacing: [f64; 3],
+    pub mode: String,
+    pub transfer_function: Option<String>,
+    pub shade: bool,
+    pub view: [f32; 3],
+    pub native: u32,
+    pub quick: bool,
+    pub warmup: usize,
+    pub cpu: String,
+    pub threads: usize,
+    pub gpu: Option<String>,
+    pub detail: Rect,
+    pub detail_zoom: u32,
+    pub reference: Reference,
+    pub measurements: Vec<Measurement>,
+    pub series: Vec<Series>,
+    /// The base setting's index in `measurements`.
+    pub base: usize,
+}
+
+/// A CPU renderer, and a GPU one when a context is given.
+struct Renderers<'a> {
+    cpu: voxray_cpu::CpuRenderer<'a>,
+    gpu: Option<voxray_gpu::GpuRenderer<'a>>,
+}
+
+impl Renderers<'_> {
+    fn frame(
+        &self,
+        volume: &Volume,
+        backend: Backend,
+        settings: &RenderSettings,
+        camera: &Camera,
+        size: u32,
+    ) -> Result<(Image, u64)> {
+        match backend {
+            Backend::Cpu => self
+                .cpu
+                .render(settings, camera, size, size)
+                .map(|r| (r.image, r.stats.samples)),
+            Backend::Gpu => {
+                let gpu = self.gpu.as_ref().expect("GPU series only with a GPU renderer");
+                let image = gpu.render(volume, settings, camera, size, size)?;
+                let dt = settings.step * volume.unit_step() as f32;
+                let n = voxray_core::camera::count_samples(camera, volume.box_size(), dt, size, size);
+                Ok((image, n))
+            }
+        }
+    }
+}
+
+/// How far the study has got: (renders done, renders in all, what is rendering).
+pub type Progress<'a> = &'a dyn Fn(usize, usize, &str);
+
+/// Renders the grid, writing the images into `out/images/`, and returns the
+/// figures. `gpu`: the context for the GPU series (None: CPU only).
+pub fn run(
+    volume: &Volume,
+    config: &Config,
+    gpu: Option<&voxray_gpu::GpuContext>,
+    out: &Path,
+    progress: Progress,
+) -> Result<Study> {
+    config.validate()?;
+    let gpu = if config.gpu { gpu } else { None };
+    let images = out.join("images");
+    std::fs::create_dir_all(&images).map_err(|e| Error::io(&images, e))?;
+    let renderers = Renderers {
+        cpu: voxray_cpu::CpuRenderer::new(volume),
+        gpu: gpu.map(|ctx| voxray_gpu::GpuRenderer::new(ctx, volume)).transpose()?,
+    };
+    let (settings, series) = config.grid(gpu.is_some());
+    let n = config.native;
+    let camera = Camera::orbit(volume.box_size(), &config.view, 1.0);
+    let total = 1 + settings.len() * (config.warmup.max(1) + config.frames);
+    let mut done = 0;
+
+    // The reference.
+    let ref_setting = config.reference();
+    progress(done, total, "reference");
+    let t = Instant::now();
+    let (ref_image, _) = renderers.frame(volume, Backend::Cpu, &config.settings_for(&ref_setting), &camera, n)?;
+    let ref_ms = t.elapsed().as_secs_f64() * 1e3;
+    done += 1;
+    let ref_rgb = ref_image.to_rgb8();
+    let ref_alpha = metrics::mean_alpha(&ref_image);
+    let detail = config
+        .detail
+        .unwrap_or_else(|| resample::finest_detail(&ref_rgb, n, n, (n / 4).max(4)));
+    let zoom = (256 / detail.w.max(detail.h)).max(2);
+    let write = |name: &str, w: u32, h: u32, rgb: &[u8]| -> Result<String> {
+        voxray_core::image::write_png_rgb8(images.join(name), w, h, rgb)?;
+        Ok(format!("images/{name}"))
+    };
+    let write_detail = |name: &str, rgb: &[u8]| -> Result<String> {
+        // Stored at 1×: the report enlarges it (pixelated), which keeps the files small.
+        let d = resample::crop_enlarge(rgb, n, detail, 1);
+        write(name, detail.w, detail.h, &d)
+    };
+    let reference = Reference {
+        setting: ref_setting,
+        ms: ref_ms,
+        mean_alpha: ref_alpha,
+        image: write("reference.png", n, n, &ref_rgb)?,
+        detail: write_detail("reference-detail.png", &ref_rgb)?,
+    };
+
+    let mut measurements = Vec::with_capacity(settings.len());
+    let mut native_rgb: Vec<(Setting, Vec<u8>)> = Vec::new();
+    for s in &settings {
+        let label = s.label();
+        let rs = config.settings_for(s);
+        let mut image = None;
+        let mut samples = 0;
+        for _ in 0..config.warmup.max(1) {
+            progress(done, total, &label);
+            let (img, count) = renderers.frame(volume, s.backend, &rs, &camera, s.size)?;
+            image.get_or_insert(img);
+            samples = count;
+            done += 1;
+        }
+        let mut times = Vec::with_capacity(config.frames);
+        for _ in 0..config.frames {
+            progress(done, total, &label);
+            let t = Instant::now();
+            let _ = renderers.frame(volume, s.backend, &rs, &camera, s.size)?;
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+            done += 1;
+        }
+        let image = image.expect("at least one frame");
+        let id = s.id();
+        let own_rgb = image.to_rgb8();
+        let compared = resample::resize(&image, n, n);
+        let rgb = compared.to_rgb8();
+        let diff = metrics::diff_heat(&rgb, &ref_rgb, DIFF_GAIN);
+        let mean_alpha = metrics::mean_alpha(&compared);
+        let files = Files {
+            image: write(&format!("{id}.png"), s.size, s.size, &own_rgb)?,
+            compared: if s.size == n {
+                format!("images/{id}.png")
+            } else {
+                write(&format!("{id}-full.png"), n, n, &rgb)?
+            },
+            diff: write(&format!("{id}-diff.png"), n, n, &diff)?,
+            detail: write_detail(&format!("{id}-detail.png"), &rgb)?,
+            detail_diff: write_detail(&format!("{id}-detail-diff.png"), &diff)?,
+        };
+        let median_ms = median(&mut times.clone());
+        measurements.push(Measurement {
+            id,
+            label,
+            setting: *s,
+            median_ms,
+            min_ms: times.iter().copied().fold(f64::INFINITY, f64::min),
+            max_ms: times.iter().copied().fold(0.0, f64::max),
+            frames: config.frames,
+            samples_per_frame: samples,
+            samples_per_s: if median_ms > 0.0 {
+                samples as f64 / (median_ms / 1e3)
+            } else {
+                0.0
+            },
+            psnr_db: metrics::psnr(&rgb, &ref_rgb),
+            ssim: metrics::ssim(&rgb, &ref_rgb, n, n),
+            mean_alpha,
+            alpha_bias: mean_alpha - ref_alpha,
+            psnr_vs_native_db: None,
+            files,
+        });
+        if s.size == n {
+            native_rgb.push((*s, rgb));
+        }
+    }
+    // Enlarged (or shrunk) renderings against the native one of the same settings.
+    for m in &mut measurements {
+        if m.setting.size == n {
+            continue;
+        }
+        let native = Setting { size: n, ..m.setting };
+        if let Some((_, nat)) = native_rgb.iter().find(|(s, _)| *s == native) {
+            let path = out.join(&m.files.compared);
+            let (_, _, rgb) = voxray_core::image::read_png_rgb8(&path)?;
+            m.psnr_vs_native_db = Some(metrics::psnr(&rgb, nat));
+        }
+    }
+    progress(total, total, "done");
+    let base_setting = config.base_setting();
+    let base = settings.iter().position(|s| *s == base_setting).unwrap_or(0);
+    Ok(Study {
+        volume: volume.name.clone(),
+        dims: volume.dims,
+        spacing: volume.spacing,
+        mode: config.base.mode.name().to_string(),
+        transfer_function: config.base.transfer_function.as_ref().map(|t| t.name.clone()),
+        shade: config.base.shade,
+        view: [config.view.azimuth, config.view.elevation, config.view.zoom],
+        native: n,
+        quick: config.quick,
+        warmup: config.warmup.max(1),
+        cpu: cpu_name(),
+        threads: rayon_threads(),
+        gpu: gpu.map(|g| g.describe()),
+        detail,
+        detail_zoom: zoom,
+        reference,
+        measurements,
+        series,
+        base,
+    })
+}
+
+/// Gain of the difference images: a channel off by 64 of 255 shows white.
+pub const DIFF_GAIN: f32 = 4.0;
+
+fn rayon_threads() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
+
+/// The CPU's model name (Linux), for the report's header.
+fn cpu_name() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
+}
+
+pub fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let k = v.len();
+    if k % 2 == 1 {
+        v[k / 2]
+    } else {
+        0.5 * (v[k / 2 - 1] + v[k / 2])
+    }
+}
