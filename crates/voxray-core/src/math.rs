@@ -173,6 +173,11 @@ impl RaySegments {
             start + self.offset * self.last
         }
     }
+    /// Distance of the exit point.
+    #[inline(always)]
+    pub fn t_exit(&self) -> f32 {
+        self.t_entry + (self.count - 1) as f32 * self.dt + self.last
+    }
     /// Length of segment `k` in world units.
     #[inline(always)]
     pub fn length(&self, k: u32) -> f32 {

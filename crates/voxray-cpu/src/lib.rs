@@ -289,6 +289,65 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         }
     }
 
+    /// Whether a MIP (MinIP) ray should walk from its exit point back to its
+    /// entry: the extremum does not depend on the order of the samples, and
+    /// starting where the larger (smaller) values are lets the blocks that
+    /// cannot beat the best so far be skipped sooner.
+    #[inline(always)]
+    fn far_end_first(&self, seg: &RaySegments, ray: &IndexRay, max_mode: bool) -> bool {
+        let (_, near) = self.blocks.locate(ray.at(seg.t_entry));
+        let (_, far) = self.blocks.locate(ray.at(seg.t_exit()));
+        if max_mode {
+            self.blocks.max[far] > self.blocks.max[near]
+        } else {
+            self.blocks.min[far] < self.blocks.min[near]
+        }
+    }
+
+    /// `march` from the exit point back to the entry point, for an op whose
+    /// result does not depend on the order of its samples (MIP, MinIP). Each
+    /// stretch's samples are taken in increasing order; the stretches come in
+    /// decreasing order. The same samples as `march`.
+    fn march_back<O: RayOp>(&self, seg: &RaySegments, ray: &IndexRay, op: &mut O) -> u64 {
+        let n = seg.count;
+        let t_last = seg.t(n - 1);
+        let t_exit = seg.t_exit();
+        let mut evaluated = 0u64;
+        // Distances along the reversed ray: u = t_exit - t.
+        let mut dda = Dda::new(self.blocks, ray.at(t_exit), -ray.d, 0.0);
+        let mut skipping = op.skippable(dda.index());
+        // Samples k_end.. are done.
+        let mut k_end = n;
+        loop {
+            let mut u_out = dda.exit();
+            let mut inside = dda.advance();
+            while inside && skipping && op.skippable(dda.index()) {
+                u_out = dda.exit();
+                inside = dda.advance();
+            }
+            // The stretch holds the samples at distances beyond t_exit - u_out.
+            let t_in = t_exit - u_out;
+            let mut begin = seg.first_at_or_after(t_in).min(n - 1);
+            if begin == n - 1 && t_last < t_in {
+                begin = n;
+            }
+            if begin < k_end {
+                if !skipping {
+                    evaluated += self.run(seg, ray, begin, k_end, op).1;
+                }
+                k_end = begin;
+            }
+            if k_end == 0 {
+                return evaluated;
+            }
+            if !inside {
+                // Rounding at the entry face: take what is left without skipping.
+                return evaluated + self.run(seg, ray, 0, k_end, op).1;
+            }
+            skipping = op.skippable(dda.index());
+        }
+    }
+
     /// Takes samples `k..end` through `op`; returns where it stopped (`end`
     /// unless `op` ended the ray) and how many it took.
     #[inline(always)]
@@ -349,7 +408,12 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             hi,
             best,
         };
-        stats.evaluated += self.march(seg, ray, self.r.empty_space_skipping, &mut op);
+        let skip = self.r.empty_space_skipping;
+        stats.evaluated += if skip && self.far_end_first(seg, ray, max_mode) {
+            self.march_back(seg, ray, &mut op)
+        } else {
+            self.march(seg, ray, skip, &mut op)
+        };
         let (wlo, whi) = self.r.window.unwrap_or((0.0, 1.0));
         // No sample in the clip range: the ray shows the bottom of the window.
         let t = if op.best.is_finite() {

@@ -587,3 +587,40 @@ fn empty_space_skipping_does_not_change_the_image() {
         }
     }
 }
+
+#[test]
+fn mip_and_minip_walk_from_the_end_that_holds_the_extremum() {
+    // Values grow with y, the orbit's up axis: a ray from above or below
+    // meets the largest values at one end. Starting there, the blocks after
+    // the first are skipped, whichever way the ray points; the same image.
+    let v = synth::ramp([40, 64, 40], 1, 4.0, 0.0);
+    for (az, el) in [(0.0, 89.0), (0.0, -89.0), (30.0, 45.0)] {
+        let cam = ortho(&v, az, el);
+        for mode in [Mode::Mip, Mode::Minip] {
+            let s = RenderSettings {
+                mode,
+                step: 0.5,
+                ..Default::default()
+            };
+            let on = render(&v, &s, &cam, 32, 32).unwrap();
+            let off = render(
+                &v,
+                &RenderSettings {
+                    empty_space_skipping: false,
+                    ..s.clone()
+                },
+                &cam,
+                32,
+                32,
+            )
+            .unwrap();
+            assert_eq!(on.image, off.image, "{mode:?} el {el}");
+            assert!(
+                on.stats.evaluated * 3 < off.stats.evaluated,
+                "{mode:?} el {el}: {} of {} samples taken",
+                on.stats.evaluated,
+                off.stats.evaluated
+            );
+        }
+    }
+}

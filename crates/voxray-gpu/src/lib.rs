@@ -511,13 +511,6 @@ impl<'c> GpuRenderer<'c> {
         );
         params.blocks = self.blocks.count.map(|c| c as u32);
         params.value_scale = self.value_scale;
-        // MIP and MinIP can skip a block only when it cannot beat the best so
-        // far, which on this scene's kind of data is rare: walking the blocks
-        // costs more than it saves, unless a clip range rules blocks out.
-        let unclipped = r.clip_range.0 == f32::NEG_INFINITY && r.clip_range.1 == f32::INFINITY;
-        if matches!(r.mode, Mode::Mip | Mode::Minip) && unclipped {
-            params.skip = 0;
-        }
         let device = &self.ctx.device;
         use wgpu::util::DeviceExt;
         let blocks_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {

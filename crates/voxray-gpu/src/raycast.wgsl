@@ -501,6 +501,110 @@ fn march(s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
     return st;
 }
 
+fn block_at(p: vec3<f32>) -> u32 {
+    let b = vec3<u32>(block_of(p.x, P.blocks.x), block_of(p.y, P.blocks.y), block_of(p.z, P.blocks.z));
+    return b.x + P.blocks.x * (b.y + P.blocks.y * b.z);
+}
+
+// RayContext::far_end_first: MIP (MinIP) walks from the end whose block holds
+// the larger (smaller) values, so that blocks that cannot beat it are skipped sooner.
+fn far_end_first(s: Segments, r: IndexRay) -> bool {
+    let near = block_info[block_at(r.o + r.d * s.t_entry)];
+    let far = block_info[block_at(r.o + r.d * seg_exit(s))];
+    if (MODE == 1u) {
+        return far.y > near.y;
+    }
+    return far.x < near.x;
+}
+
+fn seg_exit(s: Segments) -> f32 {
+    return s.t_entry + f32(s.count - 1u) * s.dt + s.last;
+}
+
+// RayContext::march_back: `march` from the exit point back to the entry, for
+// MIP and MinIP, whose result does not depend on the order of the samples.
+// Stretches come in decreasing order, the samples of each in increasing order.
+fn march_back(s: Segments, r: IndexRay) -> Ray {
+    var st = Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 0.0, false, 0.0, false, 0.0, false);
+    let n = s.count;
+    let t_last = seg_t(s, n - 1u);
+    let t_exit = seg_exit(s);
+    // Dda::new on the reversed ray: distance u = t_exit - t.
+    let o = r.o + r.d * t_exit;
+    let rd = -r.d;
+    var b = vec3<i32>(vec3<u32>(block_of(o.x, P.blocks.x), block_of(o.y, P.blocks.y), block_of(o.z, P.blocks.z)));
+    var step = vec3<i32>(0);
+    var t_max = vec3<f32>(3.0e38);
+    var t_delta = vec3<f32>(3.0e38);
+    for (var a = 0; a < 3; a++) {
+        if (rd[a] > 0.0) {
+            step[a] = 1;
+            t_max[a] = (f32(b[a] + 1) * BLOCK - o[a]) / rd[a];
+            t_delta[a] = BLOCK / rd[a];
+        } else if (rd[a] < 0.0) {
+            step[a] = -1;
+            t_max[a] = (f32(b[a]) * BLOCK - o[a]) / rd[a];
+            t_delta[a] = -BLOCK / rd[a];
+        }
+    }
+    let count = vec3<i32>(P.blocks);
+    // Samples k..k_end are the current stretch's still to take; begin..k_end the stretch.
+    var k = n;
+    var k_end = n;
+    var begin = n;
+    var inside = true;
+    loop {
+        if (k >= k_end) {
+            k_end = begin;
+            if (k_end == 0u) {
+                break;
+            }
+            var skip = false;
+            if (!inside) {
+                // Rounding at the entry face: what is left, without skipping.
+                begin = 0u;
+            } else {
+                loop {
+                    let t_in = t_exit - min(min(t_max.x, t_max.y), t_max.z);
+                    var b0 = min(first_at_or_after(s, t_in), n - 1u);
+                    if (b0 == n - 1u && t_last < t_in) {
+                        b0 = n;
+                    }
+                    let idx = u32(b.x + count.x * (b.y + count.y * b.z));
+                    // Dda::advance
+                    var a = 2;
+                    if (t_max.x <= t_max.y) {
+                        if (t_max.x <= t_max.z) {
+                            a = 0;
+                        }
+                    } else if (t_max.y <= t_max.z) {
+                        a = 1;
+                    }
+                    b[a] += step[a];
+                    t_max[a] += t_delta[a];
+                    if (b[a] < 0 || b[a] >= count[a] || t_max[a] >= 3.0e38) {
+                        inside = false;
+                    }
+                    if (b0 < k_end) {
+                        begin = b0;
+                        skip = skippable(st, idx);
+                        break;
+                    }
+                    if (!inside) {
+                        begin = 0u;
+                        break;
+                    }
+                }
+            }
+            k = select(begin, k_end, skip);
+            continue;
+        }
+        visit(&st, s, k, point(r, s, k), vec3<f32>(0.0));
+        k++;
+    }
+    return st;
+}
+
 fn finish(st: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
     if (MODE == 0u) {
         return vec4<f32>(st.full * P.step + st.last * (s.last / P.unit), 0.0, 0.0, 1.0);
@@ -567,6 +671,9 @@ fn render_pixel(x: u32, y: u32) -> vec4<f32> {
     let oi = o * P.inv_spacing;
     let di = d * P.inv_spacing;
     let r = IndexRay(oi, di, oi + di * (s.t_entry + s.offset * s.dt), di * s.dt, oi + di * seg_t(s, s.count - 1u));
+    if ((MODE == 1u || MODE == 2u) && P.skip != 0u && far_end_first(s, r)) {
+        return finish(march_back(s, r), s, r, d);
+    }
     return finish(march(s, r, d), s, r, d);
 }
 

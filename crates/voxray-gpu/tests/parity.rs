@@ -353,3 +353,41 @@ fn fragment_stage_matches_compute() {
         );
     }
 }
+
+#[test]
+fn mip_walked_from_either_end_matches_the_cpu() {
+    let Some(ctx) = context() else { return };
+    // Values grow with y (the orbit's up axis): from above the largest values
+    // are met first, from below last, when the GPU walks back from the exit.
+    let v = synth::ramp([40, 64, 40], 1, 4.0, 0.0);
+    let gpu = GpuRenderer::new(ctx, &v).unwrap();
+    let cpu = voxray_cpu::CpuRenderer::new(&v);
+    for (az, el) in [(0.0, 89.0), (0.0, -89.0), (30.0, 45.0), (200.0, -30.0)] {
+        let cam = Camera::orbit(
+            v.box_size(),
+            &View {
+                azimuth: az,
+                elevation: el,
+                ..View::default()
+            },
+            1.0,
+        );
+        for mode in [Mode::Mip, Mode::Minip] {
+            for skip in [true, false] {
+                let s = RenderSettings {
+                    mode,
+                    step: 0.5,
+                    empty_space_skipping: skip,
+                    ..Default::default()
+                };
+                let g = gpu.render(&v, &s, &cam, 40, 40).unwrap();
+                let c = cpu.render(&s, &cam, 40, 40).unwrap().image;
+                let (mean, over) = difference(&g, &c);
+                assert!(
+                    mean <= 1.0 / 255.0 && over <= 0.005,
+                    "{mode:?} az {az} el {el} skip {skip}: mean {mean}, over {over}"
+                );
+            }
+        }
+    }
+}
