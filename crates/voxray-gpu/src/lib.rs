@@ -13,12 +13,14 @@ mod params;
 
 pub use params::Params;
 
+/// The wgpu this crate is built on, for hosts that share its device.
+pub use wgpu;
 pub use wgpu::Backends;
 
 use std::collections::HashMap;
 use std::sync::{mpsc, Mutex};
 use voxray_core::{
-    with_voxels, Camera, Error, Image, Mode, RenderSettings, Result, Scalar, Volume,
+    with_voxels, Camera, Error, Image, Mode, RenderSettings, Resolved, Result, Scalar, Volume,
 };
 
 /// An adapter and device, made once and shared by renderers.
@@ -33,7 +35,8 @@ pub struct GpuContext {
     /// One pipeline per (mode, shading, linear), made on first use.
     pipelines: Mutex<HashMap<(u32, bool, bool), wgpu::ComputePipeline>>,
     /// The same for the fragment-shader path.
-    render_pipelines: Mutex<HashMap<(u32, bool, bool), wgpu::RenderPipeline>>,
+    /// Keyed also by the target: Rgba32Float (read back) or Rgba8Unorm (display).
+    render_pipelines: Mutex<HashMap<(u32, bool, bool, bool), wgpu::RenderPipeline>>,
     sampler: wgpu::Sampler,
     /// Trilinear sampling by the texture unit (else in the shader).
     pub hw_filter: bool,
@@ -82,12 +85,51 @@ impl GpuContext {
                     Error::invalid(format!("no GPU adapter found ({e}); use --backend cpu"))
                 })?,
         };
-        let adapter_info = adapter.get_info();
-        // Ask for everything the adapter offers: big volumes need its real limits.
-        let limits = adapter.limits();
+        let (device, queue) = adapter
+            .request_device(&Self::device_descriptor(&adapter))
+            .await
+            .map_err(|e| {
+                Error::invalid(format!(
+                    "cannot open the GPU device {}: {e}",
+                    adapter.get_info().name
+                ))
+            })?;
+        Ok(Self::from_device(&adapter, device, queue))
+    }
+
+    /// What voxray asks of a device: every limit the adapter has (big
+    /// volumes need its real ones) and float filtering where offered. A host
+    /// that makes the device itself (the viewer's eframe) asks with this.
+    pub fn device_descriptor(adapter: &wgpu::Adapter) -> wgpu::DeviceDescriptor<'static> {
         // Filtering float textures in hardware (the texture unit, or llvmpipe's
         // generated sampler) beats eight loads and seven lerps in the shader.
-        let hw_filter = adapter
+        let float_filter = adapter
+            .features()
+            .contains(wgpu::Features::FLOAT32_FILTERABLE);
+        wgpu::DeviceDescriptor {
+            label: Some("voxray"),
+            required_features: if float_filter {
+                wgpu::Features::FLOAT32_FILTERABLE
+            } else {
+                wgpu::Features::empty()
+            },
+            required_limits: adapter.limits(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }
+    }
+
+    /// The context on a device made elsewhere (with `device_descriptor`, or
+    /// not: the features and limits it has are what the renderer uses).
+    pub fn from_device(
+        adapter: &wgpu::Adapter,
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+    ) -> GpuContext {
+        let adapter_info = adapter.get_info();
+        let limits = device.limits();
+        let hw_filter = device
             .features()
             .contains(wgpu::Features::FLOAT32_FILTERABLE);
         // The fragment path draws into Rgba32Float, which downlevel (GL) adapters cannot.
@@ -95,26 +137,6 @@ impl GpuContext {
             .get_texture_format_features(wgpu::TextureFormat::Rgba32Float)
             .allowed_usages
             .contains(wgpu::TextureUsages::RENDER_ATTACHMENT);
-        let (device, queue) = adapter
-            .request_device(&wgpu::DeviceDescriptor {
-                label: Some("voxray"),
-                required_features: if hw_filter {
-                    wgpu::Features::FLOAT32_FILTERABLE
-                } else {
-                    wgpu::Features::empty()
-                },
-                required_limits: limits.clone(),
-                experimental_features: wgpu::ExperimentalFeatures::disabled(),
-                memory_hints: wgpu::MemoryHints::Performance,
-                trace: wgpu::Trace::Off,
-            })
-            .await
-            .map_err(|e| {
-                Error::invalid(format!(
-                    "cannot open the GPU device {}: {e}",
-                    adapter_info.name
-                ))
-            })?;
         // SAFETY (of skipping wgpu's injected bounds checks, which cost a
         // clamp per texel load on software drivers): every index the shader
         // forms is in range by construction. Texel coordinates are clamped
@@ -206,7 +228,7 @@ impl GpuContext {
             },
             ..Default::default()
         });
-        Ok(GpuContext {
+        GpuContext {
             device,
             queue,
             adapter_info,
@@ -219,7 +241,7 @@ impl GpuContext {
             sampler,
             hw_filter,
             fragment_ok,
-        })
+        }
     }
 
     /// The shader's override constants for one pipeline.
@@ -256,14 +278,20 @@ impl GpuContext {
     }
 
     /// The fragment-shader pipeline for one mode, shading and interpolation,
-    /// drawing into `Rgba32Float`.
-    fn render_pipeline(&self, mode: u32, shade: bool, linear: bool) -> wgpu::RenderPipeline {
+    /// drawing into `Rgba32Float`, or into `DISPLAY_FORMAT` with `display`.
+    fn render_pipeline(
+        &self,
+        mode: u32,
+        shade: bool,
+        linear: bool,
+        display: bool,
+    ) -> wgpu::RenderPipeline {
         let mut cache = self
             .render_pipelines
             .lock()
             .unwrap_or_else(|e| e.into_inner());
         cache
-            .entry((mode, shade, linear))
+            .entry((mode, shade, linear, display))
             .or_insert_with(|| {
                 let constants = self.constants(mode, shade, linear);
                 let options = || wgpu::PipelineCompilationOptions {
@@ -285,10 +313,14 @@ impl GpuContext {
                         multisample: Default::default(),
                         fragment: Some(wgpu::FragmentState {
                             module: &self.module,
-                            entry_point: Some("fs_main"),
+                            entry_point: Some(if display { "fs_display" } else { "fs_main" }),
                             compilation_options: options(),
                             targets: &[Some(wgpu::ColorTargetState {
-                                format: wgpu::TextureFormat::Rgba32Float,
+                                format: if display {
+                                    DISPLAY_FORMAT
+                                } else {
+                                    wgpu::TextureFormat::Rgba32Float
+                                },
                                 blend: None,
                                 write_mask: wgpu::ColorWrites::ALL,
                             })],
@@ -308,6 +340,10 @@ impl GpuContext {
         )
     }
 }
+
+/// The format `render_to_texture` draws into: 8-bit RGBA, the bytes a PNG of
+/// the same frame holds (not sRGB-converted; egui shows such textures as they are).
+pub const DISPLAY_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
 /// Which shader stage casts the rays.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -434,55 +470,15 @@ impl<'c> GpuRenderer<'c> {
         })
     }
 
-    /// Renders one frame with the default stage (fragment) and reads it back.
-    pub fn render(
+    /// The frame's uniforms and block buffer (made per frame: a few kB).
+    fn prepare(
         &self,
-        volume: &Volume,
-        settings: &RenderSettings,
+        r: &Resolved,
         camera: &Camera,
         width: u32,
         height: u32,
-    ) -> Result<Image> {
-        self.render_with(Stage::default(), volume, settings, camera, width, height)
-    }
-
-    /// Renders one frame with the given stage and reads it back. Where the
-    /// adapter cannot draw into Rgba32Float (GL), the fragment stage runs as compute.
-    pub fn render_with(
-        &self,
-        stage: Stage,
-        volume: &Volume,
-        settings: &RenderSettings,
-        camera: &Camera,
-        width: u32,
-        height: u32,
-    ) -> Result<Image> {
-        if width == 0 || height == 0 {
-            return Err(Error::invalid(format!(
-                "image size must be positive, got {width}×{height}"
-            )));
-        }
-        // `volume` supplies what settings resolve against; it must be the uploaded one.
-        if volume.dims != self.volume_info.dims || volume.spacing_vec() != self.volume_info.spacing
-        {
-            return Err(Error::invalid(format!(
-                "{}: not the volume this GPU renderer uploaded",
-                volume.name
-            )));
-        }
-        let r = settings.resolve(volume)?;
-        let stage = if self.ctx.fragment_ok {
-            stage
-        } else {
-            Stage::Compute
-        };
-        let out_bytes = width as u64 * height as u64 * 16;
-        if out_bytes > self.ctx.limits.max_storage_buffer_binding_size as u64 {
-            return Err(Error::invalid(format!(
-                "a {width}×{height} image needs {out_bytes} bytes, more than this GPU's largest storage buffer ({}); use --backend cpu or a smaller --size",
-                self.ctx.limits.max_storage_buffer_binding_size
-            )));
-        }
+    ) -> (Params, [wgpu::Buffer; 3]) {
+        let device = &self.ctx.device;
         // Per block: range, all-zero, and transparent under this frame's table.
         let transparent = match (r.mode, r.window) {
             (Mode::Composite, Some(w)) => self.blocks.transparent_mask(&r.table, w),
@@ -500,7 +496,7 @@ impl<'c> GpuRenderer<'c> {
             })
             .collect();
         let mut params = Params::new(
-            &r,
+            r,
             camera,
             &self.volume_info.box_size,
             self.volume_info.spacing,
@@ -511,7 +507,6 @@ impl<'c> GpuRenderer<'c> {
         );
         params.blocks = self.blocks.count.map(|c| c as u32);
         params.value_scale = self.value_scale;
-        let device = &self.ctx.device;
         use wgpu::util::DeviceExt;
         let blocks_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("blocks"),
@@ -528,24 +523,13 @@ impl<'c> GpuRenderer<'c> {
             contents: bytemuck::cast_slice(&r.table),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let out_buf = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("pixels"),
-            size: out_bytes,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        // Rows of a texture copy are padded to 256 bytes.
-        let row_bytes = match stage {
-            Stage::Compute => width as u64 * 16,
-            Stage::Fragment => (width as u64 * 16).div_ceil(256) * 256,
-        };
-        let staging = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: row_bytes * height as u64,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        (params, [params_buf, table_buf, blocks_buf])
+    }
+
+    fn bind_group(&self, buffers: &[wgpu::Buffer; 3], out_buf: &wgpu::Buffer) -> wgpu::BindGroup {
+        let [params_buf, table_buf, blocks_buf] = buffers;
+        let device = &self.ctx.device;
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("raycast"),
             layout: &self.ctx.layout,
             entries: &[
@@ -574,7 +558,144 @@ impl<'c> GpuRenderer<'c> {
                     resource: wgpu::BindingResource::Sampler(&self.ctx.sampler),
                 },
             ],
+        })
+    }
+
+    /// Renders one frame into `target`, a 2-D `DISPLAY_FORMAT` texture made
+    /// with `RENDER_ATTACHMENT` usage, and leaves it on the GPU: the viewer
+    /// shows it in its window with no read-back. The pixels are those of
+    /// `render` converted to 8 bits as a PNG holds them, opaque. An X-ray
+    /// frame needs an explicit window here (the image maximum that the
+    /// default window uses is not known without reading the frame back).
+    pub fn render_to_texture(
+        &self,
+        volume: &Volume,
+        settings: &RenderSettings,
+        camera: &Camera,
+        target: &wgpu::Texture,
+    ) -> Result<()> {
+        let (width, height) = (target.width(), target.height());
+        self.check_volume(volume)?;
+        if target.format() != DISPLAY_FORMAT {
+            return Err(Error::invalid(format!(
+                "render_to_texture draws into {DISPLAY_FORMAT:?}, not {:?}",
+                target.format()
+            )));
+        }
+        let r = settings.resolve(volume)?;
+        if r.mode == Mode::Xray && r.window.is_none() {
+            return Err(Error::invalid(
+                "an X-ray frame drawn into a texture needs an explicit window",
+            ));
+        }
+        let (params, buffers) = self.prepare(&r, camera, width, height);
+        // The compute entry point's storage output is not used by this stage.
+        let unused = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("unused pixels"),
+            size: 16,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
         });
+        let bind = self.bind_group(&buffers, &unused);
+        let view = target.create_view(&Default::default());
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("raycast (display)"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                ..Default::default()
+            });
+            let shade = r.shade && r.mode == Mode::Composite;
+            pass.set_pipeline(&self.ctx.render_pipeline(params.mode, shade, r.linear, true));
+            pass.set_bind_group(0, &bind, &[]);
+            pass.draw(0..3, 0..1);
+        }
+        self.ctx.queue.submit([encoder.finish()]);
+        Ok(())
+    }
+
+    /// `volume` supplies what settings resolve against; it must be the uploaded one.
+    fn check_volume(&self, volume: &Volume) -> Result<()> {
+        if volume.dims != self.volume_info.dims || volume.spacing_vec() != self.volume_info.spacing
+        {
+            return Err(Error::invalid(format!(
+                "{}: not the volume this GPU renderer uploaded",
+                volume.name
+            )));
+        }
+        Ok(())
+    }
+
+    /// Renders one frame with the default stage (fragment) and reads it back.
+    pub fn render(
+        &self,
+        volume: &Volume,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<Image> {
+        self.render_with(Stage::default(), volume, settings, camera, width, height)
+    }
+
+    /// Renders one frame with the given stage and reads it back. Where the
+    /// adapter cannot draw into Rgba32Float (GL), the fragment stage runs as compute.
+    pub fn render_with(
+        &self,
+        stage: Stage,
+        volume: &Volume,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<Image> {
+        if width == 0 || height == 0 {
+            return Err(Error::invalid(format!(
+                "image size must be positive, got {width}×{height}"
+            )));
+        }
+        self.check_volume(volume)?;
+        let r = settings.resolve(volume)?;
+        let stage = if self.ctx.fragment_ok {
+            stage
+        } else {
+            Stage::Compute
+        };
+        let out_bytes = width as u64 * height as u64 * 16;
+        if out_bytes > self.ctx.limits.max_storage_buffer_binding_size as u64 {
+            return Err(Error::invalid(format!(
+                "a {width}×{height} image needs {out_bytes} bytes, more than this GPU's largest storage buffer ({}); use --backend cpu or a smaller --size",
+                self.ctx.limits.max_storage_buffer_binding_size
+            )));
+        }
+        let (params, buffers) = self.prepare(&r, camera, width, height);
+        let device = &self.ctx.device;
+        let out_buf = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("pixels"),
+            size: out_bytes,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        // Rows of a texture copy are padded to 256 bytes.
+        let row_bytes = match stage {
+            Stage::Compute => width as u64 * 16,
+            Stage::Fragment => (width as u64 * 16).div_ceil(256) * 256,
+        };
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: row_bytes * height as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind = self.bind_group(&buffers, &out_buf);
         let mut encoder = device.create_command_encoder(&Default::default());
         let shade = r.shade && r.mode == Mode::Composite;
         match stage {
@@ -615,7 +736,11 @@ impl<'c> GpuRenderer<'c> {
                     })],
                     ..Default::default()
                 });
-                pass.set_pipeline(&self.ctx.render_pipeline(params.mode, shade, r.linear));
+                pass.set_pipeline(
+                    &self
+                        .ctx
+                        .render_pipeline(params.mode, shade, r.linear, false),
+                );
                 pass.set_bind_group(0, &bind, &[]);
                 pass.draw(0..3, 0..1);
                 drop(pass);

@@ -699,3 +699,18 @@ fn fs_main(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
     // Fragment centres sit at (x + 0.5, y + 0.5), row 0 at the top.
     return render_pixel(u32(pos.x), u32(pos.y));
 }
+
+// Fragment, for display: the finished pixel as `render` returns it, X-ray
+// through its window (Resolved::finish_xray), opaque, into an 8-bit target.
+@fragment
+fn fs_display(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
+    var c = render_pixel(u32(pos.x), u32(pos.y));
+    if (MODE == 0u) {
+        if (c.a > 0.0) {
+            c = value_color(window_unit(c.r, P.window.x, P.window.y));
+        } else {
+            c = background_pixel();
+        }
+    }
+    return vec4<f32>(c.rgb, 1.0);
+}

@@ -10,7 +10,7 @@ use voxray_core::{
     synth, Camera, Image, Interpolation, Mode, Projection, RenderSettings, TransferFunction, View,
     Volume,
 };
-use voxray_gpu::{GpuContext, GpuRenderer};
+use voxray_gpu::{wgpu, GpuContext, GpuRenderer};
 
 fn context() -> Option<&'static GpuContext> {
     static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
@@ -390,4 +390,106 @@ fn mip_walked_from_either_end_matches_the_cpu() {
             }
         }
     }
+}
+
+/// Reads a DISPLAY_FORMAT texture back as RGB bytes.
+fn read_display(ctx: &GpuContext, texture: &wgpu::Texture) -> Vec<u8> {
+    let (w, h) = (texture.width(), texture.height());
+    let row = (w * 4).div_ceil(256) * 256;
+    let buf = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: (row * h) as u64,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc = ctx.device.create_command_encoder(&Default::default());
+    enc.copy_texture_to_buffer(
+        texture.as_image_copy(),
+        wgpu::TexelCopyBufferInfo {
+            buffer: &buf,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row),
+                rows_per_image: Some(h),
+            },
+        },
+        texture.size(),
+    );
+    ctx.queue.submit([enc.finish()]);
+    buf.map_async(wgpu::MapMode::Read, .., |r| r.unwrap());
+    ctx.device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .unwrap();
+    let data = buf.get_mapped_range(..).unwrap();
+    let mut rgb = Vec::new();
+    for r in data.chunks_exact(row as usize) {
+        for p in r[..(w * 4) as usize].chunks_exact(4) {
+            rgb.extend_from_slice(&p[..3]);
+        }
+    }
+    rgb
+}
+
+#[test]
+fn display_texture_holds_the_bytes_of_the_read_back_frame() {
+    let Some(ctx) = context() else { return };
+    let v = voxray_core::sample::lobster();
+    let gpu = GpuRenderer::new(ctx, &v).unwrap();
+    let (w, h) = (96, 64);
+    let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: None,
+        size: wgpu::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: voxray_gpu::DISPLAY_FORMAT,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    let cam = Camera::orbit(
+        v.box_size(),
+        &View {
+            azimuth: 30.0,
+            elevation: 20.0,
+            ..View::default()
+        },
+        w as f32 / h as f32,
+    );
+    for mode in Mode::ALL {
+        let s = RenderSettings {
+            mode,
+            shade: true,
+            window: Some(if mode == Mode::Xray {
+                (0.0, 20000.0)
+            } else {
+                (40.0, 255.0)
+            }),
+            background: [0.1, 0.2, 0.3],
+            ..Default::default()
+        };
+        gpu.render_to_texture(&v, &s, &cam, &texture).unwrap();
+        let shown = read_display(ctx, &texture);
+        let expected = gpu.render(&v, &s, &cam, w, h).unwrap().to_rgb8();
+        let worst = shown
+            .iter()
+            .zip(&expected)
+            .map(|(a, b)| a.abs_diff(*b))
+            .max()
+            .unwrap();
+        assert!(worst <= 1, "{mode:?}: bytes differ by up to {worst}");
+        assert!(
+            expected.iter().any(|&b| b > 40),
+            "{mode:?}: something is drawn"
+        );
+    }
+    // X-ray needs its window here.
+    let s = RenderSettings {
+        mode: Mode::Xray,
+        ..Default::default()
+    };
+    assert!(gpu.render_to_texture(&v, &s, &cam, &texture).is_err());
 }
