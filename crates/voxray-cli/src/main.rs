@@ -11,6 +11,7 @@ macro_rules! outln {
 mod args;
 mod backend;
 mod bench;
+mod gallery;
 mod info;
 mod progress;
 mod study;
@@ -62,6 +63,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Speed against quality: render over a grid of settings, write an HTML report.
     Study(study::StudyArgs),
+    /// Render volumes with their stored presets into an HTML contact sheet.
+    Gallery(gallery::GalleryArgs),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -75,6 +78,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Tf { command } => tfcmd::run(command),
         Command::Bench(args) => bench::run(&args),
         Command::Study(args) => study::run(&args),
+        Command::Gallery(args) => gallery::run(&args),
     }
 }
 

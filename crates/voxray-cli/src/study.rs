@@ -47,7 +47,11 @@ pub fn run(args: &StudyArgs) -> Result<()> {
     let mut base = r.settings()?;
     let mut view = r.view();
     // Check the cheap things before a slow load.
-    r.camera(&voxray_core::synth::constant([2, 2, 2], [1.0; 3], 0.0), 1, 1)?;
+    r.camera(
+        &voxray_core::synth::constant([2, 2, 2], [1.0; 3], 0.0),
+        1,
+        1,
+    )?;
     let steps = args
         .steps
         .as_deref()
@@ -69,7 +73,10 @@ pub fn run(args: &StudyArgs) -> Result<()> {
         })
         .transpose()?;
     if args.out.is_file() {
-        return Err(Error::file(&args.out, "--out must be a folder, and this is a file"));
+        return Err(Error::file(
+            &args.out,
+            "--out must be a folder, and this is a file",
+        ));
     }
     r.install_threads()?;
     let volume = args.volume.load()?;
@@ -80,6 +87,7 @@ pub fn run(args: &StudyArgs) -> Result<()> {
         None if r.tf.is_none() => Some(volume.name.clone()),
         None => None,
     };
+    let mut preset_camera = None;
     if let Some(name) = preset_name {
         let found = voxray_study::gallery::preset_for(&name).and_then(|p| {
             p.renders
@@ -89,6 +97,7 @@ pub fn run(args: &StudyArgs) -> Result<()> {
         match found {
             Some(p) => {
                 let (s, v) = p.settings(&name)?;
+                preset_camera = Some(p.camera(&volume)?);
                 base = voxray_core::RenderSettings {
                     step: base.step,
                     interpolation: base.interpolation,
@@ -124,6 +133,7 @@ pub fn run(args: &StudyArgs) -> Result<()> {
         config.frames = f;
     }
     config.detail = detail;
+    config.camera = preset_camera;
     config.gpu = !args.no_gpu;
     config.validate()?;
 
@@ -148,9 +158,11 @@ pub fn run(args: &StudyArgs) -> Result<()> {
         bar.set_draw_target(ProgressDrawTarget::stderr());
     }
     bar.set_style(
-        ProgressStyle::with_template("study [{bar:30}] {pos}/{len} frames {elapsed_precise} (eta {eta}) {msg}")
-            .unwrap()
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "study [{bar:30}] {pos}/{len} frames {elapsed_precise} (eta {eta}) {msg}",
+        )
+        .unwrap()
+        .progress_chars("=> "),
     );
     let progress = |done: usize, total: usize, what: &str| {
         bar.set_length(total as u64);

@@ -60,6 +60,13 @@ pub struct RenderPreset {
     pub zoom: f32,
     #[serde(default)]
     pub ortho: bool,
+    /// Instead of azimuth and elevation: the direction from the volume's
+    /// centre to the eye, and the view up, in world axes (for volumes whose
+    /// up axis is z, which the orbit camera cannot roll to).
+    #[serde(default)]
+    pub direction: Option<[f32; 3]>,
+    #[serde(default)]
+    pub up: Option<[f32; 3]>,
 }
 
 fn one() -> f32 {
@@ -82,9 +89,26 @@ struct PresetFile {
 
 /// All stored presets.
 pub fn presets() -> Vec<VolumePreset> {
-    serde_json::from_str::<PresetFile>(PRESETS_JSON)
-        .expect("presets/gallery.json is valid (a test checks it)")
-        .volumes
+    parse_presets(PRESETS_JSON).expect("presets/gallery.json is valid (a test checks it)")
+}
+
+/// Presets from JSON text in the format of `presets/gallery.json`; every
+/// render is checked (mode, transfer function) so errors show up front.
+pub fn parse_presets(text: &str) -> std::result::Result<Vec<VolumePreset>, String> {
+    let file: PresetFile = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    for v in &file.volumes {
+        for r in &v.renders {
+            r.settings(&v.volume)
+                .map_err(|e| format!("{}/{}: {e}", v.volume, r.label))?;
+            if r.direction.is_some() != r.up.is_some() {
+                return Err(format!(
+                    "{}/{}: give both direction and up, or neither",
+                    v.volume, r.label
+                ));
+            }
+        }
+    }
+    Ok(file.volumes)
 }
 
 /// The presets for a volume name, if any.
@@ -95,7 +119,10 @@ pub fn preset_for(name: &str) -> Option<VolumePreset> {
 impl RenderPreset {
     pub fn mode(&self) -> Result<Mode> {
         Mode::parse(&self.mode).ok_or_else(|| {
-            Error::invalid(format!("preset {}: unknown mode '{}'", self.label, self.mode))
+            Error::invalid(format!(
+                "preset {}: unknown mode '{}'",
+                self.label, self.mode
+            ))
         })
     }
 
@@ -105,7 +132,8 @@ impl RenderPreset {
             Some(TfSpec::Name(n)) => Some(TransferFunction::resolve(n)?),
             Some(TfSpec::Points { colors, opacity }) => {
                 let range = self.window.map(|[a, b]| (a, b)).unwrap_or((0.0, 255.0));
-                let c: Vec<(f32, [f32; 3])> = colors.iter().map(|p| (p[0], [p[1], p[2], p[3]])).collect();
+                let c: Vec<(f32, [f32; 3])> =
+                    colors.iter().map(|p| (p[0], [p[1], p[2], p[3]])).collect();
                 let o: Vec<(f32, f32)> = opacity.iter().map(|p| (p[0], p[1])).collect();
                 let mut tf = TransferFunction::from_data_points(name, range, &c, &o);
                 // Midpoint and sharpness, where given, in the same order as sorted.
@@ -174,6 +202,31 @@ impl RenderPreset {
     }
 }
 
+impl RenderPreset {
+    /// The camera for a square image of `volume`.
+    pub fn camera(&self, volume: &Volume) -> Result<voxray_core::Camera> {
+        let (_, view) = self.settings(&volume.name)?;
+        let size = volume.box_size();
+        Ok(match (self.direction, self.up) {
+            (Some(d), Some(u)) => {
+                let centre = size * 0.5;
+                let dir = voxray_core::Vec3::new(d[0], d[1], d[2]).normalize();
+                let distance =
+                    voxray_core::Camera::fit_distance(size.length() * 0.5, view.fov, 1.0);
+                let mut c = voxray_core::Camera::look_at(
+                    centre + dir * distance,
+                    centre,
+                    voxray_core::Vec3::new(u[0], u[1], u[2]),
+                    view.fov,
+                );
+                c.half_height /= view.zoom.max(1e-6);
+                c
+            }
+            _ => voxray_core::Camera::orbit(size, &view, 1.0),
+        })
+    }
+}
+
 /// Renders for a volume without a stored preset: a MIP and a shaded
 /// composite whose window starts above the most common (background) value.
 pub fn automatic(volume: &Volume) -> Vec<RenderPreset> {
@@ -206,6 +259,8 @@ pub fn automatic(volume: &Volume) -> Vec<RenderPreset> {
         elevation: 20.0,
         zoom: 1.3,
         ortho: false,
+        direction: None,
+        up: None,
     };
     vec![
         base.clone(),
@@ -225,4 +280,203 @@ pub fn automatic(volume: &Volume) -> Vec<RenderPreset> {
             ..base
         },
     ]
+}
+
+/// One picture of the gallery.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Shot {
+    pub volume: String,
+    pub title: String,
+    pub label: String,
+    pub mode: String,
+    /// The PNG, relative to the sheet.
+    pub file: String,
+    /// The transfer function as ParaView JSON, where the preset defines its own.
+    pub tf_file: Option<String>,
+    /// A `voxray render` command that makes the same picture.
+    pub command: String,
+    pub ms: f64,
+    /// The stored preset (false: chosen automatically from the histogram).
+    pub preset: bool,
+}
+
+fn range_arg(r: [f32; 2]) -> String {
+    format!("{}:{}", r[0], r[1])
+}
+
+/// The `voxray render` flags for a preset (the transfer function given as `tf_arg`).
+fn command(input: &str, p: &RenderPreset, tf_arg: Option<&str>, size: u32) -> String {
+    let mut c = format!("voxray render {input} -o {}.png --mode {}", p.label, p.mode);
+    if let Some(t) = tf_arg {
+        c += &format!(" --tf {t}");
+    }
+    if let Some(w) = p.window {
+        c += &format!(" --window {}", range_arg(w));
+    }
+    if let Some(w) = p.clip_range {
+        c += &format!(" --clip-range {}", range_arg(w));
+    }
+    if p.shade {
+        c += " --shade";
+    }
+    if let Some([a, d, s, h]) = p.phong {
+        c += &format!(" --ambient {a} --diffuse {d} --specular {s} --shininess {h}");
+    }
+    if let Some(i) = p.iso {
+        c += &format!(" --iso {i}");
+    }
+    if let Some([r, g, b]) = p.iso_color {
+        c += &format!(" --iso-color {r},{g},{b}");
+    }
+    if let Some(s) = p.step {
+        c += &format!(" --step {s}");
+    }
+    if let Some(x) = p.alpha_exponent {
+        c += &format!(" --alpha-exponent {x}");
+    }
+    if let Some([r, g, b]) = p.background {
+        c += &format!(" --background {r},{g},{b}");
+    }
+    if p.ortho {
+        c += " --projection ortho";
+    }
+    match (p.direction, p.up) {
+        (Some(d), Some(u)) => {
+            c += &format!(
+                " --zoom {} --size {size}x{size}  (camera: from direction {},{},{} with up {},{},{}, which the orbit flags cannot give)",
+                p.zoom, d[0], d[1], d[2], u[0], u[1], u[2]
+            )
+        }
+        _ => {
+            c += &format!(
+                " --azimuth {} --elevation {} --zoom {} --size {size}x{size}",
+                p.azimuth, p.elevation, p.zoom
+            )
+        }
+    }
+    c
+}
+
+/// Renders every preset of a volume (its stored ones, else automatic ones)
+/// on the CPU into `out/images/` (and transfer functions into `out/tf/`).
+pub fn render_volume(
+    volume: &Volume,
+    input: &str,
+    presets: &[VolumePreset],
+    out: &std::path::Path,
+    size: u32,
+) -> Result<Vec<Shot>> {
+    let stored = presets.iter().find(|p| p.volume == volume.name).cloned();
+    let (title, renders, is_preset) = match stored {
+        Some(p) => (p.title, p.renders, true),
+        None => (volume.name.clone(), automatic(volume), false),
+    };
+    let images = out.join("images");
+    let tfs = out.join("tf");
+    std::fs::create_dir_all(&images).map_err(|e| Error::io(&images, e))?;
+    let renderer = voxray_cpu::CpuRenderer::new(volume);
+    let mut shots = Vec::new();
+    for p in &renders {
+        let (settings, _) = p.settings(&volume.name)?;
+        let camera = p.camera(volume)?;
+        let t = std::time::Instant::now();
+        let image = renderer.render(&settings, &camera, size, size)?.image;
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let name = format!("{}-{}", volume.name, p.label);
+        image.save_png(images.join(format!("{name}.png")))?;
+        let (tf_file, tf_arg) = match (&p.tf, &settings.transfer_function) {
+            (Some(TfSpec::Points { .. }), Some(tf)) => {
+                std::fs::create_dir_all(&tfs).map_err(|e| Error::io(&tfs, e))?;
+                let w = p.window.unwrap_or([0.0, 255.0]);
+                tf.save_paraview(tfs.join(format!("{name}.json")), (w[0] as f64, w[1] as f64))?;
+                (
+                    Some(format!("tf/{name}.json")),
+                    Some(format!("tf/{name}.json")),
+                )
+            }
+            (Some(TfSpec::Name(n)), _) => (None, Some(n.clone())),
+            _ => (None, None),
+        };
+        shots.push(Shot {
+            volume: volume.name.clone(),
+            title: title.clone(),
+            label: p.label.clone(),
+            mode: p.mode.clone(),
+            file: format!("images/{name}.png"),
+            tf_file,
+            command: command(input, p, tf_arg.as_deref(), size),
+            ms,
+            preset: is_preset,
+        });
+    }
+    Ok(shots)
+}
+
+/// Credits by volume name, from `catalog.json` beside the volumes' folder.
+pub fn credits(data_dir: &std::path::Path) -> std::collections::BTreeMap<String, String> {
+    let mut out = std::collections::BTreeMap::new();
+    let Ok(text) = std::fs::read_to_string(data_dir.join("catalog.json")) else {
+        return out;
+    };
+    if let Ok(serde_json::Value::Array(items)) = serde_json::from_str::<serde_json::Value>(&text) {
+        for it in items {
+            if let (Some(n), Some(c)) = (it["name"].as_str(), it["licence_attribution"].as_str()) {
+                out.insert(n.to_string(), c.to_string());
+            }
+        }
+    }
+    out
+}
+
+/// The contact sheet: one row per volume, its pictures side by side, each
+/// with the command that makes it.
+pub fn sheet(shots: &[Shot], credits: &std::collections::BTreeMap<String, String>) -> String {
+    use crate::report::esc;
+    use std::fmt::Write as _;
+    let mut h = String::from(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"><title>voxray gallery</title><style>\n\
+body { font: 15px/1.45 system-ui, -apple-system, \"Segoe UI\", Roboto, sans-serif; color: #ddd; background: #111; margin: 2em auto; max-width: 1500px; padding: 0 1.5em; }\n\
+h1 { font-size: 1.6em; } h2 { font-size: 1.2em; margin: 1.6em 0 0.4em; border-bottom: 1px solid #333; }\n\
+.row { display: flex; flex-wrap: wrap; gap: 12px; } figure { margin: 0; width: 360px; }\n\
+figure img { width: 360px; height: 360px; display: block; background: #000; }\n\
+figcaption { font-size: 12px; color: #aaa; } code { font-size: 11px; color: #9cf; word-break: break-all; }\n\
+.credit { font-size: 12px; color: #888; } a { color: #9cf; }\n\
+</style></head><body>\n<h1>voxray gallery</h1>\n<p>Each volume with the transfer function and view stored as its preset (crates/voxray-study/presets/gallery.json); volumes without one get an automatic MIP and composite. Rendered on the CPU; under each picture the command that makes it.</p>\n",
+    );
+    let mut i = 0;
+    while i < shots.len() {
+        let v = &shots[i].volume;
+        let group: Vec<&Shot> = shots[i..].iter().take_while(|s| &s.volume == v).collect();
+        i += group.len();
+        let _ = write!(
+            h,
+            "<h2 id=\"{}\">{}{}</h2>\n<div class=\"row\">",
+            esc(v),
+            esc(&group[0].title),
+            if group[0].preset { "" } else { " (automatic)" }
+        );
+        for s in &group {
+            let _ = write!(
+                h,
+                "<figure><a href=\"{f}\"><img src=\"{f}\" alt=\"{v} {l}\" loading=\"lazy\"></a><figcaption><b>{l}</b> ({m}, {ms:.0} ms){tf}<br><code>{c}</code></figcaption></figure>",
+                f = esc(&s.file),
+                v = esc(v),
+                l = esc(&s.label),
+                m = esc(&s.mode),
+                ms = s.ms,
+                tf = s
+                    .tf_file
+                    .as_ref()
+                    .map(|t| format!(" · <a href=\"{}\">transfer function (ParaView JSON)</a>", esc(t)))
+                    .unwrap_or_default(),
+                c = esc(&s.command)
+            );
+        }
+        h += "</div>\n";
+        if let Some(c) = credits.get(v.as_str()) {
+            let _ = writeln!(h, "<p class=\"credit\">Data: {}</p>", esc(c));
+        }
+    }
+    h += "</body></html>\n";
+    h
 }

@@ -99,8 +99,7 @@ pub fn ssim(a: &[u8], b: &[u8], width: u32, height: u32) -> f64 {
             let vx = sxx[i] - ux * ux;
             let vy = syy[i] - uy * uy;
             let cxy = sxy[i] - ux * uy;
-            ((2.0 * ux * uy + c1) * (2.0 * cxy + c2))
-                / ((ux * ux + uy * uy + c1) * (vx + vy + c2))
+            ((2.0 * ux * uy + c1) * (2.0 * cxy + c2)) / ((ux * ux + uy * uy + c1) * (vx + vy + c2))
         })
         .sum();
     (total / mx.len() as f64).clamp(-1.0, 1.0)

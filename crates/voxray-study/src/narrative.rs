@@ -41,7 +41,10 @@ fn step_series<'a>(study: &'a Study, backend: Backend, linear: bool) -> Vec<&'a 
         .iter()
         .filter(|m| {
             let s = m.setting;
-            s.backend == backend && s.linear == linear && s.size == study.native && s.opacity_correction
+            s.backend == backend
+                && s.linear == linear
+                && s.size == study.native
+                && s.opacity_correction
         })
         .collect();
     v.sort_by(|a, b| a.setting.step.total_cmp(&b.setting.step));
@@ -74,7 +77,9 @@ pub fn knee(series: &[&Measurement]) -> Option<usize> {
     let ys: Vec<f64> = series.iter().map(|m| rmse(m.psnr_db)).collect();
     let span = |v: &[f64]| {
         v.iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            })
     };
     let ((xlo, xhi), (ylo, yhi)) = (span(&xs), span(&ys));
     if xhi <= xlo || yhi <= ylo {
@@ -130,7 +135,10 @@ pub fn narrative(study: &Study) -> Vec<String> {
         out.push(p);
     }
     if !linear.is_empty() {
-        let good: Vec<&&Measurement> = linear.iter().filter(|m| m.psnr_db >= GOOD_PSNR_DB).collect();
+        let good: Vec<&&Measurement> = linear
+            .iter()
+            .filter(|m| m.psnr_db >= GOOD_PSNR_DB)
+            .collect();
         out.push(match good.last() {
             Some(g) => format!(
                 "PSNR stays at or above {GOOD_PSNR_DB:.0} dB (differences hard to see) up to step {} ({} per frame, {} faster than step {}).",
@@ -162,10 +170,15 @@ pub fn narrative(study: &Study) -> Vec<String> {
         .find(|(l, _)| l.setting.step == base.setting.step)
         .or(pairs.first())
     {
-        let speed: Vec<f64> = pairs.iter().map(|(l, n)| l.median_ms / n.median_ms).collect();
+        let speed: Vec<f64> = pairs
+            .iter()
+            .map(|(l, n)| l.median_ms / n.median_ms)
+            .collect();
         let (lo, hi) = speed
             .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
         let faster = l.median_ms / n.median_ms;
         out.push(format!(
             "Nearest against linear: at step {} nearest sampling takes {} against {} ({}), and costs {:.1} dB PSNR ({} against {}) and {:.3} SSIM ({:.3} against {:.3}); over all steps linear takes {:.2}× to {:.2}× the time of nearest.",
@@ -189,12 +202,17 @@ pub fn narrative(study: &Study) -> Vec<String> {
     }
 
     // Low resolution enlarged against native.
-    if let Some(sizes) = study
-        .series
-        .iter()
-        .find(|s| s.sweep == Sweep::Size && study.measurements[s.members[0]].setting.backend == Backend::Cpu)
-    {
-        let native = find(study, Setting { size: study.native, ..base.setting }).unwrap_or(base);
+    if let Some(sizes) = study.series.iter().find(|s| {
+        s.sweep == Sweep::Size && study.measurements[s.members[0]].setting.backend == Backend::Cpu
+    }) {
+        let native = find(
+            study,
+            Setting {
+                size: study.native,
+                ..base.setting
+            },
+        )
+        .unwrap_or(base);
         let mut parts = Vec::new();
         for &i in &sizes.members {
             let m = &study.measurements[i];
@@ -274,7 +292,13 @@ pub fn narrative(study: &Study) -> Vec<String> {
     unc.sort_by(|a, b| a.setting.step.total_cmp(&b.setting.step));
     if !unc.is_empty() {
         let describe = |u: &Measurement| -> Option<String> {
-            let c = find(study, Setting { opacity_correction: true, ..u.setting })?;
+            let c = find(
+                study,
+                Setting {
+                    opacity_correction: true,
+                    ..u.setting
+                },
+            )?;
             let pct = 100.0 * u.alpha_bias / study.reference.mean_alpha.max(1e-9);
             Some(format!(
                 "at step {} the uncorrected image is {:.1}% {} opaque than the reference (mean α {:.3} against {:.3}; corrected {:.3}) and scores {} against {} corrected",
@@ -299,7 +323,7 @@ pub fn narrative(study: &Study) -> Vec<String> {
         }
         if !parts.is_empty() {
             out.push(format!(
-                "Opacity correction: the transfer function's opacity is per unit step, so without correction steps below 1 pile up too much opacity and steps above 1 too little; {}. At step 1 the two are the same image.",
+                "Opacity correction: the transfer function's opacity is per unit step, so without correction steps below 1 pile up too much opacity and steps above 1 too little; {}.",
                 parts.join("; ")
             ));
         }
@@ -307,7 +331,13 @@ pub fn narrative(study: &Study) -> Vec<String> {
 
     // GPU against CPU.
     if let (Some(gpu), Some(name)) = (
-        find(study, Setting { backend: Backend::Gpu, ..base.setting }),
+        find(
+            study,
+            Setting {
+                backend: Backend::Gpu,
+                ..base.setting
+            },
+        ),
         study.gpu.as_ref(),
     ) {
         out.push(format!(

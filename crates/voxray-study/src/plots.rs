@@ -153,7 +153,10 @@ fn against_step(study: &Study, y: Y, title: &str) -> voxray_core::Result<String>
             _ => {
                 let (ylo, yhi) = pad_lin(ylo, yhi);
                 let mut chart = builder
-                    .build_cartesian_2d((xlo..xhi).log_scale().with_key_points(steps.clone()), ylo..yhi)
+                    .build_cartesian_2d(
+                        (xlo..xhi).log_scale().with_key_points(steps.clone()),
+                        ylo..yhi,
+                    )
                     .map_err(err)?;
                 body!(chart);
             }
@@ -189,7 +192,10 @@ pub fn pareto_front(ms: &[Measurement]) -> Vec<usize> {
 /// Pareto front drawn through.
 fn pareto(study: &Study) -> voxray_core::Result<String> {
     let ms = &study.measurements;
-    let (xlo, xhi) = pad_log(minmax(ms.iter().map(|m| m.median_ms)).0, minmax(ms.iter().map(|m| m.median_ms)).1);
+    let (xlo, xhi) = pad_log(
+        minmax(ms.iter().map(|m| m.median_ms)).0,
+        minmax(ms.iter().map(|m| m.median_ms)).1,
+    );
     let (ylo, yhi) = pad_lin(
         minmax(ms.iter().map(|m| capped(m.psnr_db))).0,
         minmax(ms.iter().map(|m| capped(m.psnr_db))).1,
@@ -204,7 +210,10 @@ fn pareto(study: &Study) -> voxray_core::Result<String> {
             .margin(12)
             .x_label_area_size(44)
             .y_label_area_size(64)
-            .build_cartesian_2d((xlo..xhi).log_scale().with_key_points(log_ticks(xlo, xhi)), ylo..yhi)
+            .build_cartesian_2d(
+                (xlo..xhi).log_scale().with_key_points(log_ticks(xlo, xhi)),
+                ylo..yhi,
+            )
             .map_err(err)?;
         chart
             .configure_mesh()
@@ -222,12 +231,23 @@ fn pareto(study: &Study) -> voxray_core::Result<String> {
             .map(|&i| (ms[i].median_ms, capped(ms[i].psnr_db)))
             .collect();
         chart
-            .draw_series(LineSeries::new(pts.clone(), RGBColor(120, 120, 120).stroke_width(2)))
+            .draw_series(LineSeries::new(
+                pts.clone(),
+                RGBColor(120, 120, 120).stroke_width(2),
+            ))
             .map_err(err)?
             .label("Pareto front")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(120, 120, 120).stroke_width(2)));
+            .legend(|(x, y)| {
+                PathElement::new(
+                    vec![(x, y), (x + 20, y)],
+                    RGBColor(120, 120, 120).stroke_width(2),
+                )
+            });
         chart
-            .draw_series(pts.iter().map(|&p| Circle::new(p, 7, RGBColor(60, 60, 60).stroke_width(2))))
+            .draw_series(
+                pts.iter()
+                    .map(|&p| Circle::new(p, 7, RGBColor(60, 60, 60).stroke_width(2))),
+            )
             .map_err(err)?;
         for (ci, s) in study.series.iter().enumerate() {
             let color = series_color(ci);
@@ -244,7 +264,10 @@ fn pareto(study: &Study) -> voxray_core::Result<String> {
                     .label(s.name.clone())
                     .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled())),
                 Sweep::Size => chart
-                    .draw_series(p.into_iter().map(|q| TriangleMarker::new(q, 6, color.filled())))
+                    .draw_series(
+                        p.into_iter()
+                            .map(|q| TriangleMarker::new(q, 6, color.filled())),
+                    )
                     .map_err(err)?
                     .label(s.name.clone())
                     .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 6, color.filled())),
@@ -307,9 +330,18 @@ fn minmax(v: impl Iterator<Item = f64>) -> (f64, f64) {
 /// The plots as (file name, SVG text).
 pub fn all(study: &Study) -> voxray_core::Result<Vec<(&'static str, String)>> {
     Ok(vec![
-        ("time-vs-step.svg", against_step(study, Y::Time, "Time against step size")?),
-        ("psnr-vs-step.svg", against_step(study, Y::Psnr, "PSNR against step size")?),
-        ("ssim-vs-step.svg", against_step(study, Y::Ssim, "SSIM against step size")?),
+        (
+            "time-vs-step.svg",
+            against_step(study, Y::Time, "Time against step size")?,
+        ),
+        (
+            "psnr-vs-step.svg",
+            against_step(study, Y::Psnr, "PSNR against step size")?,
+        ),
+        (
+            "ssim-vs-step.svg",
+            against_step(study, Y::Ssim, "SSIM against step size")?,
+        ),
         ("error-vs-time.svg", pareto(study)?),
     ])
 }

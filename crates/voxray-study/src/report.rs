@@ -214,7 +214,13 @@ pub fn html(study: &Study, narrative: &[String], credit: Option<&str>) -> String
     let [sx, sy, sz] = study.spacing;
     let base = &study.measurements[study.base];
     let rows = [
-        ("volume", format!("{} — {x}×{y}×{z} voxels, spacing {sx}×{sy}×{sz}", study.volume)),
+        (
+            "volume",
+            format!(
+                "{} — {x}×{y}×{z} voxels, spacing {sx}×{sy}×{sz}",
+                study.volume
+            ),
+        ),
         (
             "rendering",
             format!(
@@ -260,7 +266,8 @@ pub fn html(study: &Study, narrative: &[String], credit: Option<&str>) -> String
         ),
         (
             "data",
-            "<a href=\"results.csv\">results.csv</a> · <a href=\"results.json\">results.json</a>".into(),
+            "<a href=\"results.csv\">results.csv</a> · <a href=\"results.json\">results.json</a>"
+                .into(),
         ),
     ];
     h += "<table class=\"setup\">";
@@ -278,8 +285,16 @@ pub fn html(study: &Study, narrative: &[String], credit: Option<&str>) -> String
     h += "</div>\n";
 
     h += "<h2>Plots</h2>\n<div class=\"plots\">";
-    for name in ["time-vs-step.svg", "psnr-vs-step.svg", "ssim-vs-step.svg", "error-vs-time.svg"] {
-        let _ = write!(h, "<a href=\"plots/{name}\"><img src=\"plots/{name}\" alt=\"{name}\"></a>");
+    for name in [
+        "time-vs-step.svg",
+        "psnr-vs-step.svg",
+        "ssim-vs-step.svg",
+        "error-vs-time.svg",
+    ] {
+        let _ = write!(
+            h,
+            "<a href=\"plots/{name}\"><img src=\"plots/{name}\" alt=\"{name}\"></a>"
+        );
     }
     h += "</div>\n";
 

@@ -25,7 +25,12 @@ pub fn resize(img: &Image, w: u32, h: u32) -> Image {
             let u = ((x as f32 + 0.5) * fx - 0.5).clamp(0.0, (sw - 1) as f32);
             let (x0, tx) = (u.floor() as u32, u.fract());
             let x1 = (x0 + 1).min(sw - 1);
-            let (a, b, c, d) = (img.get(x0, y0), img.get(x1, y0), img.get(x0, y1), img.get(x1, y1));
+            let (a, b, c, d) = (
+                img.get(x0, y0),
+                img.get(x1, y0),
+                img.get(x0, y1),
+                img.get(x1, y1),
+            );
             let p = &mut out.pixels[(y * w + x) as usize];
             for k in 0..4 {
                 let top = a[k] + (b[k] - a[k]) * tx;
@@ -79,7 +84,8 @@ pub fn finest_detail(rgb: &[u8], w: u32, h: u32, side: u32) -> Rect {
     for y in 1..hu.saturating_sub(1) {
         for x in 1..wu.saturating_sub(1) {
             let i = y * wu + x;
-            lap[i] = (4.0 * luma[i] - luma[i - 1] - luma[i + 1] - luma[i - wu] - luma[i + wu]).abs();
+            lap[i] =
+                (4.0 * luma[i] - luma[i - 1] - luma[i + 1] - luma[i - wu] - luma[i + wu]).abs();
         }
     }
     // Summed-area table, one row and column of zeros in front.
@@ -172,13 +178,21 @@ mod tests {
             }
         }
         let r = finest_detail(&rgb, w, h, 8);
-        assert!(r.x <= 8 && r.x + 8 > 8 && r.y <= 24 && r.y + 8 > 24, "{r:?}");
+        assert!(
+            r.x <= 8 && r.x + 8 > 8 && r.y <= 24 && r.y + 8 > 24,
+            "{r:?}"
+        );
     }
 
     #[test]
     fn crop_enlarge_repeats_pixels() {
         let rgb: Vec<u8> = (0..4 * 4).flat_map(|i| [i as u8, 0, 0]).collect();
-        let r = Rect { x: 1, y: 1, w: 2, h: 1 };
+        let r = Rect {
+            x: 1,
+            y: 1,
+            w: 2,
+            h: 1,
+        };
         let out = crop_enlarge(&rgb, 4, r, 2);
         let reds: Vec<u8> = out.chunks(3).map(|p| p[0]).collect();
         assert_eq!(reds, vec![5, 5, 6, 6, 5, 5, 6, 6]);

@@ -55,7 +55,11 @@ impl Setting {
             self.interp(),
             fmt_step(self.step),
             self.size,
-            if self.opacity_correction { "" } else { "-uncorrected" }
+            if self.opacity_correction {
+                ""
+            } else {
+                "-uncorrected"
+            }
         )
     }
     /// The setting in words, for tables and captions.
@@ -104,6 +108,9 @@ pub struct Config {
     /// Everything but the swept parameters (mode, transfer function, window, shading…).
     pub base: RenderSettings,
     pub view: View,
+    /// A camera to use instead of the orbit camera of `view` (gallery presets
+    /// with their own view direction).
+    pub camera: Option<Camera>,
     /// Edge of the full-size (native) square image.
     pub native: u32,
     pub steps: Vec<f32>,
@@ -132,6 +139,7 @@ impl Config {
         Config {
             base,
             view,
+            camera: None,
             native,
             steps: vec![0.1, 0.25, 0.5, 1.0, 2.0, 5.0],
             size_factors: vec![0.25, 0.5, 1.0, 2.0],
@@ -249,7 +257,11 @@ impl Config {
                     })
                     .collect();
                 series.push(Series {
-                    name: format!("{} {}", backend.name().to_uppercase(), if linear { "linear" } else { "nearest" }),
+                    name: format!(
+                        "{} {}",
+                        backend.name().to_uppercase(),
+                        if linear { "linear" } else { "nearest" }
+                    ),
                     sweep: Sweep::Step,
                     members,
                 });
@@ -405,10 +417,14 @@ impl Renderers<'_> {
                 .render(settings, camera, size, size)
                 .map(|r| (r.image, r.stats.samples)),
             Backend::Gpu => {
-                let gpu = self.gpu.as_ref().expect("GPU series only with a GPU renderer");
+                let gpu = self
+                    .gpu
+                    .as_ref()
+                    .expect("GPU series only with a GPU renderer");
                 let image = gpu.render(volume, settings, camera, size, size)?;
                 let dt = settings.step * volume.unit_step() as f32;
-                let n = voxray_core::camera::count_samples(camera, volume.box_size(), dt, size, size);
+                let n =
+                    voxray_core::camera::count_samples(camera, volume.box_size(), dt, size, size);
                 Ok((image, n))
             }
         }
@@ -433,11 +449,15 @@ pub fn run(
     std::fs::create_dir_all(&images).map_err(|e| Error::io(&images, e))?;
     let renderers = Renderers {
         cpu: voxray_cpu::CpuRenderer::new(volume),
-        gpu: gpu.map(|ctx| voxray_gpu::GpuRenderer::new(ctx, volume)).transpose()?,
+        gpu: gpu
+            .map(|ctx| voxray_gpu::GpuRenderer::new(ctx, volume))
+            .transpose()?,
     };
     let (settings, series) = config.grid(gpu.is_some());
     let n = config.native;
-    let camera = Camera::orbit(volume.box_size(), &config.view, 1.0);
+    let camera = config
+        .camera
+        .unwrap_or_else(|| Camera::orbit(volume.box_size(), &config.view, 1.0));
     let total = 1 + settings.len() * (config.warmup.max(1) + config.frames);
     let mut done = 0;
 
@@ -445,7 +465,13 @@ pub fn run(
     let ref_setting = config.reference();
     progress(done, total, "reference");
     let t = Instant::now();
-    let (ref_image, _) = renderers.frame(volume, Backend::Cpu, &config.settings_for(&ref_setting), &camera, n)?;
+    let (ref_image, _) = renderers.frame(
+        volume,
+        Backend::Cpu,
+        &config.settings_for(&ref_setting),
+        &camera,
+        n,
+    )?;
     let ref_ms = t.elapsed().as_secs_f64() * 1e3;
     done += 1;
     let ref_rgb = ref_image.to_rgb8();
@@ -542,7 +568,10 @@ pub fn run(
         if m.setting.size == n {
             continue;
         }
-        let native = Setting { size: n, ..m.setting };
+        let native = Setting {
+            size: n,
+            ..m.setting
+        };
         if let Some((_, nat)) = native_rgb.iter().find(|(s, _)| *s == native) {
             let path = out.join(&m.files.compared);
             let (_, _, rgb) = voxray_core::image::read_png_rgb8(&path)?;
@@ -551,13 +580,20 @@ pub fn run(
     }
     progress(total, total, "done");
     let base_setting = config.base_setting();
-    let base = settings.iter().position(|s| *s == base_setting).unwrap_or(0);
+    let base = settings
+        .iter()
+        .position(|s| *s == base_setting)
+        .unwrap_or(0);
     Ok(Study {
         volume: volume.name.clone(),
         dims: volume.dims,
         spacing: volume.spacing,
         mode: config.base.mode.name().to_string(),
-        transfer_function: config.base.transfer_function.as_ref().map(|t| t.name.clone()),
+        transfer_function: config
+            .base
+            .transfer_function
+            .as_ref()
+            .map(|t| t.name.clone()),
         shade: config.base.shade,
         view: [config.view.azimuth, config.view.elevation, config.view.zoom],
         native: n,
@@ -579,7 +615,9 @@ pub fn run(
 pub const DIFF_GAIN: f32 = 4.0;
 
 fn rayon_threads() -> usize {
-    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
 }
 
 /// The CPU's model name (Linux), for the report's header.

@@ -1,0 +1,162 @@
+//! End-to-end tests of `voxray study` and `voxray gallery`.
+
+use std::path::PathBuf;
+use std::process::{Command, Output, Stdio};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("voxray-cli-study-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn voxray(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_voxray"))
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .expect("cannot run the voxray binary")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn study_quick_on_the_sample_writes_the_report() {
+    let out = temp_dir("quick");
+    let o = out.to_str().unwrap();
+    let r = voxray(&[
+        "study", "--sample", "--quick", "--native", "64", "--frames", "1", "--no-gpu", "-q",
+        "--out", o,
+    ]);
+    assert!(r.status.success(), "stderr: {}", text(&r.stderr));
+    let stdout = text(&r.stdout);
+    assert!(stdout.contains("report.html"), "{stdout}");
+    assert!(stdout.contains("knee"), "{stdout}");
+    for f in [
+        "report.html",
+        "results.csv",
+        "results.json",
+        "plots/error-vs-time.svg",
+        "images/reference.png",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    // Every setting of the CSV is in the report, with its image.
+    for line in csv.lines().skip(1) {
+        let cols: Vec<&str> = line.split(',').collect();
+        assert!(
+            html.contains(&format!("id=\"{}\"", cols[0])),
+            "report lacks {}",
+            cols[0]
+        );
+        assert!(out.join(cols[18]).is_file(), "missing {}", cols[18]);
+    }
+    // The sample uses the lobster's gallery preset.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(json["transfer_function"], "lobster-shell");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn study_errors_name_the_problem() {
+    let out = temp_dir("errors");
+    let o = out.to_str().unwrap();
+    let r = voxray(&["study", "/nonexistent/vol.nrrd", "--out", o, "-q"]);
+    assert!(!r.status.success());
+    let e = text(&r.stderr);
+    assert!(
+        e.contains("/nonexistent/vol.nrrd") && e.contains("no such file"),
+        "{e}"
+    );
+    assert!(!e.contains("panicked"), "{e}");
+
+    let r = voxray(&["study", "--sample", "--out", o, "--steps", "0.5,x", "-q"]);
+    assert!(!r.status.success());
+    assert!(text(&r.stderr).contains("--steps"), "{}", text(&r.stderr));
+
+    let file = out.join("a-file");
+    std::fs::write(&file, b"x").unwrap();
+    let r = voxray(&["study", "--sample", "--out", file.to_str().unwrap(), "-q"]);
+    assert!(!r.status.success());
+    assert!(text(&r.stderr).contains("a-file"), "{}", text(&r.stderr));
+
+    let r = voxray(&[
+        "study",
+        "--sample",
+        "--out",
+        o,
+        "--native",
+        "64",
+        "--detail",
+        "60,60,10,10",
+        "-q",
+    ]);
+    assert!(!r.status.success());
+    assert!(
+        text(&r.stderr).contains("does not fit"),
+        "{}",
+        text(&r.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn gallery_of_the_sample() {
+    let out = temp_dir("gallery");
+    let o = out.to_str().unwrap();
+    let r = voxray(&["gallery", "--sample", "--size", "48", "-q", "--out", o]);
+    assert!(r.status.success(), "stderr: {}", text(&r.stderr));
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    for label in ["shell", "mip", "iso", "bone"] {
+        let f = format!("images/lobster-{label}.png");
+        assert!(out.join(&f).is_file() && html.contains(&f), "{f}");
+    }
+    assert!(out.join("tf/lobster-shell.json").is_file());
+    // The command shown under the shell picture makes the same picture.
+    let shots: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("gallery.json")).unwrap()).unwrap();
+    let shell = shots
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["label"] == "shell")
+        .unwrap();
+    let cmd = shell["command"].as_str().unwrap();
+    let args: Vec<String> = cmd
+        .split_whitespace()
+        .skip(1)
+        .map(|a| match a {
+            "shell.png" => out.join("again.png").to_string_lossy().into_owned(),
+            a if a.starts_with("tf/") => out.join(a).to_string_lossy().into_owned(),
+            a => a.to_string(),
+        })
+        .collect();
+    let args: Vec<&str> = args.iter().map(|s| s.as_str()).chain(["-q"]).collect();
+    let r = voxray(&args);
+    assert!(r.status.success(), "{cmd}: {}", text(&r.stderr));
+    let (_, _, a) = voxray_core::image::read_png_rgb8(out.join("again.png")).unwrap();
+    let (_, _, b) =
+        voxray_core::image::read_png_rgb8(out.join("images/lobster-shell.png")).unwrap();
+    let c = voxray_core::image::compare_rgb8(&a, &b, 2);
+    assert!(c.share_over < 0.01, "{cmd}: {c:?}");
+
+    let bad = out.join("bad.json");
+    std::fs::write(&bad, b"{\"volumes\": 3}").unwrap();
+    let r = voxray(&[
+        "gallery",
+        "--sample",
+        "--presets",
+        bad.to_str().unwrap(),
+        "--out",
+        o,
+        "-q",
+    ]);
+    assert!(!r.status.success());
+    assert!(text(&r.stderr).contains("bad.json"), "{}", text(&r.stderr));
+    let _ = std::fs::remove_dir_all(&out);
+}

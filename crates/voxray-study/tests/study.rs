@@ -1,0 +1,263 @@
+//! The study end to end on a small volume with detail (Marschner–Lobb),
+//! quick grid: metrics, series, report and files; and the gallery presets.
+
+use std::path::PathBuf;
+use voxray_core::{RenderSettings, View};
+use voxray_study::{gallery, metrics, report, Backend, Config, Sweep};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("voxray-study-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The GPU context where there is one (required when VOXRAY_REQUIRE_GPU=1).
+fn gpu() -> Option<voxray_gpu::GpuContext> {
+    match voxray_gpu::GpuContext::new() {
+        Ok(c) => Some(c),
+        Err(e) if std::env::var("VOXRAY_REQUIRE_GPU").as_deref() == Ok("1") => {
+            panic!("VOXRAY_REQUIRE_GPU=1 but no GPU adapter: {e}")
+        }
+        Err(e) => {
+            eprintln!("no GPU adapter ({e}): CPU series only");
+            None
+        }
+    }
+}
+
+fn quick_config() -> Config {
+    let base = RenderSettings {
+        window: Some((0.0, 255.0)),
+        ..RenderSettings::default()
+    };
+    let view = View {
+        azimuth: 30.0,
+        elevation: 20.0,
+        ..View::default()
+    };
+    let mut c = Config::quick(base, view, 48);
+    c.frames = 1;
+    c
+}
+
+#[test]
+fn quick_study_on_a_small_volume() {
+    let volume = voxray_core::synth::marschner_lobb(40);
+    let out = temp_dir("quick");
+    let config = quick_config();
+    let ctx = gpu();
+    let study = voxray_study::run(&volume, &config, ctx.as_ref(), &out, &|_, _, _| {}).unwrap();
+    let narrative = report::write(&study, &out, None).unwrap();
+
+    // The reference against itself: PSNR +∞ (capped in files), SSIM 1.
+    let (w, h, r) = voxray_core::image::read_png_rgb8(out.join(&study.reference.image)).unwrap();
+    assert_eq!((w, h), (48, 48));
+    assert_eq!(metrics::psnr(&r, &r), f64::INFINITY);
+    assert_eq!(metrics::capped(metrics::psnr(&r, &r)), metrics::PSNR_CAP_DB);
+    assert!((metrics::ssim(&r, &r, w, h) - 1.0).abs() < 1e-12);
+
+    // Every SSIM in [−1, 1]; every PSNR finite and positive here.
+    for m in &study.measurements {
+        assert!((-1.0..=1.0).contains(&m.ssim), "{}: SSIM {}", m.id, m.ssim);
+        assert!(m.psnr_db > 0.0, "{}: PSNR {}", m.id, m.psnr_db);
+        assert!(m.median_ms > 0.0 && m.samples_per_frame > 0, "{}", m.id);
+    }
+
+    // PSNR falls as the step grows (CPU, linear, corrected).
+    let cpu_linear = study
+        .series
+        .iter()
+        .find(|s| s.name == "CPU linear" && s.sweep == Sweep::Step)
+        .expect("a CPU linear step series");
+    let psnr: Vec<f64> = cpu_linear
+        .members
+        .iter()
+        .map(|&i| study.measurements[i].psnr_db)
+        .collect();
+    let steps: Vec<f32> = cpu_linear
+        .members
+        .iter()
+        .map(|&i| study.measurements[i].setting.step)
+        .collect();
+    assert_eq!(steps, config.steps);
+    for p in psnr.windows(2) {
+        assert!(p[1] < p[0], "PSNR must fall as the step grows: {psnr:?}");
+    }
+
+    // Sizes: a quarter, a half and native; the enlarged ones compared with native too.
+    let sizes = study
+        .series
+        .iter()
+        .find(|s| s.sweep == Sweep::Size)
+        .unwrap();
+    let edges: Vec<u32> = sizes
+        .members
+        .iter()
+        .map(|&i| study.measurements[i].setting.size)
+        .collect();
+    assert_eq!(edges, vec![12, 24, 48]);
+    for &i in &sizes.members[..2] {
+        assert!(study.measurements[i].psnr_vs_native_db.is_some());
+    }
+    // Uncorrected opacity at a step below 1 is too opaque, above 1 too transparent.
+    let unc = |step: f32| {
+        study
+            .measurements
+            .iter()
+            .find(|m| !m.setting.opacity_correction && m.setting.step == step)
+            .unwrap()
+    };
+    assert!(unc(0.25).alpha_bias > 0.0, "{}", unc(0.25).alpha_bias);
+    assert!(unc(5.0).alpha_bias < 0.0, "{}", unc(5.0).alpha_bias);
+    assert_eq!(
+        study.gpu.is_some(),
+        study
+            .measurements
+            .iter()
+            .any(|m| m.setting.backend == Backend::Gpu)
+    );
+
+    // The report names every setting, and every file it points to exists.
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for m in &study.measurements {
+        assert!(
+            html.contains(&report::esc(&m.label)),
+            "report lacks {}",
+            m.label
+        );
+        for f in [
+            &m.files.image,
+            &m.files.compared,
+            &m.files.diff,
+            &m.files.detail,
+            &m.files.detail_diff,
+        ] {
+            assert!(out.join(f).is_file(), "missing {f}");
+            assert!(html.contains(f.as_str()), "report does not show {f}");
+        }
+    }
+    for name in [
+        "time-vs-step.svg",
+        "psnr-vs-step.svg",
+        "ssim-vs-step.svg",
+        "error-vs-time.svg",
+    ] {
+        let svg = std::fs::read_to_string(out.join("plots").join(name)).unwrap();
+        assert!(svg.starts_with("<svg") && html.contains(name), "{name}");
+    }
+    assert!(
+        !html.contains("http://") && !html.contains("https://"),
+        "the report loads nothing from the network"
+    );
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + study.measurements.len());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(
+        json["measurements"].as_array().unwrap().len(),
+        study.measurements.len()
+    );
+    assert!(!narrative.is_empty());
+    assert!(
+        narrative.iter().any(|p| p.contains("knee")),
+        "{narrative:?}"
+    );
+
+    // Same inputs, same image bytes.
+    let again = temp_dir("quick-again");
+    let study2 = voxray_study::run(&volume, &config, ctx.as_ref(), &again, &|_, _, _| {}).unwrap();
+    for (a, b) in study.measurements.iter().zip(&study2.measurements) {
+        assert_eq!(a.id, b.id);
+        let x = std::fs::read(out.join(&a.files.diff)).unwrap();
+        let y = std::fs::read(again.join(&b.files.diff)).unwrap();
+        assert!(x == y, "{} differs between runs", a.id);
+    }
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&again);
+}
+
+#[test]
+fn the_grid_holds_each_setting_once() {
+    let c = Config::full(RenderSettings::default(), View::default(), 100);
+    let (settings, series) = c.grid(true);
+    let ids: std::collections::BTreeSet<String> = settings.iter().map(|s| s.id()).collect();
+    assert_eq!(ids.len(), settings.len());
+    // Steps 0.1..5 for CPU and GPU, linear and nearest; uncorrected; 4 sizes each.
+    assert_eq!(c.steps, vec![0.1, 0.25, 0.5, 1.0, 2.0, 5.0]);
+    assert_eq!(series.len(), 4 + 1 + 2);
+    let sizes: Vec<u32> = series[5]
+        .members
+        .iter()
+        .map(|&i| settings[i].size)
+        .collect();
+    assert_eq!(sizes, vec![25, 50, 100, 200]);
+    assert_eq!(c.grid(false).1.len(), 2 + 1 + 1);
+}
+
+#[test]
+fn bad_settings_are_refused() {
+    let mut c = quick_config();
+    c.steps = vec![0.5, 0.0];
+    assert!(c.validate().is_err());
+    let mut c = quick_config();
+    c.detail = Some(voxray_study::Rect {
+        x: 40,
+        y: 40,
+        w: 20,
+        h: 20,
+    });
+    let e = c.validate().unwrap_err().to_string();
+    assert!(e.contains("does not fit"), "{e}");
+}
+
+#[test]
+fn stored_presets_parse_and_cover_the_five() {
+    let p = gallery::presets();
+    for name in ["lobster", "bonsai", "foot", "engine", "headsq"] {
+        let v = p
+            .iter()
+            .find(|v| v.volume == name)
+            .unwrap_or_else(|| panic!("no preset for {name}"));
+        assert!(!v.renders.is_empty());
+    }
+    let bad = r#"{"volumes": [{"volume": "x", "title": "x", "renders": [{"label": "a", "mode": "nope"}]}]}"#;
+    assert!(gallery::parse_presets(bad)
+        .unwrap_err()
+        .contains("unknown mode"));
+}
+
+#[test]
+fn gallery_renders_the_sample_and_the_shared_volumes() {
+    let out = temp_dir("gallery");
+    let presets = gallery::presets();
+    let lobster = voxray_core::sample::lobster();
+    let mut shots = gallery::render_volume(&lobster, "--sample", &presets, &out, 32).unwrap();
+    // A volume without a preset gets automatic renders.
+    let ml = voxray_core::synth::marschner_lobb(24);
+    shots.extend(gallery::render_volume(&ml, "ml.nrrd", &presets, &out, 32).unwrap());
+    assert!(shots.iter().any(|s| !s.preset));
+    match voxray_core::shared_data_dir() {
+        None => eprintln!("skipping the shared volumes: ../shared/data not found"),
+        Some(dir) => {
+            for name in ["bonsai", "foot", "engine", "headsq"] {
+                let path = dir.join("volumes").join(format!("{name}.nrrd"));
+                let v = voxray_core::formats::load(&path).unwrap();
+                shots.extend(
+                    gallery::render_volume(&v, &format!("{name}.nrrd"), &presets, &out, 32)
+                        .unwrap(),
+                );
+            }
+        }
+    }
+    let html = gallery::sheet(&shots, &Default::default());
+    for s in &shots {
+        assert!(out.join(&s.file).is_file(), "{}", s.file);
+        assert!(html.contains(&s.file));
+        if let Some(t) = &s.tf_file {
+            // The exported transfer function reads back.
+            voxray_core::TransferFunction::load_paraview(out.join(t), None).unwrap();
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
