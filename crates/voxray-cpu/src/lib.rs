@@ -76,6 +76,36 @@ impl<'a> CpuRenderer<'a> {
         height: u32,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<Rendered> {
+        self.render_inner(settings, camera, width, height, progress, true)
+    }
+
+    /// The largest X-ray line integral (data units × voxel units) over the
+    /// rays of this view: what the default X-ray window reaches up to, and
+    /// the range the viewer's X-ray window sliders span.
+    pub fn line_integral_max(&self, settings: &RenderSettings, camera: &Camera, width: u32, height: u32) -> Result<f32> {
+        let s = RenderSettings {
+            mode: voxray_core::Mode::Xray,
+            ..settings.clone()
+        };
+        let out = self.render_inner(&s, camera, width, height, &|_, _| {}, false)?;
+        Ok(out
+            .image
+            .pixels
+            .iter()
+            .filter(|p| p[3] > 0.0)
+            .map(|p| p[0])
+            .fold(0.0, f32::max))
+    }
+
+    fn render_inner(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        progress: &(dyn Fn(usize, usize) + Sync),
+        finish: bool,
+    ) -> Result<Rendered> {
         if width == 0 || height == 0 {
             return Err(voxray_core::Error::invalid(format!(
                 "image size must be positive, got {width}×{height}"
@@ -85,9 +115,9 @@ impl<'a> CpuRenderer<'a> {
         let dims = self.volume.dims;
         with_voxels!(&self.volume.data, v => {
             if r.linear {
-                Ok(self.run(&Grid::<_, true>::new(v, dims), &r, camera, width, height, progress))
+                Ok(self.run(&Grid::<_, true>::new(v, dims), &r, camera, width, height, progress, finish))
             } else {
-                Ok(self.run(&Grid::<_, false>::new(v, dims), &r, camera, width, height, progress))
+                Ok(self.run(&Grid::<_, false>::new(v, dims), &r, camera, width, height, progress, finish))
             }
         })
     }
@@ -100,6 +130,7 @@ impl<'a> CpuRenderer<'a> {
         width: u32,
         height: u32,
         progress: &(dyn Fn(usize, usize) + Sync),
+        finish: bool,
     ) -> Rendered {
         let transparent = match (r.mode, r.window) {
             (Mode::Composite, Some(w)) if r.empty_space_skipping => {
@@ -139,7 +170,7 @@ impl<'a> CpuRenderer<'a> {
                 image.pixels[(y * width + x) as usize] = p;
             }
         }
-        if r.mode == Mode::Xray {
+        if r.mode == Mode::Xray && finish {
             r.finish_xray(&mut image);
         }
         Rendered { image, stats }

@@ -1,0 +1,69 @@
+//! `voxray view`: the interactive viewer (crates/voxray-viewer).
+
+use crate::args::{self, RenderArgs, VolumeArgs};
+use std::path::PathBuf;
+use voxray_core::Result;
+use voxray_viewer::{Options, RendererKind, Source};
+
+#[derive(clap::Args)]
+pub struct ViewArgs {
+    #[command(flatten)]
+    pub volume: VolumeArgs,
+    #[command(flatten)]
+    pub render: RenderArgs,
+    /// Which raycaster draws the view (CPU: in the background, same picture).
+    #[arg(long, value_enum, default_value = "gpu")]
+    pub renderer: RendererArg,
+    /// Save the whole window (UI included) after the first full-quality frame, then exit.
+    #[arg(long, value_name = "OUT.png")]
+    pub screenshot: Option<PathBuf>,
+    /// Open the transfer-function editor at start (inside the main window with --screenshot).
+    #[arg(long)]
+    pub tf_editor: bool,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum RendererArg {
+    Gpu,
+    Cpu,
+}
+
+pub fn run(a: &ViewArgs) -> Result<()> {
+    let settings = a.render.settings()?;
+    // --size is the view's size; the window adds the panels around it.
+    let (w, h) = args::parse_size(&a.render.size)?;
+    a.render.camera(&voxray_core::synth::constant([2, 2, 2], [1.0; 3], 0.0), w, h)?;
+    a.render.install_threads()?;
+    if let Some(p) = &a.screenshot {
+        if p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() != Some("png") {
+            return Err(voxray_core::Error::file(p, "the screenshot must be a .png"));
+        }
+    }
+    let v = &a.volume;
+    let source = if v.sample && v.input.is_none() {
+        Source::Sample
+    } else if v.dims.is_some() || v.scalar_type.is_some() {
+        // Raw files need the CLI's flags: read here, before the window opens.
+        Source::Volume(v.load()?)
+    } else {
+        match &v.input {
+            // Read first, so that a bad file fails with its error and exit code
+            // (the window would show it and keep the sample).
+            Some(p) if a.screenshot.is_some() => Source::Volume(voxray_core::formats::load(p)?),
+            Some(p) => Source::File(p.clone()),
+            None => Source::Sample,
+        }
+    };
+    voxray_viewer::run(Options {
+        source,
+        settings,
+        view: a.render.view(),
+        renderer: match a.renderer {
+            RendererArg::Gpu => RendererKind::Gpu,
+            RendererArg::Cpu => RendererKind::Cpu,
+        },
+        window_size: [w as f32 + 300.0, h as f32 + 64.0],
+        screenshot: a.screenshot.clone(),
+        tf_editor: a.tf_editor,
+    })
+}

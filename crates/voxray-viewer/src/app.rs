@@ -1,0 +1,1082 @@
+//! The viewer's state and its egui user interface.
+
+use crate::files::{FileDialog, Purpose};
+use crate::frames::{CpuWorker, FrameKey, GpuView};
+use crate::tfedit::{self, EditorState, Histogram};
+use crate::trackball::{self, Spin, ViewCamera, SPIN_THRESHOLD};
+use egui::{Key, PointerButton, Sense};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use voxray_core::{
+    Camera, Interpolation, Mode, Projection, RenderSettings, TransferFunction, Vec3, View, Volume,
+};
+
+/// Which raycaster draws the view.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RendererKind {
+    Gpu,
+    Cpu,
+}
+
+/// What to open first.
+pub enum Source {
+    /// The bundled lobster.
+    Sample,
+    /// A file in any format `voxray_core::formats::load` reads, loaded in the background.
+    File(PathBuf),
+    /// A volume already in memory (raw files read with the CLI's flags).
+    Volume(Volume),
+}
+
+pub struct Options {
+    pub source: Source,
+    /// Initial settings; a window given here is kept, else the sliders' defaults hold.
+    pub settings: RenderSettings,
+    pub view: View,
+    pub renderer: RendererKind,
+    /// Inner size of the window in points.
+    pub window_size: [f32; 2],
+    /// Save the whole window here after the first full-quality frame, then quit.
+    pub screenshot: Option<PathBuf>,
+    /// Open the transfer-function editor at start.
+    pub tf_editor: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            source: Source::Sample,
+            settings: RenderSettings::default(),
+            view: View::default(),
+            renderer: RendererKind::Gpu,
+            window_size: [1100.0, 720.0],
+            screenshot: None,
+            tf_editor: false,
+        }
+    }
+}
+
+/// The outcome of `--screenshot`, handed back to `run`.
+pub type ShotResult = Arc<Mutex<Option<Result<(), String>>>>;
+
+struct Loading {
+    path: PathBuf,
+    bytes: u64,
+    started: Instant,
+    rx: mpsc::Receiver<voxray_core::Result<Volume>>,
+}
+
+struct Shot {
+    path: PathBuf,
+    requested: bool,
+    rx: Option<mpsc::Receiver<Arc<egui::ColorImage>>>,
+    started: Instant,
+    result: ShotResult,
+}
+
+/// Slider range of the window sliders.
+const SLIDER_MAX: f32 = 1000.0;
+/// How long after the last change the view counts as still moving.
+const SETTLE: Duration = Duration::from_millis(250);
+
+pub struct ViewerApp {
+    volume: Arc<Volume>,
+    /// Counts volumes loaded, so frames of an old one are never shown as new.
+    generation: u64,
+    hist: Histogram,
+    /// Everything but the window, the transfer function and the isovalue,
+    /// which the sliders and the editor hold.
+    settings: RenderSettings,
+    tf: TransferFunction,
+    /// Colour X-ray, MIP and MinIP through the transfer function.
+    colorize: bool,
+    /// Min/Max slider positions (0..=1000) per mode.
+    window_sliders: [(f32, f32); 5],
+    iso_value: f32,
+    /// The X-ray line integral's range at the default view (0 to 1.5× its maximum).
+    xray_range: (f32, f32),
+    initial_view: View,
+    cam: ViewCamera,
+    renderer: RendererKind,
+    gpu: Option<GpuView>,
+    gpu_error: Option<String>,
+    cpu: CpuWorker,
+    cpu_texture: Option<egui::TextureHandle>,
+    /// The frame on screen and the one wanted.
+    shown: Option<FrameKey>,
+    frame_ms: f32,
+    frames: u64,
+    // Interaction.
+    last_change: Instant,
+    drag_last: Option<egui::Pos2>,
+    /// Recent rotation steps of a drag: (time, world axis, degrees).
+    drag_history: Vec<(f64, Vec3, f32)>,
+    spin: Option<Spin>,
+    // Files and messages.
+    loading: Option<Loading>,
+    error: Option<String>,
+    message: Option<String>,
+    dialog: Option<FileDialog>,
+    last_dir: PathBuf,
+    tf_state: EditorState,
+    show_tf: bool,
+    shot: Option<Shot>,
+    /// Frames of the UI painted since the last full-quality frame arrived.
+    painted_since_full: u32,
+    window_size: [f32; 2],
+}
+
+fn mode_index(m: Mode) -> usize {
+    match m {
+        Mode::Xray => 0,
+        Mode::Mip => 1,
+        Mode::Minip => 2,
+        Mode::Composite => 3,
+        Mode::Iso => 4,
+    }
+}
+
+/// The modes in menu and key order (keys 0–4).
+pub const MODES: [(Mode, &str); 5] = [
+    (Mode::Xray, "X-ray"),
+    (Mode::Mip, "MIP"),
+    (Mode::Minip, "MinIP"),
+    (Mode::Composite, "Compositing"),
+    (Mode::Iso, "Isosurface"),
+];
+
+impl ViewerApp {
+    pub fn new(cc: &eframe::CreationContext<'_>, options: Options) -> Self {
+        Self::with_render_state(&cc.egui_ctx, cc.wgpu_render_state.clone(), options)
+    }
+
+    /// As `new`, from the parts of a creation context (tests build it so).
+    pub fn with_render_state(
+        ctx: &egui::Context,
+        render_state: Option<egui_wgpu::RenderState>,
+        options: Options,
+    ) -> Self {
+        if options.screenshot.is_some() {
+            // The editor must be inside the main window to be in its screenshot.
+            ctx.set_embed_viewports(true);
+        }
+        let (volume, loading) = match options.source {
+            Source::Sample => (voxray_core::sample::lobster(), None),
+            Source::Volume(v) => (v, None),
+            Source::File(p) => (voxray_core::sample::lobster(), Some(p)),
+        };
+        let (gpu, gpu_error) = match render_state {
+            Some(rs) => (Some(GpuView::new(rs)), None),
+            None => (
+                None,
+                Some("no wgpu device: the GPU renderer is unavailable".to_string()),
+            ),
+        };
+        let volume = Arc::new(volume);
+        let mut app = ViewerApp {
+            cpu: CpuWorker::new(volume.clone(), ctx.clone()),
+            volume: volume.clone(),
+            generation: 0,
+            hist: Histogram::default(),
+            tf: TransferFunction::resolve("grey").expect("grey preset"),
+            colorize: false,
+            window_sliders: [(0.0, SLIDER_MAX); 5],
+            iso_value: 0.0,
+            xray_range: (0.0, 1.0),
+            initial_view: options.view,
+            cam: ViewCamera::new(volume.box_size(), &options.view),
+            renderer: if gpu.is_some() {
+                options.renderer
+            } else {
+                RendererKind::Cpu
+            },
+            gpu,
+            gpu_error,
+            cpu_texture: None,
+            shown: None,
+            frame_ms: 0.0,
+            frames: 0,
+            last_change: Instant::now() - SETTLE * 2,
+            drag_last: None,
+            drag_history: Vec::new(),
+            spin: None,
+            loading: None,
+            error: None,
+            message: None,
+            dialog: None,
+            last_dir: std::env::current_dir().unwrap_or_else(|_| PathBuf::from(".")),
+            tf_state: EditorState::default(),
+            show_tf: options.tf_editor,
+            shot: options.screenshot.map(|path| Shot {
+                path,
+                requested: false,
+                rx: None,
+                started: Instant::now(),
+                result: Arc::new(Mutex::new(None)),
+            }),
+            painted_since_full: 0,
+            window_size: options.window_size,
+            settings: options.settings.clone(),
+        };
+        app.adopt_volume(volume, &options.settings);
+        if let Some(p) = loading {
+            app.open(&p, ctx);
+        }
+        app
+    }
+
+    /// Where `run` finds the screenshot's outcome.
+    pub(crate) fn shot_result(&self) -> Option<ShotResult> {
+        self.shot.as_ref().map(|s| s.result.clone())
+    }
+
+    /// Makes `volume` the current one: uploads it, sets the sliders' ranges,
+    /// the histogram, and keeps the settings the user chose.
+    fn adopt_volume(&mut self, volume: Arc<Volume>, initial: &RenderSettings) {
+        self.generation += 1;
+        self.volume = volume.clone();
+        self.hist = Histogram::of(&volume);
+        self.cpu = CpuWorker::new(volume.clone(), self.cpu.ctx());
+        self.cpu_texture = None;
+        self.shown = None;
+        let (lo, hi) = (volume.value_range.0 as f32, volume.value_range.1 as f32);
+        if let Some(tf) = &initial.transfer_function {
+            self.tf = tf.clone();
+        }
+        if initial.transfer_function.is_some()
+            && initial.mode != Mode::Composite
+            && initial.mode != Mode::Iso
+        {
+            self.colorize = true;
+        }
+        self.iso_value = initial.iso_value.unwrap_or(0.5 * (lo + hi)).clamp(lo, hi);
+        // The X-ray integral's range from a small render at the start view.
+        let cam =
+            ViewCamera::new(volume.box_size(), &self.initial_view).camera(volume.box_size() * 0.5);
+        let xmax = voxray_cpu::CpuRenderer::new(&volume)
+            .line_integral_max(&RenderSettings::default(), &cam, 48, 48)
+            .unwrap_or(1.0)
+            .max(1e-6);
+        self.xray_range = (0.0, 1.5 * xmax);
+        self.window_sliders = [(0.0, SLIDER_MAX); 5];
+        self.window_sliders[0] = (0.0, (SLIDER_MAX / 1.5).round());
+        if let Some((wlo, whi)) = initial.window {
+            let i = mode_index(initial.mode);
+            let (rlo, rhi) = self.mode_range(initial.mode);
+            let to = |v: f32| {
+                ((v - rlo) / (rhi - rlo) * SLIDER_MAX)
+                    .round()
+                    .clamp(0.0, SLIDER_MAX)
+            };
+            self.window_sliders[i] = (to(wlo), to(whi));
+        }
+        if let Some(g) = &mut self.gpu {
+            match g.upload(&volume) {
+                Ok(()) => self.gpu_error = None,
+                Err(e) => {
+                    self.gpu_error = Some(e.to_string());
+                    self.renderer = RendererKind::Cpu;
+                }
+            }
+        }
+        self.cam = ViewCamera::new(volume.box_size(), &self.initial_view);
+        self.spin = None;
+        self.touch();
+    }
+
+    /// The value range the Min/Max sliders span in `mode`.
+    fn mode_range(&self, mode: Mode) -> (f32, f32) {
+        if mode == Mode::Xray {
+            self.xray_range
+        } else {
+            let (lo, hi) = self.volume.value_range;
+            (lo as f32, hi as f32)
+        }
+    }
+
+    /// The current mode's window in data units.
+    pub fn window(&self) -> (f32, f32) {
+        let (lo, hi) = self.mode_range(self.settings.mode);
+        let (a, b) = self.window_sliders[mode_index(self.settings.mode)];
+        (
+            lo + (hi - lo) * a / SLIDER_MAX,
+            lo + (hi - lo) * b / SLIDER_MAX,
+        )
+    }
+
+    /// The settings a full-quality frame is rendered with now.
+    pub fn settings(&self) -> RenderSettings {
+        let mode = self.settings.mode;
+        let (a, b) = self.window();
+        let mut s = self.settings.clone();
+        // An empty window would hide everything; keep it a sliver wide.
+        s.window = Some(if b > a {
+            (a, b)
+        } else {
+            (a, a + (b - a).abs().max(1e-6))
+        });
+        s.transfer_function = match mode {
+            Mode::Composite | Mode::Iso => Some(self.tf.clone()),
+            _ if self.colorize => Some(self.tf.clone()),
+            _ => None,
+        };
+        s.iso_value = Some(self.iso_value);
+        s
+    }
+
+    pub fn camera(&self) -> Camera {
+        self.cam.camera(self.volume.box_size() * 0.5)
+    }
+    pub fn transfer_function(&self) -> &TransferFunction {
+        &self.tf
+    }
+    pub fn renderer(&self) -> RendererKind {
+        self.renderer
+    }
+    pub fn spinning(&self) -> bool {
+        self.spin.is_some()
+    }
+    pub fn volume(&self) -> &Volume {
+        &self.volume
+    }
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+    pub fn is_loading(&self) -> bool {
+        self.loading.is_some()
+    }
+    /// Frames rendered and shown so far.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    fn touch(&mut self) {
+        self.last_change = Instant::now();
+    }
+
+    fn moving(&self) -> bool {
+        self.drag_last.is_some() || self.spin.is_some() || self.last_change.elapsed() < SETTLE
+    }
+
+    /// Starts loading `path` in the background; the current volume stays until it is read.
+    pub fn open(&mut self, path: &Path, ctx: &egui::Context) {
+        let (tx, rx) = mpsc::channel();
+        let p = path.to_path_buf();
+        let repaint = ctx.clone();
+        std::thread::spawn(move || {
+            let _ = tx.send(voxray_core::formats::load(&p));
+            repaint.request_repaint();
+        });
+        if let Some(dir) = path.parent() {
+            if dir.is_dir() {
+                self.last_dir = dir.to_path_buf();
+            }
+        }
+        self.loading = Some(Loading {
+            path: path.to_path_buf(),
+            bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+            started: Instant::now(),
+            rx,
+        });
+        self.error = None;
+    }
+
+    fn poll_loading(&mut self) {
+        let Some(l) = &self.loading else { return };
+        match l.rx.try_recv() {
+            Ok(Ok(v)) => {
+                self.loading = None;
+                self.message = Some(format!("opened {}", v.name));
+                let keep = self.settings.clone();
+                self.adopt_volume(Arc::new(v), &keep);
+            }
+            Ok(Err(e)) => {
+                self.loading = None;
+                self.error = Some(e.to_string());
+            }
+            Err(mpsc::TryRecvError::Empty) => {}
+            Err(mpsc::TryRecvError::Disconnected) => {
+                let p = l.path.display().to_string();
+                self.loading = None;
+                self.error = Some(format!("{p}: the loader stopped unexpectedly"));
+            }
+        }
+    }
+
+    fn set_mode(&mut self, m: Mode) {
+        if self.settings.mode != m {
+            self.settings.mode = m;
+            self.touch();
+        }
+    }
+
+    fn reset_view(&mut self) {
+        self.cam = ViewCamera::new(self.volume.box_size(), &self.initial_view);
+        self.spin = None;
+        self.touch();
+    }
+
+    fn toggle_spin(&mut self) {
+        self.spin = match self.spin {
+            Some(_) => None,
+            // Start about the screen's vertical axis.
+            None => Some(Spin {
+                axis: self.cam.base.up,
+                speed: 45.0,
+            }),
+        };
+        self.touch();
+    }
+
+    /// Saves a full-quality frame of the current view at `size` pixels.
+    fn save_image(&mut self, path: &Path, size: [u32; 2]) {
+        let s = self.settings();
+        let cam = self.camera();
+        let result = match (self.renderer, &self.gpu) {
+            (RendererKind::Gpu, Some(g)) => {
+                g.render_image(&self.volume, &s, &cam, size[0], size[1])
+            }
+            _ => match self.cpu.last_full() {
+                Some(img) => Ok(img),
+                None => Err(voxray_core::Error::invalid(
+                    "no finished CPU frame yet; wait for it",
+                )),
+            },
+        };
+        match result.and_then(|img| img.save_png(path)) {
+            Ok(()) => self.message = Some(format!("saved {}", path.display())),
+            Err(e) => self.error = Some(e.to_string()),
+        }
+    }
+
+    fn handle_keys(&mut self, ui: &egui::Ui, view_size: [u32; 2]) {
+        if ui.ctx().egui_wants_keyboard_input() {
+            return;
+        }
+        let keys = [Key::Num0, Key::Num1, Key::Num2, Key::Num3, Key::Num4];
+        for (i, k) in keys.iter().enumerate() {
+            if ui.input(|inp| inp.key_pressed(*k)) {
+                self.set_mode(MODES[i].0);
+            }
+        }
+        if ui.input(|i| i.key_pressed(Key::R)) {
+            self.reset_view();
+        }
+        if ui.input(|i| i.key_pressed(Key::Space)) {
+            self.toggle_spin();
+        }
+        if ui.input(|i| i.key_pressed(Key::S)) {
+            let path = self.quick_save_path();
+            self.save_image(&path, view_size);
+        }
+    }
+
+    /// `<volume>-<mode>-N.png` in the last folder used, the first N not taken.
+    fn quick_save_path(&self) -> PathBuf {
+        let stem = format!("{}-{}", self.volume.name, self.settings.mode.name());
+        (1..)
+            .map(|n| self.last_dir.join(format!("{stem}-{n}.png")))
+            .find(|p| !p.exists())
+            .expect("a free name")
+    }
+
+    fn menus(&mut self, ui: &mut egui::Ui, view_size: [u32; 2]) {
+        egui::MenuBar::new().ui(ui, |ui| {
+            ui.menu_button("File", |ui| {
+                if ui.button("Open…").clicked() {
+                    self.dialog = Some(FileDialog::new(Purpose::OpenVolume, &self.last_dir, ""));
+                }
+                if ui.button("Save image…").clicked() {
+                    let name = format!("{}-{}.png", self.volume.name, self.settings.mode.name());
+                    self.dialog = Some(FileDialog::new(Purpose::SaveImage, &self.last_dir, &name));
+                }
+                if ui.button("Load transfer function…").clicked() {
+                    self.dialog = Some(FileDialog::new(
+                        Purpose::LoadTransferFunction,
+                        &self.last_dir,
+                        "",
+                    ));
+                }
+                if ui.button("Save transfer function…").clicked() {
+                    let name = format!("{}.json", self.tf.name.replace(' ', "_"));
+                    self.dialog = Some(FileDialog::new(
+                        Purpose::SaveTransferFunction,
+                        &self.last_dir,
+                        &name,
+                    ));
+                }
+                ui.separator();
+                if ui.button("Quit").clicked() {
+                    ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            });
+            ui.menu_button("Volume rendering", |ui| {
+                for (i, (m, label)) in MODES.iter().enumerate() {
+                    let r = ui.radio(self.settings.mode == *m, format!("{label}    {i}"));
+                    // The accessible name is the label alone (tests and screen readers).
+                    r.widget_info(|| {
+                        egui::WidgetInfo::labeled(egui::Role::RadioButton, true, *label)
+                    });
+                    if r.clicked() {
+                        self.set_mode(*m);
+                        ui.close();
+                    }
+                }
+            });
+            ui.menu_button("Interpolation", |ui| {
+                for (m, label) in [
+                    (Interpolation::Nearest, "Nearest Neighbor"),
+                    (Interpolation::Linear, "Linear"),
+                ] {
+                    if ui.radio(self.settings.interpolation == m, label).clicked() {
+                        self.settings.interpolation = m;
+                        self.touch();
+                        ui.close();
+                    }
+                }
+            });
+            ui.menu_button("Renderer", |ui| {
+                let gpu_ok = self.gpu.as_ref().is_some_and(|g| g.ready());
+                if ui
+                    .add_enabled(
+                        gpu_ok,
+                        egui::RadioButton::new(self.renderer == RendererKind::Gpu, "GPU"),
+                    )
+                    .clicked()
+                {
+                    self.renderer = RendererKind::Gpu;
+                    self.touch();
+                    ui.close();
+                }
+                if ui
+                    .radio(self.renderer == RendererKind::Cpu, "CPU")
+                    .clicked()
+                {
+                    self.renderer = RendererKind::Cpu;
+                    self.touch();
+                    ui.close();
+                }
+            });
+            ui.menu_button("View", |ui| {
+                if ui
+                    .checkbox(&mut self.show_tf, "Transfer function editor")
+                    .clicked()
+                {
+                    ui.close();
+                }
+                if ui.button("Reset view    R").clicked() {
+                    self.reset_view();
+                    ui.close();
+                }
+                if ui.button("Start/stop spin    Space").clicked() {
+                    self.toggle_spin();
+                    ui.close();
+                }
+                let mut ortho = self.cam.base.projection == Projection::Orthographic;
+                if ui.checkbox(&mut ortho, "Orthographic").changed() {
+                    self.initial_view.projection = if ortho {
+                        Projection::Orthographic
+                    } else {
+                        Projection::Perspective
+                    };
+                    let keep = self.cam;
+                    let fresh = ViewCamera::new(self.volume.box_size(), &self.initial_view);
+                    self.cam = ViewCamera {
+                        base: Camera {
+                            projection: fresh.base.projection,
+                            half_height: fresh.base.half_height,
+                            ..keep.base
+                        },
+                        ..keep
+                    };
+                    self.touch();
+                }
+            });
+            let _ = view_size;
+        });
+    }
+
+    fn controls(&mut self, ui: &mut egui::Ui) {
+        let before = self.settings();
+        let mode = self.settings.mode;
+        ui.heading(MODES[mode_index(mode)].1);
+        ui.add(
+            egui::Slider::new(&mut self.settings.step, 0.1..=5.0)
+                .step_by(0.1)
+                .text("Ray step size"),
+        );
+        let (rlo, rhi) = self.mode_range(mode);
+        let data = |v: f32| rlo + (rhi - rlo) * v / SLIDER_MAX;
+        let i = mode_index(mode);
+        let (mut a, mut b) = self.window_sliders[i];
+        ui.horizontal(|ui| {
+            ui.add(
+                egui::Slider::new(&mut a, 0.0..=SLIDER_MAX)
+                    .step_by(1.0)
+                    .text("Min"),
+            );
+            ui.label(format!("= {:.5}", data(a)));
+        });
+        ui.horizontal(|ui| {
+            ui.add(
+                egui::Slider::new(&mut b, 0.0..=SLIDER_MAX)
+                    .step_by(1.0)
+                    .text("Max"),
+            );
+            ui.label(format!("= {:.5}", data(b)));
+        });
+        self.window_sliders[i] = (a, b);
+        let (lo, hi) = (
+            self.volume.value_range.0 as f32,
+            self.volume.value_range.1 as f32,
+        );
+        if mode == Mode::Iso {
+            ui.add(egui::Slider::new(&mut self.iso_value, lo..=hi.max(lo + 1e-6)).text("Isovalue"));
+        }
+        if mode == Mode::Composite {
+            ui.add(
+                egui::Slider::new(&mut self.settings.alpha_exponent, 0.1..=10.0)
+                    .logarithmic(true)
+                    .text("Alpha exponent"),
+            );
+            ui.checkbox(&mut self.settings.opacity_correction, "Opacity correction");
+            ui.checkbox(&mut self.settings.shade, "Shading");
+        }
+        if matches!(mode, Mode::Xray | Mode::Mip | Mode::Minip) {
+            ui.checkbox(&mut self.colorize, "Colour by transfer function");
+        }
+        let mut jitter = self.settings.jitter.is_some();
+        if ui.checkbox(&mut jitter, "Jitter").changed() {
+            self.settings.jitter = jitter.then_some(1);
+        }
+        if (mode == Mode::Composite && self.settings.shade) || mode == Mode::Iso {
+            ui.separator();
+            ui.label("Phong");
+            let p = &mut self.settings.phong;
+            ui.add(egui::Slider::new(&mut p.ambient, 0.0..=1.0).text("Ambient"));
+            ui.add(egui::Slider::new(&mut p.diffuse, 0.0..=1.0).text("Diffuse"));
+            ui.add(egui::Slider::new(&mut p.specular, 0.0..=1.0).text("Specular"));
+            ui.add(egui::Slider::new(&mut p.shininess, 1.0..=128.0).text("Shininess"));
+        }
+        ui.separator();
+        ui.horizontal(|ui| {
+            ui.label("Background");
+            ui.color_edit_button_rgb(&mut self.settings.background);
+        });
+        if ui.button("Transfer function…").clicked() {
+            self.show_tf = true;
+        }
+        if self.settings() != before {
+            self.touch();
+        }
+    }
+
+    fn status(&self, ui: &mut egui::Ui) {
+        ui.horizontal_wrapped(|ui| {
+            let v = &self.volume;
+            let [x, y, z] = v.dims;
+            let [sx, sy, sz] = v.spacing;
+            ui.label(format!("{} · {x}×{y}×{z} · spacing {sx}×{sy}×{sz}", v.name));
+            ui.separator();
+            let who = match (self.renderer, &self.gpu) {
+                (RendererKind::Gpu, Some(g)) => format!("GPU: {}", g.describe()),
+                _ => format!("CPU: {} threads", rayon::current_num_threads()),
+            };
+            ui.label(who);
+            ui.separator();
+            ui.label(format!("{:.1} ms per frame", self.frame_ms));
+            if let Some(l) = &self.loading {
+                ui.separator();
+                ui.spinner();
+                ui.label(format!(
+                    "loading {} ({:.1} MB) … {:.1} s",
+                    l.path.display(),
+                    l.bytes as f64 / 1e6,
+                    l.started.elapsed().as_secs_f32()
+                ));
+            }
+            if self.renderer == RendererKind::Cpu && self.cpu.busy() {
+                ui.separator();
+                ui.spinner();
+                ui.label("rendering on the CPU…");
+            }
+            if let Some(e) = &self.error {
+                ui.separator();
+                ui.colored_label(egui::Color32::from_rgb(255, 110, 100), e);
+            } else if let Some(m) = &self.message {
+                ui.separator();
+                ui.label(m);
+            }
+            if let Some(e) = &self.gpu_error {
+                ui.separator();
+                ui.colored_label(egui::Color32::from_rgb(255, 190, 90), e);
+            }
+        });
+    }
+
+    /// Turns, zooms and pans from the pointer over the view.
+    fn interact(&mut self, ui: &egui::Ui, resp: &egui::Response) {
+        let rect = resp.rect;
+        let now = ui.input(|i| i.time);
+        let shift = ui.input(|i| i.modifiers.shift);
+        if resp.is_pointer_button_down_on() && ui.input(|i| i.pointer.any_pressed()) {
+            // Any click stops a spin.
+            self.spin = None;
+        }
+        let centre = self.volume.box_size() * 0.5;
+        if let Some(pos) = resp.interact_pointer_pos() {
+            let delta = resp.drag_delta();
+            if resp.dragged_by(PointerButton::Primary) && !shift {
+                let prev = self.drag_last.unwrap_or(pos - delta);
+                let (w, h) = (rect.width(), rect.height());
+                let a = trackball::sphere_point(prev.x - rect.left(), prev.y - rect.top(), w, h);
+                let b = trackball::sphere_point(pos.x - rect.left(), pos.y - rect.top(), w, h);
+                if let Some((axis, deg)) = trackball::arc(a, b) {
+                    let world = self.cam.to_world(axis);
+                    self.cam.turn(centre, world, deg);
+                    self.drag_history.push((now, world, deg));
+                    self.touch();
+                }
+                self.drag_last = Some(pos);
+            } else if resp.dragged_by(PointerButton::Secondary) {
+                if delta.y != 0.0 {
+                    self.cam.zoom_by((-delta.y * 0.01).exp());
+                    self.touch();
+                }
+                self.drag_last = Some(pos);
+            } else if resp.dragged_by(PointerButton::Middle)
+                || (resp.dragged_by(PointerButton::Primary) && shift)
+            {
+                if delta != egui::Vec2::ZERO {
+                    self.cam.pan(centre, delta.x, delta.y, rect.height());
+                    self.touch();
+                }
+                self.drag_last = Some(pos);
+            }
+        }
+        if resp.drag_stopped() {
+            // A fast release leaves the volume spinning at the release speed.
+            let recent: Vec<_> = self
+                .drag_history
+                .iter()
+                .filter(|(t, _, _)| now - t <= 0.1)
+                .collect();
+            if let (Some(first), Some(last)) = (recent.first(), recent.last()) {
+                let span = (now - first.0).max(1.0 / 60.0) as f32;
+                let deg: f32 = recent.iter().map(|(_, _, d)| d).sum();
+                let speed = deg / span;
+                if speed > SPIN_THRESHOLD {
+                    self.spin = Some(Spin {
+                        axis: last.1,
+                        speed,
+                    });
+                }
+            }
+            self.drag_history.clear();
+            self.drag_last = None;
+            self.touch();
+        }
+        if !resp.dragged() && self.drag_last.is_some() && !ui.input(|i| i.pointer.any_down()) {
+            self.drag_last = None;
+            self.drag_history.clear();
+        }
+        if resp.hovered() {
+            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+            if scroll != 0.0 {
+                self.cam.zoom_by((scroll * 0.0015).exp());
+                self.touch();
+            }
+        }
+        if let Some(s) = self.spin {
+            let dt = ui.input(|i| i.stable_dt).min(0.1);
+            self.cam.turn(centre, s.axis, s.speed * dt);
+            self.touch();
+            ui.ctx().request_repaint();
+        }
+    }
+
+    /// Renders the view if what it shows has changed, and draws the frame.
+    fn view(&mut self, ui: &mut egui::Ui) -> [u32; 2] {
+        let (resp, painter) = ui.allocate_painter(ui.available_size(), Sense::click_and_drag());
+        resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Canvas, true, "Volume view"));
+        self.interact(ui, &resp);
+        let rect = resp.rect;
+        let ppp = ui.ctx().pixels_per_point();
+        let full = [
+            ((rect.width() * ppp).round() as u32).max(1),
+            ((rect.height() * ppp).round() as u32).max(1),
+        ];
+        let moving = self.moving();
+        // While the view moves: fewer pixels and a longer step keep it
+        // interactive; the full-quality frame follows when it stops.
+        let scale = match (moving, self.renderer) {
+            (false, _) => 1.0,
+            (true, RendererKind::Gpu) => 0.5,
+            (true, RendererKind::Cpu) => 0.25,
+        };
+        let size = full.map(|v| ((v as f32 * scale).round() as u32).max(1));
+        let mut settings = self.settings();
+        if moving {
+            settings.step = (settings.step * 2.0).min(5.0);
+        }
+        let key = FrameKey {
+            generation: self.generation,
+            renderer: self.renderer,
+            settings: settings.clone(),
+            camera: self.camera(),
+            size,
+            full: !moving,
+        };
+        let aspect_cam = self.camera();
+        match self.renderer {
+            RendererKind::Gpu => {
+                if self.shown.as_ref() != Some(&key) {
+                    if let Some(g) = &mut self.gpu {
+                        match g.render(&self.volume, &settings, &aspect_cam, size) {
+                            Ok(ms) => {
+                                self.frame_ms = ms;
+                                self.frames += 1;
+                                if key.full {
+                                    self.painted_since_full = 0;
+                                }
+                                self.shown = Some(key);
+                            }
+                            Err(e) => {
+                                self.error = Some(e.to_string());
+                                self.shown = Some(key);
+                            }
+                        }
+                    }
+                }
+                if let Some(id) = self.gpu.as_ref().and_then(|g| g.texture_id()) {
+                    painter.image(
+                        id,
+                        rect,
+                        egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
+                        egui::Color32::WHITE,
+                    );
+                }
+            }
+            RendererKind::Cpu => {
+                if let Some(done) = self.cpu.poll() {
+                    match done.result {
+                        Ok(img) => {
+                            let rgb = img.to_rgb8();
+                            let ci = egui::ColorImage::from_rgb(
+                                [img.width as usize, img.height as usize],
+                                &rgb,
+                            );
+                            match &mut self.cpu_texture {
+                                Some(t) => t.set(ci, egui::TextureOptions::LINEAR),
+                                None => {
+                                    self.cpu_texture = Some(ui.ctx().load_texture(
+                                        "cpu frame",
+                                        ci,
+                                        egui::TextureOptions::LINEAR,
+                                    ))
+                                }
+                            }
+                            self.frame_ms = done.ms;
+                            self.frames += 1;
+                            if done.key.full {
+                                self.painted_since_full = 0;
+                            }
+                            self.shown = Some(done.key);
+                        }
+                        Err(e) => self.error = Some(e.to_string()),
+                    }
+                }
+                if self.shown.as_ref() != Some(&key) {
+                    self.cpu.request(key, settings, aspect_cam, size);
+                }
+                if let Some(t) = &self.cpu_texture {
+                    painter.image(
+                        t.id(),
+                        rect,
+                        egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
+                        egui::Color32::WHITE,
+                    );
+                }
+            }
+        }
+        if moving {
+            ui.ctx().request_repaint_after(Duration::from_millis(30));
+        }
+        full
+    }
+
+    fn tf_editor(&mut self, ctx: &egui::Context) {
+        if !self.show_tf {
+            return;
+        }
+        let window = self.window();
+        let mut changed = false;
+        let mut request = None;
+        let mut close = false;
+        let mut body = |ui: &mut egui::Ui| {
+            let (c, r) = tfedit::editor(ui, &mut self.tf, &self.hist, window, &mut self.tf_state);
+            changed |= c;
+            request = request.or(r);
+        };
+        if ctx.embed_viewports() {
+            // No second native window here (tests, --screenshot): a window
+            // inside the main one, over the lower right of the view.
+            let [w, h] = self.window_size;
+            egui::Window::new("Transfer function")
+                .default_size([560.0, 330.0])
+                .default_pos([(w - 580.0).max(0.0), (h - 390.0).max(30.0)])
+                .collapsible(false)
+                .show(ctx, |ui| {
+                    body(ui);
+                    close |= ui.button("Close").clicked();
+                });
+        } else {
+            let builder = egui::ViewportBuilder::default()
+                .with_title("voxray: transfer function")
+                .with_inner_size([560.0, 330.0]);
+            ctx.show_viewport_immediate(
+                egui::ViewportId::from_hash_of("transfer function"),
+                builder,
+                |ui, _class| {
+                    egui::CentralPanel::default().show(ui, |ui| body(ui));
+                    close |= ui.input(|i| i.viewport().close_requested());
+                },
+            );
+        }
+        if close {
+            self.show_tf = false;
+        }
+        if changed {
+            self.touch();
+        }
+        match request {
+            Some(tfedit::Request::Load) => {
+                self.dialog = Some(FileDialog::new(
+                    Purpose::LoadTransferFunction,
+                    &self.last_dir,
+                    "",
+                ))
+            }
+            Some(tfedit::Request::Save) => {
+                let name = format!("{}.json", self.tf.name.replace(' ', "_"));
+                self.dialog = Some(FileDialog::new(
+                    Purpose::SaveTransferFunction,
+                    &self.last_dir,
+                    &name,
+                ))
+            }
+            None => {}
+        }
+    }
+
+    fn dialogs(&mut self, ctx: &egui::Context, view_size: [u32; 2]) {
+        let Some(d) = &mut self.dialog else { return };
+        let mut open = true;
+        let purpose = d.purpose;
+        let chosen = d.show(ctx, &mut open);
+        if !open {
+            self.dialog = None;
+        }
+        let Some(path) = chosen else { return };
+        if let Some(dir) = path.parent() {
+            if dir.is_dir() {
+                self.last_dir = dir.to_path_buf();
+            }
+        }
+        match purpose {
+            Purpose::OpenVolume => self.open(&path, ctx),
+            Purpose::SaveImage => self.save_image(&path, view_size),
+            Purpose::LoadTransferFunction => match TransferFunction::load_paraview(&path, None) {
+                Ok(tf) => {
+                    self.tf = tf;
+                    self.tf_state.selected_color = None;
+                    self.message = Some(format!("loaded {}", path.display()));
+                    self.touch();
+                }
+                Err(e) => self.error = Some(e.to_string()),
+            },
+            Purpose::SaveTransferFunction => {
+                let w = self.window();
+                match self.tf.save_paraview(&path, (w.0 as f64, w.1 as f64)) {
+                    Ok(()) => self.message = Some(format!("saved {}", path.display())),
+                    Err(e) => self.error = Some(e.to_string()),
+                }
+            }
+        }
+    }
+
+    fn screenshot(&mut self, ui: &egui::Ui) {
+        let full_on_screen = self.shown.as_ref().is_some_and(|k| k.full) && self.loading.is_none();
+        let settled = self.painted_since_full >= 2 && !self.moving();
+        let Some(shot) = &mut self.shot else { return };
+        if !shot.requested {
+            if shot.started.elapsed() > Duration::from_secs(120) {
+                *shot.result.lock().unwrap() =
+                    Some(Err("no full-quality frame within 120 s".into()));
+                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+            } else if full_on_screen && settled {
+                shot.requested = true;
+                let (tx, rx) = mpsc::channel();
+                shot.rx = Some(rx);
+                let repaint = ui.ctx().clone();
+                ui.ctx()
+                    .send_viewport_cmd(egui::ViewportCommand::Screenshot(
+                        egui::ScreenshotCallback::new(move |img| {
+                            let _ = tx.send(img);
+                            repaint.request_repaint();
+                        }),
+                    ));
+            }
+            ui.ctx().request_repaint();
+            return;
+        }
+        let image = shot.rx.as_ref().and_then(|rx| rx.try_recv().ok());
+        if let Some(img) = image {
+            let [w, h] = img.size;
+            let rgba: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_array()).collect();
+            let r = voxray_core::image::write_png_rgba8(&shot.path, w as u32, h as u32, &rgba)
+                .map_err(|e| e.to_string());
+            *shot.result.lock().unwrap() = Some(r);
+            ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+        } else {
+            ui.ctx().request_repaint();
+        }
+    }
+}
+
+impl eframe::App for ViewerApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.poll_loading();
+        // Files dropped on the window open like File ▸ Open.
+        let dropped: Vec<PathBuf> = ui.input(|i| {
+            i.raw
+                .dropped_files
+                .iter()
+                .map(|f| f.path().to_path_buf())
+                .collect()
+        });
+        if let Some(p) = dropped.first() {
+            self.open(p, &ui.ctx().clone());
+        }
+        let mut view_size = [512, 512];
+        egui::Panel::top("menu").show(ui, |ui| self.menus(ui, view_size));
+        egui::Panel::bottom("status").show(ui, |ui| self.status(ui));
+        egui::Panel::left("controls")
+            .resizable(true)
+            .default_size(290.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| self.controls(ui));
+            });
+        egui::CentralPanel::default()
+            .frame(egui::Frame::NONE)
+            .show(ui, |ui| view_size = self.view(ui));
+        self.handle_keys(ui, view_size);
+        let ctx = ui.ctx().clone();
+        self.tf_editor(&ctx);
+        self.dialogs(&ctx, view_size);
+        self.painted_since_full = self.painted_since_full.saturating_add(1);
+        self.screenshot(ui);
+    }
+}

@@ -1,0 +1,168 @@
+//! The virtual trackball (arcball) and the camera it turns.
+//!
+//! A drag maps both pointer positions onto a unit sphere in front of the
+//! view; the rotation is about the axis perpendicular to the two points, by
+//! the angle between them. The camera turns the other way about the focal
+//! point, so the volume seems to follow the pointer.
+
+use voxray_core::{Camera, Vec3, View};
+
+/// A pointer position in the view mapped onto the trackball sphere, in
+/// camera coordinates (x right, y up, z toward the viewer). `x`, `y` are in
+/// pixels from the view's top-left corner.
+pub fn sphere_point(x: f32, y: f32, width: f32, height: f32) -> Vec3 {
+    let r = 0.5 * width.min(height).max(1.0);
+    let px = (x - 0.5 * width) / r;
+    let py = (0.5 * height - y) / r;
+    let d2 = px * px + py * py;
+    if d2 <= 1.0 {
+        Vec3::new(px, py, (1.0 - d2).sqrt())
+    } else {
+        // Outside the sphere: the nearest point on its rim.
+        let d = d2.sqrt();
+        Vec3::new(px / d, py / d, 0.0)
+    }
+}
+
+/// The rotation taking sphere point `a` to `b`: a unit axis in camera
+/// coordinates and an angle in degrees (None when they coincide).
+pub fn arc(a: Vec3, b: Vec3) -> Option<(Vec3, f32)> {
+    let axis = a.cross(b);
+    let len = axis.length();
+    if len < 1e-7 {
+        return None;
+    }
+    let angle = a.dot(b).clamp(-1.0, 1.0).acos().to_degrees();
+    Some((axis * (1.0 / len), angle))
+}
+
+/// The camera the viewer looks through: an orbit camera set up from a
+/// `View`, then turned, zoomed and panned by hand.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ViewCamera {
+    /// At zoom 1, turned, not panned.
+    pub base: Camera,
+    pub focal: Vec3,
+    pub zoom: f32,
+}
+
+impl ViewCamera {
+    pub fn new(box_size: Vec3, view: &View) -> Self {
+        let base = Camera::orbit(box_size, &View { zoom: 1.0, ..*view }, 1.0);
+        ViewCamera {
+            base,
+            focal: box_size * 0.5,
+            zoom: view.zoom.max(1e-3),
+        }
+    }
+
+    /// The camera to render with.
+    pub fn camera(&self, box_centre: Vec3) -> Camera {
+        let shift = self.focal - box_centre;
+        Camera {
+            eye: self.base.eye + shift,
+            half_height: self.base.half_height / self.zoom,
+            ..self.base
+        }
+    }
+
+    /// Camera-space axis to world space.
+    pub fn to_world(&self, v: Vec3) -> Vec3 {
+        self.base.right * v.x + self.base.up * v.y - self.base.forward * v.z
+    }
+
+    /// Turns the volume by `degrees` about the world axis `axis` through the
+    /// focal point (the camera turns the opposite way).
+    pub fn turn(&mut self, box_centre: Vec3, axis: Vec3, degrees: f32) {
+        // Turning the eye about the focal point equals turning the base
+        // camera about the box centre and keeping the pan offset as it is.
+        self.base = self.base.rotate_about(box_centre, axis, -degrees);
+    }
+
+    /// Moves the focal point by a drag of (dx, dy) pixels in a view `height` pixels high.
+    pub fn pan(&mut self, box_centre: Vec3, dx: f32, dy: f32, height: f32) {
+        // World units per pixel at the focal plane.
+        let cam = self.camera(box_centre);
+        let per_pixel = match cam.projection {
+            voxray_core::Projection::Perspective => {
+                2.0 * cam.half_height * (self.focal - cam.eye).length() / height.max(1.0)
+            }
+            voxray_core::Projection::Orthographic => 2.0 * cam.half_height / height.max(1.0),
+        };
+        self.focal =
+            self.focal - self.base.right * (dx * per_pixel) + self.base.up * (dy * per_pixel);
+    }
+
+    pub fn zoom_by(&mut self, factor: f32) {
+        self.zoom = (self.zoom * factor).clamp(0.05, 50.0);
+    }
+}
+
+/// A spin left by a fast release: the volume keeps turning about `axis`
+/// (world) at `speed` degrees per second.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Spin {
+    pub axis: Vec3,
+    pub speed: f32,
+}
+
+/// Below this release speed (degrees per second) a drag just stops.
+pub const SPIN_THRESHOLD: f32 = 30.0;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn centre_maps_to_the_front_and_the_rim_to_z_zero() {
+        let p = sphere_point(50.0, 50.0, 100.0, 100.0);
+        assert!((p.z - 1.0).abs() < 1e-6);
+        let q = sphere_point(100.0, 50.0, 100.0, 100.0);
+        assert!((q.x - 1.0).abs() < 1e-6 && q.z.abs() < 1e-6);
+        let far = sphere_point(1000.0, 50.0, 100.0, 100.0);
+        assert!((far.length() - 1.0).abs() < 1e-6 && far.z == 0.0);
+    }
+
+    #[test]
+    fn a_horizontal_drag_turns_about_the_vertical_axis() {
+        let a = sphere_point(50.0, 50.0, 100.0, 100.0);
+        let b = sphere_point(60.0, 50.0, 100.0, 100.0);
+        let (axis, angle) = arc(a, b).unwrap();
+        assert!((axis.y - 1.0).abs() < 1e-5, "{axis:?}");
+        let expected = (0.2f32).asin().to_degrees();
+        assert!((angle - expected).abs() < 1e-3, "{angle}");
+        assert!(arc(a, a).is_none());
+    }
+
+    #[test]
+    fn turning_keeps_the_focal_distance_and_a_full_turn_returns() {
+        let size = Vec3::new(10.0, 20.0, 30.0);
+        let mut vc = ViewCamera::new(size, &View::default());
+        let c0 = vc.camera(size * 0.5);
+        vc.turn(size * 0.5, Vec3::new(0.0, 1.0, 0.0), 90.0);
+        let c1 = vc.camera(size * 0.5);
+        assert!(((c1.eye - size * 0.5).length() - (c0.eye - size * 0.5).length()).abs() < 1e-3);
+        // The volume turned +90° about y, so the camera moved −90°: it looks from −x.
+        assert!((c1.forward.x - 1.0).abs() < 1e-5, "{:?}", c1.forward);
+        for _ in 0..3 {
+            vc.turn(size * 0.5, Vec3::new(0.0, 1.0, 0.0), 90.0);
+        }
+        let c4 = vc.camera(size * 0.5);
+        assert!((c4.eye - c0.eye).length() < 1e-3);
+    }
+
+    #[test]
+    fn zoom_narrows_the_view_and_pan_moves_the_focal_point() {
+        let size = Vec3::splat(10.0);
+        let mut vc = ViewCamera::new(size, &View::default());
+        let h0 = vc.camera(size * 0.5).half_height;
+        vc.zoom_by(2.0);
+        assert!((vc.camera(size * 0.5).half_height - h0 / 2.0).abs() < 1e-6);
+        vc.pan(size * 0.5, 10.0, 0.0, 100.0);
+        assert!(
+            vc.focal.x < 5.0,
+            "dragging right moves the focal point left: {:?}",
+            vc.focal
+        );
+    }
+}
