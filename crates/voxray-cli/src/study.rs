@@ -88,6 +88,7 @@ pub fn run(args: &StudyArgs) -> Result<()> {
         None => None,
     };
     let mut preset_camera = None;
+    let mut preset_detail: Option<voxray_study::gallery::RenderPreset> = None;
     if let Some(name) = preset_name {
         let found = voxray_study::gallery::preset_for(&name).and_then(|p| {
             p.renders
@@ -98,6 +99,7 @@ pub fn run(args: &StudyArgs) -> Result<()> {
             Some(p) => {
                 let (s, v) = p.settings(&name)?;
                 preset_camera = Some(p.camera(&volume)?);
+                preset_detail = Some(p.clone());
                 base = voxray_core::RenderSettings {
                     step: base.step,
                     interpolation: base.interpolation,
@@ -132,7 +134,7 @@ pub fn run(args: &StudyArgs) -> Result<()> {
     if let Some(f) = args.frames {
         config.frames = f;
     }
-    config.detail = detail;
+    config.detail = detail.or_else(|| preset_detail.and_then(|p| p.detail_rect(native)));
     config.camera = preset_camera;
     config.gpu = !args.no_gpu;
     config.validate()?;

@@ -67,6 +67,10 @@ pub struct RenderPreset {
     pub direction: Option<[f32; 3]>,
     #[serde(default)]
     pub up: Option<[f32; 3]>,
+    /// The region a study shows enlarged: left, top and side as fractions of
+    /// the image (for the lobster, its legs).
+    #[serde(default)]
+    pub detail: Option<[f32; 3]>,
 }
 
 fn one() -> f32 {
@@ -203,6 +207,20 @@ impl RenderPreset {
 }
 
 impl RenderPreset {
+    /// The detail region in pixels of a square image `n` wide.
+    pub fn detail_rect(&self, n: u32) -> Option<crate::Rect> {
+        self.detail.map(|[x, y, w]| {
+            let side = ((w * n as f32).round() as u32).clamp(1, n);
+            let at = |f: f32| ((f * n as f32).round() as u32).min(n - side);
+            crate::Rect {
+                x: at(x),
+                y: at(y),
+                w: side,
+                h: side,
+            }
+        })
+    }
+
     /// The camera for a square image of `volume`.
     pub fn camera(&self, volume: &Volume) -> Result<voxray_core::Camera> {
         let (_, view) = self.settings(&volume.name)?;
@@ -261,6 +279,7 @@ pub fn automatic(volume: &Volume) -> Vec<RenderPreset> {
         ortho: false,
         direction: None,
         up: None,
+        detail: None,
     };
     vec![
         base.clone(),

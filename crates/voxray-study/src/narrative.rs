@@ -274,7 +274,7 @@ pub fn narrative(study: &Study) -> Vec<String> {
             .find(|m| m.setting.size > study.native)
         {
             out.push(format!(
-                "Rendering at {s}² and averaging down to {n}² (2×2 supersampling) costs {} the time of native and changes PSNR by {:+.1} dB.",
+                "Rendering at {s}² and averaging down to {n}² (2×2 supersampling) costs {} the time of native and changes PSNR by {:+.1} dB (the reference is not supersampled, so this measures how much the antialiasing changes the picture, not an error).",
                 ratio(big.median_ms, native.median_ms),
                 capped(big.psnr_db) - capped(native.psnr_db),
                 s = big.setting.size,

@@ -481,7 +481,7 @@ pub fn run(
         .unwrap_or_else(|| resample::finest_detail(&ref_rgb, n, n, (n / 4).max(4)));
     let zoom = (256 / detail.w.max(detail.h)).max(2);
     let write = |name: &str, w: u32, h: u32, rgb: &[u8]| -> Result<String> {
-        voxray_core::image::write_png_rgb8(images.join(name), w, h, rgb)?;
+        write_png(&images.join(name), w, h, rgb)?;
         Ok(format!("images/{name}"))
     };
     let write_detail = |name: &str, rgb: &[u8]| -> Result<String> {
@@ -609,6 +609,21 @@ pub fn run(
         series,
         base,
     })
+}
+
+/// 8-bit RGB PNG, compressed harder than the core writer does: the report
+/// holds many images, and this makes them a third smaller or so.
+pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
+    let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Best);
+    enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let bad = |e: png::EncodingError| Error::file(path, e.to_string());
+    let mut wr = enc.write_header().map_err(bad)?;
+    wr.write_image_data(rgb).map_err(bad)?;
+    wr.finish().map_err(bad)
 }
 
 /// Gain of the difference images: a channel off by 64 of 255 shows white.
