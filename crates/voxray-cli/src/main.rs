@@ -16,6 +16,7 @@ mod info;
 mod progress;
 mod study;
 mod tfcmd;
+mod view;
 
 use args::{RenderArgs, VolumeArgs};
 use clap::{Parser, Subcommand};
@@ -65,6 +66,8 @@ enum Command {
     Study(study::StudyArgs),
     /// Render volumes with their stored presets into an HTML contact sheet.
     Gallery(gallery::GalleryArgs),
+    /// Explore a volume in a window: turn it, zoom it, tune every setting (no INPUT: the bundled sample).
+    View(Box<view::ViewArgs>),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -79,6 +82,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench(args) => bench::run(&args),
         Command::Study(args) => study::run(&args),
         Command::Gallery(args) => gallery::run(&args),
+        Command::View(args) => view::run(&args),
     }
 }
 

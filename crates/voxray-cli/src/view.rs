@@ -32,10 +32,19 @@ pub fn run(a: &ViewArgs) -> Result<()> {
     let settings = a.render.settings()?;
     // --size is the view's size; the window adds the panels around it.
     let (w, h) = args::parse_size(&a.render.size)?;
-    a.render.camera(&voxray_core::synth::constant([2, 2, 2], [1.0; 3], 0.0), w, h)?;
+    a.render.camera(
+        &voxray_core::synth::constant([2, 2, 2], [1.0; 3], 0.0),
+        w,
+        h,
+    )?;
     a.render.install_threads()?;
     if let Some(p) = &a.screenshot {
-        if p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() != Some("png") {
+        if p.extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .as_deref()
+            != Some("png")
+        {
             return Err(voxray_core::Error::file(p, "the screenshot must be a .png"));
         }
     }

@@ -109,7 +109,10 @@ pub struct ViewerApp {
     frame_ms: f32,
     frames: u64,
     // Interaction.
-    last_change: Instant,
+    /// egui's clock (seconds) at the last change, and now: the input's time,
+    /// so that tests, which step the clock, see the same settling as people.
+    last_change: f64,
+    now: f64,
     drag_last: Option<egui::Pos2>,
     /// Recent rotation steps of a drag: (time, world axis, degrees).
     drag_history: Vec<(f64, Vec3, f32)>,
@@ -126,7 +129,14 @@ pub struct ViewerApp {
     /// Frames of the UI painted since the last full-quality frame arrived.
     painted_since_full: u32,
     window_size: [f32; 2],
+    /// Share of the view's pixels per axis while it moves, adapted so that a
+    /// moving frame takes about `MOVING_FRAME_MS`.
+    interactive_scale: f32,
 }
+
+/// What a frame may take while the view moves (about 10 frames per second
+/// with the UI's own time on top).
+const MOVING_FRAME_MS: f32 = 70.0;
 
 fn mode_index(m: Mode) -> usize {
     match m {
@@ -198,7 +208,8 @@ impl ViewerApp {
             shown: None,
             frame_ms: 0.0,
             frames: 0,
-            last_change: Instant::now() - SETTLE * 2,
+            last_change: f64::NEG_INFINITY,
+            now: 0.0,
             drag_last: None,
             drag_history: Vec::new(),
             spin: None,
@@ -218,6 +229,7 @@ impl ViewerApp {
             }),
             painted_since_full: 0,
             window_size: options.window_size,
+            interactive_scale: 0.5,
             settings: options.settings.clone(),
         };
         app.adopt_volume(volume, &options.settings);
@@ -347,17 +359,23 @@ impl ViewerApp {
     pub fn is_loading(&self) -> bool {
         self.loading.is_some()
     }
+    /// Milliseconds the last frame took to render.
+    pub fn frame_ms(&self) -> f32 {
+        self.frame_ms
+    }
     /// Frames rendered and shown so far.
     pub fn frames(&self) -> u64 {
         self.frames
     }
 
     fn touch(&mut self) {
-        self.last_change = Instant::now();
+        self.last_change = self.now;
     }
 
     fn moving(&self) -> bool {
-        self.drag_last.is_some() || self.spin.is_some() || self.last_change.elapsed() < SETTLE
+        self.drag_last.is_some()
+            || self.spin.is_some()
+            || self.now - self.last_change < SETTLE.as_secs_f64()
     }
 
     /// Starts loading `path` in the background; the current volume stays until it is read.
@@ -811,11 +829,7 @@ impl ViewerApp {
         let moving = self.moving();
         // While the view moves: fewer pixels and a longer step keep it
         // interactive; the full-quality frame follows when it stops.
-        let scale = match (moving, self.renderer) {
-            (false, _) => 1.0,
-            (true, RendererKind::Gpu) => 0.5,
-            (true, RendererKind::Cpu) => 0.25,
-        };
+        let scale = if moving { self.interactive_scale } else { 1.0 };
         let size = full.map(|v| ((v as f32 * scale).round() as u32).max(1));
         let mut settings = self.settings();
         if moving {
@@ -837,6 +851,9 @@ impl ViewerApp {
                         match g.render(&self.volume, &settings, &aspect_cam, size) {
                             Ok(ms) => {
                                 self.frame_ms = ms;
+                                if !key.full {
+                                    self.adapt_scale(ms);
+                                }
                                 self.frames += 1;
                                 if key.full {
                                     self.painted_since_full = 0;
@@ -879,6 +896,9 @@ impl ViewerApp {
                                 }
                             }
                             self.frame_ms = done.ms;
+                            if !done.key.full {
+                                self.adapt_scale(done.ms);
+                            }
                             self.frames += 1;
                             if done.key.full {
                                 self.painted_since_full = 0;
@@ -905,6 +925,15 @@ impl ViewerApp {
             ui.ctx().request_repaint_after(Duration::from_millis(30));
         }
         full
+    }
+
+    /// Cost goes with the pixel count: scale each axis by the square root of
+    /// the time ratio, damped, within limits that keep the picture readable.
+    fn adapt_scale(&mut self, ms: f32) {
+        if ms > 0.0 {
+            let ideal = self.interactive_scale * (MOVING_FRAME_MS / ms).sqrt();
+            self.interactive_scale = (0.5 * (self.interactive_scale + ideal)).clamp(0.15, 0.75);
+        }
     }
 
     fn tf_editor(&mut self, ctx: &egui::Context) {
@@ -1048,6 +1077,7 @@ impl ViewerApp {
 
 impl eframe::App for ViewerApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.now = ui.input(|i| i.time);
         self.poll_loading();
         // Files dropped on the window open like File ▸ Open.
         let dropped: Vec<PathBuf> = ui.input(|i| {

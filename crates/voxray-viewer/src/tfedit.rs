@@ -44,7 +44,6 @@ pub enum Request {
     Save,
 }
 
-#[derive(Default)]
 pub struct EditorState {
     pub log_scale: bool,
     /// Index of the selected colour point.
@@ -56,6 +55,17 @@ pub struct EditorState {
 enum Handle {
     Opacity(usize),
     Color(usize),
+}
+
+impl Default for EditorState {
+    fn default() -> Self {
+        // Log counts: scans are mostly background, which flattens a linear histogram.
+        EditorState {
+            log_scale: true,
+            selected_color: None,
+            dragging: None,
+        }
+    }
 }
 
 const HANDLE_RADIUS: f32 = 6.0;
@@ -142,7 +152,9 @@ pub fn editor(
             .iter()
             .position(|p| to_screen(p.x, p.alpha).distance(pos) <= HANDLE_RADIUS + 2.0)
     };
-    if let Some(pos) = resp.interact_pointer_pos() {
+    // A drag starts once the pointer has moved a little: hit-test where it was pressed.
+    let press = ui.input(|i| i.pointer.press_origin());
+    if let Some(pos) = press {
         if resp.drag_started_by(egui::PointerButton::Primary) {
             state.dragging = hit_opacity(pos, tf).map(Handle::Opacity);
         }
@@ -218,7 +230,7 @@ pub fn editor(
             .iter()
             .position(|p| (cx(p.x) - pos.x).abs() <= HANDLE_RADIUS + 2.0)
     };
-    if let Some(pos) = bresp.interact_pointer_pos() {
+    if let Some(pos) = press {
         if bresp.drag_started_by(egui::PointerButton::Primary) {
             state.dragging = hit_color(pos, tf).map(Handle::Color);
             if let Some(Handle::Color(i)) = state.dragging {

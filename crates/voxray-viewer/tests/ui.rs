@@ -1,0 +1,441 @@
+//! The viewer driven through egui_kittest, with its real wgpu rendering
+//! (lavapipe in CI): menus, keys, sliders, the transfer-function editor, the
+//! trackball, and snapshots of the main window.
+//!
+//! Needs a GPU adapter. Without one the tests print why and pass, unless
+//! VOXRAY_REQUIRE_GPU=1 (set by .ci/run) makes that a failure.
+
+use egui::{Event, Key, Modifiers, PointerButton, Pos2, Rect};
+use egui_kittest::kittest::Queryable;
+use egui_kittest::{Harness, SnapshotOptions};
+use std::sync::OnceLock;
+use voxray_core::{Interpolation, Mode, RenderSettings, View};
+use voxray_viewer::{Options, RendererKind, ViewerApp, MODES};
+
+fn gpu_available() -> bool {
+    static OK: OnceLock<bool> = OnceLock::new();
+    *OK.get_or_init(|| match voxray_gpu::GpuContext::new() {
+        Ok(_) => true,
+        Err(e) => {
+            assert!(
+                std::env::var("VOXRAY_REQUIRE_GPU").as_deref() != Ok("1"),
+                "VOXRAY_REQUIRE_GPU=1 but no adapter: {e}"
+            );
+            eprintln!("skipping viewer tests: {e}");
+            false
+        }
+    })
+}
+
+const SIZE: [f32; 2] = [900.0, 600.0];
+
+fn harness_with(options: Options) -> Option<Harness<'static, ViewerApp>> {
+    if !gpu_available() {
+        return None;
+    }
+    let mut h = Harness::builder()
+        .with_size(SIZE)
+        // 60 frames per second, as a person sees it (a fast release needs real speeds).
+        .with_step_dt(1.0 / 60.0)
+        .wgpu_setup(voxray_viewer::wgpu_setup())
+        .build_eframe(move |cc| ViewerApp::new(cc, options));
+    settle(&mut h);
+    Some(h)
+}
+
+fn harness() -> Option<Harness<'static, ViewerApp>> {
+    harness_with(Options {
+        settings: RenderSettings {
+            transfer_function: Some(voxray_core::TransferFunction::resolve("ct-bone").unwrap()),
+            window: Some((40.0, 255.0)),
+            ..Default::default()
+        },
+        view: View {
+            azimuth: 30.0,
+            elevation: 30.0,
+            zoom: 1.3,
+            ..View::default()
+        },
+        window_size: SIZE,
+        ..Options::default()
+    })
+}
+
+/// Steps the clock past the settling time so the full-quality frame is drawn.
+fn settle(h: &mut Harness<'static, ViewerApp>) {
+    h.run_steps(30);
+}
+
+fn view_rect(h: &Harness<'static, ViewerApp>) -> Rect {
+    h.get_by_label("Volume view").rect()
+}
+
+/// The view's pixels as RGB bytes.
+fn view_pixels(h: &mut Harness<'static, ViewerApp>) -> Vec<u8> {
+    let rect = view_rect(h);
+    let img = h.render().expect("the harness renders with wgpu");
+    let ppp = img.width() as f32 / SIZE[0];
+    let (x0, y0) = ((rect.left() * ppp) as u32, (rect.top() * ppp) as u32);
+    let (x1, y1) = ((rect.right() * ppp) as u32, (rect.bottom() * ppp) as u32);
+    let mut out = Vec::new();
+    for y in y0..y1.min(img.height()) {
+        for x in x0..x1.min(img.width()) {
+            out.extend_from_slice(&img.get_pixel(x, y).0[..3]);
+        }
+    }
+    out
+}
+
+fn mean_difference(a: &[u8], b: &[u8]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| x.abs_diff(*y) as f64)
+        .sum::<f64>()
+        / a.len() as f64
+}
+
+fn click_menu(h: &mut Harness<'static, ViewerApp>, menu: &str, item: &str) {
+    h.get_by_label(menu).click();
+    h.run_steps(2);
+    h.get_by_label(item).click();
+    h.run_steps(2);
+    settle(h);
+}
+
+fn pointer(h: &Harness<'static, ViewerApp>, pos: Pos2) {
+    h.event(Event::PointerMoved(pos));
+}
+
+fn press(h: &Harness<'static, ViewerApp>, pos: Pos2, button: PointerButton, pressed: bool) {
+    h.event(Event::PointerButton {
+        pos,
+        button,
+        pressed,
+        modifiers: Modifiers::default(),
+    });
+}
+
+/// A drag from `a` to `b` in `steps` frames with `button`.
+fn drag(
+    h: &mut Harness<'static, ViewerApp>,
+    a: Pos2,
+    b: Pos2,
+    button: PointerButton,
+    steps: usize,
+) {
+    pointer(h, a);
+    h.step();
+    press(h, a, button, true);
+    h.step();
+    for i in 1..=steps {
+        let p = a + (b - a) * (i as f32 / steps as f32);
+        pointer(h, p);
+        h.step();
+    }
+    press(h, b, button, false);
+    h.step();
+}
+
+#[test]
+fn volume_rendering_menu_switches_mode_and_pixels() {
+    let Some(mut h) = harness() else { return };
+    let mut last = view_pixels(&mut h);
+    assert!(last.iter().any(|&v| v > 60), "the lobster is drawn");
+    for (mode, label) in MODES {
+        if mode == Mode::Composite {
+            continue; // the start mode; visited last
+        }
+        click_menu(&mut h, "Volume rendering", label);
+        assert_eq!(h.state().settings().mode, mode, "{label}");
+        let now = view_pixels(&mut h);
+        let d = mean_difference(&last, &now);
+        assert!(d > 0.5, "{label}: the picture changed by only {d}");
+        last = now;
+    }
+    click_menu(&mut h, "Volume rendering", "Compositing");
+    assert_eq!(h.state().settings().mode, Mode::Composite);
+}
+
+#[test]
+fn interpolation_and_renderer_menus() {
+    let Some(mut h) = harness() else { return };
+    let linear = view_pixels(&mut h);
+    click_menu(&mut h, "Interpolation", "Nearest Neighbor");
+    assert_eq!(h.state().settings().interpolation, Interpolation::Nearest);
+    let nearest = view_pixels(&mut h);
+    assert!(
+        mean_difference(&linear, &nearest) > 0.05,
+        "nearest looks different"
+    );
+    click_menu(&mut h, "Interpolation", "Linear");
+    assert_eq!(h.state().settings().interpolation, Interpolation::Linear);
+    let gpu = view_pixels(&mut h);
+    assert_eq!(gpu, linear, "back to linear: the same picture");
+    // The CPU renders in the background; the same picture when it is done.
+    click_menu(&mut h, "Renderer", "CPU");
+    assert_eq!(h.state().renderer(), RendererKind::Cpu);
+    let frames = h.state().frames();
+    for _ in 0..600 {
+        h.step();
+        if h.state().frames() > frames + 1 && !h.state().is_loading() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    settle(&mut h);
+    for _ in 0..600 {
+        h.step();
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        let cpu = view_pixels(&mut h);
+        if mean_difference(&cpu, &gpu) < 1.0 {
+            break;
+        }
+    }
+    let cpu = view_pixels(&mut h);
+    let d = mean_difference(&cpu, &gpu);
+    assert!(d < 1.0, "CPU and GPU frames differ by {d} on average");
+}
+
+#[test]
+fn keys_switch_modes_and_reset_the_view() {
+    let Some(mut h) = harness() else { return };
+    let keys = [Key::Num0, Key::Num1, Key::Num2, Key::Num3, Key::Num4];
+    for (i, k) in keys.iter().enumerate() {
+        h.key_press(*k);
+        h.run_steps(2);
+        assert_eq!(h.state().settings().mode, MODES[i].0, "key {i}");
+    }
+    let start = h.state().camera();
+    let r = view_rect(&h);
+    drag(
+        &mut h,
+        r.center(),
+        r.center() + egui::vec2(60.0, 0.0),
+        PointerButton::Primary,
+        6,
+    );
+    assert_ne!(h.state().camera(), start);
+    h.key_press(Key::R);
+    h.run_steps(2);
+    assert_eq!(h.state().camera(), start, "R resets the view");
+}
+
+#[test]
+fn sliders_change_the_settings() {
+    let Some(mut h) = harness() else { return };
+    let step = h.state().settings().step;
+    h.get_by_role_and_label(egui::Role::Slider, "Ray step size")
+        .set_value_accesskit(2.0);
+    h.run_steps(2);
+    let s = h.state().settings().step;
+    assert!((s - 2.0).abs() < 1e-6 && s != step, "step {s}");
+    let w0 = h.state().window();
+    h.get_by_role_and_label(egui::Role::Slider, "Min")
+        .set_value_accesskit(500.0);
+    h.run_steps(2);
+    let w1 = h.state().window();
+    assert!(
+        (w1.0 - 127.5).abs() < 1e-3,
+        "Min 500 of 1000 over 0..255: {w1:?}"
+    );
+    h.get_by_role_and_label(egui::Role::Slider, "Max")
+        .set_value_accesskit(800.0);
+    h.run_steps(2);
+    let w2 = h.state().window();
+    assert!((w2.1 - 204.0).abs() < 1e-3 && w2 != w0, "{w2:?}");
+    assert_eq!(h.state().settings().window, Some(w2));
+}
+
+#[test]
+fn transfer_function_editor_adds_moves_and_deletes_points() {
+    let Some(mut h) = harness() else { return };
+    h.get_by_label("Transfer function…").click();
+    h.run_steps(3);
+    let curve = h.get_by_label("Opacity curve").rect();
+    let n0 = h.state().transfer_function().opacity.len();
+    // Click an empty spot: a new point there.
+    let spot = curve.left_top() + egui::vec2(curve.width() * 0.9, curve.height() * 0.8);
+    pointer(&h, spot);
+    h.step();
+    press(&h, spot, PointerButton::Primary, true);
+    h.step();
+    press(&h, spot, PointerButton::Primary, false);
+    h.run_steps(2);
+    let tf = h.state().transfer_function().clone();
+    assert_eq!(tf.opacity.len(), n0 + 1, "a click adds a point");
+    let added = tf
+        .opacity
+        .iter()
+        .position(|p| (p.x - 0.9).abs() < 0.01)
+        .expect("the new point at x = 0.9");
+    assert!(
+        (tf.opacity[added].alpha - 0.2).abs() < 0.02,
+        "{:?}",
+        tf.opacity[added]
+    );
+    // Drag it up.
+    let up = spot - egui::vec2(0.0, curve.height() * 0.5);
+    drag(&mut h, spot, up, PointerButton::Primary, 5);
+    h.run_steps(2);
+    let tf = h.state().transfer_function().clone();
+    let moved = tf
+        .opacity
+        .iter()
+        .find(|p| (p.x - 0.9).abs() < 0.01)
+        .expect("still at 0.9");
+    assert!(
+        (moved.alpha - 0.7).abs() < 0.03,
+        "dragged to 0.7: {moved:?}"
+    );
+    assert_eq!(tf.opacity.len(), n0 + 1);
+    // Right-click deletes it.
+    pointer(&h, up);
+    h.step();
+    press(&h, up, PointerButton::Secondary, true);
+    h.step();
+    press(&h, up, PointerButton::Secondary, false);
+    h.run_steps(2);
+    let tf = h.state().transfer_function().clone();
+    assert_eq!(tf.opacity.len(), n0, "right-click deletes");
+    assert!(tf.opacity.iter().all(|p| (p.x - 0.9).abs() > 0.01));
+    // A click on the colour bar adds a colour point.
+    let bar = h.get_by_label("Colour bar").rect();
+    let c0 = h.state().transfer_function().colors.len();
+    let at = bar.left_center() + egui::vec2(bar.width() * 0.95, 0.0);
+    pointer(&h, at);
+    h.step();
+    press(&h, at, PointerButton::Primary, true);
+    h.step();
+    press(&h, at, PointerButton::Primary, false);
+    h.run_steps(2);
+    assert_eq!(h.state().transfer_function().colors.len(), c0 + 1);
+    // The edits reach the renderer's settings.
+    assert_eq!(
+        h.state().settings().transfer_function.as_ref(),
+        Some(h.state().transfer_function())
+    );
+}
+
+#[test]
+fn trackball_rotates_zooms_and_spins() {
+    let Some(mut h) = harness() else { return };
+    let r = view_rect(&h);
+    let c0 = h.state().camera();
+    // A slow drag: the view turns, and stops with the pointer.
+    pointer(&h, r.center());
+    h.step();
+    press(&h, r.center(), PointerButton::Primary, true);
+    h.step();
+    for i in 1..=10 {
+        pointer(&h, r.center() + egui::vec2(8.0 * i as f32, 0.0));
+        h.step();
+    }
+    // Hold still before releasing: no spin.
+    h.run_steps(12);
+    press(
+        &h,
+        r.center() + egui::vec2(80.0, 0.0),
+        PointerButton::Primary,
+        false,
+    );
+    h.run_steps(3);
+    let c1 = h.state().camera();
+    assert_ne!(c1.forward, c0.forward, "a drag turns the camera");
+    assert!(!h.state().spinning(), "a still release does not spin");
+    // Dragging right turns the volume about the vertical axis: the eye moves left.
+    assert!(c1.eye.sub_dot(c0.eye, c0.right) < 0.0);
+    // Right drag up zooms in.
+    let hh = h.state().camera().half_height;
+    drag(
+        &mut h,
+        r.center(),
+        r.center() - egui::vec2(0.0, 60.0),
+        PointerButton::Secondary,
+        6,
+    );
+    assert!(
+        h.state().camera().half_height < hh,
+        "right drag up zooms in"
+    );
+    // A fast release spins on.
+    drag(
+        &mut h,
+        r.center(),
+        r.center() + egui::vec2(150.0, 0.0),
+        PointerButton::Primary,
+        3,
+    );
+    assert!(h.state().spinning(), "a fast release spins");
+    let a = h.state().camera();
+    h.run_steps(5);
+    assert_ne!(h.state().camera(), a, "the spin goes on by itself");
+    // Space stops it; a click too.
+    h.key_press(Key::Space);
+    h.run_steps(2);
+    assert!(!h.state().spinning());
+    h.key_press(Key::Space);
+    h.run_steps(2);
+    assert!(h.state().spinning());
+    let p = r.center();
+    pointer(&h, p);
+    press(&h, p, PointerButton::Primary, true);
+    h.step();
+    press(&h, p, PointerButton::Primary, false);
+    h.run_steps(2);
+    assert!(!h.state().spinning(), "a click stops the spin");
+}
+
+/// (a − b) · axis, for the direction tests.
+trait SubDot {
+    fn sub_dot(self, b: voxray_core::Vec3, axis: voxray_core::Vec3) -> f32;
+}
+impl SubDot for voxray_core::Vec3 {
+    fn sub_dot(self, b: voxray_core::Vec3, axis: voxray_core::Vec3) -> f32 {
+        (self - b).dot(axis)
+    }
+}
+
+#[test]
+fn a_file_that_cannot_be_read_shows_its_error_and_keeps_the_volume() {
+    let Some(mut h) = harness() else { return };
+    let dir = std::env::temp_dir().join("voxray-viewer-test");
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("broken.nrrd");
+    std::fs::write(
+        &bad,
+        b"NRRD0004\ntype: float\ndimension: 3\nsizes: 1000 1000 1000\nencoding: raw\n\n1234",
+    )
+    .unwrap();
+    let ctx = h.ctx.clone();
+    h.state_mut().open(&bad, &ctx);
+    for _ in 0..200 {
+        h.step();
+        if !h.state().is_loading() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let err = h.state().error().expect("an error is shown").to_string();
+    assert!(err.contains("broken.nrrd"), "{err}");
+    assert_eq!(h.state().volume().name, "lobster");
+    h.run_steps(2);
+    h.get_by_label_contains("broken.nrrd");
+}
+
+#[test]
+fn main_window_snapshots() {
+    let Some(mut h) = harness() else { return };
+    let options = SnapshotOptions::new().threshold(2.0).max_failed_pixels(400);
+    // The frame time changes from run to run.
+    let timing = h.get_by_label_contains("ms per frame").rect();
+    h.mask(timing);
+    h.snapshot_options("main_window_composite", &options);
+    h.get_by_label("Transfer function…").click();
+    h.run_steps(3);
+    h.key_press(Key::Num4);
+    settle(&mut h);
+    let timing = h.get_by_label_contains("ms per frame").rect();
+    h.mask(timing);
+    h.snapshot_options("main_window_iso_with_editor", &options);
+}
