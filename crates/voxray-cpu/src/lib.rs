@@ -82,7 +82,13 @@ impl<'a> CpuRenderer<'a> {
     /// The largest X-ray line integral (data units × voxel units) over the
     /// rays of this view: what the default X-ray window reaches up to, and
     /// the range the viewer's X-ray window sliders span.
-    pub fn line_integral_max(&self, settings: &RenderSettings, camera: &Camera, width: u32, height: u32) -> Result<f32> {
+    pub fn line_integral_max(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<f32> {
         let s = RenderSettings {
             mode: voxray_core::Mode::Xray,
             ..settings.clone()
