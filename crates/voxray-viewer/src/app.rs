@@ -951,11 +951,11 @@ impl ViewerApp {
         };
         if ctx.embed_viewports() {
             // No second native window here (tests, --screenshot): a window
-            // inside the main one, over the lower right of the view.
-            let [w, h] = self.window_size;
+            // inside the main one, at the lower left, over the controls' free space.
+            let [_, h] = self.window_size;
             egui::Window::new("Transfer function")
-                .default_size([560.0, 330.0])
-                .default_pos([(w - 580.0).max(0.0), (h - 390.0).max(30.0)])
+                .default_size([520.0, 300.0])
+                .default_pos([8.0, (h - 370.0).max(30.0)])
                 .collapsible(false)
                 .show(ctx, |ui| {
                     body(ui);
