@@ -439,3 +439,35 @@ fn main_window_snapshots() {
     h.mask(timing);
     h.snapshot_options("main_window_iso_with_editor", &options);
 }
+
+#[test]
+fn middle_drag_and_shift_drag_pan_and_the_wheel_zooms() {
+    let Some(mut h) = harness() else { return };
+    let r = view_rect(&h);
+    let c0 = h.state().camera();
+    drag(&mut h, r.center(), r.center() + egui::vec2(50.0, 0.0), PointerButton::Middle, 5);
+    let c1 = h.state().camera();
+    assert_eq!(c1.forward, c0.forward, "panning does not turn");
+    assert!(c1.eye.sub_dot(c0.eye, c0.right) < -1.0, "dragging right moves the eye left");
+    // Shift + left drag pans too.
+    h.event(Event::ModifiersChanged(Modifiers::SHIFT));
+    drag(&mut h, r.center(), r.center() + egui::vec2(0.0, 40.0), PointerButton::Primary, 5);
+    h.event(Event::ModifiersChanged(Modifiers::default()));
+    h.step();
+    let c2 = h.state().camera();
+    assert_eq!(c2.forward, c1.forward, "shift-drag pans, it does not turn");
+    assert!(c2.eye.sub_dot(c1.eye, c1.up) > 1.0, "dragging down moves the eye up");
+    // The wheel zooms.
+    let hh = c2.half_height;
+    pointer(&h, r.center());
+    h.step();
+    h.event(Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Point,
+        delta: egui::vec2(0.0, 120.0),
+        phase: egui::TouchPhase::Move,
+        source: egui::MouseWheelSource::Wheel,
+        modifiers: Modifiers::default(),
+    });
+    h.run_steps(20);
+    assert!(h.state().camera().half_height < hh, "the wheel zooms in");
+}
