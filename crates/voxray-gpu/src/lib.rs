@@ -1,13 +1,16 @@
-//! voxray-gpu: the GPU raycaster (wgpu, a WGSL compute shader beside this
-//! module in `raycast.wgsl`). It reads the same `Resolved` settings as the
-//! CPU reference and mirrors its math function by function; the parity tests
+//! voxray-gpu: the GPU raycaster (wgpu, WGSL beside this module in
+//! `raycast.wgsl`). It reads the same `Resolved` settings as the CPU
+//! reference and mirrors its math function by function; the parity tests
 //! hold the two within a stated tolerance.
 //!
-//! Runs headless: one invocation per pixel writes float RGBA into a storage
-//! buffer that is read back. The volume lives in a 3-D texture (`R8Unorm` for
-//! 8-bit data, `R32Float` otherwise), filtered by the texture unit where the
-//! adapter filters float textures, else interpolated in the shader exactly as
-//! the CPU does (see ARCHITECTURE.md).
+//! One shader function casts a pixel's ray, called from a fragment shader
+//! (the default; read back), a compute shader (where `Rgba32Float` cannot be
+//! drawn into; read back) or a display fragment shader that leaves the
+//! finished frame in an 8-bit texture for a window. The volume lives in a 3-D
+//! texture (`R8Unorm` for 8-bit data, `R32Float` otherwise), filtered by the
+//! texture unit where the adapter filters float textures, else interpolated
+//! in the shader exactly as the CPU does; the transfer function in a 256×1
+//! texture (see ARCHITECTURE.md).
 
 mod params;
 
@@ -179,7 +182,14 @@ impl GpuContext {
                         multisampled: false,
                     },
                 ),
-                entry(2, uniform),
+                entry(
+                    2,
+                    wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                ),
                 entry(
                     3,
                     wgpu::BindingType::Buffer {
@@ -341,6 +351,32 @@ impl GpuContext {
     }
 }
 
+/// One full-screen triangle of the fragment stage into `view`.
+fn draw(
+    encoder: &mut wgpu::CommandEncoder,
+    view: &wgpu::TextureView,
+    pipeline: &wgpu::RenderPipeline,
+    bind: &wgpu::BindGroup,
+    clear: wgpu::Color,
+) {
+    let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some("raycast"),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(clear),
+                store: wgpu::StoreOp::Store,
+            },
+        })],
+        ..Default::default()
+    });
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, bind, &[]);
+    pass.draw(0..3, 0..1);
+}
+
 /// The format `render_to_texture` draws into: 8-bit RGBA, the bytes a PNG of
 /// the same frame holds (not sRGB-converted; egui shows such textures as they are).
 pub const DISPLAY_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -366,6 +402,14 @@ pub struct GpuRenderer<'c> {
     value_scale: f32,
     /// The empty-space blocks, shared with the CPU renderer's rules.
     blocks: voxray_core::blocks::Blocks,
+}
+
+/// What one frame binds beside the volume: its uniforms, its transfer
+/// function and the blocks' verdicts under it (a few kB, made per frame).
+struct FrameResources {
+    params: wgpu::Buffer,
+    table: wgpu::TextureView,
+    blocks: wgpu::Buffer,
 }
 
 struct VolumeInfo {
@@ -477,7 +521,7 @@ impl<'c> GpuRenderer<'c> {
         camera: &Camera,
         width: u32,
         height: u32,
-    ) -> (Params, [wgpu::Buffer; 3]) {
+    ) -> (Params, FrameResources) {
         let device = &self.ctx.device;
         // Per block: range, all-zero, and transparent under this frame's table.
         let transparent = match (r.mode, r.window) {
@@ -518,16 +562,42 @@ impl<'c> GpuRenderer<'c> {
             contents: bytemuck::bytes_of(&params),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let table_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("transfer function"),
-            contents: bytemuck::cast_slice(&r.table),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
-        (params, [params_buf, table_buf, blocks_buf])
+        // The transfer function: 256 RGBA texels, read with textureLoad (the
+        // shader interpolates between entries exactly as the CPU does). 2-D,
+        // 256×1, because GL backends have no 1-D textures.
+        let table = device.create_texture_with_data(
+            &self.ctx.queue,
+            &wgpu::TextureDescriptor {
+                label: Some("transfer function"),
+                size: wgpu::Extent3d {
+                    width: voxray_core::tf::TABLE_SIZE as u32,
+                    height: 1,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::Rgba32Float,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                view_formats: &[],
+            },
+            wgpu::util::TextureDataOrder::LayerMajor,
+            bytemuck::cast_slice(&r.table),
+        );
+        let frame = FrameResources {
+            params: params_buf,
+            table: table.create_view(&Default::default()),
+            blocks: blocks_buf,
+        };
+        (params, frame)
     }
 
-    fn bind_group(&self, buffers: &[wgpu::Buffer; 3], out_buf: &wgpu::Buffer) -> wgpu::BindGroup {
-        let [params_buf, table_buf, blocks_buf] = buffers;
+    fn bind_group(&self, frame: &FrameResources, out_buf: &wgpu::Buffer) -> wgpu::BindGroup {
+        let FrameResources {
+            params: params_buf,
+            table,
+            blocks: blocks_buf,
+        } = frame;
         let device = &self.ctx.device;
         device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("raycast"),
@@ -543,7 +613,7 @@ impl<'c> GpuRenderer<'c> {
                 },
                 wgpu::BindGroupEntry {
                     binding: 2,
-                    resource: table_buf.as_entire_binding(),
+                    resource: wgpu::BindingResource::TextureView(table),
                 },
                 wgpu::BindGroupEntry {
                     binding: 3,
@@ -588,7 +658,7 @@ impl<'c> GpuRenderer<'c> {
                 "an X-ray frame drawn into a texture needs an explicit window",
             ));
         }
-        let (params, buffers) = self.prepare(&r, camera, width, height);
+        let (params, frame) = self.prepare(&r, camera, width, height);
         // The compute entry point's storage output is not used by this stage.
         let unused = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("unused pixels"),
@@ -596,28 +666,12 @@ impl<'c> GpuRenderer<'c> {
             usage: wgpu::BufferUsages::STORAGE,
             mapped_at_creation: false,
         });
-        let bind = self.bind_group(&buffers, &unused);
+        let bind = self.bind_group(&frame, &unused);
         let view = target.create_view(&Default::default());
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("raycast (display)"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                ..Default::default()
-            });
-            let shade = r.shade && r.mode == Mode::Composite;
-            pass.set_pipeline(&self.ctx.render_pipeline(params.mode, shade, r.linear, true));
-            pass.set_bind_group(0, &bind, &[]);
-            pass.draw(0..3, 0..1);
-        }
+        let shade = r.shade && r.mode == Mode::Composite;
+        let pipeline = self.ctx.render_pipeline(params.mode, shade, r.linear, true);
+        draw(&mut encoder, &view, &pipeline, &bind, wgpu::Color::BLACK);
         self.ctx.queue.submit([encoder.finish()]);
         Ok(())
     }
@@ -676,7 +730,7 @@ impl<'c> GpuRenderer<'c> {
                 self.ctx.limits.max_storage_buffer_binding_size
             )));
         }
-        let (params, buffers) = self.prepare(&r, camera, width, height);
+        let (params, frame) = self.prepare(&r, camera, width, height);
         let device = &self.ctx.device;
         let out_buf = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("pixels"),
@@ -695,7 +749,7 @@ impl<'c> GpuRenderer<'c> {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let bind = self.bind_group(&buffers, &out_buf);
+        let bind = self.bind_group(&frame, &out_buf);
         let mut encoder = device.create_command_encoder(&Default::default());
         let shade = r.shade && r.mode == Mode::Composite;
         match stage {
@@ -723,27 +777,16 @@ impl<'c> GpuRenderer<'c> {
                     view_formats: &[],
                 });
                 let view = target.create_view(&Default::default());
-                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("raycast"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &view,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    ..Default::default()
-                });
-                pass.set_pipeline(
-                    &self
-                        .ctx
-                        .render_pipeline(params.mode, shade, r.linear, false),
+                let pipeline = self
+                    .ctx
+                    .render_pipeline(params.mode, shade, r.linear, false);
+                draw(
+                    &mut encoder,
+                    &view,
+                    &pipeline,
+                    &bind,
+                    wgpu::Color::TRANSPARENT,
                 );
-                pass.set_bind_group(0, &bind, &[]);
-                pass.draw(0..3, 0..1);
-                drop(pass);
                 encoder.copy_texture_to_buffer(
                     target.as_image_copy(),
                     wgpu::TexelCopyBufferInfo {

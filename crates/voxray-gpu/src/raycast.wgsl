@@ -56,7 +56,8 @@ const FLAG_JITTER: u32 = 8u;
 
 @group(0) @binding(0) var<uniform> P: Params;
 @group(0) @binding(1) var volume: texture_3d<f32>;
-@group(0) @binding(2) var<uniform> table: array<vec4<f32>, 256>;
+// The transfer function's 256 entries (256×1 texels, loaded, not filtered).
+@group(0) @binding(2) var transfer_function: texture_2d<f32>;
 @group(0) @binding(3) var<storage, read_write> out_pixels: array<vec4<f32>>;
 // Per block: value range (with its one-voxel apron), all-zero flag,
 // transparent-under-this-frame's-table flag.
@@ -148,8 +149,8 @@ fn table_lookup(x_in: f32) -> vec4<f32> {
     let x = clamp(x_in, 0.0, 255.0);
     let i = min(i32(x), 254);
     let f = x - f32(i);
-    let a = table[i];
-    let b = table[i + 1];
+    let a = textureLoad(transfer_function, vec2<i32>(i, 0), 0);
+    let b = textureLoad(transfer_function, vec2<i32>(i + 1, 0), 0);
     return a + (b - a) * f;
 }
 
@@ -529,6 +530,8 @@ fn march_back(s: Segments, r: IndexRay) -> Ray {
     let n = s.count;
     let t_last = seg_t(s, n - 1u);
     let t_exit = seg_exit(s);
+    // The DDA is written out here and in `march` alike: a shared struct
+    // passed by pointer made lavapipe 1.3–2.3× slower in every mode.
     // Dda::new on the reversed ray: distance u = t_exit - t.
     let o = r.o + r.d * t_exit;
     let rd = -r.d;
