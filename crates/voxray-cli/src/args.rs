@@ -360,15 +360,20 @@ impl RenderArgs {
     }
 
     pub fn install_threads(&self) -> Result<()> {
-        if let Some(n) = self.threads {
-            if n == 0 {
-                return Err(Error::invalid("--threads must be at least 1"));
-            }
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build_global()
-                .map_err(|e| Error::invalid(format!("cannot start {n} threads: {e}")))?;
-        }
-        Ok(())
+        install_threads(self.threads)
     }
+}
+
+/// `--threads N`: rayon's global pool with N workers (None: one per core).
+pub fn install_threads(threads: Option<usize>) -> Result<()> {
+    if let Some(n) = threads {
+        if n == 0 {
+            return Err(Error::invalid("--threads must be at least 1"));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| Error::invalid(format!("cannot start {n} threads: {e}")))?;
+    }
+    Ok(())
 }

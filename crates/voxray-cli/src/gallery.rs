@@ -40,15 +40,7 @@ pub fn run(args: &GalleryArgs) -> Result<()> {
             args.size
         )));
     }
-    if let Some(n) = args.threads {
-        if n == 0 {
-            return Err(Error::invalid("--threads must be at least 1"));
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .map_err(|e| Error::invalid(format!("cannot start {n} threads: {e}")))?;
-    }
+    crate::args::install_threads(args.threads)?;
     let presets = match &args.presets {
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;

@@ -66,23 +66,16 @@ impl GpuContext {
             desc.backends = b;
         }
         let instance = wgpu::Instance::new(desc);
-        let adapter = match instance
-            .request_adapter(&wgpu::RequestAdapterOptions {
-                power_preference: wgpu::PowerPreference::HighPerformance,
-                force_fallback_adapter: false,
-                compatible_surface: None,
-                ..Default::default()
-            })
-            .await
-        {
+        let options = |fallback| wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: fallback,
+            compatible_surface: None,
+            ..Default::default()
+        };
+        let adapter = match instance.request_adapter(&options(false)).await {
             Ok(a) => a,
             Err(_) => instance
-                .request_adapter(&wgpu::RequestAdapterOptions {
-                    power_preference: wgpu::PowerPreference::HighPerformance,
-                    force_fallback_adapter: true,
-                    compatible_surface: None,
-                    ..Default::default()
-                })
+                .request_adapter(&options(true))
                 .await
                 .map_err(|e| {
                     Error::invalid(format!("no GPU adapter found ({e}); use --backend cpu"))

@@ -49,6 +49,20 @@ fn difference(a: &Image, b: &Image) -> (f64, f64) {
     )
 }
 
+/// The tolerance: mean difference per channel at most 1/255, at most
+/// 0.5 % of pixels past 8/255.
+const MEAN_MAX: f64 = 1.0 / 255.0;
+const SHARE_MAX: f64 = 0.005;
+
+fn assert_close(a: &Image, b: &Image, what: &str) {
+    let (mean, share) = difference(a, b);
+    assert!(
+        mean <= MEAN_MAX && share <= SHARE_MAX,
+        "{what}: mean {mean}, {:.3}% past 8/255",
+        share * 100.0
+    );
+}
+
 fn headsq() -> Option<Volume> {
     let dir = voxray_core::shared_data_dir()?;
     voxray_core::formats::load(dir.join("volumes/headsq.nrrd")).ok()
@@ -123,7 +137,7 @@ fn every_mode_and_interpolation_matches_the_cpu() {
                             worst = (mean, worst.1, what.clone());
                         }
                         worst.1 = worst.1.max(share);
-                        if mean > 1.0 / 255.0 || share > 0.005 {
+                        if mean > MEAN_MAX || share > SHARE_MAX {
                             failures.push(format!(
                                 "{what}: mean {:.5}, {:.3}% past 8/255",
                                 mean,
@@ -277,13 +291,10 @@ fn gl_backend_matches_the_cpu() {
             } else {
                 s
             };
-            let (mean, share) = difference(
+            assert_close(
                 &cpu.render(&s, &cam, 96, 96).unwrap().image,
                 &gpu.render(&v, &s, &cam, 96, 96).unwrap(),
-            );
-            assert!(
-                mean <= 1.0 / 255.0 && share <= 0.005,
-                "GL {mode:?} {interpolation:?}: mean {mean}, share {share}"
+                &format!("GL {mode:?} {interpolation:?}"),
             );
         }
     }
@@ -346,11 +357,7 @@ fn fragment_stage_matches_compute() {
         let b = gpu
             .render_with(voxray_gpu::Stage::Fragment, &v, &s, &cam, 77, 64)
             .unwrap();
-        let (mean, share) = difference(&a, &b);
-        assert!(
-            mean <= 1.0 / 255.0 && share <= 0.005,
-            "{mode:?}: mean {mean}, share {share}"
-        );
+        assert_close(&a, &b, &format!("{mode:?}"));
     }
 }
 
@@ -382,11 +389,7 @@ fn mip_walked_from_either_end_matches_the_cpu() {
                 };
                 let g = gpu.render(&v, &s, &cam, 40, 40).unwrap();
                 let c = cpu.render(&s, &cam, 40, 40).unwrap().image;
-                let (mean, over) = difference(&g, &c);
-                assert!(
-                    mean <= 1.0 / 255.0 && over <= 0.005,
-                    "{mode:?} az {az} el {el} skip {skip}: mean {mean}, over {over}"
-                );
+                assert_close(&g, &c, &format!("{mode:?} az {az} el {el} skip {skip}"));
             }
         }
     }
