@@ -65,7 +65,34 @@ struct Loading {
     path: PathBuf,
     bytes: u64,
     started: Instant,
-    rx: mpsc::Receiver<voxray_core::Result<Volume>>,
+    rx: mpsc::Receiver<voxray_core::Result<Prepared>>,
+}
+
+/// A volume with what the viewer derives from it, made on the loading thread
+/// so that a large file never holds the window: its histogram, the X-ray
+/// line integral's reach, and its upload to the GPU.
+pub(crate) struct Prepared {
+    volume: Arc<Volume>,
+    hist: Histogram,
+    xray_max: f32,
+    gpu: Option<voxray_core::Result<voxray_gpu::GpuRenderer<'static>>>,
+}
+
+impl Prepared {
+    fn new(volume: Volume, view: &View, gpu: Option<&'static voxray_gpu::GpuContext>) -> Self {
+        // The X-ray integral's range from a small render at the start view.
+        let cam = ViewCamera::new(volume.box_size(), view).camera(volume.box_size() * 0.5);
+        let xray_max = voxray_cpu::CpuRenderer::new(&volume)
+            .line_integral_max(&RenderSettings::default(), &cam, 48, 48)
+            .unwrap_or(1.0)
+            .max(1e-6);
+        Prepared {
+            hist: Histogram::of(&volume),
+            gpu: gpu.map(|ctx| voxray_gpu::GpuRenderer::new(ctx, &volume)),
+            volume: Arc::new(volume),
+            xray_max,
+        }
+    }
 }
 
 struct Shot {
@@ -184,7 +211,8 @@ impl ViewerApp {
                 Some("no wgpu device: the GPU renderer is unavailable".to_string()),
             ),
         };
-        let volume = Arc::new(volume);
+        let first = Prepared::new(volume, &options.view, gpu.as_ref().map(|g| g.context()));
+        let volume = first.volume.clone();
         let mut app = ViewerApp {
             cpu: CpuWorker::new(volume.clone(), ctx.clone()),
             volume: volume.clone(),
@@ -232,7 +260,8 @@ impl ViewerApp {
             interactive_scale: 0.5,
             settings: options.settings.clone(),
         };
-        app.adopt_volume(volume, &options.settings);
+        app.adopt_volume(first);
+        app.apply_start_settings(&options.settings);
         if let Some(p) = loading {
             app.open(&p, ctx);
         }
@@ -244,36 +273,54 @@ impl ViewerApp {
         self.shot.as_ref().map(|s| s.result.clone())
     }
 
-    /// Makes `volume` the current one: uploads it, sets the sliders' ranges,
-    /// the histogram, and keeps the settings the user chose.
-    fn adopt_volume(&mut self, volume: Arc<Volume>, initial: &RenderSettings) {
+    /// Makes a prepared volume the current one: its renderers, the sliders'
+    /// ranges at their defaults, the histogram. The transfer function and
+    /// the other settings stay as the user left them.
+    fn adopt_volume(&mut self, p: Prepared) {
         self.generation += 1;
+        let volume = p.volume;
         self.volume = volume.clone();
-        self.hist = Histogram::of(&volume);
+        self.hist = p.hist;
         self.cpu = CpuWorker::new(volume.clone(), self.cpu.ctx());
         self.cpu_texture = None;
         self.shown = None;
         let (lo, hi) = (volume.value_range.0 as f32, volume.value_range.1 as f32);
+        self.iso_value = 0.5 * (lo + hi);
+        self.xray_range = (0.0, 1.5 * p.xray_max);
+        self.window_sliders = [(0.0, SLIDER_MAX); 5];
+        // X-ray's default window reaches the largest line integral, as the CLI's does.
+        self.window_sliders[0] = (0.0, (SLIDER_MAX / 1.5).round());
+        match (&mut self.gpu, p.gpu) {
+            (Some(g), Some(Ok(r))) => {
+                g.set_renderer(r);
+                self.gpu_error = None;
+            }
+            (Some(g), Some(Err(e))) => {
+                g.clear_renderer();
+                self.gpu_error = Some(e.to_string());
+                self.renderer = RendererKind::Cpu;
+            }
+            _ => {}
+        }
+        self.cam = ViewCamera::new(volume.box_size(), &self.initial_view);
+        self.spin = None;
+        self.touch();
+    }
+
+    /// The start's transfer function, window and isovalue (the CLI's options),
+    /// applied once to the first volume.
+    fn apply_start_settings(&mut self, initial: &RenderSettings) {
         if let Some(tf) = &initial.transfer_function {
             self.tf = tf.clone();
+            self.colorize = !matches!(initial.mode, Mode::Composite | Mode::Iso);
         }
-        if initial.transfer_function.is_some()
-            && initial.mode != Mode::Composite
-            && initial.mode != Mode::Iso
-        {
-            self.colorize = true;
+        let (lo, hi) = (
+            self.volume.value_range.0 as f32,
+            self.volume.value_range.1 as f32,
+        );
+        if let Some(v) = initial.iso_value {
+            self.iso_value = v.clamp(lo, hi);
         }
-        self.iso_value = initial.iso_value.unwrap_or(0.5 * (lo + hi)).clamp(lo, hi);
-        // The X-ray integral's range from a small render at the start view.
-        let cam =
-            ViewCamera::new(volume.box_size(), &self.initial_view).camera(volume.box_size() * 0.5);
-        let xmax = voxray_cpu::CpuRenderer::new(&volume)
-            .line_integral_max(&RenderSettings::default(), &cam, 48, 48)
-            .unwrap_or(1.0)
-            .max(1e-6);
-        self.xray_range = (0.0, 1.5 * xmax);
-        self.window_sliders = [(0.0, SLIDER_MAX); 5];
-        self.window_sliders[0] = (0.0, (SLIDER_MAX / 1.5).round());
         if let Some((wlo, whi)) = initial.window {
             let i = mode_index(initial.mode);
             let (rlo, rhi) = self.mode_range(initial.mode);
@@ -284,18 +331,6 @@ impl ViewerApp {
             };
             self.window_sliders[i] = (to(wlo), to(whi));
         }
-        if let Some(g) = &mut self.gpu {
-            match g.upload(&volume) {
-                Ok(()) => self.gpu_error = None,
-                Err(e) => {
-                    self.gpu_error = Some(e.to_string());
-                    self.renderer = RendererKind::Cpu;
-                }
-            }
-        }
-        self.cam = ViewCamera::new(volume.box_size(), &self.initial_view);
-        self.spin = None;
-        self.touch();
     }
 
     /// The value range the Min/Max sliders span in `mode`.
@@ -383,8 +418,10 @@ impl ViewerApp {
         let (tx, rx) = mpsc::channel();
         let p = path.to_path_buf();
         let repaint = ctx.clone();
+        let view = self.initial_view;
+        let gpu = self.gpu.as_ref().map(|g| g.context());
         std::thread::spawn(move || {
-            let _ = tx.send(voxray_core::formats::load(&p));
+            let _ = tx.send(voxray_core::formats::load(&p).map(|v| Prepared::new(v, &view, gpu)));
             repaint.request_repaint();
         });
         if let Some(dir) = path.parent() {
@@ -404,11 +441,10 @@ impl ViewerApp {
     fn poll_loading(&mut self) {
         let Some(l) = &self.loading else { return };
         match l.rx.try_recv() {
-            Ok(Ok(v)) => {
+            Ok(Ok(p)) => {
                 self.loading = None;
-                self.message = Some(format!("opened {}", v.name));
-                let keep = self.settings.clone();
-                self.adopt_volume(Arc::new(v), &keep);
+                self.message = Some(format!("opened {}", p.volume.name));
+                self.adopt_volume(p);
             }
             Ok(Err(e)) => {
                 self.loading = None;
@@ -500,7 +536,7 @@ impl ViewerApp {
             .expect("a free name")
     }
 
-    fn menus(&mut self, ui: &mut egui::Ui, view_size: [u32; 2]) {
+    fn menus(&mut self, ui: &mut egui::Ui) {
         egui::MenuBar::new().ui(ui, |ui| {
             ui.menu_button("File", |ui| {
                 if ui.button("Open…").clicked() {
@@ -612,7 +648,6 @@ impl ViewerApp {
                     self.touch();
                 }
             });
-            let _ = view_size;
         });
     }
 
@@ -843,12 +878,12 @@ impl ViewerApp {
             size,
             full: !moving,
         };
-        let aspect_cam = self.camera();
+        let camera = key.camera;
         match self.renderer {
             RendererKind::Gpu => {
                 if self.shown.as_ref() != Some(&key) {
                     if let Some(g) = &mut self.gpu {
-                        match g.render(&self.volume, &settings, &aspect_cam, size) {
+                        match g.render(&self.volume, &settings, &camera, size) {
                             Ok(ms) => {
                                 self.frame_ms = ms;
                                 if !key.full {
@@ -909,7 +944,7 @@ impl ViewerApp {
                     }
                 }
                 if self.shown.as_ref() != Some(&key) {
-                    self.cpu.request(key, settings, aspect_cam, size);
+                    self.cpu.request(key, settings, camera, size);
                 }
                 if let Some(t) = &self.cpu_texture {
                     painter.image(
@@ -1091,7 +1126,7 @@ impl eframe::App for ViewerApp {
             self.open(p, &ui.ctx().clone());
         }
         let mut view_size = [512, 512];
-        egui::Panel::top("menu").show(ui, |ui| self.menus(ui, view_size));
+        egui::Panel::top("menu").show(ui, |ui| self.menus(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status(ui));
         egui::Panel::left("controls")
             .resizable(true)

@@ -46,10 +46,18 @@ impl GpuView {
         }
     }
 
-    pub fn upload(&mut self, volume: &Volume) -> Result<()> {
+    /// The context, for uploading a volume on another thread.
+    pub fn context(&self) -> &'static GpuContext {
+        self.ctx
+    }
+
+    /// The renderer of a volume uploaded with `context()`.
+    pub fn set_renderer(&mut self, r: GpuRenderer<'static>) {
+        self.renderer = Some(r);
+    }
+
+    pub fn clear_renderer(&mut self) {
         self.renderer = None;
-        self.renderer = Some(GpuRenderer::new(self.ctx, volume)?);
-        Ok(())
     }
 
     pub fn ready(&self) -> bool {

@@ -445,18 +445,36 @@ fn middle_drag_and_shift_drag_pan_and_the_wheel_zooms() {
     let Some(mut h) = harness() else { return };
     let r = view_rect(&h);
     let c0 = h.state().camera();
-    drag(&mut h, r.center(), r.center() + egui::vec2(50.0, 0.0), PointerButton::Middle, 5);
+    drag(
+        &mut h,
+        r.center(),
+        r.center() + egui::vec2(50.0, 0.0),
+        PointerButton::Middle,
+        5,
+    );
     let c1 = h.state().camera();
     assert_eq!(c1.forward, c0.forward, "panning does not turn");
-    assert!(c1.eye.sub_dot(c0.eye, c0.right) < -1.0, "dragging right moves the eye left");
+    assert!(
+        c1.eye.sub_dot(c0.eye, c0.right) < -1.0,
+        "dragging right moves the eye left"
+    );
     // Shift + left drag pans too.
     h.event(Event::ModifiersChanged(Modifiers::SHIFT));
-    drag(&mut h, r.center(), r.center() + egui::vec2(0.0, 40.0), PointerButton::Primary, 5);
+    drag(
+        &mut h,
+        r.center(),
+        r.center() + egui::vec2(0.0, 40.0),
+        PointerButton::Primary,
+        5,
+    );
     h.event(Event::ModifiersChanged(Modifiers::default()));
     h.step();
     let c2 = h.state().camera();
     assert_eq!(c2.forward, c1.forward, "shift-drag pans, it does not turn");
-    assert!(c2.eye.sub_dot(c1.eye, c1.up) > 1.0, "dragging down moves the eye up");
+    assert!(
+        c2.eye.sub_dot(c1.eye, c1.up) > 1.0,
+        "dragging down moves the eye up"
+    );
     // The wheel zooms.
     let hh = c2.half_height;
     pointer(&h, r.center());
@@ -470,4 +488,34 @@ fn middle_drag_and_shift_drag_pan_and_the_wheel_zooms() {
     });
     h.run_steps(20);
     assert!(h.state().camera().half_height < hh, "the wheel zooms in");
+}
+
+#[test]
+fn an_opened_file_replaces_the_volume_and_resets_the_sliders() {
+    let Some(mut h) = harness() else { return };
+    let dir = std::env::temp_dir().join(format!("voxray-viewer-open-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("sphere.nrrd");
+    let v = voxray_core::synth::sphere_distance([40, 30, 20], [1.0, 1.0, 2.0], 12.0);
+    voxray_core::formats::nrrd::write(&path, &v, true).unwrap();
+    let before = view_pixels(&mut h);
+    let ctx = h.ctx.clone();
+    h.state_mut().open(&path, &ctx);
+    for _ in 0..500 {
+        h.step();
+        if !h.state().is_loading() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    assert_eq!(h.state().volume().dims, [40, 30, 20]);
+    // The sliders start over on the new volume's range.
+    let (lo, hi) = (v.value_range.0 as f32, v.value_range.1 as f32);
+    click_menu(&mut h, "Volume rendering", "MIP");
+    assert_eq!(h.state().window(), (lo, hi));
+    assert_eq!(h.state().renderer(), RendererKind::Gpu, "uploaded to the GPU");
+    let after = view_pixels(&mut h);
+    assert!(mean_difference(&before, &after) > 1.0, "the new volume is drawn");
+    let _ = std::fs::remove_dir_all(&dir);
 }
