@@ -339,24 +339,13 @@ impl RenderArgs {
         }
     }
 
+    /// The orbit camera; `View::validate` checks the view's values.
     pub fn camera(&self, volume: &Volume, width: u32, height: u32) -> Result<Camera> {
-        if !(self.zoom.is_finite() && self.zoom > 0.0) {
-            return Err(Error::invalid(format!(
-                "--zoom must be above 0, got {}",
-                self.zoom
-            )));
-        }
-        if !(self.fov > 0.0 && self.fov < 180.0) {
-            return Err(Error::invalid(format!(
-                "--fov must be between 0 and 180 degrees, got {}",
-                self.fov
-            )));
-        }
-        Ok(Camera::orbit(
+        Camera::orbit(
             volume.box_size(),
             &self.view(),
             width as f32 / height as f32,
-        ))
+        )
     }
 
     pub fn install_threads(&self) -> Result<()> {

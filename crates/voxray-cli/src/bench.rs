@@ -109,21 +109,21 @@ pub fn scene_settings(mode: BenchMode) -> RenderSettings {
 
 /// The scene's first camera: from centre + (1.6, 0.9, 1.2)·n, view up +z,
 /// 30° perspective, moved along that line until the bounding sphere fits.
-pub fn scene_camera(volume: &Volume) -> (Camera, Vec3) {
+pub fn scene_camera(volume: &Volume) -> Result<(Camera, Vec3)> {
     let size = volume.box_size();
     let centre = size * 0.5;
     let n = volume.dims[0] as f32;
     let dir = Vec3::new(1.6 * n, 0.9 * n, 1.2 * n).normalize();
     let distance = Camera::fit_distance(size.length() * 0.5, 30.0, 1.0);
-    (
+    Ok((
         Camera::look_at(
             centre + dir * distance,
             centre,
             Vec3::new(0.0, 0.0, 1.0),
             30.0,
-        ),
+        )?,
         centre,
-    )
+    ))
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
@@ -133,7 +133,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let volume = if custom {
         args.volume.load()?
     } else {
-        voxray_core::synth::marschner_lobb(args.volume_size)
+        voxray_core::synth::marschner_lobb(args.volume_size)?
     };
     let prep_ms = t.elapsed().as_secs_f64() * 1e3;
     let (w, h) = if custom {
@@ -178,7 +178,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             let cam = args.render.camera(&volume, w, h)?;
             (s, cam, volume.box_size() * 0.5, cam.up)
         } else {
-            let (cam, focal) = scene_camera(&volume);
+            let (cam, focal) = scene_camera(&volume)?;
             (scene_settings(mode), cam, focal, Vec3::new(0.0, 0.0, 1.0))
         };
         let t0 = Instant::now();
@@ -190,7 +190,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                     GpuStage::Fragment => voxray_gpu::Stage::Fragment,
                 },
             ),
-            None => Renderer::Cpu(voxray_cpu::CpuRenderer::new(&volume)),
+            None => Renderer::Cpu(voxray_cpu::CpuRenderer::new(&volume)?),
         };
         let (first, _) = renderer.frame(&volume, &settings, &camera, w, h)?;
         let first_ms = t0.elapsed().as_secs_f64() * 1e3;

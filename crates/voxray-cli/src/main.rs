@@ -111,7 +111,7 @@ fn render_command(
         backend::Chosen::Gpu(ctx) => voxray_gpu::GpuRenderer::new(&ctx, &volume)?
             .render(&volume, &settings, &camera, w, h)?,
         backend::Chosen::Cpu => {
-            let renderer = voxray_cpu::CpuRenderer::new(&volume);
+            let renderer = voxray_cpu::CpuRenderer::new(&volume)?;
             let bar = progress::Progress::new("rendering", args.quiet);
             let out = renderer.render_with_progress(&settings, &camera, w, h, &|done, total| {
                 bar.update(done, total)

@@ -48,7 +48,7 @@ pub fn run(args: &StudyArgs) -> Result<()> {
     let mut view = r.view();
     // Check the cheap things before a slow load.
     r.camera(
-        &voxray_core::synth::constant([2, 2, 2], [1.0; 3], 0.0),
+        &voxray_core::synth::constant([2, 2, 2], [1.0; 3], 0.0)?,
         1,
         1,
     )?;

@@ -33,7 +33,7 @@ pub fn run(a: &ViewArgs) -> Result<()> {
     // --size is the view's size; the window adds the panels around it.
     let (w, h) = args::parse_size(&a.render.size)?;
     a.render.camera(
-        &voxray_core::synth::constant([2, 2, 2], [1.0; 3], 0.0),
+        &voxray_core::synth::constant([2, 2, 2], [1.0; 3], 0.0)?,
         w,
         h,
     )?;

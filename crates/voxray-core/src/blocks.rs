@@ -39,7 +39,9 @@ pub struct Blocks {
 }
 
 impl Blocks {
-    pub fn new(volume: &Volume) -> Blocks {
+    /// Errors for a volume no renderer can take (`settings::check_volume`).
+    pub fn new(volume: &Volume) -> crate::Result<Blocks> {
+        crate::settings::check_volume(volume)?;
         let dims = volume.dims;
         let count = dims.map(|d| (d.max(2) - 1).div_ceil(BLOCK));
         let exact = matches!(
@@ -67,12 +69,12 @@ impl Blocks {
             max.push(hi + m);
             zero.push(z);
         }
-        Blocks {
+        Ok(Blocks {
             count,
             min,
             max,
             zero,
-        }
+        })
     }
 
     /// The block holding index-space point `p`: its coordinates and linear index.

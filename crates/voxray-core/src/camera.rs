@@ -4,6 +4,7 @@
 //! the x–y plane as stored); azimuth turns about +y (90 looks from +x);
 //! elevation tilts toward +y (90 looks down from +y).
 
+use crate::error::{Error, Result};
 use crate::math::Vec3;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -22,6 +23,43 @@ pub struct View {
     pub projection: Projection,
     /// Vertical field of view in degrees (perspective).
     pub fov: f32,
+}
+
+impl View {
+    /// Every value finite and in range; errors name the option.
+    pub fn validate(&self) -> Result<()> {
+        for (what, v) in [("azimuth", self.azimuth), ("elevation", self.elevation)] {
+            if !(v.is_finite() && v.abs() <= 1e6) {
+                return Err(Error::invalid(format!(
+                    "{what} must be a number of degrees (at most ±1e6), got {v}"
+                )));
+            }
+        }
+        if !(self.zoom.is_finite() && (MIN_ZOOM..=MAX_ZOOM).contains(&self.zoom)) {
+            return Err(Error::invalid(format!(
+                "zoom must be a number from {MIN_ZOOM} to {MAX_ZOOM}, got {}",
+                self.zoom
+            )));
+        }
+        check_fov(self.fov)
+    }
+}
+
+/// The zoom range: from a speck to a thousandth of the volume.
+pub const MIN_ZOOM: f32 = 0.001;
+pub const MAX_ZOOM: f32 = 1000.0;
+
+fn check_fov(fov: f32) -> Result<()> {
+    if !(fov.is_finite() && (1.0..=179.0).contains(&fov)) {
+        return Err(Error::invalid(format!(
+            "field of view must be 1 to 179 degrees, got {fov}"
+        )));
+    }
+    Ok(())
+}
+
+fn finite(v: Vec3) -> bool {
+    v.x.is_finite() && v.y.is_finite() && v.z.is_finite()
 }
 
 impl Default for View {
@@ -59,8 +97,20 @@ impl Camera {
         radius / half.sin()
     }
 
-    /// The orbit camera for a box of physical `size` (from the origin).
-    pub fn orbit(size: Vec3, view: &View, aspect: f32) -> Camera {
+    /// The orbit camera for a box of physical `size` (from the origin) seen
+    /// in an image of width / height `aspect`.
+    pub fn orbit(size: Vec3, view: &View, aspect: f32) -> Result<Camera> {
+        view.validate()?;
+        if !(finite(size) && size.min_elem() >= 0.0 && size.max_elem() < 1e15) {
+            return Err(Error::invalid(format!(
+                "the box size must be finite and not negative, got {size:?}"
+            )));
+        }
+        if !(aspect.is_finite() && aspect > 0.0) {
+            return Err(Error::invalid(format!(
+                "the image's aspect ratio must be positive, got {aspect}"
+            )));
+        }
         let (az, el) = (view.azimuth.to_radians(), view.elevation.to_radians());
         let centre = size * 0.5;
         let radius = (size.length() * 0.5).max(1e-6);
@@ -75,28 +125,68 @@ impl Camera {
             Projection::Perspective => (view.fov.to_radians() * 0.5).tan() / zoom,
             Projection::Orthographic => radius / zoom / aspect.min(1.0),
         };
-        Camera {
+        let camera = Camera {
             eye: centre + back * distance,
             forward,
             right,
             up,
             projection: view.projection,
             half_height,
-        }
+        };
+        camera.validate()?;
+        Ok(camera)
     }
 
     /// A perspective camera at `eye` looking at `focal` with `view_up` (as VTK sets one).
-    pub fn look_at(eye: Vec3, focal: Vec3, view_up: Vec3, fov: f32) -> Camera {
+    /// Errors when a value is not finite, the eye is at the focal point or
+    /// the view up is parallel to the view direction.
+    pub fn look_at(eye: Vec3, focal: Vec3, view_up: Vec3, fov: f32) -> Result<Camera> {
+        check_fov(fov)?;
+        if !(finite(eye) && finite(focal) && finite(view_up)) {
+            return Err(Error::invalid(format!(
+                "camera eye, focal point and view up must be finite, got {eye:?}, {focal:?}, {view_up:?}"
+            )));
+        }
         let forward = (focal - eye).normalize();
         let right = forward.cross(view_up).normalize();
         let up = right.cross(forward);
-        Camera {
+        let camera = Camera {
             eye,
             forward,
             right,
             up,
             projection: Projection::Perspective,
             half_height: (fov.to_radians() * 0.5).tan(),
+        };
+        camera.validate().map_err(|_| {
+            Error::invalid(format!(
+                "cannot look from {eye:?} at {focal:?} with view up {view_up:?}: the eye is at the focal point or the view up is along the view"
+            ))
+        })?;
+        Ok(camera)
+    }
+
+    /// What the renderers rely on: finite values, an orthonormal basis (to
+    /// 1e-3) and a positive image-plane scale. A camera built field by field
+    /// is checked here before any ray is cast.
+    pub fn validate(&self) -> Result<()> {
+        let ok = finite(self.eye)
+            && self.eye.max_elem().abs().max(self.eye.min_elem().abs()) < 1e15
+            && [self.forward, self.right, self.up]
+                .iter()
+                .all(|v| finite(*v) && (v.length() - 1.0).abs() < 1e-3)
+            && self.forward.dot(self.right).abs() < 1e-3
+            && self.forward.dot(self.up).abs() < 1e-3
+            && self.right.dot(self.up).abs() < 1e-3
+            && self.half_height.is_finite()
+            && self.half_height > 0.0
+            && self.half_height < 1e15;
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::invalid(format!(
+                "the camera is not usable (values must be finite, the view directions orthonormal, the view height positive): {self:?}"
+            )))
         }
     }
 
@@ -141,7 +231,7 @@ pub fn count_samples(camera: &Camera, size: Vec3, dt: f32, width: u32, height: u
         for x in 0..width {
             let (o, d) = camera.ray(x, y, width, height);
             if let Some((t0, t1)) = crate::math::ray_box(o, d, Vec3::ZERO, size) {
-                n += crate::math::RaySegments::new(t0, t1, dt, 0.5).count as u64;
+                n += crate::math::RaySegments::new(t0, t1, dt, 0.5, u32::MAX).count as u64;
             }
         }
     }
@@ -159,7 +249,7 @@ mod tests {
     #[test]
     fn orbit_conventions() {
         let size = Vec3::new(10.0, 10.0, 10.0);
-        let c = Camera::orbit(size, &View::default(), 1.0);
+        let c = Camera::orbit(size, &View::default(), 1.0).unwrap();
         assert!(close(c.forward, Vec3::new(0.0, 0.0, -1.0)));
         assert!(close(c.up, Vec3::new(0.0, 1.0, 0.0)));
         assert!(close(c.right, Vec3::new(1.0, 0.0, 0.0)));
@@ -171,7 +261,8 @@ mod tests {
                 ..View::default()
             },
             1.0,
-        );
+        )
+        .unwrap();
         assert!(
             close(c.forward, Vec3::new(-1.0, 0.0, 0.0)),
             "azimuth 90 looks from +x"
@@ -183,7 +274,8 @@ mod tests {
                 ..View::default()
             },
             1.0,
-        );
+        )
+        .unwrap();
         assert!(
             close(c.forward, Vec3::new(0.0, -1.0, 0.0)),
             "elevation 90 looks down from +y"
@@ -194,7 +286,7 @@ mod tests {
     #[test]
     fn zoom_one_fits_the_bounding_sphere() {
         let size = Vec3::new(8.0, 6.0, 0.0);
-        let c = Camera::orbit(size, &View::default(), 1.0);
+        let c = Camera::orbit(size, &View::default(), 1.0).unwrap();
         // The top edge ray of the image is tangent to the sphere of radius 5.
         let (o, d) = c.ray(0, 0, 1, 100_000);
         let centre = size * 0.5;
@@ -212,7 +304,8 @@ mod tests {
                 ..View::default()
             },
             1.0,
-        );
+        )
+        .unwrap();
         let (o0, d0) = c.ray(0, 0, 2, 2);
         let (o1, _) = c.ray(1, 1, 2, 2);
         assert!(close(d0, Vec3::new(0.0, 0.0, -1.0)));

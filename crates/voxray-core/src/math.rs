@@ -151,9 +151,13 @@ pub struct RaySegments {
 }
 
 impl RaySegments {
-    pub fn new(t_entry: f32, t_exit: f32, dt: f32, offset: f32) -> Self {
+    /// At most `max_count` segments (`Resolved::max_samples`): a ray longer
+    /// than the box's diagonal can only come from rounding or a degenerate
+    /// camera, and is cut short rather than walked for ever.
+    pub fn new(t_entry: f32, t_exit: f32, dt: f32, offset: f32, max_count: u32) -> Self {
         let length = (t_exit - t_entry).max(0.0);
-        let count = ((length / dt).ceil() as u32).max(1);
+        // `as` saturates (NaN → 0), so the count is always in 1..=max_count.
+        let count = ((length / dt).ceil() as u32).clamp(1, max_count.max(1));
         let last = (length - (count - 1) as f32 * dt).clamp(0.0, dt);
         RaySegments {
             t_entry,
@@ -410,7 +414,7 @@ mod tests {
             (0.1, 1.0),
             (7.25, 5.0),
         ] {
-            let s = RaySegments::new(2.0, 2.0 + len, dt, 0.5);
+            let s = RaySegments::new(2.0, 2.0 + len, dt, 0.5, u32::MAX);
             let total: f32 = (0..s.count).map(|k| s.length(k)).sum();
             assert!((total - len).abs() < 1e-4, "len {len} dt {dt}: {total}");
             for k in 0..s.count {
@@ -422,7 +426,7 @@ mod tests {
 
     #[test]
     fn first_at_or_after_is_consistent() {
-        let s = RaySegments::new(1.0, 50.0, 0.5, 0.25);
+        let s = RaySegments::new(1.0, 50.0, 0.5, 0.25, u32::MAX);
         for target in [1.0f32, 3.3, 10.0, 49.9] {
             let k = s.first_at_or_after(target);
             assert!(s.t(k) >= target || k >= s.count);

@@ -3,6 +3,7 @@
 //! volume, the transfer function baked with alpha exponent and opacity
 //! correction), so each renderer applies the same rules.
 
+use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::math::Phong;
 use crate::tf::{self, TransferFunction};
@@ -151,6 +152,8 @@ pub struct Resolved {
     pub background: [f32; 3],
     pub jitter_seed: Option<u32>,
     pub empty_space_skipping: bool,
+    /// No ray takes more samples than this: the box diagonal over the step, plus 2.
+    pub max_samples: u32,
 }
 
 impl RenderSettings {
@@ -161,16 +164,13 @@ impl RenderSettings {
         }
     }
 
+    /// Validates the settings against `volume` and resolves them: the one
+    /// place where every setting is checked. Errors name the option and the value.
     pub fn resolve(&self, volume: &Volume) -> Result<Resolved> {
-        if volume.dims.iter().any(|&d| d < 2) {
+        check_volume(volume)?;
+        if !(self.step.is_finite() && (MIN_STEP..=MAX_STEP).contains(&self.step)) {
             return Err(Error::invalid(format!(
-                "{}: cannot render a volume of {}×{}×{} voxels: it needs at least 2 along each axis",
-                volume.name, volume.dims[0], volume.dims[1], volume.dims[2]
-            )));
-        }
-        if !(self.step.is_finite() && self.step > 0.0 && self.step <= 1000.0) {
-            return Err(Error::invalid(format!(
-                "step size must be above 0 (and at most 1000), got {}",
+                "step size must be a number from {MIN_STEP} to {MAX_STEP} voxels, got {}",
                 self.step
             )));
         }
@@ -186,9 +186,12 @@ impl RenderSettings {
         };
         check_range("window", self.window)?;
         check_range("clip range", self.clip_range)?;
-        if !(self.alpha_exponent.is_finite() && self.alpha_exponent > 0.0) {
+        if !(self.alpha_exponent.is_finite()
+            && self.alpha_exponent > 0.0
+            && self.alpha_exponent <= 1000.0)
+        {
             return Err(Error::invalid(format!(
-                "alpha exponent must be above 0, got {}",
+                "alpha exponent must be above 0 (and at most 1000), got {}",
                 self.alpha_exponent
             )));
         }
@@ -198,6 +201,54 @@ impl RenderSettings {
                 self.early_termination
             )));
         }
+        if let Some(iso) = self.iso_value {
+            if !iso.is_finite() {
+                return Err(Error::invalid(format!(
+                    "isovalue must be a finite number, got {iso}"
+                )));
+            }
+        }
+        let unit_color = |what: &str, c: [f32; 3]| -> Result<()> {
+            if c.iter().all(|v| (0.0..=1.0).contains(v)) {
+                Ok(())
+            } else {
+                Err(Error::invalid(format!(
+                    "{what} components must be in [0, 1], got {},{},{}",
+                    c[0], c[1], c[2]
+                )))
+            }
+        };
+        if let Some(c) = self.iso_color {
+            unit_color("iso colour", c)?;
+        }
+        unit_color("background", self.background)?;
+        let p = self.phong;
+        for (what, v, max) in [
+            ("ambient", p.ambient, 10.0),
+            ("diffuse", p.diffuse, 10.0),
+            ("specular", p.specular, 10.0),
+            ("shininess", p.shininess, 10_000.0),
+        ] {
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return Err(Error::invalid(format!(
+                    "{what} must be a number from 0 to {max}, got {v}"
+                )));
+            }
+        }
+        // The longest ray crosses the box's diagonal: a cap on the samples of
+        // every ray, which both renderers apply, so no input can make a walk
+        // unbounded (a NaN direction reads as an endless ray).
+        let dt = self.step as f64 * volume.unit_step();
+        let size = volume.physical_size();
+        let diagonal = (size[0] * size[0] + size[1] * size[1] + size[2] * size[2]).sqrt();
+        let max_samples = (diagonal / dt).ceil() + 2.0;
+        if max_samples > MAX_SAMPLES_PER_RAY as f64 {
+            return Err(Error::invalid(format!(
+                "step size {} is too small for {}: a ray could take {max_samples:.0} samples (at most {MAX_SAMPLES_PER_RAY})",
+                self.step, volume.name
+            )));
+        }
+        let max_samples = max_samples as u32;
         let (vmin, vmax) = (volume.value_range.0 as f32, volume.value_range.1 as f32);
         let window = match (self.window, self.mode) {
             (Some(w), _) => Some(w),
@@ -209,6 +260,12 @@ impl RenderSettings {
             .clone()
             .unwrap_or_else(|| tf::preset("grey").unwrap());
         let mut table = tf_used.bake();
+        if table.iter().flatten().any(|v| !(0.0..=1.0).contains(v)) {
+            return Err(Error::invalid(format!(
+                "transfer function '{}' has colours or opacities outside [0, 1] (or not numbers)",
+                tf_used.name
+            )));
+        }
         if self.mode == Mode::Composite {
             for e in table.iter_mut() {
                 let a = e[3].powf(self.alpha_exponent);
@@ -247,8 +304,70 @@ impl RenderSettings {
             background: self.background,
             jitter_seed: self.jitter.map(crate::math::fold_seed),
             empty_space_skipping: self.empty_space_skipping,
+            max_samples,
         })
     }
+
+    /// `resolve` for one frame: the settings, the camera and the image size,
+    /// all checked. What every renderer calls before it casts a ray.
+    pub fn resolve_frame(
+        &self,
+        volume: &Volume,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<Resolved> {
+        check_image_size(width, height)?;
+        camera.validate()?;
+        self.resolve(volume)
+    }
+}
+
+/// The smallest step size, in voxels: finer steps change no picture.
+pub const MIN_STEP: f32 = 0.01;
+/// The largest step size, in voxels.
+pub const MAX_STEP: f32 = 1000.0;
+/// No ray takes more samples than this, whatever the volume and step.
+pub const MAX_SAMPLES_PER_RAY: u32 = 1 << 24;
+/// The largest image side, in pixels.
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+
+/// An image is 1×1 to `MAX_IMAGE_SIDE`×`MAX_IMAGE_SIDE` pixels.
+pub fn check_image_size(width: u32, height: u32) -> Result<()> {
+    if width == 0 || height == 0 || width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
+        return Err(Error::invalid(format!(
+            "image size must be between 1x1 and {MAX_IMAGE_SIDE}x{MAX_IMAGE_SIDE}, got {width}x{height}"
+        )));
+    }
+    Ok(())
+}
+
+/// What the renderers rely on of a volume whose fields anyone may set: at
+/// least 2 and at most `MAX_AXIS` voxels per axis, exactly as many values as
+/// the dimensions say, and a finite, positive spacing.
+pub fn check_volume(volume: &Volume) -> Result<()> {
+    let d = volume.dims;
+    if d.iter().any(|&n| n < 2) {
+        return Err(Error::invalid(format!(
+            "{}: cannot render a volume of {}×{}×{} voxels: it needs at least 2 along each axis",
+            volume.name, d[0], d[1], d[2]
+        )));
+    }
+    crate::volume::check_dims(&volume.name, d)?;
+    if d[0] * d[1] * d[2] != volume.data.len() {
+        return Err(Error::invalid(format!(
+            "{}: {}×{}×{} voxels, but the data holds {} values",
+            volume.name,
+            d[0],
+            d[1],
+            d[2],
+            volume.data.len()
+        )));
+    }
+    if let Some(p) = crate::volume::spacing_problem(volume.spacing) {
+        return Err(Error::invalid(format!("{}: {p}", volume.name)));
+    }
+    Ok(())
 }
 
 impl Resolved {

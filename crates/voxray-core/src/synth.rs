@@ -1,10 +1,11 @@
 //! Volumes made from formulas: the exact test scenes (constant box, sphere,
 //! ramp, slab) and the Marschner–Lobb benchmark volume.
 
+use crate::error::{Error, Result};
 use crate::volume::{Volume, VoxelData};
 
 /// Every voxel `value`.
-pub fn constant(dims: [usize; 3], spacing: [f64; 3], value: f32) -> Volume {
+pub fn constant(dims: [usize; 3], spacing: [f64; 3], value: f32) -> Result<Volume> {
     Volume::from_f32("constant", dims, spacing, |_, _, _| value)
 }
 
@@ -12,7 +13,8 @@ pub fn constant(dims: [usize; 3], spacing: [f64; 3], value: f32) -> Volume {
 /// in physical units. The isosurface at 0 is the sphere; trilinear
 /// interpolation of a distance field is nearly exact, so tests can check the
 /// silhouette to a fraction of a voxel.
-pub fn sphere_distance(dims: [usize; 3], spacing: [f64; 3], radius: f32) -> Volume {
+pub fn sphere_distance(dims: [usize; 3], spacing: [f64; 3], radius: f32) -> Result<Volume> {
+    crate::volume::check_dims("sphere", dims)?;
     let c = [0, 1, 2].map(|a| (dims[a] - 1) as f64 * spacing[a] * 0.5);
     Volume::from_f32("sphere", dims, spacing, |i, j, k| {
         let p = [
@@ -25,7 +27,7 @@ pub fn sphere_distance(dims: [usize; 3], spacing: [f64; 3], radius: f32) -> Volu
 }
 
 /// A linear ramp along `axis`: the voxel index along that axis times `slope`, plus `offset`.
-pub fn ramp(dims: [usize; 3], axis: usize, slope: f32, offset: f32) -> Volume {
+pub fn ramp(dims: [usize; 3], axis: usize, slope: f32, offset: f32) -> Result<Volume> {
     Volume::from_f32("ramp", dims, [1.0; 3], |i, j, k| {
         [i, j, k][axis] as f32 * slope + offset
     })
@@ -34,7 +36,13 @@ pub fn ramp(dims: [usize; 3], axis: usize, slope: f32, offset: f32) -> Volume {
 /// The Marschner–Lobb test signal (fM = 6, α = 0.25) on [−1, 1]³ as uint8,
 /// value = round(255·ρ), x fastest: byte for byte the volume of
 /// `shared/bench/peers/volgen.py` (same linspace, same round-half-even).
-pub fn marschner_lobb(n: usize) -> Volume {
+/// `n` is the edge in voxels: 2 to 2048 (an 8 GiB volume).
+pub fn marschner_lobb(n: usize) -> Result<Volume> {
+    if !(2..=2048).contains(&n) {
+        return Err(Error::invalid(format!(
+            "the Marschner–Lobb volume's edge must be 2 to 2048 voxels, got {n}"
+        )));
+    }
     let (fm, alpha) = (6.0f64, 0.25f64);
     let step = 2.0 / (n as f64 - 1.0);
     let coord = |i: usize| {

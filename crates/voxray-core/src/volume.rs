@@ -1,5 +1,6 @@
 //! The volume: a regular grid of scalar samples in data units.
 
+use crate::error::{Error, Result};
 use crate::math::Vec3;
 
 /// The scalar types voxray reads, named as NRRD names them.
@@ -219,6 +220,34 @@ impl VoxelData {
     }
 }
 
+/// The longest axis a volume may have: positions along a ray are f32, which
+/// keep a quarter-voxel resolution up to 2^21 (and cell indices stay far from
+/// i32's limit). Readers refuse longer axes with an error naming them.
+pub const MAX_AXIS: usize = 1 << 21;
+
+/// Where the voxels sit in the patient's (or the scanner's) space: LPS
+/// coordinates (x to the patient's left, y to posterior, z to superior), as
+/// ITK, DICOM and 3D Slicer use them. Voxel (i, j, k) sits at
+/// `origin + i·sx·directions[0] + j·sy·directions[1] + k·sz·directions[2]`.
+/// Rendering happens in the box frame (voxel (i, j, k) at (i·sx, j·sy, k·sz));
+/// the orientation places the camera (`--view anterior`, ...) and is kept by
+/// `voxray convert`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Orientation {
+    pub origin: [f64; 3],
+    /// Unit vector of each index axis (i, j, k) in LPS.
+    pub directions: [[f64; 3]; 3],
+}
+
+impl Default for Orientation {
+    fn default() -> Self {
+        Orientation {
+            origin: [0.0; 3],
+            directions: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        }
+    }
+}
+
 /// A scalar volume on a regular grid.
 ///
 /// Voxel (i, j, k) sits at the point (i·sx, j·sy, k·sz): the volume's box
@@ -233,37 +262,80 @@ pub struct Volume {
     pub data: VoxelData,
     /// Smallest and largest finite voxel value, in data units.
     pub value_range: (f64, f64),
+    /// Where the volume sits in patient space; None when the file does not say.
+    pub orientation: Option<Orientation>,
+    /// What the reader has to say beside the voxels (other DICOM series,
+    /// the level read from a pyramid, ...), as `voxray info` lists it.
+    pub notes: Vec<(String, String)>,
 }
 
 impl Volume {
-    /// Builds a volume; panics only on a programming error (voxel count not
-    /// matching `dims`), which the readers rule out before they call this.
+    /// Builds a volume, checking what every renderer relies on: each axis has
+    /// 1 to `MAX_AXIS` voxels, the voxel count matches `dims` (computed
+    /// without overflow), and the spacing is finite and positive.
     pub fn new(
         name: impl Into<String>,
         dims: [usize; 3],
         spacing: [f64; 3],
         data: VoxelData,
-    ) -> Volume {
-        assert_eq!(
-            dims[0] * dims[1] * dims[2],
-            data.len(),
-            "voxel count must match dims"
-        );
+    ) -> Result<Volume> {
+        let name = name.into();
+        check_dims(&name, dims)?;
+        let count = dims[0] * dims[1] * dims[2]; // cannot overflow: each ≤ 2^21 on a 64-bit target
+        if count != data.len() {
+            return Err(Error::invalid(format!(
+                "{name}: {}×{}×{} voxels need {count} values, got {}",
+                dims[0],
+                dims[1],
+                dims[2],
+                data.len()
+            )));
+        }
+        if let Some(p) = spacing_problem(spacing) {
+            return Err(Error::invalid(format!("{name}: {p}")));
+        }
         let value_range = data.range();
-        Volume {
-            name: name.into(),
+        Ok(Volume {
+            name,
             dims,
             spacing,
             data,
             value_range,
+            orientation: None,
+            notes: Vec::new(),
+        })
+    }
+    /// The same volume placed in patient space.
+    pub fn with_orientation(mut self, orientation: Orientation) -> Result<Volume> {
+        let o = orientation;
+        if !o
+            .origin
+            .iter()
+            .chain(o.directions.iter().flatten())
+            .all(|v| v.is_finite())
+        {
+            return Err(Error::invalid(format!(
+                "{}: the orientation has a non-finite origin or direction: {o:?}",
+                self.name
+            )));
         }
+        let len = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        if o.directions.iter().any(|d| (len(*d) - 1.0).abs() > 1e-3) {
+            return Err(Error::invalid(format!(
+                "{}: direction cosines must be unit vectors, got {:?}",
+                self.name, o.directions
+            )));
+        }
+        self.orientation = Some(o);
+        Ok(self)
     }
     pub fn from_f32(
         name: &str,
         dims: [usize; 3],
         spacing: [f64; 3],
         f: impl Fn(usize, usize, usize) -> f32,
-    ) -> Volume {
+    ) -> Result<Volume> {
+        check_dims(name, dims)?;
         let mut v = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
         for k in 0..dims[2] {
             for j in 0..dims[1] {
@@ -322,5 +394,41 @@ impl Volume {
             }
         });
         h
+    }
+}
+
+/// What is wrong with `dims`, if anything: each axis holds 1 to `MAX_AXIS` voxels.
+pub fn dims_problem(dims: [usize; 3]) -> Option<String> {
+    (0..3)
+        .find(|&a| dims[a] == 0 || dims[a] > MAX_AXIS)
+        .map(|a| {
+            format!(
+                "{}×{}×{} voxels: the {} axis must hold 1 to {MAX_AXIS} voxels",
+                dims[0],
+                dims[1],
+                dims[2],
+                ["x", "y", "z"][a]
+            )
+        })
+}
+
+/// What is wrong with `spacing`, if anything: finite and positive along each axis.
+pub fn spacing_problem(spacing: [f64; 3]) -> Option<String> {
+    (0..3)
+        .find(|&a| !(spacing[a].is_finite() && spacing[a] > 0.0 && spacing[a] < 1e12))
+        .map(|a| {
+            format!(
+                "spacing along {} must be a positive number, got {}",
+                ["x", "y", "z"][a],
+                spacing[a]
+            )
+        })
+}
+
+/// `dims_problem` as an error naming the volume.
+pub fn check_dims(name: &str, dims: [usize; 3]) -> Result<()> {
+    match dims_problem(dims) {
+        Some(p) => Err(Error::invalid(format!("{name}: {p}"))),
+        None => Ok(()),
     }
 }

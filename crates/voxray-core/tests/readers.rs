@@ -657,7 +657,7 @@ fn write_round_trip_gzip_and_raw() {
     let dir = TempDir::new("write");
     for ty in ScalarType::ALL {
         let (data, _, _) = typed_values(ty);
-        let vol = Volume::new("orig", [2, 2, 2], [0.5, 1.25, 3.0], data);
+        let vol = Volume::new("orig", [2, 2, 2], [0.5, 1.25, 3.0], data).unwrap();
         for gz in [false, true] {
             let p = dir.path(&format!(
                 "rt_{}_{}.nrrd",
@@ -678,7 +678,8 @@ fn write_round_trip_gzip_and_raw() {
         [17, 9, 5],
         [0.1, 1.0 / 3.0, 2.4933155080213902],
         |i, j, k| (i as f32).sin() * 100.0 + j as f32 - k as f32 * 0.5,
-    );
+    )
+    .unwrap();
     for gz in [false, true] {
         let p = dir.path(&format!("f_{gz}.nrrd"));
         nrrd::write(&p, &vol, gz).unwrap();
@@ -1011,15 +1012,24 @@ fn one_two_and_four_dimensional_headers() {
         ),
     );
     assert_eq!(load_ok(&p).dims, [5, 1, 1]);
-    // NaN spacing means "unknown": 1.
+    // NaN spacing means "unknown": 1 on an axis of one voxel, where it
+    // changes nothing; an error on a longer axis, whose picture depends on it.
     let p = dir.write(
         "nan.nrrd",
         &nrrd_file(
-            "type: uint8\ndimension: 3\nsizes: 1 1 2\nspacings: nan 2 NaN\nencoding: raw",
+            "type: uint8\ndimension: 3\nsizes: 1 1 2\nspacings: nan NaN 2\nencoding: raw",
             &[0, 0],
         ),
     );
-    assert_eq!(load_ok(&p).spacing, [1.0, 2.0, 1.0]);
+    assert_eq!(load_ok(&p).spacing, [1.0, 1.0, 2.0]);
+    let p = dir.write(
+        "nan2.nrrd",
+        &nrrd_file(
+            "type: uint8\ndimension: 3\nsizes: 2 2 2\nspacings: 1 nan -3\nencoding: raw",
+            &[0; 8],
+        ),
+    );
+    expect_load_err(&p, "'nan' for an axis of 2 voxels");
     // Vector data (a leading axis longer than 1) is not a scalar volume.
     let p = dir.write(
         "vec.nrrd",

@@ -19,7 +19,7 @@ fn marschner_lobb_matches_volgen_py() {
             "6ac41283e567b7b798015ab5a14454a13ba965bfc8f954e00c0787b548b9aa66",
         ),
     ] {
-        let v = voxray_core::synth::marschner_lobb(n);
+        let v = voxray_core::synth::marschner_lobb(n).unwrap();
         let hash = Sha256::digest(v.data.to_le_bytes());
         let hex: String = hash.iter().map(|b| format!("{b:02x}")).collect();
         assert_eq!(hex, expected, "Marschner–Lobb {n}³ differs from volgen.py");

@@ -50,11 +50,13 @@ pub struct CpuRenderer<'a> {
 }
 
 impl<'a> CpuRenderer<'a> {
-    pub fn new(volume: &'a Volume) -> Self {
-        CpuRenderer {
+    /// Errors for a volume the renderers cannot take (fewer than 2 voxels
+    /// along an axis, dimensions that do not match the data, a bad spacing).
+    pub fn new(volume: &'a Volume) -> Result<Self> {
+        Ok(CpuRenderer {
             volume,
-            blocks: Blocks::new(volume),
-        }
+            blocks: Blocks::new(volume)?,
+        })
     }
 
     pub fn render(
@@ -112,18 +114,13 @@ impl<'a> CpuRenderer<'a> {
         progress: &(dyn Fn(usize, usize) + Sync),
         finish: bool,
     ) -> Result<Rendered> {
-        if width == 0 || height == 0 {
-            return Err(voxray_core::Error::invalid(format!(
-                "image size must be positive, got {width}×{height}"
-            )));
-        }
-        let r = settings.resolve(self.volume)?;
+        let r = settings.resolve_frame(self.volume, camera, width, height)?;
         let dims = self.volume.dims;
         with_voxels!(&self.volume.data, v => {
             if r.linear {
-                Ok(self.run(&Grid::<_, true>::new(v, dims), &r, camera, width, height, progress, finish))
+                Ok(self.run(&Grid::<_, true>::new(v, dims)?, &r, camera, width, height, progress, finish))
             } else {
-                Ok(self.run(&Grid::<_, false>::new(v, dims), &r, camera, width, height, progress, finish))
+                Ok(self.run(&Grid::<_, false>::new(v, dims)?, &r, camera, width, height, progress, finish))
             }
         })
     }
@@ -192,7 +189,7 @@ pub fn render(
     width: u32,
     height: u32,
 ) -> Result<Rendered> {
-    CpuRenderer::new(volume).render(settings, camera, width, height)
+    CpuRenderer::new(volume)?.render(settings, camera, width, height)
 }
 
 /// Everything a ray needs, fixed for the frame.
@@ -244,7 +241,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         let Some((t0, t1)) = ray_box(o, d, Vec3::ZERO, self.box_size) else {
             return self.r.background_pixel();
         };
-        let seg = RaySegments::new(t0, t1, self.r.step * self.unit, offset);
+        let seg = RaySegments::new(t0, t1, self.r.step * self.unit, offset, self.r.max_samples);
         stats.rays += 1;
         stats.samples += seg.count as u64;
         let ray = IndexRay::new(
@@ -507,9 +504,12 @@ impl<'a, S: Sampler> RayContext<'a, S> {
 fn lookup(table: &[[f32; 4]; 256], x: f32) -> [f32; 4] {
     debug_assert!((0.0..=255.0).contains(&x));
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: x in [0, 255] (the window map clamps it), so i ≤ 254 and i + 1 ≤ 255.
+    // SAFETY: x is clamped to [0, 255] first, so the conversion is defined, i ≤ 254 and i + 1 ≤ 255.
     unsafe {
         use std::arch::x86_64::*;
+        // Clamped again (NaN → 0) so no input can make the conversion undefined.
+        let x = if x > 0.0 { x } else { 0.0 };
+        let x = if x < 255.0 { x } else { 255.0 };
         let i = x.to_int_unchecked::<i32>().min(254);
         let f = _mm_set1_ps(x - i as f32);
         let p = table.as_ptr().add(i as usize) as *const f32;

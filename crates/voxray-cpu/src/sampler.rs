@@ -1,6 +1,7 @@
 //! Reading the volume at a point given in voxel-index coordinates (voxel
 //! (i, j, k) at (i, j, k)), nearest or trilinear, clamped to the grid.
 
+use voxray_core::volume::MAX_AXIS;
 use voxray_core::{Scalar, Vec3};
 
 #[cfg(target_arch = "x86_64")]
@@ -92,14 +93,29 @@ pub struct Grid<'a, T, const LINEAR: bool> {
     /// Largest lower cell corner per axis (dims − 2). i32, so that the
     /// fraction's int-to-float conversion is one instruction (usize's is not).
     max_cell: [i32; 3],
+    /// The same as indices, for the integer clamp of the SSE path.
+    max_cell_u: [usize; 3],
 }
 
 impl<'a, T: CellLoad, const LINEAR: bool> Grid<'a, T, LINEAR> {
-    /// `dims` must be at least 2 along each axis and match `data` (the
-    /// renderer checks both before it builds a grid).
-    pub fn new(data: &'a [T], dims: [usize; 3]) -> Self {
-        assert!(dims.iter().all(|&d| d >= 2) && data.len() == dims[0] * dims[1] * dims[2]);
-        Grid {
+    /// Errors unless `dims` are 2 to `MAX_AXIS` along each axis and their
+    /// product (checked) is `data`'s length: what makes every load in bounds.
+    pub fn new(data: &'a [T], dims: [usize; 3]) -> voxray_core::Result<Self> {
+        let count = dims[0]
+            .checked_mul(dims[1])
+            .and_then(|n| n.checked_mul(dims[2]));
+        if dims.iter().any(|&d| !(2..=MAX_AXIS).contains(&d)) || count != Some(data.len()) {
+            return Err(voxray_core::Error::invalid(format!(
+                "cannot sample {}×{}×{} voxels from {} values: each axis needs 2 to {MAX_AXIS} voxels and the counts must match",
+                dims[0],
+                dims[1],
+                dims[2],
+                data.len()
+            )));
+        }
+        // Every index below fits i32 (dims ≤ 2^21 per axis), and n − 1.5 is
+        // exact in f32 for such n.
+        Ok(Grid {
             data,
             dims,
             sy: dims[0],
@@ -125,7 +141,8 @@ impl<'a, T: CellLoad, const LINEAR: bool> Grid<'a, T, LINEAR> {
                     dims[0] as f32 - 1.5,
                 )
             },
-        }
+            max_cell_u: dims.map(|d| d - 2),
+        })
     }
 
     #[inline(always)]
@@ -281,9 +298,14 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
             let c = _mm_min_ps(_mm_max_ps(pv, _mm_setzero_ps()), self.max_v);
             let corner = _mm_cvttps_epi32(_mm_min_ps(c, self.limit_v));
             let f = _mm_sub_ps(c, _mm_cvtepi32_ps(corner));
-            let ix = _mm_cvtsi128_si32(corner) as usize;
-            let iy = _mm_cvtsi128_si32(_mm_shuffle_epi32(corner, 0x55)) as usize;
-            let iz = _mm_cvtsi128_si32(_mm_shuffle_epi32(corner, 0xAA)) as usize;
+            // The corner is in range by the float clamp above; clamping the
+            // integers too makes every load in bounds whatever the float
+            // rounding (the loads' safety does not rest on it).
+            let ix = (_mm_cvtsi128_si32(corner) as u32 as usize).min(self.max_cell_u[0]);
+            let iy = (_mm_cvtsi128_si32(_mm_shuffle_epi32(corner, 0x55)) as u32 as usize)
+                .min(self.max_cell_u[1]);
+            let iz = (_mm_cvtsi128_si32(_mm_shuffle_epi32(corner, 0xAA)) as u32 as usize)
+                .min(self.max_cell_u[2]);
             let b = ix + iy * self.sy + iz * self.sz;
             self.cell_sse(
                 b,
@@ -393,11 +415,13 @@ pub fn clamp(v: f32, hi: f32) -> f32 {
     }
 }
 
-/// floor of a value already clamped to [0, 2^24]: one conversion instruction.
+/// floor of `v` clamped to [0, 2^24] (NaN → 0): a max, a min and one
+/// conversion instruction. Callers pass clamped coordinates, for which the
+/// extra clamp changes nothing; it makes the conversion defined for any input.
 #[inline(always)]
 pub fn floor_i32(v: f32) -> i32 {
-    debug_assert!((0.0..=16_777_216.0).contains(&v));
-    // SAFETY: callers pass values clamped to [0, dims], finite and far below i32::MAX.
+    let v = clamp(v, 16_777_216.0);
+    // SAFETY: v is finite and in [0, 2^24] here, so the conversion is defined.
     unsafe { v.to_int_unchecked::<i32>() }
 }
 
@@ -431,7 +455,7 @@ mod tests {
         fn check<T: CellLoad>(make: impl Fn(usize) -> T) {
             let dims = [7, 5, 6];
             let v: Vec<T> = (0..7 * 5 * 6).map(|i| make(i)).collect();
-            let g: Grid<T, true> = Grid::new(&v, dims);
+            let g: Grid<T, true> = Grid::new(&v, dims).unwrap();
             let mut s = 12345u32;
             for _ in 0..20000 {
                 let mut r = || {
@@ -461,11 +485,11 @@ mod tests {
             }
         }
         check(|i| (i * 37 % 256) as u8);
-        check(|i| (i * 37 % 256) as i8 - 100);
+        check(|i| ((i * 37 % 256) as i8).wrapping_sub(100));
         check(|i| (i * 4099 % 65536) as u16);
-        check(|i| (i * 4099 % 65536) as i16 - 30000);
+        check(|i| ((i * 4099 % 65536) as i16).wrapping_sub(30000));
         check(|i| (i * 40999) as u32);
-        check(|i| (i * 40999) as i32 - 1_000_000);
+        check(|i| ((i * 40999) as i32).wrapping_sub(1_000_000));
         check(|i| (i as f32 * 0.37).sin() * 1000.0);
         check(|i| (i as f64 * 0.37).cos() * 1e6);
     }
@@ -483,7 +507,7 @@ mod tests {
                 }
             }
         }
-        let g: Grid<f32, true> = Grid::new(&v, dims);
+        let g: Grid<f32, true> = Grid::new(&v, dims).unwrap();
         let inv = Vec3::new(1.0, 0.5, 0.25);
         for p in [
             Vec3::new(2.3, 3.7, 4.1),
@@ -513,13 +537,84 @@ mod tests {
                 }
             }
         }
-        let g: Grid<f32, true> = Grid::new(&v, dims);
+        let g: Grid<f32, true> = Grid::new(&v, dims).unwrap();
         let p = Vec3::new(1.25, 2.5, 3.75);
         assert!((g.sample(p) - (1.25 + 25.0 + 375.0)).abs() < 1e-3);
         // Clamped outside, exact at the far corner.
         assert_eq!(g.sample(Vec3::new(9.0, 9.0, 9.0)), 2.0 + 30.0 + 400.0);
         assert_eq!(g.sample(Vec3::new(-1.0, -1.0, -1.0)), 0.0);
-        let n: Grid<f32, false> = Grid::new(&v, dims);
+        let n: Grid<f32, false> = Grid::new(&v, dims).unwrap();
         assert_eq!(n.sample(Vec3::new(1.49, 2.5, 3.2)), 1.0 + 30.0 + 300.0);
+    }
+
+    /// Any input, NaN and infinities included, converts without undefined
+    /// behaviour (Miri or a debug build would flag `to_int_unchecked` misuse).
+    #[test]
+    fn floor_is_defined_for_every_input() {
+        for (v, want) in [
+            (f32::NAN, 0),
+            (f32::INFINITY, 16_777_216),
+            (f32::NEG_INFINITY, 0),
+            (-1e30, 0),
+            (1e30, 16_777_216),
+            (2.7, 2),
+            (-0.5, 0),
+        ] {
+            assert_eq!(floor_i32(v), want, "{v}");
+        }
+        assert_eq!(floor_index(f32::NAN), 0);
+    }
+
+    #[test]
+    fn grids_that_would_read_out_of_bounds_are_refused() {
+        let v = vec![0u8; 8];
+        assert!(Grid::<u8, true>::new(&v, [2, 2, 2]).is_ok());
+        assert!(
+            Grid::<u8, true>::new(&v, [2, 2, 3]).is_err(),
+            "too few values"
+        );
+        assert!(
+            Grid::<u8, true>::new(&v, [8, 1, 1]).is_err(),
+            "an axis of 1"
+        );
+        assert!(
+            Grid::<u8, true>::new(&v, [usize::MAX, 2, 2]).is_err(),
+            "overflowing product"
+        );
+        let big = vec![0u8; (MAX_AXIS + 1) * 4];
+        assert!(
+            Grid::<u8, true>::new(&big, [MAX_AXIS + 1, 2, 2]).is_err(),
+            "axis too long"
+        );
+    }
+
+    /// The longest axis voxels allow: samples at and past the far end stay in
+    /// the buffer and agree with the scalar definition (an f32 clamp alone
+    /// rounded n − 1.5 up to n − 1 past 2^23 and read one value too far).
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_longest_axis_samples_in_bounds() {
+        let n = MAX_AXIS;
+        let v: Vec<u8> = (0..n * 4).map(|i| (i % 251) as u8).collect();
+        let g: Grid<u8, true> = Grid::new(&v, [n, 2, 2]).unwrap();
+        let far = (n - 1) as f32;
+        for x in [
+            far,
+            far - 0.25,
+            far - 0.5,
+            far - 1.0,
+            far + 10.0,
+            f32::INFINITY,
+            f32::NAN,
+        ] {
+            for p in [Vec3::new(x, 0.5, 0.5), Vec3::new(x, 1.0, 1.0)] {
+                assert_eq!(
+                    g.sample_sse(p).to_bits(),
+                    g.sample_scalar(p).to_bits(),
+                    "{p:?}"
+                );
+            }
+        }
+        assert_eq!(g.sample(Vec3::new(far, 1.0, 1.0)), v[n * 4 - 1] as f32);
     }
 }

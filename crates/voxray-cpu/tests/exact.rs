@@ -15,7 +15,7 @@ fn ortho(volume: &Volume, azimuth: f32, elevation: f32) -> Camera {
         projection: Projection::Orthographic,
         ..View::default()
     };
-    Camera::orbit(volume.box_size(), &view, 1.0)
+    Camera::orbit(volume.box_size(), &view, 1.0).unwrap()
 }
 
 fn hits(img: &Image) -> impl Iterator<Item = (u32, u32, [f32; 4])> + '_ {
@@ -37,7 +37,7 @@ fn flat_tf(rgb: [f32; 3], alpha: f32) -> TransferFunction {
 fn xray_of_a_constant_box_is_its_length() {
     // Box 10 × 20 × 30 (spacing 1), value 2: along z every ray crosses 30
     // voxel units, so the line integral is 60; along x it is 20.
-    let v = synth::constant([11, 21, 31], [1.0; 3], 2.0);
+    let v = synth::constant([11, 21, 31], [1.0; 3], 2.0).unwrap();
     for step in STEPS {
         for (az, integral) in [(0.0, 60.0), (90.0, 20.0)] {
             let s = RenderSettings {
@@ -64,7 +64,7 @@ fn xray_of_a_constant_box_is_its_length() {
 #[test]
 fn xray_step_is_in_units_of_the_smallest_spacing() {
     // Spacing 1,1,3: the box is 30 long in z, i.e. 30 unit steps of 1.
-    let v = synth::constant([11, 11, 11], [1.0, 1.0, 3.0], 2.0);
+    let v = synth::constant([11, 11, 11], [1.0, 1.0, 3.0], 2.0).unwrap();
     for step in [0.3, 1.0, 4.0] {
         let s = RenderSettings {
             mode: Mode::Xray,
@@ -81,7 +81,7 @@ fn xray_step_is_in_units_of_the_smallest_spacing() {
 
 #[test]
 fn xray_default_window_is_zero_to_the_image_maximum() {
-    let v = synth::constant([11, 21, 31], [1.0; 3], 2.0);
+    let v = synth::constant([11, 21, 31], [1.0; 3], 2.0).unwrap();
     let s = RenderSettings {
         mode: Mode::Xray,
         ..Default::default()
@@ -95,6 +95,7 @@ fn plateau() -> Volume {
     Volume::from_f32("plateau", [21, 9, 31], [1.0; 3], |i, _, k| {
         i as f32 + if (10..=20).contains(&k) { 50.0 } else { 0.0 }
     })
+    .unwrap()
 }
 
 #[test]
@@ -179,7 +180,7 @@ fn slab_settings(step: f32, correction: bool) -> RenderSettings {
 
 /// Opacity of the centre pixel of a constant slab 30 voxels thick, seen along z.
 fn slab_opacity(s: &RenderSettings) -> f32 {
-    let v = synth::constant([11, 11, 31], [1.0; 3], 0.5);
+    let v = synth::constant([11, 11, 31], [1.0; 3], 0.5).unwrap();
     render(&v, s, &ortho(&v, 0.0, 0.0), 16, 16)
         .unwrap()
         .image
@@ -229,7 +230,7 @@ fn alpha_exponent_and_early_termination() {
 #[test]
 fn composite_colour_over_background() {
     // A slab of opacity A in colour c over background b shows A·c + (1 − A)·b.
-    let v = synth::constant([11, 11, 31], [1.0; 3], 0.5);
+    let v = synth::constant([11, 11, 31], [1.0; 3], 0.5).unwrap();
     let mut s = slab_settings(0.5, true);
     s.transfer_function = Some(flat_tf([1.0, 0.0, 0.0], 0.05));
     s.background = [0.0, 0.0, 1.0];
@@ -309,7 +310,7 @@ fn check_sphere(v: &Volume, cam: &Camera, size: u32, radius: f32, what: &str) {
 
 #[test]
 fn isosurface_of_a_sphere_has_the_right_silhouette_and_shading() {
-    let v = synth::sphere_distance([41, 41, 41], [1.0; 3], 15.0);
+    let v = synth::sphere_distance([41, 41, 41], [1.0; 3], 15.0).unwrap();
     check_sphere(&v, &ortho(&v, 0.0, 0.0), 64, 15.0, "ortho");
     check_sphere(&v, &ortho(&v, 35.0, 20.0), 64, 15.0, "ortho oblique");
     let persp = Camera::orbit(
@@ -319,14 +320,15 @@ fn isosurface_of_a_sphere_has_the_right_silhouette_and_shading() {
             ..View::default()
         },
         1.0,
-    );
+    )
+    .unwrap();
     check_sphere(&v, &persp, 64, 15.0, "perspective");
 }
 
 #[test]
 fn anisotropic_sphere_renders_round() {
     // 41 × 41 × 15 voxels of spacing 1, 1, 3: a box 40 × 40 × 42 holding a round sphere.
-    let v = synth::sphere_distance([41, 41, 15], [1.0, 1.0, 3.0], 15.0);
+    let v = synth::sphere_distance([41, 41, 15], [1.0, 1.0, 3.0], 15.0).unwrap();
     for az in [0.0, 90.0] {
         check_sphere(&v, &ortho(&v, az, 0.0), 64, 15.0, "anisotropic");
         let img = render(&v, &iso_settings(0.5), &ortho(&v, az, 0.0), 64, 64)
@@ -347,7 +349,7 @@ fn anisotropic_sphere_renders_round() {
 fn nearest_and_linear_differ_as_they_should() {
     // Two voxels along x: 0 and 1. Linear sampling gives a ramp across the
     // image; nearest gives two flat halves.
-    let v = Volume::from_f32("tiny", [2, 2, 2], [1.0; 3], |i, _, _| i as f32);
+    let v = Volume::from_f32("tiny", [2, 2, 2], [1.0; 3], |i, _, _| i as f32).unwrap();
     let cam = ortho(&v, 0.0, 0.0);
     for step in [0.3, 1.0, 2.5] {
         let row = |interp| {
@@ -386,12 +388,12 @@ fn nearest_and_linear_differ_as_they_should() {
 
 #[test]
 fn rays_that_miss_show_the_background() {
-    let v = synth::constant([5, 5, 5], [1.0; 3], 1.0);
+    let v = synth::constant([5, 5, 5], [1.0; 3], 1.0).unwrap();
     let view = View {
         zoom: 0.25,
         ..View::default()
     };
-    let cam = Camera::orbit(v.box_size(), &view, 1.0);
+    let cam = Camera::orbit(v.box_size(), &view, 1.0).unwrap();
     for mode in Mode::ALL {
         let s = RenderSettings {
             mode,
@@ -405,7 +407,7 @@ fn rays_that_miss_show_the_background() {
 
 #[test]
 fn settings_errors_are_reported_not_panicked() {
-    let v = synth::constant([5, 5, 5], [1.0; 3], 1.0);
+    let v = synth::constant([5, 5, 5], [1.0; 3], 1.0).unwrap();
     let cam = ortho(&v, 0.0, 0.0);
     for s in [
         RenderSettings {
@@ -431,7 +433,7 @@ fn settings_errors_are_reported_not_panicked() {
     ] {
         assert!(render(&v, &s, &cam, 8, 8).is_err(), "{s:?}");
     }
-    let flat = synth::constant([5, 5, 1], [1.0; 3], 1.0);
+    let flat = synth::constant([5, 5, 1], [1.0; 3], 1.0).unwrap();
     let e = render(&flat, &RenderSettings::default(), &cam, 8, 8)
         .err()
         .unwrap();
@@ -448,7 +450,8 @@ fn orbit_camera_shows_x_right_and_y_up() {
         } else {
             0.0
         }
-    });
+    })
+    .unwrap();
     let s = RenderSettings {
         mode: Mode::Mip,
         window: Some((0.0, 1.0)),
@@ -474,7 +477,8 @@ fn same_image_whatever_the_thread_count_and_with_the_same_seed() {
             ..View::default()
         },
         1.0,
-    );
+    )
+    .unwrap();
     let s = RenderSettings {
         window: Some((40.0, 255.0)),
         jitter: Some(7),
@@ -532,8 +536,8 @@ fn same_image_whatever_the_thread_count_and_with_the_same_seed() {
 #[test]
 fn empty_space_skipping_does_not_change_the_image() {
     let lobster = voxray_core::sample::lobster();
-    let ml = synth::marschner_lobb(48);
-    let sphere = synth::sphere_distance([30, 30, 30], [1.0, 1.0, 1.5], 10.0);
+    let ml = synth::marschner_lobb(48).unwrap();
+    let sphere = synth::sphere_distance([30, 30, 30], [1.0, 1.0, 1.5], 10.0).unwrap();
     for (v, window, iso) in [
         (&lobster, (40.0, 255.0), 60.0),
         (&ml, (128.0, 255.0), 128.0),
@@ -548,7 +552,8 @@ fn empty_space_skipping_does_not_change_the_image() {
                     ..View::default()
                 },
                 1.0,
-            );
+            )
+            .unwrap();
             for mode in Mode::ALL {
                 for interpolation in [Interpolation::Linear, Interpolation::Nearest] {
                     let s = RenderSettings {
@@ -593,7 +598,7 @@ fn mip_and_minip_walk_from_the_end_that_holds_the_extremum() {
     // Values grow with y, the orbit's up axis: a ray from above or below
     // meets the largest values at one end. Starting there, the blocks after
     // the first are skipped, whichever way the ray points; the same image.
-    let v = synth::ramp([40, 64, 40], 1, 4.0, 0.0);
+    let v = synth::ramp([40, 64, 40], 1, 4.0, 0.0).unwrap();
     for (az, el) in [(0.0, 89.0), (0.0, -89.0), (30.0, 45.0)] {
         let cam = ortho(&v, az, el);
         for mode in [Mode::Mip, Mode::Minip] {

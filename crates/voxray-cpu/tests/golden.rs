@@ -114,10 +114,10 @@ fn scenes() -> Vec<(&'static str, RenderSettings, View)> {
 #[test]
 fn lobster_golden_images() {
     let v = voxray_core::sample::lobster();
-    let renderer = voxray_cpu::CpuRenderer::new(&v);
+    let renderer = voxray_cpu::CpuRenderer::new(&v).unwrap();
     let mut failures = Vec::new();
     for (name, settings, view) in scenes() {
-        let cam = Camera::orbit(v.box_size(), &view, 1.0);
+        let cam = Camera::orbit(v.box_size(), &view, 1.0).unwrap();
         let img = renderer.render(&settings, &cam, SIZE, SIZE).unwrap().image;
         match check_golden(
             &img,
@@ -148,7 +148,7 @@ fn a_failing_comparison_writes_rendered_expected_and_diff_images() {
     }
     let v = voxray_core::sample::lobster();
     let (name, settings, view) = scenes().remove(1);
-    let cam = Camera::orbit(v.box_size(), &view, 1.0);
+    let cam = Camera::orbit(v.box_size(), &view, 1.0).unwrap();
     let mut img = voxray_cpu::render(&v, &settings, &cam, SIZE, SIZE)
         .unwrap()
         .image;

@@ -416,6 +416,7 @@ impl<'c> GpuRenderer<'c> {
     /// Uploads the volume once. A volume past the device's 3-D texture size
     /// gets an error saying both sizes.
     pub fn new(ctx: &'c GpuContext, volume: &Volume) -> Result<Self> {
+        voxray_core::settings::check_volume(volume)?;
         let max = ctx.limits.max_texture_dimension_3d as usize;
         let [x, y, z] = volume.dims;
         if volume.dims.iter().any(|&d| d > max) {
@@ -503,7 +504,7 @@ impl<'c> GpuRenderer<'c> {
             },
             texture_view,
             value_scale,
-            blocks: voxray_core::blocks::Blocks::new(volume),
+            blocks: voxray_core::blocks::Blocks::new(volume)?,
         })
     }
 
@@ -645,7 +646,7 @@ impl<'c> GpuRenderer<'c> {
                 target.format()
             )));
         }
-        let r = settings.resolve(volume)?;
+        let r = settings.resolve_frame(volume, camera, width, height)?;
         if r.mode == Mode::Xray && r.window.is_none() {
             return Err(Error::invalid(
                 "an X-ray frame drawn into a texture needs an explicit window",
@@ -704,13 +705,8 @@ impl<'c> GpuRenderer<'c> {
         width: u32,
         height: u32,
     ) -> Result<Image> {
-        if width == 0 || height == 0 {
-            return Err(Error::invalid(format!(
-                "image size must be positive, got {width}×{height}"
-            )));
-        }
         self.check_volume(volume)?;
-        let r = settings.resolve(volume)?;
+        let r = settings.resolve_frame(volume, camera, width, height)?;
         let stage = if self.ctx.fragment_ok {
             stage
         } else {

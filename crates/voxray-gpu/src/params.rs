@@ -38,7 +38,8 @@ pub struct Params {
     pub skip: u32,
     pub value_scale: f32,
     pub blocks: [u32; 3],
-    pub _pad1: u32,
+    /// Resolved::max_samples: no ray takes more.
+    pub max_samples: u32,
 }
 
 pub const FLAG_SHADE: u32 = 1;
@@ -105,7 +106,7 @@ impl Params {
             skip: r.empty_space_skipping as u32,
             value_scale: 1.0,
             blocks: [0; 3],
-            _pad1: 0,
+            max_samples: r.max_samples,
         }
     }
 }
@@ -161,7 +162,7 @@ mod tests {
             ("skip", offset_of!(Params, skip)),
             ("value_scale", offset_of!(Params, value_scale)),
             ("blocks", offset_of!(Params, blocks)),
-            ("_pad1", offset_of!(Params, _pad1)),
+            ("max_samples", offset_of!(Params, max_samples)),
         ];
         assert_eq!(members.len(), rust.len(), "member count");
         for (m, (name, offset)) in members.iter().zip(rust) {

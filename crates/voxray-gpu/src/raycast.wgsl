@@ -33,7 +33,7 @@ struct Params {
     skip: u32,              // 1: jump over blocks that cannot change the pixel
     value_scale: f32,       // texel × this = data value (255 for 8-bit unorm)
     blocks: vec3<u32>,      // blocks per axis (voxray_core::blocks, BLOCK cells each)
-    _pad1: u32,
+    max_samples: u32,       // Resolved::max_samples: no ray takes more
 };
 
 const BLOCK: f32 = 8.0;
@@ -115,7 +115,9 @@ struct Segments {
 
 fn segments(t_entry: f32, t_exit: f32, dt: f32, offset: f32) -> Segments {
     let length = max(t_exit - t_entry, 0.0);
-    let count = max(u32(ceil(length / dt)), 1u);
+    // RaySegments::new: at most max_samples (the box diagonal over the step),
+    // so every loop over a ray's samples is bounded whatever the camera.
+    let count = clamp(u32(ceil(length / dt)), 1u, max(P.max_samples, 1u));
     let last = clamp(length - f32(count - 1u) * dt, 0.0, dt);
     return Segments(t_entry, dt, count, last, offset);
 }

@@ -78,6 +78,7 @@ fn float_volume() -> Volume {
         300.0 * b(0.4, 0.5, 0.5, 0.04) + 200.0 * b(0.7, 0.3, 0.6, 0.02)
             - 50.0 * b(0.2, 0.8, 0.3, 0.05)
     })
+    .unwrap()
 }
 
 #[test]
@@ -92,7 +93,7 @@ fn every_mode_and_interpolation_matches_the_cpu() {
     let mut failures = Vec::new();
     for v in &volumes {
         let gpu = GpuRenderer::new(ctx, v).unwrap();
-        let cpu = voxray_cpu::CpuRenderer::new(v);
+        let cpu = voxray_cpu::CpuRenderer::new(v).unwrap();
         let (lo, hi) = (v.value_range.0 as f32, v.value_range.1 as f32);
         let window = Some((lo + 0.15 * (hi - lo), hi));
         let iso = lo + 0.3 * (hi - lo);
@@ -109,7 +110,8 @@ fn every_mode_and_interpolation_matches_the_cpu() {
                     ..View::default()
                 },
                 1.0,
-            );
+            )
+            .unwrap();
             for mode in Mode::ALL {
                 for interpolation in [Interpolation::Nearest, Interpolation::Linear] {
                     for shade in [false, true] {
@@ -166,7 +168,7 @@ fn every_mode_and_interpolation_matches_the_cpu() {
 fn exact_scenes_on_the_gpu() {
     let Some(ctx) = context() else { return };
     // X-ray of a constant box is its length, for several steps.
-    let v = synth::constant([11, 21, 31], [1.0; 3], 2.0);
+    let v = synth::constant([11, 21, 31], [1.0; 3], 2.0).unwrap();
     let gpu = GpuRenderer::new(ctx, &v).unwrap();
     let cam = Camera::orbit(
         v.box_size(),
@@ -175,7 +177,8 @@ fn exact_scenes_on_the_gpu() {
             ..View::default()
         },
         1.0,
-    );
+    )
+    .unwrap();
     for step in [0.1, 0.5, 1.0, 2.0, 5.0] {
         let s = RenderSettings {
             mode: Mode::Xray,
@@ -191,7 +194,7 @@ fn exact_scenes_on_the_gpu() {
         }
     }
     // The opacity of a constant slab does not depend on the step.
-    let v = synth::constant([11, 11, 31], [1.0; 3], 0.5);
+    let v = synth::constant([11, 11, 31], [1.0; 3], 0.5).unwrap();
     let gpu = GpuRenderer::new(ctx, &v).unwrap();
     let flat = TransferFunction {
         name: "flat".into(),
@@ -214,7 +217,7 @@ fn exact_scenes_on_the_gpu() {
         assert!((a - expected).abs() < 1e-3, "step {step}: {a}");
     }
     // An isosurface sphere: the silhouette, anisotropic spacing included.
-    let v = synth::sphere_distance([41, 41, 15], [1.0, 1.0, 3.0], 15.0);
+    let v = synth::sphere_distance([41, 41, 15], [1.0, 1.0, 3.0], 15.0).unwrap();
     let gpu = GpuRenderer::new(ctx, &v).unwrap();
     let s = RenderSettings {
         mode: Mode::Iso,
@@ -230,7 +233,8 @@ fn exact_scenes_on_the_gpu() {
                 ..View::default()
             },
             1.0,
-        );
+        )
+        .unwrap();
         let img = gpu.render(&v, &s, &cam, 64, 64).unwrap();
         let centre = v.box_size() * 0.5;
         for y in 0..64 {
@@ -266,7 +270,7 @@ fn gl_backend_matches_the_cpu() {
     eprintln!("GL adapter: {}", ctx.describe());
     let v = voxray_core::sample::lobster();
     let gpu = GpuRenderer::new(&ctx, &v).unwrap();
-    let cpu = voxray_cpu::CpuRenderer::new(&v);
+    let cpu = voxray_cpu::CpuRenderer::new(&v).unwrap();
     let cam = Camera::orbit(
         v.box_size(),
         &View {
@@ -275,7 +279,8 @@ fn gl_backend_matches_the_cpu() {
             ..View::default()
         },
         1.0,
-    );
+    )
+    .unwrap();
     for mode in Mode::ALL {
         for interpolation in [Interpolation::Nearest, Interpolation::Linear] {
             let s = RenderSettings {
@@ -311,7 +316,8 @@ fn volume_past_the_texture_limit_is_a_clear_error() {
         [max + 1, 2, 2],
         [1.0; 3],
         voxray_core::VoxelData::U8(vec![0; (max + 1) * 4]),
-    );
+    )
+    .unwrap();
     let err = GpuRenderer::new(ctx, &v)
         .err()
         .expect("too wide for a 3-D texture")
@@ -338,7 +344,8 @@ fn fragment_stage_matches_compute() {
             ..View::default()
         },
         1.0,
-    );
+    )
+    .unwrap();
     for mode in Mode::ALL {
         let s = RenderSettings {
             mode,
@@ -366,9 +373,9 @@ fn mip_walked_from_either_end_matches_the_cpu() {
     let Some(ctx) = context() else { return };
     // Values grow with y (the orbit's up axis): from above the largest values
     // are met first, from below last, when the GPU walks back from the exit.
-    let v = synth::ramp([40, 64, 40], 1, 4.0, 0.0);
+    let v = synth::ramp([40, 64, 40], 1, 4.0, 0.0).unwrap();
     let gpu = GpuRenderer::new(ctx, &v).unwrap();
-    let cpu = voxray_cpu::CpuRenderer::new(&v);
+    let cpu = voxray_cpu::CpuRenderer::new(&v).unwrap();
     for (az, el) in [(0.0, 89.0), (0.0, -89.0), (30.0, 45.0), (200.0, -30.0)] {
         let cam = Camera::orbit(
             v.box_size(),
@@ -378,7 +385,8 @@ fn mip_walked_from_either_end_matches_the_cpu() {
                 ..View::default()
             },
             1.0,
-        );
+        )
+        .unwrap();
         for mode in [Mode::Mip, Mode::Minip] {
             for skip in [true, false] {
                 let s = RenderSettings {
@@ -461,7 +469,8 @@ fn display_texture_holds_the_bytes_of_the_read_back_frame() {
             ..View::default()
         },
         w as f32 / h as f32,
-    );
+    )
+    .unwrap();
     for mode in Mode::ALL {
         let s = RenderSettings {
             mode,

@@ -236,11 +236,12 @@ impl RenderPreset {
                     centre,
                     voxray_core::Vec3::new(u[0], u[1], u[2]),
                     view.fov,
-                );
-                c.half_height /= view.zoom.max(1e-6);
+                )?;
+                view.validate()?;
+                c.half_height /= view.zoom;
                 c
             }
-            _ => voxray_core::Camera::orbit(size, &view, 1.0),
+            _ => voxray_core::Camera::orbit(size, &view, 1.0)?,
         })
     }
 }
@@ -393,7 +394,7 @@ pub fn render_volume(
     let images = out.join("images");
     let tfs = out.join("tf");
     std::fs::create_dir_all(&images).map_err(|e| Error::io(&images, e))?;
-    let renderer = voxray_cpu::CpuRenderer::new(volume);
+    let renderer = voxray_cpu::CpuRenderer::new(volume)?;
     let mut shots = Vec::new();
     for p in &renders {
         let (settings, _) = p.settings(&volume.name)?;

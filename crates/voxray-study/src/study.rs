@@ -448,16 +448,17 @@ pub fn run(
     let images = out.join("images");
     std::fs::create_dir_all(&images).map_err(|e| Error::io(&images, e))?;
     let renderers = Renderers {
-        cpu: voxray_cpu::CpuRenderer::new(volume),
+        cpu: voxray_cpu::CpuRenderer::new(volume)?,
         gpu: gpu
             .map(|ctx| voxray_gpu::GpuRenderer::new(ctx, volume))
             .transpose()?,
     };
     let (settings, series) = config.grid(gpu.is_some());
     let n = config.native;
-    let camera = config
-        .camera
-        .unwrap_or_else(|| Camera::orbit(volume.box_size(), &config.view, 1.0));
+    let camera = match config.camera {
+        Some(c) => c,
+        None => Camera::orbit(volume.box_size(), &config.view, 1.0)?,
+    };
     let total = 1 + settings.len() * (config.warmup.max(1) + config.frames);
     let mut done = 0;
 

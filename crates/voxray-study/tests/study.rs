@@ -43,7 +43,7 @@ fn quick_config() -> Config {
 
 #[test]
 fn quick_study_on_a_small_volume() {
-    let volume = voxray_core::synth::marschner_lobb(40);
+    let volume = voxray_core::synth::marschner_lobb(40).unwrap();
     let out = temp_dir("quick");
     let config = quick_config();
     let ctx = gpu();
@@ -234,7 +234,7 @@ fn gallery_renders_the_sample_and_the_shared_volumes() {
     let lobster = voxray_core::sample::lobster();
     let mut shots = gallery::render_volume(&lobster, "--sample", &presets, &out, 32).unwrap();
     // A volume without a preset gets automatic renders.
-    let ml = voxray_core::synth::marschner_lobb(24);
+    let ml = voxray_core::synth::marschner_lobb(24).unwrap();
     shots.extend(gallery::render_volume(&ml, "ml.nrrd", &presets, &out, 32).unwrap());
     assert!(shots.iter().any(|s| !s.preset));
     match voxray_core::shared_data_dir() {

@@ -83,7 +83,7 @@ impl Prepared {
         // The X-ray integral's range from a small render at the start view.
         let cam = ViewCamera::new(volume.box_size(), view).camera(volume.box_size() * 0.5);
         let xray_max = voxray_cpu::CpuRenderer::new(&volume)
-            .line_integral_max(&RenderSettings::default(), &cam, 48, 48)
+            .and_then(|r| r.line_integral_max(&RenderSettings::default(), &cam, 48, 48))
             .unwrap_or(1.0)
             .max(1e-6);
         Prepared {
@@ -421,7 +421,13 @@ impl ViewerApp {
         let view = self.initial_view;
         let gpu = self.gpu.as_ref().map(|g| g.context());
         std::thread::spawn(move || {
-            let _ = tx.send(voxray_core::formats::load(&p).map(|v| Prepared::new(v, &view, gpu)));
+            // A volume no renderer can take (a 2-D image, say) is refused
+            // here, so the current one stays.
+            let loaded = voxray_core::formats::load(&p).and_then(|v| {
+                voxray_core::settings::check_volume(&v)?;
+                Ok(Prepared::new(v, &view, gpu))
+            });
+            let _ = tx.send(loaded);
             repaint.request_repaint();
         });
         if let Some(dir) = path.parent() {

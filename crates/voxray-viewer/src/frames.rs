@@ -185,9 +185,12 @@ impl CpuWorker {
             let renderer = voxray_cpu::CpuRenderer::new(&volume);
             for job in jobs {
                 let start = Instant::now();
-                let result = renderer
-                    .render(&job.settings, &job.camera, job.size[0], job.size[1])
-                    .map(|r| r.image);
+                let result = match &renderer {
+                    Ok(renderer) => renderer
+                        .render(&job.settings, &job.camera, job.size[0], job.size[1])
+                        .map(|r| r.image),
+                    Err(e) => Err(voxray_core::Error::invalid(e.to_string())),
+                };
                 let ms = start.elapsed().as_secs_f32() * 1e3;
                 if done
                     .send(Done {

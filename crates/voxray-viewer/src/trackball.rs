@@ -47,12 +47,25 @@ pub struct ViewCamera {
 }
 
 impl ViewCamera {
+    /// The start view was checked by the caller (`View::validate`); one that
+    /// does not validate falls back to the default view.
     pub fn new(box_size: Vec3, view: &View) -> Self {
-        let base = Camera::orbit(box_size, &View { zoom: 1.0, ..*view }, 1.0);
+        let base = Camera::orbit(box_size, &View { zoom: 1.0, ..*view }, 1.0)
+            .or_else(|_| Camera::orbit(box_size, &View::default(), 1.0))
+            .unwrap_or(Camera {
+                eye: Vec3::new(0.0, 0.0, 10.0),
+                forward: Vec3::new(0.0, 0.0, -1.0),
+                right: Vec3::new(1.0, 0.0, 0.0),
+                up: Vec3::new(0.0, 1.0, 0.0),
+                projection: voxray_core::Projection::Perspective,
+                half_height: 0.27,
+            });
         ViewCamera {
             base,
             focal: box_size * 0.5,
-            zoom: view.zoom.max(1e-3),
+            zoom: view
+                .zoom
+                .clamp(voxray_core::camera::MIN_ZOOM, voxray_core::camera::MAX_ZOOM),
         }
     }
 

@@ -496,7 +496,7 @@ fn an_opened_file_replaces_the_volume_and_resets_the_sliders() {
     let dir = std::env::temp_dir().join(format!("voxray-viewer-open-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("sphere.nrrd");
-    let v = voxray_core::synth::sphere_distance([40, 30, 20], [1.0, 1.0, 2.0], 12.0);
+    let v = voxray_core::synth::sphere_distance([40, 30, 20], [1.0, 1.0, 2.0], 12.0).unwrap();
     voxray_core::formats::nrrd::write(&path, &v, true).unwrap();
     let before = view_pixels(&mut h);
     let ctx = h.ctx.clone();
@@ -514,8 +514,15 @@ fn an_opened_file_replaces_the_volume_and_resets_the_sliders() {
     let (lo, hi) = (v.value_range.0 as f32, v.value_range.1 as f32);
     click_menu(&mut h, "Volume rendering", "MIP");
     assert_eq!(h.state().window(), (lo, hi));
-    assert_eq!(h.state().renderer(), RendererKind::Gpu, "uploaded to the GPU");
+    assert_eq!(
+        h.state().renderer(),
+        RendererKind::Gpu,
+        "uploaded to the GPU"
+    );
     let after = view_pixels(&mut h);
-    assert!(mean_difference(&before, &after) > 1.0, "the new volume is drawn");
+    assert!(
+        mean_difference(&before, &after) > 1.0,
+        "the new volume is drawn"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

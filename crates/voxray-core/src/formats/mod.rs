@@ -84,5 +84,35 @@ pub(crate) fn checked_sizes(
     if bytes > isize::MAX as u64 {
         return Err(overflow());
     }
+    if let Some(&d) = dims.iter().find(|&&d| d > crate::volume::MAX_AXIS as u64) {
+        return Err(Error::file(
+            path,
+            format!(
+                "sizes {} × {} × {}: an axis of {d} voxels is longer than voxray handles ({})",
+                dims[0],
+                dims[1],
+                dims[2],
+                crate::volume::MAX_AXIS
+            ),
+        ));
+    }
     Ok((count as usize, bytes as usize))
+}
+
+/// Opens a file to read voxels from: a regular file (not a folder, a device
+/// such as `/dev/zero`, a pipe or a socket, whose length says nothing about
+/// what reading it would give). Returns it with its length.
+pub(crate) fn open_regular(path: &Path) -> Result<(std::fs::File, u64)> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if meta.is_dir() {
+        return Err(Error::file(path, "is a folder, not a data file"));
+    }
+    if !meta.is_file() {
+        return Err(Error::file(
+            path,
+            "is not a regular file (a device, pipe or socket): voxray reads volumes from files only",
+        ));
+    }
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    Ok((file, meta.len()))
 }

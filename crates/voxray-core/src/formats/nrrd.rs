@@ -4,7 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::volume::{ScalarType, Volume, VoxelData};
-use std::io::Read;
+use std::io::{BufRead, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 /// Deflate cannot expand its input by more than about 1032:1, so a gzip
@@ -33,50 +33,82 @@ pub struct Header {
     byte_skip: i64,
     /// Offset of the data in the header's own file (attached data).
     data_offset: usize,
+    /// The volume's name: the header file's stem.
+    name: String,
 }
 
 pub fn read(path: impl AsRef<Path>) -> Result<Volume> {
     let path = path.as_ref();
-    // Check the magic on a few bytes before reading a file that may be huge and not NRRD at all.
-    let mut magic = [0u8; 8];
-    let n = std::fs::File::open(path)
-        .and_then(|mut f| f.read(&mut magic))
+    let (mut file, len) = super::open_regular(path)?;
+    // Only the header is read here (at most 1 MiB): the data is read once its
+    // size has been checked against the header.
+    let mut head = Vec::new();
+    (&mut file)
+        .take(MAX_HEADER_BYTES as u64 + 2)
+        .read_to_end(&mut head)
         .map_err(|e| Error::io(path, e))?;
-    if !magic[..n].starts_with(b"NRRD") {
+    if !head.starts_with(b"NRRD") {
         return Err(Error::file(
             path,
             "not a NRRD file (it does not start with the NRRD000x magic)",
         ));
     }
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    from_bytes(path, bytes)
+    let header = parse_header_prefix(path, &head, head.len() as u64 == len)?;
+    drop(head);
+    match &header.data_file {
+        None => {
+            file.seek(SeekFrom::Start(header.data_offset as u64))
+                .map_err(|e| Error::io(path, e))?;
+            let remaining = len.saturating_sub(header.data_offset as u64);
+            read_data(path, &header, file, remaining)
+        }
+        Some(p) => {
+            let (data, len) = super::open_regular(p)
+                .map_err(|e| Error::file(path, format!("its data file: {e}")))?;
+            read_data(p, &header, data, len)
+        }
+    }
 }
 
 /// Reads a NRRD whose header file's bytes are already in memory; `path`
 /// names it in errors and locates a detached data file.
 pub fn from_bytes(path: &Path, bytes: Vec<u8>) -> Result<Volume> {
     let header = parse_header(path, &bytes)?;
-    let (data_path, file_bytes, start) = match &header.data_file {
-        None => (path.to_path_buf(), bytes, header.data_offset),
+    match &header.data_file {
+        None => {
+            let remaining = bytes.len().saturating_sub(header.data_offset) as u64;
+            let mut cursor = std::io::Cursor::new(bytes);
+            cursor.set_position(header.data_offset as u64);
+            read_data(path, &header, cursor, remaining)
+        }
         Some(p) => {
             drop(bytes);
-            let b = std::fs::read(p).map_err(|e| Error::io(p, e))?;
-            (p.clone(), b, 0)
+            let (data, len) = super::open_regular(p)
+                .map_err(|e| Error::file(path, format!("its data file: {e}")))?;
+            read_data(p, &header, data, len)
         }
-    };
-    let data = skip_lines(&data_path, &file_bytes[start..], header.line_skip)?;
-    let voxels = decode(&data_path, &header, data)?;
+    }
+}
+
+/// The data after the header: `len` bytes from `source`'s position, of which
+/// only what the header declares is read (and for gzip, decompressed).
+fn read_data<R: Read>(data_path: &Path, header: &Header, source: R, len: u64) -> Result<Volume> {
+    let mut source = std::io::BufReader::new(source.take(len));
+    let skipped = skip_lines(data_path, &mut source, header.line_skip)?;
+    let voxels = decode(data_path, header, source, len - skipped)?;
     let [x, y, z] = header.dims.map(|d| d as usize);
-    Ok(Volume::new(
-        super::volume_name(path),
-        [x, y, z],
-        header.spacing,
-        voxels,
-    ))
+    Volume::new(header.name.clone(), [x, y, z], header.spacing, voxels)
+        .map_err(|e| Error::file(data_path, e.to_string()))
 }
 
 /// Parses the header at the start of `bytes` (the whole header file).
 pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
+    parse_header_prefix(path, bytes, true)
+}
+
+/// Parses the header at the start of `bytes`, which hold the whole file when
+/// `whole`, else only its first bytes (a detached header then must end within them).
+fn parse_header_prefix(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
     let err = |m: String| Error::file(path, m);
     // The header ends at the first empty line (attached data follows) or at
     // the end of a detached header file.
@@ -190,7 +222,20 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
             let v: f64 = vals[s]
                 .parse()
                 .map_err(|_| err(format!("spacings '{text}': '{}' is not a number", vals[s])))?;
-            spacing[a] = if v.is_nan() { 1.0 } else { v.abs() };
+            // NaN means "unknown": harmless on an axis of one voxel, but the
+            // picture of a longer axis depends on it.
+            if v.is_nan() && dims[a] == 1 {
+                continue;
+            }
+            // A negative spacing is legal NRRD (the axis runs the other way);
+            // its length is the spacing.
+            if !(v.is_finite() && v != 0.0) {
+                return Err(err(format!(
+                    "spacings '{text}': '{}' for an axis of {} voxels: spacing must be positive and finite (NRRD's nan means unknown; write the real spacing)",
+                    vals[s], dims[a]
+                )));
+            }
+            spacing[a] = v.abs();
         }
     } else if let Some(text) = field(&["space directions"]) {
         let dirs = parse_space_directions(text)
@@ -281,6 +326,11 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
             })
         }
     };
+    if !whole && data_offset.is_none() {
+        return Err(err(
+            "header is longer than 1 MiB without an empty line ending it".into(),
+        ));
+    }
     if data_file.is_none() && data_offset.is_none() {
         return Err(err(
             "header has no 'data file' and no empty line before attached data (file truncated?)"
@@ -298,6 +348,7 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
         line_skip: line_skip as usize,
         byte_skip,
         data_offset: data_offset.unwrap_or(bytes.len()),
+        name: super::volume_name(path),
     })
 }
 
@@ -324,64 +375,80 @@ fn parse_space_directions(text: &str) -> Option<Vec<Option<Vec<f64>>>> {
     Some(out)
 }
 
-fn skip_lines<'a>(path: &Path, data: &'a [u8], lines: usize) -> Result<&'a [u8]> {
-    let mut pos = 0;
+/// Skips `lines` lines of `data`; returns the bytes skipped.
+fn skip_lines<R: BufRead>(path: &Path, data: &mut R, lines: usize) -> Result<u64> {
+    let mut skipped = 0u64;
+    let mut line = Vec::new();
     for n in 0..lines {
-        match data[pos..].iter().position(|&b| b == b'\n') {
-            Some(i) => pos += i + 1,
-            None => {
-                return Err(Error::file(
-                    path,
-                    format!("line skip {lines}: the data ends after {n} lines"),
-                ))
-            }
+        line.clear();
+        // A line longer than the header limit is not a line to skip.
+        let got = data
+            .take(MAX_HEADER_BYTES as u64)
+            .read_until(b'\n', &mut line)
+            .map_err(|e| Error::io(path, e))?;
+        if got == 0 || line.last() != Some(&b'\n') {
+            return Err(Error::file(
+                path,
+                format!("line skip {lines}: the data ends after {n} lines"),
+            ));
         }
+        skipped += got as u64;
     }
-    Ok(&data[pos..])
+    Ok(skipped)
 }
 
-fn decode(path: &Path, h: &Header, data: &[u8]) -> Result<VoxelData> {
+/// Reads `n` bytes of `data` into a buffer the caller has checked the size of.
+fn read_exact_vec<R: Read>(path: &Path, data: &mut R, n: usize) -> Result<Vec<u8>> {
+    let mut buf = vec![0u8; n];
+    data.read_exact(&mut buf).map_err(|e| Error::io(path, e))?;
+    Ok(buf)
+}
+
+/// Decodes the voxels from `data`, which holds `len` bytes.
+fn decode<R: BufRead>(path: &Path, h: &Header, mut data: R, len: u64) -> Result<VoxelData> {
     let [x, y, z] = h.dims;
     let (count, bytes) = super::checked_sizes(path, h.dims, h.scalar_type.size())?;
     let declared = || format!("{x}×{y}×{z} {} voxels need {bytes} bytes", h.scalar_type);
     match h.encoding {
         Encoding::Raw => {
-            let data = if h.byte_skip == -1 {
+            let skip = if h.byte_skip == -1 {
                 // Data sits at the end of the file, after whatever precedes it.
-                if data.len() < bytes {
+                if len < bytes as u64 {
                     return Err(Error::file(
                         path,
-                        format!("file is truncated: {}, it holds {}", declared(), data.len()),
+                        format!("file is truncated: {}, it holds {len}", declared()),
                     ));
                 }
-                &data[data.len() - bytes..]
+                len - bytes as u64
             } else {
-                let skip = h.byte_skip as usize;
-                if skip > data.len() {
+                let skip = h.byte_skip as u64;
+                if skip > len {
                     return Err(Error::file(
                         path,
                         format!("byte skip {skip} is past the end of the data"),
                     ));
                 }
-                &data[skip..]
+                skip
             };
-            check_length(path, data.len(), bytes, &declared())?;
-            Ok(VoxelData::from_bytes(h.scalar_type, data, h.big_endian))
+            check_length(path, (len - skip) as usize, bytes, &declared())?;
+            std::io::copy(&mut (&mut data).take(skip), &mut std::io::sink())
+                .map_err(|e| Error::io(path, e))?;
+            let buf = read_exact_vec(path, &mut data, bytes)?;
+            Ok(VoxelData::from_bytes(h.scalar_type, &buf, h.big_endian))
         }
         Encoding::Gzip => {
             let skip = h.byte_skip as usize;
             let wanted = bytes
                 .checked_add(skip)
                 .ok_or_else(|| Error::file(path, "byte skip too large"))?;
-            if wanted
-                > data
-                    .len()
-                    .saturating_mul(GZIP_MAX_RATIO)
+            if wanted as u64
+                > len
+                    .saturating_mul(GZIP_MAX_RATIO as u64)
                     .saturating_add(1024)
             {
                 return Err(Error::file(
                     path,
-                    format!("{}, more than {} bytes of gzip data can hold (file truncated or sizes wrong)", declared(), data.len()),
+                    format!("{}, more than {len} bytes of gzip data can hold (file truncated or sizes wrong)", declared()),
                 ));
             }
             let out = gunzip(path, data, wanted)?;
@@ -389,7 +456,19 @@ fn decode(path: &Path, h: &Header, data: &[u8]) -> Result<VoxelData> {
             check_length(path, decoded.len(), bytes, &declared())?;
             Ok(VoxelData::from_bytes(h.scalar_type, decoded, h.big_endian))
         }
-        Encoding::Ascii => decode_ascii(path, h.scalar_type, data, count),
+        Encoding::Ascii => {
+            // No number in a text file needs more than 64 characters with its
+            // separator: a longer file is not these sizes' data.
+            let limit = (count as u64).saturating_mul(64).saturating_add(4096);
+            if len > limit {
+                return Err(Error::file(
+                    path,
+                    format!("ascii data of {len} bytes is far longer than {count} values need"),
+                ));
+            }
+            let text = read_exact_vec(path, &mut data, len as usize)?;
+            decode_ascii(path, h.scalar_type, &text, count)
+        }
     }
 }
 
@@ -397,7 +476,7 @@ fn decode(path: &Path, h: &Header, data: &[u8]) -> Result<VoxelData> {
 /// byte more (enough to tell "too much data"). Each member's CRC is checked;
 /// bytes after the last member that are not another member (a stray newline
 /// some writers add) are ignored.
-fn gunzip(path: &Path, data: &[u8], wanted: usize) -> Result<Vec<u8>> {
+fn gunzip<R: BufRead>(path: &Path, data: R, wanted: usize) -> Result<Vec<u8>> {
     let mut out = Vec::with_capacity(wanted);
     let mut rest = data;
     loop {
@@ -421,7 +500,11 @@ fn gunzip(path: &Path, data: &[u8], wanted: usize) -> Result<Vec<u8>> {
                 )
             })?;
         rest = member.into_inner();
-        if out.len() > wanted || rest.is_empty() || !rest.starts_with(&[0x1f, 0x8b]) {
+        if out.len() > wanted {
+            return Ok(out);
+        }
+        let next = rest.fill_buf().map_err(|e| Error::io(path, e))?;
+        if next.is_empty() || !next.starts_with(&[0x1f, 0x8b]) {
             return Ok(out);
         }
     }

@@ -39,8 +39,7 @@ pub fn read(path: impl AsRef<Path>, spec: &RawSpec) -> Result<Volume> {
         ));
     }
     let (_, bytes) = super::checked_sizes(path, spec.dims, spec.scalar_type.size())?;
-    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let (mut file, len) = super::open_regular(path)?;
     let needed = spec.offset.checked_add(bytes as u64).unwrap_or(u64::MAX);
     let [x, y, z] = spec.dims;
     if len != needed {
@@ -64,10 +63,11 @@ pub fn read(path: impl AsRef<Path>, spec: &RawSpec) -> Result<Volume> {
     file.read_exact(&mut buf).map_err(|e| Error::io(path, e))?;
     let data = VoxelData::from_bytes(spec.scalar_type, &buf, spec.big_endian);
     drop(buf);
-    Ok(Volume::new(
+    Volume::new(
         super::volume_name(path),
         [x as usize, y as usize, z as usize],
         spec.spacing,
         data,
-    ))
+    )
+    .map_err(|e| Error::file(path, e.to_string()))
 }
