@@ -31,6 +31,18 @@ pub struct VolumeArgs {
     /// Raw files: bytes to skip before the voxels.
     #[arg(long, default_value_t = 0)]
     pub offset: u64,
+    /// DICOM: the series to open, by SeriesInstanceUID (default: the one with the most slices).
+    #[arg(long, value_name = "UID")]
+    pub series: Option<String>,
+    /// OME-Zarr: the resolution level (0, the default, is the finest).
+    #[arg(long, value_name = "N")]
+    pub level: Option<usize>,
+    /// Multi-channel files (OME-Zarr, TIFF hyperstacks): the channel (default 0).
+    #[arg(long, value_name = "N")]
+    pub channel: Option<usize>,
+    /// Time series (OME-Zarr, TIFF hyperstacks): the time point (default 0).
+    #[arg(long, value_name = "N")]
+    pub time: Option<usize>,
 }
 
 #[derive(ValueEnum, Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -45,6 +57,7 @@ impl VolumeArgs {
         self.input.is_some() || self.sample
     }
 
+    /// Reads the volume, with a progress bar on stderr for long reads.
     pub fn load(&self) -> Result<Volume> {
         if self.sample {
             if self.input.is_some() {
@@ -57,12 +70,36 @@ impl VolumeArgs {
                 "no volume given: pass a file, or --sample for the bundled lobster",
             ));
         };
+        let options = self.read_options(path)?;
+        let bar = crate::progress::Progress::new("reading", false);
+        let volume = voxray_core::formats::load_with(path, &options, &|done, total| {
+            bar.update(done as usize, total as usize)
+        });
+        bar.finish();
+        volume
+    }
+
+    /// The reader options the flags give (the raw layout among them).
+    pub fn read_options(
+        &self,
+        path: &std::path::Path,
+    ) -> Result<voxray_core::formats::ReadOptions> {
+        Ok(voxray_core::formats::ReadOptions {
+            series: self.series.clone(),
+            level: self.level,
+            channel: self.channel,
+            time: self.time,
+            raw: self.raw_spec(path)?,
+        })
+    }
+
+    fn raw_spec(&self, path: &std::path::Path) -> Result<Option<RawSpec>> {
         match (&self.dims, &self.scalar_type) {
             (None, None) => {
                 if self.spacing.is_some() || self.offset != 0 || self.endian != Endian::Little {
                     return Err(Error::file(path, "--spacing, --endian and --offset describe raw files: give --dims and --type too"));
                 }
-                voxray_core::formats::load(path)
+                Ok(None)
             }
             (Some(_), None) | (None, Some(_)) => Err(Error::file(
                 path,
@@ -87,14 +124,13 @@ impl VolumeArgs {
                     }
                     None => [1.0; 3],
                 };
-                let spec = RawSpec {
+                Ok(Some(RawSpec {
                     dims: [d[0] as u64, d[1] as u64, d[2] as u64],
                     scalar_type,
                     spacing,
                     big_endian: self.endian == Endian::Big,
                     offset: self.offset,
-                };
-                voxray_core::formats::raw::read(path, &spec)
+                }))
             }
         }
     }

@@ -12,34 +12,129 @@ use std::path::Path;
 
 pub use raw::RawSpec;
 
-/// Opens a volume file, choosing the reader by extension, then by content.
+/// What the user chose beyond the file: the flags every command shares
+/// (`--series`, `--level`, `--channel`, `--time`, and the raw layout).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReadOptions {
+    /// DICOM: the SeriesInstanceUID to open (default: the series with the most slices).
+    pub series: Option<String>,
+    /// OME-Zarr: the resolution level (default 0, the finest).
+    pub level: Option<usize>,
+    /// OME-Zarr, TIFF hyperstacks, NRRD/NIfTI with a channel axis: the channel (default 0 where there is one).
+    pub channel: Option<usize>,
+    /// OME-Zarr and other time series: the time point (default 0).
+    pub time: Option<usize>,
+    /// A headerless raw file's layout (then no format is detected).
+    pub raw: Option<RawSpec>,
+}
+
+/// Called as a reader makes progress: (done, total) in the reader's units
+/// (bytes or slices), total 0 when unknown. The CLI draws a bar from it, the
+/// viewer a progress line.
+pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
+
+/// The formats voxray reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Nrrd,
+    Nifti,
+    MetaImage,
+    Dicom,
+    Tiff,
+    /// Legacy `.vtk` STRUCTURED_POINTS.
+    VtkLegacy,
+    /// XML ImageData `.vti`.
+    Vti,
+    Pvm,
+    Npy,
+    OmeZarr,
+    Raw,
+}
+
+impl Format {
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Nrrd => "NRRD",
+            Format::Nifti => "NIfTI",
+            Format::MetaImage => "MetaImage",
+            Format::Dicom => "DICOM",
+            Format::Tiff => "TIFF",
+            Format::VtkLegacy => "VTK legacy",
+            Format::Vti => "VTK ImageData",
+            Format::Pvm => "PVM",
+            Format::Npy => "NumPy",
+            Format::OmeZarr => "OME-Zarr",
+            Format::Raw => "raw",
+        }
+    }
+}
+
+/// Opens a volume file (or folder) with the default options.
 pub fn load(path: impl AsRef<Path>) -> Result<Volume> {
+    load_with(path, &ReadOptions::default(), &|_, _| {})
+}
+
+/// Opens a volume file or folder: the format is picked by content first,
+/// then by extension (`detect`).
+pub fn load_with(
+    path: impl AsRef<Path>,
+    options: &ReadOptions,
+    progress: Progress,
+) -> Result<Volume> {
     let path = path.as_ref();
+    if let Some(spec) = &options.raw {
+        return raw::read(path, spec);
+    }
+    let _ = progress;
+    match detect(path)? {
+        Format::Nrrd => nrrd::read(path),
+        Format::Raw => Err(Error::file(
+            path,
+            "a headerless raw file: give its layout with --dims X,Y,Z --type TYPE (and --spacing, --endian, --offset as needed)",
+        )),
+        other => Err(Error::file(
+            path,
+            format!("{} files are not supported yet", other.name()),
+        )),
+    }
+}
+
+/// Which reader a path needs: by its first bytes (magic numbers), then by
+/// its extension; a folder by what it holds.
+pub fn detect(path: &Path) -> Result<Format> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if meta.is_dir() {
+        return Err(Error::file(
+            path,
+            "is a folder, and holds no volume voxray recognises (a DICOM series, TIFF slices or OME-Zarr)",
+        ));
+    }
+    let mut magic = [0u8; 8];
+    let n = std::fs::File::open(path)
+        .and_then(|mut f| f.read(&mut magic))
+        .map_err(|e| Error::io(path, e))?;
+    let magic = &magic[..n];
+    if magic.starts_with(b"NRRD") {
+        return Ok(Format::Nrrd);
+    }
+    let name = path
+        .file_name()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
+    let _ = name;
     match ext.as_str() {
-        "nrrd" | "nhdr" => nrrd::read(path),
-        "raw" => Err(Error::file(
+        "nrrd" | "nhdr" => Ok(Format::Nrrd),
+        "raw" => Ok(Format::Raw),
+        _ => Err(Error::file(
             path,
-            "a headerless raw file: give its layout with --dims X,Y,Z --type TYPE (and --spacing, --endian, --offset as needed)",
+            "unknown volume format (voxray reads NRRD .nrrd/.nhdr, and headerless raw with --dims and --type)",
         )),
-        _ => {
-            let mut magic = [0u8; 8];
-            let n = std::fs::File::open(path)
-                .and_then(|mut f| f.read(&mut magic))
-                .map_err(|e| Error::io(path, e))?;
-            if magic[..n].starts_with(b"NRRD") {
-                nrrd::read(path)
-            } else {
-                Err(Error::file(
-                    path,
-                    "unknown volume format (voxray reads NRRD .nrrd/.nhdr, and headerless raw with --dims and --type)",
-                ))
-            }
-        }
     }
 }
 
