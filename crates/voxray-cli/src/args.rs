@@ -185,11 +185,16 @@ pub enum Backend {
     Auto,
 }
 
-/// Rendering options, the same for `render` and `bench`.
+/// The render mode (apart from `RenderArgs`: `bench` has modes of its own).
 #[derive(Args, Debug, Clone)]
-pub struct RenderArgs {
+pub struct ModeOpt {
     #[arg(long, value_enum, default_value = "composite")]
     pub mode: ModeArg,
+}
+
+/// Rendering options, the same for `render`, `bench`, `view` and `study`.
+#[derive(Args, Debug, Clone)]
+pub struct RenderArgs {
     #[arg(long, value_enum, default_value = "linear")]
     pub interp: InterpArg,
     /// Step along the ray in voxel units (1 = the smallest spacing).
@@ -262,6 +267,91 @@ pub struct RenderArgs {
     pub quiet: bool,
 }
 
+/// The options given on the command line (not left at their defaults), by
+/// clap id (the field name: `shade`, `clip_range`, ...).
+#[derive(Debug, Default, Clone)]
+pub struct Given(std::collections::BTreeSet<String>);
+
+impl Given {
+    pub fn of(m: &clap::ArgMatches) -> Given {
+        Given(
+            m.ids()
+                .map(|id| id.as_str())
+                .filter(|id| m.value_source(id) == Some(clap::parser::ValueSource::CommandLine))
+                .map(str::to_string)
+                .collect(),
+        )
+    }
+    pub fn has(&self, id: &str) -> bool {
+        self.0.contains(id)
+    }
+    /// The given ids among `ids`, as `--flag` names.
+    pub fn among(&self, ids: &[&str]) -> Vec<String> {
+        ids.iter()
+            .filter(|id| self.has(id))
+            .map(|id| flag(id))
+            .collect()
+    }
+}
+
+/// `clip_range` → `--clip-range`.
+pub fn flag(id: &str) -> String {
+    format!("--{}", id.replace('_', "-"))
+}
+
+/// The options that act only in some modes: an option given for a mode it
+/// does nothing in is refused (a flag that is accepted must act).
+pub fn check_options_act(given: &Given, mode: Mode, shade: bool) -> Result<()> {
+    let rules: &[(&str, bool, &str)] = &[
+        (
+            "shade",
+            mode == Mode::Composite,
+            "shades composite renders (iso is always shaded; xray, mip and minip are not)",
+        ),
+        ("iso", mode == Mode::Iso, "is the isovalue of --mode iso"),
+        ("iso_color", mode == Mode::Iso, "colours --mode iso"),
+        (
+            "clip_range",
+            matches!(mode, Mode::Mip | Mode::Minip),
+            "limits the samples of --mode mip and minip",
+        ),
+        (
+            "opacity_correction",
+            mode == Mode::Composite,
+            "corrects composite opacity",
+        ),
+        (
+            "alpha_exponent",
+            mode == Mode::Composite,
+            "shapes composite opacity",
+        ),
+        (
+            "early_termination",
+            mode == Mode::Composite,
+            "ends composite rays",
+        ),
+    ];
+    for (id, acts, what) in rules {
+        if given.has(id) && !acts {
+            return Err(Error::invalid(format!(
+                "{} {what}; it does nothing with --mode {}",
+                flag(id),
+                mode.name()
+            )));
+        }
+    }
+    let lit = mode == Mode::Iso || (mode == Mode::Composite && shade);
+    for id in ["ambient", "diffuse", "specular", "shininess"] {
+        if given.has(id) && !lit {
+            return Err(Error::invalid(format!(
+                "{} is a shading term: it acts with --mode iso, or --mode composite with --shade",
+                flag(id)
+            )));
+        }
+    }
+    Ok(())
+}
+
 pub fn parse_list<T: std::str::FromStr>(s: &str, n: usize, what: &str) -> Result<Vec<T>> {
     let v: Option<Vec<T>> = s.split(',').map(|x| x.trim().parse().ok()).collect();
     match v {
@@ -317,9 +407,9 @@ pub fn parse_size(s: &str) -> Result<(u32, u32)> {
 }
 
 impl RenderArgs {
-    pub fn settings(&self) -> Result<RenderSettings> {
+    pub fn settings(&self, mode: Mode) -> Result<RenderSettings> {
         Ok(RenderSettings {
-            mode: self.mode.into(),
+            mode,
             interpolation: match self.interp {
                 InterpArg::Nearest => Interpolation::Nearest,
                 InterpArg::Linear => Interpolation::Linear,
@@ -362,6 +452,53 @@ impl RenderArgs {
         })
     }
 
+    /// The settings and view: `base` (a preset) where given, with every
+    /// option given on the command line over it; without a base, the options
+    /// with their defaults.
+    pub fn settings_over(
+        &self,
+        mode: Mode,
+        given: &Given,
+        base: Option<(RenderSettings, View)>,
+    ) -> Result<(RenderSettings, View)> {
+        let mine = self.settings(mode)?;
+        let my_view = self.view();
+        let Some((mut s, mut v)) = base else {
+            return Ok((mine, my_view));
+        };
+        macro_rules! take {
+            ($($id:literal => $dst:expr, $src:expr);* $(;)?) => {
+                $(if given.has($id) { $dst = $src; })*
+            };
+        }
+        take! {
+            "mode" => s.mode, mine.mode;
+            "interp" => s.interpolation, mine.interpolation;
+            "step" => s.step, mine.step;
+            "window" => s.window, mine.window;
+            "clip_range" => s.clip_range, mine.clip_range;
+            "tf" => s.transfer_function, mine.transfer_function.clone();
+            "iso" => s.iso_value, mine.iso_value;
+            "iso_color" => s.iso_color, mine.iso_color;
+            "background" => s.background, mine.background;
+            "shade" => s.shade, mine.shade;
+            "ambient" => s.phong.ambient, mine.phong.ambient;
+            "diffuse" => s.phong.diffuse, mine.phong.diffuse;
+            "specular" => s.phong.specular, mine.phong.specular;
+            "shininess" => s.phong.shininess, mine.phong.shininess;
+            "opacity_correction" => s.opacity_correction, mine.opacity_correction;
+            "alpha_exponent" => s.alpha_exponent, mine.alpha_exponent;
+            "early_termination" => s.early_termination, mine.early_termination;
+            "jitter" => s.jitter, mine.jitter;
+            "projection" => v.projection, my_view.projection;
+            "fov" => v.fov, my_view.fov;
+            "zoom" => v.zoom, my_view.zoom;
+            "azimuth" => v.azimuth, my_view.azimuth;
+            "elevation" => v.elevation, my_view.elevation;
+        }
+        Ok((s, v))
+    }
+
     pub fn view(&self) -> View {
         View {
             azimuth: self.azimuth,
@@ -386,6 +523,35 @@ impl RenderArgs {
 
     pub fn install_threads(&self) -> Result<()> {
         install_threads(self.threads)
+    }
+}
+
+/// The orbit camera for `view` of `volume` in a `width`×`height` image.
+pub fn camera(volume: &Volume, view: &View, width: u32, height: u32) -> Result<Camera> {
+    Camera::orbit(volume.box_size(), view, width as f32 / height as f32)
+}
+
+/// The bundled sample's gallery preset (`presets/gallery.json`) for `mode`:
+/// with no mode, the README picture (the "bone" render); composite: bone;
+/// mip and iso: their renders; other modes have none (their defaults apply).
+pub fn sample_preset(mode: Option<Mode>) -> Result<Option<(RenderSettings, View)>> {
+    let Some(p) = voxray_study::gallery::preset_for("lobster") else {
+        return Ok(None);
+    };
+    let pick = match mode {
+        None | Some(Mode::Composite) => p.renders.iter().find(|r| r.label == "bone"),
+        Some(m) => p.renders.iter().find(|r| r.mode().ok() == Some(m)),
+    };
+    pick.map(|r| r.settings("lobster")).transpose()
+}
+
+impl VolumeArgs {
+    /// The preset the sample starts from (None for other volumes).
+    pub fn preset(&self, given: &Given, mode: Mode) -> Result<Option<(RenderSettings, View)>> {
+        if !self.sample || self.input.is_some() {
+            return Ok(None);
+        }
+        sample_preset(given.has("mode").then_some(mode))
     }
 }
 

@@ -3,11 +3,13 @@
 //! touch of the volume) is reported apart; then `--frames` frames, each after
 //! turning the camera by 360/frames degrees.
 
-use crate::args::{parse_size, RenderArgs, VolumeArgs};
+use crate::args::{check_options_act, parse_size, Backend, Given, RenderArgs, VolumeArgs};
 use clap::{Args, ValueEnum};
 use serde_json::json;
 use std::time::Instant;
-use voxray_core::{Camera, Mode, Phong, RenderSettings, Result, TransferFunction, Vec3, Volume};
+use voxray_core::{
+    Camera, Error, Mode, Phong, RenderSettings, Result, TransferFunction, Vec3, Volume,
+};
 
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BenchMode {
@@ -126,9 +128,102 @@ pub fn scene_camera(volume: &Volume) -> Result<(Camera, Vec3)> {
     ))
 }
 
-pub fn run(args: &BenchArgs) -> Result<()> {
-    args.render.install_threads()?;
+/// The render options the benchmark scene fixes itself (SCENE.md).
+const SCENE_FIXES: &[&str] = &[
+    "interp",
+    "step",
+    "window",
+    "clip_range",
+    "tf",
+    "iso",
+    "iso_color",
+    "size",
+    "projection",
+    "fov",
+    "zoom",
+    "azimuth",
+    "elevation",
+    "background",
+    "ambient",
+    "diffuse",
+    "specular",
+    "shininess",
+    "opacity_correction",
+    "alpha_exponent",
+    "early_termination",
+    "jitter",
+];
+
+/// The modes to time: every option given must act (or it is refused).
+fn modes(args: &BenchArgs, given: &Given, custom: bool) -> Result<Vec<BenchMode>> {
+    if !(1..=100_000).contains(&args.frames) {
+        return Err(Error::invalid(format!(
+            "--frames must be 1 to 100000, got {}",
+            args.frames
+        )));
+    }
+    if custom {
+        if given.has("volume_size") {
+            return Err(Error::invalid(
+                "--volume-size sizes the benchmark scene's volume; it does nothing with INPUT or --sample",
+            ));
+        }
+    } else {
+        if !(2..=2048).contains(&args.volume_size) {
+            return Err(Error::invalid(format!(
+                "--volume-size must be 2 to 2048 voxels, got {}",
+                args.volume_size
+            )));
+        }
+        let fixed = given.among(SCENE_FIXES);
+        if !fixed.is_empty() {
+            return Err(Error::invalid(format!(
+                "the benchmark scene fixes its own rendering options (SCENE.md), so {} would do nothing; pass INPUT or --sample to time your own settings",
+                fixed.join(", ")
+            )));
+        }
+    }
+    if given.has("gpu_stage") && args.render.backend == Backend::Cpu {
+        return Err(Error::invalid(
+            "--gpu-stage picks the GPU's shader stage; it does nothing with --backend cpu",
+        ));
+    }
+    let shade = given.has("shade");
+    Ok(match (args.bench_mode, shade) {
+        // --shade on composite times the shaded scene.
+        (Some(BenchMode::Composite | BenchMode::CompositeShaded), true) => {
+            vec![BenchMode::CompositeShaded]
+        }
+        (Some(m), true) => {
+            return Err(Error::invalid(format!(
+                "--shade shades composite renders; it does nothing with --mode {}",
+                m.name()
+            )))
+        }
+        (None, true) => {
+            return Err(Error::invalid(
+                "--shade needs --mode composite (or --mode composite-shaded); the default run already times shaded compositing",
+            ))
+        }
+        (Some(m), false) => {
+            if custom {
+                check_options_act(given, m.mode(), m == BenchMode::CompositeShaded)?;
+            }
+            vec![m]
+        }
+        (None, false) => vec![
+            BenchMode::Composite,
+            BenchMode::CompositeShaded,
+            BenchMode::Mip,
+            BenchMode::Iso,
+        ],
+    })
+}
+
+pub fn run(args: &BenchArgs, given: &Given) -> Result<()> {
     let custom = args.volume.has_input();
+    let modes = modes(args, given, custom)?;
+    args.render.install_threads()?;
     let t = Instant::now();
     let volume = if custom {
         args.volume.load()?
@@ -140,15 +235,6 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         parse_size(&args.render.size)?
     } else {
         (512, 512)
-    };
-    let modes: Vec<BenchMode> = match args.bench_mode {
-        Some(m) => vec![m],
-        None => vec![
-            BenchMode::Composite,
-            BenchMode::CompositeShaded,
-            BenchMode::Mip,
-            BenchMode::Iso,
-        ],
     };
     let threads = rayon::current_num_threads();
     let gpu = match crate::backend::choose(args.render.backend, true)? {
@@ -172,9 +258,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let mut rows = Vec::new();
     for mode in modes {
         let (settings, camera, focal, axis) = if custom {
-            let mut s = args.render.settings()?;
-            s.mode = mode.mode();
-            s.shade = s.shade || mode == BenchMode::CompositeShaded;
+            let mut s = args.render.settings(mode.mode())?;
+            s.shade = mode == BenchMode::CompositeShaded;
             let cam = args.render.camera(&volume, w, h)?;
             (s, cam, volume.box_size() * 0.5, cam.up)
         } else {

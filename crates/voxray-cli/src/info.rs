@@ -21,6 +21,13 @@ pub fn run(args: &VolumeArgs, as_json: bool) -> Result<()> {
             "physical_size": phys,
             "voxels": v.voxel_count(),
             "histogram": { "bins": BINS, "min": lo, "max": hi, "counts": hist },
+            "threshold": v.threshold,
+            "orientation": v.orientation.map(|o| json!({
+                "space": "LPS",
+                "origin": o.origin,
+                "directions": o.directions,
+            })),
+            "notes": v.notes.iter().map(|(k, t)| json!({"key": k, "text": t})).collect::<Vec<_>>(),
         });
         outln!("{obj}");
         return Ok(());
@@ -41,6 +48,29 @@ pub fn run(args: &VolumeArgs, as_json: bool) -> Result<()> {
         phys[2]
     );
     outln!("  value range  {lo} .. {hi}");
+    outln!(
+        "  threshold    {}  (Otsu: background below, object above)",
+        v.threshold
+    );
+    match &v.orientation {
+        Some(o) => {
+            let [ox, oy, oz] = o.origin;
+            outln!("  origin       {ox} {oy} {oz}  (LPS, patient space)");
+            for (axis, d) in ["i", "j", "k"].iter().zip(o.directions) {
+                outln!(
+                    "  direction {axis}  {:>9.6} {:>9.6} {:>9.6}  ({})",
+                    d[0],
+                    d[1],
+                    d[2],
+                    voxray_core::volume::lps_name(d)
+                );
+            }
+        }
+        None => outln!("  orientation  none in the file (rendered in the box frame)"),
+    }
+    for (key, text) in &v.notes {
+        outln!("  {key:<12} {text}");
+    }
     outln!("  histogram    ({BINS} bins, bar length on a log scale)");
     let max = hist.iter().copied().max().unwrap_or(1).max(1) as f64;
     let width = (hi - lo) / BINS as f64;

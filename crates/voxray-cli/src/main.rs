@@ -45,6 +45,8 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
         #[command(flatten)]
+        mode: args::ModeOpt,
+        #[command(flatten)]
         render: RenderArgs,
     },
     /// Describe a volume: dimensions, type, spacing, value range, histogram.
@@ -70,26 +72,29 @@ enum Command {
     View(Box<view::ViewArgs>),
 }
 
-fn run(cli: Cli) -> Result<()> {
+fn run(cli: Cli, given: &args::Given) -> Result<()> {
     match cli.command {
         Command::Render {
             volume,
             output,
+            mode,
             render,
-        } => render_command(&volume, &output, &render),
+        } => render_command(&volume, &output, mode.mode.into(), &render, given),
         Command::Info { volume, json } => info::run(&volume, json),
         Command::Tf { command } => tfcmd::run(command),
-        Command::Bench(args) => bench::run(&args),
+        Command::Bench(args) => bench::run(&args, given),
         Command::Study(args) => study::run(&args),
         Command::Gallery(args) => gallery::run(&args),
-        Command::View(args) => view::run(&args),
+        Command::View(args) => view::run(&args, given),
     }
 }
 
 fn render_command(
     volume_args: &VolumeArgs,
     output: &std::path::Path,
+    mode: voxray_core::Mode,
     args: &RenderArgs,
+    given: &args::Given,
 ) -> Result<()> {
     // Check what can be checked before a slow load.
     let ext = output
@@ -102,11 +107,19 @@ fn render_command(
             "output must end in .png or .npy",
         ));
     }
-    let settings = args.settings()?;
+    let preset = volume_args.preset(given, mode)?;
+    let (settings, view) = args.settings_over(mode, given, preset)?;
+    args::check_options_act(given, settings.mode, settings.shade)?;
+    view.validate()?;
+    if given.has("threads") && args.backend == args::Backend::Gpu {
+        return Err(voxray_core::Error::invalid(
+            "--threads sets the CPU renderer's threads; it does nothing with --backend gpu",
+        ));
+    }
     let (w, h) = args::parse_size(&args.size)?;
     args.install_threads()?;
     let volume = volume_args.load()?;
-    let camera = args.camera(&volume, w, h)?;
+    let camera = args::camera(&volume, &view, w, h)?;
     let image = match backend::choose(args.backend, args.quiet)? {
         backend::Chosen::Gpu(ctx) => voxray_gpu::GpuRenderer::new(&ctx, &volume)?
             .render(&volume, &settings, &camera, w, h)?,
@@ -136,8 +149,16 @@ pub(crate) fn emit(args: std::fmt::Arguments) {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    match run(cli) {
+    use clap::{CommandFactory, FromArgMatches};
+    let matches = Cli::command().get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    // Which options were typed: presets give way to them, and an option
+    // that would do nothing in the chosen mode is refused.
+    let given = matches
+        .subcommand()
+        .map(|(_, m)| args::Given::of(m))
+        .unwrap_or_default();
+    match run(cli, &given) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("voxray: error: {e}");

@@ -37,6 +37,8 @@ pub struct StudyArgs {
     /// Start from this volume's gallery preset (default: the volume's own, when --tf is not given).
     #[arg(long, value_name = "VOLUME")]
     pub preset: Option<String>,
+    #[command(flatten)]
+    pub mode: crate::args::ModeOpt,
     /// Rendering options (--size is not used: sizes follow --native).
     #[command(flatten)]
     pub render: RenderArgs,
@@ -44,14 +46,10 @@ pub struct StudyArgs {
 
 pub fn run(args: &StudyArgs) -> Result<()> {
     let r = &args.render;
-    let mut base = r.settings()?;
+    let mut base = r.settings(args.mode.mode.into())?;
     let mut view = r.view();
     // Check the cheap things before a slow load.
-    r.camera(
-        &voxray_core::synth::constant([2, 2, 2], [1.0; 3], 0.0)?,
-        1,
-        1,
-    )?;
+    view.validate()?;
     let steps = args
         .steps
         .as_deref()

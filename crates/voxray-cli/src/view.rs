@@ -10,6 +10,8 @@ pub struct ViewArgs {
     #[command(flatten)]
     pub volume: VolumeArgs,
     #[command(flatten)]
+    pub mode: args::ModeOpt,
+    #[command(flatten)]
     pub render: RenderArgs,
     /// Which raycaster draws the view (CPU: in the background, same picture).
     #[arg(long, value_enum, default_value = "gpu")]
@@ -28,15 +30,19 @@ pub enum RendererArg {
     Cpu,
 }
 
-pub fn run(a: &ViewArgs) -> Result<()> {
-    let settings = a.render.settings()?;
+pub fn run(a: &ViewArgs, given: &args::Given) -> Result<()> {
+    let mode = a.mode.mode.into();
+    // No INPUT opens the sample, with its gallery preset (the README picture).
+    let sample = a.volume.input.is_none();
+    let preset = if sample {
+        args::sample_preset(given.has("mode").then_some(mode))?
+    } else {
+        None
+    };
+    let (settings, view) = a.render.settings_over(mode, given, preset)?;
+    view.validate()?;
     // --size is the view's size; the window adds the panels around it.
     let (w, h) = args::parse_size(&a.render.size)?;
-    a.render.camera(
-        &voxray_core::synth::constant([2, 2, 2], [1.0; 3], 0.0)?,
-        w,
-        h,
-    )?;
     a.render.install_threads()?;
     if let Some(p) = &a.screenshot {
         if p.extension()
@@ -66,7 +72,7 @@ pub fn run(a: &ViewArgs) -> Result<()> {
     voxray_viewer::run(Options {
         source,
         settings,
-        view: a.render.view(),
+        view,
         renderer: match a.renderer {
             RendererArg::Gpu => RendererKind::Gpu,
             RendererArg::Cpu => RendererKind::Cpu,

@@ -27,6 +27,7 @@ fn block_of(v: f32, count: usize) -> usize {
 /// Cells per block edge.
 pub const BLOCK: usize = 8;
 
+#[derive(Debug)]
 pub struct Blocks {
     /// Blocks per axis.
     pub count: [usize; 3],

@@ -76,9 +76,13 @@ pub struct RenderSettings {
     /// Value window in data units. xray: the line-integral range shown as
     /// black..white (default 0..the image's maximum); mip/minip: the value range
     /// shown (default the data range); composite: the active value interval
-    /// that the transfer function spans (outside it samples are transparent).
+    /// that the transfer function spans (outside it samples are transparent;
+    /// default from the volume's threshold to its maximum, so the background
+    /// is transparent).
     pub window: Option<(f32, f32)>,
-    /// mip/minip: only samples in this range take part.
+    /// mip/minip: only samples in this range take part (default: all for
+    /// mip; for minip those at or above the volume's threshold, so the
+    /// background is not every ray's minimum).
     pub clip_range: Option<(f32, f32)>,
     /// Colour and opacity. None: grey (xray, mip, minip show grey; composite
     /// uses the "grey" preset).
@@ -92,9 +96,10 @@ pub struct RenderSettings {
     /// Composite: gradient Phong shading.
     pub shade: bool,
     pub phong: Phong,
-    /// Iso: the isovalue in data units (default the middle of the value range).
+    /// Iso: the isovalue in data units (default the volume's Otsu threshold).
     pub iso_value: Option<f32>,
-    /// Iso: surface colour (default the transfer function's colour at the isovalue).
+    /// Iso: surface colour (default the transfer function's colour at the
+    /// isovalue, or light grey without a transfer function).
     pub iso_color: Option<[f32; 3]>,
     pub background: [f32; 3],
     /// Seed for jittering each ray's first sample; None = no jitter.
@@ -250,9 +255,14 @@ impl RenderSettings {
         }
         let max_samples = max_samples as u32;
         let (vmin, vmax) = (volume.value_range.0 as f32, volume.value_range.1 as f32);
+        // Defaults that show the object (ARCHITECTURE.md, "Defaults"): the
+        // volume's Otsu threshold separates background from object.
+        let threshold = (volume.threshold as f32).clamp(vmin, vmax);
         let window = match (self.window, self.mode) {
             (Some(w), _) => Some(w),
             (None, Mode::Xray) => None,
+            // The background below the threshold is transparent.
+            (None, Mode::Composite) => Some((threshold, vmax)),
             (None, _) => Some((vmin, vmax)),
         };
         let tf_used = self
@@ -276,23 +286,36 @@ impl RenderSettings {
                 };
             }
         }
-        let iso_value = self.iso_value.unwrap_or(0.5 * (vmin + vmax));
-        let iso_color = self.iso_color.unwrap_or_else(|| {
-            let (lo, hi) = window.unwrap_or((vmin, vmax));
-            let c = crate::math::table_lookup(
-                &tf_used.bake(),
-                crate::math::WindowMap::new(lo, hi).coord(iso_value),
-            );
-            [c[0], c[1], c[2]]
-        });
+        let iso_value = self.iso_value.unwrap_or(threshold);
+        // The transfer function's colour at the isovalue when one is given,
+        // else a light grey (the grey ramp would paint a surface at the
+        // threshold nearly black).
+        let iso_color = self
+            .iso_color
+            .unwrap_or_else(|| match &self.transfer_function {
+                Some(tf) => {
+                    let (lo, hi) = window.unwrap_or((vmin, vmax));
+                    let c = crate::math::table_lookup(
+                        &tf.bake(),
+                        crate::math::WindowMap::new(lo, hi).coord(iso_value),
+                    );
+                    [c[0], c[1], c[2]]
+                }
+                None => DEFAULT_ISO_COLOR,
+            });
+        // MinIP: the background (below the threshold) would be the minimum of
+        // every ray; by default only the object's samples take part.
+        let clip_range = match (self.clip_range, self.mode) {
+            (Some(c), _) => c,
+            (None, Mode::Minip) => (threshold, f32::INFINITY),
+            (None, _) => (f32::NEG_INFINITY, f32::INFINITY),
+        };
         Ok(Resolved {
             mode: self.mode,
             linear: self.interpolation == Interpolation::Linear,
             step: self.step,
             window,
-            clip_range: self
-                .clip_range
-                .unwrap_or((f32::NEG_INFINITY, f32::INFINITY)),
+            clip_range,
             table,
             colorize: self.transfer_function.is_some(),
             opacity_correction: self.opacity_correction,
@@ -322,6 +345,9 @@ impl RenderSettings {
         self.resolve(volume)
     }
 }
+
+/// The isosurface colour when neither a colour nor a transfer function is given.
+pub const DEFAULT_ISO_COLOR: [f32; 3] = [0.85, 0.85, 0.85];
 
 /// The smallest step size, in voxels: finer steps change no picture.
 pub const MIN_STEP: f32 = 0.01;

@@ -239,6 +239,25 @@ pub struct Orientation {
     pub directions: [[f64; 3]; 3],
 }
 
+/// The patient direction a unit vector points to most: "L", "P", "S" and
+/// their opposites "R", "A", "I" (as DICOM names them), with the others that
+/// take part in an oblique vector, largest first (for example "LP").
+pub fn lps_name(d: [f64; 3]) -> String {
+    let mut axes: Vec<(f64, char)> = (0..3)
+        .map(|a| {
+            let c = if d[a] >= 0.0 {
+                ['L', 'P', 'S'][a]
+            } else {
+                ['R', 'A', 'I'][a]
+            };
+            (d[a].abs(), c)
+        })
+        .filter(|(m, _)| *m > 1e-3)
+        .collect();
+    axes.sort_by(|a, b| b.0.total_cmp(&a.0));
+    axes.iter().map(|(_, c)| *c).collect()
+}
+
 impl Default for Orientation {
     fn default() -> Self {
         Orientation {
@@ -262,6 +281,10 @@ pub struct Volume {
     pub data: VoxelData,
     /// Smallest and largest finite voxel value, in data units.
     pub value_range: (f64, f64),
+    /// The value that best separates background from object (Otsu's
+    /// threshold over a 256-bin histogram), in data units: where the default
+    /// isovalue, and the default windows of composite and MinIP, start.
+    pub threshold: f64,
     /// Where the volume sits in patient space; None when the file does not say.
     pub orientation: Option<Orientation>,
     /// What the reader has to say beside the voxels (other DICOM series,
@@ -295,12 +318,14 @@ impl Volume {
             return Err(Error::invalid(format!("{name}: {p}")));
         }
         let value_range = data.range();
+        let threshold = otsu(&histogram(&data, value_range, 256), value_range);
         Ok(Volume {
             name,
             dims,
             spacing,
             data,
             value_range,
+            threshold,
             orientation: None,
             notes: Vec::new(),
         })
@@ -379,21 +404,7 @@ impl Volume {
     }
     /// A histogram of `bins` equal bins over the value range.
     pub fn histogram(&self, bins: usize) -> Vec<u64> {
-        let mut h = vec![0u64; bins.max(1)];
-        let (lo, hi) = self.value_range;
-        let scale = if hi > lo {
-            bins as f64 / (hi - lo)
-        } else {
-            0.0
-        };
-        with_voxels!(&self.data, v => for x in v.iter() {
-            let x = x.to_f64();
-            if x.is_finite() {
-                let b = (((x - lo) * scale) as usize).min(bins - 1);
-                h[b] += 1;
-            }
-        });
-        h
+        histogram(&self.data, self.value_range, bins)
     }
 }
 
@@ -431,4 +442,59 @@ pub fn check_dims(name: &str, dims: [usize; 3]) -> Result<()> {
         Some(p) => Err(Error::invalid(format!("{name}: {p}"))),
         None => Ok(()),
     }
+}
+
+/// A histogram of `bins` equal bins over `range` (finite values only).
+fn histogram(data: &VoxelData, range: (f64, f64), bins: usize) -> Vec<u64> {
+    let bins = bins.max(1);
+    let mut h = vec![0u64; bins];
+    let (lo, hi) = range;
+    let scale = if hi > lo {
+        bins as f64 / (hi - lo)
+    } else {
+        0.0
+    };
+    with_voxels!(data, v => for x in v.iter() {
+        let x = x.to_f64();
+        if x.is_finite() {
+            let b = (((x - lo) * scale) as usize).min(bins - 1);
+            h[b] += 1;
+        }
+    });
+    h
+}
+
+/// Otsu's threshold: the bin boundary that maximises the between-class
+/// variance of the histogram `h` over `range`, in data units. A constant
+/// volume gives its value.
+pub fn otsu(h: &[u64], range: (f64, f64)) -> f64 {
+    let (lo, hi) = range;
+    let n = h.len();
+    let total: f64 = h.iter().map(|&c| c as f64).sum();
+    if !(hi > lo) || total == 0.0 || n < 2 {
+        return lo;
+    }
+    let sum_all: f64 = h
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| i as f64 * c as f64)
+        .sum();
+    let (mut w0, mut sum0) = (0.0f64, 0.0f64);
+    let (mut best, mut best_k) = (-1.0f64, 1usize);
+    // Class 0 holds bins 0..k, class 1 bins k..n.
+    for k in 1..n {
+        w0 += h[k - 1] as f64;
+        sum0 += (k - 1) as f64 * h[k - 1] as f64;
+        let w1 = total - w0;
+        if w0 == 0.0 || w1 == 0.0 {
+            continue;
+        }
+        let (m0, m1) = (sum0 / w0, (sum_all - sum0) / w1);
+        let between = w0 * w1 * (m0 - m1) * (m0 - m1);
+        if between > best {
+            best = between;
+            best_k = k;
+        }
+    }
+    lo + (hi - lo) * best_k as f64 / n as f64
 }

@@ -108,6 +108,9 @@ fn mip_and_minip_of_a_known_field() {
                 mode,
                 step,
                 window: Some((0.0, 100.0)),
+                // Every sample takes part (MinIP's default leaves out those
+                // below the volume's threshold).
+                clip_range: Some((-1e9, 1e9)),
                 ..Default::default()
             };
             let img = render(&v, &s, &cam, 40, 40).unwrap().image;
