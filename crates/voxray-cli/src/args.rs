@@ -170,6 +170,30 @@ pub enum ProjectionArg {
 }
 
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ViewArg {
+    Anterior,
+    Posterior,
+    Left,
+    Right,
+    Superior,
+    Inferior,
+}
+
+impl From<ViewArg> for voxray_core::PatientView {
+    fn from(v: ViewArg) -> Self {
+        use voxray_core::PatientView as P;
+        match v {
+            ViewArg::Anterior => P::Anterior,
+            ViewArg::Posterior => P::Posterior,
+            ViewArg::Left => P::Left,
+            ViewArg::Right => P::Right,
+            ViewArg::Superior => P::Superior,
+            ViewArg::Inferior => P::Inferior,
+        }
+    }
+}
+
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OnOff {
     On,
     Off,
@@ -229,9 +253,13 @@ pub struct RenderArgs {
     /// Degrees about +y (90 looks from +x).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub azimuth: f32,
-    /// Degrees toward +y (90 looks down from +y).
+    /// Degrees toward +y (90 looks down from +y); with --view, toward the view's up.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub elevation: f32,
+    /// Look from this side of the patient (files with an orientation: NIfTI, DICOM, NRRD, MetaImage, ...);
+    /// --azimuth and --elevation then turn from there.
+    #[arg(long, value_enum, value_name = "SIDE")]
+    pub view: Option<ViewArg>,
     /// Background colour R,G,B in [0, 1].
     #[arg(long, default_value = "0,0,0", value_name = "R,G,B")]
     pub background: String,
@@ -495,6 +523,7 @@ impl RenderArgs {
             "zoom" => v.zoom, my_view.zoom;
             "azimuth" => v.azimuth, my_view.azimuth;
             "elevation" => v.elevation, my_view.elevation;
+            "view" => v.anatomical, my_view.anatomical;
         }
         Ok((s, v))
     }
@@ -509,6 +538,7 @@ impl RenderArgs {
                 ProjectionArg::Ortho => Projection::Orthographic,
             },
             fov: self.fov,
+            anatomical: self.view.map(Into::into),
         }
     }
 
@@ -526,9 +556,16 @@ impl RenderArgs {
     }
 }
 
-/// The orbit camera for `view` of `volume` in a `width`×`height` image.
+/// The orbit camera for `view` of `volume` in a `width`×`height` image
+/// (from the patient's side with `--view`).
 pub fn camera(volume: &Volume, view: &View, width: u32, height: u32) -> Result<Camera> {
-    Camera::orbit(volume.box_size(), view, width as f32 / height as f32)
+    if view.anatomical.is_some() && volume.orientation.is_none() {
+        eprintln!(
+            "voxray: {} has no orientation in its file: --view takes its axes as LPS (x left, y posterior, z superior)",
+            volume.name
+        );
+    }
+    Camera::for_volume(volume, view, width as f32 / height as f32)
 }
 
 /// The bundled sample's gallery preset (`presets/gallery.json`) for `mode`:

@@ -23,6 +23,61 @@ pub struct View {
     pub projection: Projection,
     /// Vertical field of view in degrees (perspective).
     pub fov: f32,
+    /// Look from this side of the patient (`--view anterior`, ...): the
+    /// azimuth and elevation then turn from there, in patient space.
+    pub anatomical: Option<PatientView>,
+}
+
+/// The six standard views of a patient (3D Slicer's), in LPS space:
+/// anterior looks from the front at the face, superior from above, and so on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PatientView {
+    Anterior,
+    Posterior,
+    Left,
+    Right,
+    Superior,
+    Inferior,
+}
+
+impl PatientView {
+    pub const ALL: [PatientView; 6] = [
+        PatientView::Anterior,
+        PatientView::Posterior,
+        PatientView::Left,
+        PatientView::Right,
+        PatientView::Superior,
+        PatientView::Inferior,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            PatientView::Anterior => "anterior",
+            PatientView::Posterior => "posterior",
+            PatientView::Left => "left",
+            PatientView::Right => "right",
+            PatientView::Superior => "superior",
+            PatientView::Inferior => "inferior",
+        }
+    }
+    pub fn parse(s: &str) -> Option<PatientView> {
+        PatientView::ALL
+            .into_iter()
+            .find(|v| v.name() == s.to_ascii_lowercase())
+    }
+    /// (direction from the centre to the eye, view up), in LPS. The heads-up
+    /// views have superior up; superior and inferior have anterior up.
+    pub fn eye_and_up(self) -> ([f64; 3], [f64; 3]) {
+        const S: [f64; 3] = [0.0, 0.0, 1.0];
+        const A: [f64; 3] = [0.0, -1.0, 0.0];
+        match self {
+            PatientView::Anterior => ([0.0, -1.0, 0.0], S),
+            PatientView::Posterior => ([0.0, 1.0, 0.0], S),
+            PatientView::Left => ([1.0, 0.0, 0.0], S),
+            PatientView::Right => ([-1.0, 0.0, 0.0], S),
+            PatientView::Superior => ([0.0, 0.0, 1.0], A),
+            PatientView::Inferior => ([0.0, 0.0, -1.0], A),
+        }
+    }
 }
 
 impl View {
@@ -70,6 +125,7 @@ impl Default for View {
             zoom: 1.0,
             projection: Projection::Perspective,
             fov: 30.0,
+            anatomical: None,
         }
     }
 }
@@ -97,8 +153,81 @@ impl Camera {
         radius / half.sin()
     }
 
+    /// The orbit camera for `volume` (its box, and with `view.anatomical` its
+    /// place in patient space) in an image of width / height `aspect`.
+    pub fn for_volume(volume: &crate::Volume, view: &View, aspect: f32) -> Result<Camera> {
+        Camera::oriented(volume.box_size(), volume.orientation.as_ref(), view, aspect)
+    }
+
+    /// The orbit camera for a box of `size` placed in patient space by
+    /// `orientation` (the box axes as LPS when None). Without
+    /// `view.anatomical`, the orientation plays no part (`orbit`). With it,
+    /// the camera looks from that side of the patient, turned by azimuth
+    /// (about the view up) and elevation (toward it) in patient space, and
+    /// the image's right is the patient-space right of the view: a volume
+    /// stored with a flipped axis is drawn as the patient is, not mirrored.
+    pub fn oriented(
+        size: Vec3,
+        orientation: Option<&crate::volume::Orientation>,
+        view: &View,
+        aspect: f32,
+    ) -> Result<Camera> {
+        let Some(side) = view.anatomical else {
+            return Camera::orbit(size, view, aspect);
+        };
+        view.validate()?;
+        // The box-frame camera of the plain view fixes distance, scale and projection.
+        let plain = Camera::orbit(
+            size,
+            &View {
+                azimuth: 0.0,
+                elevation: 0.0,
+                anatomical: None,
+                ..*view
+            },
+            aspect,
+        )?;
+        let (back, up) = side.eye_and_up();
+        let back = Vec3::new(back[0] as f32, back[1] as f32, back[2] as f32);
+        let up0 = Vec3::new(up[0] as f32, up[1] as f32, up[2] as f32);
+        // Turn in patient space: azimuth about the view up, then elevation toward it.
+        let right0 = (-back).cross(up0);
+        let (az, el) = (view.azimuth.to_radians(), view.elevation.to_radians());
+        let back = back * az.cos() + right0 * az.sin();
+        let right = (-back).cross(up0).normalize();
+        let back_e = back * el.cos() + up0 * el.sin();
+        let up = up0 * el.cos() - back * el.sin();
+        // Patient (LPS) directions into the box frame: the transpose of the
+        // direction cosines (whose rows are the box axes in LPS).
+        let d = orientation.map(|o| o.directions).unwrap_or([
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ]);
+        let to_box = |v: Vec3| {
+            let dot =
+                |a: [f64; 3]| (a[0] * v.x as f64 + a[1] * v.y as f64 + a[2] * v.z as f64) as f32;
+            Vec3::new(dot(d[0]), dot(d[1]), dot(d[2])).normalize()
+        };
+        let forward = to_box(-back_e);
+        let up = to_box(up);
+        // Not forward × up in the box frame: with a flipped axis that would mirror the image.
+        let right = to_box(right);
+        let centre = size * 0.5;
+        let distance = (plain.eye - centre).length();
+        let camera = Camera {
+            eye: centre - forward * distance,
+            forward,
+            right,
+            up,
+            ..plain
+        };
+        camera.validate()?;
+        Ok(camera)
+    }
+
     /// The orbit camera for a box of physical `size` (from the origin) seen
-    /// in an image of width / height `aspect`.
+    /// in an image of width / height `aspect` (`view.anatomical` plays no part).
     pub fn orbit(size: Vec3, view: &View, aspect: f32) -> Result<Camera> {
         view.validate()?;
         if !(finite(size) && size.min_elem() >= 0.0 && size.max_elem() < 1e15) {

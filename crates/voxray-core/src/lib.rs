@@ -14,7 +14,7 @@ pub mod synth;
 pub mod tf;
 pub mod volume;
 
-pub use camera::{Camera, Projection, View};
+pub use camera::{Camera, PatientView, Projection, View};
 pub use error::{Error, Result};
 pub use image::Image;
 pub use math::{Phong, Vec3};

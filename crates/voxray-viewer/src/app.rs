@@ -81,7 +81,7 @@ pub(crate) struct Prepared {
 impl Prepared {
     fn new(volume: Volume, view: &View, gpu: Option<&'static voxray_gpu::GpuContext>) -> Self {
         // The X-ray integral's range from a small render at the start view.
-        let cam = ViewCamera::new(volume.box_size(), view).camera(volume.box_size() * 0.5);
+        let cam = ViewCamera::for_volume(&volume, view).camera(volume.box_size() * 0.5);
         let xray_max = voxray_cpu::CpuRenderer::new(&volume)
             .and_then(|r| r.line_integral_max(&RenderSettings::default(), &cam, 48, 48))
             .unwrap_or(1.0)
@@ -224,7 +224,7 @@ impl ViewerApp {
             iso_value: 0.0,
             xray_range: (0.0, 1.0),
             initial_view: options.view,
-            cam: ViewCamera::new(volume.box_size(), &options.view),
+            cam: ViewCamera::for_volume(&volume, &options.view),
             renderer: if gpu.is_some() {
                 options.renderer
             } else {
@@ -302,7 +302,7 @@ impl ViewerApp {
             }
             _ => {}
         }
-        self.cam = ViewCamera::new(volume.box_size(), &self.initial_view);
+        self.cam = ViewCamera::for_volume(&volume, &self.initial_view);
         self.spin = None;
         self.touch();
     }
@@ -473,7 +473,7 @@ impl ViewerApp {
     }
 
     fn reset_view(&mut self) {
-        self.cam = ViewCamera::new(self.volume.box_size(), &self.initial_view);
+        self.cam = ViewCamera::for_volume(&self.volume, &self.initial_view);
         self.spin = None;
         self.touch();
     }
@@ -642,7 +642,7 @@ impl ViewerApp {
                         Projection::Perspective
                     };
                     let keep = self.cam;
-                    let fresh = ViewCamera::new(self.volume.box_size(), &self.initial_view);
+                    let fresh = ViewCamera::for_volume(&self.volume, &self.initial_view);
                     self.cam = ViewCamera {
                         base: Camera {
                             projection: fresh.base.projection,

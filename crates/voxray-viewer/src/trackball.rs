@@ -50,7 +50,20 @@ impl ViewCamera {
     /// The start view was checked by the caller (`View::validate`); one that
     /// does not validate falls back to the default view.
     pub fn new(box_size: Vec3, view: &View) -> Self {
-        let base = Camera::orbit(box_size, &View { zoom: 1.0, ..*view }, 1.0)
+        Self::oriented(box_size, None, view)
+    }
+
+    /// The start camera of `volume`, from the patient's side with `view.anatomical`.
+    pub fn for_volume(volume: &voxray_core::Volume, view: &View) -> Self {
+        Self::oriented(volume.box_size(), volume.orientation.as_ref(), view)
+    }
+
+    fn oriented(
+        box_size: Vec3,
+        orientation: Option<&voxray_core::volume::Orientation>,
+        view: &View,
+    ) -> Self {
+        let base = Camera::oriented(box_size, orientation, &View { zoom: 1.0, ..*view }, 1.0)
             .or_else(|_| Camera::orbit(box_size, &View::default(), 1.0))
             .unwrap_or(Camera {
                 eye: Vec3::new(0.0, 0.0, 10.0),
