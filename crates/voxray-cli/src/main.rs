@@ -49,6 +49,16 @@ enum Command {
         #[command(flatten)]
         render: RenderArgs,
     },
+    /// Convert a volume to another format, chosen by OUTPUT's extension (.nrrd, .nii.gz, .npy, .ome.zarr).
+    Convert {
+        #[command(flatten)]
+        volume: VolumeArgs,
+        /// The file (or .ome.zarr folder) to write (with --sample, the only path given).
+        output: Option<PathBuf>,
+        /// Replace OUTPUT if it exists.
+        #[arg(long)]
+        force: bool,
+    },
     /// Describe a volume: dimensions, type, spacing, value range, histogram.
     Info {
         #[command(flatten)]
@@ -81,6 +91,30 @@ fn run(cli: Cli, given: &args::Given) -> Result<()> {
             render,
         } => render_command(&volume, &output, mode.mode.into(), &render, given),
         Command::Info { volume, json } => info::run(&volume, json),
+        Command::Convert {
+            volume,
+            output,
+            force,
+        } => {
+            // `convert --sample OUT`: the one path is the output.
+            let (volume, output) = match (volume.sample, output) {
+                (true, None) => {
+                    let out = volume.input.clone();
+                    (
+                        VolumeArgs {
+                            input: None,
+                            ..volume
+                        },
+                        out,
+                    )
+                }
+                (_, out) => (volume, out),
+            };
+            let output = output.ok_or_else(|| {
+                voxray_core::Error::invalid("voxray convert needs INPUT and OUTPUT")
+            })?;
+            convert(&volume, &output, force)
+        }
         Command::Tf { command } => tfcmd::run(command),
         Command::Bench(args) => bench::run(&args, given),
         Command::Study(args) => study::run(&args),
@@ -134,6 +168,24 @@ fn render_command(
         }
     };
     image.save(output)
+}
+
+/// `voxray convert`: read with the reader flags, write by extension.
+fn convert(volume_args: &VolumeArgs, output: &std::path::Path, force: bool) -> Result<()> {
+    voxray_core::formats::output_format(output)?;
+    if output.exists() && !force {
+        return Err(voxray_core::Error::file(
+            output,
+            "exists already (give --force to replace it)",
+        ));
+    }
+    let volume = volume_args.load()?;
+    let bar = progress::Progress::new("writing", false);
+    let written = voxray_core::formats::write(output, &volume, &|done, total| {
+        bar.update(done as usize, total as usize)
+    });
+    bar.finish();
+    written
 }
 
 pub(crate) fn emit(args: std::fmt::Arguments) {

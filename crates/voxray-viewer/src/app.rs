@@ -6,6 +6,7 @@ use crate::tfedit::{self, EditorState, Histogram};
 use crate::trackball::{self, Spin, ViewCamera, SPIN_THRESHOLD};
 use egui::{Key, PointerButton, Sense};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -66,6 +67,8 @@ struct Loading {
     bytes: u64,
     started: Instant,
     rx: mpsc::Receiver<voxray_core::Result<Prepared>>,
+    /// The reader's progress (done, total; total 0 while unknown), in its units.
+    progress: Arc<(AtomicU64, AtomicU64)>,
 }
 
 /// A volume with what the viewer derives from it, made on the loading thread
@@ -420,13 +423,23 @@ impl ViewerApp {
         let repaint = ctx.clone();
         let view = self.initial_view;
         let gpu = self.gpu.as_ref().map(|g| g.context());
+        let progress = Arc::new((AtomicU64::new(0), AtomicU64::new(0)));
+        let report = progress.clone();
+        let ping = ctx.clone();
         std::thread::spawn(move || {
+            let on_progress = |done: u64, total: u64| {
+                report.0.store(done, Ordering::Relaxed);
+                report.1.store(total, Ordering::Relaxed);
+                ping.request_repaint();
+            };
             // A volume no renderer can take (a 2-D image, say) is refused
             // here, so the current one stays.
-            let loaded = voxray_core::formats::load(&p).and_then(|v| {
-                voxray_core::settings::check_volume(&v)?;
-                Ok(Prepared::new(v, &view, gpu))
-            });
+            let options = voxray_core::formats::ReadOptions::default();
+            let loaded =
+                voxray_core::formats::load_with(&p, &options, &on_progress).and_then(|v| {
+                    voxray_core::settings::check_volume(&v)?;
+                    Ok(Prepared::new(v, &view, gpu))
+                });
             let _ = tx.send(loaded);
             repaint.request_repaint();
         });
@@ -440,6 +453,7 @@ impl ViewerApp {
             bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
             started: Instant::now(),
             rx,
+            progress,
         });
         self.error = None;
     }
@@ -748,7 +762,20 @@ impl ViewerApp {
             ui.label(format!("{:.1} ms per frame", self.frame_ms));
             if let Some(l) = &self.loading {
                 ui.separator();
-                ui.spinner();
+                let (done, total) = (
+                    l.progress.0.load(Ordering::Relaxed),
+                    l.progress.1.load(Ordering::Relaxed),
+                );
+                if total > 0 {
+                    // The reader says how far it is: a real progress bar.
+                    ui.add(
+                        egui::ProgressBar::new((done as f32 / total as f32).clamp(0.0, 1.0))
+                            .desired_width(120.0)
+                            .show_percentage(),
+                    );
+                } else {
+                    ui.spinner();
+                }
                 ui.label(format!(
                     "loading {} ({:.1} MB) … {:.1} s",
                     l.path.display(),

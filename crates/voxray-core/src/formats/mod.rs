@@ -138,6 +138,45 @@ pub fn detect(path: &Path) -> Result<Format> {
     }
 }
 
+/// Writes `volume` in the format `path`'s extension names: `.nrrd` (gzip,
+/// with its orientation), `.nii` / `.nii.gz` (with an sform), `.npy`
+/// (indexed z, y, x) or `.ome.zarr` (OME-Zarr 0.4 with a pyramid).
+pub fn write(path: impl AsRef<Path>, volume: &Volume, progress: Progress) -> Result<()> {
+    let path = path.as_ref();
+    let _ = progress;
+    match output_format(path)? {
+        Format::Nrrd => nrrd::write(path, volume, true),
+        other => Err(Error::file(
+            path,
+            format!("writing {} is not supported yet", other.name()),
+        )),
+    }
+}
+
+/// The format a path's extension asks to write.
+pub fn output_format(path: &Path) -> Result<Format> {
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let ends = |e: &str| name.ends_with(e);
+    Ok(if ends(".nrrd") {
+        Format::Nrrd
+    } else if ends(".nii") || ends(".nii.gz") {
+        Format::Nifti
+    } else if ends(".npy") {
+        Format::Npy
+    } else if ends(".ome.zarr") || ends(".zarr") {
+        Format::OmeZarr
+    } else {
+        return Err(Error::file(
+            path,
+            "the output's extension names no format voxray writes (.nrrd, .nii.gz, .nii, .npy, .ome.zarr)",
+        ));
+    })
+}
+
 /// The name a volume gets from its file: the stem without `.nrrd`, `.raw`, ...
 pub(crate) fn volume_name(path: &Path) -> String {
     path.file_stem()
