@@ -6,8 +6,17 @@ use voxray_core::Result;
 
 const BINS: usize = 16;
 
-pub fn run(args: &VolumeArgs, as_json: bool) -> Result<()> {
-    let v = args.load()?;
+pub fn run(args: &VolumeArgs, as_json: bool, time: Option<u32>) -> Result<()> {
+    let mut reads = Vec::new();
+    let mut v = None;
+    for _ in 0..time.unwrap_or(1).clamp(1, 1000) {
+        let t = std::time::Instant::now();
+        v = Some(args.load()?);
+        reads.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let v = v.expect("read at least once");
+    reads.sort_by(|a, b| a.total_cmp(b));
+    let read_ms = reads[reads.len() / 2];
     let hist = v.histogram(BINS);
     let phys = v.physical_size();
     let (lo, hi) = v.value_range;
@@ -28,6 +37,8 @@ pub fn run(args: &VolumeArgs, as_json: bool) -> Result<()> {
                 "directions": o.directions,
             })),
             "notes": v.notes.iter().map(|(k, t)| json!({"key": k, "text": t})).collect::<Vec<_>>(),
+            "read_ms": read_ms,
+            "reads": reads.len(),
         });
         outln!("{obj}");
         return Ok(());
@@ -48,6 +59,9 @@ pub fn run(args: &VolumeArgs, as_json: bool) -> Result<()> {
         phys[2]
     );
     outln!("  value range  {lo} .. {hi}");
+    if time.is_some() {
+        outln!("  read in      {read_ms:.2} ms (median of {})", reads.len());
+    }
     outln!(
         "  threshold    {}  (Otsu: background below, object above)",
         v.threshold

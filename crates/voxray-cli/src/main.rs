@@ -66,6 +66,9 @@ enum Command {
         /// One JSON object instead of text.
         #[arg(long)]
         json: bool,
+        /// Read the volume N times and report the median read time (`read_ms`): reading speed.
+        #[arg(long, value_name = "N")]
+        time: Option<u32>,
     },
     /// Transfer functions: list the presets, draw one, export one as ParaView JSON.
     Tf {
@@ -90,7 +93,7 @@ fn run(cli: Cli, given: &args::Given) -> Result<()> {
             mode,
             render,
         } => render_command(&volume, &output, mode.mode.into(), &render, given),
-        Command::Info { volume, json } => info::run(&volume, json),
+        Command::Info { volume, json, time } => info::run(&volume, json, time),
         Command::Convert {
             volume,
             output,
