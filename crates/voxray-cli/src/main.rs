@@ -68,7 +68,7 @@ enum Command {
         json: bool,
         /// Read the volume N times and report the median read time (`read_ms`): reading speed.
         #[arg(long, value_name = "N")]
-        time: Option<u32>,
+        timing: Option<u32>,
     },
     /// Transfer functions: list the presets, draw one, export one as ParaView JSON.
     Tf {
@@ -93,7 +93,11 @@ fn run(cli: Cli, given: &args::Given) -> Result<()> {
             mode,
             render,
         } => render_command(&volume, &output, mode.mode.into(), &render, given),
-        Command::Info { volume, json, time } => info::run(&volume, json, time),
+        Command::Info {
+            volume,
+            json,
+            timing,
+        } => info::run(&volume, json, timing),
         Command::Convert {
             volume,
             output,
@@ -219,5 +223,16 @@ fn main() -> ExitCode {
             eprintln!("voxray: error: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// clap's own checks (two options with one name, say: `bench` once had
+    /// two `--mode`s, the second unreachable), which only debug builds run by themselves.
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
     }
 }
