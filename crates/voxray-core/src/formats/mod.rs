@@ -2,8 +2,14 @@
 //! the file really holds *before* it allocates for them, and names the file
 //! and the problem in its error.
 
+pub(crate) mod common;
+pub mod metaimage;
+pub mod nifti;
+pub mod npy;
 pub mod nrrd;
+pub mod pvm;
 pub mod raw;
+pub mod vtk;
 
 use crate::error::{Error, Result};
 use crate::volume::Volume;
@@ -85,9 +91,14 @@ pub fn load_with(
     if let Some(spec) = &options.raw {
         return raw::read(path, spec);
     }
-    let _ = progress;
     match detect(path)? {
-        Format::Nrrd => nrrd::read(path),
+        Format::Nrrd => nrrd::read_with(path, options, progress),
+        Format::Nifti => nifti::read(path, options, progress),
+        Format::MetaImage => metaimage::read(path, options, progress),
+        Format::Npy => npy::read(path, options, progress),
+        Format::Pvm => pvm::read(path, options, progress),
+        Format::VtkLegacy => vtk::read_legacy(path, options, progress),
+        Format::Vti => vtk::read_vti(path, options, progress),
         Format::Raw => Err(Error::file(
             path,
             "a headerless raw file: give its layout with --dims X,Y,Z --type TYPE (and --spacing, --endian, --offset as needed)",
@@ -109,13 +120,32 @@ pub fn detect(path: &Path) -> Result<Format> {
             "is a folder, and holds no volume voxray recognises (a DICOM series, TIFF slices or OME-Zarr)",
         ));
     }
-    let mut magic = [0u8; 8];
-    let n = std::fs::File::open(path)
-        .and_then(|mut f| f.read(&mut magic))
+    // The first bytes: enough for a NIfTI-1 header's magic at byte 344.
+    let mut magic = Vec::with_capacity(352);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(352).read_to_end(&mut magic))
         .map_err(|e| Error::io(path, e))?;
-    let magic = &magic[..n];
+    let magic = &magic[..];
     if magic.starts_with(b"NRRD") {
         return Ok(Format::Nrrd);
+    }
+    if nifti::is_nifti_header(magic) {
+        return Ok(Format::Nifti);
+    }
+    if npy::is_npy(magic) {
+        return Ok(Format::Npy);
+    }
+    if pvm::is_pvm(magic) {
+        return Ok(Format::Pvm);
+    }
+    if magic.starts_with(b"# vtk DataFile") {
+        return Ok(Format::VtkLegacy);
+    }
+    if vtk::looks_like_vti(magic) {
+        return Ok(Format::Vti);
+    }
+    if metaimage::looks_like_metaimage(magic) {
+        return Ok(Format::MetaImage);
     }
     let name = path
         .file_name()
@@ -127,13 +157,21 @@ pub fn detect(path: &Path) -> Result<Format> {
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
-    let _ = name;
+    let base = name.strip_suffix(".gz").unwrap_or(&name);
+    if base.ends_with(".nii") || base.ends_with(".hdr") || base.ends_with(".img") {
+        return Ok(Format::Nifti);
+    }
     match ext.as_str() {
         "nrrd" | "nhdr" => Ok(Format::Nrrd),
+        "mha" | "mhd" => Ok(Format::MetaImage),
+        "npy" => Ok(Format::Npy),
+        "pvm" => Ok(Format::Pvm),
+        "vtk" => Ok(Format::VtkLegacy),
+        "vti" => Ok(Format::Vti),
         "raw" => Ok(Format::Raw),
         _ => Err(Error::file(
             path,
-            "unknown volume format (voxray reads NRRD .nrrd/.nhdr, and headerless raw with --dims and --type)",
+            "unknown volume format (voxray reads NRRD .nrrd/.nhdr, NIfTI .nii/.nii.gz/.hdr+.img, MetaImage .mha/.mhd, NumPy .npy, VTK .vtk/.vti, PVM .pvm, and headerless raw with --dims and --type)",
         )),
     }
 }

@@ -1,15 +1,18 @@
 //! NRRD (teem's "nearly raw raster data"): attached `.nrrd` and detached
-//! `.nhdr` headers, raw, gzip and ascii encodings, the eight scalar types,
-//! both endians, `spacings` and `space directions`.
+//! `.nhdr` headers, raw, gzip, bzip2 and ascii encodings, the eight scalar
+//! types, both endians, `spacings`, and `space` / `space directions` /
+//! `space origin` (the orientation, turned into LPS). A 4-D file's extra axis
+//! (the one `kinds` or a `none` direction marks) is dropped when it has one
+//! sample, else one of its samples is read (`--channel`, or `--time` for a
+//! `time` axis).
 
+use super::common::{self, Compression};
+use super::{Progress, ReadOptions};
 use crate::error::{Error, Result};
-use crate::volume::{ScalarType, Volume, VoxelData};
+use crate::volume::{Orientation, ScalarType, Volume, VoxelData};
 use std::io::{BufRead, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
-/// Deflate cannot expand its input by more than about 1032:1, so a gzip
-/// stream of n bytes can never hold more than this many bytes.
-const GZIP_MAX_RATIO: usize = 1032;
 /// A header longer than this is not a header.
 const MAX_HEADER_BYTES: usize = 1 << 20;
 
@@ -17,7 +20,18 @@ const MAX_HEADER_BYTES: usize = 1 << 20;
 enum Encoding {
     Raw,
     Gzip,
+    Bzip2,
     Ascii,
+}
+
+/// A 4-D file's non-spatial axis and the sample of it that is read.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Extra {
+    /// Its position among the axes (0 is the fastest).
+    axis: usize,
+    size: u64,
+    /// The sample read.
+    index: usize,
 }
 
 /// What the header says, before any data is read.
@@ -35,9 +49,18 @@ pub struct Header {
     data_offset: usize,
     /// The volume's name: the header file's stem.
     name: String,
+    /// A 4-D file's extra axis.
+    extra: Option<Extra>,
+    orientation: Option<Orientation>,
+    notes: Vec<(String, String)>,
 }
 
 pub fn read(path: impl AsRef<Path>) -> Result<Volume> {
+    read_with(path, &ReadOptions::default(), &|_, _| {})
+}
+
+/// Reads a NRRD file with the given options (`--channel`, `--time` for 4-D files).
+pub fn read_with(path: impl AsRef<Path>, options: &ReadOptions, progress: Progress) -> Result<Volume> {
     let path = path.as_ref();
     let (mut file, len) = super::open_regular(path)?;
     // Only the header is read here (at most 1 MiB): the data is read once its
@@ -53,19 +76,19 @@ pub fn read(path: impl AsRef<Path>) -> Result<Volume> {
             "not a NRRD file (it does not start with the NRRD000x magic)",
         ));
     }
-    let header = parse_header_prefix(path, &head, head.len() as u64 == len)?;
+    let header = parse_header_prefix(path, &head, head.len() as u64 == len, options)?;
     drop(head);
     match &header.data_file {
         None => {
             file.seek(SeekFrom::Start(header.data_offset as u64))
                 .map_err(|e| Error::io(path, e))?;
             let remaining = len.saturating_sub(header.data_offset as u64);
-            read_data(path, &header, file, remaining)
+            read_data(path, &header, file, remaining, false, progress)
         }
         Some(p) => {
             let (data, len) = super::open_regular(p)
                 .map_err(|e| Error::file(path, format!("its data file: {e}")))?;
-            read_data(p, &header, data, len)
+            read_data(p, &header, data, len, true, progress)
         }
     }
 }
@@ -73,42 +96,87 @@ pub fn read(path: impl AsRef<Path>) -> Result<Volume> {
 /// Reads a NRRD whose header file's bytes are already in memory; `path`
 /// names it in errors and locates a detached data file.
 pub fn from_bytes(path: &Path, bytes: Vec<u8>) -> Result<Volume> {
-    let header = parse_header(path, &bytes)?;
+    from_bytes_with(path, bytes, &ReadOptions::default())
+}
+
+/// `from_bytes` with read options.
+pub fn from_bytes_with(path: &Path, bytes: Vec<u8>, options: &ReadOptions) -> Result<Volume> {
+    let header = parse_header_prefix(path, &bytes, true, options)?;
     match &header.data_file {
         None => {
             let remaining = bytes.len().saturating_sub(header.data_offset) as u64;
             let mut cursor = std::io::Cursor::new(bytes);
             cursor.set_position(header.data_offset as u64);
-            read_data(path, &header, cursor, remaining)
+            read_data(path, &header, cursor, remaining, false, &|_, _| {})
         }
         Some(p) => {
             drop(bytes);
             let (data, len) = super::open_regular(p)
                 .map_err(|e| Error::file(path, format!("its data file: {e}")))?;
-            read_data(p, &header, data, len)
+            read_data(p, &header, data, len, true, &|_, _| {})
         }
     }
 }
 
 /// The data after the header: `len` bytes from `source`'s position, of which
 /// only what the header declares is read (and for gzip, decompressed).
-fn read_data<R: Read>(data_path: &Path, header: &Header, source: R, len: u64) -> Result<Volume> {
+fn read_data<R: Read>(
+    data_path: &Path,
+    header: &Header,
+    source: R,
+    len: u64,
+    detached: bool,
+    progress: Progress,
+) -> Result<Volume> {
+    let _ = detached;
     let mut source = std::io::BufReader::new(source.take(len));
     let skipped = skip_lines(data_path, &mut source, header.line_skip)?;
-    let voxels = decode(data_path, header, source, len - skipped)?;
+    let mut voxels = decode(data_path, header, source, len - skipped, progress)?;
+    if let Some(e) = header.extra {
+        voxels = select(&voxels, header.dims, e);
+    }
     let [x, y, z] = header.dims.map(|d| d as usize);
-    Volume::new(header.name.clone(), [x, y, z], header.spacing, voxels)
-        .map_err(|e| Error::file(data_path, e.to_string()))
+    let v = Volume::new(header.name.clone(), [x, y, z], header.spacing, voxels)
+        .map_err(|e| Error::file(data_path, e.to_string()))?;
+    let mut v = common::orient(data_path, v, header.orientation)?;
+    v.notes = header.notes.clone();
+    Ok(v)
+}
+
+/// Sample `e.index` of the extra axis `e.axis` of 4-D data whose spatial sizes are `dims`.
+fn select(data: &VoxelData, dims: [u64; 3], e: Extra) -> VoxelData {
+    let inner: usize = dims[..e.axis].iter().product::<u64>() as usize;
+    let n = e.size as usize;
+    fn pick<T: Copy>(v: &[T], inner: usize, n: usize, c: usize) -> Vec<T> {
+        let mut out = Vec::with_capacity(v.len() / n);
+        for block in v.chunks_exact(inner * n) {
+            out.extend_from_slice(&block[c * inner..(c + 1) * inner]);
+        }
+        out
+    }
+    macro_rules! each {
+        ($($variant:ident),*) => {
+            match data {
+                $(VoxelData::$variant(v) => VoxelData::$variant(pick(v, inner, n, e.index)),)*
+            }
+        };
+    }
+    each!(I8, U8, I16, U16, I32, U32, F32, F64)
 }
 
 /// Parses the header at the start of `bytes` (the whole header file).
 pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
-    parse_header_prefix(path, bytes, true)
+    parse_header_prefix(path, bytes, true, &ReadOptions::default())
 }
 
 /// Parses the header at the start of `bytes`, which hold the whole file when
 /// `whole`, else only its first bytes (a detached header then must end within them).
-fn parse_header_prefix(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
+fn parse_header_prefix(
+    path: &Path,
+    bytes: &[u8],
+    whole: bool,
+    options: &ReadOptions,
+) -> Result<Header> {
     let err = |m: String| Error::file(path, m);
     // The header ends at the first empty line (attached data follows) or at
     // the end of a detached header file.
@@ -194,19 +262,65 @@ fn parse_header_prefix(path: &Path, bytes: &[u8], whole: bool) -> Result<Header>
             sizes.len()
         )));
     }
-    // Scalar volumes only; a leading axis of length 1 (a one-component
-    // "vector") and 1-D or 2-D images are accepted and padded to 3-D.
-    let mut spatial: Vec<usize> = (0..dimension).collect();
-    if dimension == 4 && sizes[0] == 1 {
-        spatial.remove(0);
-    } else if dimension > 3 || dimension == 0 {
+    if dimension > 4 || dimension == 0 {
         return Err(err(format!(
-            "dimension {dimension} is not supported: voxray reads scalar volumes (dimension 3)"
+            "dimension {dimension} is not supported: voxray reads volumes (dimension 1 to 3, or 4 with a channel axis)"
         )));
+    }
+    let kinds: Option<Vec<String>> = field(&["kinds"])
+        .map(|t| t.split_whitespace().map(|k| k.to_ascii_lowercase()).collect())
+        .filter(|k: &Vec<String>| k.len() == dimension);
+    let directions_text = field(&["space directions"]);
+    // 1-D to 3-D images are padded to 3-D; a 4-D file has one extra axis.
+    let mut spatial: Vec<usize> = (0..dimension).collect();
+    let mut extra = None;
+    let mut notes = Vec::new();
+    if dimension == 4 {
+        let spatial_kind = |k: &str| matches!(k, "domain" | "space");
+        let by_kind = kinds
+            .as_ref()
+            .and_then(|k| (0..4).find(|&a| !spatial_kind(&k[a])));
+        let by_direction = directions_text
+            .and_then(parse_space_directions)
+            .filter(|d| d.len() == 4)
+            .and_then(|d| (0..4).find(|&a| d[a].is_none()));
+        let axis = by_kind
+            .or(by_direction)
+            .or_else(|| (0..4).find(|&a| sizes[a] == 1))
+            .unwrap_or(0);
+        spatial.remove(axis);
+        let kind = kinds.as_ref().map(|k| k[axis].clone()).unwrap_or_default();
+        let (flag, chosen, what) = if kind == "time" {
+            ("--time", options.time, "time point")
+        } else {
+            ("--channel", options.channel, "channel")
+        };
+        let index = common::pick_index(path, sizes[axis], chosen, flag, what).map_err(|e| {
+            err(format!(
+                "a 4-D file (axis {axis} of sizes '{sizes_text}' is {}): {}",
+                if kind.is_empty() { "not spatial".to_string() } else { format!("'{kind}'") },
+                match e {
+                    Error::File { message, .. } => message,
+                    other => other.to_string(),
+                }
+            ))
+        })?;
+        if sizes[axis] > 1 {
+            notes.push((what.to_string(), format!("{index} of 0–{} (axis {axis})", sizes[axis] - 1)));
+            extra = Some(Extra {
+                axis,
+                size: sizes[axis],
+                index,
+            });
+        }
     }
     let mut dims = [1u64; 3];
     for (a, &s) in spatial.iter().enumerate() {
         dims[a] = sizes[s];
+    }
+    if let Some(e) = &mut extra {
+        // Its position counted among the spatial axes, fastest first.
+        e.axis = spatial.iter().filter(|&&s| s < e.axis).count();
     }
 
     let mut spacing = [1.0f64; 3];
@@ -237,7 +351,10 @@ fn parse_header_prefix(path: &Path, bytes: &[u8], whole: bool) -> Result<Header>
             }
             spacing[a] = v.abs();
         }
-    } else if let Some(text) = field(&["space directions"]) {
+    }
+    let mut orientation = None;
+    let space = field(&["space"]).map(|s| s.to_ascii_lowercase());
+    if let Some(text) = directions_text {
         let dirs = parse_space_directions(text)
             .ok_or_else(|| err(format!("cannot parse space directions '{text}'")))?;
         if dirs.len() != dimension {
@@ -246,13 +363,67 @@ fn parse_header_prefix(path: &Path, bytes: &[u8], whole: bool) -> Result<Header>
                 dirs.len()
             )));
         }
+        let mut axes: Vec<[f64; 3]> = Vec::new();
         for (a, &s) in spatial.iter().enumerate() {
-            // Orientation is not kept: voxray renders in index order; the
-            // length of each direction is the spacing.
+            // The length of each direction is the spacing (unless `spacings` gave it).
             if let Some(v) = &dirs[s] {
-                spacing[a] = v.iter().map(|c| c * c).sum::<f64>().sqrt();
+                if field(&["spacings"]).is_none() {
+                    spacing[a] = v.iter().map(|c| c * c).sum::<f64>().sqrt();
+                }
+                if v.len() >= 3 {
+                    axes.push([v[0], v[1], v[2]]);
+                }
             }
         }
+        // Where the volume sits: only in a patient space voxray can name in LPS.
+        let flip: Option<[f64; 3]> = match space.as_deref() {
+            Some("left-posterior-superior" | "lps" | "left-posterior-superior-time" | "lpst") => {
+                Some([1.0, 1.0, 1.0])
+            }
+            Some("right-anterior-superior" | "ras" | "right-anterior-superior-time" | "rast") => {
+                Some([-1.0, -1.0, 1.0])
+            }
+            Some("left-anterior-superior" | "las" | "left-anterior-superior-time" | "last") => {
+                Some([1.0, -1.0, 1.0])
+            }
+            _ => None,
+        };
+        if let Some(f) = flip {
+            let conv = |v: [f64; 3]| [v[0] * f[0], v[1] * f[1], v[2] * f[2]];
+            let origin = match field(&["space origin"]) {
+                Some(t) => {
+                    let v = parse_space_directions(t)
+                        .and_then(|d| d.into_iter().next().flatten())
+                        .filter(|v| v.len() >= 3)
+                        .ok_or_else(|| err(format!("cannot parse space origin '{t}'")))?;
+                    [v[0], v[1], v[2]]
+                }
+                None => [0.0; 3],
+            };
+            let mut axes: Vec<[f64; 3]> = axes.into_iter().map(conv).collect();
+            // A 2-D image in 3-D space: its third axis is the normal of the first two.
+            if axes.len() == 2 {
+                let (a, b) = (axes[0], axes[1]);
+                let n = [
+                    a[1] * b[2] - a[2] * b[1],
+                    a[2] * b[0] - a[0] * b[2],
+                    a[0] * b[1] - a[1] * b[0],
+                ];
+                axes.push(n);
+            }
+            if axes.len() == 3 {
+                let (_, o) = common::from_axes(conv(origin), [axes[0], axes[1], axes[2]])
+                    .ok_or_else(|| {
+                        err(format!(
+                            "space directions '{text}' or space origin: a zero or non-finite vector"
+                        ))
+                    })?;
+                orientation = Some(o);
+            }
+        }
+    }
+    if let Some(sp) = &space {
+        notes.push(("space".into(), sp.clone()));
     }
     if let Some(s) = spacing.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
         return Err(err(format!("spacing must be positive and finite, got {s}")));
@@ -262,15 +433,16 @@ fn parse_header_prefix(path: &Path, bytes: &[u8], whole: bool) -> Result<Header>
     let encoding = match enc_name.as_str() {
         "raw" => Encoding::Raw,
         "gzip" | "gz" => Encoding::Gzip,
+        "bzip2" | "bz2" => Encoding::Bzip2,
         "ascii" | "text" | "txt" => Encoding::Ascii,
-        "bzip2" | "bz2" | "hex" | "zrl" => {
+        "hex" | "zrl" => {
             return Err(err(format!(
-                "encoding '{enc_name}' is not supported (voxray reads raw, gzip and ascii)"
+                "encoding '{enc_name}' is not supported (voxray reads raw, gzip, bzip2 and ascii)"
             )))
         }
         _ => {
             return Err(err(format!(
-                "unknown encoding '{enc_name}' (voxray reads raw, gzip and ascii)"
+                "unknown encoding '{enc_name}' (voxray reads raw, gzip, bzip2 and ascii)"
             )))
         }
     };
@@ -300,7 +472,7 @@ fn parse_header_prefix(path: &Path, bytes: &[u8], whole: bool) -> Result<Header>
             "line skip must not be negative, got {line_skip}"
         )));
     }
-    if byte_skip < -1 || (byte_skip == -1 && encoding != Encoding::Raw) {
+    if byte_skip < -1 || (byte_skip == -1 && encoding == Encoding::Ascii) {
         return Err(err(format!(
             "byte skip {byte_skip} is not allowed with {enc_name} encoding"
         )));
@@ -338,6 +510,11 @@ fn parse_header_prefix(path: &Path, bytes: &[u8], whole: bool) -> Result<Header>
         ));
     }
     super::checked_sizes(path, dims, scalar_type.size())?;
+    let mut all = dims;
+    if let Some(e) = &extra {
+        all[0] = all[0].checked_mul(e.size).unwrap_or(u64::MAX);
+        super::checked_sizes(path, all, scalar_type.size())?;
+    }
     Ok(Header {
         scalar_type,
         dims,
@@ -349,6 +526,9 @@ fn parse_header_prefix(path: &Path, bytes: &[u8], whole: bool) -> Result<Header>
         byte_skip,
         data_offset: data_offset.unwrap_or(bytes.len()),
         name: super::volume_name(path),
+        extra,
+        orientation,
+        notes,
     })
 }
 
@@ -405,10 +585,23 @@ fn read_exact_vec<R: Read>(path: &Path, data: &mut R, n: usize) -> Result<Vec<u8
 }
 
 /// Decodes the voxels from `data`, which holds `len` bytes.
-fn decode<R: BufRead>(path: &Path, h: &Header, mut data: R, len: u64) -> Result<VoxelData> {
+fn decode<R: BufRead>(
+    path: &Path,
+    h: &Header,
+    mut data: R,
+    len: u64,
+    progress: Progress,
+) -> Result<VoxelData> {
+    // All the samples, a 4-D file's extra axis included.
+    let mut all = h.dims;
+    let mut per = String::new();
+    if let Some(e) = h.extra {
+        all[0] *= e.size;
+        per = format!(" of {}", e.size);
+    }
     let [x, y, z] = h.dims;
-    let (count, bytes) = super::checked_sizes(path, h.dims, h.scalar_type.size())?;
-    let declared = || format!("{x}×{y}×{z} {} voxels need {bytes} bytes", h.scalar_type);
+    let (count, bytes) = super::checked_sizes(path, all, h.scalar_type.size())?;
+    let declared = || format!("{x}×{y}×{z}{per} {} voxels need {bytes} bytes", h.scalar_type);
     match h.encoding {
         Encoding::Raw => {
             let skip = if h.byte_skip == -1 {
@@ -430,30 +623,62 @@ fn decode<R: BufRead>(path: &Path, h: &Header, mut data: R, len: u64) -> Result<
                 }
                 skip
             };
-            check_length(path, (len - skip) as usize, bytes, &declared())?;
+            let have = len - skip;
+            // A final newline (or a few bytes of whitespace) after the data is
+            // tolerated, as pynrrd's samples have one.
+            let extra = have.saturating_sub(bytes as u64);
+            if !(1..=MAX_TRAILING).contains(&extra) {
+                check_length(path, have.min(usize::MAX as u64) as usize, bytes, &declared())?;
+            }
             std::io::copy(&mut (&mut data).take(skip), &mut std::io::sink())
                 .map_err(|e| Error::io(path, e))?;
-            let buf = read_exact_vec(path, &mut data, bytes)?;
+            let buf = common::read_exact_progress(path, &mut data, bytes, progress)?;
+            if extra > 0 {
+                let mut tail = Vec::new();
+                (&mut data)
+                    .take(MAX_TRAILING)
+                    .read_to_end(&mut tail)
+                    .map_err(|e| Error::io(path, e))?;
+                if !tail.iter().all(|b| b.is_ascii_whitespace()) {
+                    check_length(path, have as usize, bytes, &declared())?;
+                }
+            }
             Ok(VoxelData::from_bytes(h.scalar_type, &buf, h.big_endian))
         }
-        Encoding::Gzip => {
+        Encoding::Gzip | Encoding::Bzip2 => {
+            let kind = if h.encoding == Encoding::Gzip {
+                Compression::Gzip
+            } else {
+                Compression::Bzip2
+            };
+            if h.byte_skip == -1 {
+                // The voxels are the stream's last bytes: decompress it all,
+                // keeping only the tail. What comes before is a header of
+                // another format, so no more than the voxels again (or 16 MiB).
+                let limit = kind
+                    .max_output(len)
+                    .min((bytes as u64).saturating_mul(2).saturating_add(16 << 20));
+                common::check_ratio(path, kind, len, bytes as u64, &declared())?;
+                let out = common::decompress_tail(path, kind, data, bytes, limit)
+                    .map_err(|e| Error::file(path, format!("byte skip -1: {}", message(e))))?;
+                if out.len() < bytes {
+                    return Err(Error::file(
+                        path,
+                        format!("data is truncated: {}, the {} stream holds {}", declared(), kind.name(), out.len()),
+                    ));
+                }
+                progress(bytes as u64, bytes as u64);
+                return Ok(VoxelData::from_bytes(h.scalar_type, &out, h.big_endian));
+            }
             let skip = h.byte_skip as usize;
             let wanted = bytes
                 .checked_add(skip)
                 .ok_or_else(|| Error::file(path, "byte skip too large"))?;
-            if wanted as u64
-                > len
-                    .saturating_mul(GZIP_MAX_RATIO as u64)
-                    .saturating_add(1024)
-            {
-                return Err(Error::file(
-                    path,
-                    format!("{}, more than {len} bytes of gzip data can hold (file truncated or sizes wrong)", declared()),
-                ));
-            }
-            let out = gunzip(path, data, wanted)?;
+            common::check_ratio(path, kind, len, wanted as u64, &declared())?;
+            let out = members(path, kind, data, wanted)?;
             let decoded = out.get(skip..).unwrap_or(&[]);
             check_length(path, decoded.len(), bytes, &declared())?;
+            progress(bytes as u64, bytes as u64);
             Ok(VoxelData::from_bytes(h.scalar_type, decoded, h.big_endian))
         }
         Encoding::Ascii => {
@@ -472,12 +697,68 @@ fn decode<R: BufRead>(path: &Path, h: &Header, mut data: R, len: u64) -> Result<
     }
 }
 
+/// Whitespace after raw data that is tolerated.
+const MAX_TRAILING: u64 = 16;
+
+fn message(e: Error) -> String {
+    match e {
+        Error::File { message, .. } => message,
+        other => other.to_string(),
+    }
+}
+
+/// Decompresses gzip or bzip2 members (streams one after another) until
+/// `wanted` bytes are out, reading at most one byte more (enough to tell "too
+/// much data"). Each member's checksum is checked; bytes after the last member
+/// that are not another member (a stray newline some writers add) are ignored.
+fn members<R: BufRead>(path: &Path, kind: Compression, data: R, wanted: usize) -> Result<Vec<u8>> {
+    match kind {
+        Compression::Bzip2 => bunzip(path, data, wanted),
+        _ => gunzip(path, data, wanted),
+    }
+}
+
+fn bunzip<R: BufRead>(path: &Path, data: R, wanted: usize) -> Result<Vec<u8>> {
+    // Grows with what the stream gives: a header claiming more costs nothing.
+    let mut out = Vec::with_capacity(wanted.saturating_add(1).min(64 << 20));
+    let mut rest = data;
+    loop {
+        let mut member = bzip2::bufread::BzDecoder::new(rest);
+        let budget = (wanted + 1 - out.len()) as u64;
+        (&mut member)
+            .take(budget)
+            .read_to_end(&mut out)
+            .map_err(|e| {
+                let what = if e.kind() == std::io::ErrorKind::UnexpectedEof {
+                    "truncated"
+                } else {
+                    "corrupt"
+                };
+                Error::file(
+                    path,
+                    format!(
+                        "{what} bzip2 data after {} of {wanted} bytes: {e}",
+                        out.len()
+                    ),
+                )
+            })?;
+        rest = member.into_inner();
+        if out.len() > wanted {
+            return Ok(out);
+        }
+        let next = rest.fill_buf().map_err(|e| Error::io(path, e))?;
+        if next.is_empty() || !next.starts_with(b"BZh") {
+            return Ok(out);
+        }
+    }
+}
+
 /// Decompresses gzip members until `wanted` bytes are out, reading at most one
 /// byte more (enough to tell "too much data"). Each member's CRC is checked;
 /// bytes after the last member that are not another member (a stray newline
 /// some writers add) are ignored.
 fn gunzip<R: BufRead>(path: &Path, data: R, wanted: usize) -> Result<Vec<u8>> {
-    let mut out = Vec::with_capacity(wanted);
+    let mut out = Vec::with_capacity(wanted.saturating_add(1).min(64 << 20));
     let mut rest = data;
     loop {
         let mut member = flate2::bufread::GzDecoder::new(rest);
@@ -601,8 +882,27 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume, gzip: bool) -> Result<()> 
     let path = path.as_ref();
     let [x, y, z] = volume.dims;
     let [sx, sy, sz] = volume.spacing;
+    // With an orientation: LPS space directions (each axis's unit vector times
+    // its spacing) and origin; without one, plain spacings.
+    let geometry = match &volume.orientation {
+        Some(o) => {
+            let v = |a: usize| {
+                let d = o.directions[a];
+                let s = volume.spacing[a];
+                format!("({},{},{})", d[0] * s, d[1] * s, d[2] * s)
+            };
+            let [ox, oy, oz] = o.origin;
+            format!(
+                "space: left-posterior-superior\nspace directions: {} {} {}\nspace origin: ({ox},{oy},{oz})\n",
+                v(0),
+                v(1),
+                v(2)
+            )
+        }
+        None => format!("spacings: {sx} {sy} {sz}\n"),
+    };
     let header = format!(
-        "NRRD0004\n# written by voxray\ntype: {}\ndimension: 3\nsizes: {x} {y} {z}\nspacings: {sx} {sy} {sz}\nkinds: domain domain domain\nendian: little\nencoding: {}\ncontent: {}\n\n",
+        "NRRD0004\n# written by voxray\ntype: {}\ndimension: 3\nsizes: {x} {y} {z}\n{geometry}kinds: domain domain domain\nendian: little\nencoding: {}\ncontent: {}\n\n",
         volume.scalar_type(),
         if gzip { "gzip" } else { "raw" },
         volume.name
