@@ -737,7 +737,7 @@ fn bad_header_fields() {
         ("banana", "type: banana\ndimension: 3\nsizes: 4 4 4\nencoding: raw", "unsupported type"),
         ("notype", "dimension: 3\nsizes: 4 4 4\nencoding: raw", "no 'type' field"),
         ("rle", "type: uint8\ndimension: 3\nsizes: 4 4 4\nencoding: rle", "unknown encoding"),
-        ("bzip2", "type: uint8\ndimension: 3\nsizes: 4 4 4\nencoding: bzip2", "not supported"),
+        ("bzip2", "type: uint8\ndimension: 3\nsizes: 4 4 4\nencoding: bzip2", "corrupt bzip2 data"),
         ("hex", "type: uint8\ndimension: 3\nsizes: 4 4 4\nencoding: hex", "not supported"),
         ("noenc", "type: uint8\ndimension: 3\nsizes: 4 4 4", "no 'encoding' field"),
         ("zero", "type: uint8\ndimension: 3\nsizes: 4 0 4\nencoding: raw", "sizes must be positive"),
@@ -1038,7 +1038,7 @@ fn one_two_and_four_dimensional_headers() {
             &[0; 24],
         ),
     );
-    expect_load_err(&p, "dimension 4 is not supported");
+    expect_load_err(&p, "--channel");
     let p = dir.write(
         "dim0.nrrd",
         &nrrd_file("type: uint8\ndimension: 0\nsizes: 1\nencoding: raw", &[0]),

@@ -231,7 +231,10 @@ pub(crate) fn pick_index(
         _ if n == 1 => Ok(0),
         None => Err(Error::file(
             path,
-            format!("the file holds {n} {what}s: choose one with {flag} N (0 to {})", n - 1),
+            format!(
+                "the file holds {n} {what}s: choose one with {flag} N (0 to {})",
+                n - 1
+            ),
         )),
         Some(c) if (c as u64) < n => Ok(c),
         Some(c) => Err(Error::file(
@@ -282,11 +285,13 @@ pub(crate) fn from_axes(origin: [f64; 3], axes: [[f64; 3]; 3]) -> Option<([f64; 
             return None;
         }
         spacing[a] = n;
-        directions[a] = axes[a].map(|c| c / n);
+        // (+ 0.0 turns -0.0 into 0.0, which reads better.)
+        directions[a] = axes[a].map(|c| c / n + 0.0);
     }
     if !origin.iter().all(|v| v.is_finite()) {
         return None;
     }
+    let origin = origin.map(|c| c + 0.0);
     Some((spacing, Orientation { origin, directions }))
 }
 
@@ -315,8 +320,8 @@ pub(crate) fn parse_ascii(
     count: usize,
     allow_extra: bool,
 ) -> Result<VoxelData> {
-    let text = std::str::from_utf8(text)
-        .map_err(|_| Error::file(path, "ascii data is not text"))?;
+    let text =
+        std::str::from_utf8(text).map_err(|_| Error::file(path, "ascii data is not text"))?;
     let mut vals: Vec<f64> = Vec::with_capacity(count.min(text.len() / 2 + 1));
     for tok in text
         .split(|c: char| c.is_ascii_whitespace() || c == ',')

@@ -43,7 +43,10 @@ pub struct Header {
 /// Whether these first bytes look like a MetaImage header: a `Key = Value`
 /// line whose key MetaIO defines.
 pub fn looks_like_metaimage(first: &[u8]) -> bool {
-    let end = first.iter().position(|&c| c == b'\n').unwrap_or(first.len());
+    let end = first
+        .iter()
+        .position(|&c| c == b'\n')
+        .unwrap_or(first.len());
     let Ok(line) = std::str::from_utf8(&first[..end]) else {
         return false;
     };
@@ -112,7 +115,9 @@ pub fn parse_header(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
             .map(|i| pos + i);
         let Some(end) = end else {
             if !whole {
-                return Err(err("header is longer than 1 MiB, or has no ElementDataFile line".into()));
+                return Err(err(
+                    "header is longer than 1 MiB, or has no ElementDataFile line".into(),
+                ));
             }
             // The last line of a header file without a final newline.
             let line = &bytes[pos..];
@@ -146,9 +151,16 @@ pub fn parse_header(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
         .ok_or_else(|| err("header has no NDims".into()))?
         .trim()
         .parse()
-        .map_err(|_| err(format!("NDims = {}: not a number", field(&["NDims"]).unwrap_or(""))))?;
+        .map_err(|_| {
+            err(format!(
+                "NDims = {}: not a number",
+                field(&["NDims"]).unwrap_or("")
+            ))
+        })?;
     if !(1..=4).contains(&ndims) {
-        return Err(err(format!("NDims = {ndims}: voxray reads 1-D to 3-D images")));
+        return Err(err(format!(
+            "NDims = {ndims}: voxray reads 1-D to 3-D images"
+        )));
     }
     let size_text = field(&["DimSize"]).ok_or_else(|| err("header has no DimSize".into()))?;
     let sizes: Vec<u64> = common::numbers(size_text)
@@ -160,7 +172,9 @@ pub fn parse_header(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
         )));
     }
     if sizes.contains(&0) {
-        return Err(err(format!("DimSize = {size_text}: sizes must be positive")));
+        return Err(err(format!(
+            "DimSize = {size_text}: sizes must be positive"
+        )));
     }
     if ndims == 4 && sizes[3] != 1 {
         return Err(err(format!(
@@ -246,9 +260,13 @@ pub fn parse_header(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
     let mut notes = Vec::new();
     let offset = match field(&["Offset", "Position", "Origin"]) {
         Some(t) => {
-            let v: Vec<f64> = common::numbers(t).ok_or_else(|| err(format!("Offset = {t}: not numbers")))?;
+            let v: Vec<f64> =
+                common::numbers(t).ok_or_else(|| err(format!("Offset = {t}: not numbers")))?;
             if v.len() < nd {
-                return Err(err(format!("Offset = {t} has {} entries for NDims = {ndims}", v.len())));
+                return Err(err(format!(
+                    "Offset = {t} has {} entries for NDims = {ndims}",
+                    v.len()
+                )));
             }
             let mut o = [0.0; 3];
             o[..nd].copy_from_slice(&v[..nd]);
@@ -279,7 +297,10 @@ pub fn parse_header(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
     let orientation = if offset.is_some() || matrix.is_some() {
         let axes = matrix.unwrap_or([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
         let (_, o) = common::from_axes(offset.unwrap_or([0.0; 3]), axes).ok_or_else(|| {
-            err("TransformMatrix has a zero or non-finite axis, or Offset is not finite".to_string())
+            err(
+                "TransformMatrix has a zero or non-finite axis, or Offset is not finite"
+                    .to_string(),
+            )
         })?;
         Some(o)
     } else {
@@ -312,7 +333,11 @@ pub fn parse_header(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
                 .parse::<usize>()
                 .ok()
                 .filter(|&d| (1..=nd).contains(&d))
-                .ok_or_else(|| err(format!("ElementDataFile = {value}: cannot read the LIST's dimension")))?
+                .ok_or_else(|| {
+                    err(format!(
+                        "ElementDataFile = {value}: cannot read the LIST's dimension"
+                    ))
+                })?
         };
         let files_needed: u64 = dims[file_dims..].iter().product();
         let text = std::str::from_utf8(&bytes[list_start..])
@@ -325,7 +350,10 @@ pub fn parse_header(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
             )));
         }
         if names.len() > MAX_FILES {
-            return Err(err(format!("ElementDataFile LIST names {} files: too many", names.len())));
+            return Err(err(format!(
+                "ElementDataFile LIST names {} files: too many",
+                names.len()
+            )));
         }
         if !whole {
             return Err(err("header is longer than 1 MiB".into()));
@@ -343,7 +371,9 @@ pub fn parse_header(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
         let nums = nums.ok_or_else(|| err(format!("ElementDataFile = {value}: bad numbers")))?;
         let (first, last, step) = (nums[0], nums[1], nums.get(2).copied().unwrap_or(1));
         if step == 0 || (last - first).signum() * step.signum() < 0 {
-            return Err(err(format!("ElementDataFile = {value}: the range is empty or endless")));
+            return Err(err(format!(
+                "ElementDataFile = {value}: the range is empty or endless"
+            )));
         }
         let count = ((last - first) / step + 1) as u64;
         if count != dims[nd - 1] || count as usize > MAX_FILES {
@@ -365,7 +395,9 @@ pub fn parse_header(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
         DataFile::One(resolve(value))
     };
     if matches!(data, DataFile::Many(_)) && compressed {
-        return Err(err("compressed data split over several files is not supported".into()));
+        return Err(err(
+            "compressed data split over several files is not supported".into(),
+        ));
     }
     super::checked_sizes(path, dims, ty.size())?;
     Ok(Header {
@@ -394,7 +426,10 @@ fn push_line(
     let text = std::str::from_utf8(line).map_err(|_| {
         Error::file(
             path,
-            format!("header line {} is not text (not a MetaImage header?)", fields.len() + 1),
+            format!(
+                "header line {} is not text (not a MetaImage header?)",
+                fields.len() + 1
+            ),
         )
     })?;
     if text.trim().is_empty() || text.trim_start().starts_with('#') {
@@ -403,7 +438,10 @@ fn push_line(
     let Some((k, v)) = text.split_once('=') else {
         return Err(Error::file(
             path,
-            format!("header line '{}' is not 'Key = Value'", text.chars().take(80).collect::<String>()),
+            format!(
+                "header line '{}' is not 'Key = Value'",
+                text.chars().take(80).collect::<String>()
+            ),
         ));
     };
     let (k, v) = (k.trim(), v.trim());
@@ -418,7 +456,12 @@ fn push_line(
 /// Formats one integer into a printf pattern with a single `%d`-style
 /// conversion (`%d`, `%03d`, `%i`, `%5d`); `%%` stands for `%`.
 fn printf_int(path: &Path, pattern: &str, v: i64) -> Result<String> {
-    let bad = || Error::file(path, format!("ElementDataFile pattern '{pattern}' is not a %d pattern"));
+    let bad = || {
+        Error::file(
+            path,
+            format!("ElementDataFile pattern '{pattern}' is not a %d pattern"),
+        )
+    };
     let mut out = String::new();
     let mut chars = pattern.chars().peekable();
     let mut used = false;
@@ -447,7 +490,11 @@ fn printf_int(path: &Path, pattern: &str, v: i64) -> Result<String> {
         }
         used = true;
         let zero = spec.starts_with('0');
-        let width: usize = if spec.is_empty() { 0 } else { spec.parse().map_err(|_| bad())? };
+        let width: usize = if spec.is_empty() {
+            0
+        } else {
+            spec.parse().map_err(|_| bad())?
+        };
         if width > 32 {
             return Err(bad());
         }
@@ -498,7 +545,9 @@ fn read_one<R: Read + Seek>(
             Some(n) if n > avail => {
                 return Err(Error::file(
                     path,
-                    format!("CompressedDataSize = {n}, but the file holds only {avail} bytes of data"),
+                    format!(
+                        "CompressedDataSize = {n}, but the file holds only {avail} bytes of data"
+                    ),
                 ))
             }
             Some(n) => n,
@@ -535,7 +584,12 @@ fn read_one<R: Read + Seek>(
             trailing_ok(&tail)
         };
         if !tolerated {
-            check_length(path, avail.min(usize::MAX as u64) as usize, bytes, &declared)?;
+            check_length(
+                path,
+                avail.min(usize::MAX as u64) as usize,
+                bytes,
+                &declared,
+            )?;
         }
     }
     source
@@ -561,7 +615,10 @@ impl ToBytesFor for crate::volume::VoxelData {
 
 fn check_length(path: &Path, have: usize, need: usize, declared: &str) -> Result<()> {
     if have < need {
-        Err(Error::file(path, format!("data is truncated: {declared}, the data holds {have}")))
+        Err(Error::file(
+            path,
+            format!("data is truncated: {declared}, the data holds {have}"),
+        ))
     } else if have > need {
         Err(Error::file(path, format!("data does not match the sizes: {declared}, the data holds {have} (sizes or type wrong?)")))
     } else {
@@ -575,7 +632,26 @@ fn finish(path: &Path, h: &Header, bytes: Vec<u8>) -> Result<Volume> {
     let name = common::stem_without(path, &[".mha", ".mhd"]);
     let v = common::make_volume(path, name, h.dims, h.spacing, data)?;
     let mut v = common::orient(path, v, h.orientation)?;
-    v.notes = h.notes.clone();
+    let how = match (&h.data, h.compressed, h.binary) {
+        (DataFile::Local, ..) => "voxels in the header's file",
+        (DataFile::One(_), ..) => "one data file",
+        (DataFile::Many(_), ..) => "one data file per slice",
+    };
+    let enc = if !h.binary {
+        ", ASCII"
+    } else if h.compressed {
+        ", zlib"
+    } else {
+        ""
+    };
+    let order = if h.big_endian && h.ty.size() > 1 {
+        ", big-endian"
+    } else {
+        ""
+    };
+    v.notes
+        .push(("format".into(), format!("MetaImage, {how}{enc}{order}")));
+    v.notes.extend(h.notes.iter().cloned());
     Ok(v)
 }
 
@@ -583,7 +659,13 @@ fn finish(path: &Path, h: &Header, bytes: Vec<u8>) -> Result<Volume> {
 /// and locates data files.
 pub fn from_bytes(path: &Path, bytes: &[u8], _options: &ReadOptions) -> Result<Volume> {
     let h = parse_header(path, bytes, true)?;
-    read_with(path, &h, std::io::Cursor::new(bytes), bytes.len() as u64, &|_, _| {})
+    read_with(
+        path,
+        &h,
+        std::io::Cursor::new(bytes),
+        bytes.len() as u64,
+        &|_, _| {},
+    )
 }
 
 fn read_with<R: Read + Seek>(
@@ -616,7 +698,10 @@ fn read_with<R: Read + Seek>(
             let mut out = Vec::with_capacity(bytes);
             for (i, p) in files.iter().enumerate() {
                 let (file, len) = super::open_regular(p).map_err(|e| {
-                    Error::file(path, format!("its data file {} of {}: {e}", i + 1, files.len()))
+                    Error::file(
+                        path,
+                        format!("its data file {} of {}: {e}", i + 1, files.len()),
+                    )
                 })?;
                 let part = read_one(p, &sub, file, len, &|_, _| {})?;
                 out.extend_from_slice(&part);

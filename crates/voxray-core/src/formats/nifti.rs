@@ -265,18 +265,17 @@ fn layout(path: &Path, h: &Header, options: &ReadOptions) -> Result<Layout> {
     let ty = scalar_type(path, h.datatype)?;
     let ndim = h.dim[0];
     if !(1..=7).contains(&ndim) {
-        return Err(err(format!("dim[0] = {ndim}: the number of dimensions must be 1 to 7")));
+        return Err(err(format!(
+            "dim[0] = {ndim}: the number of dimensions must be 1 to 7"
+        )));
     }
     let ndim = ndim as usize;
     let mut d = [1u64; 8];
-    for i in 1..=ndim {
-        if h.dim[i] < 1 {
-            return Err(err(format!(
-                "dim[{i}] = {}: every size must be positive",
-                h.dim[i]
-            )));
+    for (i, (di, &hi)) in d.iter_mut().zip(&h.dim).enumerate().take(ndim + 1).skip(1) {
+        if hi < 1 {
+            return Err(err(format!("dim[{i}] = {hi}: every size must be positive")));
         }
-        d[i] = h.dim[i] as u64;
+        *di = hi as u64;
     }
     if let Some(i) = (6..=7).find(|&i| d[i] > 1) {
         return Err(err(format!(
@@ -296,11 +295,15 @@ fn layout(path: &Path, h: &Header, options: &ReadOptions) -> Result<Layout> {
         notes.push(("component".into(), format!("{c} of 0–{}", d[5] - 1)));
     }
     let vox = h.vox_offset;
-    if !(vox.is_finite() && vox >= 0.0 && vox < 9.0e15) {
+    if !((0.0..9.0e15).contains(&vox)) {
         return Err(err(format!("vox_offset {vox} is not a valid byte offset")));
     }
     let vox = vox.floor() as u64;
-    let header_len = if h.version == 1 { NIFTI1_SIZE } else { NIFTI2_SIZE } as u64;
+    let header_len = if h.version == 1 {
+        NIFTI1_SIZE
+    } else {
+        NIFTI2_SIZE
+    } as u64;
     if !h.pair && vox < header_len {
         return Err(err(format!(
             "vox_offset {vox} points inside the {header_len}-byte header"
@@ -323,7 +326,11 @@ fn layout(path: &Path, h: &Header, options: &ReadOptions) -> Result<Layout> {
 }
 
 /// The spacing and orientation the header gives, with a note on where they came from.
-fn geometry(path: &Path, h: &Header, dims: [u64; 3]) -> Result<([f64; 3], Option<Orientation>, String)> {
+fn geometry(
+    path: &Path,
+    h: &Header,
+    dims: [u64; 3],
+) -> Result<([f64; 3], Option<Orientation>, String)> {
     // pixdim[1..3], the spacing wherever the sform does not give it.
     let mut pix = [1.0f64; 3];
     let mut pix_problem = None;
@@ -362,9 +369,21 @@ fn geometry(path: &Path, h: &Header, dims: [u64; 3]) -> Result<([f64; 3], Option
         };
         let qfac = if h.pixdim[0] < 0.0 { -1.0 } else { 1.0 };
         let r = [
-            [a * a + b * b - c * c - d * d, 2.0 * (b * c - a * d), 2.0 * (b * d + a * c)],
-            [2.0 * (b * c + a * d), a * a + c * c - b * b - d * d, 2.0 * (c * d - a * b)],
-            [2.0 * (b * d - a * c), 2.0 * (c * d + a * b), a * a + d * d - c * c - b * b],
+            [
+                a * a + b * b - c * c - d * d,
+                2.0 * (b * c - a * d),
+                2.0 * (b * d + a * c),
+            ],
+            [
+                2.0 * (b * c + a * d),
+                a * a + c * c - b * b - d * d,
+                2.0 * (c * d - a * b),
+            ],
+            [
+                2.0 * (b * d - a * c),
+                2.0 * (c * d + a * b),
+                a * a + d * d - c * c - b * b,
+            ],
         ];
         let col = |k: usize| {
             let s = if k == 2 { qfac } else { 1.0 } * pix[k];
@@ -384,7 +403,14 @@ fn ras_col(x: f64, y: f64, z: f64) -> [f64; 3] {
 
 /// Applies `scl_slope`/`scl_inter` where they change anything.
 fn scale(h: &Header, data: VoxelData, notes: &mut Vec<(String, String)>) -> VoxelData {
-    let (slope, inter) = (h.scl_slope, if h.scl_inter.is_finite() { h.scl_inter } else { 0.0 });
+    let (slope, inter) = (
+        h.scl_slope,
+        if h.scl_inter.is_finite() {
+            h.scl_inter
+        } else {
+            0.0
+        },
+    );
     if !slope.is_finite() || slope == 0.0 || (slope == 1.0 && inter == 0.0) {
         return data;
     }
@@ -399,13 +425,18 @@ fn scale(h: &Header, data: VoxelData, notes: &mut Vec<(String, String)>) -> Voxe
         VoxelData::F64(v) => VoxelData::F64(v.into_iter().map(|x| x * slope + inter).collect()),
         other => {
             let n = other.len();
-            VoxelData::F32((0..n).map(|i| (other.get_f64(i) * slope + inter) as f32).collect())
+            VoxelData::F32(
+                (0..n)
+                    .map(|i| (other.get_f64(i) * slope + inter) as f32)
+                    .collect(),
+            )
         }
     }
 }
 
 /// Reads the voxels of `lay` from a data stream of `len` bytes (compressed
 /// when `comp` says so) positioned at its start.
+#[allow(clippy::too_many_arguments)]
 fn read_voxels<R: Read>(
     path: &Path,
     h: &Header,
@@ -435,12 +466,18 @@ fn read_voxels<R: Read>(
     let _ = h;
     let skip = lay.start - already;
     let skipped = std::io::copy(&mut (&mut s).take(skip), &mut std::io::sink()).map_err(|e| {
-        Error::file(path, format!("corrupt or truncated data before the voxels: {e}"))
+        Error::file(
+            path,
+            format!("corrupt or truncated data before the voxels: {e}"),
+        )
     })?;
     if skipped < skip {
         return Err(Error::file(
             path,
-            format!("data is truncated: {declared}, the data ends at byte {}", already + skipped),
+            format!(
+                "data is truncated: {declared}, the data ends at byte {}",
+                already + skipped
+            ),
         ));
     }
     let mut buf = Vec::with_capacity(lay.vol_bytes.min(64 << 20));
@@ -463,7 +500,10 @@ fn read_voxels<R: Read>(
                 let what = comp.map(|c| c.name()).unwrap_or("file");
                 return Err(Error::file(
                     path,
-                    format!("corrupt or truncated {what} data after {} voxel bytes: {e}", buf.len()),
+                    format!(
+                        "corrupt or truncated {what} data after {} voxel bytes: {e}",
+                        buf.len()
+                    ),
                 ));
             }
         }
@@ -496,13 +536,7 @@ fn header_from<R: Read>(path: &Path, s: &mut R) -> Result<Header> {
     parse_header(path, &first)
 }
 
-fn finish(
-    path: &Path,
-    h: &Header,
-    mut lay: Layout,
-    bytes: Vec<u8>,
-    how: String,
-) -> Result<Volume> {
+fn finish(path: &Path, h: &Header, mut lay: Layout, bytes: Vec<u8>, how: String) -> Result<Volume> {
     let (spacing, orientation, from) = geometry(path, h, lay.dims)?;
     let data = common::voxels(lay.ty, &bytes, h.big_endian);
     drop(bytes);
@@ -520,7 +554,10 @@ fn finish(
     if !h.descrip.is_empty() {
         notes.push(("description".into(), h.descrip.clone()));
     }
-    let name = common::stem_without(path, &[".nii.gz", ".nii", ".hdr.gz", ".img.gz", ".hdr", ".img"]);
+    let name = common::stem_without(
+        path,
+        &[".nii.gz", ".nii", ".hdr.gz", ".img.gz", ".hdr", ".img"],
+    );
     let v = common::make_volume(path, name, lay.dims, spacing, data)?;
     let mut v = common::orient(path, v, orientation)?;
     v.notes = notes;
@@ -532,7 +569,14 @@ pub fn from_bytes(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Vo
     let len = bytes.len() as u64;
     if is_gzip(bytes) {
         let mut s = flate2::bufread::MultiGzDecoder::new(bytes);
-        read_single(path, &mut s, len, Some(Compression::Gzip), options, &|_, _| {})
+        read_single(
+            path,
+            &mut s,
+            len,
+            Some(Compression::Gzip),
+            options,
+            &|_, _| {},
+        )
     } else {
         let mut s = bytes;
         read_single(path, &mut s, len, None, options, &|_, _| {})
@@ -555,7 +599,11 @@ fn read_single<R: Read>(
         ));
     }
     let lay = layout(path, &h, options)?;
-    let size = if h.version == 1 { NIFTI1_SIZE } else { NIFTI2_SIZE } as u64;
+    let size = if h.version == 1 {
+        NIFTI1_SIZE
+    } else {
+        NIFTI2_SIZE
+    } as u64;
     let bytes = read_voxels(path, &h, &lay, s, size, len, comp, progress)?;
     let how = if comp.is_some() { ", gzip" } else { "" };
     finish(path, &h, lay, bytes, how.to_string())
@@ -624,7 +672,10 @@ pub fn read(path: impl AsRef<Path>, options: &ReadOptions, progress: Progress) -
     let (hdr_path, img_path) = match pair_kind(path) {
         Some(".img") => {
             let hdr = partner(path, ".hdr").ok_or_else(|| {
-                Error::file(path, "is the data of a .hdr/.img pair, but no .hdr file lies beside it")
+                Error::file(
+                    path,
+                    "is the data of a .hdr/.img pair, but no .hdr file lies beside it",
+                )
             })?;
             (hdr, Some(path.to_path_buf()))
         }
@@ -635,7 +686,11 @@ pub fn read(path: impl AsRef<Path>, options: &ReadOptions, progress: Progress) -
     if !h.pair && img_path.is_none() {
         // A single file: the voxels follow the header.
         let lay = layout(&hdr_path, &h, options)?;
-        let size = if h.version == 1 { NIFTI1_SIZE } else { NIFTI2_SIZE } as u64;
+        let size = if h.version == 1 {
+            NIFTI1_SIZE
+        } else {
+            NIFTI2_SIZE
+        } as u64;
         let bytes = read_voxels(&hdr_path, &h, &lay, s, size, len, comp, progress)?;
         let how = if comp.is_some() { ", gzip" } else { "" };
         return finish(&hdr_path, &h, lay, bytes, how.to_string());
@@ -651,7 +706,8 @@ pub fn read(path: impl AsRef<Path>, options: &ReadOptions, progress: Progress) -
         })?,
     };
     let lay = layout(&hdr_path, &h, options)?;
-    let (s, len, comp) = open_stream(&img).map_err(|e| Error::file(&hdr_path, format!("its data file: {e}")))?;
+    let (s, len, comp) =
+        open_stream(&img).map_err(|e| Error::file(&hdr_path, format!("its data file: {e}")))?;
     let bytes = read_voxels(&img, &h, &lay, s, 0, len, comp, progress)?;
     let how = format!(
         ", .hdr/.img pair{}",

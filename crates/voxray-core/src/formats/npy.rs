@@ -54,11 +54,15 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<Header> {
         }
     };
     if hlen > MAX_HEADER {
-        return Err(err(format!("the .npy header claims {hlen} bytes: too long")));
+        return Err(err(format!(
+            "the .npy header claims {hlen} bytes: too long"
+        )));
     }
-    let text = b
-        .get(start..start + hlen)
-        .ok_or_else(|| err(format!("the .npy header is truncated: {hlen} bytes declared")))?;
+    let text = b.get(start..start + hlen).ok_or_else(|| {
+        err(format!(
+            "the .npy header is truncated: {hlen} bytes declared"
+        ))
+    })?;
     let text = std::str::from_utf8(text).map_err(|_| err("the .npy header is not text".into()))?;
     let dict = parse_dict(text).ok_or_else(|| {
         err(format!(
@@ -258,9 +262,16 @@ fn read_data<R: Read>(
     }
     let data = common::voxels(h.ty, &buf, h.big_endian);
     drop(buf);
-    let mut v = common::make_volume(path, common::stem_without(path, &[".npy"]), dims, [1.0; 3], data)?;
+    let mut v = common::make_volume(
+        path,
+        common::stem_without(path, &[".npy"]),
+        dims,
+        [1.0; 3],
+        data,
+    )?;
     if h.fortran {
-        v.notes.push(("order".into(), "Fortran (transposed on reading)".into()));
+        v.notes
+            .push(("order".into(), "Fortran (transposed on reading)".into()));
     }
     Ok(v)
 }
@@ -305,7 +316,8 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume) -> Result<()> {
     let total = 10 + dict.len() + 1;
     dict.push_str(&" ".repeat((64 - total % 64) % 64));
     dict.push('\n');
-    let mut out = Vec::with_capacity(10 + dict.len() + volume.voxel_count() * volume.scalar_type().size());
+    let mut out =
+        Vec::with_capacity(10 + dict.len() + volume.voxel_count() * volume.scalar_type().size());
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&[1, 0]);
     out.extend_from_slice(&(dict.len() as u16).to_le_bytes());

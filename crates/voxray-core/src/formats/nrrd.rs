@@ -60,7 +60,11 @@ pub fn read(path: impl AsRef<Path>) -> Result<Volume> {
 }
 
 /// Reads a NRRD file with the given options (`--channel`, `--time` for 4-D files).
-pub fn read_with(path: impl AsRef<Path>, options: &ReadOptions, progress: Progress) -> Result<Volume> {
+pub fn read_with(
+    path: impl AsRef<Path>,
+    options: &ReadOptions,
+    progress: Progress,
+) -> Result<Volume> {
     let path = path.as_ref();
     let (mut file, len) = super::open_regular(path)?;
     // Only the header is read here (at most 1 MiB): the data is read once its
@@ -268,7 +272,11 @@ fn parse_header_prefix(
         )));
     }
     let kinds: Option<Vec<String>> = field(&["kinds"])
-        .map(|t| t.split_whitespace().map(|k| k.to_ascii_lowercase()).collect())
+        .map(|t| {
+            t.split_whitespace()
+                .map(|k| k.to_ascii_lowercase())
+                .collect()
+        })
         .filter(|k: &Vec<String>| k.len() == dimension);
     let directions_text = field(&["space directions"]);
     // 1-D to 3-D images are padded to 3-D; a 4-D file has one extra axis.
@@ -298,7 +306,11 @@ fn parse_header_prefix(
         let index = common::pick_index(path, sizes[axis], chosen, flag, what).map_err(|e| {
             err(format!(
                 "a 4-D file (axis {axis} of sizes '{sizes_text}' is {}): {}",
-                if kind.is_empty() { "not spatial".to_string() } else { format!("'{kind}'") },
+                if kind.is_empty() {
+                    "not spatial".to_string()
+                } else {
+                    format!("'{kind}'")
+                },
                 match e {
                     Error::File { message, .. } => message,
                     other => other.to_string(),
@@ -306,7 +318,10 @@ fn parse_header_prefix(
             ))
         })?;
         if sizes[axis] > 1 {
-            notes.push((what.to_string(), format!("{index} of 0–{} (axis {axis})", sizes[axis] - 1)));
+            notes.push((
+                what.to_string(),
+                format!("{index} of 0–{} (axis {axis})", sizes[axis] - 1),
+            ));
             extra = Some(Extra {
                 axis,
                 size: sizes[axis],
@@ -512,7 +527,7 @@ fn parse_header_prefix(
     super::checked_sizes(path, dims, scalar_type.size())?;
     let mut all = dims;
     if let Some(e) = &extra {
-        all[0] = all[0].checked_mul(e.size).unwrap_or(u64::MAX);
+        all[0] = all[0].saturating_mul(e.size);
         super::checked_sizes(path, all, scalar_type.size())?;
     }
     Ok(Header {
@@ -601,7 +616,12 @@ fn decode<R: BufRead>(
     }
     let [x, y, z] = h.dims;
     let (count, bytes) = super::checked_sizes(path, all, h.scalar_type.size())?;
-    let declared = || format!("{x}×{y}×{z}{per} {} voxels need {bytes} bytes", h.scalar_type);
+    let declared = || {
+        format!(
+            "{x}×{y}×{z}{per} {} voxels need {bytes} bytes",
+            h.scalar_type
+        )
+    };
     match h.encoding {
         Encoding::Raw => {
             let skip = if h.byte_skip == -1 {
@@ -628,7 +648,12 @@ fn decode<R: BufRead>(
             // tolerated, as pynrrd's samples have one.
             let extra = have.saturating_sub(bytes as u64);
             if !(1..=MAX_TRAILING).contains(&extra) {
-                check_length(path, have.min(usize::MAX as u64) as usize, bytes, &declared())?;
+                check_length(
+                    path,
+                    have.min(usize::MAX as u64) as usize,
+                    bytes,
+                    &declared(),
+                )?;
             }
             std::io::copy(&mut (&mut data).take(skip), &mut std::io::sink())
                 .map_err(|e| Error::io(path, e))?;
@@ -659,12 +684,23 @@ fn decode<R: BufRead>(
                     .max_output(len)
                     .min((bytes as u64).saturating_mul(2).saturating_add(16 << 20));
                 common::check_ratio(path, kind, len, bytes as u64, &declared())?;
-                let out = common::decompress_tail(path, kind, data, bytes, limit)
-                    .map_err(|e| Error::file(path, format!("byte skip -1: {}", message(e))))?;
+                let out = common::decompress_tail(path, kind, data, bytes, limit).map_err(|e| {
+                    let m = message(e);
+                    if m.starts_with("byte skip") {
+                        Error::file(path, m)
+                    } else {
+                        Error::file(path, format!("byte skip -1: {m}"))
+                    }
+                })?;
                 if out.len() < bytes {
                     return Err(Error::file(
                         path,
-                        format!("data is truncated: {}, the {} stream holds {}", declared(), kind.name(), out.len()),
+                        format!(
+                            "data is truncated: {}, the {} stream holds {}",
+                            declared(),
+                            kind.name(),
+                            out.len()
+                        ),
                     ));
                 }
                 progress(bytes as u64, bytes as u64);

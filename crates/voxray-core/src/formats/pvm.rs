@@ -94,7 +94,10 @@ pub fn dds_decode(path: &Path, stream: &[u8], block: usize) -> Result<Vec<u8>> {
         let width = if code == 0 { 0 } else { code + 1 };
         let half = ((1u32 << width) / 2) as i32;
         if out.len() + count > cap {
-            return Err(Error::file(path, "corrupt DDS stream: it decodes to more than it can hold"));
+            return Err(Error::file(
+                path,
+                "corrupt DDS stream: it decodes to more than it can hold",
+            ));
         }
         for _ in 0..count {
             let delta = bits.read(width) as i32 - half;
@@ -110,7 +113,10 @@ pub fn dds_decode(path: &Path, stream: &[u8], block: usize) -> Result<Vec<u8>> {
     if bits.exhausted() {
         return Err(Error::file(
             path,
-            format!("DDS stream is truncated: it ends without its end mark after {} bytes", out.len()),
+            format!(
+                "DDS stream is truncated: it ends without its end mark after {} bytes",
+                out.len()
+            ),
         ));
     }
     Ok(deinterleave(out, skip, block))
@@ -161,7 +167,9 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<Header> {
     } else if b.starts_with(b"PVM3\n") {
         3
     } else {
-        return Err(err("not a PVM file (no PVM, PVM2, PVM3 or DDS magic)".into()));
+        return Err(err(
+            "not a PVM file (no PVM, PVM2, PVM3 or DDS magic)".into()
+        ));
     };
     let mut pos = if version == 1 { 4 } else { 5 };
     let mut lines: Vec<String> = Vec::new();
@@ -187,13 +195,23 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<Header> {
     }
     let dims: Vec<u64> = common::numbers(&lines[0])
         .filter(|v: &Vec<u64>| v.len() == 3)
-        .ok_or_else(|| err(format!("PVM sizes '{}' are not three whole numbers", lines[0])))?;
+        .ok_or_else(|| {
+            err(format!(
+                "PVM sizes '{}' are not three whole numbers",
+                lines[0]
+            ))
+        })?;
     let dims = [dims[0], dims[1], dims[2]];
     let mut spacing = [1.0; 3];
     if version > 1 {
         let s: Vec<f64> = common::numbers(&lines[1])
             .filter(|v: &Vec<f64>| v.len() == 3)
-            .ok_or_else(|| err(format!("PVM voxel size '{}' is not three numbers", lines[1])))?;
+            .ok_or_else(|| {
+                err(format!(
+                    "PVM voxel size '{}' is not three numbers",
+                    lines[1]
+                ))
+            })?;
         for a in 0..3 {
             if !(s[a].is_finite() && s[a] > 0.0) {
                 return Err(err(format!(
@@ -225,14 +243,24 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<Header> {
 
 /// Reads a PVM from its (decoded) bytes.
 fn read_pvm(path: &Path, b: &[u8], how: &str) -> Result<Volume> {
-    let h = parse_header(path, b)?;
+    let h = if how.is_empty() {
+        parse_header(path, b)?
+    } else {
+        parse_header(path, b).map_err(|e| match e {
+            Error::File { message, .. } if message.starts_with("not a PVM") => Error::file(
+                path,
+                "the DDS stream does not decode to a PVM file (corrupt, or not a volume)",
+            ),
+            other => other,
+        })?
+    };
     let (_, bytes) = super::checked_sizes(path, h.dims, h.components as usize)?;
     let [x, y, z] = h.dims;
     let data = b.get(h.data_offset..h.data_offset + bytes).ok_or_else(|| {
         Error::file(
             path,
             format!(
-                "data is truncated: {x}×{y}×{z} voxels of {} bytes need {bytes} bytes, the file holds {}",
+                "data is truncated: {x}×{y}×{z} voxels of {} byte(s) need {bytes} bytes, the file holds {}",
                 h.components,
                 b.len().saturating_sub(h.data_offset)
             ),
@@ -243,9 +271,25 @@ fn read_pvm(path: &Path, b: &[u8], how: &str) -> Result<Volume> {
     } else {
         common::voxels(ScalarType::U16, data, true)
     };
-    let v = common::make_volume(path, common::stem_without(path, &[".pvm"]), h.dims, h.spacing, voxels)?;
+    let v = common::make_volume(
+        path,
+        common::stem_without(path, &[".pvm"]),
+        h.dims,
+        h.spacing,
+        voxels,
+    )?;
     let mut v = v;
-    v.notes.push(("format".into(), format!("PVM{}{how}", if h.version == 1 { String::new() } else { h.version.to_string() })));
+    v.notes.push((
+        "format".into(),
+        format!(
+            "PVM{}{how}",
+            if h.version == 1 {
+                String::new()
+            } else {
+                h.version.to_string()
+            }
+        ),
+    ));
     if h.version == 3 {
         let mut rest = &b[h.data_offset + bytes..];
         for name in ["description", "courtesy", "parameters", "comment"] {
@@ -253,7 +297,9 @@ fn read_pvm(path: &Path, b: &[u8], how: &str) -> Result<Volume> {
                 break;
             }
             let end = rest.iter().position(|&c| c == 0).unwrap_or(rest.len());
-            let text = String::from_utf8_lossy(&rest[..end.min(1024)]).trim().to_string();
+            let text = String::from_utf8_lossy(&rest[..end.min(1024)])
+                .trim()
+                .to_string();
             if !text.is_empty() {
                 v.notes.push((name.into(), text));
             }
@@ -291,7 +337,7 @@ pub fn read(path: impl AsRef<Path>, options: &ReadOptions, progress: Progress) -
             return Err(Error::file(
                 path,
                 format!(
-                    "file is truncated: {x}×{y}×{z} voxels of {} bytes need {need} bytes with the header, the file holds {len}",
+                    "file is truncated: {x}×{y}×{z} voxels of {} byte(s) need {need} bytes with the header, the file holds {len}",
                     h.components
                 ),
             ));

@@ -52,12 +52,16 @@ pub struct LegacyHeader {
 pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
     let err = |m: String| Error::file(path, m);
     if !b.starts_with(b"# vtk DataFile") {
-        return Err(err("not a VTK legacy file (no '# vtk DataFile' line)".into()));
+        return Err(err(
+            "not a VTK legacy file (no '# vtk DataFile' line)".into()
+        ));
     }
     let mut pos = 0usize;
     let next_line = |pos: &mut usize| -> Result<String> {
         if *pos >= b.len() || *pos > MAX_HEADER {
-            return Err(err("the VTK header is truncated (no LOOKUP_TABLE line before the data)".into()));
+            return Err(err(
+                "the VTK header is truncated (no LOOKUP_TABLE line before the data)".into(),
+            ));
         }
         let end = b[*pos..]
             .iter()
@@ -74,7 +78,11 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
     let binary = match kind.trim().to_ascii_uppercase().as_str() {
         "BINARY" => true,
         "ASCII" => false,
-        other => return Err(err(format!("third line '{other}' is neither ASCII nor BINARY"))),
+        other => {
+            return Err(err(format!(
+                "third line '{other}' is neither ASCII nor BINARY"
+            )))
+        }
     };
     let mut dataset = false;
     let mut dims = None;
@@ -88,12 +96,20 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
         let Some(key) = toks.first() else { continue };
         let key = key.to_ascii_uppercase();
         let three = |what: &str| -> Result<[f64; 3]> {
-            let v: Vec<f64> = toks[1..].iter().map(|t| t.parse().ok()).collect::<Option<_>>().filter(|v: &Vec<f64>| v.len() == 3).ok_or_else(|| err(format!("{what} '{line}' is not three numbers")))?;
+            let v: Vec<f64> = toks[1..]
+                .iter()
+                .map(|t| t.parse().ok())
+                .collect::<Option<_>>()
+                .filter(|v: &Vec<f64>| v.len() == 3)
+                .ok_or_else(|| err(format!("{what} '{line}' is not three numbers")))?;
             Ok([v[0], v[1], v[2]])
         };
         match key.as_str() {
             "DATASET" => {
-                let t = toks.get(1).map(|t| t.to_ascii_uppercase()).unwrap_or_default();
+                let t = toks
+                    .get(1)
+                    .map(|t| t.to_ascii_uppercase())
+                    .unwrap_or_default();
                 if t != "STRUCTURED_POINTS" {
                     return Err(err(format!(
                         "DATASET {t}: voxray reads STRUCTURED_POINTS (image) data sets"
@@ -107,14 +123,18 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
                     .map(|t| t.parse().ok())
                     .collect::<Option<_>>()
                     .filter(|v: &Vec<u64>| v.len() == 3)
-                    .ok_or_else(|| err(format!("DIMENSIONS '{line}' is not three whole numbers")))?;
+                    .ok_or_else(|| {
+                        err(format!("DIMENSIONS '{line}' is not three whole numbers"))
+                    })?;
                 dims = Some([v[0], v[1], v[2]]);
             }
             "SPACING" | "ASPECT_RATIO" => {
                 let s = three("SPACING")?;
                 for (a, &v) in s.iter().enumerate() {
                     if !(v.is_finite() && v != 0.0) {
-                        return Err(err(format!("{key} '{line}': spacing must be positive and finite")));
+                        return Err(err(format!(
+                            "{key} '{line}': spacing must be positive and finite"
+                        )));
                     }
                     spacing[a] = v.abs();
                 }
@@ -133,10 +153,15 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
                 points = Some(n);
             }
             "CELL_DATA" if points.is_none() => {
-                return Err(err("the file has CELL_DATA before its POINT_DATA: voxray reads point scalars".into()));
+                return Err(err(
+                    "the file has CELL_DATA before its POINT_DATA: voxray reads point scalars"
+                        .into(),
+                ));
             }
             "FIELD" if points.is_none() => {
-                return Err(err("the file has FIELD data before its scalars: not supported".into()));
+                return Err(err(
+                    "the file has FIELD data before its scalars: not supported".into(),
+                ));
             }
             "SCALARS" => {
                 if points.is_none() {
@@ -144,7 +169,9 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
                 }
                 let ty = legacy_type(path, toks.get(2).copied().unwrap_or(""))?;
                 let nc: u64 = match toks.get(3) {
-                    Some(t) => t.parse().map_err(|_| err(format!("SCALARS '{line}': bad component count")))?,
+                    Some(t) => t
+                        .parse()
+                        .map_err(|_| err(format!("SCALARS '{line}': bad component count")))?,
                     None => 1,
                 };
                 if !(1..=4).contains(&nc) {
@@ -153,7 +180,15 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
                 scalars = Some((ty, nc));
             }
             "LOOKUP_TABLE" if scalars.is_some() => break,
-            "VECTORS" | "NORMALS" | "TENSORS" | "COLOR_SCALARS" | "TEXTURE_COORDINATES" | "FIELD" | "CELL_DATA" if points.is_some() => {
+            "VECTORS"
+            | "NORMALS"
+            | "TENSORS"
+            | "COLOR_SCALARS"
+            | "TEXTURE_COORDINATES"
+            | "FIELD"
+            | "CELL_DATA"
+                if points.is_some() =>
+            {
                 return Err(err(format!(
                     "the first point data is {key}, not SCALARS: voxray reads scalar images"
                 )));
@@ -194,10 +229,21 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
     })
 }
 
-fn legacy_volume(path: &Path, h: &LegacyHeader, data: &[u8], options: &ReadOptions) -> Result<Volume> {
+fn legacy_volume(
+    path: &Path,
+    h: &LegacyHeader,
+    data: &[u8],
+    options: &ReadOptions,
+) -> Result<Volume> {
     let (count, _) = super::checked_sizes(path, h.dims, h.ty.size())?;
     let values = count * h.components as usize;
-    let c = common::pick_index(path, h.components, options.channel, "--channel", "component")?;
+    let c = common::pick_index(
+        path,
+        h.components,
+        options.channel,
+        "--channel",
+        "component",
+    )?;
     let voxels = if h.binary {
         let need = values * h.ty.size();
         let [x, y, z] = h.dims;
@@ -217,22 +263,37 @@ fn legacy_volume(path: &Path, h: &LegacyHeader, data: &[u8], options: &ReadOptio
     } else {
         let all = common::parse_ascii(path, h.ty, data, values, true)?;
         if h.components > 1 {
-            let bytes = common::component(&all.to_le_bytes(), h.ty.size(), h.components as usize, c);
+            let bytes =
+                common::component(&all.to_le_bytes(), h.ty.size(), h.components as usize, c);
             common::voxels(h.ty, &bytes, false)
         } else {
             all
         }
     };
-    let v = common::make_volume(path, common::stem_without(path, &[".vtk"]), h.dims, h.spacing, voxels)?;
+    let v = common::make_volume(
+        path,
+        common::stem_without(path, &[".vtk"]),
+        h.dims,
+        h.spacing,
+        voxels,
+    )?;
     let o = Orientation {
         origin: h.origin,
         ..Orientation::default()
     };
     let mut v = common::orient(path, v, Some(o))?;
-    v.notes.push(("format".into(), format!("VTK legacy STRUCTURED_POINTS, {}", if h.binary { "binary" } else { "ASCII" })));
-    v.notes.push(("space".into(), "VTK world coordinates, taken as LPS".into()));
+    v.notes.push((
+        "format".into(),
+        format!(
+            "VTK legacy STRUCTURED_POINTS, {}",
+            if h.binary { "binary" } else { "ASCII" }
+        ),
+    ));
+    v.notes
+        .push(("space".into(), "VTK world coordinates, taken as LPS".into()));
     if h.components > 1 {
-        v.notes.push(("component".into(), format!("{c} of 0–{}", h.components - 1)));
+        v.notes
+            .push(("component".into(), format!("{c} of 0–{}", h.components - 1)));
     }
     Ok(v)
 }
@@ -244,7 +305,11 @@ pub fn legacy_from_bytes(path: &Path, bytes: &[u8], options: &ReadOptions) -> Re
 }
 
 /// Reads a legacy `.vtk` file.
-pub fn read_legacy(path: impl AsRef<Path>, options: &ReadOptions, progress: Progress) -> Result<Volume> {
+pub fn read_legacy(
+    path: impl AsRef<Path>,
+    options: &ReadOptions,
+    progress: Progress,
+) -> Result<Volume> {
     let path = path.as_ref();
     let (mut file, len) = super::open_regular(path)?;
     let head = common::read_prefix(path, &mut file, MAX_HEADER as u64)?;
@@ -270,7 +335,10 @@ pub fn read_legacy(path: impl AsRef<Path>, options: &ReadOptions, progress: Prog
     let mut rest = head;
     rest.drain(..h.data_offset);
     let more = take.saturating_sub(rest.len() as u64);
-    (&mut file).take(more).read_to_end(&mut rest).map_err(|e| Error::io(path, e))?;
+    (&mut file)
+        .take(more)
+        .read_to_end(&mut rest)
+        .map_err(|e| Error::io(path, e))?;
     rest.truncate(take as usize);
     progress(take, take);
     legacy_volume(path, &h, &rest, options)
@@ -333,7 +401,9 @@ fn next_tag(b: &[u8], pos: &mut usize) -> Option<(Item, std::ops::Range<usize>)>
             None => (inner, false),
         };
         let inner = inner.trim();
-        let name_end = inner.find(|c: char| c.is_whitespace()).unwrap_or(inner.len());
+        let name_end = inner
+            .find(|c: char| c.is_whitespace())
+            .unwrap_or(inner.len());
         let mut tag = Tag {
             name: inner[..name_end].to_string(),
             attrs: Vec::new(),
@@ -412,9 +482,17 @@ fn base64(path: &Path, text: &[u8], max: usize) -> Result<(Vec<u8>, usize)> {
             n += 1;
         } else {
             if pad > 0 {
-                return Err(Error::file(path, "corrupt base64 data: a character after '=' padding"));
+                return Err(Error::file(
+                    path,
+                    "corrupt base64 data: a character after '=' padding",
+                ));
             }
-            group[n] = val(c).ok_or_else(|| Error::file(path, format!("corrupt base64 data: character {:?}", c as char)))?;
+            group[n] = val(c).ok_or_else(|| {
+                Error::file(
+                    path,
+                    format!("corrupt base64 data: character {:?}", c as char),
+                )
+            })?;
             n += 1;
         }
         if n == 4 {
@@ -429,9 +507,12 @@ fn base64(path: &Path, text: &[u8], max: usize) -> Result<(Vec<u8>, usize)> {
         }
     }
     if n != 0 && out.len() < max {
-        return Err(Error::file(path, "base64 data is truncated (a partial group at its end)"));
+        return Err(Error::file(
+            path,
+            "base64 data is truncated (a partial group at its end)",
+        ));
     }
-    out.truncate(max.max(0).min(out.len()));
+    out.truncate(max.min(out.len()));
     Ok((out, i))
 }
 
@@ -525,23 +606,32 @@ fn parse_vti(path: &Path, b: &[u8]) -> Result<Vti> {
     }
     let image = image.ok_or_else(|| err("no ImageData element".into()))?;
     if pieces > 1 {
-        return Err(err(format!("the image has {pieces} pieces: voxray reads single-piece .vti files")));
+        return Err(err(format!(
+            "the image has {pieces} pieces: voxray reads single-piece .vti files"
+        )));
     }
-    let whole = image.get("WholeExtent").ok_or_else(|| err("ImageData has no WholeExtent".into()))?;
+    let whole = image
+        .get("WholeExtent")
+        .ok_or_else(|| err("ImageData has no WholeExtent".into()))?;
     let ext: Vec<i64> = common::numbers(whole)
         .filter(|v: &Vec<i64>| v.len() == 6)
         .ok_or_else(|| err(format!("WholeExtent '{whole}' is not six integers")))?;
     if let Some(pe) = &piece_extent {
         let p: Option<Vec<i64>> = common::numbers(pe);
         if p.as_ref() != Some(&ext) {
-            return Err(err(format!("the Piece's Extent '{pe}' differs from WholeExtent '{whole}'")));
+            return Err(err(format!(
+                "the Piece's Extent '{pe}' differs from WholeExtent '{whole}'"
+            )));
         }
     }
     let mut dims = [1u64; 3];
     for a in 0..3 {
         let (lo, hi) = (ext[2 * a], ext[2 * a + 1]);
         if hi < lo || hi.checked_sub(lo).is_none() {
-            return Err(err(format!("WholeExtent '{whole}' is empty along {}", ["x", "y", "z"][a])));
+            return Err(err(format!(
+                "WholeExtent '{whole}' is empty along {}",
+                ["x", "y", "z"][a]
+            )));
         }
         dims[a] = (hi - lo) as u64 + 1;
     }
@@ -571,23 +661,40 @@ fn parse_vti(path: &Path, b: &[u8]) -> Result<Vti> {
     let big_endian = match file_tag.get("byte_order") {
         Some("BigEndian") => true,
         Some("LittleEndian") | None => false,
-        Some(o) => return Err(err(format!("byte_order '{o}' is neither LittleEndian nor BigEndian"))),
+        Some(o) => {
+            return Err(err(format!(
+                "byte_order '{o}' is neither LittleEndian nor BigEndian"
+            )))
+        }
     };
     let header64 = match file_tag.get("header_type") {
         Some("UInt64") => true,
         Some("UInt32") | None => false,
-        Some(t) => return Err(err(format!("header_type '{t}' is neither UInt32 nor UInt64"))),
+        Some(t) => {
+            return Err(err(format!(
+                "header_type '{t}' is neither UInt32 nor UInt64"
+            )))
+        }
     };
     let zlib = match file_tag.get("compressor") {
         None | Some("") => false,
         Some("vtkZLibDataCompressor") => true,
-        Some(c) => return Err(err(format!("compressor '{c}' is not supported (voxray reads vtkZLibDataCompressor)"))),
+        Some(c) => {
+            return Err(err(format!(
+                "compressor '{c}' is not supported (voxray reads vtkZLibDataCompressor)"
+            )))
+        }
     };
     if let Some((t, _)) = open_array {
-        return Err(err(format!("DataArray '{}' is not closed (file truncated?)", t.get("Name").unwrap_or(""))));
+        return Err(err(format!(
+            "DataArray '{}' is not closed (file truncated?)",
+            t.get("Name").unwrap_or("")
+        )));
     }
     let (array, inline) = array.ok_or_else(|| match &scalars_name {
-        Some(s) => err(format!("PointData has no DataArray named '{s}' (its Scalars)")),
+        Some(s) => err(format!(
+            "PointData has no DataArray named '{s}' (its Scalars)"
+        )),
         None => err("PointData has no DataArray".into()),
     })?;
     Ok(Vti {
@@ -641,7 +748,10 @@ fn binary_block(
         }
         let all = get(ws + need)?;
         if all.len() < ws + need {
-            return Err(short(&format!("{need} bytes declared, {} present", all.len() - ws)));
+            return Err(short(&format!(
+                "{need} bytes declared, {} present",
+                all.len() - ws
+            )));
         }
         progress(need as u64, need as u64);
         return Ok(all[ws..].to_vec());
@@ -652,7 +762,12 @@ fn binary_block(
     }
     let (nblocks, bsize, last) = (word(&head, 0), word(&head, 1), word(&head, 2));
     if nblocks > (need as u64 / bsize.max(1)) + 2 || nblocks > 1 << 24 {
-        return Err(Error::file(path, format!("the compression header claims {nblocks} blocks of {bsize} bytes for {need} bytes")));
+        return Err(Error::file(
+            path,
+            format!(
+                "the compression header claims {nblocks} blocks of {bsize} bytes for {need} bytes"
+            ),
+        ));
     }
     let total = if nblocks == 0 {
         0
@@ -674,26 +789,45 @@ fn binary_block(
         return Err(short("the compression header is cut"));
     }
     let sizes: Vec<u64> = (0..nblocks as usize).map(|i| word(&head, 3 + i)).collect();
-    let csum = sizes.iter().try_fold(0u64, |a, &s| a.checked_add(s)).unwrap_or(u64::MAX);
+    let csum = sizes
+        .iter()
+        .try_fold(0u64, |a, &s| a.checked_add(s))
+        .unwrap_or(u64::MAX);
     if csum > (isize::MAX as u64) {
         return Err(Error::file(path, "the compressed block sizes overflow"));
     }
     let all = get(hlen + csum as usize)?;
     if all.len() < hlen + csum as usize {
-        return Err(short(&format!("{csum} compressed bytes declared, {} present", all.len() - hlen)));
+        return Err(short(&format!(
+            "{csum} compressed bytes declared, {} present",
+            all.len() - hlen
+        )));
     }
     let mut out = Vec::with_capacity(need);
     let mut at = hlen;
     for (i, &cs) in sizes.iter().enumerate() {
-        let raw = if i + 1 == sizes.len() && last != 0 { last } else { bsize } as usize;
+        let raw = if i + 1 == sizes.len() && last != 0 {
+            last
+        } else {
+            bsize
+        } as usize;
         let block = &all[at..at + cs as usize];
         at += cs as usize;
-        common::check_ratio(path, Compression::Zlib, cs, raw as u64, &format!("block {i} of {raw} bytes"))?;
+        common::check_ratio(
+            path,
+            Compression::Zlib,
+            cs,
+            raw as u64,
+            &format!("block {i} of {raw} bytes"),
+        )?;
         let got = common::decompress(path, Compression::Zlib, block, raw, &|_, _| {})?;
         if got.len() != raw {
             return Err(Error::file(
                 path,
-                format!("compressed block {i} holds {} bytes, its header says {raw}", got.len()),
+                format!(
+                    "compressed block {i} holds {} bytes, its header says {raw}",
+                    got.len()
+                ),
             ));
         }
         out.extend_from_slice(&got);
@@ -708,7 +842,10 @@ fn vti_volume(path: &Path, b: &[u8], options: &ReadOptions, progress: Progress) 
     let a = &v.array;
     let ty = vti_type(path, a.get("type").unwrap_or(""))?;
     let nc: u64 = match a.get("NumberOfComponents") {
-        Some(t) => t.trim().parse().map_err(|_| err(format!("NumberOfComponents '{t}' is not a number")))?,
+        Some(t) => t
+            .trim()
+            .parse()
+            .map_err(|_| err(format!("NumberOfComponents '{t}' is not a number")))?,
         None => 1,
     };
     if !(1..=64).contains(&nc) {
@@ -730,7 +867,9 @@ fn vti_volume(path: &Path, b: &[u8], options: &ReadOptions, progress: Progress) 
             swap_to_le(raw, ty, v.big_endian)
         }
         "appended" => {
-            let (start, raw) = v.appended.ok_or_else(|| err("the DataArray is appended, but the file has no AppendedData".into()))?;
+            let (start, raw) = v.appended.ok_or_else(|| {
+                err("the DataArray is appended, but the file has no AppendedData".into())
+            })?;
             let off: usize = a
                 .get("offset")
                 .and_then(|t| t.trim().parse().ok())
@@ -738,7 +877,11 @@ fn vti_volume(path: &Path, b: &[u8], options: &ReadOptions, progress: Progress) 
             let from = start
                 .checked_add(off)
                 .filter(|&f| f <= b.len())
-                .ok_or_else(|| err(format!("the DataArray's offset {off} is past the end of the file")))?;
+                .ok_or_else(|| {
+                    err(format!(
+                        "the DataArray's offset {off} is past the end of the file"
+                    ))
+                })?;
             let data = &b[from..];
             let raw_bytes = if raw {
                 let get = |n: usize| -> Result<Vec<u8>> { Ok(data[..n.min(data.len())].to_vec()) };
@@ -749,7 +892,11 @@ fn vti_volume(path: &Path, b: &[u8], options: &ReadOptions, progress: Progress) 
             };
             swap_to_le(raw_bytes, ty, v.big_endian)
         }
-        other => return Err(err(format!("DataArray format '{other}' is neither ascii, binary nor appended"))),
+        other => {
+            return Err(err(format!(
+                "DataArray format '{other}' is neither ascii, binary nor appended"
+            )))
+        }
     };
     let bytes = common::component(&bytes, ty.size(), nc as usize, c);
     let data = common::voxels(ty, &bytes, false);
@@ -767,21 +914,36 @@ fn vti_volume(path: &Path, b: &[u8], options: &ReadOptions, progress: Progress) 
     }
     // A negative spacing turns its axis around.
     let mut axes = v.direction;
-    for ax in 0..3 {
-        if v.spacing[ax] < 0.0 {
-            axes[ax] = axes[ax].map(|c| -c);
+    for (axis, s) in axes.iter_mut().zip(v.spacing) {
+        if s < 0.0 {
+            *axis = axis.map(|c| -c);
         }
     }
-    let (_, o) = common::from_axes(origin, axes).ok_or_else(|| err("Direction has a zero or non-finite axis".into()))?;
-    let vol = common::make_volume(path, common::stem_without(path, &[".vti"]), v.dims, spacing, data)?;
+    let (_, o) = common::from_axes(origin, axes)
+        .ok_or_else(|| err("Direction has a zero or non-finite axis".into()))?;
+    let vol = common::make_volume(
+        path,
+        common::stem_without(path, &[".vti"]),
+        v.dims,
+        spacing,
+        data,
+    )?;
     let mut vol = common::orient(path, vol, Some(o))?;
-    vol.notes.push(("format".into(), format!("VTK ImageData, {format}{}", if v.zlib { ", zlib" } else { "" })));
+    vol.notes.push((
+        "format".into(),
+        format!(
+            "VTK ImageData, {format}{}",
+            if v.zlib { ", zlib" } else { "" }
+        ),
+    ));
     if let Some(n) = a.get("Name") {
         vol.notes.push(("array".into(), n.to_string()));
     }
-    vol.notes.push(("space".into(), "VTK world coordinates, taken as LPS".into()));
+    vol.notes
+        .push(("space".into(), "VTK world coordinates, taken as LPS".into()));
     if nc > 1 {
-        vol.notes.push(("component".into(), format!("{c} of 0–{}", nc - 1)));
+        vol.notes
+            .push(("component".into(), format!("{c} of 0–{}", nc - 1)));
     }
     Ok(vol)
 }
@@ -799,7 +961,11 @@ pub fn vti_from_bytes(path: &Path, bytes: &[u8], options: &ReadOptions) -> Resul
 }
 
 /// Reads a `.vti` file.
-pub fn read_vti(path: impl AsRef<Path>, options: &ReadOptions, progress: Progress) -> Result<Volume> {
+pub fn read_vti(
+    path: impl AsRef<Path>,
+    options: &ReadOptions,
+    progress: Progress,
+) -> Result<Volume> {
     let path = path.as_ref();
     let (mut file, len) = super::open_regular(path)?;
     let head = common::read_prefix(path, &mut file, MAX_HEADER as u64)?;
@@ -809,10 +975,13 @@ pub fn read_vti(path: impl AsRef<Path>, options: &ReadOptions, progress: Progres
     while let Some((item, _)) = next_tag(&head, &mut pos) {
         if let Item::Start(tag, _) = item {
             if tag.name == "ImageData" {
-                if let Some(ext) = tag.get("WholeExtent").and_then(|t| common::numbers::<i64>(t)) {
+                if let Some(ext) = tag.get("WholeExtent").and_then(common::numbers::<i64>) {
                     if ext.len() == 6 {
                         let n = (0..3).fold(1u64, |acc, a| {
-                            acc.saturating_mul((ext[2 * a + 1].saturating_sub(ext[2 * a]).max(0) as u64).saturating_add(1))
+                            acc.saturating_mul(
+                                (ext[2 * a + 1].saturating_sub(ext[2 * a]).max(0) as u64)
+                                    .saturating_add(1),
+                            )
                         });
                         // Several arrays of up to 8-byte values and 4 components in
                         // ascii (64 characters a value) still fit.
@@ -824,7 +993,10 @@ pub fn read_vti(path: impl AsRef<Path>, options: &ReadOptions, progress: Progres
         }
     }
     let limit = limit.ok_or_else(|| {
-        Error::file(path, "no ImageData element with a WholeExtent in the first 1 MiB: not a .vti image")
+        Error::file(
+            path,
+            "no ImageData element with a WholeExtent in the first 1 MiB: not a .vti image",
+        )
     })?;
     if len > limit {
         return Err(Error::file(
