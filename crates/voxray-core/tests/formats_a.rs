@@ -1233,3 +1233,89 @@ fn progress_is_reported() {
         );
     }
 }
+
+// ------------------------------------------------------ fuzz findings
+
+/// Every input under tests/fuzz_regressions/<target>/ (crashes the fuzz
+/// targets found, and a few hand-made edge cases) goes through the same entry
+/// point as its target: Ok or Err, never a panic, and quickly.
+#[test]
+fn fuzz_regressions_never_panic() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_regressions");
+    let Ok(targets) = std::fs::read_dir(&root) else {
+        println!("no fuzz regressions in {}", root.display());
+        return;
+    };
+    let tmp = TempDir::new("fuzz-replay");
+    let mut replayed = 0;
+    for target in targets.flatten() {
+        let name = target.file_name().to_string_lossy().into_owned();
+        let mut files: Vec<PathBuf> = std::fs::read_dir(target.path())
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .collect();
+        files.sort();
+        for file in files {
+            let data = std::fs::read(&file).unwrap();
+            let shown = file.display().to_string();
+            let start = Instant::now();
+            let outcome = std::panic::catch_unwind(|| {
+                let path = Path::new("/nonexistent-voxray-fuzz/input");
+                for options in [
+                    ReadOptions::default(),
+                    ReadOptions {
+                        channel: Some(1),
+                        time: Some(1),
+                        ..Default::default()
+                    },
+                ] {
+                    let _ = match name.as_str() {
+                        "fuzz_nrrd" => formats::nrrd::from_bytes_with(
+                            &path.with_extension("nrrd"),
+                            data.clone(),
+                            &options,
+                        ),
+                        "fuzz_nifti" => {
+                            formats::nifti::from_bytes(&path.with_extension("nii"), &data, &options)
+                        }
+                        "fuzz_metaimage" => formats::metaimage::from_bytes(
+                            &path.with_extension("mha"),
+                            &data,
+                            &options,
+                        ),
+                        "fuzz_npy" => {
+                            formats::npy::from_bytes(&path.with_extension("npy"), &data, &options)
+                        }
+                        "fuzz_vtk" => formats::vtk::legacy_from_bytes(
+                            &path.with_extension("vtk"),
+                            &data,
+                            &options,
+                        ),
+                        "fuzz_vti" => formats::vtk::vti_from_bytes(
+                            &path.with_extension("vti"),
+                            &data,
+                            &options,
+                        ),
+                        "fuzz_pvm" => {
+                            formats::pvm::from_bytes(&path.with_extension("pvm"), &data, &options)
+                        }
+                        // Another reader's target: through a file, detected by content.
+                        _ => {
+                            let p = tmp.write("input", &data);
+                            formats::load_with(&p, &options, &|_, _| {})
+                        }
+                    };
+                }
+            });
+            assert!(outcome.is_ok(), "{shown}: the reader panicked");
+            assert!(
+                start.elapsed() < Duration::from_secs(5),
+                "{shown}: took {:?}",
+                start.elapsed()
+            );
+            replayed += 1;
+        }
+    }
+    println!("replayed {replayed} fuzz regression inputs");
+}

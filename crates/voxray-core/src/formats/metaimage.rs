@@ -186,7 +186,8 @@ pub fn parse_header(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
     dims[..nd].copy_from_slice(&sizes[..nd]);
 
     let mut spacing = [1.0; 3];
-    if let Some(text) = field(&["ElementSpacing", "ElementSize"]) {
+    // ElementSpacing is the spacing; ElementSize (a voxel's extent) stands in without it.
+    if let Some(text) = field(&["ElementSpacing"]).or_else(|| field(&["ElementSize"])) {
         let v: Vec<f64> = common::numbers(text)
             .ok_or_else(|| err(format!("ElementSpacing = {text}: not numbers")))?;
         if v.len() < nd {
@@ -322,9 +323,12 @@ pub fn parse_header(path: &Path, bytes: &[u8], whole: bool) -> Result<Header> {
     let value = data_value.trim();
     let data = if value.eq_ignore_ascii_case("LOCAL") {
         DataFile::Local
-    } else if value.len() >= 4 && value[..4].eq_ignore_ascii_case("LIST") {
+    } else if value
+        .get(..4)
+        .is_some_and(|p| p.eq_ignore_ascii_case("LIST"))
+    {
         // LIST [nD]: file names follow, one per line (or several per line).
-        let per = value[4..].trim();
+        let per = value.get(4..).unwrap_or("").trim();
         let file_dims = if per.is_empty() {
             nd.saturating_sub(1).max(1)
         } else {

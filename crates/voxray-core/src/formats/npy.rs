@@ -88,7 +88,8 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<Header> {
         Some(Value::Tuple(t)) => t.clone(),
         _ => return Err(err("the .npy header has no shape tuple".into())),
     };
-    let (order, code) = descr.split_at(descr.len().min(1));
+    let first = descr.chars().next().map_or(0, char::len_utf8);
+    let (order, code) = descr.split_at(first);
     let big_endian = match order {
         "<" | "|" | "=" => false,
         ">" => true,
