@@ -87,12 +87,12 @@ pub fn read_with(
             file.seek(SeekFrom::Start(header.data_offset as u64))
                 .map_err(|e| Error::io(path, e))?;
             let remaining = len.saturating_sub(header.data_offset as u64);
-            read_data(path, &header, file, remaining, false, progress)
+            read_data(path, &header, file, remaining, progress)
         }
         Some(p) => {
             let (data, len) = super::open_regular(p)
                 .map_err(|e| Error::file(path, format!("its data file: {e}")))?;
-            read_data(p, &header, data, len, true, progress)
+            read_data(p, &header, data, len, progress)
         }
     }
 }
@@ -111,13 +111,13 @@ pub fn from_bytes_with(path: &Path, bytes: Vec<u8>, options: &ReadOptions) -> Re
             let remaining = bytes.len().saturating_sub(header.data_offset) as u64;
             let mut cursor = std::io::Cursor::new(bytes);
             cursor.set_position(header.data_offset as u64);
-            read_data(path, &header, cursor, remaining, false, &|_, _| {})
+            read_data(path, &header, cursor, remaining, &|_, _| {})
         }
         Some(p) => {
             drop(bytes);
             let (data, len) = super::open_regular(p)
                 .map_err(|e| Error::file(path, format!("its data file: {e}")))?;
-            read_data(p, &header, data, len, true, &|_, _| {})
+            read_data(p, &header, data, len, &|_, _| {})
         }
     }
 }
@@ -129,10 +129,8 @@ fn read_data<R: Read>(
     header: &Header,
     source: R,
     len: u64,
-    detached: bool,
     progress: Progress,
 ) -> Result<Volume> {
-    let _ = detached;
     let mut source = std::io::BufReader::new(source.take(len));
     let skipped = skip_lines(data_path, &mut source, header.line_skip)?;
     let mut voxels = decode(data_path, header, source, len - skipped, progress)?;
