@@ -184,6 +184,8 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume, progress: Progress) -> Res
     let _ = progress;
     match output_format(path)? {
         Format::Nrrd => nrrd::write(path, volume, true),
+        Format::Nifti => nifti::write(path, volume),
+        Format::Npy => npy::write(path, volume),
         other => Err(Error::file(
             path,
             format!("writing {} is not supported yet", other.name()),

@@ -446,7 +446,7 @@ fn read_voxels<R: Read>(
     len: u64,
     comp: Option<Compression>,
     progress: Progress,
-) -> Result<Vec<u8>> {
+) -> Result<(Vec<u8>, Vec<u8>)> {
     let [x, y, z] = lay.dims;
     let declared = format!(
         "{x}×{y}×{z} {} voxels from byte {} need {} bytes",
@@ -465,12 +465,25 @@ fn read_voxels<R: Read>(
     }
     let _ = h;
     let skip = lay.start - already;
-    let skipped = std::io::copy(&mut (&mut s).take(skip), &mut std::io::sink()).map_err(|e| {
-        Error::file(
-            path,
-            format!("corrupt or truncated data before the voxels: {e}"),
-        )
-    })?;
+    // The extensions between the header and the voxels: kept (up to 64 kB)
+    // for voxray's own exact geometry, the rest skipped.
+    let mut extensions = Vec::new();
+    let kept = (&mut s)
+        .take(skip.min(64 << 10))
+        .read_to_end(&mut extensions)
+        .map_err(|e| {
+            Error::file(
+                path,
+                format!("corrupt or truncated data before the voxels: {e}"),
+            )
+        })? as u64;
+    let skipped = kept
+        + std::io::copy(&mut (&mut s).take(skip - kept), &mut std::io::sink()).map_err(|e| {
+            Error::file(
+                path,
+                format!("corrupt or truncated data before the voxels: {e}"),
+            )
+        })?;
     if skipped < skip {
         return Err(Error::file(
             path,
@@ -509,7 +522,7 @@ fn read_voxels<R: Read>(
         }
         progress(buf.len() as u64, lay.vol_bytes as u64);
     }
-    Ok(buf)
+    Ok((buf, extensions))
 }
 
 fn is_gzip(first: &[u8]) -> bool {
@@ -536,8 +549,19 @@ fn header_from<R: Read>(path: &Path, s: &mut R) -> Result<Header> {
     parse_header(path, &first)
 }
 
-fn finish(path: &Path, h: &Header, mut lay: Layout, bytes: Vec<u8>, how: String) -> Result<Volume> {
-    let (spacing, orientation, from) = geometry(path, h, lay.dims)?;
+fn finish(
+    path: &Path,
+    h: &Header,
+    mut lay: Layout,
+    bytes: Vec<u8>,
+    extensions: &[u8],
+    how: String,
+) -> Result<Volume> {
+    let (mut spacing, mut orientation, mut from) = geometry(path, h, lay.dims)?;
+    if let Some((s, o)) = exact_geometry(extensions, h.version, spacing, orientation) {
+        (spacing, orientation) = (s, o);
+        from += ", exact values from voxray's extension";
+    }
     let data = common::voxels(lay.ty, &bytes, h.big_endian);
     drop(bytes);
     let mut notes = vec![(
@@ -604,9 +628,9 @@ fn read_single<R: Read>(
     } else {
         NIFTI2_SIZE
     } as u64;
-    let bytes = read_voxels(path, &h, &lay, s, size, len, comp, progress)?;
+    let (bytes, ext) = read_voxels(path, &h, &lay, s, size, len, comp, progress)?;
     let how = if comp.is_some() { ", gzip" } else { "" };
-    finish(path, &h, lay, bytes, how.to_string())
+    finish(path, &h, lay, bytes, &ext, how.to_string())
 }
 
 /// Opens a file as a stream of its content: gunzipped when it is gzip.
@@ -691,9 +715,9 @@ pub fn read(path: impl AsRef<Path>, options: &ReadOptions, progress: Progress) -
         } else {
             NIFTI2_SIZE
         } as u64;
-        let bytes = read_voxels(&hdr_path, &h, &lay, s, size, len, comp, progress)?;
+        let (bytes, ext) = read_voxels(&hdr_path, &h, &lay, s, size, len, comp, progress)?;
         let how = if comp.is_some() { ", gzip" } else { "" };
-        return finish(&hdr_path, &h, lay, bytes, how.to_string());
+        return finish(&hdr_path, &h, lay, bytes, &ext, how.to_string());
     }
     drop(s);
     let img = match img_path {
@@ -708,10 +732,336 @@ pub fn read(path: impl AsRef<Path>, options: &ReadOptions, progress: Progress) -
     let lay = layout(&hdr_path, &h, options)?;
     let (s, len, comp) =
         open_stream(&img).map_err(|e| Error::file(&hdr_path, format!("its data file: {e}")))?;
-    let bytes = read_voxels(&img, &h, &lay, s, 0, len, comp, progress)?;
+    let (bytes, _) = read_voxels(&img, &h, &lay, s, 0, len, comp, progress)?;
     let how = format!(
         ", .hdr/.img pair{}",
         if comp.is_some() { ", gzip" } else { "" }
     );
-    finish(&hdr_path, &h, lay, bytes, how)
+    finish(&hdr_path, &h, lay, bytes, &[], how)
+}
+
+/// The NIfTI-1 datatype code of a scalar type.
+fn datatype_of(ty: ScalarType) -> i16 {
+    match ty {
+        ScalarType::U8 => 2,
+        ScalarType::I16 => 4,
+        ScalarType::I32 => 8,
+        ScalarType::F32 => 16,
+        ScalarType::F64 => 64,
+        ScalarType::I8 => 256,
+        ScalarType::U16 => 512,
+        ScalarType::U32 => 768,
+    }
+}
+
+/// The qform of a rotation (columns: the axes' directions in RAS) as
+/// nifti1_io's `nifti_mat44_to_quatern` finds it: (b, c, d) and qfac, where
+/// qfac −1 stands for a reflection (the third column negated).
+fn quaternion(mut r: [[f64; 3]; 3]) -> ([f64; 3], f64) {
+    let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+        - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+        + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+    let qfac = if det < 0.0 { -1.0 } else { 1.0 };
+    if qfac < 0.0 {
+        for row in r.iter_mut() {
+            row[2] = -row[2];
+        }
+    }
+    let a = r[0][0] + r[1][1] + r[2][2] + 1.0;
+    let (a, b, c, d) = if a > 0.5 {
+        let a = 0.5 * a.sqrt();
+        (
+            a,
+            0.25 * (r[2][1] - r[1][2]) / a,
+            0.25 * (r[0][2] - r[2][0]) / a,
+            0.25 * (r[1][0] - r[0][1]) / a,
+        )
+    } else {
+        let (xd, yd, zd) = (
+            1.0 + r[0][0] - (r[1][1] + r[2][2]),
+            1.0 + r[1][1] - (r[0][0] + r[2][2]),
+            1.0 + r[2][2] - (r[0][0] + r[1][1]),
+        );
+        if xd > 1.0 {
+            let b = 0.5 * xd.sqrt();
+            (
+                0.25 * (r[2][1] - r[1][2]) / b,
+                b,
+                0.25 * (r[0][1] + r[1][0]) / b,
+                0.25 * (r[0][2] + r[2][0]) / b,
+            )
+        } else if yd > 1.0 {
+            let c = 0.5 * yd.sqrt();
+            (
+                0.25 * (r[0][2] - r[2][0]) / c,
+                0.25 * (r[0][1] + r[1][0]) / c,
+                c,
+                0.25 * (r[1][2] + r[2][1]) / c,
+            )
+        } else {
+            let d = 0.5 * zd.sqrt();
+            (
+                0.25 * (r[1][0] - r[0][1]) / d,
+                0.25 * (r[0][2] + r[2][0]) / d,
+                0.25 * (r[1][2] + r[2][1]) / d,
+                d,
+            )
+        }
+    };
+    // The quaternion with a ≥ 0 (a is not stored).
+    let s = if a < 0.0 { -1.0 } else { 1.0 };
+    ([b * s, c * s, d * s], qfac)
+}
+
+/// Writes a NIfTI file (`.nii`, or gzip-compressed `.nii.gz`), little
+/// endian, voxels in their stored type: NIfTI-1, or NIfTI-2 where an axis
+/// is longer than NIfTI-1's sizes hold. A volume with an orientation gets an
+/// sform and a matching qform (code 1, scanner; LPS turned into NIfTI's
+/// RAS); one without gets pixdim only, so it reads back without an
+/// orientation. The exact f64 spacing and orientation also go into a
+/// comment extension that voxray reads back, so a round trip keeps them to
+/// the bit although NIfTI-1's fields are f32.
+pub fn write(path: impl AsRef<Path>, volume: &Volume) -> Result<()> {
+    use std::io::Write;
+    let path = path.as_ref();
+    let gz = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .is_some_and(|n| n.to_ascii_lowercase().ends_with(".gz"));
+    let [x, y, z] = volume.dims;
+    let sp = volume.spacing;
+    // RAS columns of the axes (LPS with x and y negated), the sform's rows.
+    let ras = |v: [f64; 3]| [-v[0], -v[1], v[2]];
+    let oriented = volume.orientation.map(|o| {
+        let cols = o.directions.map(ras);
+        let r = [0, 1, 2].map(|row| [0, 1, 2].map(|c| cols[c][row]));
+        let (quat, qfac) = quaternion(r);
+        // + 0.0: no negative zeros in the file.
+        let srow = [0, 1, 2].map(|row| {
+            let o = ras(o.origin);
+            [
+                r[row][0] * sp[0] + 0.0,
+                r[row][1] * sp[1] + 0.0,
+                r[row][2] * sp[2] + 0.0,
+                o[row] + 0.0,
+            ]
+        });
+        (quat, qfac, ras(o.origin), srow)
+    });
+    // NIfTI-1 (which ITK, SimpleITK and 3D Slicer read; NIfTI-2 they do
+    // not), unless an axis is too long for its i16 sizes.
+    let v2 = volume.dims.iter().any(|&d| d > i16::MAX as usize);
+    // (offsets of the fields that differ between the versions)
+    struct L {
+        size: usize,
+        datatype: usize,
+        dim: usize,
+        pixdim: usize,
+        vox_offset: usize,
+        slope: usize,
+        descrip: usize,
+        qform: usize,
+        quatern: usize,
+        srow: usize,
+        units: usize,
+    }
+    let l = if v2 {
+        L {
+            size: 540,
+            datatype: 12,
+            dim: 16,
+            pixdim: 104,
+            vox_offset: 168,
+            slope: 176,
+            descrip: 240,
+            qform: 344,
+            quatern: 352,
+            srow: 400,
+            units: 500,
+        }
+    } else {
+        L {
+            size: 348,
+            datatype: 70,
+            dim: 40,
+            pixdim: 76,
+            vox_offset: 108,
+            slope: 112,
+            descrip: 148,
+            qform: 252,
+            quatern: 256,
+            srow: 280,
+            units: 123,
+        }
+    };
+    // voxray's exact geometry as a comment extension (code 6), which other
+    // readers pass over: the f32 fields keep what they can, the extension the rest.
+    let mut ext = geometry_text(volume).into_bytes();
+    ext.resize((ext.len() + 8).div_ceil(16) * 16 - 8, 0);
+    let offset = l.size + 4 + 8 + ext.len();
+    let mut h = vec![0u8; offset];
+    h[l.size] = 1; // extensions follow
+    h[l.size + 4..l.size + 8].copy_from_slice(&((ext.len() + 8) as i32).to_le_bytes());
+    h[l.size + 8..l.size + 12].copy_from_slice(&6i32.to_le_bytes());
+    h[l.size + 12..offset].copy_from_slice(&ext);
+    let int = |h: &mut Vec<u8>, at: usize, v: i64, wide: bool| {
+        if wide {
+            h[at..at + 8].copy_from_slice(&v.to_le_bytes())
+        } else {
+            h[at..at + 2].copy_from_slice(&(v as i16).to_le_bytes())
+        }
+    };
+    let real = |h: &mut Vec<u8>, at: usize, v: f64| {
+        if v2 {
+            h[at..at + 8].copy_from_slice(&v.to_le_bytes())
+        } else {
+            h[at..at + 4].copy_from_slice(&(v as f32).to_le_bytes())
+        }
+    };
+    let w = if v2 { 8 } else { 4 };
+    h[0..4].copy_from_slice(&(l.size as i32).to_le_bytes());
+    let ty = volume.scalar_type();
+    h[l.datatype..l.datatype + 2].copy_from_slice(&datatype_of(ty).to_le_bytes());
+    h[l.datatype + 2..l.datatype + 4].copy_from_slice(&((ty.size() * 8) as i16).to_le_bytes());
+    for (i, d) in [3usize, x, y, z, 1, 1, 1, 1].iter().enumerate() {
+        int(&mut h, l.dim + i * if v2 { 8 } else { 2 }, *d as i64, v2);
+    }
+    let qfac = oriented.map_or(1.0, |(_, q, _, _)| q);
+    for (i, v) in [qfac, sp[0], sp[1], sp[2], 1.0, 1.0, 1.0, 1.0]
+        .iter()
+        .enumerate()
+    {
+        real(&mut h, l.pixdim + w * i, *v);
+    }
+    if v2 {
+        h[l.vox_offset..l.vox_offset + 8].copy_from_slice(&(offset as i64).to_le_bytes());
+    } else {
+        real(&mut h, l.vox_offset, offset as f64);
+    }
+    real(&mut h, l.slope, 1.0);
+    if let Some((quat, _, origin, srow)) = oriented {
+        h[l.qform..l.qform + 2].copy_from_slice(&1i16.to_le_bytes());
+        let sform = l.qform + if v2 { 4 } else { 2 };
+        h[sform..sform + 2].copy_from_slice(&1i16.to_le_bytes());
+        for (i, v) in quat.into_iter().chain(origin).enumerate() {
+            real(&mut h, l.quatern + w * i, v);
+        }
+        for (i, v) in srow.into_iter().flatten().enumerate() {
+            real(&mut h, l.srow + w * i, v);
+        }
+    }
+    h[l.units] = 2; // millimetres
+    let descrip = b"written by voxray";
+    h[l.descrip..l.descrip + descrip.len()].copy_from_slice(descrip);
+    if v2 {
+        h[4..12].copy_from_slice(b"n+2\0\r\n\x1a\n");
+    } else {
+        h[344..348].copy_from_slice(b"n+1\0");
+    }
+    let mut out = h;
+    out.extend_from_slice(&volume.data.to_le_bytes());
+    let bytes = if gz {
+        let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        enc.write_all(&out).map_err(|e| Error::io(path, e))?;
+        enc.finish().map_err(|e| Error::io(path, e))?
+    } else {
+        out
+    };
+    std::fs::write(path, bytes).map_err(|e| Error::io(path, e))
+}
+
+const GEOMETRY_TAG: &str = "voxray-geometry";
+
+/// `voxray-geometry spacing=… origin=… directions=…` (shortest exact decimals).
+fn geometry_text(volume: &Volume) -> String {
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:?}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let mut t = format!("{GEOMETRY_TAG} spacing={}", list(&volume.spacing));
+    if let Some(o) = &volume.orientation {
+        t += &format!(
+            " origin={} directions={}",
+            list(&o.origin),
+            list(&o.directions.concat())
+        );
+    }
+    t
+}
+
+/// voxray's exact geometry from the extensions, when one holds it and it
+/// agrees with what the header's own fields say (to their f32 precision): a
+/// header edited by another tool since keeps its own values.
+fn exact_geometry(
+    ext: &[u8],
+    version: u8,
+    spacing: [f64; 3],
+    orientation: Option<Orientation>,
+) -> Option<([f64; 3], Option<Orientation>)> {
+    // The 4-byte extension flag comes first; its first byte says whether any follow.
+    if ext.first().copied().unwrap_or(0) == 0 {
+        return None;
+    }
+    let mut at = 4usize;
+    while at + 8 <= ext.len() {
+        let size = i32::from_le_bytes(ext[at..at + 4].try_into().ok()?);
+        let code = i32::from_le_bytes(ext[at + 4..at + 8].try_into().ok()?);
+        let end = at.checked_add(usize::try_from(size).ok()?)?;
+        if size < 8 || end > ext.len() {
+            return None;
+        }
+        if code == 6 {
+            let text = std::str::from_utf8(&ext[at + 8..end]).ok()?;
+            let text = text.trim_end_matches('\0');
+            if let Some(rest) = text.strip_prefix(GEOMETRY_TAG) {
+                return parse_geometry(rest, version, spacing, orientation);
+            }
+        }
+        at = end;
+    }
+    None
+}
+
+fn parse_geometry(
+    text: &str,
+    version: u8,
+    spacing: [f64; 3],
+    orientation: Option<Orientation>,
+) -> Option<([f64; 3], Option<Orientation>)> {
+    let field = |name: &str| -> Option<Vec<f64>> {
+        let v = text.split_whitespace().find_map(|w| w.strip_prefix(name))?;
+        v.split(',').map(|x| x.parse().ok()).collect()
+    };
+    // The header's values are the exact ones rounded to f32 (NIfTI-2: equal).
+    let close = |a: f64, b: f64| {
+        let tol = if version == 1 {
+            1e-6 * a.abs().max(1.0)
+        } else {
+            1e-12 * a.abs().max(1.0)
+        };
+        (a - b).abs() <= tol
+    };
+    let s: [f64; 3] = field("spacing=")?.try_into().ok()?;
+    if !(0..3).all(|a| close(s[a], spacing[a])) {
+        return None;
+    }
+    let o = match (field("origin="), field("directions="), orientation) {
+        (Some(origin), Some(d), Some(header)) if origin.len() == 3 && d.len() == 9 => {
+            let origin: [f64; 3] = origin.try_into().ok()?;
+            let directions = [[d[0], d[1], d[2]], [d[3], d[4], d[5]], [d[6], d[7], d[8]]];
+            let agrees = (0..3).all(|a| close(origin[a], header.origin[a]))
+                && (0..3).all(|a| {
+                    (0..3).all(|c| (directions[a][c] - header.directions[a][c]).abs() < 1e-5)
+                });
+            if !agrees {
+                return None;
+            }
+            Some(Orientation { origin, directions })
+        }
+        (None, None, None) => None,
+        _ => return None,
+    };
+    Some((s, o))
 }
