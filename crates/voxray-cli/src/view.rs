@@ -57,8 +57,14 @@ pub fn run(a: &ViewArgs, given: &args::Given) -> Result<()> {
     let v = &a.volume;
     let source = if v.sample && v.input.is_none() {
         Source::Sample
-    } else if v.dims.is_some() || v.scalar_type.is_some() {
-        // Raw files need the CLI's flags: read here, before the window opens.
+    } else if v.dims.is_some()
+        || v.scalar_type.is_some()
+        || v.series.is_some()
+        || v.level.is_some()
+        || v.channel.is_some()
+        || v.time.is_some()
+    {
+        // Raw files and reader choices need the CLI's flags: read here, before the window opens.
         Source::Volume(v.load()?)
     } else {
         match &v.input {
