@@ -11,6 +11,12 @@
 //! texture unit where the adapter filters float textures, else interpolated
 //! in the shader exactly as the CPU does; the transfer function in a 256×1
 //! texture (see ARCHITECTURE.md).
+//!
+//! Errors: every call voxray makes on the device runs inside wgpu error
+//! scopes (validation, out of memory, internal), so a wgpu error becomes an
+//! `Err` naming what failed, never wgpu's default handler (which panics). A
+//! lost device makes that call and every later one an `Err` starting
+//! "GPU device lost".
 
 mod params;
 
@@ -21,10 +27,38 @@ pub use wgpu;
 pub use wgpu::Backends;
 
 use std::collections::HashMap;
-use std::sync::{mpsc, Mutex};
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::{mpsc, Arc, Mutex, OnceLock};
 use voxray_core::{
     with_voxels, Camera, Error, Image, Mode, RenderSettings, Resolved, Result, Scalar, Volume,
 };
+
+/// How `GpuContext::with_options` opens a context.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct GpuOptions {
+    /// The backends to try; `None`: those `WGPU_BACKEND` names, else all.
+    pub backends: Option<wgpu::Backends>,
+    /// Interpolate trilinearly in the shader (`textureLoad` and the CPU's
+    /// operations in the CPU's order) even where the texture unit can filter
+    /// float textures. Slower, and the CPU's bytes on lavapipe; what users of
+    /// adapters without `FLOAT32_FILTERABLE` always get. Tests use it to
+    /// check that path on any adapter.
+    pub shader_filtering: bool,
+}
+
+/// A wgpu call that a test asks to fail on purpose (`GpuContext::inject_fault`),
+/// so that the error handling of each stage can be checked.
+#[doc(hidden)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Fault {
+    /// The next pipeline made names an entry point the shader lacks.
+    Pipeline = 1,
+    /// The next volume texture is made without `COPY_DST`, so its upload fails.
+    Upload = 2,
+    /// The next frame's uniform buffer is made without `UNIFORM` usage, so binding it fails.
+    Frame = 3,
+}
 
 /// An adapter and device, made once and shared by renderers.
 pub struct GpuContext {
@@ -45,24 +79,101 @@ pub struct GpuContext {
     pub hw_filter: bool,
     /// The adapter can draw into Rgba32Float (else the fragment stage falls back to compute).
     pub fragment_ok: bool,
+    /// Set once the device is lost (by wgpu's device-lost callback, or a
+    /// failed poll) or the context could not be set up: every later call
+    /// returns this message as its error.
+    broken: Arc<OnceLock<String>>,
+    /// A `Fault` to inject (0: none).
+    fault: AtomicU8,
+}
+
+/// Runs `f` inside error scopes for every kind of wgpu error, so that none
+/// reaches the device's uncaptured-error handler (wgpu's default one
+/// panics); the first error caught becomes an `Err` saying `what` failed.
+/// Scopes are per thread: this covers the calls `f` makes on this thread.
+fn capture<T>(device: &wgpu::Device, what: &str, f: impl FnOnce() -> T) -> Result<T> {
+    let (out, status) = capture_keeping(device, what, f);
+    status.map(|()| out)
+}
+
+/// `capture`, returning what `f` made even when an error was caught (wgpu
+/// then hands back an invalid object, which is still a handle).
+fn capture_keeping<T>(device: &wgpu::Device, what: &str, f: impl FnOnce() -> T) -> (T, Result<()>) {
+    let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+    let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let internal = device.push_error_scope(wgpu::ErrorFilter::Internal);
+    let out = f();
+    // Popped in the reverse order of pushing (wgpu requires it).
+    let internal = pollster::block_on(internal.pop());
+    let validation = pollster::block_on(validation.pop());
+    let oom = pollster::block_on(oom.pop());
+    let status = if let Some(e) = oom {
+        Err(Error::invalid(format!(
+            "GPU out of memory while {what} ({}); use --backend cpu or a smaller volume or image",
+            one_line(&e.to_string())
+        )))
+    } else if let Some(e) = validation.or(internal) {
+        Err(Error::invalid(format!(
+            "GPU error while {what}: {}",
+            one_line(&e.to_string())
+        )))
+    } else {
+        Ok(())
+    };
+    (out, status)
+}
+
+/// wgpu's error text is an indented tree over several lines: one line of it.
+fn one_line(s: &str) -> String {
+    s.lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The text of a caught panic's payload.
+fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<String>()
+        .cloned()
+        .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "unknown error".into())
+}
+
+/// The runtime checks wgpu builds into the raycast shader: every check but
+/// the injected bounds checks. Loop bounding is on: it cost nothing
+/// measurable on lavapipe (within the ±5 % noise of the bench), where bounds
+/// checks cost 5–25 %; see the SAFETY comment in `make_shader`.
+fn runtime_checks() -> wgpu::ShaderRuntimeChecks {
+    let mut checks = wgpu::ShaderRuntimeChecks::checked();
+    checks.bounds_checks = false;
+    checks
 }
 
 impl GpuContext {
     /// Opens the first adapter the environment allows (`WGPU_BACKEND`,
     /// `WGPU_ADAPTER_NAME` are honoured), falling back to software adapters.
     pub fn new() -> Result<GpuContext> {
-        pollster::block_on(Self::new_async(None))
+        Self::with_options(GpuOptions::default())
     }
 
     /// As `new`, on the given backends only (tests use it to check the GL
     /// backend beside Vulkan).
     pub fn with_backends(backends: wgpu::Backends) -> Result<GpuContext> {
-        pollster::block_on(Self::new_async(Some(backends)))
+        Self::with_options(GpuOptions {
+            backends: Some(backends),
+            ..Default::default()
+        })
     }
 
-    async fn new_async(backends: Option<wgpu::Backends>) -> Result<GpuContext> {
+    /// As `new`, with the given options (backends, shader-side filtering).
+    pub fn with_options(options: GpuOptions) -> Result<GpuContext> {
+        pollster::block_on(Self::new_async(options))
+    }
+
+    async fn new_async(opts: GpuOptions) -> Result<GpuContext> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-        if let Some(b) = backends {
+        if let Some(b) = opts.backends {
             desc.backends = b;
         }
         let instance = wgpu::Instance::new(desc);
@@ -90,7 +201,13 @@ impl GpuContext {
                     adapter.get_info().name
                 ))
             })?;
-        Ok(Self::from_device(&adapter, device, queue))
+        // This device is voxray's own: an error in a call made outside
+        // voxray's scopes (a caller's own use of `ctx.device`) is printed
+        // rather than panicking, as wgpu's default handler would.
+        device.on_uncaptured_error(Arc::new(|e| {
+            eprintln!("voxray-gpu: wgpu error: {}", one_line(&e.to_string()))
+        }));
+        Self::from_device_with(&adapter, device, queue, opts.shader_filtering)
     }
 
     /// What voxray asks of a device: every limit the adapter has (big
@@ -118,36 +235,122 @@ impl GpuContext {
 
     /// The context on a device made elsewhere (with `device_descriptor`, or
     /// not: the features and limits it has are what the renderer uses).
+    /// It sets the device's device-lost callback (replacing any other) and
+    /// leaves its uncaptured-error handler alone. If the shader or its
+    /// layouts cannot be made on this device, the context keeps the error and
+    /// every renderer call returns it; `from_device_with` returns it at once.
     pub fn from_device(
         adapter: &wgpu::Adapter,
         device: wgpu::Device,
         queue: wgpu::Queue,
     ) -> GpuContext {
+        Self::build(adapter, device, queue, false)
+    }
+
+    /// As `from_device`, optionally forcing shader-side filtering (see
+    /// `GpuOptions::shader_filtering`), and returning a setup error.
+    pub fn from_device_with(
+        adapter: &wgpu::Adapter,
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        shader_filtering: bool,
+    ) -> Result<GpuContext> {
+        let ctx = Self::build(adapter, device, queue, shader_filtering);
+        ctx.check()?;
+        Ok(ctx)
+    }
+
+    fn build(
+        adapter: &wgpu::Adapter,
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        shader_filtering: bool,
+    ) -> GpuContext {
+        let broken = Arc::new(OnceLock::new());
+        {
+            let broken = broken.clone();
+            device.set_device_lost_callback(move |reason, message| {
+                let _ = broken.set(if message.is_empty() {
+                    format!("GPU device lost: {reason:?}")
+                } else {
+                    format!("GPU device lost: {message} ({reason:?})")
+                });
+            });
+        }
         let adapter_info = adapter.get_info();
         let limits = device.limits();
-        let hw_filter = device
-            .features()
-            .contains(wgpu::Features::FLOAT32_FILTERABLE);
+        let hw_filter = !shader_filtering
+            && device
+                .features()
+                .contains(wgpu::Features::FLOAT32_FILTERABLE);
         // The fragment path draws into Rgba32Float, which downlevel (GL) adapters cannot.
         let fragment_ok = adapter
             .get_texture_format_features(wgpu::TextureFormat::Rgba32Float)
             .allowed_usages
             .contains(wgpu::TextureUsages::RENDER_ATTACHMENT);
-        // SAFETY (of skipping wgpu's injected bounds checks, which cost a
-        // clamp per texel load on software drivers): every index the shader
-        // forms is in range by construction. Texel coordinates are clamped
-        // into the volume before loading, table indices lie in 0..=255 (the
-        // coordinate is clamped to [0, 255], the entry to 254 + 1), block
-        // indices come from a DDA whose position is range-checked before use,
-        // and pixels past the image return before writing. Every loop runs
-        // over a finite sample count.
+        let ((module, layout, pipeline_layout, sampler), status) =
+            capture_keeping(&device, "making the raycast shader and its layouts", || {
+                Self::make_shader(&device, hw_filter)
+            });
+        if let Err(e) = status {
+            // Every call checks `broken` before it uses what was made here.
+            let _ = broken.set(e.to_string());
+        }
+        GpuContext {
+            device,
+            queue,
+            adapter_info,
+            limits,
+            module,
+            pipeline_layout,
+            layout,
+            pipelines: Mutex::new(HashMap::new()),
+            render_pipelines: Mutex::new(HashMap::new()),
+            sampler,
+            hw_filter,
+            fragment_ok,
+            broken,
+            fault: AtomicU8::new(0),
+        }
+    }
+
+    /// The raycast shader, its bind-group and pipeline layouts, and the volume's sampler.
+    fn make_shader(
+        device: &wgpu::Device,
+        hw_filter: bool,
+    ) -> (
+        wgpu::ShaderModule,
+        wgpu::BindGroupLayout,
+        wgpu::PipelineLayout,
+        wgpu::Sampler,
+    ) {
+        // SAFETY: of wgpu's runtime checks only the injected bounds checks
+        // are off (they cost a clamp per texel load on software drivers, 5–25 %
+        // of a frame on lavapipe), so the shader must never index out of
+        // range, and it does not by construction. Every position is finite:
+        // the camera, step and image size are validated before a frame
+        // (`RenderSettings::resolve_frame`), so ray origins, directions and
+        // distances are finite. Texel coordinates are clamped into the
+        // volume before loading (`sample`, `cell` and `gradient` clamp to
+        // [0, dims − 1] and the cell corner to dims − 2, stepping to a
+        // neighbour cell only where one exists); table indices lie in
+        // 0..=255 (the coordinate is clamped to [0, 255], the entry to
+        // 254 + 1; NaN values never reach the table, being outside every
+        // window and clip range); block indices come from `block_of`
+        // (clamped to count − 1 whatever its input) or a DDA whose position
+        // is range-checked before use, and every axis has at least one block;
+        // pixels past the image return before writing `out_pixels` (compute)
+        // and the display pass does not write it. Loop bounding stays on
+        // (`runtime_checks`), though every loop is bounded by its inputs as
+        // well: the sample loops by `Params::max_samples`, the DDA loops by
+        // the block counts (each turn moves one block along one axis).
         let module = unsafe {
             device.create_shader_module_trusted(
                 wgpu::ShaderModuleDescriptor {
                     label: Some("raycast.wgsl"),
                     source: wgpu::ShaderSource::Wgsl(include_str!("raycast.wgsl").into()),
                 },
-                wgpu::ShaderRuntimeChecks::unchecked(),
+                runtime_checks(),
             )
         };
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
@@ -214,37 +417,83 @@ impl GpuContext {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
+        let filter = if hw_filter {
+            wgpu::FilterMode::Linear
+        } else {
+            wgpu::FilterMode::Nearest
+        };
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("volume"),
             address_mode_u: wgpu::AddressMode::ClampToEdge,
             address_mode_v: wgpu::AddressMode::ClampToEdge,
             address_mode_w: wgpu::AddressMode::ClampToEdge,
-            mag_filter: if hw_filter {
-                wgpu::FilterMode::Linear
-            } else {
-                wgpu::FilterMode::Nearest
-            },
-            min_filter: if hw_filter {
-                wgpu::FilterMode::Linear
-            } else {
-                wgpu::FilterMode::Nearest
-            },
+            mag_filter: filter,
+            min_filter: filter,
             ..Default::default()
         });
-        GpuContext {
-            device,
-            queue,
-            adapter_info,
-            limits,
-            module,
-            pipeline_layout,
-            layout,
-            pipelines: Mutex::new(HashMap::new()),
-            render_pipelines: Mutex::new(HashMap::new()),
-            sampler,
-            hw_filter,
-            fragment_ok,
+        (module, layout, pipeline_layout, sampler)
+    }
+
+    /// Err once the device is lost or the context could not be set up.
+    fn check(&self) -> Result<()> {
+        match self.broken.get() {
+            Some(m) => Err(Error::invalid(m.clone())),
+            None => Ok(()),
         }
+    }
+
+    /// Polls the device (waiting for its work with `wait`) and says whether
+    /// it is still usable. wgpu panics when polling a device whose driver
+    /// failed; that panic is caught and the device counted as lost.
+    fn poll(&self, wait: bool) -> Result<()> {
+        self.check()?;
+        let poll_type = if wait {
+            wgpu::PollType::wait_indefinitely()
+        } else {
+            wgpu::PollType::Poll
+        };
+        let polled =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.device.poll(poll_type)));
+        match polled {
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => return Err(Error::invalid(format!("GPU failed while rendering: {e}"))),
+            Err(p) => {
+                let _ = self
+                    .broken
+                    .set(format!("GPU device lost: {}", one_line(&panic_text(&*p))));
+            }
+        }
+        // The device-lost callback runs inside poll.
+        self.check()
+    }
+
+    /// Waits until the GPU has finished the work submitted so far. Err if
+    /// the device is lost (now or before), never a panic. For hosts that
+    /// wait on a frame from `render_to_texture`.
+    pub fn wait(&self) -> Result<()> {
+        self.poll(true)
+    }
+
+    /// `capture` for this context: also Err when the device is (or gets)
+    /// lost, which explains whatever else failed.
+    fn scoped<T>(&self, what: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
+        self.check()?;
+        let out = capture(&self.device, what, f);
+        self.check()?;
+        out?
+    }
+
+    /// Makes the next wgpu call of the given kind fail (tests of the error paths).
+    #[doc(hidden)]
+    pub fn inject_fault(&self, fault: Fault) {
+        self.fault.store(fault as u8, Ordering::SeqCst);
+    }
+
+    /// Whether `fault` was injected (and clears it).
+    fn take_fault(&self, fault: Fault) -> bool {
+        self.fault
+            .compare_exchange(fault as u8, 0, Ordering::SeqCst, Ordering::SeqCst)
+            .is_ok()
     }
 
     /// The shader's override constants for one pipeline.
@@ -257,27 +506,43 @@ impl GpuContext {
         ]
     }
 
+    /// An entry point's name, or one the shader lacks when a test asked for a failure.
+    fn entry_point(&self, name: &'static str) -> &'static str {
+        if self.take_fault(Fault::Pipeline) {
+            "no_such_entry_point"
+        } else {
+            name
+        }
+    }
+
     /// The pipeline specialised for one mode, shading and interpolation.
-    fn pipeline(&self, mode: u32, shade: bool, linear: bool) -> wgpu::ComputePipeline {
+    /// A pipeline that fails is not kept, so a later frame tries again.
+    fn pipeline(&self, mode: u32, shade: bool, linear: bool) -> Result<wgpu::ComputePipeline> {
         let mut cache = self.pipelines.lock().unwrap_or_else(|e| e.into_inner());
-        cache
-            .entry((mode, shade, linear))
-            .or_insert_with(|| {
-                let constants = self.constants(mode, shade, linear);
+        if let Some(p) = cache.get(&(mode, shade, linear)) {
+            return Ok(p.clone());
+        }
+        let constants = self.constants(mode, shade, linear);
+        let pipeline = capture(
+            &self.device,
+            &format!("making the compute pipeline (mode {mode}, shade {shade}, linear {linear})"),
+            || {
                 self.device
                     .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                         label: Some("raycast"),
                         layout: Some(&self.pipeline_layout),
                         module: &self.module,
-                        entry_point: Some("main"),
+                        entry_point: Some(self.entry_point("main")),
                         compilation_options: wgpu::PipelineCompilationOptions {
                             constants: &constants,
                             ..Default::default()
                         },
                         cache: None,
                     })
-            })
-            .clone()
+            },
+        )?;
+        cache.insert((mode, shade, linear), pipeline.clone());
+        Ok(pipeline)
     }
 
     /// The fragment-shader pipeline for one mode, shading and interpolation,
@@ -288,19 +553,26 @@ impl GpuContext {
         shade: bool,
         linear: bool,
         display: bool,
-    ) -> wgpu::RenderPipeline {
+    ) -> Result<wgpu::RenderPipeline> {
         let mut cache = self
             .render_pipelines
             .lock()
             .unwrap_or_else(|e| e.into_inner());
-        cache
-            .entry((mode, shade, linear, display))
-            .or_insert_with(|| {
-                let constants = self.constants(mode, shade, linear);
-                let options = || wgpu::PipelineCompilationOptions {
-                    constants: &constants,
-                    ..Default::default()
-                };
+        let key = (mode, shade, linear, display);
+        if let Some(p) = cache.get(&key) {
+            return Ok(p.clone());
+        }
+        let constants = self.constants(mode, shade, linear);
+        let options = || wgpu::PipelineCompilationOptions {
+            constants: &constants,
+            ..Default::default()
+        };
+        let pipeline = capture(
+            &self.device,
+            &format!(
+                "making the fragment pipeline (mode {mode}, shade {shade}, linear {linear}, display {display})"
+            ),
+            || {
                 self.device
                     .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                         label: Some("raycast (fragment)"),
@@ -316,7 +588,11 @@ impl GpuContext {
                         multisample: Default::default(),
                         fragment: Some(wgpu::FragmentState {
                             module: &self.module,
-                            entry_point: Some(if display { "fs_display" } else { "fs_main" }),
+                            entry_point: Some(self.entry_point(if display {
+                                "fs_display"
+                            } else {
+                                "fs_main"
+                            })),
                             compilation_options: options(),
                             targets: &[Some(wgpu::ColorTargetState {
                                 format: if display {
@@ -331,8 +607,10 @@ impl GpuContext {
                         multiview_mask: None,
                         cache: None,
                     })
-            })
-            .clone()
+            },
+        )?;
+        cache.insert(key, pipeline.clone());
+        Ok(pipeline)
     }
 
     /// "name (backend)", for status lines and stderr.
@@ -414,9 +692,11 @@ struct VolumeInfo {
 
 impl<'c> GpuRenderer<'c> {
     /// Uploads the volume once. A volume past the device's 3-D texture size
-    /// gets an error saying both sizes.
+    /// gets an error saying both sizes; a failed upload (out of memory) an
+    /// error naming the volume.
     pub fn new(ctx: &'c GpuContext, volume: &Volume) -> Result<Self> {
         voxray_core::settings::check_volume(volume)?;
+        ctx.poll(false)?;
         let max = ctx.limits.max_texture_dimension_3d as usize;
         let [x, y, z] = volume.dims;
         if volume.dims.iter().any(|&d| d > max) {
@@ -440,6 +720,40 @@ impl<'c> GpuRenderer<'c> {
         } else {
             (wgpu::TextureFormat::R32Float, 4, 1.0)
         };
+        let what = format!(
+            "uploading the volume {} ({x}×{y}×{z}, {format:?})",
+            volume.name
+        );
+        let texture_view =
+            ctx.scoped(&what, || Ok(Self::upload(ctx, volume, format, texel_bytes)))?;
+        Ok(GpuRenderer {
+            ctx,
+            volume_info: VolumeInfo {
+                dims: volume.dims,
+                spacing: volume.spacing_vec(),
+                unit: volume.unit_step() as f32,
+                box_size: volume.box_size(),
+            },
+            texture_view,
+            value_scale,
+            blocks: voxray_core::blocks::Blocks::new(volume)?,
+        })
+    }
+
+    /// The volume's 3-D texture, written slab by slab.
+    fn upload(
+        ctx: &GpuContext,
+        volume: &Volume,
+        format: wgpu::TextureFormat,
+        texel_bytes: u32,
+    ) -> wgpu::TextureView {
+        let [x, y, z] = volume.dims;
+        let unorm8 = format == wgpu::TextureFormat::R8Unorm;
+        let usage = if ctx.take_fault(Fault::Upload) {
+            wgpu::TextureUsages::TEXTURE_BINDING
+        } else {
+            wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST
+        };
         let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("volume"),
             size: wgpu::Extent3d {
@@ -451,7 +765,7 @@ impl<'c> GpuRenderer<'c> {
             sample_count: 1,
             dimension: wgpu::TextureDimension::D3,
             format,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            usage,
             view_formats: &[],
         });
         // Upload slab by slab so the f32 copy never doubles a large volume in memory.
@@ -493,19 +807,7 @@ impl<'c> GpuRenderer<'c> {
             );
             k += n;
         }
-        let texture_view = texture.create_view(&Default::default());
-        Ok(GpuRenderer {
-            ctx,
-            volume_info: VolumeInfo {
-                dims: volume.dims,
-                spacing: volume.spacing_vec(),
-                unit: volume.unit_step() as f32,
-                box_size: volume.box_size(),
-            },
-            texture_view,
-            value_scale,
-            blocks: voxray_core::blocks::Blocks::new(volume)?,
-        })
+        texture.create_view(&Default::default())
     }
 
     /// The frame's uniforms and block buffer (made per frame: a few kB).
@@ -545,17 +847,21 @@ impl<'c> GpuRenderer<'c> {
         );
         params.blocks = self.blocks.count.map(|c| c as u32);
         params.value_scale = self.value_scale;
+        let blocks_buf = self.buffer_with(
+            "blocks",
+            bytemuck::cast_slice(&info),
+            wgpu::BufferUsages::STORAGE,
+        );
+        let params_buf = self.buffer_with(
+            "params",
+            bytemuck::bytes_of(&params),
+            if self.ctx.take_fault(Fault::Frame) {
+                wgpu::BufferUsages::STORAGE
+            } else {
+                wgpu::BufferUsages::UNIFORM
+            },
+        );
         use wgpu::util::DeviceExt;
-        let blocks_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("blocks"),
-            contents: bytemuck::cast_slice(&info),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
-        let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("params"),
-            contents: bytemuck::bytes_of(&params),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
         // The transfer function: 256 RGBA texels, read with textureLoad (the
         // shader interpolates between entries exactly as the CPU does). 2-D,
         // 256×1, because GL backends have no 1-D textures.
@@ -584,6 +890,25 @@ impl<'c> GpuRenderer<'c> {
             blocks: blocks_buf,
         };
         (params, frame)
+    }
+
+    /// A buffer holding `contents`, written through the queue. (wgpu's
+    /// `create_buffer_init` maps the new buffer and panics when that fails,
+    /// as it does on a lost device or out of memory; a queue write reports
+    /// to the error scopes instead.)
+    fn buffer_with(&self, label: &str, contents: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
+        let size = (contents.len() as u64).div_ceil(wgpu::COPY_BUFFER_ALIGNMENT)
+            * wgpu::COPY_BUFFER_ALIGNMENT;
+        let buffer = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: size.max(16),
+            usage: usage | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut padded = contents.to_vec();
+        padded.resize(size as usize, 0);
+        self.ctx.queue.write_buffer(&buffer, 0, &padded);
+        buffer
     }
 
     fn bind_group(&self, frame: &FrameResources, out_buf: &wgpu::Buffer) -> wgpu::BindGroup {
@@ -631,6 +956,8 @@ impl<'c> GpuRenderer<'c> {
     /// `render` converted to 8 bits as a PNG holds them, opaque. An X-ray
     /// frame needs an explicit window here (the image maximum that the
     /// default window uses is not known without reading the frame back).
+    /// A target wgpu refuses (another usage, several layers) is an `Err`;
+    /// `GpuContext::wait` waits for the frame.
     pub fn render_to_texture(
         &self,
         volume: &Volume,
@@ -652,7 +979,16 @@ impl<'c> GpuRenderer<'c> {
                 "an X-ray frame drawn into a texture needs an explicit window",
             ));
         }
-        let (params, frame) = self.prepare(&r, camera, width, height);
+        self.ctx.poll(false)?;
+        self.ctx
+            .scoped("drawing a frame into the display texture", || {
+                self.draw_to_texture(&r, camera, target)
+            })
+    }
+
+    fn draw_to_texture(&self, r: &Resolved, camera: &Camera, target: &wgpu::Texture) -> Result<()> {
+        let (width, height) = (target.width(), target.height());
+        let (params, frame) = self.prepare(r, camera, width, height);
         // The compute entry point's storage output is not used by this stage.
         let unused = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("unused pixels"),
@@ -664,7 +1000,9 @@ impl<'c> GpuRenderer<'c> {
         let view = target.create_view(&Default::default());
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         let shade = r.shade && r.mode == Mode::Composite;
-        let pipeline = self.ctx.render_pipeline(params.mode, shade, r.linear, true);
+        let pipeline = self
+            .ctx
+            .render_pipeline(params.mode, shade, r.linear, true)?;
         draw(&mut encoder, &view, &pipeline, &bind, wgpu::Color::BLACK);
         self.ctx.queue.submit([encoder.finish()]);
         Ok(())
@@ -713,13 +1051,29 @@ impl<'c> GpuRenderer<'c> {
             Stage::Compute
         };
         let out_bytes = width as u64 * height as u64 * 16;
-        if out_bytes > self.ctx.limits.max_storage_buffer_binding_size as u64 {
+        if out_bytes > self.ctx.limits.max_storage_buffer_binding_size {
             return Err(Error::invalid(format!(
                 "a {width}×{height} image needs {out_bytes} bytes, more than this GPU's largest storage buffer ({}); use --backend cpu or a smaller --size",
                 self.ctx.limits.max_storage_buffer_binding_size
             )));
         }
-        let (params, frame) = self.prepare(&r, camera, width, height);
+        self.ctx.poll(false)?;
+        self.ctx.scoped("rendering a frame", || {
+            self.draw_and_read(stage, &r, camera, width, height)
+        })
+    }
+
+    /// The frame of `render_with`, drawn and read back (inside its error scopes).
+    fn draw_and_read(
+        &self,
+        stage: Stage,
+        r: &Resolved,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<Image> {
+        let out_bytes = width as u64 * height as u64 * 16;
+        let (params, frame) = self.prepare(r, camera, width, height);
         let device = &self.ctx.device;
         let out_buf = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("pixels"),
@@ -744,7 +1098,7 @@ impl<'c> GpuRenderer<'c> {
         match stage {
             Stage::Compute => {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.ctx.pipeline(params.mode, shade, r.linear));
+                pass.set_pipeline(&self.ctx.pipeline(params.mode, shade, r.linear)?);
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
                 drop(pass);
@@ -768,7 +1122,7 @@ impl<'c> GpuRenderer<'c> {
                 let view = target.create_view(&Default::default());
                 let pipeline = self
                     .ctx
-                    .render_pipeline(params.mode, shade, r.linear, false);
+                    .render_pipeline(params.mode, shade, r.linear, false)?;
                 draw(
                     &mut encoder,
                     &view,
@@ -799,12 +1153,28 @@ impl<'c> GpuRenderer<'c> {
         staging.map_async(wgpu::MapMode::Read, .., move |res| {
             let _ = tx.send(res);
         });
-        device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::invalid(format!("GPU failed while rendering: {e}")))?;
-        rx.recv()
-            .map_err(|_| Error::invalid("GPU read-back was dropped"))?
-            .map_err(|e| Error::invalid(format!("GPU read-back failed: {e}")))?;
+        self.ctx.wait()?;
+        // The mapping is done once the work is, but its callback runs in
+        // whichever thread's poll finished it (renderers on other threads
+        // share the device): wait for it a bounded time, polling, so that a
+        // mapping wgpu dropped or a lost device cannot hang the frame.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        let mapped = loop {
+            match rx.recv_timeout(std::time::Duration::from_millis(5)) {
+                Ok(m) => break m,
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    self.ctx.check()?;
+                    return Err(Error::invalid("GPU read-back was dropped"));
+                }
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    if std::time::Instant::now() > deadline {
+                        return Err(Error::invalid("GPU read-back did not complete in 60 s"));
+                    }
+                    self.ctx.poll(false)?;
+                }
+            }
+        };
+        mapped.map_err(|e| Error::invalid(format!("GPU read-back failed: {e}")))?;
         let mut image = Image::new(width, height);
         {
             let data = staging
