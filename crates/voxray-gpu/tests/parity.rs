@@ -1,71 +1,312 @@
 //! The GPU renderer against the CPU reference: every mode × interpolation on
 //! three volumes (the lobster, anisotropic and non-cubic; headsq, 16-bit; a
-//! float volume made here), and the exact scenes.
+//! float volume made here), and the exact scenes, on both trilinear paths:
+//! the texture unit's filtering (where the adapter filters float textures,
+//! as lavapipe does) and the shader's own (`GpuOptions::shader_filtering`,
+//! what adapters without float filtering use), each held to its own tolerance.
 //!
 //! Needs a GPU adapter (lavapipe in CI). Without one the tests print why and
-//! pass, unless VOXRAY_REQUIRE_GPU=1 (set by .ci/run) makes that a failure.
+//! pass, unless VOXRAY_REQUIRE_GPU=1 (set by .ci/run) makes that a failure;
+//! so does missing shared data (headsq) then.
 
 use std::sync::OnceLock;
 use voxray_core::{
     synth, Camera, Image, Interpolation, Mode, Projection, RenderSettings, TransferFunction, View,
     Volume,
 };
-use voxray_gpu::{wgpu, GpuContext, GpuRenderer};
+use voxray_gpu::{wgpu, GpuContext, GpuOptions, GpuRenderer};
 
-fn context() -> Option<&'static GpuContext> {
-    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
-    CTX.get_or_init(|| match GpuContext::new() {
+fn required() -> bool {
+    std::env::var("VOXRAY_REQUIRE_GPU").as_deref() == Ok("1")
+}
+
+fn open(options: GpuOptions, what: &str) -> Option<GpuContext> {
+    match GpuContext::with_options(options) {
         Ok(c) => {
-            eprintln!("GPU adapter: {}", c.describe());
+            eprintln!("GPU adapter ({what}): {}", c.describe());
             Some(c)
         }
         Err(e) => {
-            if std::env::var("VOXRAY_REQUIRE_GPU").as_deref() == Ok("1") {
+            if required() {
                 panic!("VOXRAY_REQUIRE_GPU=1 but {e}");
             }
             eprintln!("skipping GPU tests: {e}");
             None
         }
+    }
+}
+
+/// The default context: the texture unit filters where it can.
+fn context() -> Option<&'static GpuContext> {
+    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
+    CTX.get_or_init(|| open(GpuOptions::default(), "default"))
+        .as_ref()
+}
+
+/// A context that interpolates in the shader whatever the adapter offers.
+fn shader_context() -> Option<&'static GpuContext> {
+    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
+    CTX.get_or_init(|| {
+        open(
+            GpuOptions {
+                shader_filtering: true,
+                ..Default::default()
+            },
+            "shader filtering",
+        )
     })
     .as_ref()
 }
 
-/// Mean absolute difference per channel, and the share of pixels with a
-/// channel more than 8/255 off.
-fn difference(a: &Image, b: &Image) -> (f64, f64) {
-    let (mut sum, mut over) = (0.0f64, 0usize);
-    for (p, q) in a.pixels.iter().zip(&b.pixels) {
-        let mut far = false;
-        for k in 0..3 {
-            let d = (p[k].clamp(0.0, 1.0) - q[k].clamp(0.0, 1.0)).abs() as f64;
-            sum += d;
-            far |= d > 8.0 / 255.0;
-        }
-        over += far as usize;
+/// How far a GPU image may be from the CPU's: the mean difference per
+/// channel (RGBA, clamped to [0, 1]) over the pixels where either ray met
+/// the volume (alpha > 0 in either image), the largest difference of any
+/// channel of any pixel, and the share of those pixels with a channel more
+/// than `far` off.
+#[derive(Clone, Copy, Debug)]
+struct Tolerance {
+    mean: f64,
+    max: f32,
+    far: f32,
+    share: f64,
+}
+
+/// The trilinear path a context takes: the texture unit's, or the shader's
+/// (on Vulkan, or through GL's GLSL, whose float operations round differently).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Path {
+    Texture,
+    Shader,
+    ShaderGl,
+}
+
+fn path_of(ctx: &GpuContext) -> Path {
+    if ctx.hw_filter {
+        Path::Texture
+    } else if ctx.adapter_info.backend == wgpu::Backend::Gl {
+        Path::ShaderGl
+    } else {
+        Path::Shader
     }
-    (
-        sum / (a.pixels.len() * 3) as f64,
-        over as f64 / a.pixels.len() as f64,
-    )
 }
 
-/// The tolerance: mean difference per channel at most 1/255, at most
-/// 0.5 % of pixels past 8/255.
-const MEAN_MAX: f64 = 1.0 / 255.0;
-const SHARE_MAX: f64 = 0.005;
-
-fn assert_close(a: &Image, b: &Image, what: &str) {
-    let (mean, share) = difference(a, b);
-    assert!(
-        mean <= MEAN_MAX && share <= SHARE_MAX,
-        "{what}: mean {mean}, {:.3}% past 8/255",
-        share * 100.0
-    );
+/// Where a small difference can move an edge: at an isovalue crossing (a
+/// pixel flips between hit and miss, or its hit moves) and in shading (a
+/// gradient is a difference of nearby values, which magnifies their errors).
+fn edgy(mode: Mode, shade: bool) -> bool {
+    mode == Mode::Iso || (mode == Mode::Composite && shade)
 }
 
+/// Each path's tolerance, a little above the worst it shows on lavapipe
+/// (the figures in the comments; the images are deterministic, so these are
+/// as tight as the path's arithmetic allows).
+fn tolerance(path: Path, mode: Mode, shade: bool) -> Tolerance {
+    match (path, edgy(mode, shade)) {
+        // The CPU's operations in the CPU's order: float-rounding close
+        // (worst mean 5e-8, max 3.4e-6 = 0.001/255).
+        (Path::Shader, _) => Tolerance {
+            mean: 1e-6,
+            max: 1e-5,
+            far: 1.0 / 255.0,
+            share: 0.0,
+        },
+        // X-ray sums many samples, so the unit's weight errors average out:
+        // worst mean 6.3e-6, max 5.7e-4 (0.15/255).
+        (Path::Texture, false) if mode == Mode::Xray => Tolerance {
+            mean: 5e-5,
+            max: 2e-3,
+            far: 1.0 / 255.0,
+            share: 0.0,
+        },
+        // The texture unit's weights (8-bit fixed point for the 8-bit
+        // volume): worst mean 5.3e-4, max 6.1/255, 0.19 % past 2/255.
+        (Path::Texture, false) => Tolerance {
+            mean: 1e-3,
+            max: 8.0 / 255.0,
+            far: 2.0 / 255.0,
+            share: 0.005,
+        },
+        // ... and the gradients and crossings they move: worst mean 3.3e-3,
+        // a pixel that flips (max 1), 1.1 % past 8/255.
+        (Path::Texture, true) => Tolerance {
+            mean: 5e-3,
+            max: 1.0,
+            far: 8.0 / 255.0,
+            share: 0.02,
+        },
+        // GL's shader path: worst mean 1.4e-7, max 1.9e-4.
+        (Path::ShaderGl, false) => Tolerance {
+            mean: 1e-5,
+            max: 1e-3,
+            far: 1.0 / 255.0,
+            share: 0.0,
+        },
+        // Nearest-neighbour crossings move by a voxel: worst mean 1.9e-4,
+        // max 27/255, 0.6 % past 2/255.
+        (Path::ShaderGl, true) => Tolerance {
+            mean: 1e-3,
+            max: 1.0,
+            far: 2.0 / 255.0,
+            share: 0.01,
+        },
+    }
+}
+
+/// Two renderers of one stage, one filtering: the same shader function, the same bits.
+const SAME: Tolerance = Tolerance {
+    mean: 0.0,
+    max: 0.0,
+    far: 0.0,
+    share: 0.0,
+};
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Diff {
+    mean: f64,
+    max: f32,
+    share: f64,
+    hits: usize,
+}
+
+/// `cpu` is the reference; `far` the threshold of the share.
+fn difference(cpu: &Image, gpu: &Image, far: f32) -> Diff {
+    assert_eq!(cpu.pixels.len(), gpu.pixels.len());
+    let (mut sum, mut over, mut hits, mut max) = (0.0f64, 0usize, 0usize, 0.0f32);
+    for (p, q) in cpu.pixels.iter().zip(&gpu.pixels) {
+        let d = [0, 1, 2, 3].map(|k| (p[k].clamp(0.0, 1.0) - q[k].clamp(0.0, 1.0)).abs());
+        let worst = d.iter().fold(0.0f32, |a, &b| a.max(b));
+        // A NaN anywhere counts as the largest difference.
+        max = if worst.is_nan() {
+            f32::INFINITY
+        } else {
+            max.max(worst)
+        };
+        if p[3] > 0.0 || q[3] > 0.0 {
+            hits += 1;
+            sum += d.iter().map(|&v| v as f64).sum::<f64>();
+            over += (worst.is_nan() || worst > far) as usize;
+        }
+    }
+    Diff {
+        mean: sum / (hits.max(1) * 4) as f64,
+        max,
+        share: over as f64 / hits.max(1) as f64,
+        hits,
+    }
+}
+
+impl Diff {
+    /// Within `t`, and the rays met the volume somewhere (else nothing was compared).
+    fn within(&self, t: Tolerance) -> bool {
+        self.hits > 0 && self.mean <= t.mean && self.max <= t.max && self.share <= t.share
+    }
+    fn describe(&self, t: Tolerance) -> String {
+        format!(
+            "mean {:.2e} over {} hit pixels, max {:.2e} ({:.2}/255), {:.3}% past {:.0}/255",
+            self.mean,
+            self.hits,
+            self.max,
+            self.max * 255.0,
+            self.share * 100.0,
+            t.far * 255.0
+        )
+    }
+}
+
+fn assert_close(a: &Image, b: &Image, t: Tolerance, what: &str) {
+    let d = difference(a, b, t.far);
+    assert!(d.within(t), "{what}: {} (allowed {t:?})", d.describe(t));
+}
+
+/// The worst of many comparisons, for the summary line.
+#[derive(Default)]
+struct Worst {
+    mean: (f64, String),
+    max: (f32, String),
+    share: (f64, String),
+    failures: Vec<String>,
+}
+
+impl Worst {
+    fn add(&mut self, cpu: &Image, gpu: &Image, t: Tolerance, what: String) {
+        let d = difference(cpu, gpu, t.far);
+        if d.mean >= self.mean.0 {
+            self.mean = (d.mean, what.clone());
+        }
+        if d.max >= self.max.0 {
+            self.max = (d.max, what.clone());
+        }
+        if d.share >= self.share.0 {
+            self.share = (d.share, format!("{what}, past {:.0}/255", t.far * 255.0));
+        }
+        if !d.within(t) {
+            self.failures
+                .push(format!("{what}: {} (allowed {t:?})", d.describe(t)));
+        }
+    }
+    fn report(&self, path: &str) {
+        eprintln!(
+            "{path}: worst mean {:.3e} ({}), worst max {:.3e} = {:.2}/255 ({}), worst share past the threshold {:.3}% ({})",
+            self.mean.0,
+            self.mean.1,
+            self.max.0,
+            self.max.0 * 255.0,
+            self.max.1,
+            self.share.0 * 100.0,
+            self.share.1
+        );
+        assert!(
+            self.failures.is_empty(),
+            "{path}: GPU differs from CPU:\n{}",
+            self.failures.join("\n")
+        );
+    }
+}
+
+/// headsq (16-bit) from the shared data; without it the test says so and
+/// goes on, unless VOXRAY_REQUIRE_GPU=1 makes that a failure.
 fn headsq() -> Option<Volume> {
-    let dir = voxray_core::shared_data_dir()?;
-    voxray_core::formats::load(dir.join("volumes/headsq.nrrd")).ok()
+    let found = voxray_core::shared_data_dir()
+        .ok_or_else(|| "no shared data directory (set VOXRAY_SHARED_DATA)".to_string())
+        .and_then(|dir| {
+            let path = dir.join("volumes/headsq.nrrd");
+            voxray_core::formats::load(&path).map_err(|e| format!("{}: {e}", path.display()))
+        });
+    match found {
+        Ok(v) => Some(v),
+        Err(e) if required() => panic!("VOXRAY_REQUIRE_GPU=1 but headsq is missing: {e}"),
+        Err(e) => {
+            eprintln!("headsq skipped: {e}");
+            None
+        }
+    }
+}
+
+/// An explicit X-ray window for `s` seen through `cam`: from a tenth to
+/// eight tenths of the CPU's largest line integral, so that a GPU integral
+/// off by a uniform factor shows (with no window each image would be scaled
+/// by its own maximum, hiding it).
+fn xray_window(
+    cpu: &voxray_cpu::CpuRenderer,
+    v: &Volume,
+    s: &RenderSettings,
+    cam: &Camera,
+    w: u32,
+    h: u32,
+) -> (f32, f32) {
+    // No integral exceeds the largest value times the longest ray in unit steps.
+    let (lo, hi) = v.value_range;
+    let bound = (lo.abs().max(hi.abs())
+        * (v.box_size().length() as f64 / v.unit_step() + 2.0)
+        * 1.01) as f32;
+    let probe = RenderSettings {
+        window: Some((0.0, bound)),
+        ..s.clone()
+    };
+    let img = cpu.render(&probe, cam, w, h).unwrap().image;
+    let top = img.pixels.iter().map(|p| p[0]).fold(0.0f32, f32::max) * bound;
+    assert!(top > 0.0, "{}: an X-ray that sees nothing", v.name);
+    (0.1 * top, 0.8 * top)
 }
 
 /// A float volume: a smooth blob field with negative values, non-cubic.
@@ -81,16 +322,14 @@ fn float_volume() -> Volume {
     .unwrap()
 }
 
-#[test]
-fn every_mode_and_interpolation_matches_the_cpu() {
-    let Some(ctx) = context() else { return };
+/// Every mode, interpolation and shading, two views, three volumes, against the CPU.
+fn every_mode_and_interpolation(ctx: &GpuContext, path: &str) {
+    let p = path_of(ctx);
     let mut volumes = vec![voxray_core::sample::lobster(), float_volume()];
-    match headsq() {
-        Some(v) => volumes.push(v),
-        None => eprintln!("headsq skipped: shared data not found"),
-    }
-    let mut worst = (0.0f64, 0.0f64, String::new());
-    let mut failures = Vec::new();
+    volumes.extend(headsq());
+    let mut worst = Worst::default();
+    // On the shader path, the 8-bit images too: how many bytes differ, by how much.
+    let (mut bytes, mut bytes_off, mut byte_max) = (0usize, 0usize, 0u8);
     for v in &volumes {
         let gpu = GpuRenderer::new(ctx, v).unwrap();
         let cpu = voxray_cpu::CpuRenderer::new(v).unwrap();
@@ -118,55 +357,78 @@ fn every_mode_and_interpolation_matches_the_cpu() {
                         if shade && mode != Mode::Composite {
                             continue;
                         }
-                        let s = RenderSettings {
+                        let mut s = RenderSettings {
                             mode,
                             interpolation,
-                            window: if mode == Mode::Xray { None } else { window },
+                            window,
                             transfer_function: Some(TransferFunction::resolve("viridis").unwrap()),
                             iso_value: Some(iso),
                             shade,
                             step: 0.7,
                             ..Default::default()
                         };
+                        if mode == Mode::Xray {
+                            s.window = Some(xray_window(&cpu, v, &s, &cam, 96, 80));
+                        }
                         let a = cpu.render(&s, &cam, 96, 80).unwrap().image;
                         let b = gpu.render(v, &s, &cam, 96, 80).unwrap();
-                        let (mean, share) = difference(&a, &b);
                         let what = format!(
                             "{} {mode:?} {interpolation:?} shade {shade} az {az}",
                             v.name
                         );
-                        if mean > worst.0 {
-                            worst = (mean, worst.1, what.clone());
+                        if p == Path::Shader {
+                            for (x, y) in a.to_rgb8().iter().zip(&b.to_rgb8()) {
+                                bytes += 1;
+                                bytes_off += (x != y) as usize;
+                                byte_max = byte_max.max(x.abs_diff(*y));
+                            }
                         }
-                        worst.1 = worst.1.max(share);
-                        if mean > MEAN_MAX || share > SHARE_MAX {
-                            failures.push(format!(
-                                "{what}: mean {:.5}, {:.3}% past 8/255",
-                                mean,
-                                share * 100.0
-                            ));
-                        }
+                        worst.add(&a, &b, tolerance(p, mode, shade), what);
                     }
                 }
             }
         }
     }
-    eprintln!(
-        "worst mean difference {:.6} ({}), worst share past 8/255 {:.4}%",
-        worst.0,
-        worst.2,
-        worst.1 * 100.0
-    );
-    assert!(
-        failures.is_empty(),
-        "GPU differs from CPU:\n{}",
-        failures.join("\n")
+    if p == Path::Shader {
+        eprintln!("{path}: {bytes_off} of {bytes} RGB bytes differ, by at most {byte_max}");
+    }
+    worst.report(path);
+    // On lavapipe the shader path gives the CPU's 8-bit images exactly.
+    assert_eq!(
+        byte_max, 0,
+        "{path}: {bytes_off} bytes differ, by up to {byte_max}"
     );
 }
 
 #[test]
-fn exact_scenes_on_the_gpu() {
+fn every_mode_and_interpolation_matches_the_cpu() {
     let Some(ctx) = context() else { return };
+    let path = if ctx.hw_filter {
+        "texture filtering"
+    } else {
+        "shader filtering (the adapter filters no float textures)"
+    };
+    every_mode_and_interpolation(ctx, path);
+}
+
+#[test]
+fn every_mode_and_interpolation_matches_the_cpu_with_shader_filtering() {
+    let Some(ctx) = shader_context() else { return };
+    assert!(!ctx.hw_filter);
+    every_mode_and_interpolation(ctx, "shader filtering");
+}
+
+#[test]
+fn exact_scenes_on_the_gpu() {
+    if let Some(ctx) = context() {
+        exact_scenes(ctx);
+    }
+    if let Some(ctx) = shader_context() {
+        exact_scenes(ctx);
+    }
+}
+
+fn exact_scenes(ctx: &GpuContext) {
     // X-ray of a constant box is its length, for several steps.
     let v = synth::constant([11, 21, 31], [1.0; 3], 2.0).unwrap();
     let gpu = GpuRenderer::new(ctx, &v).unwrap();
@@ -281,9 +543,11 @@ fn gl_backend_matches_the_cpu() {
         1.0,
     )
     .unwrap();
+    let p = path_of(&ctx);
+    let mut worst = Worst::default();
     for mode in Mode::ALL {
         for interpolation in [Interpolation::Nearest, Interpolation::Linear] {
-            let s = RenderSettings {
+            let mut s = RenderSettings {
                 mode,
                 interpolation,
                 window: Some((40.0, 255.0)),
@@ -291,18 +555,21 @@ fn gl_backend_matches_the_cpu() {
                 shade: mode == Mode::Composite,
                 ..Default::default()
             };
-            let s = if mode == Mode::Xray {
-                RenderSettings { window: None, ..s }
-            } else {
-                s
-            };
-            assert_close(
+            if mode == Mode::Xray {
+                s.window = Some(xray_window(&cpu, &v, &s, &cam, 96, 96));
+            }
+            worst.add(
                 &cpu.render(&s, &cam, 96, 96).unwrap().image,
                 &gpu.render(&v, &s, &cam, 96, 96).unwrap(),
-                &format!("GL {mode:?} {interpolation:?}"),
+                tolerance(p, mode, s.shade),
+                format!("GL {mode:?} {interpolation:?}"),
             );
         }
     }
+    worst.report(&format!(
+        "GL, {} filtering",
+        if ctx.hw_filter { "texture" } else { "shader" }
+    ));
 }
 
 /// A volume past the device's 3-D texture size gets an error that says the
@@ -333,7 +600,12 @@ fn volume_past_the_texture_limit_is_a_clear_error() {
 /// The fragment-shader path draws the same images as the compute path.
 #[test]
 fn fragment_stage_matches_compute() {
-    let Some(ctx) = context() else { return };
+    for ctx in [context(), shader_context()].into_iter().flatten() {
+        fragment_matches_compute(ctx);
+    }
+}
+
+fn fragment_matches_compute(ctx: &GpuContext) {
     let v = voxray_core::sample::lobster();
     let gpu = GpuRenderer::new(ctx, &v).unwrap();
     let cam = Camera::orbit(
@@ -349,12 +621,13 @@ fn fragment_stage_matches_compute() {
     for mode in Mode::ALL {
         let s = RenderSettings {
             mode,
-            window: if mode == Mode::Xray {
-                None
+            window: Some(if mode == Mode::Xray {
+                (0.0, 20000.0)
             } else {
-                Some((40.0, 255.0))
-            },
+                (40.0, 255.0)
+            }),
             iso_value: Some(60.0),
+            shade: true,
             ..Default::default()
         };
         // An odd width checks the padded rows of the texture read-back.
@@ -364,13 +637,23 @@ fn fragment_stage_matches_compute() {
         let b = gpu
             .render_with(voxray_gpu::Stage::Fragment, &v, &s, &cam, 77, 64)
             .unwrap();
-        assert_close(&a, &b, &format!("{mode:?}"));
+        assert_close(
+            &a,
+            &b,
+            SAME,
+            &format!("{mode:?}, hw filter {}", ctx.hw_filter),
+        );
     }
 }
 
 #[test]
 fn mip_walked_from_either_end_matches_the_cpu() {
-    let Some(ctx) = context() else { return };
+    for ctx in [context(), shader_context()].into_iter().flatten() {
+        mip_walked_from_either_end(ctx);
+    }
+}
+
+fn mip_walked_from_either_end(ctx: &GpuContext) {
     // Values grow with y (the orbit's up axis): from above the largest values
     // are met first, from below last, when the GPU walks back from the exit.
     let v = synth::ramp([40, 64, 40], 1, 4.0, 0.0).unwrap();
@@ -397,7 +680,15 @@ fn mip_walked_from_either_end_matches_the_cpu() {
                 };
                 let g = gpu.render(&v, &s, &cam, 40, 40).unwrap();
                 let c = cpu.render(&s, &cam, 40, 40).unwrap().image;
-                assert_close(&g, &c, &format!("{mode:?} az {az} el {el} skip {skip}"));
+                assert_close(
+                    &c,
+                    &g,
+                    tolerance(path_of(ctx), mode, false),
+                    &format!(
+                        "{mode:?} az {az} el {el} skip {skip}, hw filter {}",
+                        ctx.hw_filter
+                    ),
+                );
             }
         }
     }
