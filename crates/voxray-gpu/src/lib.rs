@@ -143,7 +143,7 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
 /// The runtime checks wgpu builds into the raycast shader: every check but
 /// the injected bounds checks. Loop bounding is on: it cost nothing
 /// measurable on lavapipe (within the ±5 % noise of the bench), where bounds
-/// checks cost 5–25 %; see the SAFETY comment in `make_shader`.
+/// checks cost 3–25 %; see the SAFETY comment in `make_shader`.
 fn runtime_checks() -> wgpu::ShaderRuntimeChecks {
     let mut checks = wgpu::ShaderRuntimeChecks::checked();
     checks.bounds_checks = false;
@@ -325,7 +325,7 @@ impl GpuContext {
         wgpu::Sampler,
     ) {
         // SAFETY: of wgpu's runtime checks only the injected bounds checks
-        // are off (they cost a clamp per texel load on software drivers, 5–25 %
+        // are off (they cost a clamp per texel load on software drivers, 3–25 %
         // of a frame on lavapipe), so the shader must never index out of
         // range, and it does not by construction. Every position is finite:
         // the camera, step and image size are validated before a frame
