@@ -118,6 +118,15 @@ fn tolerance(path: Path, mode: Mode, shade: bool) -> Tolerance {
             far: 1.0 / 255.0,
             share: 0.0,
         },
+        // MinIP's default clip range starts at the volume's threshold: samples
+        // near it fall in or out with the unit's weights (worst mean 3.0e-4,
+        // max 29/255, 1.3 % past 2/255).
+        (Path::Texture, false) if mode == Mode::Minip => Tolerance {
+            mean: 1e-3,
+            max: 48.0 / 255.0,
+            far: 2.0 / 255.0,
+            share: 0.02,
+        },
         // The texture unit's weights (8-bit fixed point for the 8-bit
         // volume): worst mean 5.3e-4, max 6.1/255, 0.19 % past 2/255.
         (Path::Texture, false) => Tolerance {
@@ -141,13 +150,13 @@ fn tolerance(path: Path, mode: Mode, shade: bool) -> Tolerance {
             far: 1.0 / 255.0,
             share: 0.0,
         },
-        // Nearest-neighbour crossings move by a voxel: worst mean 1.9e-4,
-        // max 27/255, 0.6 % past 2/255.
+        // Nearest-neighbour crossings move by a voxel: worst mean 8.0e-4,
+        // max 64/255, 1.2 % past 2/255 (iso nearest at the threshold default).
         (Path::ShaderGl, true) => Tolerance {
-            mean: 1e-3,
+            mean: 2e-3,
             max: 1.0,
             far: 2.0 / 255.0,
-            share: 0.01,
+            share: 0.02,
         },
     }
 }

@@ -109,8 +109,9 @@ impl GpuView {
         let texture = self.texture.as_ref().expect("made above");
         let start = Instant::now();
         r.render_to_texture(volume, s, cam, texture)?;
-        // Wait for the frame, so that the status line's time is the GPU's.
-        let _ = self.ctx.device.poll(wgpu::PollType::wait_indefinitely());
+        // Wait for the frame, so that the status line's time is the GPU's
+        // (an Err, not a panic, when the device is lost).
+        self.ctx.wait()?;
         let ms = start.elapsed().as_secs_f32() * 1e3;
         if stale {
             let view = texture.create_view(&Default::default());
