@@ -2,8 +2,14 @@
 //! the file really holds *before* it allocates for them, and names the file
 //! and the problem in its error.
 
+#[cfg(feature = "dicom")]
+pub mod dicom;
 pub mod nrrd;
 pub mod raw;
+#[cfg(feature = "tiff")]
+pub mod tiff;
+#[cfg(feature = "zarr")]
+pub mod zarr;
 
 use crate::error::{Error, Result};
 use crate::volume::Volume;
@@ -88,6 +94,12 @@ pub fn load_with(
     let _ = progress;
     match detect(path)? {
         Format::Nrrd => nrrd::read(path),
+        #[cfg(feature = "dicom")]
+        Format::Dicom => dicom::read(path, options, progress),
+        #[cfg(feature = "tiff")]
+        Format::Tiff => tiff::read(path, options, progress),
+        #[cfg(feature = "zarr")]
+        Format::OmeZarr => zarr::read(path, options, progress),
         Format::Raw => Err(Error::file(
             path,
             "a headerless raw file: give its layout with --dims X,Y,Z --type TYPE (and --spacing, --endian, --offset as needed)",
@@ -104,18 +116,33 @@ pub fn load_with(
 pub fn detect(path: &Path) -> Result<Format> {
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
     if meta.is_dir() {
+        if path.join("zarr.json").is_file()
+            || path.join(".zattrs").is_file()
+            || path.join(".zgroup").is_file()
+        {
+            return Ok(Format::OmeZarr);
+        }
+        if let Some(format) = detect_folder(path)? {
+            return Ok(format);
+        }
         return Err(Error::file(
             path,
             "is a folder, and holds no volume voxray recognises (a DICOM series, TIFF slices or OME-Zarr)",
         ));
     }
-    let mut magic = [0u8; 8];
-    let n = std::fs::File::open(path)
-        .and_then(|mut f| f.read(&mut magic))
+    let mut magic = Vec::with_capacity(132);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(132).read_to_end(&mut magic))
         .map_err(|e| Error::io(path, e))?;
-    let magic = &magic[..n];
+    let magic = &magic[..];
     if magic.starts_with(b"NRRD") {
         return Ok(Format::Nrrd);
+    }
+    if magic.len() >= 132 && &magic[128..132] == b"DICM" {
+        return Ok(Format::Dicom);
+    }
+    if is_tiff_magic(magic) {
+        return Ok(Format::Tiff);
     }
     let name = path
         .file_name()
@@ -127,15 +154,53 @@ pub fn detect(path: &Path) -> Result<Format> {
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
-    let _ = name;
+    if matches!(name.as_str(), "zarr.json" | ".zattrs" | ".zgroup") {
+        return Ok(Format::OmeZarr);
+    }
     match ext.as_str() {
         "nrrd" | "nhdr" => Ok(Format::Nrrd),
+        "dcm" | "dicom" | "ima" => Ok(Format::Dicom),
+        "tif" | "tiff" | "btf" | "tf8" => Ok(Format::Tiff),
         "raw" => Ok(Format::Raw),
         _ => Err(Error::file(
             path,
             "unknown volume format (voxray reads NRRD .nrrd/.nhdr, and headerless raw with --dims and --type)",
         )),
     }
+}
+
+/// TIFF's byte-order marks and version: classic "II*\0" / "MM\0*", BigTIFF "II+\0" / "MM\0+".
+fn is_tiff_magic(magic: &[u8]) -> bool {
+    magic.starts_with(b"II*\0")
+        || magic.starts_with(b"MM\0*")
+        || magic.starts_with(b"II+\0")
+        || magic.starts_with(b"MM\0+")
+}
+
+/// A folder of DICOM files (a series) or of TIFF files (a stack of slices):
+/// the first file that starts like either decides. Only the first bytes of
+/// each file are read, so a folder of many other files costs little.
+fn detect_folder(path: &Path) -> Result<Option<Format>> {
+    let mut tiff = false;
+    for entry in std::fs::read_dir(path).map_err(|e| Error::io(path, e))? {
+        let Ok(entry) = entry else { continue };
+        let p = entry.path();
+        if !entry.file_type().map(|t| t.is_file()).unwrap_or(false) && !p.is_file() {
+            continue;
+        }
+        let mut magic = Vec::with_capacity(132);
+        if std::fs::File::open(&p)
+            .and_then(|f| f.take(132).read_to_end(&mut magic))
+            .is_err()
+        {
+            continue;
+        }
+        if magic.len() >= 132 && &magic[128..132] == b"DICM" {
+            return Ok(Some(Format::Dicom));
+        }
+        tiff |= is_tiff_magic(&magic);
+    }
+    Ok(tiff.then_some(Format::Tiff))
 }
 
 /// The name a volume gets from its file: the stem without `.nrrd`, `.raw`, ...

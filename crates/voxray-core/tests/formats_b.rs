@@ -1,0 +1,514 @@
+//! DICOM, TIFF and OME-Zarr readers (and the OME-Zarr writer): fixtures made
+//! by `tests/fixtures/make_b.py` (pydicom, tifffile, zarr-python; committed,
+//! so no Python is needed here), files built byte by byte for the bad cases
+//! (each must fail fast with the file and the problem named, never panic),
+//! and the fuzzers' regressions.
+//!
+//! The fixtures' voxels follow formulas (see make_b.py): a ramp
+//! `100 k + 10 j + i` scaled and shifted per fixture.
+
+#![cfg(all(feature = "dicom", feature = "tiff", feature = "zarr"))]
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+use voxray_core::formats::{self, Format, ReadOptions};
+use voxray_core::{ScalarType, Volume};
+
+// ---------------------------------------------------------------- helpers
+
+fn fixture(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/b")
+        .join(rel)
+}
+
+/// A fresh folder under the system temp dir, removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(test: &str) -> TempDir {
+        static COUNTER: AtomicUsize = AtomicUsize::new(0);
+        let dir = std::env::temp_dir().join(format!(
+            "voxray-formats-b-{test}-{}-{}",
+            std::process::id(),
+            COUNTER.fetch_add(1, Ordering::Relaxed)
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+    fn path(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+    fn write(&self, name: &str, bytes: &[u8]) -> PathBuf {
+        let p = self.path(name);
+        if let Some(parent) = p.parent() {
+            std::fs::create_dir_all(parent).unwrap();
+        }
+        std::fs::write(&p, bytes).unwrap();
+        p
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Copies a fixture folder (or file) into `dir` under `name`.
+fn copy_fixture(rel: &str, dir: &TempDir, name: &str) -> PathBuf {
+    let src = fixture(rel);
+    let dst = dir.path(name);
+    copy_tree(&src, &dst);
+    dst
+}
+
+fn copy_tree(src: &Path, dst: &Path) {
+    if src.is_dir() {
+        std::fs::create_dir_all(dst).unwrap();
+        for e in std::fs::read_dir(src).unwrap() {
+            let e = e.unwrap();
+            copy_tree(&e.path(), &dst.join(e.file_name()));
+        }
+    } else {
+        std::fs::copy(src, dst).unwrap();
+    }
+}
+
+fn load(path: &Path) -> Volume {
+    load_opts(path, &ReadOptions::default())
+}
+
+fn load_opts(path: &Path, options: &ReadOptions) -> Volume {
+    match formats::load_with(path, options, &|_, _| {}) {
+        Ok(v) => v,
+        Err(e) => panic!("{} should load, got error: {e}", path.display()),
+    }
+}
+
+/// Runs a reader that must fail within a second: no panic, an error naming
+/// `named` and containing each of `needles`. Returns the message.
+fn expect_err_with<T>(
+    named: &Path,
+    needles: &[&str],
+    f: impl FnOnce() -> voxray_core::Result<T>,
+) -> String {
+    let start = Instant::now();
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    let took = start.elapsed();
+    let msg = match result {
+        Err(_) => panic!("reader panicked on {}", named.display()),
+        Ok(Ok(_)) => panic!("{} was read, expected an error", named.display()),
+        Ok(Err(e)) => e.to_string(),
+    };
+    let shown = named.display().to_string();
+    assert!(msg.contains(&shown), "error should name {shown}: {msg}");
+    for needle in needles {
+        assert!(
+            msg.contains(needle),
+            "error should contain '{needle}': {msg}"
+        );
+    }
+    assert!(
+        took < Duration::from_secs(1),
+        "{} took {took:?} to fail",
+        named.display()
+    );
+    msg
+}
+
+fn expect_load_err(path: &Path, needles: &[&str]) -> String {
+    expect_err_with(path, needles, || formats::load(path))
+}
+
+fn expect_load_err_opts(path: &Path, options: &ReadOptions, needles: &[&str]) -> String {
+    expect_err_with(path, needles, || {
+        formats::load_with(path, options, &|_, _| {})
+    })
+}
+
+/// Checks every voxel against `f(i, j, k)` within `tol`.
+fn check_voxels(v: &Volume, tol: f64, f: impl Fn(usize, usize, usize) -> f64) {
+    let [nx, ny, nz] = v.dims;
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                let (got, want) = (v.value(i, j, k), f(i, j, k));
+                assert!(
+                    (got - want).abs() <= tol,
+                    "{}: voxel ({i}, {j}, {k}) is {got}, want {want}",
+                    v.name
+                );
+            }
+        }
+    }
+}
+
+fn close3(a: [f64; 3], b: [f64; 3]) -> bool {
+    a.iter().zip(b.iter()).all(|(x, y)| (x - y).abs() < 1e-6)
+}
+
+fn note<'a>(v: &'a Volume, key: &str) -> Option<&'a str> {
+    v.notes
+        .iter()
+        .find(|(k, _)| k == key)
+        .map(|(_, val)| val.as_str())
+}
+
+fn all_notes(v: &Volume) -> String {
+    v.notes
+        .iter()
+        .map(|(k, val)| format!("{k}: {val}"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+// ------------------------------------------------------------------ DICOM
+
+#[test]
+fn dicom_series_sorted_by_position_with_rescale() {
+    let dir = fixture("dicom/ct_shuffled");
+    assert_eq!(formats::detect(&dir).unwrap(), Format::Dicom);
+    let progress_calls = AtomicUsize::new(0);
+    let v = formats::load_with(&dir, &ReadOptions::default(), &|done, total| {
+        assert!(done <= total && total == 5);
+        progress_calls.fetch_add(1, Ordering::Relaxed);
+    })
+    .unwrap();
+    assert!(progress_calls.load(Ordering::Relaxed) >= 5);
+    assert_eq!(v.name, "ct_shuffled");
+    assert_eq!(v.dims, [8, 6, 5]);
+    assert_eq!(v.spacing, [0.75, 0.5, 2.5]);
+    // Stored 1000 + 100k + 10j + i in 12 of 16 bits (the top bits are set
+    // and must be masked), intercept -1024: Hounsfield units as i16.
+    assert_eq!(v.scalar_type(), ScalarType::I16);
+    check_voxels(&v, 0.0, |i, j, k| {
+        (1000 + 100 * k + 10 * j + i) as f64 - 1024.0
+    });
+    let o = v.orientation.expect("orientation");
+    assert!(close3(o.origin, [-10.0, -20.0, 40.0]));
+    assert_eq!(
+        o.directions,
+        [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    );
+    // One file of the series opens the whole series.
+    let one = load(&dir.join("q.dcm"));
+    assert_eq!(one.dims, [8, 6, 5]);
+    assert_eq!(one.name, "q");
+    assert_eq!(one.data, v.data);
+}
+
+#[test]
+fn dicom_several_series_open_the_largest_and_list_the_others() {
+    let dir = fixture("dicom/two_series");
+    let v = load(&dir);
+    assert_eq!(v.dims, [5, 4, 4]);
+    assert_eq!(v.scalar_type(), ScalarType::U8);
+    check_voxels(&v, 0.0, |i, j, k| (10 * j + i + 50 * k) as f64);
+    let notes = all_notes(&v);
+    assert!(notes.contains("2 series"), "{notes}");
+    assert!(
+        notes.contains("1.2.826.0.1.3680043.8.498.202: 2 slices"),
+        "{notes}"
+    );
+    assert!(notes.contains("'series B'"), "{notes}");
+    let b = load_opts(
+        &dir,
+        &ReadOptions {
+            series: Some("1.2.826.0.1.3680043.8.498.202".into()),
+            ..Default::default()
+        },
+    );
+    assert_eq!(b.dims, [5, 4, 2]);
+    check_voxels(&b, 0.0, |i, j, k| (10 * j + i + 50 * k + 1) as f64);
+    // A series that is not there: the error lists those that are.
+    expect_load_err_opts(
+        &dir,
+        &ReadOptions {
+            series: Some("1.2.3".into()),
+            ..Default::default()
+        },
+        &["no series 1.2.3", "1.2.826.0.1.3680043.8.498.201"],
+    );
+    // A file of series B opens series B.
+    let from_file = load(&dir.join("B1.dcm"));
+    assert_eq!(from_file.dims, [5, 4, 2]);
+}
+
+#[test]
+fn dicom_oblique_flipped_orientation() {
+    let v = load(&fixture("dicom/oblique"));
+    assert_eq!(v.dims, [4, 3, 3]);
+    assert_eq!(v.scalar_type(), ScalarType::I16);
+    assert!((v.spacing[2] - 1.5).abs() < 1e-9, "{:?}", v.spacing);
+    // Files s0, s1, s2 step against the normal: sorted, s2 comes first.
+    check_voxels(&v, 0.0, |i, j, k| {
+        (10 * j + i) as f64 - 50.0 * (2 - k) as f64
+    });
+    let o = v.orientation.unwrap();
+    assert!(close3(o.directions[0], [0.0, 1.0, 0.0]));
+    assert!(close3(o.directions[1], [0.6, 0.0, -0.8]));
+    assert!(close3(o.directions[2], [-0.8, 0.0, -0.6]), "{o:?}");
+    assert!(close3(o.origin, [7.4, 6.0, 8.8]), "{o:?}");
+}
+
+#[test]
+fn dicom_uneven_spacing_is_an_error_naming_the_gap() {
+    let dir = fixture("dicom/uneven");
+    let msg = expect_load_err(&dir, &["uneven slice spacing", "u2.dcm", "u3.dcm"]);
+    assert!(msg.contains("4.0000 mm"), "{msg}");
+}
+
+fn ramp16(signed: bool) -> impl Fn(usize, usize, usize) -> f64 {
+    move |i, j, k| ((10 * j + i + 100 * k) * 37) as f64 - if signed { 3000.0 } else { 0.0 }
+}
+
+#[test]
+fn dicom_compressed_syntaxes() {
+    for (name, ty, signed) in [
+        ("rle", ScalarType::I16, true),
+        ("deflate", ScalarType::U16, false),
+        ("jpeg_lossless_sv1", ScalarType::I16, true),
+        ("jpeg_lossless_p6", ScalarType::U16, false),
+    ] {
+        let v = load(&fixture(&format!("dicom/{name}")));
+        assert_eq!(v.dims, [16, 12, 3], "{name}");
+        assert_eq!(v.spacing, [0.75, 0.5, 1.25], "{name}");
+        assert_eq!(v.scalar_type(), ty, "{name}");
+        check_voxels(&v, 0.0, ramp16(signed));
+    }
+    // Lossy JPEG: within a few grey levels.
+    let v = load(&fixture("dicom/jpeg_baseline"));
+    assert_eq!(v.scalar_type(), ScalarType::U8);
+    check_voxels(&v, 6.0, |i, j, k| (10 * j + i + 60 * k) as f64);
+}
+
+#[test]
+fn dicom_enhanced_multiframe() {
+    let path = fixture("dicom/enhanced/enhanced_ct.dcm");
+    assert_eq!(formats::detect(&path).unwrap(), Format::Dicom);
+    let v = load(&path);
+    assert_eq!(v.dims, [6, 5, 4]);
+    assert_eq!(v.name, "enhanced_ct");
+    assert!(close3(v.spacing, [0.3, 0.4, 0.8]), "{:?}", v.spacing);
+    assert_eq!(v.scalar_type(), ScalarType::I16);
+    // Frames are stored out of order; slope 2, intercept -100.
+    check_voxels(&v, 0.0, |i, j, k| {
+        2.0 * (10 * j + i + 100 * k) as f64 - 100.0
+    });
+    let o = v.orientation.unwrap();
+    assert!(close3(o.directions[0], [1.0, 0.0, 0.0]));
+    assert!(close3(o.directions[1], [0.0, 0.0, -1.0]));
+    assert!(close3(o.directions[2], [0.0, 1.0, 0.0]));
+    assert!(close3(o.origin, [1.0, 2.0, 3.0]));
+}
+
+// A minimal DICOM writer for the bad cases: explicit VR little endian.
+
+fn element(group: u16, elem: u16, vr: &[u8; 2], value: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    out.extend_from_slice(&group.to_le_bytes());
+    out.extend_from_slice(&elem.to_le_bytes());
+    out.extend_from_slice(vr);
+    let long = matches!(vr, b"OB" | b"OW" | b"SQ" | b"UN" | b"UT");
+    let mut v = value.to_vec();
+    if v.len() % 2 == 1 {
+        v.push(if vr == b"UI" || vr == b"OB" { 0 } else { b' ' });
+    }
+    if long {
+        out.extend_from_slice(&[0, 0]);
+        out.extend_from_slice(&(v.len() as u32).to_le_bytes());
+    } else {
+        out.extend_from_slice(&(v.len() as u16).to_le_bytes());
+    }
+    out.extend_from_slice(&v);
+    out
+}
+
+fn us(v: u16) -> Vec<u8> {
+    v.to_le_bytes().to_vec()
+}
+
+/// A DICOM file: preamble, meta group with `ts`, then `body`.
+fn dicom_file(ts: &str, body: &[u8]) -> Vec<u8> {
+    let mut out = vec![0u8; 128];
+    out.extend_from_slice(b"DICM");
+    out.extend(element(0x0002, 0x0010, b"UI", ts.as_bytes()));
+    out.extend_from_slice(body);
+    out
+}
+
+/// The image attributes of a `cols`×`rows` 16-bit unsigned slice at `z`.
+fn image_header(rows: u16, cols: u16, z: f64, extra: &[Vec<u8>]) -> Vec<u8> {
+    let mut b = Vec::new();
+    b.extend(element(0x0020, 0x000E, b"UI", b"1.2.3.4"));
+    b.extend(element(
+        0x0020,
+        0x0032,
+        b"DS",
+        format!("0\\0\\{z}").as_bytes(),
+    ));
+    b.extend(element(0x0020, 0x0037, b"DS", b"1\\0\\0\\0\\1\\0"));
+    b.extend(element(0x0028, 0x0002, b"US", &us(1)));
+    for e in extra {
+        b.extend_from_slice(e);
+    }
+    b.extend(element(0x0028, 0x0010, b"US", &us(rows)));
+    b.extend(element(0x0028, 0x0011, b"US", &us(cols)));
+    b.extend(element(0x0028, 0x0100, b"US", &us(16)));
+    b.extend(element(0x0028, 0x0101, b"US", &us(16)));
+    b.extend(element(0x0028, 0x0103, b"US", &us(0)));
+    b
+}
+
+const EXPLICIT: &str = "1.2.840.10008.1.2.1";
+
+#[test]
+fn dicom_written_here_reads_back() {
+    let dir = TempDir::new("dicom-ok");
+    for z in 0..3u16 {
+        let mut body = image_header(2, 3, z as f64 * 2.0, &[]);
+        let px: Vec<u8> = (0..6u16).flat_map(|v| (v + 10 * z).to_le_bytes()).collect();
+        body.extend(element(0x7FE0, 0x0010, b"OW", &px));
+        dir.write(&format!("f{z}"), &dicom_file(EXPLICIT, &body));
+    }
+    let v = load(&dir.0);
+    assert_eq!(v.dims, [3, 2, 3]);
+    assert_eq!(v.scalar_type(), ScalarType::U16);
+    check_voxels(&v, 0.0, |i, j, k| (i + 3 * j + 10 * k) as f64);
+}
+
+#[test]
+fn dicom_bad_files_fail_fast_naming_the_problem() {
+    let dir = TempDir::new("dicom-bad");
+    let px: Vec<u8> = vec![0; 12];
+    let good = {
+        let mut body = image_header(2, 3, 0.0, &[]);
+        body.extend(element(0x7FE0, 0x0010, b"OW", &px));
+        dicom_file(EXPLICIT, &body)
+    };
+    // Truncated inside the pixel data.
+    let p = dir.write("truncated/t.dcm", &good[..good.len() - 5]);
+    expect_load_err(&p, &["truncated"]);
+    // An element that claims 4 GB.
+    let mut lie = good.clone();
+    let at = lie.len() - 12 - 4; // the pixel data's length field
+    lie[at..at + 4].copy_from_slice(&0xFFFF_FFF0u32.to_le_bytes());
+    let p = dir.write("lie/l.dcm", &lie);
+    expect_load_err(&p, &["claims 4294967280 bytes"]);
+    // A text element with an absurd 16-bit length in the middle of the header.
+    let mut body = image_header(2, 3, 0.0, &[]);
+    let mut bad = element(0x0008, 0x103E, b"LO", b"desc");
+    bad[6..8].copy_from_slice(&0xFFF0u16.to_le_bytes());
+    body.splice(0..0, bad);
+    body.extend(element(0x7FE0, 0x0010, b"OW", &px));
+    let p = dir.write("lie16/l.dcm", &dicom_file(EXPLICIT, &body));
+    expect_load_err(&p, &["claims 65520 bytes"]);
+    // Rows and columns the pixel data cannot hold.
+    let mut body = image_header(65535, 65535, 0.0, &[]);
+    body.extend(element(0x7FE0, 0x0010, b"OW", &px));
+    let p = dir.write("huge/h.dcm", &dicom_file(EXPLICIT, &body));
+    expect_load_err(&p, &["truncated"]);
+    // An absurd number of frames.
+    let mut body = image_header(2, 3, 0.0, &[element(0x0028, 0x0008, b"IS", b"16000000")]);
+    body.extend(element(0x7FE0, 0x0010, b"OW", &px));
+    let p = dir.write("frames/f.dcm", &dicom_file(EXPLICIT, &body));
+    expect_load_err(&p, &["NumberOfFrames 16000000"]);
+    // An unsupported transfer syntax is named.
+    let mut body = image_header(2, 3, 0.0, &[]);
+    body.extend(element(0x7FE0, 0x0010, b"OW", &px));
+    let p = dir.write("j2k/j.dcm", &dicom_file("1.2.840.10008.1.2.4.90", &body));
+    expect_load_err(
+        &p,
+        &["1.2.840.10008.1.2.4.90", "JPEG 2000", "not supported"],
+    );
+    // A colour image.
+    let mut body = image_header(2, 3, 0.0, &[]);
+    let spp = body.len() - 5 * 10 - 2; // SamplesPerPixel's value
+    body[spp..spp + 2].copy_from_slice(&3u16.to_le_bytes());
+    body.extend(element(0x7FE0, 0x0010, b"OW", &px));
+    let p = dir.write("rgb/c.dcm", &dicom_file(EXPLICIT, &body));
+    expect_load_err(&p, &["colour"]);
+    // Sequences nested past the limit.
+    let mut nested = element(0x0008, 0x0008, b"CS", b"X");
+    for _ in 0..40 {
+        let mut item = vec![0xFE, 0xFF, 0x00, 0xE0];
+        item.extend_from_slice(&(nested.len() as u32).to_le_bytes());
+        item.extend_from_slice(&nested);
+        nested = element(0x0040, 0x0275, b"SQ", &item);
+    }
+    let mut body = nested;
+    body.extend(image_header(2, 3, 0.0, &[]));
+    body.extend(element(0x7FE0, 0x0010, b"OW", &px));
+    let p = dir.write("deep/d.dcm", &dicom_file(EXPLICIT, &body));
+    expect_load_err(&p, &["nest deeper"]);
+    // RLE whose header claims a huge image from a few bytes (a bomb).
+    let mut body = image_header(60000, 60000, 0.0, &[]);
+    let mut rle = vec![0u8; 64];
+    rle[0..4].copy_from_slice(&2u32.to_le_bytes());
+    rle[4..8].copy_from_slice(&64u32.to_le_bytes());
+    rle[8..12].copy_from_slice(&66u32.to_le_bytes());
+    rle.extend_from_slice(&[0x81, 0, 0x81, 0]);
+    let mut encaps = Vec::new();
+    for frag in [&[][..], &rle[..]] {
+        encaps.extend_from_slice(&[0xFE, 0xFF, 0x00, 0xE0]);
+        encaps.extend_from_slice(&(frag.len() as u32).to_le_bytes());
+        encaps.extend_from_slice(frag);
+    }
+    encaps.extend_from_slice(&[0xFE, 0xFF, 0xDD, 0xE0, 0, 0, 0, 0]);
+    body.extend_from_slice(&[0xE0, 0x7F, 0x10, 0x00]);
+    body.extend_from_slice(b"OB\0\0");
+    body.extend_from_slice(&0xFFFF_FFFFu32.to_le_bytes());
+    body.extend_from_slice(&encaps);
+    let p = dir.write("rle_bomb/r.dcm", &dicom_file("1.2.840.10008.1.2.5", &body));
+    expect_load_err(&p, &["RLE data", "cannot hold"]);
+    // Deflate bomb: a data set that inflates far past what its header needs.
+    let mut body = image_header(2, 3, 0.0, &[]);
+    body.extend(element(0x7FE0, 0x0010, b"OW", &px));
+    let mut raw = body.clone();
+    raw.extend(element(0x0009, 0x0010, b"UN", &vec![0u8; 64 << 20]));
+    let deflated = {
+        use std::io::Write;
+        let mut enc = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::best());
+        enc.write_all(&raw).unwrap();
+        enc.finish().unwrap()
+    };
+    let p = dir.write(
+        "deflate_bomb/d.dcm",
+        &dicom_file("1.2.840.10008.1.2.1.99", &deflated),
+    );
+    // The header is read and the pixels are there: the trailing 64 MiB are
+    // never inflated.
+    let start = Instant::now();
+    let v = load(&p);
+    assert!(start.elapsed() < Duration::from_secs(1));
+    assert_eq!(v.dims, [3, 2, 1]);
+}
+
+#[test]
+fn dicom_folder_of_junk_fails_fast_and_skips_junk_beside_a_series() {
+    let dir = TempDir::new("dicom-junk");
+    for n in 0..3000 {
+        dir.write(&format!("junk/{n}.txt"), b"hello, not dicom at all");
+    }
+    let junk = dir.path("junk");
+    // A folder of junk is no known volume.
+    expect_load_err(&junk, &["holds no volume"]);
+    // A DICOM file among the junk: the series opens quickly.
+    let mut body = image_header(2, 3, 0.0, &[]);
+    body.extend(element(0x7FE0, 0x0010, b"OW", &[1u8; 12]));
+    dir.write("junk/zzz_image", &dicom_file(EXPLICIT, &body));
+    let start = Instant::now();
+    let v = load(&junk);
+    assert!(start.elapsed() < Duration::from_secs(2));
+    assert_eq!(v.dims, [3, 2, 1]);
+    // A DICOM file that is not an image (no pixel data) beside it is noted.
+    dir.write(
+        "junk/report.dcm",
+        &dicom_file(EXPLICIT, &element(0x0020, 0x000E, b"UI", b"1.2.3.4")),
+    );
+    let v = load(&junk);
+    assert!(note(&v, "skipped files").unwrap().contains("no pixel data"));
+}
