@@ -512,3 +512,258 @@ fn dicom_folder_of_junk_fails_fast_and_skips_junk_beside_a_series() {
     let v = load(&junk);
     assert!(note(&v, "skipped files").unwrap().contains("no pixel data"));
 }
+
+// ------------------------------------------------------------------- TIFF
+
+fn ramp(scale: f64, offset: f64) -> impl Fn(usize, usize, usize) -> f64 {
+    move |i, j, k| offset + scale * (100 * k + 10 * j + i) as f64
+}
+
+#[test]
+fn tiff_stacks_each_compression_type_tiles_bigtiff() {
+    for name in [
+        "stack_none",
+        "stack_lzw",
+        "stack_zlib",
+        "stack_packbits",
+        "bigtiff",
+    ] {
+        let p = fixture(&format!("tiff/{name}.tif"));
+        assert_eq!(formats::detect(&p).unwrap(), Format::Tiff, "{name}");
+        let v = load(&p);
+        assert_eq!(v.name, name);
+        assert_eq!(v.dims, [8, 6, 3], "{name}");
+        assert_eq!(v.scalar_type(), ScalarType::U16, "{name}");
+        check_voxels(&v, 0.0, ramp(7.0, 0.0));
+    }
+    let v = load(&fixture("tiff/stack_zlib_predictor.tif"));
+    assert_eq!(v.scalar_type(), ScalarType::I16);
+    check_voxels(&v, 0.0, ramp(3.0, -500.0));
+    for (ty, st, scale, offset) in [
+        ("uint8", ScalarType::U8, 1.0, 0.0),
+        ("int16", ScalarType::I16, 5.0, -1000.0),
+        ("uint32", ScalarType::U32, 100000.0, 7.0),
+        ("int32", ScalarType::I32, -3000.0, 11.0),
+        ("float32", ScalarType::F32, 0.25, -2.0),
+        ("float64", ScalarType::F64, 0.5, 1e6),
+    ] {
+        let v = load(&fixture(&format!("tiff/type_{ty}.tif")));
+        assert_eq!(v.scalar_type(), st, "{ty}");
+        let f = ramp(scale, offset);
+        // numpy's astype wraps the ramp's 256 and 257 in uint8.
+        let wrap = if st == ScalarType::U8 {
+            256.0
+        } else {
+            f64::INFINITY
+        };
+        check_voxels(&v, 0.0, |i, j, k| f(i, j, k) % wrap);
+    }
+    let v = load(&fixture("tiff/tiled.tif"));
+    assert_eq!(v.dims, [24, 20, 2]);
+    check_voxels(&v, 0.0, ramp(1.0, 0.0));
+}
+
+/// The hyperstack's voxel for channel c, time t.
+fn hyper(c: usize, t: usize) -> impl Fn(usize, usize, usize) -> f64 {
+    move |i, j, z| (100 * z + 10 * j + i + 1000 * c + 5000 * t) as f64
+}
+
+#[test]
+fn tiff_imagej_hyperstack() {
+    let p = fixture("tiff/imagej_hyperstack.tif");
+    let v = load(&p);
+    assert_eq!(v.dims, [8, 6, 3]);
+    assert!(close3(v.spacing, [0.25, 0.5, 2.5]), "{:?}", v.spacing);
+    check_voxels(&v, 0.0, hyper(0, 0));
+    let progress = AtomicUsize::new(0);
+    let v = formats::load_with(
+        &p,
+        &ReadOptions {
+            channel: Some(1),
+            time: Some(1),
+            ..Default::default()
+        },
+        &|done, total| {
+            assert_eq!(total, 3);
+            progress.store(done as usize, Ordering::Relaxed);
+        },
+    )
+    .unwrap();
+    assert_eq!(progress.load(Ordering::Relaxed), 3);
+    check_voxels(&v, 0.0, hyper(1, 1));
+    assert!(all_notes(&v).contains("2 channel(s), 3 slice(s), 2 frame(s)"));
+    expect_load_err_opts(
+        &p,
+        &ReadOptions {
+            channel: Some(2),
+            ..Default::default()
+        },
+        &["channel 2 does not exist"],
+    );
+    expect_load_err_opts(
+        &p,
+        &ReadOptions {
+            time: Some(5),
+            ..Default::default()
+        },
+        &["time 5 does not exist"],
+    );
+}
+
+#[test]
+fn tiff_ome() {
+    let p = fixture("tiff/ome.ome.tif");
+    let v = load(&p);
+    assert_eq!(v.name, "ome.ome");
+    assert_eq!(v.dims, [8, 6, 3]);
+    assert!(close3(v.spacing, [0.3, 0.4, 1.5]), "{:?}", v.spacing);
+    check_voxels(&v, 0.0, hyper(0, 0));
+    for (c, t) in [(1, 0), (0, 1), (1, 1)] {
+        let v = load_opts(
+            &p,
+            &ReadOptions {
+                channel: Some(c),
+                time: Some(t),
+                ..Default::default()
+            },
+        );
+        check_voxels(&v, 0.0, hyper(c, t));
+    }
+}
+
+#[test]
+fn tiff_folder_of_slices_in_natural_order() {
+    let dir = fixture("tiff/slices");
+    assert_eq!(formats::detect(&dir).unwrap(), Format::Tiff);
+    let v = load(&dir);
+    assert_eq!(v.name, "slices");
+    assert_eq!(v.dims, [4, 3, 11]);
+    check_voxels(&v, 0.0, |i, j, k| (10 * j + i + 20 * k) as f64);
+    // A slice of another size is named.
+    let tmp = TempDir::new("tiff-slices");
+    let copy = copy_fixture("tiff/slices", &tmp, "slices");
+    std::fs::copy(fixture("tiff/stack_none.tif"), copy.join("slice_5.tif")).unwrap();
+    expect_err_with(
+        &copy.join("slice_5.tif"),
+        &["the slices must agree"],
+        || formats::load(&copy),
+    );
+}
+
+/// A classic little-endian TIFF with one page of one strip.
+fn tiff_file(
+    w: u32,
+    h: u32,
+    bits: u16,
+    compression: u16,
+    strip: &[u8],
+    count: Option<u32>,
+) -> Vec<u8> {
+    let entries: Vec<(u16, u16, u32, u32)> = vec![
+        (256, 4, 1, w),
+        (257, 4, 1, h),
+        (258, 3, 1, bits as u32),
+        (259, 3, 1, compression as u32),
+        (262, 3, 1, 1),
+        (273, 4, 1, 0), // strip offset, patched below
+        (277, 3, 1, 1),
+        (278, 4, 1, h),
+        (279, 4, 1, count.unwrap_or(strip.len() as u32)),
+    ];
+    let ifd_at = 8u32;
+    let ifd_len = 2 + 12 * entries.len() as u32 + 4;
+    let data_at = ifd_at + ifd_len;
+    let mut out = b"II*\0".to_vec();
+    out.extend_from_slice(&ifd_at.to_le_bytes());
+    out.extend_from_slice(&(entries.len() as u16).to_le_bytes());
+    for (tag, ty, n, v) in entries {
+        out.extend_from_slice(&tag.to_le_bytes());
+        out.extend_from_slice(&ty.to_le_bytes());
+        out.extend_from_slice(&n.to_le_bytes());
+        let v = if tag == 273 { data_at } else { v };
+        if ty == 3 {
+            out.extend_from_slice(&(v as u16).to_le_bytes());
+            out.extend_from_slice(&[0, 0]);
+        } else {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    out.extend_from_slice(&0u32.to_le_bytes());
+    out.extend_from_slice(strip);
+    out
+}
+
+fn zlib(data: &[u8]) -> Vec<u8> {
+    use std::io::Write;
+    let mut enc = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
+    enc.write_all(data).unwrap();
+    enc.finish().unwrap()
+}
+
+#[test]
+fn tiff_bad_files_fail_fast_naming_the_problem() {
+    let dir = TempDir::new("tiff-bad");
+    // Written here and read back, to check the builder.
+    let p = dir.write(
+        "ok.tif",
+        &tiff_file(4, 2, 8, 1, &[1, 2, 3, 4, 5, 6, 7, 8], None),
+    );
+    assert_eq!(load(&p).dims, [4, 2, 1]);
+    // Truncated: the strip runs past the end of the file.
+    let p = dir.write("trunc.tif", &tiff_file(4, 2, 8, 1, &[1, 2, 3], Some(8)));
+    expect_load_err(&p, &["past the end of the file"]);
+    // A file cut inside its header.
+    let whole = std::fs::read(fixture("tiff/stack_lzw.tif")).unwrap();
+    let p = dir.write("cut.tif", &whole[..40]);
+    expect_load_err(&p, &[]);
+    // Absurd dimensions from a few bytes.
+    let p = dir.write(
+        "huge.tif",
+        &tiff_file(1 << 30, 1 << 30, 16, 1, &[0; 16], None),
+    );
+    expect_load_err(&p, &[]);
+    // A deflate bomb whose header claims a huge page.
+    let p = dir.write(
+        "bomb_big.tif",
+        &tiff_file(60000, 60000, 8, 8, &zlib(&[0; 1 << 16]), None),
+    );
+    expect_load_err(&p, &["compression bomb"]);
+    // A deflate bomb whose header claims a small page: only the page is inflated.
+    let bomb = zlib(&vec![0u8; 256 << 20]);
+    let p = dir.write("bomb_small.tif", &tiff_file(8, 8, 8, 8, &bomb, None));
+    let start = Instant::now();
+    let r = formats::load(&p);
+    assert!(
+        start.elapsed() < Duration::from_secs(1),
+        "{:?}",
+        start.elapsed()
+    );
+    assert_eq!(r.unwrap().dims, [8, 8, 1]);
+    // Corrupt compressed data.
+    let p = dir.write(
+        "corrupt_zlib.tif",
+        &tiff_file(8, 8, 8, 8, &[0x78, 0x9c, 0xff, 0xff, 0x12, 0x34], None),
+    );
+    expect_load_err(&p, &["page 1"]);
+    let p = dir.write("corrupt_lzw.tif", &tiff_file(8, 8, 8, 5, &[0xff; 7], None));
+    expect_load_err(&p, &["page 1"]);
+    // An unsupported compression is named.
+    let p = dir.write("jpeg.tif", &tiff_file(8, 8, 8, 7, &[0; 64], None));
+    expect_load_err(&p, &["compression 7 is not supported"]);
+    // Pages that disagree.
+    let mut two = tiff_file(4, 2, 8, 1, &[0; 8], None);
+    let second = tiff_file(2, 2, 8, 1, &[0; 4], None);
+    let base = two.len() as u32;
+    // Link the first IFD to a second one appended after it (offsets shifted).
+    let next_at = 8 + 2 + 12 * 9;
+    two[next_at..next_at + 4].copy_from_slice(&(base + 8).to_le_bytes());
+    let mut ifd2 = second[8..].to_vec();
+    // Patch the second IFD's strip offset (entry 6, value field).
+    let off_field = 2 + 12 * 5 + 8;
+    let data2 = base + 8 + (2 + 12 * 9 + 4);
+    ifd2[off_field..off_field + 4].copy_from_slice(&data2.to_le_bytes());
+    two.extend_from_slice(&[0; 8]);
+    two.extend_from_slice(&ifd2);
+    let p = dir.write("mixed.tif", &two);
+    expect_load_err(&p, &["page 2 is 2×2", "must agree"]);
+}
