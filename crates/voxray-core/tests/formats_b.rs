@@ -767,3 +767,377 @@ fn tiff_bad_files_fail_fast_naming_the_problem() {
     let p = dir.write("mixed.tif", &two);
     expect_load_err(&p, &["page 2 is 2×2", "must agree"]);
 }
+
+// --------------------------------------------------------------- OME-Zarr
+
+/// The per-codec fixtures: v = 100 z + 10 y + x - 300 as i16, the chunk at
+/// [0:4, 0:4, 0:5] (z, y, x) all zero (left out by zarr-python).
+fn codec_fixture(i: usize, j: usize, k: usize) -> f64 {
+    if k < 4 && j < 4 && i < 5 {
+        0.0
+    } else {
+        (100 * k + 10 * j + i) as f64 - 300.0
+    }
+}
+
+#[test]
+fn zarr_each_codec_v2_and_v3() {
+    for name in [
+        "v2_zstd",
+        "v2_gzip",
+        "v2_zlib",
+        "v2_blosc_lz4",
+        "v2_blosc_lz4hc",
+        "v2_blosc_zlib_noshuffle",
+        "v2_blosc_zstd_blocks",
+        "v2_none",
+        "v3_zstd",
+        "v3_gzip_crc32c",
+        "v3_blosc",
+        "v3_big_endian",
+    ] {
+        let p = fixture(&format!("zarr/{name}.zarr"));
+        assert_eq!(formats::detect(&p).unwrap(), Format::OmeZarr, "{name}");
+        let v = load(&p);
+        assert_eq!(v.name, name);
+        assert_eq!(v.dims, [12, 10, 6], "{name}");
+        assert_eq!(v.spacing, [0.75, 1.5, 3.0], "{name}");
+        assert_eq!(v.scalar_type(), ScalarType::I16, "{name}");
+        check_voxels(&v, 0.0, codec_fixture);
+    }
+    // The all-zero chunk was left out: the reader filled it.
+    assert!(!fixture("zarr/v2_zstd.zarr/0/0/0/0").exists());
+}
+
+#[test]
+fn zarr_ome_zarr_py_v04_and_v05_levels_channels_time() {
+    for name in ["omezarr_v04.ome.zarr", "omezarr_v05.ome.zarr"] {
+        let p = fixture(&format!("zarr/{name}"));
+        assert_eq!(formats::detect(&p).unwrap(), Format::OmeZarr);
+        let v = load(&p);
+        assert_eq!(
+            v.name,
+            "omezarr_v04.ome.zarr"
+                .replace("v04", &name[8..11])
+                .replace(".ome.zarr", "")
+        );
+        assert_eq!(v.dims, [12, 10, 6], "{name}");
+        assert_eq!(v.spacing, [0.25, 0.5, 2.0], "{name}");
+        assert_eq!(v.scalar_type(), ScalarType::U16);
+        check_voxels(&v, 0.0, hyper(0, 0));
+        let levels = note(&v, "levels").unwrap();
+        assert!(levels.contains("2 resolution level(s)"), "{levels}");
+        assert!(levels.contains("1: 6×5×6"), "{levels}");
+        assert!(note(&v, "channels").unwrap().starts_with('2'));
+        for (c, t) in [(1, 0), (0, 1), (1, 1)] {
+            let v = load_opts(
+                &p,
+                &ReadOptions {
+                    channel: Some(c),
+                    time: Some(t),
+                    ..Default::default()
+                },
+            );
+            check_voxels(&v, 0.0, hyper(c, t));
+        }
+        let l1 = load_opts(
+            &p,
+            &ReadOptions {
+                level: Some(1),
+                ..Default::default()
+            },
+        );
+        assert_eq!(l1.dims, [6, 5, 6]);
+        assert_eq!(l1.spacing, [0.5, 1.0, 2.0]);
+        assert_eq!(l1.value(0, 0, 1), 106.0);
+        assert_eq!(l1.value(3, 2, 1), 151.0);
+        expect_load_err_opts(
+            &p,
+            &ReadOptions {
+                level: Some(2),
+                ..Default::default()
+            },
+            &["level 2 does not exist"],
+        );
+        expect_load_err_opts(
+            &p,
+            &ReadOptions {
+                channel: Some(2),
+                ..Default::default()
+            },
+            &["channel 2 does not exist"],
+        );
+    }
+}
+
+#[test]
+fn zarr_writer_round_trip_with_pyramid_and_orientation() {
+    let dir = TempDir::new("zarr-write");
+    let v = Volume::from_f32("w", [150, 70, 9], [0.5, 0.25, 2.0], |i, j, k| {
+        (i as f32) * 0.5 - (j as f32) * 2.0 + (k * k) as f32
+    })
+    .unwrap();
+    // As u16 (integer type with rounding) and f32.
+    let u = Volume::new(
+        "w16",
+        v.dims,
+        v.spacing,
+        voxray_core::VoxelData::U16((0..v.voxel_count()).map(|n| (n % 60000) as u16).collect()),
+    )
+    .unwrap()
+    .with_orientation(voxray_core::volume::Orientation {
+        origin: [10.0, -5.0, 3.5],
+        directions: [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+    })
+    .unwrap();
+    for (vol, comp) in [
+        (&v, formats::zarr::Compression::Zstd),
+        (&u, formats::zarr::Compression::Blosc),
+        (&u, formats::zarr::Compression::None),
+    ] {
+        let out = dir.path(&format!("{}_{comp:?}.ome.zarr", vol.name));
+        formats::zarr::write(
+            &out,
+            vol,
+            &formats::zarr::WriteOptions {
+                compression: comp,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let back = load(&out);
+        assert_eq!(back.data, vol.data, "{comp:?}");
+        assert_eq!(back.dims, vol.dims);
+        assert_eq!(back.spacing, vol.spacing);
+        assert_eq!(back.orientation, vol.orientation);
+        // Levels: 150 → 75 → 38 (≤ 64 along the longest axis).
+        let levels = note(&back, "levels").unwrap();
+        assert!(levels.contains("3 resolution level(s)"), "{levels}");
+        let l2 = load_opts(
+            &out,
+            &ReadOptions {
+                level: Some(2),
+                ..Default::default()
+            },
+        );
+        assert_eq!(l2.dims, [38, 18, 3]);
+        assert_eq!(l2.spacing, [2.0, 1.0, 8.0]);
+        if let Some(o) = vol.orientation {
+            // The coarse voxel (0,0,0) is centred on the 4×4×4 it averages.
+            let got = l2.orientation.unwrap().origin;
+            let want = [
+                o.origin[0] - 0.375,
+                o.origin[1] + 0.75 * 1.0,
+                o.origin[2] + 3.0,
+            ];
+            assert!(close3(got, want), "{got:?} vs {want:?}");
+        }
+        if comp == formats::zarr::Compression::Zstd {
+            // Level 1 voxel (0,0,0) is the mean of the 2×2×2 block.
+            let l1 = load_opts(
+                &out,
+                &ReadOptions {
+                    level: Some(1),
+                    ..Default::default()
+                },
+            );
+            let mut mean = 0.0;
+            for (i, j, k) in [
+                (0, 0, 0),
+                (1, 0, 0),
+                (0, 1, 0),
+                (1, 1, 0),
+                (0, 0, 1),
+                (1, 0, 1),
+                (0, 1, 1),
+                (1, 1, 1),
+            ] {
+                mean += vol.value(i, j, k) / 8.0;
+            }
+            assert!((l1.value(0, 0, 0) - mean).abs() < 1e-5);
+        }
+    }
+    // `VOXRAY_KEEP_ZARR=DIR` keeps copies for `make_b.py check DIR/...`.
+    if let Ok(keep) = std::env::var("VOXRAY_KEEP_ZARR") {
+        for (vol, comp) in [
+            (&v, formats::zarr::Compression::Zstd),
+            (&u, formats::zarr::Compression::Blosc),
+        ] {
+            let opts = formats::zarr::WriteOptions {
+                compression: comp,
+                ..Default::default()
+            };
+            let out = Path::new(&keep).join(format!("{}_{comp:?}.ome.zarr", vol.name));
+            formats::zarr::write(&out, vol, &opts).unwrap();
+        }
+    }
+    // A folder that is something else is not overwritten.
+    let other = dir.write("other/keep.txt", b"mine");
+    let err = formats::zarr::write(dir.path("other"), &v, &Default::default()).unwrap_err();
+    assert!(err.to_string().contains("not overwritten"), "{err}");
+    assert!(other.exists());
+}
+
+#[test]
+fn zarr_shared_volume_round_trip() {
+    let Some(shared) = voxray_core::shared_data_dir() else {
+        println!("skipping: shared data not found (set VOXRAY_SHARED_DATA)");
+        return;
+    };
+    let src = shared.join("volumes/bucky.nrrd");
+    if !src.exists() {
+        println!("skipping: {} not found", src.display());
+        return;
+    }
+    let v = load(&src);
+    let dir = TempDir::new("zarr-shared");
+    let out = dir.path("bucky.ome.zarr");
+    formats::zarr::write(&out, &v, &Default::default()).unwrap();
+    let back = load(&out);
+    assert_eq!(back.data, v.data);
+    assert_eq!(back.spacing, v.spacing);
+}
+
+/// Copies the `v2_zstd` fixture and replaces one chunk or the metadata.
+fn broken_zarr(dir: &TempDir, name: &str) -> PathBuf {
+    copy_fixture("zarr/v2_zstd.zarr", dir, name)
+}
+
+#[test]
+fn zarr_bad_files_fail_fast_naming_the_problem() {
+    let dir = TempDir::new("zarr-bad");
+    // A corrupt chunk.
+    let z = broken_zarr(&dir, "corrupt.zarr");
+    let chunk = z.join("0/1/1/1");
+    std::fs::write(&chunk, b"\x28\xb5\x2f\xfdgarbage garbage garbage").unwrap();
+    expect_err_with(&chunk, &["zstd"], || formats::load(&z));
+    // A truncated chunk.
+    let z = broken_zarr(&dir, "trunc.zarr");
+    let chunk = z.join("0/1/1/1");
+    let bytes = std::fs::read(&chunk).unwrap();
+    std::fs::write(&chunk, &bytes[..bytes.len() / 2]).unwrap();
+    expect_err_with(&chunk, &[], || formats::load(&z));
+    // Compression bombs whose metadata claims small chunks: zstd, gzip, zlib, blosc.
+    let big = vec![0u8; 16 << 20];
+    let bombs: Vec<(&str, &str, Vec<u8>)> = vec![
+        ("zstd", r#"{"id":"zstd","level":1}"#, ruzstd_compress(&big)),
+        ("gzip", r#"{"id":"gzip","level":1}"#, gzip_bytes(&big)),
+        ("zlib", r#"{"id":"zlib","level":1}"#, zlib(&big)),
+        (
+            "blosc",
+            r#"{"id":"blosc","cname":"zlib","clevel":1,"shuffle":0}"#,
+            blosc_bomb(&zlib(&big)),
+        ),
+    ];
+    for (what, compressor, payload) in bombs {
+        let z = broken_zarr(&dir, &format!("bomb_{what}.zarr"));
+        let meta = z.join("0/.zarray");
+        let text = std::fs::read_to_string(&meta).unwrap();
+        let j: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let mut j = j;
+        j["compressor"] = serde_json::from_str(compressor).unwrap();
+        std::fs::write(&meta, j.to_string()).unwrap();
+        // Only the bomb is left among the chunks.
+        for c in ["0", "1"] {
+            std::fs::remove_dir_all(z.join("0").join(c)).unwrap();
+        }
+        let chunk = z.join("0/1/1/1");
+        std::fs::create_dir_all(chunk.parent().unwrap()).unwrap();
+        std::fs::write(&chunk, &payload).unwrap();
+        expect_err_with(&chunk, &["bomb"], || formats::load(&z));
+    }
+    // Metadata that lies: absurd shape, absurd chunks, wrong dimensions.
+    for (name, shape, chunks, needle) in [
+        (
+            "shape.zarr",
+            "[1000000, 1000000, 1000000]",
+            "[4, 4, 5]",
+            "chunks",
+        ),
+        (
+            "chunks.zarr",
+            "[6, 10, 12]",
+            "[4000000000, 4000000000, 5]",
+            "absurdly large",
+        ),
+        ("dims.zarr", "[6, 10]", "[4, 4]", "dimensions"),
+    ] {
+        let z = broken_zarr(&dir, name);
+        let meta = z.join("0/.zarray");
+        let mut j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&meta).unwrap()).unwrap();
+        j["shape"] = serde_json::from_str(shape).unwrap();
+        j["chunks"] = serde_json::from_str(chunks).unwrap();
+        std::fs::write(&meta, j.to_string()).unwrap();
+        let named = if name == "dims.zarr" {
+            z.join("0")
+        } else {
+            meta.clone()
+        };
+        let named = if name == "shape.zarr" {
+            z.join("0")
+        } else {
+            named
+        };
+        expect_err_with(&named, &[needle], || formats::load(&z));
+    }
+    // Metadata that is not JSON, and a level path leaving the folder.
+    let z = broken_zarr(&dir, "json.zarr");
+    std::fs::write(z.join(".zattrs"), b"{not json").unwrap();
+    expect_err_with(&z.join(".zattrs"), &["not valid JSON"], || {
+        formats::load(&z)
+    });
+    let z = broken_zarr(&dir, "escape.zarr");
+    let attrs = std::fs::read_to_string(z.join(".zattrs")).unwrap();
+    std::fs::write(z.join(".zattrs"), attrs.replace("\"0\"", "\"../../etc\"")).unwrap();
+    expect_load_err(&z, &["leaves the image folder"]);
+    // A chunk file far larger than any chunk.
+    let z = broken_zarr(&dir, "huge_chunk.zarr");
+    let chunk = z.join("0/1/1/1");
+    std::fs::write(&chunk, vec![7u8; 1 << 20]).unwrap();
+    expect_err_with(&chunk, &["more than a chunk"], || formats::load(&z));
+}
+
+fn ruzstd_compress(data: &[u8]) -> Vec<u8> {
+    // zstd frames from the writer's own encoder (the writer writes them).
+    let dir = TempDir::new("zstd-bomb");
+    let v = Volume::new(
+        "b",
+        [2048, 2048, data.len() / (2048 * 2048)],
+        [1.0; 3],
+        voxray_core::VoxelData::U8(data.to_vec()),
+    )
+    .unwrap();
+    let out = dir.path("b.zarr");
+    formats::zarr::write(
+        &out,
+        &v,
+        &formats::zarr::WriteOptions {
+            chunk: 2048,
+            coarsest: usize::MAX,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    std::fs::read(out.join("0/0/0/0")).unwrap()
+}
+
+fn gzip_bytes(data: &[u8]) -> Vec<u8> {
+    use std::io::Write;
+    let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+    enc.write_all(data).unwrap();
+    enc.finish().unwrap()
+}
+
+/// A Blosc header claiming `data` holds 16 MiB in one zlib-compressed block.
+fn blosc_bomb(zlib_block: &[u8]) -> Vec<u8> {
+    let n: u32 = 16 << 20;
+    let mut out = vec![2u8, 1, 0x10 | (3 << 5), 1];
+    out.extend_from_slice(&n.to_le_bytes());
+    out.extend_from_slice(&n.to_le_bytes());
+    out.extend_from_slice(&((16 + 4 + 4 + zlib_block.len()) as u32).to_le_bytes());
+    out.extend_from_slice(&20u32.to_le_bytes());
+    out.extend_from_slice(&(zlib_block.len() as u32).to_le_bytes());
+    out.extend_from_slice(zlib_block);
+    out
+}

@@ -419,7 +419,7 @@ fn number(buf: &[u8], elements: &[Element], t: u32) -> Option<f64> {
     numbers(buf, elements, t)?.first().copied()
 }
 
-fn items<'e>(elements: &'e [Element], t: u32) -> &'e [Vec<Element>] {
+fn items(elements: &[Element], t: u32) -> &[Vec<Element>] {
     match find(elements, t).map(|e| &e.value) {
         Some(Value::Seq(items)) => items,
         _ => &[],
@@ -427,7 +427,7 @@ fn items<'e>(elements: &'e [Element], t: u32) -> &'e [Vec<Element>] {
 }
 
 /// The first item of sequence `seq` in `group`, if any.
-fn first_item<'e>(group: &'e [Element], seq: u32) -> Option<&'e [Element]> {
+fn first_item(group: &[Element], seq: u32) -> Option<&[Element]> {
     items(group, seq).first().map(|v| v.as_slice())
 }
 
@@ -707,7 +707,7 @@ fn header_of(
     } else {
         us(buf, el, tag::BITS_ALLOCATED).ok_or("has no BitsAllocated (0028,0100)")?
     };
-    if !matches!(bits_allocated, 8 | 16 | 32) && !(float && bits_allocated == 64) {
+    if !(matches!(bits_allocated, 8 | 16 | 32) || float && bits_allocated == 64) {
         return Err(format!(
             "BitsAllocated {bits_allocated} is not supported (8, 16 or 32)"
         ));
@@ -1581,7 +1581,9 @@ fn assemble(path: &Path, name: &str, mut slices: Vec<Slice>, progress: Progress)
     let done = AtomicU64::new(0);
     let total = n as u64;
     progress(0, total);
-    let mut by_file: Vec<(std::sync::Arc<Header>, Vec<(usize, usize)>)> = Vec::new();
+    // Each file once, with its (frame, slice) pairs.
+    type FileFrames = (std::sync::Arc<Header>, Vec<(usize, usize)>);
+    let mut by_file: Vec<FileFrames> = Vec::new();
     for (z, s) in slices.iter().enumerate() {
         match by_file
             .iter_mut()
