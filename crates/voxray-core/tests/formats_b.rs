@@ -287,11 +287,19 @@ fn dicom_compressed_syntaxes() {
 
 #[test]
 fn dicom_enhanced_multiframe() {
-    let path = fixture("dicom/enhanced/enhanced_ct.dcm");
-    assert_eq!(formats::detect(&path).unwrap(), Format::Dicom);
-    let v = load(&path);
+    for path in [
+        fixture("dicom/enhanced/enhanced_ct.dcm"),
+        fixture("dicom/enhanced_implicit/enhanced_implicit.dcm"),
+    ] {
+        enhanced(&path);
+    }
+}
+
+fn enhanced(path: &Path) {
+    assert_eq!(formats::detect(path).unwrap(), Format::Dicom);
+    let v = load(path);
     assert_eq!(v.dims, [6, 5, 4]);
-    assert_eq!(v.name, "enhanced_ct");
+    assert!(v.name.starts_with("enhanced_"));
     assert!(close3(v.spacing, [0.3, 0.4, 0.8]), "{:?}", v.spacing);
     assert_eq!(v.scalar_type(), ScalarType::I16);
     // Frames are stored out of order; slope 2, intercept -100.
@@ -1140,4 +1148,109 @@ fn blosc_bomb(zlib_block: &[u8]) -> Vec<u8> {
     out.extend_from_slice(&(zlib_block.len() as u32).to_le_bytes());
     out.extend_from_slice(zlib_block);
     out
+}
+
+// ------------------------------------------------------------ fuzz regressions
+
+/// Replays every input under `tests/fuzz_regressions/<target>/` through the
+/// entry point its fuzz target drives: each must give a volume or an error,
+/// never a panic, and quickly.
+#[test]
+fn fuzz_regressions_replay() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_regressions");
+    let mut replayed = 0;
+    for target in ["fuzz_dicom", "fuzz_tiff", "fuzz_zarr_meta"] {
+        let dir = root.join(target);
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        let mut files: Vec<PathBuf> = entries.filter_map(|e| e.ok()).map(|e| e.path()).collect();
+        files.sort();
+        for f in files {
+            let data = std::fs::read(&f).unwrap();
+            let start = Instant::now();
+            let r = std::panic::catch_unwind(|| match target {
+                "fuzz_dicom" => {
+                    formats::dicom::from_bytes(Path::new("fuzz.dcm"), data.clone()).map(|_| ())
+                }
+                "fuzz_tiff" => {
+                    formats::tiff::from_bytes(Path::new("fuzz.tif"), &data, &ReadOptions::default())
+                        .map(|_| ())
+                }
+                _ => formats::zarr::fuzz_input(&data).map(|_| ()),
+            });
+            assert!(r.is_ok(), "{} panicked", f.display());
+            assert!(
+                start.elapsed() < Duration::from_secs(2),
+                "{} took {:?}",
+                f.display(),
+                start.elapsed()
+            );
+            replayed += 1;
+        }
+    }
+    println!("replayed {replayed} fuzz regression inputs");
+}
+
+/// Damages every fixture file in a few ways (cut short, bytes flipped in the
+/// middle, the second half zeroed); each damaged copy must load or fail
+/// naming itself, within a second, without a panic.
+#[test]
+fn damaged_fixtures_fail_cleanly() {
+    let dir = TempDir::new("damaged");
+    let mut files: Vec<PathBuf> = Vec::new();
+    for sub in [
+        "dicom/rle",
+        "dicom/deflate",
+        "dicom/jpeg_baseline",
+        "dicom/jpeg_lossless_sv1",
+        "dicom/enhanced",
+        "tiff",
+    ] {
+        for e in std::fs::read_dir(fixture(sub)).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_file() {
+                files.push(p);
+            }
+        }
+    }
+    let mut checked = 0;
+    for src in &files {
+        let bytes = std::fs::read(src).unwrap();
+        let n = bytes.len();
+        let mut damages: Vec<(&str, Vec<u8>)> = vec![
+            ("cut", bytes[..n * 2 / 3].to_vec()),
+            ("zeroed", {
+                let mut b = bytes.clone();
+                b[n / 2..].iter_mut().for_each(|x| *x = 0);
+                b
+            }),
+        ];
+        for at in [n / 3, n / 2, n * 3 / 4, n - 8] {
+            let mut b = bytes.clone();
+            for x in &mut b[at..(at + 6).min(n)] {
+                *x ^= 0xA5;
+            }
+            damages.push(("flipped", b));
+        }
+        for (i, (what, b)) in damages.into_iter().enumerate() {
+            let name = format!("{what}{i}_{}", src.file_name().unwrap().to_string_lossy());
+            // Alone in a folder, so a DICOM file does not pick up its series.
+            let p = dir.write(&format!("{checked}/{name}"), &b);
+            let start = Instant::now();
+            let r = std::panic::catch_unwind(|| formats::load(&p));
+            assert!(r.is_ok(), "{} panicked", p.display());
+            assert!(
+                start.elapsed() < Duration::from_secs(1),
+                "{} was slow",
+                p.display()
+            );
+            if let Ok(Err(e)) = r {
+                let folder = p.parent().unwrap().display().to_string();
+                assert!(e.to_string().contains(&folder), "{}: {e}", p.display());
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked > 100, "{checked}");
 }

@@ -89,7 +89,9 @@ mod tag {
     pub const DOUBLE_PIXEL_DATA: u32 = 0x7FE0_0009;
 }
 
-/// Tags that are sequences, for implicit VR files (which do not say).
+/// The sequences voxray looks inside, for implicit VR files (which do not
+/// say which elements are sequences). Any other element of defined length
+/// is kept as bytes (and undefined lengths are always sequences).
 fn implicit_is_sequence(tag: u32) -> bool {
     matches!(
         tag,
@@ -99,7 +101,7 @@ fn implicit_is_sequence(tag: u32) -> bool {
             | tag::PIXEL_VALUE_TRANSFORM_SEQ
             | tag::SHARED_GROUPS_SEQ
             | tag::PER_FRAME_GROUPS_SEQ
-    ) || (tag >> 16) == 0x0008 && matches!(tag & 0xFFFF, 0x1110..=0x1250 | 0x9121..=0x9124)
+    )
 }
 
 // ------------------------------------------------------------------ parsing

@@ -124,7 +124,9 @@ fn read_json(path: &Path) -> Result<Value> {
 }
 
 fn dtype_v2(path: &Path, s: &str) -> Result<(ScalarType, bool)> {
-    let (order, rest) = s.split_at(s.len().min(1));
+    // The first character is the byte order (split on a char boundary: the
+    // string may be anything).
+    let (order, rest) = s.split_at(s.chars().next().map_or(0, char::len_utf8));
     let big = match order {
         "<" | "|" => false,
         ">" => true,
@@ -509,7 +511,7 @@ fn zstd_reader<'a>(path: &Path, data: &'a [u8]) -> Result<impl Read + 'a> {
 /// is an error (the chunk is larger than its metadata says).
 fn bounded(path: &Path, what: &str, limit: u64, r: impl Read) -> Result<Vec<u8>> {
     let mut out = Vec::new();
-    out.try_reserve(limit.min(1 << 30) as usize)
+    out.try_reserve(limit.min(1 << 26) as usize)
         .map_err(|_| bad(path, format!("cannot allocate {limit} bytes for a chunk")))?;
     r.take(limit + 1)
         .read_to_end(&mut out)
@@ -1238,8 +1240,19 @@ fn copy_chunk(
     }
 }
 
-/// Parses array metadata and decodes one chunk with it, in memory: the
-/// fuzzer's entry point. Also parses the bytes as group attributes.
+/// The fuzzer's entry point: a little-endian u16 length, that many bytes of
+/// metadata JSON, then one chunk (see [`fuzz_meta_and_chunk`]).
+pub fn fuzz_input(data: &[u8]) -> Result<usize> {
+    if data.len() < 2 {
+        return Err(bad(Path::new("<fuzz>"), "too short"));
+    }
+    let n = (u16::from_le_bytes([data[0], data[1]]) as usize).min(data.len() - 2);
+    let (meta, chunk) = data[2..].split_at(n);
+    fuzz_meta_and_chunk(meta, chunk)
+}
+
+/// Parses array metadata and decodes one chunk with it, in memory. Also
+/// parses the JSON as group attributes (multiscales).
 pub fn fuzz_meta_and_chunk(meta_json: &[u8], chunk: &[u8]) -> Result<usize> {
     let path = Path::new("<fuzz>");
     let meta: Value =
