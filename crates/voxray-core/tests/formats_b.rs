@@ -1254,3 +1254,28 @@ fn damaged_fixtures_fail_cleanly() {
     }
     assert!(checked > 100, "{checked}");
 }
+
+/// The brief's worst case, run by hand (`cargo test -p voxray-core --test
+/// formats_b -- --ignored`): 100 000 junk files beside one DICOM image.
+#[test]
+#[ignore]
+fn dicom_folder_of_100k_junk_files() {
+    let dir = TempDir::new("dicom-100k");
+    let junk = dir.path("junk");
+    std::fs::create_dir_all(&junk).unwrap();
+    for n in 0..100_000 {
+        std::fs::write(junk.join(format!("{n}.txt")), b"not dicom").unwrap();
+    }
+    let mut body = image_header(2, 3, 0.0, &[]);
+    body.extend(element(0x7FE0, 0x0010, b"OW", &[1u8; 12]));
+    dir.write("junk/zzz_image", &dicom_file(EXPLICIT, &body));
+    let start = Instant::now();
+    let v = load(&junk);
+    println!("100 000 junk files and one image: {:?}", start.elapsed());
+    assert_eq!(v.dims, [3, 2, 1]);
+    let empty = dir.path("junk/zzz_image");
+    std::fs::remove_file(&empty).unwrap();
+    let start = Instant::now();
+    expect_load_err(&junk, &["holds no volume"]);
+    println!("100 000 junk files alone: {:?}", start.elapsed());
+}

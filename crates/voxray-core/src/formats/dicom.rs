@@ -521,6 +521,8 @@ struct Parsed {
     header: Header,
     /// The pixel data element (None while scanning, when parsing stopped before it).
     pixels: Option<Value>,
+    /// Which fragments hold each frame (encapsulated pixel data), found once.
+    groups: std::cell::OnceCell<std::result::Result<Vec<std::ops::Range<usize>>, String>>,
 }
 
 /// Does this file start like DICOM (the `DICM` marker after the 128-byte preamble)?
@@ -664,6 +666,7 @@ fn parse(
         buf,
         header,
         pixels,
+        groups: Default::default(),
     })
 }
 
@@ -881,7 +884,15 @@ fn frame_bytes(path: &Path, p: &Parsed, frame: usize) -> Result<Vec<u8>> {
             Ok(p.buf[s..s + frame_len].to_vec())
         }
         (Some(Value::Fragments(frags)), Codec::Rle | Codec::Jpeg) => {
-            let data = frame_fragments(path, &p.buf, frags, n, frame, h.codec)?;
+            let groups = p
+                .groups
+                .get_or_init(|| frame_groups(&p.buf, frags, n, h.codec))
+                .as_ref()
+                .map_err(|m| Error::file(path, m.clone()))?;
+            let data: Vec<u8> = frags[1..][groups[frame].clone()]
+                .iter()
+                .flat_map(|&(s, l)| p.buf[s..s + l].iter().copied())
+                .collect();
             match h.codec {
                 Codec::Rle => decode_rle(path, &data, h.rows, h.cols, bps),
                 _ => decode_jpeg(path, &data, h, frame_len),
@@ -902,78 +913,66 @@ fn frame_bytes(path: &Path, p: &Parsed, frame: usize) -> Result<Vec<u8>> {
     }
 }
 
-/// The compressed bytes of frame `frame` of `n`: one fragment per frame, all
-/// fragments for a single frame, or grouped by the basic offset table (or,
-/// for JPEG without one, by the start-of-image markers).
-fn frame_fragments(
-    path: &Path,
+/// Which fragments hold each of the `n` frames (index ranges into the
+/// fragments after the offset table): one fragment per frame, all fragments
+/// for a single frame, grouped by the basic offset table, or (JPEG without
+/// one) by the start-of-image markers. Computed once per file.
+fn frame_groups(
     buf: &[u8],
     frags: &[(usize, usize)],
     n: usize,
-    frame: usize,
     codec: Codec,
-) -> Result<Vec<u8>> {
+) -> std::result::Result<Vec<std::ops::Range<usize>>, String> {
     let Some(((bot_s, bot_l), data)) = frags.split_first() else {
-        return Err(Error::file(path, "encapsulated pixel data has no items"));
-    };
-    let bytes_of = |r: &[(usize, usize)]| -> Vec<u8> {
-        r.iter()
-            .flat_map(|&(s, l)| buf[s..s + l].iter().copied())
-            .collect()
+        return Err("encapsulated pixel data has no items".into());
     };
     if data.is_empty() {
-        return Err(Error::file(
-            path,
-            "encapsulated pixel data has no fragments",
-        ));
+        return Err("encapsulated pixel data has no fragments".into());
     }
     if n == 1 {
-        return Ok(bytes_of(data));
+        return Ok(vec![0..data.len()]);
     }
     if data.len() == n {
-        return Ok(bytes_of(&data[frame..frame + 1]));
+        return Ok((0..n).map(|i| i..i + 1).collect());
     }
-    // Group by the basic offset table: offsets of each frame's first fragment,
-    // counted from the first fragment's item header.
+    // The basic offset table: where each frame's first fragment's item
+    // header lies, counted from the first fragment's.
     if *bot_l == 4 * n {
-        let offsets: Vec<usize> = buf[*bot_s..bot_s + bot_l]
-            .chunks_exact(4)
-            .map(|c| u32::from_le_bytes(c.try_into().unwrap()) as usize)
-            .collect();
         let base = data[0].0 - 8;
-        let from = base.saturating_add(offsets[frame]);
-        let to = offsets
-            .get(frame + 1)
-            .map(|o| base.saturating_add(*o))
-            .unwrap_or(usize::MAX);
-        let group: Vec<(usize, usize)> = data
-            .iter()
-            .copied()
-            .filter(|&(s, _)| s - 8 >= from && s - 8 < to)
+        let starts: Vec<usize> = buf[*bot_s..bot_s + bot_l]
+            .chunks_exact(4)
+            .map(|c| {
+                let at = base.saturating_add(u32::from_le_bytes(c.try_into().unwrap()) as usize);
+                // The first fragment whose header is at or after `at`.
+                data.partition_point(|&(s, _)| s - 8 < at)
+            })
             .collect();
-        if group.is_empty() {
-            return Err(Error::file(
-                path,
-                format!("the basic offset table points frame {frame} at no fragment"),
-            ));
+        let mut groups = Vec::with_capacity(n);
+        for f in 0..n {
+            let end = starts.get(f + 1).copied().unwrap_or(data.len());
+            if starts[f] >= end || starts[f] >= data.len() {
+                return Err(format!(
+                    "the basic offset table points frame {} at no fragment",
+                    f + 1
+                ));
+            }
+            groups.push(starts[f]..end);
         }
-        return Ok(bytes_of(&group));
+        return Ok(groups);
     }
     if codec == Codec::Jpeg {
         let starts: Vec<usize> = (0..data.len())
             .filter(|&i| buf[data[i].0..].starts_with(&[0xFF, 0xD8]))
             .collect();
-        if starts.len() == n {
-            let end = starts.get(frame + 1).copied().unwrap_or(data.len());
-            return Ok(bytes_of(&data[starts[frame]..end]));
+        if starts.len() == n && starts[0] == 0 {
+            return Ok((0..n)
+                .map(|f| starts[f]..starts.get(f + 1).copied().unwrap_or(data.len()))
+                .collect());
         }
     }
-    Err(Error::file(
-        path,
-        format!(
-            "cannot tell which of {} pixel data fragments belong to each of {n} frames",
-            data.len()
-        ),
+    Err(format!(
+        "cannot tell which of {} pixel data fragments belong to each of {n} frames",
+        data.len()
     ))
 }
 
@@ -1074,6 +1073,15 @@ fn decode_jpeg(path: &Path, data: &[u8], h: &Header, frame_len: usize) -> Result
     let decoded = std::panic::catch_unwind(|| {
         let mut d = jpeg_decoder::Decoder::new(std::io::Cursor::new(data));
         d.set_max_decoding_buffer_size(frame_len.max(h.rows * h.cols * 2) + 1024);
+        // The stream's own size must be the header's before any pixel is decoded.
+        d.read_info().map_err(|e| e.to_string())?;
+        let info = d.info().ok_or("no frame header")?;
+        if info.width as usize != h.cols || info.height as usize != h.rows {
+            return Err(format!(
+                "the image is {}×{}, the header says {}×{}",
+                info.width, info.height, h.cols, h.rows
+            ));
+        }
         let pixels = d.decode().map_err(|e| e.to_string())?;
         let info = d.info().ok_or("no frame header")?;
         Ok::<_, String>((pixels, info))
@@ -1325,18 +1333,22 @@ pub fn folder_has_dicom(folder: &Path) -> bool {
 
 fn group(headers: Vec<Header>) -> Vec<Series> {
     let mut series: Vec<Series> = Vec::new();
+    let mut index: std::collections::HashMap<String, usize> = Default::default();
     for h in headers {
         let h = std::sync::Arc::new(h);
         let slices = (0..h.frames.len()).map(|frame| Slice {
             header: h.clone(),
             frame,
         });
-        match series.iter_mut().find(|s| s.uid == h.series_uid) {
-            Some(s) => s.slices.extend(slices),
-            None => series.push(Series {
-                uid: h.series_uid.clone(),
-                slices: slices.collect(),
-            }),
+        match index.get(&h.series_uid) {
+            Some(&i) => series[i].slices.extend(slices),
+            None => {
+                index.insert(h.series_uid.clone(), series.len());
+                series.push(Series {
+                    uid: h.series_uid.clone(),
+                    slices: slices.collect(),
+                });
+            }
         }
     }
     series
@@ -1586,13 +1598,15 @@ fn assemble(path: &Path, name: &str, mut slices: Vec<Slice>, progress: Progress)
     // Each file once, with its (frame, slice) pairs.
     type FileFrames = (std::sync::Arc<Header>, Vec<(usize, usize)>);
     let mut by_file: Vec<FileFrames> = Vec::new();
+    let mut file_index: std::collections::HashMap<*const Header, usize> = Default::default();
     for (z, s) in slices.iter().enumerate() {
-        match by_file
-            .iter_mut()
-            .find(|(h, _)| std::sync::Arc::ptr_eq(h, &s.header))
-        {
-            Some((_, v)) => v.push((s.frame, z)),
-            None => by_file.push((s.header.clone(), vec![(s.frame, z)])),
+        let key = std::sync::Arc::as_ptr(&s.header);
+        match file_index.get(&key) {
+            Some(&i) => by_file[i].1.push((s.frame, z)),
+            None => {
+                file_index.insert(key, by_file.len());
+                by_file.push((s.header.clone(), vec![(s.frame, z)]));
+            }
         }
     }
     let decoded: Vec<Result<Vec<(usize, Plane)>>> = by_file
