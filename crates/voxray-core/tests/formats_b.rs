@@ -622,7 +622,7 @@ fn tiff_imagej_hyperstack() {
 fn tiff_ome() {
     let p = fixture("tiff/ome.ome.tif");
     let v = load(&p);
-    assert_eq!(v.name, "ome.ome");
+    assert_eq!(v.name, "ome");
     assert_eq!(v.dims, [8, 6, 3]);
     assert!(close3(v.spacing, [0.3, 0.4, 1.5]), "{:?}", v.spacing);
     check_voxels(&v, 0.0, hyper(0, 0));

@@ -930,7 +930,7 @@ fn frame_groups(
         return Err("encapsulated pixel data has no fragments".into());
     }
     if n == 1 {
-        return Ok(vec![0..data.len()]);
+        return Ok(std::iter::once(0..data.len()).collect());
     }
     if data.len() == n {
         return Ok((0..n).map(|i| i..i + 1).collect());

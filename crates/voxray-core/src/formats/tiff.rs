@@ -342,8 +342,14 @@ fn read_stack<R: Read + Seek>(
         progress(z as u64 + 1, n);
     }
     let data = concat(path, pieces)?;
+    // `cells.ome.tif` is named `cells`.
+    let name = super::volume_name(path);
+    let name = name
+        .strip_suffix(".ome")
+        .map(str::to_string)
+        .unwrap_or(name);
     let mut v = Volume::new(
-        super::volume_name(path),
+        name,
         [first.width as usize, first.height as usize, l.slices],
         info.spacing,
         data,
