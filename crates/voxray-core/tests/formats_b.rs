@@ -803,6 +803,7 @@ fn zarr_each_codec_v2_and_v3() {
         "v3_gzip_crc32c",
         "v3_blosc",
         "v3_big_endian",
+        "v3_sharded",
     ] {
         let p = fixture(&format!("zarr/{name}.zarr"));
         assert_eq!(formats::detect(&p).unwrap(), Format::OmeZarr, "{name}");
@@ -819,16 +820,15 @@ fn zarr_each_codec_v2_and_v3() {
 
 #[test]
 fn zarr_ome_zarr_py_v04_and_v05_levels_channels_time() {
-    for name in ["omezarr_v04.ome.zarr", "omezarr_v05.ome.zarr"] {
+    for name in [
+        "omezarr_v04.ome.zarr",
+        "omezarr_v05.ome.zarr",
+        "omezarr_v05_sharded.ome.zarr",
+    ] {
         let p = fixture(&format!("zarr/{name}"));
         assert_eq!(formats::detect(&p).unwrap(), Format::OmeZarr);
         let v = load(&p);
-        assert_eq!(
-            v.name,
-            "omezarr_v04.ome.zarr"
-                .replace("v04", &name[8..11])
-                .replace(".ome.zarr", "")
-        );
+        assert_eq!(v.name, name.trim_end_matches(".ome.zarr"));
         assert_eq!(v.dims, [12, 10, 6], "{name}");
         assert_eq!(v.spacing, [0.25, 0.5, 2.0], "{name}");
         assert_eq!(v.scalar_type(), ScalarType::U16);
@@ -1099,6 +1099,18 @@ fn zarr_bad_files_fail_fast_naming_the_problem() {
     let attrs = std::fs::read_to_string(z.join(".zattrs")).unwrap();
     std::fs::write(z.join(".zattrs"), attrs.replace("\"0\"", "\"../../etc\"")).unwrap();
     expect_load_err(&z, &["leaves the image folder"]);
+    // Shards: one too short for its index, one whose index points past its end.
+    let z = copy_fixture("zarr/v3_sharded.zarr", &dir, "shard_short.zarr");
+    let shard = z.join("0/c/0/0/0");
+    std::fs::write(&shard, [1u8; 10]).unwrap();
+    expect_err_with(&shard, &["cannot hold its index"], || formats::load(&z));
+    let z = copy_fixture("zarr/v3_sharded.zarr", &dir, "shard_lie.zarr");
+    let shard = z.join("0/c/0/0/0");
+    let mut bytes = std::fs::read(&shard).unwrap();
+    let at = bytes.len() - 4 - 16 * 8; // the first inner chunk's offset
+    bytes[at..at + 8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+    std::fs::write(&shard, &bytes).unwrap();
+    expect_err_with(&shard, &["past the end of the shard"], || formats::load(&z));
     // A chunk file far larger than any chunk.
     let z = broken_zarr(&dir, "huge_chunk.zarr");
     let chunk = z.join("0/1/1/1");

@@ -370,9 +370,23 @@ fn decode_page<R: Read + Seek>(
 
 /// Joins decoded pages into one typed voxel array.
 fn concat(path: &Path, pieces: Vec<DecodingResult>) -> Result<VoxelData> {
+    // Every page holds the same number of samples: reserve once.
+    let per_page = pieces.first().map_or(0, |p| match p {
+        DecodingResult::U8(v) => v.len(),
+        DecodingResult::I8(v) => v.len(),
+        DecodingResult::U16(v) => v.len(),
+        DecodingResult::I16(v) => v.len(),
+        DecodingResult::U32(v) => v.len(),
+        DecodingResult::I32(v) => v.len(),
+        DecodingResult::F16(v) => v.len(),
+        DecodingResult::F32(v) => v.len(),
+        DecodingResult::F64(v) => v.len(),
+        _ => 0,
+    });
+    let total = per_page * pieces.len();
     macro_rules! join {
         ($variant:ident, $out:ident) => {{
-            let mut all = Vec::new();
+            let mut all = Vec::with_capacity(total);
             for p in pieces {
                 match p {
                     DecodingResult::$variant(v) => all.extend(v),
@@ -392,7 +406,7 @@ fn concat(path: &Path, pieces: Vec<DecodingResult>) -> Result<VoxelData> {
         Some(DecodingResult::F32(_)) => join!(F32, F32),
         Some(DecodingResult::F64(_)) => join!(F64, F64),
         Some(DecodingResult::F16(_)) => {
-            let mut all = Vec::new();
+            let mut all = Vec::with_capacity(total);
             for p in pieces {
                 match p {
                     DecodingResult::F16(v) => all.extend(v.into_iter().map(f32::from)),

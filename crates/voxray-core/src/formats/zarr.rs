@@ -8,8 +8,10 @@
 //! level's scale transform (times the multiscale's own, if any) along x, y,
 //! z. Chunks may be missing (they hold the fill value). Codecs: Blosc
 //! (lz4, lz4hc, zstd, zlib inside; byte shuffle or none), zstd, gzip, zlib
-//! (v2), and the v3 `bytes` (either endian) and `crc32c` codecs. A plain Zarr
-//! array of up to three dimensions (z, y, x) reads too.
+//! (v2), the v3 `bytes` (either endian) and `crc32c` codecs, and v3 sharding
+//! (`sharding_indexed`, index at either end; only the inner chunks that meet
+//! the region read are decoded). A plain Zarr array of up to three
+//! dimensions (z, y, x) reads too.
 //!
 //! Every chunk's decoded size is known from the metadata: decompression stops
 //! one byte past it (an overlong chunk is an error), Blosc headers must
@@ -72,6 +74,19 @@ pub struct ArrayMeta {
     codecs: Vec<Codec>,
     key: KeyEncoding,
     dimension_names: Option<Vec<String>>,
+    /// Sharded (v3 `sharding_indexed`): each chunk file is a shard of inner chunks.
+    shard: Option<Box<Shard>>,
+}
+
+/// A shard's layout: the inner chunks' shape and codecs, and its index.
+#[derive(Clone, Debug)]
+struct Shard {
+    inner: Vec<u64>,
+    big_endian: bool,
+    codecs: Vec<Codec>,
+    index_at_end: bool,
+    /// The index ends with a crc32c checksum.
+    index_crc: bool,
 }
 
 impl ArrayMeta {
@@ -240,6 +255,87 @@ fn codec_v2(path: &Path, c: &Value) -> Result<Codec> {
     })
 }
 
+/// A v3 codec list: the `bytes` codec's endianness, the byte codecs, and a
+/// shard layout when the list is `sharding_indexed` (not nested).
+fn codecs_v3(
+    path: &Path,
+    list: &[Value],
+    outer: bool,
+) -> Result<(bool, Vec<Codec>, Option<Box<Shard>>)> {
+    let mut big_endian = false;
+    let mut codecs = Vec::new();
+    let mut seen_bytes = false;
+    let mut shard = None;
+    for c in list {
+        let name = c.get("name").and_then(Value::as_str).unwrap_or("");
+        let conf = c.get("configuration");
+        match name {
+            "bytes" => {
+                seen_bytes = true;
+                big_endian = conf
+                    .and_then(|c| c.get("endian"))
+                    .and_then(Value::as_str)
+                    == Some("big");
+            }
+            "transpose" => {
+                let order = conf.and_then(|c| c.get("order")).and_then(Value::as_array);
+                let identity = order.is_some_and(|o| {
+                    o.iter().enumerate().all(|(i, v)| v.as_u64() == Some(i as u64))
+                });
+                if !identity {
+                    return Err(bad(path, "the transpose codec is not supported"));
+                }
+            }
+            "blosc" => codecs.push(Codec::Blosc),
+            "zstd" => codecs.push(Codec::Zstd),
+            "gzip" => codecs.push(Codec::Gzip),
+            "crc32c" => codecs.push(Codec::Crc32c),
+            "sharding_indexed" if outer && list.len() == 1 => {
+                let inner = u64_list(path, conf.and_then(|c| c.get("chunk_shape")), "chunk_shape")?;
+                let inner_list = conf
+                    .and_then(|c| c.get("codecs"))
+                    .and_then(Value::as_array)
+                    .ok_or_else(|| bad(path, "the sharding codec has no 'codecs' list"))?;
+                let (big, inner_codecs, _) = codecs_v3(path, inner_list, false)?;
+                let index_list = conf
+                    .and_then(|c| c.get("index_codecs"))
+                    .and_then(Value::as_array)
+                    .cloned()
+                    .unwrap_or_default();
+                let (index_big, index_codecs, _) = codecs_v3(path, &index_list, false)?;
+                if index_big || !(index_codecs.is_empty() || index_codecs == [Codec::Crc32c]) {
+                    return Err(bad(path, "shard index codecs other than little-endian bytes and crc32c are not supported"));
+                }
+                let at = conf
+                    .and_then(|c| c.get("index_location"))
+                    .and_then(Value::as_str)
+                    .unwrap_or("end");
+                shard = Some(Box::new(Shard {
+                    inner,
+                    big_endian: big,
+                    codecs: inner_codecs,
+                    index_at_end: at != "start",
+                    index_crc: !index_codecs.is_empty(),
+                }));
+                seen_bytes = true;
+            }
+            "sharding_indexed" => {
+                return Err(bad(path, "nested or combined sharding codecs are not supported"))
+            }
+            other => {
+                return Err(bad(
+                    path,
+                    format!("codec '{other}' is not supported (voxray reads bytes, blosc, zstd, gzip, crc32c, sharding_indexed)"),
+                ))
+            }
+        }
+    }
+    if !seen_bytes {
+        return Err(bad(path, "has no 'bytes' codec"));
+    }
+    Ok((big_endian, codecs, shard))
+}
+
 /// Parses an array's metadata: `.zarray` (v2) or `zarr.json` (v3).
 /// `dir` is the array's folder (where its chunks are).
 pub fn parse_array_meta(path: &Path, dir: &Path, meta: &Value) -> Result<ArrayMeta> {
@@ -290,6 +386,7 @@ pub fn parse_array_meta(path: &Path, dir: &Path, meta: &Value) -> Result<ArrayMe
                 codecs,
                 key: KeyEncoding::V2(sep),
                 dimension_names: None,
+                shard: None,
             }
         }
         3 => {
@@ -312,51 +409,11 @@ pub fn parse_array_meta(path: &Path, dir: &Path, meta: &Value) -> Result<ArrayMe
                 .and_then(Value::as_str)
                 .ok_or_else(|| bad(path, "has no 'data_type' string"))?;
             let dtype = dtype_v3(path, dtype)?;
-            let mut big_endian = false;
-            let mut codecs = Vec::new();
             let list = meta
                 .get("codecs")
                 .and_then(Value::as_array)
                 .ok_or_else(|| bad(path, "has no 'codecs' list"))?;
-            let mut seen_bytes = false;
-            for c in list {
-                let name = c.get("name").and_then(Value::as_str).unwrap_or("");
-                let conf = c.get("configuration");
-                match name {
-                    "bytes" => {
-                        seen_bytes = true;
-                        big_endian = conf
-                            .and_then(|c| c.get("endian"))
-                            .and_then(Value::as_str)
-                            == Some("big");
-                    }
-                    "transpose" => {
-                        let order = conf.and_then(|c| c.get("order")).and_then(Value::as_array);
-                        let identity = order.is_some_and(|o| {
-                            o.iter().enumerate().all(|(i, v)| v.as_u64() == Some(i as u64))
-                        });
-                        if !identity {
-                            return Err(bad(path, "the transpose codec is not supported"));
-                        }
-                    }
-                    "blosc" => codecs.push(Codec::Blosc),
-                    "zstd" => codecs.push(Codec::Zstd),
-                    "gzip" => codecs.push(Codec::Gzip),
-                    "crc32c" => codecs.push(Codec::Crc32c),
-                    "sharding_indexed" => {
-                        return Err(bad(path, "sharded arrays (sharding_indexed) are not supported yet"))
-                    }
-                    other => {
-                        return Err(bad(
-                            path,
-                            format!("codec '{other}' is not supported (voxray reads bytes, blosc, zstd, gzip, crc32c)"),
-                        ))
-                    }
-                }
-            }
-            if !seen_bytes {
-                return Err(bad(path, "has no 'bytes' codec"));
-            }
+            let (big_endian, codecs, shard) = codecs_v3(path, list, true)?;
             let kenc = meta.get("chunk_key_encoding");
             let kname = kenc
                 .and_then(|k| k.get("name"))
@@ -396,6 +453,7 @@ pub fn parse_array_meta(path: &Path, dir: &Path, meta: &Value) -> Result<ArrayMe
                 codecs,
                 key,
                 dimension_names: names,
+                shard,
             }
         }
         _ => {
@@ -432,7 +490,114 @@ pub fn parse_array_meta(path: &Path, dir: &Path, meta: &Value) -> Result<ArrayMe
             format!("chunk shape {:?} is absurdly large", am.chunks),
         ));
     }
+    let mut am = am;
+    if let Some(sh) = &am.shard {
+        if sh.inner.len() != am.chunks.len()
+            || sh
+                .inner
+                .iter()
+                .zip(am.chunks.iter())
+                .any(|(&i, &c)| i == 0 || c % i != 0)
+        {
+            return Err(bad(
+                path,
+                format!(
+                    "inner chunks {:?} do not divide the shards {:?}",
+                    sh.inner, am.chunks
+                ),
+            ));
+        }
+        // The shard's own big-endianness is its inner chunks'.
+        am.big_endian = sh.big_endian;
+    }
     Ok(am)
+}
+
+impl ArrayMeta {
+    /// The metadata of a shard's inner chunks (same array, inner chunk shape).
+    fn inner(&self) -> Option<ArrayMeta> {
+        let sh = self.shard.as_ref()?;
+        Some(ArrayMeta {
+            chunks: sh.inner.clone(),
+            codecs: sh.codecs.clone(),
+            shard: None,
+            ..self.clone()
+        })
+    }
+}
+
+/// Splits a shard file into its inner chunks: (global inner chunk index,
+/// decoded bytes) for each one stored (empty ones hold the fill value).
+fn decode_shard(
+    path: &Path,
+    meta: &ArrayMeta,
+    shard_idx: &[u64],
+    stored: &[u8],
+    wanted: &(dyn Fn(&[u64]) -> bool + Sync),
+) -> Result<Vec<(Vec<u64>, Vec<u8>)>> {
+    let sh = meta.shard.as_ref().expect("a sharded array");
+    let inner = meta.inner().expect("a sharded array");
+    let per: Vec<u64> = (0..meta.chunks.len())
+        .map(|a| meta.chunks[a] / sh.inner[a])
+        .collect();
+    let count = per
+        .iter()
+        .try_fold(1usize, |acc, &p| acc.checked_mul(p as usize));
+    let index_len = count
+        .and_then(|c| c.checked_mul(16))
+        .map(|n| n + if sh.index_crc { 4 } else { 0 })
+        .ok_or_else(|| bad(path, "the shard index is too large"))?;
+    let count = count.unwrap_or(0);
+    if stored.len() < index_len {
+        return Err(bad(
+            path,
+            format!(
+                "a shard of {} bytes cannot hold its index of {index_len} bytes",
+                stored.len()
+            ),
+        ));
+    }
+    let index = if sh.index_at_end {
+        &stored[stored.len() - index_len..]
+    } else {
+        &stored[..index_len]
+    };
+    let mut out = Vec::new();
+    for n in 0..count {
+        let word = |k: usize| {
+            u64::from_le_bytes(
+                index[16 * n + 8 * k..16 * n + 8 * k + 8]
+                    .try_into()
+                    .unwrap(),
+            )
+        };
+        let (offset, nbytes) = (word(0), word(1));
+        if offset == u64::MAX && nbytes == u64::MAX {
+            continue; // an empty inner chunk
+        }
+        let end = offset
+            .checked_add(nbytes)
+            .filter(|&e| e <= stored.len() as u64)
+            .ok_or_else(|| {
+                bad(
+                    path,
+                    format!("the shard index points inner chunk {n} past the end of the shard"),
+                )
+            })?;
+        // The inner chunk's grid position inside the shard (C order).
+        let mut rest = n as u64;
+        let mut idx = vec![0u64; per.len()];
+        for a in (0..per.len()).rev() {
+            idx[a] = shard_idx[a] * per[a] + rest % per[a];
+            rest /= per[a];
+        }
+        if !wanted(&idx) {
+            continue; // outside the region read (another channel, say)
+        }
+        let bytes = decode_chunk(path, &inner, &stored[offset as usize..end as usize])?;
+        out.push((idx, bytes));
+    }
+    Ok(out)
 }
 
 // ------------------------------------------------------------------ codecs
@@ -1135,18 +1300,39 @@ fn read_level(
     };
     progress(0, nchunks);
     let mut done = 0u64;
+    // Chunks are copied with the inner chunks' shape when the array is sharded.
+    let inner = meta.inner();
+    let chunk_meta = inner.as_ref().unwrap_or(meta);
+    // A shard file also holds its index: 16 bytes per inner chunk.
+    let index_bytes = match &inner {
+        Some(i) => {
+            (0..n)
+                .map(|a| meta.chunks[a] / i.chunks[a])
+                .product::<u64>()
+                .saturating_mul(16)
+                + 4
+        }
+        None => 0,
+    };
+    // Does an inner chunk meet the region?
+    let wanted = |idx: &[u64]| {
+        (0..n).all(|a| {
+            let c = chunk_meta.chunks[a];
+            idx[a] * c < hi[a] && (idx[a] + 1) * c > lo[a]
+        })
+    };
     for batch in chunk_list.chunks(64) {
-        let decoded: Vec<Result<Option<Vec<u8>>>> = batch
+        let decoded: Vec<Result<Vec<(Vec<u64>, Vec<u8>)>>> = batch
             .par_iter()
             .map(|idx| {
                 let p = meta.chunk_path(idx);
                 let Ok(m) = std::fs::metadata(&p) else {
-                    return Ok(None); // a missing chunk holds the fill value
+                    return Ok(Vec::new()); // a missing chunk holds the fill value
                 };
                 if !m.is_file() {
                     return Err(bad(&p, "is not a chunk file"));
                 }
-                let limit = meta.chunk_bytes() + meta.chunk_bytes() / 8 + (1 << 16);
+                let limit = meta.chunk_bytes() + meta.chunk_bytes() / 8 + (1 << 16) + index_bytes;
                 if m.len() > limit {
                     return Err(bad(
                         &p,
@@ -1162,12 +1348,16 @@ fn read_level(
                 f.take(len)
                     .read_to_end(&mut stored)
                     .map_err(|e| Error::io(&p, e))?;
-                decode_chunk(&p, meta, &stored).map(Some)
+                if meta.shard.is_some() {
+                    decode_shard(&p, meta, idx, &stored, &wanted)
+                } else {
+                    Ok(vec![(idx.clone(), decode_chunk(&p, meta, &stored)?)])
+                }
             })
             .collect();
-        for (idx, r) in batch.iter().zip(decoded) {
-            if let Some(chunk) = r? {
-                copy_chunk(meta, idx, &chunk, &lo, &hi, &stride, &mut out);
+        for r in decoded {
+            for (idx, chunk) in r? {
+                copy_chunk(chunk_meta, &idx, &chunk, &lo, &hi, &stride, &mut out);
             }
             done += 1;
         }
@@ -1259,6 +1449,10 @@ pub fn fuzz_meta_and_chunk(meta_json: &[u8], chunk: &[u8]) -> Result<usize> {
         serde_json::from_slice(meta_json).map_err(|e| bad(path, format!("not JSON: {e}")))?;
     let _ = parse_multiscales(path, &meta);
     let am = parse_array_meta(path, path, &meta)?;
+    if am.shard.is_some() {
+        let zero = vec![0u64; am.chunks.len()];
+        return Ok(decode_shard(path, &am, &zero, chunk, &|_| true)?.len());
+    }
     let decoded = decode_chunk(path, &am, chunk)?;
     Ok(decoded.len())
 }
