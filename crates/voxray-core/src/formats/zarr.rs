@@ -526,6 +526,9 @@ impl ArrayMeta {
     }
 }
 
+/// Decoded chunks, each with its index in the (inner) chunk grid.
+type DecodedChunks = Vec<(Vec<u64>, Vec<u8>)>;
+
 /// Splits a shard file into its inner chunks: (global inner chunk index,
 /// decoded bytes) for each one stored (empty ones hold the fill value).
 fn decode_shard(
@@ -534,7 +537,7 @@ fn decode_shard(
     shard_idx: &[u64],
     stored: &[u8],
     wanted: &(dyn Fn(&[u64]) -> bool + Sync),
-) -> Result<Vec<(Vec<u64>, Vec<u8>)>> {
+) -> Result<DecodedChunks> {
     let sh = meta.shard.as_ref().expect("a sharded array");
     let inner = meta.inner().expect("a sharded array");
     let per: Vec<u64> = (0..meta.chunks.len())
@@ -1322,7 +1325,7 @@ fn read_level(
         })
     };
     for batch in chunk_list.chunks(64) {
-        let decoded: Vec<Result<Vec<(Vec<u64>, Vec<u8>)>>> = batch
+        let decoded: Vec<Result<DecodedChunks>> = batch
             .par_iter()
             .map(|idx| {
                 let p = meta.chunk_path(idx);
