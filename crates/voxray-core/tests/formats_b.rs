@@ -814,6 +814,14 @@ fn zarr_each_codec_v2_and_v3() {
         assert_eq!(v.scalar_type(), ScalarType::I16, "{name}");
         check_voxels(&v, 0.0, codec_fixture);
     }
+    // A plain array (no OME metadata) reads as z, y, x; so does its .zarray.
+    let plain = fixture("zarr/v2_zstd.zarr/0");
+    assert_eq!(formats::detect(&plain).unwrap(), Format::OmeZarr);
+    let v = load(&plain);
+    assert_eq!(v.dims, [12, 10, 6]);
+    assert_eq!(v.spacing, [1.0; 3]);
+    check_voxels(&v, 0.0, codec_fixture);
+    assert_eq!(load(&plain.join(".zarray")).dims, [12, 10, 6]);
     // The all-zero chunk was left out: the reader filled it.
     assert!(!fixture("zarr/v2_zstd.zarr/0/0/0/0").exists());
 }

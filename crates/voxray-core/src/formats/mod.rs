@@ -119,6 +119,7 @@ pub fn detect(path: &Path) -> Result<Format> {
         if path.join("zarr.json").is_file()
             || path.join(".zattrs").is_file()
             || path.join(".zgroup").is_file()
+            || path.join(".zarray").is_file()
         {
             return Ok(Format::OmeZarr);
         }
@@ -154,7 +155,10 @@ pub fn detect(path: &Path) -> Result<Format> {
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
-    if matches!(name.as_str(), "zarr.json" | ".zattrs" | ".zgroup") {
+    if matches!(
+        name.as_str(),
+        "zarr.json" | ".zattrs" | ".zgroup" | ".zarray"
+    ) {
         return Ok(Format::OmeZarr);
     }
     match ext.as_str() {
