@@ -14,7 +14,7 @@ fn dir(test: &str) -> PathBuf {
 }
 
 /// The output names, one per format `voxray convert` writes.
-const OUTPUTS: &[&str] = &["v.nrrd", "v.nii.gz", "v.nii", "v.npy"];
+const OUTPUTS: &[&str] = &["v.nrrd", "v.nii.gz", "v.nii", "v.npy", "v.ome.zarr"];
 
 fn same_geometry(a: &Volume, b: &Volume, what: &str) {
     assert_eq!(a.dims, b.dims, "{what}: dims");

@@ -3,13 +3,19 @@
 //! and the problem in its error.
 
 pub(crate) mod common;
+#[cfg(feature = "dicom")]
+pub mod dicom;
 pub mod metaimage;
 pub mod nifti;
 pub mod npy;
 pub mod nrrd;
 pub mod pvm;
 pub mod raw;
+#[cfg(feature = "tiff")]
+pub mod tiff;
 pub mod vtk;
+#[cfg(feature = "zarr")]
+pub mod zarr;
 
 use crate::error::{Error, Result};
 use crate::volume::Volume;
@@ -99,13 +105,25 @@ pub fn load_with(
         Format::Pvm => pvm::read(path, options, progress),
         Format::VtkLegacy => vtk::read_legacy(path, options, progress),
         Format::Vti => vtk::read_vti(path, options, progress),
+        #[cfg(feature = "dicom")]
+        Format::Dicom => dicom::read(path, options, progress),
+        #[cfg(feature = "tiff")]
+        Format::Tiff => tiff::read(path, options, progress),
+        #[cfg(feature = "zarr")]
+        Format::OmeZarr => zarr::read(path, options, progress),
         Format::Raw => Err(Error::file(
             path,
             "a headerless raw file: give its layout with --dims X,Y,Z --type TYPE (and --spacing, --endian, --offset as needed)",
         )),
+        // Reached only in a build without one of the format features.
+        #[allow(unreachable_patterns)]
         other => Err(Error::file(
             path,
-            format!("{} files are not supported yet", other.name()),
+            format!(
+                "{} files are not supported by this build of voxray (its '{}' feature is off)",
+                other.name(),
+                other.name().to_ascii_lowercase()
+            ),
         )),
     }
 }
@@ -115,6 +133,16 @@ pub fn load_with(
 pub fn detect(path: &Path) -> Result<Format> {
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
     if meta.is_dir() {
+        if path.join("zarr.json").is_file()
+            || path.join(".zattrs").is_file()
+            || path.join(".zgroup").is_file()
+            || path.join(".zarray").is_file()
+        {
+            return Ok(Format::OmeZarr);
+        }
+        if let Some(format) = detect_folder(path)? {
+            return Ok(format);
+        }
         return Err(Error::file(
             path,
             "is a folder, and holds no volume voxray recognises (a DICOM series, TIFF slices or OME-Zarr)",
@@ -144,6 +172,12 @@ pub fn detect(path: &Path) -> Result<Format> {
     if vtk::looks_like_vti(magic) {
         return Ok(Format::Vti);
     }
+    if magic.len() >= 132 && &magic[128..132] == b"DICM" {
+        return Ok(Format::Dicom);
+    }
+    if is_tiff_magic(magic) {
+        return Ok(Format::Tiff);
+    }
     if metaimage::looks_like_metaimage(magic) {
         return Ok(Format::MetaImage);
     }
@@ -157,6 +191,12 @@ pub fn detect(path: &Path) -> Result<Format> {
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
+    if matches!(
+        name.as_str(),
+        "zarr.json" | ".zattrs" | ".zgroup" | ".zarray"
+    ) {
+        return Ok(Format::OmeZarr);
+    }
     let base = name.strip_suffix(".gz").unwrap_or(&name);
     if base.ends_with(".nii") || base.ends_with(".hdr") || base.ends_with(".img") {
         return Ok(Format::Nifti);
@@ -168,10 +208,12 @@ pub fn detect(path: &Path) -> Result<Format> {
         "pvm" => Ok(Format::Pvm),
         "vtk" => Ok(Format::VtkLegacy),
         "vti" => Ok(Format::Vti),
+        "dcm" | "dicom" | "ima" => Ok(Format::Dicom),
+        "tif" | "tiff" | "btf" | "tf8" => Ok(Format::Tiff),
         "raw" => Ok(Format::Raw),
         _ => Err(Error::file(
             path,
-            "unknown volume format (voxray reads NRRD .nrrd/.nhdr, NIfTI .nii/.nii.gz/.hdr+.img, MetaImage .mha/.mhd, NumPy .npy, VTK .vtk/.vti, PVM .pvm, and headerless raw with --dims and --type)",
+            "unknown volume format (voxray reads NRRD .nrrd/.nhdr, NIfTI .nii/.nii.gz/.hdr+.img, MetaImage .mha/.mhd, NumPy .npy, VTK .vtk/.vti, PVM .pvm, DICOM series, TIFF stacks, OME-Zarr, and headerless raw with --dims and --type)",
         )),
     }
 }
@@ -186,9 +228,12 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume, progress: Progress) -> Res
         Format::Nrrd => nrrd::write(path, volume, true),
         Format::Nifti => nifti::write(path, volume),
         Format::Npy => npy::write(path, volume),
+        #[cfg(feature = "zarr")]
+        Format::OmeZarr => zarr::write(path, volume, &zarr::WriteOptions::default()),
+        #[allow(unreachable_patterns)]
         other => Err(Error::file(
             path,
-            format!("writing {} is not supported yet", other.name()),
+            format!("this build of voxray does not write {}", other.name()),
         )),
     }
 }
@@ -215,6 +260,40 @@ pub fn output_format(path: &Path) -> Result<Format> {
             "the output's extension names no format voxray writes (.nrrd, .nii.gz, .nii, .npy, .ome.zarr)",
         ));
     })
+}
+
+/// TIFF's byte-order marks and version: classic "II*\0" / "MM\0*", BigTIFF "II+\0" / "MM\0+".
+fn is_tiff_magic(magic: &[u8]) -> bool {
+    magic.starts_with(b"II*\0")
+        || magic.starts_with(b"MM\0*")
+        || magic.starts_with(b"II+\0")
+        || magic.starts_with(b"MM\0+")
+}
+
+/// A folder of DICOM files (a series) or of TIFF files (a stack of slices):
+/// the first file that starts like either decides. Only the first bytes of
+/// each file are read, so a folder of many other files costs little.
+fn detect_folder(path: &Path) -> Result<Option<Format>> {
+    let mut tiff = false;
+    for entry in std::fs::read_dir(path).map_err(|e| Error::io(path, e))? {
+        let Ok(entry) = entry else { continue };
+        let p = entry.path();
+        if !entry.file_type().map(|t| t.is_file()).unwrap_or(false) && !p.is_file() {
+            continue;
+        }
+        let mut magic = Vec::with_capacity(132);
+        if std::fs::File::open(&p)
+            .and_then(|f| f.take(132).read_to_end(&mut magic))
+            .is_err()
+        {
+            continue;
+        }
+        if magic.len() >= 132 && &magic[128..132] == b"DICM" {
+            return Ok(Some(Format::Dicom));
+        }
+        tiff |= is_tiff_magic(&magic);
+    }
+    Ok(tiff.then_some(Format::Tiff))
 }
 
 /// The name a volume gets from its file: the stem without `.nrrd`, `.raw`, ...
