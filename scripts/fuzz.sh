@@ -31,7 +31,7 @@ seed() {
 }
 cd fuzz
 for t in "${targets[@]}"; do (cd .. && seed "$t"); done
-cargo +nightly fuzz build -s none -a -O "${targets[@]}" >/dev/null
+cargo +nightly fuzz build -s none -a -O >/dev/null  # every target at once
 for t in "${targets[@]}"; do
   log=$(mktemp)
   set +e
