@@ -158,3 +158,45 @@ fn the_sides_are_where_the_patient_has_them() {
         "from below, on the image's left: {p_bar} vs {l_bar}"
     );
 }
+
+/// The same marker written by nibabel (NIfTI: sform, and a qform with a
+/// reflection) and pydicom (DICOM series, one written last slice first),
+/// stored flipped, swapped and turned (tests/fixtures/make_orientation.py):
+/// every variant renders the plain one's picture under the same view.
+#[test]
+fn nifti_and_dicom_files_stored_flipped_and_turned_render_the_same_picture() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../voxray-core/tests/fixtures/orientation");
+    let load = |name: &str| voxray_core::formats::load(dir.join(name)).unwrap();
+    let reference = load("plain.nii.gz");
+    assert!(reference.orientation.is_some());
+    let variants = [
+        "flip_i.nii.gz",
+        "flip_jk.nii.gz",
+        "swap_ij.nii.gz",
+        "turn.nii.gz",
+        "all.nii.gz",
+        "dicom_plain",
+        "dicom_flip_i",
+        "dicom_swap_ij",
+        "dicom_flip_jk",
+    ];
+    for side in PatientView::ALL {
+        let want = render(&reference, side, 20.0, Mode::Mip);
+        let lit = want.iter().filter(|p| p[0] > 0.05).count();
+        assert!(lit > 100, "{side:?}: the marker must show ({lit} pixels)");
+        for name in variants {
+            let v = load(name);
+            let got = render(&v, side, 20.0, Mode::Mip);
+            let off = want
+                .iter()
+                .zip(&got)
+                .filter(|(a, b)| (0..4).any(|c| (a[c] - b[c]).abs() > 2.0 / 255.0))
+                .count();
+            assert!(
+                off <= want.len() / 100,
+                "{name} seen from {side:?}: {off} pixels differ from the plain file's picture"
+            );
+        }
+    }
+}
