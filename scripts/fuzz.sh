@@ -24,9 +24,9 @@ seed() {
     fuzz_vtk) cp $fx/a/v_legacy*.vtk "$d"/ ;;
     fuzz_vti) cp $fx/a/v_*.vti "$d"/ ;;
     fuzz_pvm) cp $fx/a/p_*.pvm "$d"/ ;;
-    fuzz_dicom) find $fx/b/dicom -type f -size -64k | head -40 | while read -r f; do cp "$f" "$d/$(echo "$f" | tr / _)"; done ;;
+    fuzz_dicom) find $fx/b/dicom -type f -size -64k | head -40 | while read -r f; do cp "$f" "$d/$(echo "$f" | tr / _)"; done || true ;;
     fuzz_tiff) cp $fx/b/tiff/*.tif "$d"/ ;;
-    fuzz_zarr_meta) find $fx/b/zarr -type f -size -16k | head -60 | while read -r f; do cp "$f" "$d/$(echo "$f" | tr / _)"; done ;;
+    fuzz_zarr_meta) find $fx/b/zarr -type f -size -16k | head -60 | while read -r f; do cp "$f" "$d/$(echo "$f" | tr / _)"; done || true ;;
   esac
 }
 cd fuzz
