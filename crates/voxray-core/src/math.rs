@@ -282,11 +282,17 @@ impl WindowMap {
 }
 
 /// A value mapped through a window to [0, 1], clamped. A window of zero width
-/// is a threshold.
+/// is a threshold. What is not a number (∞/∞: an infinite value in a window
+/// as wide as f32 allows) maps to 0.
 #[inline(always)]
 pub fn window_unit(v: f32, lo: f32, hi: f32) -> f32 {
     if hi > lo {
-        ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
+        let t = (v - lo) / (hi - lo);
+        if t > 0.0 {
+            t.min(1.0)
+        } else {
+            0.0
+        }
     } else if v >= hi {
         1.0
     } else {

@@ -249,7 +249,10 @@ impl RenderSettings {
             )));
         }
         let max_samples = max_samples as u32;
-        let (vmin, vmax) = (volume.value_range.0 as f32, volume.value_range.1 as f32);
+        // In f32, as the renderers sample: a float64 volume's range may lie past
+        // f32's, which would make the default window infinite.
+        let f32_of = |v: f64| v.clamp(f32::MIN as f64, f32::MAX as f64) as f32;
+        let (vmin, vmax) = (f32_of(volume.value_range.0), f32_of(volume.value_range.1));
         let window = match (self.window, self.mode) {
             (Some(w), _) => Some(w),
             (None, Mode::Xray) => None,
@@ -259,6 +262,18 @@ impl RenderSettings {
             .transfer_function
             .clone()
             .unwrap_or_else(|| tf::preset("grey").unwrap());
+        if let Some(x) = tf_used
+            .colors
+            .iter()
+            .map(|c| c.x)
+            .chain(tf_used.opacity.iter().map(|p| p.x))
+            .find(|x| !x.is_finite())
+        {
+            return Err(Error::invalid(format!(
+                "transfer function '{}' has a point at {x}: positions must be numbers",
+                tf_used.name
+            )));
+        }
         let mut table = tf_used.bake();
         if table.iter().flatten().any(|v| !(0.0..=1.0).contains(v)) {
             return Err(Error::invalid(format!(
@@ -276,7 +291,9 @@ impl RenderSettings {
                 };
             }
         }
-        let iso_value = self.iso_value.unwrap_or(0.5 * (vmin + vmax));
+        // Halves first, so that the sum cannot overflow (the same value unless an
+        // end is subnormal).
+        let iso_value = self.iso_value.unwrap_or(0.5 * vmin + 0.5 * vmax);
         let iso_color = self.iso_color.unwrap_or_else(|| {
             let (lo, hi) = window.unwrap_or((vmin, vmax));
             let c = crate::math::table_lookup(
@@ -392,20 +409,23 @@ impl Resolved {
     /// X-ray renderers return the raw line integral in red and the hit in
     /// alpha; this maps them through the window (by default 0 to the image's
     /// largest integral) to the final colours. Shared so every renderer
-    /// finishes the same way.
+    /// finishes the same way. An integral that is not a number (a NaN voxel,
+    /// or +∞ and −∞ voxels, on the ray) shows as 0; the default window spans
+    /// the finite integrals only (an infinite one shows as its end).
     pub fn finish_xray(&self, image: &mut crate::Image) {
         let (lo, hi) = self.window.unwrap_or_else(|| {
             let max = image
                 .pixels
                 .iter()
-                .filter(|p| p[3] > 0.0)
+                .filter(|p| p[3] > 0.0 && p[0].is_finite())
                 .map(|p| p[0])
                 .fold(0.0f32, f32::max);
             (0.0, max)
         });
         for p in image.pixels.iter_mut() {
             *p = if p[3] > 0.0 {
-                self.value_color(crate::math::window_unit(p[0], lo, hi))
+                let v = if p[0].is_nan() { 0.0 } else { p[0] };
+                self.value_color(crate::math::window_unit(v, lo, hi))
             } else {
                 self.background_pixel()
             };

@@ -90,6 +90,8 @@ impl TransferFunction {
         let c = &self.colors;
         match c.len() {
             0 => [t.clamp(0.0, 1.0); 3],
+            // One point (whatever its position, NaN included) is the colour everywhere.
+            1 => c[0].rgb,
             _ if t <= c[0].x => c[0].rgb,
             n if t >= c[n - 1].x => c[n - 1].rgb,
             _ => {
@@ -110,6 +112,7 @@ impl TransferFunction {
         let p = &self.opacity;
         match p.len() {
             0 => t.clamp(0.0, 1.0),
+            1 => p[0].alpha,
             _ if t <= p[0].x => p[0].alpha,
             n if t >= p[n - 1].x => p[n - 1].alpha,
             _ => {
@@ -503,6 +506,21 @@ mod tests {
                 "{name}"
             );
             assert!(t[255][3] > 0.0, "{name} has some opacity");
+        }
+    }
+
+    #[test]
+    fn one_point_at_any_position_is_the_value_everywhere() {
+        // One point at NaN fell through to the two-point case (len − 2) and panicked.
+        for x in [f32::NAN, 0.3, -1.0, f32::INFINITY] {
+            let tf = TransferFunction {
+                name: "one".into(),
+                colors: vec![c(x, 0.1, 0.2, 0.3)],
+                opacity: vec![OpacityPoint::new(x, 0.4)],
+            };
+            for e in tf.bake() {
+                assert_eq!(e, [0.1, 0.2, 0.3, 0.4], "x {x}");
+            }
         }
     }
 
