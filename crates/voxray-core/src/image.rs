@@ -29,8 +29,16 @@ impl Image {
             .flat_map(|p| [p[0], p[1], p[2]].map(to_u8))
             .collect()
     }
+    /// 8-bit RGBA, rounded, clamped: colour and opacity, what golden images hold.
+    pub fn to_rgba8(&self) -> Vec<u8> {
+        self.pixels.iter().flat_map(|p| p.map(to_u8)).collect()
+    }
     pub fn save_png(&self, path: impl AsRef<Path>) -> Result<()> {
         write_png_rgb8(path, self.width, self.height, &self.to_rgb8())
+    }
+    /// A PNG with the alpha channel (the accumulated opacity) kept.
+    pub fn save_png_rgba(&self, path: impl AsRef<Path>) -> Result<()> {
+        write_png_rgba8(path, self.width, self.height, &self.to_rgba8())
     }
     /// float32 H×W×4 in numpy's .npy format (version 1.0).
     pub fn save_npy(&self, path: impl AsRef<Path>) -> Result<()> {
@@ -105,9 +113,16 @@ fn write_png(
     Ok(())
 }
 
-/// Reads a PNG as 8-bit RGB (alpha dropped): (width, height, bytes).
-pub fn read_png_rgb8(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<u8>)> {
-    let path = path.as_ref();
+/// A decoded 8-bit PNG: size, samples per pixel (1 grey, 2 grey + alpha,
+/// 3 RGB, 4 RGBA) and the samples, row by row.
+struct DecodedPng {
+    width: u32,
+    height: u32,
+    channels: usize,
+    samples: Vec<u8>,
+}
+
+fn read_png(path: &Path) -> Result<DecodedPng> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut dec = png::Decoder::new(std::io::BufReader::new(file));
     dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
@@ -120,47 +135,113 @@ pub fn read_png_rgb8(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<u8>)> {
         .map_err(|e| Error::file(path, e.to_string()))?;
     buf.truncate(info.buffer_size());
     let channels = info.color_type.samples();
-    let rgb = match channels {
-        3 => buf,
-        4 => buf.chunks(4).flat_map(|c| [c[0], c[1], c[2]]).collect(),
-        1 => buf.iter().flat_map(|&g| [g, g, g]).collect(),
-        2 => buf.chunks(2).flat_map(|c| [c[0], c[0], c[0]]).collect(),
-        _ => return Err(Error::file(path, "unexpected PNG layout")),
-    };
-    Ok((info.width, info.height, rgb))
+    if !(1..=4).contains(&channels) {
+        return Err(Error::file(path, "unexpected PNG layout"));
+    }
+    Ok(DecodedPng {
+        width: info.width,
+        height: info.height,
+        channels,
+        samples: buf,
+    })
 }
 
-/// The two-part image tolerance: a channel differs when it is more than
-/// `channel_delta` (of 255) off; at most `max_share` of the pixels may have
-/// such a channel.
+/// Reads a PNG as 8-bit RGB (alpha dropped): (width, height, bytes).
+pub fn read_png_rgb8(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<u8>)> {
+    let png = read_png(path.as_ref())?;
+    let rgb = match png.channels {
+        3 => png.samples,
+        4 => png
+            .samples
+            .chunks(4)
+            .flat_map(|c| [c[0], c[1], c[2]])
+            .collect(),
+        1 => png.samples.iter().flat_map(|&g| [g, g, g]).collect(),
+        _ => png
+            .samples
+            .chunks(2)
+            .flat_map(|c| [c[0], c[0], c[0]])
+            .collect(),
+    };
+    Ok((png.width, png.height, rgb))
+}
+
+/// Reads a PNG as 8-bit RGBA (opaque where the file has no alpha): (width,
+/// height, bytes).
+pub fn read_png_rgba8(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<u8>)> {
+    let png = read_png(path.as_ref())?;
+    Ok((png.width, png.height, rgba_of(png.channels, png.samples)))
+}
+
+fn rgba_of(channels: usize, samples: Vec<u8>) -> Vec<u8> {
+    match channels {
+        4 => samples,
+        3 => samples
+            .chunks(3)
+            .flat_map(|c| [c[0], c[1], c[2], 255])
+            .collect(),
+        1 => samples.iter().flat_map(|&g| [g, g, g, 255]).collect(),
+        _ => samples
+            .chunks(2)
+            .flat_map(|c| [c[0], c[0], c[0], c[1]])
+            .collect(),
+    }
+}
+
+/// The image tolerance, in three parts: a channel *differs* when it is more
+/// than `channel_delta` (of 255) off; at most `max_share` of the pixels may
+/// have a channel that differs; and no channel of any pixel may be more than
+/// `max_delta` off. The share bounds a drift spread over the picture, the cap
+/// a few pixels gone badly wrong (without it, `max_share` of the pixels could
+/// differ by any amount).
 #[derive(Clone, Copy, Debug)]
 pub struct Tolerance {
     pub channel_delta: u8,
     pub max_share: f64,
+    pub max_delta: u8,
+}
+
+impl Tolerance {
+    /// The same bytes.
+    pub const EXACT: Tolerance = Tolerance {
+        channel_delta: 0,
+        max_share: 0.0,
+        max_delta: 0,
+    };
 }
 
 #[derive(Clone, Copy, Debug)]
 pub struct Comparison {
+    /// The largest difference of any channel of any pixel, of 255.
     pub max_delta: u8,
+    /// Mean absolute difference per channel, of 255.
     pub mean_abs: f64,
     /// Share of pixels with a channel past the tolerance's delta.
     pub share_over: f64,
 }
 
-pub fn compare_rgb8(a: &[u8], b: &[u8], channel_delta: u8) -> Comparison {
+impl Comparison {
+    /// Whether this comparison is within `tol`.
+    pub fn within(&self, tol: Tolerance) -> bool {
+        self.share_over <= tol.max_share && self.max_delta <= tol.max_delta
+    }
+}
+
+/// Compares two 8-bit images of `channels` samples per pixel, sample by sample.
+pub fn compare_u8(a: &[u8], b: &[u8], channels: usize, channel_delta: u8) -> Comparison {
     assert_eq!(a.len(), b.len());
     let (mut max_delta, mut sum, mut over) = (0u8, 0u64, 0usize);
-    for (pa, pb) in a.chunks(3).zip(b.chunks(3)) {
+    for (pa, pb) in a.chunks(channels).zip(b.chunks(channels)) {
         let mut px_over = false;
-        for k in 0..3 {
-            let d = pa[k].abs_diff(pb[k]);
+        for (x, y) in pa.iter().zip(pb) {
+            let d = x.abs_diff(*y);
             max_delta = max_delta.max(d);
             sum += d as u64;
             px_over |= d > channel_delta;
         }
         over += px_over as usize;
     }
-    let n = (a.len() / 3).max(1);
+    let n = (a.len() / channels).max(1);
     Comparison {
         max_delta,
         mean_abs: sum as f64 / a.len().max(1) as f64,
@@ -168,37 +249,57 @@ pub fn compare_rgb8(a: &[u8], b: &[u8], channel_delta: u8) -> Comparison {
     }
 }
 
-/// A difference image for people: black where equal, brighter where the
-/// channels differ more (×8), red where past the tolerance.
-pub fn diff_image_rgb8(a: &[u8], b: &[u8], channel_delta: u8) -> Vec<u8> {
-    a.chunks(3)
-        .zip(b.chunks(3))
+pub fn compare_rgb8(a: &[u8], b: &[u8], channel_delta: u8) -> Comparison {
+    compare_u8(a, b, 3, channel_delta)
+}
+
+pub fn compare_rgba8(a: &[u8], b: &[u8], channel_delta: u8) -> Comparison {
+    compare_u8(a, b, 4, channel_delta)
+}
+
+/// A difference image for people, opaque RGBA, by each pixel's largest
+/// channel difference d (alpha included): black where equal, grey (brighter
+/// with d) where d is within `tol.channel_delta`, yellow where past it but
+/// within `tol.max_delta` (a pixel the share counts), red past `tol.max_delta`.
+pub fn diff_image_u8(a: &[u8], b: &[u8], channels: usize, tol: Tolerance) -> Vec<u8> {
+    a.chunks(channels)
+        .zip(b.chunks(channels))
         .flat_map(|(pa, pb)| {
-            let d = (0..3).map(|k| pa[k].abs_diff(pb[k])).max().unwrap();
-            if d > channel_delta {
-                [255, 0, 0]
+            let d = pa
+                .iter()
+                .zip(pb)
+                .map(|(x, y)| x.abs_diff(*y))
+                .max()
+                .unwrap();
+            let g = (64 + d as u32 * 8).min(255) as u8;
+            if d == 0 {
+                [0, 0, 0, 255]
+            } else if d <= tol.channel_delta {
+                [g, g, g, 255]
+            } else if d <= tol.max_delta {
+                [g, g, 0, 255]
             } else {
-                let g = (d as u32 * 8).min(255) as u8;
-                [g, g, g]
+                [255, 0, 0, 255]
             }
         })
         .collect()
 }
 
-/// Compares `image` with the golden PNG at `golden`. When they differ past
-/// `tol`, writes `<name>.rendered.png`, `<name>.expected.png` and
-/// `<name>.diff.png` into `failures_dir` and returns an error saying where.
-/// With `VOXRAY_BLESS=1` in the environment, (re)writes the golden instead.
+/// Compares `image`'s RGBA bytes with the golden PNG at `golden` (which must
+/// be RGBA). When they differ past `tol`, writes `<name>.rendered.png`,
+/// `<name>.expected.png` and `<name>.diff.png` (RGBA) into `failures_dir` and
+/// returns an error saying how far off and where the images are. With
+/// `VOXRAY_BLESS=1` in the environment, (re)writes the golden instead.
 pub fn check_golden(
     image: &Image,
     golden: &Path,
     failures_dir: &Path,
     tol: Tolerance,
 ) -> std::result::Result<Comparison, String> {
-    let rgb = image.to_rgb8();
+    let rgba = image.to_rgba8();
     if std::env::var("VOXRAY_BLESS").as_deref() == Ok("1") {
         std::fs::create_dir_all(golden.parent().unwrap()).map_err(|e| e.to_string())?;
-        image.save_png(golden).map_err(|e| e.to_string())?;
+        image.save_png_rgba(golden).map_err(|e| e.to_string())?;
         return Ok(Comparison {
             max_delta: 0,
             mean_abs: 0.0,
@@ -210,28 +311,18 @@ pub fn check_golden(
         .and_then(|s| s.to_str())
         .unwrap_or("image")
         .to_string();
+    let (w, h) = (image.width, image.height);
     let write_failure = |expected: Option<&[u8]>| -> String {
         let _ = std::fs::create_dir_all(failures_dir);
-        let r = failures_dir.join(format!("{name}.rendered.png"));
-        let _ = write_png_rgb8(&r, image.width, image.height, &rgb);
+        let _ = image.save_png_rgba(failures_dir.join(format!("{name}.rendered.png")));
         if let Some(e) = expected {
-            let _ = write_png_rgb8(
-                failures_dir.join(format!("{name}.expected.png")),
-                image.width,
-                image.height,
-                e,
-            );
-            let d = diff_image_rgb8(&rgb, e, tol.channel_delta);
-            let _ = write_png_rgb8(
-                failures_dir.join(format!("{name}.diff.png")),
-                image.width,
-                image.height,
-                &d,
-            );
+            let _ = write_png_rgba8(failures_dir.join(format!("{name}.expected.png")), w, h, e);
+            let d = diff_image_u8(&rgba, e, 4, tol);
+            let _ = write_png_rgba8(failures_dir.join(format!("{name}.diff.png")), w, h, &d);
         }
         format!("images written to {}", failures_dir.display())
     };
-    let (w, h, expected) = match read_png_rgb8(golden) {
+    let png = match read_png(golden) {
         Ok(x) => x,
         Err(e) => {
             return Err(format!(
@@ -240,26 +331,84 @@ pub fn check_golden(
             ))
         }
     };
-    if (w, h) != (image.width, image.height) {
+    if png.channels != 4 {
         return Err(format!(
-            "golden {} is {w}×{h}, rendered {}×{}; {}",
+            "golden {} has no alpha channel (goldens are RGBA; re-bless with VOXRAY_BLESS=1); {}",
             golden.display(),
-            image.width,
-            image.height,
             write_failure(None)
         ));
     }
-    let cmp = compare_rgb8(&rgb, &expected, tol.channel_delta);
-    if cmp.share_over > tol.max_share {
+    if (png.width, png.height) != (w, h) {
         return Err(format!(
-            "{}: {:.3}% of pixels differ by more than {}/255 (allowed {:.3}%), max delta {}; {}",
+            "golden {} is {}×{}, rendered {w}×{h}; {}",
             golden.display(),
+            png.width,
+            png.height,
+            write_failure(None)
+        ));
+    }
+    let expected = png.samples;
+    let cmp = compare_rgba8(&rgba, &expected, tol.channel_delta);
+    if !cmp.within(tol) {
+        return Err(format!(
+            "{}: largest channel difference {}/255 (allowed {}), {:.3}% of pixels differ by more than {}/255 (allowed {:.3}%), mean {:.4}/255; {}",
+            golden.display(),
+            cmp.max_delta,
+            tol.max_delta,
             cmp.share_over * 100.0,
             tol.channel_delta,
             tol.max_share * 100.0,
-            cmp.max_delta,
+            cmp.mean_abs,
             write_failure(Some(&expected))
         ));
     }
     Ok(cmp)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rgba_round_trip_keeps_alpha() {
+        let mut img = Image::new(3, 2);
+        img.pixels[0] = [1.0, 0.5, 0.0, 0.25];
+        img.pixels[5] = [0.2, 0.4, 0.6, 1.0];
+        let p = std::env::temp_dir().join(format!("voxray-image-rgba-{}.png", std::process::id()));
+        img.save_png_rgba(&p).unwrap();
+        let (w, h, rgba) = read_png_rgba8(&p).unwrap();
+        let (_, _, rgb) = read_png_rgb8(&p).unwrap();
+        let _ = std::fs::remove_file(&p);
+        assert_eq!((w, h), (3, 2));
+        assert_eq!(rgba, img.to_rgba8());
+        assert_eq!(&rgba[..4], &[255, 128, 0, 64]);
+        assert_eq!(rgb, img.to_rgb8());
+    }
+
+    #[test]
+    fn the_tolerance_has_a_share_and_a_cap() {
+        let tol = Tolerance {
+            channel_delta: 0,
+            max_share: 0.25,
+            max_delta: 1,
+        };
+        let a = [
+            10u8, 10, 10, 255, 10, 10, 10, 255, 10, 10, 10, 255, 10, 10, 10, 255,
+        ];
+        let mut b = a;
+        b[0] = 11; // one pixel of four, by 1: within
+        let c = compare_rgba8(&a, &b, tol.channel_delta);
+        assert!(c.within(tol), "{c:?}");
+        b[4] = 11; // two of four: past the share
+        assert!(!compare_rgba8(&a, &b, 0).within(tol));
+        let mut b = a;
+        b[7] = 253; // one alpha by 2: past the cap
+        let c = compare_rgba8(&a, &b, 0);
+        assert_eq!(c.max_delta, 2);
+        assert!(!c.within(tol));
+        assert!(compare_rgba8(&a, &a, 0).within(Tolerance::EXACT));
+        let d = diff_image_u8(&a, &b, 4, tol);
+        assert_eq!(&d[..4], &[0, 0, 0, 255], "equal: black");
+        assert_eq!(&d[4..8], &[255, 0, 0, 255], "past the cap: red");
+    }
 }
