@@ -1,128 +1,25 @@
 //! End-to-end tests of the `voxray` binary: info, render (PNG and .npy, every
 //! mode), error exits, tf list/show/export, bench.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::path::Path;
+use std::process::Stdio;
+use voxray_testkit::images::png_size;
+use voxray_testkit::{text, Bin, TempDir};
 
 // ---------------------------------------------------------------- helpers
 
-/// A fresh folder under the system temp dir, removed when dropped.
-struct TempDir(PathBuf);
+const VOXRAY: Bin = Bin::new(env!("CARGO_BIN_EXE_voxray"));
 
-impl TempDir {
-    fn new(test: &str) -> TempDir {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos())
-            .unwrap_or(0);
-        let dir = std::env::temp_dir().join(format!(
-            "voxray-cli-{test}-{}-{nanos}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-    fn write(&self, name: &str, bytes: &[u8]) -> PathBuf {
-        let p = self.path(name);
-        std::fs::write(&p, bytes).unwrap();
-        p
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn voxray(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_voxray"))
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .expect("cannot run the voxray binary")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-/// Runs voxray, which must succeed; returns stdout.
 fn ok(args: &[&str]) -> String {
-    let out = voxray(args);
-    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
-    assert!(
-        out.status.success(),
-        "voxray {args:?} failed ({}):\nstdout: {stdout}\nstderr: {stderr}",
-        out.status
-    );
-    assert!(
-        !stderr.contains("panicked"),
-        "voxray {args:?} panicked: {stderr}"
-    );
-    stdout
+    VOXRAY.ok(args)
 }
 
-/// Runs voxray, which must fail with a message on stderr that says "error"
-/// and contains each of `needles`, and no panic. Returns stderr.
 fn fails(args: &[&str], needles: &[&str]) -> String {
-    let out = voxray(args);
-    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
-    assert!(
-        !out.status.success(),
-        "voxray {args:?} should fail:\nstdout: {stdout}\nstderr: {stderr}"
-    );
-    assert!(
-        !stderr.contains("panicked") && !stdout.contains("panicked"),
-        "voxray {args:?} panicked: {stderr}"
-    );
-    assert_ne!(
-        out.status.code(),
-        Some(101),
-        "voxray {args:?} exited as from a panic: {stderr}"
-    );
-    assert!(
-        out.status.code().is_some(),
-        "voxray {args:?} was killed by a signal: {stderr}"
-    );
-    assert!(
-        stderr.to_lowercase().contains("error"),
-        "voxray {args:?}: stderr should say error: {stderr}"
-    );
-    for n in needles {
-        assert!(
-            stderr.contains(n),
-            "voxray {args:?}: stderr should contain '{n}': {stderr}"
-        );
-    }
-    stderr
+    VOXRAY.fails(args, needles)
 }
 
 fn s(p: &Path) -> &str {
     p.to_str().expect("temp paths are UTF-8")
-}
-
-/// Width and height from a PNG's IHDR chunk (the first 24 bytes).
-fn png_size(path: &Path) -> (u32, u32) {
-    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert!(b.len() >= 24, "{}: too short for a PNG", path.display());
-    assert_eq!(
-        &b[..8],
-        b"\x89PNG\r\n\x1a\n",
-        "{}: not a PNG signature",
-        path.display()
-    );
-    assert_eq!(&b[8..12], &13u32.to_be_bytes(), "IHDR length");
-    assert_eq!(&b[12..16], b"IHDR", "first chunk must be IHDR");
-    let w = u32::from_be_bytes(b[16..20].try_into().unwrap());
-    let h = u32::from_be_bytes(b[20..24].try_into().unwrap());
-    (w, h)
 }
 
 fn json_of(line: &str) -> serde_json::Value {
@@ -495,9 +392,8 @@ fn error_usage() {
 /// A closed stdout (`voxray info x.nrrd | head -1`) ends the output quietly.
 #[test]
 fn closed_stdout_is_not_a_panic() {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_voxray"))
-        .args(["info", "--sample"])
-        .stdin(Stdio::null())
+    let mut child = VOXRAY
+        .command(&["info", "--sample"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -622,10 +518,10 @@ fn bench_small() {
 #[test]
 fn no_gpu_adapter() {
     let dir = TempDir::new("nogpu");
-    let out_png = dir.0.join("x.png");
+    let out_png = dir.path("x.png");
     let run = |backend: &str| {
-        Command::new(env!("CARGO_BIN_EXE_voxray"))
-            .args([
+        VOXRAY
+            .command(&[
                 "render",
                 "--sample",
                 "--size",
@@ -656,7 +552,7 @@ fn no_gpu_adapter() {
 #[test]
 fn gpu_backend_renders_like_the_cpu() {
     let dir = TempDir::new("gpu-png");
-    let (a, b) = (dir.0.join("cpu.png"), dir.0.join("gpu.png"));
+    let (a, b) = (dir.path("cpu.png"), dir.path("gpu.png"));
     ok(&[
         "render",
         "--sample",
@@ -670,7 +566,7 @@ fn gpu_backend_renders_like_the_cpu() {
         "--backend",
         "cpu",
     ]);
-    let out = voxray(&[
+    let out = VOXRAY.run(&[
         "render",
         "--sample",
         "--size",
@@ -685,11 +581,7 @@ fn gpu_backend_renders_like_the_cpu() {
     ]);
     if !out.status.success() {
         let err = text(&out.stderr);
-        assert!(
-            std::env::var("VOXRAY_REQUIRE_GPU").as_deref() != Ok("1"),
-            "{err}"
-        );
-        eprintln!("skipping: {err}");
+        voxray_testkit::skip::missing(voxray_testkit::skip::REQUIRE_GPU, err);
         return;
     }
     let (wa, ha, pa) = voxray_core::image::read_png_rgb8(&a).unwrap();

@@ -1,37 +1,17 @@
 //! End-to-end tests of `voxray study` and `voxray gallery`.
 
-use std::path::PathBuf;
-use std::process::{Command, Output, Stdio};
+use voxray_testkit::{Bin, TempDir};
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("voxray-cli-study-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn voxray(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_voxray"))
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .expect("cannot run the voxray binary")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
+const VOXRAY: Bin = Bin::new(env!("CARGO_BIN_EXE_voxray"));
 
 #[test]
 fn study_quick_on_the_sample_writes_the_report() {
-    let out = temp_dir("quick");
-    let o = out.to_str().unwrap();
-    let r = voxray(&[
+    let dir = TempDir::new("cli-study-quick");
+    let (out, o) = (dir.root(), dir.str());
+    let stdout = VOXRAY.ok(&[
         "study", "--sample", "--quick", "--native", "64", "--frames", "1", "--no-gpu", "-q",
         "--out", o,
     ]);
-    assert!(r.status.success(), "stderr: {}", text(&r.stderr));
-    let stdout = text(&r.stdout);
     assert!(stdout.contains("report.html"), "{stdout}");
     assert!(stdout.contains("knee"), "{stdout}");
     for f in [
@@ -59,58 +39,48 @@ fn study_quick_on_the_sample_writes_the_report() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     assert_eq!(json["transfer_function"], "lobster-shell");
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
 fn study_errors_name_the_problem() {
-    let out = temp_dir("errors");
-    let o = out.to_str().unwrap();
-    let r = voxray(&["study", "/nonexistent/vol.nrrd", "--out", o, "-q"]);
-    assert!(!r.status.success());
-    let e = text(&r.stderr);
-    assert!(
-        e.contains("/nonexistent/vol.nrrd") && e.contains("no such file"),
-        "{e}"
+    let dir = TempDir::new("cli-study-errors");
+    let (out, o) = (dir.root(), dir.str());
+    VOXRAY.fails(
+        &["study", "/nonexistent/vol.nrrd", "--out", o, "-q"],
+        &["/nonexistent/vol.nrrd", "no such file"],
     );
-    assert!(!e.contains("panicked"), "{e}");
-
-    let r = voxray(&["study", "--sample", "--out", o, "--steps", "0.5,x", "-q"]);
-    assert!(!r.status.success());
-    assert!(text(&r.stderr).contains("--steps"), "{}", text(&r.stderr));
+    VOXRAY.fails(
+        &["study", "--sample", "--out", o, "--steps", "0.5,x", "-q"],
+        &["--steps"],
+    );
 
     let file = out.join("a-file");
     std::fs::write(&file, b"x").unwrap();
-    let r = voxray(&["study", "--sample", "--out", file.to_str().unwrap(), "-q"]);
-    assert!(!r.status.success());
-    assert!(text(&r.stderr).contains("a-file"), "{}", text(&r.stderr));
-
-    let r = voxray(&[
-        "study",
-        "--sample",
-        "--out",
-        o,
-        "--native",
-        "64",
-        "--detail",
-        "60,60,10,10",
-        "-q",
-    ]);
-    assert!(!r.status.success());
-    assert!(
-        text(&r.stderr).contains("does not fit"),
-        "{}",
-        text(&r.stderr)
+    VOXRAY.fails(
+        &["study", "--sample", "--out", file.to_str().unwrap(), "-q"],
+        &["a-file"],
     );
-    let _ = std::fs::remove_dir_all(&out);
+    VOXRAY.fails(
+        &[
+            "study",
+            "--sample",
+            "--out",
+            o,
+            "--native",
+            "64",
+            "--detail",
+            "60,60,10,10",
+            "-q",
+        ],
+        &["does not fit"],
+    );
 }
 
 #[test]
 fn gallery_of_the_sample() {
-    let out = temp_dir("gallery");
-    let o = out.to_str().unwrap();
-    let r = voxray(&["gallery", "--sample", "--size", "48", "-q", "--out", o]);
-    assert!(r.status.success(), "stderr: {}", text(&r.stderr));
+    let dir = TempDir::new("cli-gallery");
+    let (out, o) = (dir.root(), dir.str());
+    VOXRAY.ok(&["gallery", "--sample", "--size", "48", "-q", "--out", o]);
     let html = std::fs::read_to_string(out.join("index.html")).unwrap();
     for label in ["shell", "mip", "iso", "bone"] {
         let f = format!("images/lobster-{label}.png");
@@ -137,8 +107,7 @@ fn gallery_of_the_sample() {
         })
         .collect();
     let args: Vec<&str> = args.iter().map(|s| s.as_str()).chain(["-q"]).collect();
-    let r = voxray(&args);
-    assert!(r.status.success(), "{cmd}: {}", text(&r.stderr));
+    VOXRAY.ok(&args);
     let (_, _, a) = voxray_core::image::read_png_rgb8(out.join("again.png")).unwrap();
     let (_, _, b) =
         voxray_core::image::read_png_rgb8(out.join("images/lobster-shell.png")).unwrap();
@@ -147,16 +116,16 @@ fn gallery_of_the_sample() {
 
     let bad = out.join("bad.json");
     std::fs::write(&bad, b"{\"volumes\": 3}").unwrap();
-    let r = voxray(&[
-        "gallery",
-        "--sample",
-        "--presets",
-        bad.to_str().unwrap(),
-        "--out",
-        o,
-        "-q",
-    ]);
-    assert!(!r.status.success());
-    assert!(text(&r.stderr).contains("bad.json"), "{}", text(&r.stderr));
-    let _ = std::fs::remove_dir_all(&out);
+    VOXRAY.fails(
+        &[
+            "gallery",
+            "--sample",
+            "--presets",
+            bad.to_str().unwrap(),
+            "--out",
+            o,
+            "-q",
+        ],
+        &["bad.json"],
+    );
 }

@@ -3,33 +3,15 @@
 //! with the UI, and exits. Skips with a reason where `xvfb-run` is missing,
 //! unless VOXRAY_REQUIRE_XVFB=1 (set by .ci/run).
 
-use std::path::PathBuf;
 use std::process::Command;
+use voxray_testkit::{skip, TempDir};
 
 fn xvfb() -> bool {
-    let found = Command::new("sh")
-        .args(["-c", "command -v xvfb-run"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !found {
-        assert!(
-            std::env::var("VOXRAY_REQUIRE_XVFB").as_deref() != Ok("1"),
-            "VOXRAY_REQUIRE_XVFB=1 but xvfb-run is not installed"
-        );
-        eprintln!("skipping: xvfb-run is not installed (Debian package xvfb)");
-    }
-    found
+    skip::program("xvfb-run", skip::REQUIRE_XVFB, "Debian package xvfb")
 }
 
-fn out_dir(test: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("voxray-view-{test}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn view(args: &[&str]) -> std::process::Output {
-    let xdg = std::env::temp_dir().join(format!("voxray-xdg-{}", std::process::id()));
-    std::fs::create_dir_all(&xdg).unwrap();
+/// `voxray view ARGS` in a virtual X server; `xdg` serves as XDG_RUNTIME_DIR.
+fn view(xdg: &TempDir, args: &[&str]) -> std::process::Output {
     Command::new("xvfb-run")
         .args([
             "-a",
@@ -39,7 +21,7 @@ fn view(args: &[&str]) -> std::process::Output {
             "view",
         ])
         .args(args)
-        .env("XDG_RUNTIME_DIR", &xdg)
+        .env("XDG_RUNTIME_DIR", xdg.root())
         .output()
         .expect("xvfb-run runs")
 }
@@ -49,20 +31,23 @@ fn screenshot_of_the_window_with_the_editor() {
     if !xvfb() {
         return;
     }
-    let dir = out_dir("shot");
-    let shot = dir.join("viewer.png");
-    let out = view(&[
-        "--sample",
-        "--screenshot",
-        shot.to_str().unwrap(),
-        "--size",
-        "400x300",
-        "--tf-editor",
-        "--tf",
-        "ct-bone",
-        "--window",
-        "40:255",
-    ]);
+    let dir = TempDir::new("view-shot");
+    let shot = dir.path("viewer.png");
+    let out = view(
+        &dir,
+        &[
+            "--sample",
+            "--screenshot",
+            shot.to_str().unwrap(),
+            "--size",
+            "400x300",
+            "--tf-editor",
+            "--tf",
+            "ct-bone",
+            "--window",
+            "40:255",
+        ],
+    );
     assert!(
         out.status.success(),
         "view --screenshot failed: {}",
@@ -86,7 +71,6 @@ fn screenshot_of_the_window_with_the_editor() {
         .filter(|&(x, y)| px(x, y).iter().all(|&c| c > 150))
         .count();
     assert!(menu_text > 50, "the menu bar is drawn: {menu_text}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -94,21 +78,21 @@ fn screenshot_of_a_bad_file_fails_with_its_name() {
     if !xvfb() {
         return;
     }
-    let dir = out_dir("bad");
-    let bad = dir.join("truncated.nrrd");
-    std::fs::write(
-        &bad,
+    let dir = TempDir::new("view-bad");
+    let bad = dir.write(
+        "truncated.nrrd",
         b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 64 64 64\nencoding: raw\n\nabc",
-    )
-    .unwrap();
-    let out = view(&[
-        bad.to_str().unwrap(),
-        "--screenshot",
-        dir.join("x.png").to_str().unwrap(),
-    ]);
+    );
+    let out = view(
+        &dir,
+        &[
+            bad.to_str().unwrap(),
+            "--screenshot",
+            dir.path("x.png").to_str().unwrap(),
+        ],
+    );
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("truncated.nrrd"), "{err}");
-    assert!(!dir.join("x.png").exists());
-    let _ = std::fs::remove_dir_all(&dir);
+    assert!(!dir.path("x.png").exists());
 }

@@ -4,50 +4,13 @@
 
 use sha2::{Digest, Sha256};
 use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::path::Path;
 use std::time::{Duration, Instant};
 use voxray_core::formats::{self, nrrd, raw, RawSpec};
 use voxray_core::{ScalarType, Volume, VoxelData};
+use voxray_testkit::TempDir;
 
 // ---------------------------------------------------------------- helpers
-
-/// A fresh folder under the system temp dir, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(test: &str) -> TempDir {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos())
-            .unwrap_or(0);
-        let dir = std::env::temp_dir().join(format!(
-            "voxray-readers-{test}-{}-{nanos}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-    fn write(&self, name: &str, bytes: &[u8]) -> PathBuf {
-        let p = self.path(name);
-        if let Some(parent) = p.parent() {
-            std::fs::create_dir_all(parent).unwrap();
-        }
-        std::fs::write(&p, bytes).unwrap();
-        p
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// An attached NRRD: the magic, the given header lines, an empty line, the data.
 fn nrrd_file(fields: &str, data: &[u8]) -> Vec<u8> {
@@ -207,8 +170,7 @@ fn nrrd_type_of_dtype(dtype: &str) -> Option<&'static str> {
 
 #[test]
 fn every_shared_volume_matches_its_checksum() {
-    let Some(shared) = voxray_core::shared_data_dir() else {
-        println!("skipping: shared data not found (set VOXRAY_SHARED_DATA)");
+    let Some(shared) = voxray_testkit::skip::shared_data() else {
         return;
     };
     let mut names: Vec<String> = std::fs::read_dir(shared.join("volumes"))

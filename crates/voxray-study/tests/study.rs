@@ -1,29 +1,14 @@
 //! The study end to end on a small volume with detail (Marschner–Lobb),
 //! quick grid: metrics, series, report and files; and the gallery presets.
 
-use std::path::PathBuf;
 use voxray_core::{RenderSettings, View};
 use voxray_study::{gallery, metrics, report, Backend, Config, Sweep};
+use voxray_testkit::TempDir;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("voxray-study-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// The GPU context where there is one (required when VOXRAY_REQUIRE_GPU=1).
+/// The GPU context where there is one (required when VOXRAY_REQUIRE_GPU=1);
+/// without one, the CPU series only.
 fn gpu() -> Option<voxray_gpu::GpuContext> {
-    match voxray_gpu::GpuContext::new() {
-        Ok(c) => Some(c),
-        Err(e) if std::env::var("VOXRAY_REQUIRE_GPU").as_deref() == Ok("1") => {
-            panic!("VOXRAY_REQUIRE_GPU=1 but no GPU adapter: {e}")
-        }
-        Err(e) => {
-            eprintln!("no GPU adapter ({e}): CPU series only");
-            None
-        }
-    }
+    voxray_testkit::skip::gpu(voxray_gpu::GpuContext::new)
 }
 
 fn quick_config() -> Config {
@@ -44,11 +29,12 @@ fn quick_config() -> Config {
 #[test]
 fn quick_study_on_a_small_volume() {
     let volume = voxray_core::synth::marschner_lobb(40).unwrap();
-    let out = temp_dir("quick");
+    let dir = TempDir::new("study-quick");
+    let out = dir.root();
     let config = quick_config();
     let ctx = gpu();
-    let study = voxray_study::run(&volume, &config, ctx.as_ref(), &out, &|_, _, _| {}).unwrap();
-    let narrative = report::write(&study, &out, None).unwrap();
+    let study = voxray_study::run(&volume, &config, ctx.as_ref(), out, &|_, _, _| {}).unwrap();
+    let narrative = report::write(&study, out, None).unwrap();
 
     // The reference against itself: PSNR +∞ (capped in files), SSIM 1.
     let (w, h, r) = voxray_core::image::read_png_rgb8(out.join(&study.reference.image)).unwrap();
@@ -165,16 +151,15 @@ fn quick_study_on_a_small_volume() {
     );
 
     // Same inputs, same image bytes.
-    let again = temp_dir("quick-again");
-    let study2 = voxray_study::run(&volume, &config, ctx.as_ref(), &again, &|_, _, _| {}).unwrap();
+    let again_dir = TempDir::new("study-quick-again");
+    let again = again_dir.root();
+    let study2 = voxray_study::run(&volume, &config, ctx.as_ref(), again, &|_, _, _| {}).unwrap();
     for (a, b) in study.measurements.iter().zip(&study2.measurements) {
         assert_eq!(a.id, b.id);
         let x = std::fs::read(out.join(&a.files.diff)).unwrap();
         let y = std::fs::read(again.join(&b.files.diff)).unwrap();
         assert!(x == y, "{} differs between runs", a.id);
     }
-    let _ = std::fs::remove_dir_all(&out);
-    let _ = std::fs::remove_dir_all(&again);
 }
 
 #[test]
@@ -229,26 +214,23 @@ fn stored_presets_parse_and_cover_the_five() {
 
 #[test]
 fn gallery_renders_the_sample_and_the_shared_volumes() {
-    let out = temp_dir("gallery");
+    let dir = TempDir::new("study-gallery");
+    let out = dir.root();
     let presets = gallery::presets();
     let lobster = voxray_core::sample::lobster();
-    let mut shots = gallery::render_volume(&lobster, "--sample", &presets, &out, 32).unwrap();
+    let mut shots = gallery::render_volume(&lobster, "--sample", &presets, out, 32).unwrap();
     // A volume without a preset gets automatic renders.
     let ml = voxray_core::synth::marschner_lobb(24).unwrap();
-    shots.extend(gallery::render_volume(&ml, "ml.nrrd", &presets, &out, 32).unwrap());
+    shots.extend(gallery::render_volume(&ml, "ml.nrrd", &presets, out, 32).unwrap());
     assert!(shots.iter().any(|s| !s.preset));
-    match voxray_core::shared_data_dir() {
-        None => eprintln!("skipping the shared volumes: ../shared/data not found"),
-        Some(dir) => {
-            for name in ["bonsai", "foot", "engine", "headsq"] {
-                let path = dir.join("volumes").join(format!("{name}.nrrd"));
-                let v = voxray_core::formats::load(&path).unwrap();
-                shots.extend(
-                    gallery::render_volume(&v, &format!("{name}.nrrd"), &presets, &out, 32)
-                        .unwrap(),
-                );
-            }
-        }
+    for name in ["bonsai", "foot", "engine", "headsq"] {
+        let Some(path) = voxray_testkit::skip::shared_volume(name) else {
+            break;
+        };
+        let v = voxray_core::formats::load(&path).unwrap();
+        shots.extend(
+            gallery::render_volume(&v, &format!("{name}.nrrd"), &presets, out, 32).unwrap(),
+        );
     }
     let html = gallery::sheet(&shots, &Default::default());
     for s in &shots {
@@ -259,5 +241,4 @@ fn gallery_renders_the_sample_and_the_shared_volumes() {
             voxray_core::TransferFunction::load_paraview(out.join(t), None).unwrap();
         }
     }
-    let _ = std::fs::remove_dir_all(&out);
 }

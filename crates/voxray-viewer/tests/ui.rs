@@ -10,21 +10,13 @@ use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions};
 use std::sync::OnceLock;
 use voxray_core::{Interpolation, Mode, RenderSettings, View};
+use voxray_testkit::images::mean_abs_u8 as mean_difference;
+use voxray_testkit::TempDir;
 use voxray_viewer::{Options, RendererKind, ViewerApp, MODES};
 
 fn gpu_available() -> bool {
     static OK: OnceLock<bool> = OnceLock::new();
-    *OK.get_or_init(|| match voxray_gpu::GpuContext::new() {
-        Ok(_) => true,
-        Err(e) => {
-            assert!(
-                std::env::var("VOXRAY_REQUIRE_GPU").as_deref() != Ok("1"),
-                "VOXRAY_REQUIRE_GPU=1 but no adapter: {e}"
-            );
-            eprintln!("skipping viewer tests: {e}");
-            false
-        }
-    })
+    *OK.get_or_init(|| voxray_testkit::skip::gpu(voxray_gpu::GpuContext::new).is_some())
 }
 
 const SIZE: [f32; 2] = [900.0, 600.0];
@@ -84,15 +76,6 @@ fn view_pixels(h: &mut Harness<'static, ViewerApp>) -> Vec<u8> {
         }
     }
     out
-}
-
-fn mean_difference(a: &[u8], b: &[u8]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| x.abs_diff(*y) as f64)
-        .sum::<f64>()
-        / a.len() as f64
 }
 
 fn click_menu(h: &mut Harness<'static, ViewerApp>, menu: &str, item: &str) {
@@ -399,14 +382,11 @@ impl SubDot for voxray_core::Vec3 {
 #[test]
 fn a_file_that_cannot_be_read_shows_its_error_and_keeps_the_volume() {
     let Some(mut h) = harness() else { return };
-    let dir = std::env::temp_dir().join("voxray-viewer-test");
-    std::fs::create_dir_all(&dir).unwrap();
-    let bad = dir.join("broken.nrrd");
-    std::fs::write(
-        &bad,
+    let dir = TempDir::new("viewer-broken");
+    let bad = dir.write(
+        "broken.nrrd",
         b"NRRD0004\ntype: float\ndimension: 3\nsizes: 1000 1000 1000\nencoding: raw\n\n1234",
-    )
-    .unwrap();
+    );
     let ctx = h.ctx.clone();
     h.state_mut().open(&bad, &ctx);
     for _ in 0..200 {
@@ -493,9 +473,8 @@ fn middle_drag_and_shift_drag_pan_and_the_wheel_zooms() {
 #[test]
 fn an_opened_file_replaces_the_volume_and_resets_the_sliders() {
     let Some(mut h) = harness() else { return };
-    let dir = std::env::temp_dir().join(format!("voxray-viewer-open-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("sphere.nrrd");
+    let dir = TempDir::new("viewer-open");
+    let path = dir.path("sphere.nrrd");
     let v = voxray_core::synth::sphere_distance([40, 30, 20], [1.0, 1.0, 2.0], 12.0).unwrap();
     voxray_core::formats::nrrd::write(&path, &v, true).unwrap();
     let before = view_pixels(&mut h);
@@ -524,5 +503,4 @@ fn an_opened_file_replaces_the_volume_and_resets_the_sliders() {
         mean_difference(&before, &after) > 1.0,
         "the new volume is drawn"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
