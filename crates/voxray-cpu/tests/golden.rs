@@ -1,15 +1,32 @@
-//! Golden images of the bundled lobster, one per mode, compared with a
-//! per-channel threshold and a share of pixels allowed past it. A failing
-//! comparison writes the rendered, expected and difference images into
-//! target/tmp/golden-failures. Re-bless with `VOXRAY_BLESS=1 cargo test`.
+//! Golden images of the bundled lobster: every mode (xray with the default
+//! and a fixed window, mip, minip, composite, shaded composite, iso), both
+//! interpolations, perspective and orthographic, over black and a coloured
+//! background. Compared as RGBA (alpha is the accumulated opacity) with
+//! `TOL`. A failing comparison writes the rendered, expected and difference
+//! images into target/tmp/golden-failures. Re-bless with `VOXRAY_BLESS=1
+//! cargo test -p voxray-cpu --test golden` (then look at the images).
 
 use std::path::{Path, PathBuf};
 use voxray_core::image::{check_golden, Tolerance};
-use voxray_core::{Camera, Interpolation, Mode, RenderSettings, TransferFunction, View};
+use voxray_core::{
+    Camera, Image, Interpolation, Mode, Projection, RenderSettings, TransferFunction, View,
+};
+use voxray_testkit::golden::{blessing, Goldens};
 
+/// The CPU renderer is deterministic: the same bytes on every run and thread
+/// count (no FMA, no fast-math; the SSE2 paths do the scalar operations in
+/// the scalar order), so on one platform a golden matches exactly. The one
+/// thing that may differ elsewhere is the last bit of a libm function (tan
+/// and sin/cos for the camera, powf for the opacity correction), which can
+/// flip the 8-bit rounding of a channel that sits on a half step: by 1, in
+/// a handful of pixels. So: no channel of any pixel more than 1/255 off, and
+/// at most 0.1 % of the pixels (37 of 192²) off at all. A renderer 1 % too
+/// bright moves most lit pixels (by 1 to 3), a dropped alpha or a hole moves
+/// pixels by far more than 1: both fail.
 const TOL: Tolerance = Tolerance {
-    channel_delta: 3,
-    max_share: 0.005,
+    channel_delta: 0,
+    max_share: 0.001,
+    max_delta: 1,
 };
 const SIZE: u32 = 192;
 
@@ -35,6 +52,17 @@ fn scenes() -> Vec<(&'static str, RenderSettings, View)> {
             "lobster_xray",
             RenderSettings {
                 mode: Mode::Xray,
+                ..Default::default()
+            },
+            front,
+        ),
+        (
+            // A fixed window (the default scales to the image's largest
+            // integral, which hides a renderer that is uniformly too bright).
+            "lobster_xray_window",
+            RenderSettings {
+                mode: Mode::Xray,
+                window: Some((0.0, XRAY_WINDOW_HI)),
                 ..Default::default()
             },
             front,
@@ -99,6 +127,24 @@ fn scenes() -> Vec<(&'static str, RenderSettings, View)> {
             oblique,
         ),
         (
+            // Orthographic, over a background: C + (1 − A)·background, and
+            // the alpha beside it.
+            "lobster_composite_ortho_background",
+            RenderSettings {
+                mode: Mode::Composite,
+                window: Some((40.0, 255.0)),
+                transfer_function: Some(TransferFunction::resolve("cool-warm").unwrap()),
+                background: [0.2, 0.3, 0.45],
+                ..Default::default()
+            },
+            View {
+                projection: Projection::Orthographic,
+                azimuth: -40.0,
+                elevation: 15.0,
+                ..View::default()
+            },
+        ),
+        (
             "lobster_iso",
             RenderSettings {
                 mode: Mode::Iso,
@@ -111,59 +157,171 @@ fn scenes() -> Vec<(&'static str, RenderSettings, View)> {
     ]
 }
 
+/// The fixed X-ray window's top: a little above the largest line integral
+/// of the front view (8541, `CpuRenderer::line_integral_max`), so nothing clips.
+const XRAY_WINDOW_HI: f32 = 9000.0;
+
+fn render(name: &str) -> Image {
+    let v = voxray_core::sample::lobster();
+    let (_, settings, view) = scenes().into_iter().find(|s| s.0 == name).unwrap();
+    let cam = Camera::orbit(v.box_size(), &view, 1.0).unwrap();
+    voxray_cpu::render(&v, &settings, &cam, SIZE, SIZE)
+        .unwrap()
+        .image
+}
+
 #[test]
 fn lobster_golden_images() {
     let v = voxray_core::sample::lobster();
     let renderer = voxray_cpu::CpuRenderer::new(&v).unwrap();
-    let mut failures = Vec::new();
+    let mut goldens = Goldens::new(golden_dir(), failures_dir(), TOL);
     for (name, settings, view) in scenes() {
         let cam = Camera::orbit(v.box_size(), &view, 1.0).unwrap();
         let img = renderer.render(&settings, &cam, SIZE, SIZE).unwrap().image;
-        match check_golden(
-            &img,
-            &golden_dir().join(format!("{name}.png")),
-            &failures_dir(),
-            TOL,
-        ) {
-            Ok(c) => println!(
-                "{name}: max delta {}, {:.4}% past {}",
-                c.max_delta,
-                c.share_over * 100.0,
-                TOL.channel_delta
-            ),
-            Err(e) => failures.push(e),
+        goldens.check(name, &img);
+    }
+    goldens.finish();
+}
+
+/// `check_golden` on a spoiled copy of the golden `name`: the error, and the
+/// three images it must have written.
+fn spoiled(name: &str, spoil: impl FnOnce(&mut Image)) -> Result<(), String> {
+    let mut img = render(name);
+    spoil(&mut img);
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("golden-selftest-{name}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    let result = check_golden(&img, &golden_dir().join(format!("{name}.png")), &dir, TOL);
+    if result.is_err() {
+        for suffix in ["rendered", "expected", "diff"] {
+            let p = dir.join(format!("{name}.{suffix}.png"));
+            let (w, h, _) = voxray_core::image::read_png_rgba8(&p)
+                .unwrap_or_else(|e| panic!("{suffix} image written: {e}"));
+            assert_eq!((w, h), (SIZE, SIZE), "{}", p.display());
         }
     }
+    result.map(|_| ())
+}
+
+#[test]
+fn a_spread_difference_fails_by_its_share() {
+    if blessing() {
+        return;
+    }
+    // 2 % of the pixels, each by one step.
+    let err = spoiled("lobster_mip", |img| {
+        for p in img.pixels.iter_mut().step_by(50) {
+            p[1] = if p[1] > 0.5 {
+                p[1] - 1.0 / 255.0
+            } else {
+                p[1] + 1.0 / 255.0
+            };
+        }
+    })
+    .unwrap_err();
     assert!(
-        failures.is_empty(),
-        "golden images differ:\n{}",
-        failures.join("\n")
+        err.contains("% of pixels differ by more than 0/255 (allowed 0.100%)"),
+        "{err}"
+    );
+    assert!(err.contains("largest channel difference 1/255"), "{err}");
+}
+
+#[test]
+fn one_pixel_far_off_fails_by_the_cap() {
+    if blessing() {
+        return;
+    }
+    // One pixel in 36864, far below the share, but 2/255 off.
+    let err = spoiled("lobster_composite", |img| {
+        let p = &mut img.pixels[(SIZE * SIZE / 2 + SIZE / 2) as usize];
+        p[0] = if p[0] > 0.5 {
+            p[0] - 2.0 / 255.0
+        } else {
+            p[0] + 2.0 / 255.0
+        };
+    })
+    .unwrap_err();
+    assert!(
+        err.contains("largest channel difference 2/255 (allowed 1)"),
+        "{err}"
     );
 }
 
 #[test]
-fn a_failing_comparison_writes_rendered_expected_and_diff_images() {
-    if std::env::var("VOXRAY_BLESS").as_deref() == Ok("1") {
+fn alpha_is_compared() {
+    if blessing() {
         return;
     }
-    let v = voxray_core::sample::lobster();
-    let (name, settings, view) = scenes().remove(1);
-    let cam = Camera::orbit(v.box_size(), &view, 1.0).unwrap();
-    let mut img = voxray_cpu::render(&v, &settings, &cam, SIZE, SIZE)
-        .unwrap()
-        .image;
-    // Spoil 2 % of the pixels.
-    for p in img.pixels.iter_mut().step_by(50) {
-        p[1] = 1.0 - p[1];
+    // The colours as they are, the opacity dropped (as an RGB golden did).
+    let err = spoiled("lobster_composite_ortho_background", |img| {
+        img.pixels.iter_mut().for_each(|p| p[3] = 1.0)
+    })
+    .unwrap_err();
+    assert!(err.contains("largest channel difference 255/255"), "{err}");
+}
+
+#[test]
+fn a_renderer_one_percent_too_bright_fails() {
+    if blessing() {
+        return;
     }
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("golden-selftest");
-    let _ = std::fs::remove_dir_all(&dir);
-    let err = check_golden(&img, &golden_dir().join(format!("{name}.png")), &dir, TOL).unwrap_err();
-    assert!(err.contains("differ by more than"), "{err}");
-    for suffix in ["rendered", "expected", "diff"] {
+    let err = spoiled("lobster_xray_window", |img| {
+        img.pixels.iter_mut().for_each(|p| {
+            for c in &mut p[..3] {
+                *c *= 1.01;
+            }
+        })
+    })
+    .unwrap_err();
+    assert!(err.contains("% of pixels differ"), "{err}");
+}
+
+#[test]
+fn a_last_bit_difference_passes() {
+    if blessing() {
+        return;
+    }
+    // What another libm may do: a few channels one step off.
+    spoiled("lobster_iso", |img| {
+        for p in img.pixels.iter_mut().step_by(1500) {
+            p[2] = if p[2] > 0.5 {
+                p[2] - 1.0 / 255.0
+            } else {
+                p[2] + 1.0 / 255.0
+            };
+        }
+    })
+    .unwrap();
+}
+
+#[test]
+fn the_goldens_show_the_lobster() {
+    // Against an empty golden set or blank goldens: each golden has pixels
+    // that the lobster covers and pixels it does not.
+    for (name, settings, _) in scenes() {
+        let (w, h, rgba) =
+            voxray_core::image::read_png_rgba8(golden_dir().join(format!("{name}.png")))
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!((w, h), (SIZE, SIZE), "{name}");
+        // MinIP is dark (the smallest values of the shell, near the window's
+        // bottom): 0.6 % of its pixels are 10/255 off the background; the
+        // others 4 to 15 % are 40/255 off.
+        let (dark, least) = if settings.mode == Mode::Minip {
+            (10, 0.004)
+        } else {
+            (40, 0.04)
+        };
+        // Lit: off the background (the corner pixel's colour) by that much.
+        let corner = [rgba[0], rgba[1], rgba[2]];
+        let lit = rgba
+            .chunks(4)
+            .filter(|p| (0..3).any(|k| p[k].abs_diff(corner[k]) > dark))
+            .count();
+        let share = lit as f64 / (w * h) as f64;
+        println!("{name}: {:.2}% of pixels lit", share * 100.0);
         assert!(
-            dir.join(format!("{name}.{suffix}.png")).is_file(),
-            "{suffix} image written"
+            (least..0.9).contains(&share),
+            "{name}: {:.2}% of pixels lit",
+            share * 100.0
         );
     }
 }
