@@ -2,9 +2,11 @@
 
 use voxray_core::tf::{ColorPoint, OpacityPoint, TransferFunction};
 use voxray_core::{
-    synth, Camera, Image, Interpolation, Mode, Phong, Projection, RenderSettings, View, Volume,
+    synth, Camera, Image, Interpolation, Mode, Phong, Projection, RenderSettings, Vec3, View,
+    Volume,
 };
 use voxray_cpu::render;
+use voxray_testkit::images::{hits, hits_at_least};
 
 const STEPS: [f32; 7] = [0.1, 0.25, 0.5, 0.7, 1.0, 2.0, 5.0];
 
@@ -18,10 +20,35 @@ fn ortho(volume: &Volume, azimuth: f32, elevation: f32) -> Camera {
     Camera::orbit(volume.box_size(), &view, 1.0).unwrap()
 }
 
-fn hits(img: &Image) -> impl Iterator<Item = (u32, u32, [f32; 4])> + '_ {
-    (0..img.height)
-        .flat_map(move |y| (0..img.width).map(move |x| (x, y, img.get(x, y))))
-        .filter(|p| p.2[3] > 0.0)
+/// How many pixels' rays meet the volume's box: in xray, mip and minip
+/// exactly the pixels with alpha above 0.
+fn rays_meeting_the_box(volume: &Volume, cam: &Camera, w: u32, h: u32) -> usize {
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .filter(|&(x, y)| {
+            let (o, d) = cam.ray(x, y, w, h);
+            voxray_core::math::ray_box(o, d, Vec3::ZERO, volume.box_size()).is_some()
+        })
+        .count()
+}
+
+/// The hit pixels of an xray, mip or minip image: exactly the pixels whose
+/// ray meets the box, and at least `at_least` of them.
+fn box_hits(
+    img: &Image,
+    volume: &Volume,
+    cam: &Camera,
+    at_least: usize,
+    what: &str,
+) -> Vec<(u32, u32, [f32; 4])> {
+    let h = hits_at_least(img, at_least, what);
+    let expected = rays_meeting_the_box(volume, cam, img.width, img.height);
+    assert_eq!(
+        h.len(),
+        expected,
+        "{what}: hit pixels against rays meeting the box"
+    );
+    h
 }
 
 /// A transfer function of one colour and one opacity everywhere.
@@ -46,17 +73,19 @@ fn xray_of_a_constant_box_is_its_length() {
                 window: Some((0.0, 100.0)),
                 ..Default::default()
             };
-            let img = render(&v, &s, &ortho(&v, az, 0.0), 48, 48).unwrap().image;
-            let mut n = 0;
-            for (x, y, p) in hits(&img) {
+            let cam = ortho(&v, az, 0.0);
+            let img = render(&v, &s, &cam, 48, 48).unwrap().image;
+            // The view is 37.4 units high (the bounding sphere's diameter):
+            // the 10 × 20 face (az 0) covers about 12 × 25 pixels, the
+            // 30 × 20 face (az 90) about 38 × 25.
+            let at_least = if az == 0.0 { 280 } else { 900 };
+            for (x, y, p) in box_hits(&img, &v, &cam, at_least, &format!("step {step} az {az}")) {
                 assert!(
                     (p[0] - integral / 100.0).abs() < 2e-5,
                     "step {step} az {az} pixel {x},{y}: {}",
                     p[0] * 100.0
                 );
-                n += 1;
             }
-            assert!(n > 100, "the box is in view");
         }
     }
 }
@@ -72,8 +101,10 @@ fn xray_step_is_in_units_of_the_smallest_spacing() {
             window: Some((0.0, 100.0)),
             ..Default::default()
         };
-        let img = render(&v, &s, &ortho(&v, 0.0, 0.0), 32, 32).unwrap().image;
-        for (_, _, p) in hits(&img) {
+        let cam = ortho(&v, 0.0, 0.0);
+        let img = render(&v, &s, &cam, 32, 32).unwrap().image;
+        // The 10 × 10 face in a view 33.2 high: about 9.6 pixels a side.
+        for (_, _, p) in box_hits(&img, &v, &cam, 64, &format!("step {step}")) {
             assert!((p[0] - 0.6).abs() < 2e-5, "step {step}: {}", p[0] * 100.0);
         }
     }
@@ -86,8 +117,12 @@ fn xray_default_window_is_zero_to_the_image_maximum() {
         mode: Mode::Xray,
         ..Default::default()
     };
-    let img = render(&v, &s, &ortho(&v, 0.0, 0.0), 32, 32).unwrap().image;
-    assert!(hits(&img).all(|(_, _, p)| (p[0] - 1.0).abs() < 1e-6 && p[3] == 1.0));
+    let cam = ortho(&v, 0.0, 0.0);
+    let img = render(&v, &s, &cam, 32, 32).unwrap().image;
+    let h = box_hits(&img, &v, &cam, 120, "xray, default window");
+    assert!(h
+        .iter()
+        .all(|(_, _, p)| (p[0] - 1.0).abs() < 1e-6 && p[3] == 1.0));
 }
 
 /// Value x (the voxel's x index) everywhere, plus 50 on the plateau 10 ≤ z ≤ 20.
@@ -111,8 +146,8 @@ fn mip_and_minip_of_a_known_field() {
                 ..Default::default()
             };
             let img = render(&v, &s, &cam, 40, 40).unwrap().image;
-            let mut n = 0;
-            for (x, y, p) in hits(&img) {
+            // The 20 × 8 face in a view 36.9 high: about 21.7 × 8.7 pixels.
+            for (x, y, p) in box_hits(&img, &v, &cam, 130, &format!("{mode:?} step {step}")) {
                 // The ray's x in index space is the expected base value.
                 let (o, _) = cam.ray(x, y, 40, 40);
                 let expected = (o.x + offset) / 100.0;
@@ -121,9 +156,7 @@ fn mip_and_minip_of_a_known_field() {
                     "{mode:?} step {step} at {x},{y}: {} vs {expected}",
                     p[0]
                 );
-                n += 1;
             }
-            assert!(n > 100);
         }
     }
 }
@@ -141,7 +174,7 @@ fn clip_range_limits_the_samples_that_take_part() {
         ..Default::default()
     };
     let img = render(&v, &s, &cam, 40, 40).unwrap().image;
-    for (x, y, p) in hits(&img) {
+    for (x, y, p) in box_hits(&img, &v, &cam, 130, "mip clipped to 0..30") {
         let (o, _) = cam.ray(x, y, 40, 40);
         assert!(
             p[0] <= 0.3 + 1e-6 && p[0] >= o.x / 100.0 - 1e-4,
@@ -156,7 +189,7 @@ fn clip_range_limits_the_samples_that_take_part() {
         ..s
     };
     let img = render(&v, &s, &cam, 40, 40).unwrap().image;
-    for (x, y, p) in hits(&img) {
+    for (x, y, p) in box_hits(&img, &v, &cam, 130, "minip clipped to 50..100") {
         let (o, _) = cam.ray(x, y, 40, 40);
         assert!(
             p[0] >= 0.5 - 1e-6 && p[0] <= (o.x + 50.0) / 100.0 + 1e-4,
@@ -248,6 +281,10 @@ fn composite_colour_over_background() {
 #[test]
 fn composite_window_makes_values_outside_it_transparent() {
     let mut s = slab_settings(0.5, true);
+    assert!(
+        slab_opacity(&s) > 0.9,
+        "inside the window the slab is nearly opaque"
+    );
     s.window = Some((0.6, 1.0));
     assert_eq!(slab_opacity(&s), 0.0);
 }
@@ -334,8 +371,10 @@ fn anisotropic_sphere_renders_round() {
         let img = render(&v, &iso_settings(0.5), &ortho(&v, az, 0.0), 64, 64)
             .unwrap()
             .image;
-        let xs: Vec<u32> = hits(&img).map(|p| p.0).collect();
-        let ys: Vec<u32> = hits(&img).map(|p| p.1).collect();
+        // A disc of radius 15 in a view 70.4 high: about 580 pixels.
+        let h = hits_at_least(&img, 500, &format!("anisotropic az {az}"));
+        let xs: Vec<u32> = h.iter().map(|p| p.0).collect();
+        let ys: Vec<u32> = h.iter().map(|p| p.1).collect();
         let width = xs.iter().max().unwrap() - xs.iter().min().unwrap();
         let height = ys.iter().max().unwrap() - ys.iter().min().unwrap();
         assert!(
@@ -368,7 +407,9 @@ fn nearest_and_linear_differ_as_they_should() {
         };
         let linear = row(Interpolation::Linear);
         let nearest = row(Interpolation::Nearest);
-        assert!(linear.len() > 20);
+        // The box is 1 × 1 in a view 1.73 high: 37 pixels of the row.
+        assert!(linear.len() > 30, "{} linear hits", linear.len());
+        assert_eq!(nearest.len(), linear.len(), "nearest hits");
         for &(x, v) in &linear {
             assert!((v - x).abs() < 1e-5, "linear at {x}: {v}");
         }
@@ -402,6 +443,10 @@ fn rays_that_miss_show_the_background() {
         };
         let img = render(&v, &s, &cam, 32, 32).unwrap().image;
         assert_eq!(img.get(0, 0), [0.2, 0.3, 0.4, 0.0], "{mode:?}");
+        // ... and rays that meet it do not (a constant has no isosurface).
+        if mode != Mode::Iso {
+            assert!(img.get(16, 16)[3] > 0.0, "{mode:?}: the box is hit");
+        }
     }
 }
 
@@ -493,6 +538,8 @@ fn same_image_whatever_the_thread_count_and_with_the_same_seed() {
             .install(|| render(&v, &s, &cam, 96, 96).unwrap().image)
     };
     let one = at(1);
+    // The lobster's shell and claws cover 771 of the 9216 pixels.
+    hits_at_least(&one, 700, "the lobster");
     assert_eq!(one, at(3));
     assert_eq!(one, at(2));
     let other = render(
@@ -581,11 +628,9 @@ fn empty_space_skipping_does_not_change_the_image() {
                         48,
                     )
                     .unwrap();
-                    assert_eq!(
-                        on.image, off.image,
-                        "{} {mode:?} {interpolation:?} az {az}",
-                        v.name
-                    );
+                    let what = format!("{} {mode:?} {interpolation:?} az {az}", v.name);
+                    hits_at_least(&off.image, 100, &what);
+                    assert_eq!(on.image, off.image, "{what}");
                     assert!(on.stats.evaluated <= off.stats.evaluated);
                 }
             }
@@ -619,6 +664,8 @@ fn mip_and_minip_walk_from_the_end_that_holds_the_extremum() {
                 32,
             )
             .unwrap();
+            // From the poles the 39 × 39 face, in a view 83.7 high: about 15 × 15 pixels.
+            box_hits(&off.image, &v, &cam, 200, &format!("{mode:?} el {el}"));
             assert_eq!(on.image, off.image, "{mode:?} el {el}");
             assert!(
                 on.stats.evaluated * 3 < off.stats.evaluated,
