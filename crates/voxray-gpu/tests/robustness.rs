@@ -1,0 +1,64 @@
+//! Random settings, cameras, image sizes and small volumes thrown at the GPU
+//! renderer, as `voxray-cpu/tests/robustness.rs` does at the CPU's
+//! (`voxray_testkit::robustness`): each call returns within 2 s with an image
+//! of the asked size or an error, never a panic or a hang, and renders
+//! exactly what `resolve_frame` accepts, save for the device's own limits.
+//!
+//! Needs a GPU adapter (lavapipe in CI). Without one the test prints why and
+//! passes, unless VOXRAY_REQUIRE_GPU=1 makes that a failure.
+//! `PROPTEST_CASES` sets the number of cases, `PROPTEST_RNG_SEED` the seed.
+
+use std::sync::OnceLock;
+use std::time::Duration;
+use voxray_core::{synth, Camera, Interpolation, Mode, RenderSettings, View};
+use voxray_gpu::{GpuContext, GpuRenderer};
+use voxray_testkit::robustness::{check, Options};
+
+fn context() -> Option<&'static GpuContext> {
+    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
+    CTX.get_or_init(|| voxray_testkit::skip::gpu(GpuContext::new))
+        .as_ref()
+}
+
+/// Builds each pipeline once (a first use compiles it, which on lavapipe
+/// takes longer than a frame), so the time limit measures frames.
+fn warm_up(ctx: &GpuContext) {
+    let v = synth::constant([3, 3, 3], [1.0; 3], 1.0).unwrap();
+    let r = GpuRenderer::new(ctx, &v).unwrap();
+    let cam = Camera::orbit(v.box_size(), &View::default(), 1.0).unwrap();
+    for mode in Mode::ALL {
+        for interpolation in [Interpolation::Linear, Interpolation::Nearest] {
+            for shade in [false, true] {
+                let s = RenderSettings {
+                    mode,
+                    interpolation,
+                    shade,
+                    ..Default::default()
+                };
+                r.render(&v, &s, &cam, 4, 4).unwrap();
+            }
+        }
+    }
+}
+
+#[test]
+fn random_settings_cameras_sizes_and_volumes_give_an_image_or_an_error() {
+    let Some(ctx) = context() else { return };
+    eprintln!("GPU adapter: {}", ctx.describe());
+    warm_up(ctx);
+    check(
+        "GPU",
+        Options {
+            // Each case uploads its volume and reads a frame back: a few
+            // milliseconds on lavapipe.
+            cases: 200,
+            limit: Duration::from_secs(2),
+            budget: 2_000_000,
+        },
+        move |volume, settings, camera, w, h| {
+            GpuRenderer::new(ctx, volume)?.render(volume, settings, camera, w, h)
+        },
+        // The device's limits (largest texture, buffer), which it names.
+        |e| e.to_string().contains("this GPU"),
+    );
+}
