@@ -202,6 +202,12 @@ fn spoiled(name: &str, spoil: impl FnOnce(&mut Image)) -> Result<(), String> {
     result.map(|_| ())
 }
 
+/// Moves a channel by `steps`/255 (toward the middle, so it stays in range).
+fn nudge(c: &mut f32, steps: u8) {
+    let d = steps as f32 / 255.0;
+    *c += if *c > 0.5 { -d } else { d };
+}
+
 #[test]
 fn a_spread_difference_fails_by_its_share() {
     if blessing() {
@@ -210,11 +216,7 @@ fn a_spread_difference_fails_by_its_share() {
     // 2 % of the pixels, each by one step.
     let err = spoiled("lobster_mip", |img| {
         for p in img.pixels.iter_mut().step_by(50) {
-            p[1] = if p[1] > 0.5 {
-                p[1] - 1.0 / 255.0
-            } else {
-                p[1] + 1.0 / 255.0
-            };
+            nudge(&mut p[1], 1);
         }
     })
     .unwrap_err();
@@ -233,11 +235,7 @@ fn one_pixel_far_off_fails_by_the_cap() {
     // One pixel in 36864, far below the share, but 2/255 off.
     let err = spoiled("lobster_composite", |img| {
         let p = &mut img.pixels[(SIZE * SIZE / 2 + SIZE / 2) as usize];
-        p[0] = if p[0] > 0.5 {
-            p[0] - 2.0 / 255.0
-        } else {
-            p[0] + 2.0 / 255.0
-        };
+        nudge(&mut p[0], 2);
     })
     .unwrap_err();
     assert!(
@@ -283,11 +281,7 @@ fn a_last_bit_difference_passes() {
     // What another libm may do: a few channels one step off.
     spoiled("lobster_iso", |img| {
         for p in img.pixels.iter_mut().step_by(1500) {
-            p[2] = if p[2] > 0.5 {
-                p[2] - 1.0 / 255.0
-            } else {
-                p[2] + 1.0 / 255.0
-            };
+            nudge(&mut p[2], 1);
         }
     })
     .unwrap();
