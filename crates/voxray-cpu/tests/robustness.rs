@@ -17,8 +17,9 @@ fn random_settings_cameras_sizes_and_volumes_give_an_image_or_an_error() {
     check(
         "CPU",
         Options {
-            // About 1 ms each: 3000 cases take a few seconds on 2 cores.
-            cases: 3000,
+            // 0.3 ms a case on 2 cores (a third of them render): 5000 take
+            // under 2 s.
+            cases: 5000,
             limit: Duration::from_secs(2),
             budget: 4_000_000,
         },

@@ -38,7 +38,7 @@ pub fn config(cases: u32) -> Config {
             s => s,
         },
         failure_persistence: None,
-        max_shrink_iters: 48,
+        max_shrink_iters: 32,
         ..env
     }
 }

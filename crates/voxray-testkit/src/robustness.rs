@@ -146,10 +146,11 @@ pub fn check(
     });
     let (rendered, refused) = tally.into_inner().unwrap();
     let cases = runner.config().cases;
+    let refused_total = refused.values().sum::<usize>();
     println!(
-        "{what}: {cases} cases in {:.1} s: {rendered} rendered, {} refused",
+        "{what}: {cases} cases, {} calls (with any shrinking) in {:.1} s: {rendered} rendered, {refused_total} refused",
+        rendered + refused_total,
         start.elapsed().as_secs_f64(),
-        refused.values().sum::<usize>()
     );
     for ((own, why), n) in &refused {
         let by = if *own { " (the renderer's own)" } else { "" };
