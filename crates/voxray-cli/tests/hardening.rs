@@ -2,68 +2,35 @@
 //! case from the hardening issue, run through the binary with a time limit,
 //! and the defaults that must show the object.
 
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+use voxray_testkit::{bin, Bin, TempDir};
+
+const VOXRAY: Bin = Bin::new(env!("CARGO_BIN_EXE_voxray"));
 
 /// Runs `voxray ARGS`, killing it past `limit`: (exit code, stderr, stdout).
 fn run_within(args: &[&str], limit: Duration) -> (i32, String, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_voxray"))
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("voxray starts");
-    let start = Instant::now();
-    loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            let out = child.wait_with_output().unwrap();
-            let _ = status;
-            return (
-                out.status.code().unwrap_or(-1),
-                String::from_utf8_lossy(&out.stderr).into_owned(),
-                String::from_utf8_lossy(&out.stdout).into_owned(),
-            );
-        }
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            panic!("voxray {} did not return within {limit:?}", args.join(" "));
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let out = VOXRAY.run_within(args, limit);
+    (
+        out.status.code().unwrap_or(-1),
+        bin::text(&out.stderr),
+        bin::text(&out.stdout),
+    )
 }
 
-fn out_dir(test: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("hardening-{test}"));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// Fails with a clear error, a non-zero exit and no panic, well within a second or two.
+/// Fails with a clear error, a non-zero exit and no panic, well within the limit.
 fn refused(args: &[&str], needle: &str) {
-    let (code, err, _) = run_within(args, Duration::from_secs(20));
-    assert_ne!(
-        code,
-        0,
-        "voxray {} must fail; stderr: {err}",
-        args.join(" ")
-    );
-    assert!(
-        err.contains("voxray: error:") && err.contains(needle),
-        "voxray {}: error should mention '{needle}', got: {err}",
-        args.join(" ")
-    );
-    assert!(
-        !err.contains("panicked") && !err.contains("RUST_BACKTRACE"),
-        "voxray {} panicked: {err}",
-        args.join(" ")
+    let out = VOXRAY.run_within(args, Duration::from_secs(20));
+    bin::failed(
+        &format!("voxray {}", args.join(" ")),
+        &out,
+        &["voxray: error:", needle],
     );
 }
 
 #[test]
 fn bad_numbers_are_refused_promptly_never_hang() {
-    let dir = out_dir("numbers");
-    let png = dir.join("t.png");
+    let dir = TempDir::new("numbers");
+    let png = dir.path("t.png");
     let png = png.to_str().unwrap();
     let base = ["render", "--sample", "-o", png];
     let with = |extra: &[&'static str]| -> Vec<&str> {
@@ -135,8 +102,8 @@ fn bench_shade_on_composite_times_the_shaded_scene() {
 
 #[test]
 fn options_that_would_do_nothing_in_the_mode_are_refused() {
-    let dir = out_dir("act");
-    let png = dir.join("t.png");
+    let dir = TempDir::new("act");
+    let png = dir.path("t.png");
     let png = png.to_str().unwrap();
     for (extra, needle) in [
         (&["--mode", "mip", "--shade"][..], "--shade"),
@@ -177,9 +144,9 @@ fn options_that_would_do_nothing_in_the_mode_are_refused() {
 /// error naming both, at once, with no read of an endless file.
 #[test]
 fn a_header_whose_data_file_is_a_device_or_a_folder_fails_at_once() {
-    let dir = out_dir("devzero");
+    let dir = TempDir::new("devzero");
     for (name, data_file) in [("zero.nhdr", "/dev/zero"), ("folder.nhdr", "/tmp")] {
-        let p = dir.join(name);
+        let p = dir.path(name);
         std::fs::write(
             &p,
             format!("NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4096 4096 4096\nencoding: raw\ndata file: {data_file}\n"),
@@ -213,10 +180,10 @@ fn assert_object_visible(path: &std::path::Path, what: &str) {
 
 #[test]
 fn every_mode_shows_the_object_with_its_defaults() {
-    let dir = out_dir("defaults");
+    let dir = TempDir::new("defaults");
     // The sample (its gallery presets where it has them) and the same
     // voxels from a file (the defaults from the histogram: Otsu's threshold).
-    let file = dir.join("lobster.nrrd");
+    let file = dir.path("lobster.nrrd");
     std::fs::write(
         &file,
         std::fs::read(concat!(
@@ -228,7 +195,7 @@ fn every_mode_shows_the_object_with_its_defaults() {
     .unwrap();
     for mode in ["xray", "mip", "minip", "composite", "iso"] {
         for (source, input) in [("sample", "--sample"), ("file", file.to_str().unwrap())] {
-            let out = dir.join(format!("{source}-{mode}.png"));
+            let out = dir.path(&format!("{source}-{mode}.png"));
             let (code, err, _) = run_within(
                 &[
                     "render",
@@ -250,9 +217,9 @@ fn every_mode_shows_the_object_with_its_defaults() {
 
 #[test]
 fn the_sample_opens_with_its_gallery_preset() {
-    let dir = out_dir("preset");
-    let plain = dir.join("plain.png");
-    let readme = dir.join("readme.png");
+    let dir = TempDir::new("preset");
+    let plain = dir.path("plain.png");
+    let readme = dir.path("readme.png");
     let size = ["--size", "96x96"];
     let (code, err, _) = run_within(
         &[
@@ -296,7 +263,7 @@ fn the_sample_opens_with_its_gallery_preset() {
         "`render --sample` gives the README picture"
     );
     // A typed option wins over the preset.
-    let turned = dir.join("turned.png");
+    let turned = dir.path("turned.png");
     let (code, err, _) = run_within(
         &[
             "render",

@@ -2,15 +2,13 @@
 //! back gives the same voxels, spacing and orientation (NumPy's .npy has no
 //! place for spacing or orientation: there the voxels and their type).
 
-use std::path::PathBuf;
 use voxray_core::formats::{self, Format};
 use voxray_core::volume::Orientation;
 use voxray_core::{Volume, VoxelData};
 
-fn dir(test: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("convert-{test}"));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder for the test (removed when dropped).
+fn dir(test: &str) -> voxray_testkit::TempDir {
+    voxray_testkit::TempDir::new(test)
 }
 
 /// The output names, one per format `voxray convert` writes.
@@ -80,9 +78,9 @@ fn every_type_and_an_oblique_orientation_round_trip() {
     for data in datas {
         let ty = data.scalar_type();
         let plain = Volume::new("v", dims, [0.7, 1.1, 2.3], data).unwrap();
-        round_trip(&plain, &d, &format!("{ty} without orientation"));
+        round_trip(&plain, d.root(), &format!("{ty} without orientation"));
         let oriented = plain.clone().with_orientation(oblique).unwrap();
-        round_trip(&oriented, &d, &format!("{ty} oblique"));
+        round_trip(&oriented, d.root(), &format!("{ty} oblique"));
     }
 }
 
@@ -102,12 +100,12 @@ fn every_shared_volume_round_trips() {
     assert!(files.len() >= 20, "the shared volumes are there");
     for f in files {
         let v = formats::load(&f).unwrap();
-        round_trip(&v, &d, &f.display().to_string());
+        round_trip(&v, d.root(), &f.display().to_string());
     }
     // Originals that carry an orientation: NIfTI.
     for name in ["ch2/ch2.nii.gz", "itk_t1/itk_t1.nii.gz"] {
         let v = formats::load(shared.join("originals").join(name)).unwrap();
         assert!(v.orientation.is_some(), "{name} has an orientation");
-        round_trip(&v, &d, name);
+        round_trip(&v, d.root(), name);
     }
 }

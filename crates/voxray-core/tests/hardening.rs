@@ -2,7 +2,6 @@
 //! back as errors that name the option (or the file) and the value: never a
 //! panic, a hang, or an allocation the input did not justify.
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use voxray_core::blocks::Blocks;
 use voxray_core::formats;
@@ -10,10 +9,9 @@ use voxray_core::math::RaySegments;
 use voxray_core::settings::{check_image_size, MAX_SAMPLES_PER_RAY};
 use voxray_core::{Camera, Mode, Phong, RenderSettings, Vec3, View, Volume, VoxelData};
 
-fn dir(test: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("core-hardening-{test}"));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder for the test (removed when dropped).
+fn dir(test: &str) -> voxray_testkit::TempDir {
+    voxray_testkit::TempDir::new(test)
 }
 
 fn small() -> Volume {
@@ -395,7 +393,7 @@ fn nrrd_header(fields: &str) -> String {
 fn an_axis_longer_than_the_samplers_handle_is_refused() {
     // 8388611×2×2 bytes: small enough to write, too long an axis to sample.
     let d = dir("long-axis");
-    let p = d.join("long.nrrd");
+    let p = d.path("long.nrrd");
     let mut bytes =
         nrrd_header("type: uint8\ndimension: 3\nsizes: 8388611 2 2\nencoding: raw\n").into_bytes();
     bytes.resize(bytes.len() + 8388611 * 4, 7);
@@ -411,7 +409,7 @@ fn an_axis_longer_than_the_samplers_handle_is_refused() {
 fn detached_data_files_are_checked_before_they_are_read() {
     let d = dir("detached");
     // Missing: the error names the header the user gave and the data file.
-    let p = d.join("missing.nhdr");
+    let p = d.path("missing.nhdr");
     std::fs::write(
         &p,
         nrrd_header("type: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: gone.raw"),
@@ -424,7 +422,7 @@ fn detached_data_files_are_checked_before_they_are_read() {
     );
     // A device, a folder: refused without reading.
     for (name, target) in [("dev.nhdr", "/dev/zero"), ("dir.nhdr", "/tmp")] {
-        let p = d.join(name);
+        let p = d.path(name);
         std::fs::write(
             &p,
             nrrd_header(&format!(
@@ -439,13 +437,13 @@ fn detached_data_files_are_checked_before_they_are_read() {
     }
     // A data file of 16 GiB (sparse: no disk used) for 8 voxels: its size is
     // checked first, so nothing near its length is read or allocated.
-    let big = d.join("big.raw");
+    let big = d.path("big.raw");
     std::fs::File::create(&big)
         .unwrap()
         .set_len(16 << 30)
         .unwrap();
     for (name, enc) in [("big-raw.nhdr", "raw"), ("big-gz.nhdr", "gzip")] {
-        let p = d.join(name);
+        let p = d.path(name);
         std::fs::write(
             &p,
             nrrd_header(&format!(
@@ -470,7 +468,7 @@ fn an_attached_header_is_read_without_the_whole_file() {
     // A 16 GiB sparse file whose header declares 8 voxels: too long, found
     // from the length alone.
     let d = dir("attached");
-    let p = d.join("huge.nrrd");
+    let p = d.path("huge.nrrd");
     {
         use std::io::Write;
         let mut f = std::fs::File::create(&p).unwrap();

@@ -36,6 +36,31 @@ impl Bin {
             .unwrap_or_else(|e| panic!("cannot run {}: {e}", self.0))
     }
 
+    /// Runs the program with `args`, killing it if it runs past `limit` (the
+    /// test then fails, naming the hang, and leaves no process behind).
+    pub fn run_within(&self, args: &[&str], limit: std::time::Duration) -> Output {
+        let mut child = self
+            .command(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot run {}: {e}", self.0));
+        let start = std::time::Instant::now();
+        while child
+            .try_wait()
+            .expect("the child can be waited for")
+            .is_none()
+        {
+            if start.elapsed() > limit {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("{} {args:?} did not return within {limit:?}", self.0);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        child.wait_with_output().expect("the child's output")
+    }
+
     /// Runs the program, which must succeed without a panic; returns stdout.
     pub fn ok(&self, args: &[&str]) -> String {
         succeeded(&format!("{args:?}"), &self.run(args))

@@ -23,7 +23,7 @@ pub mod robustness;
 pub mod skip;
 pub mod timeout;
 
-mod bin;
+pub mod bin;
 mod temp;
 
 pub use bin::{text, Bin};
