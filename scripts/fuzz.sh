@@ -32,6 +32,7 @@ seed() {
 cd fuzz
 for t in "${targets[@]}"; do (cd .. && seed "$t"); done
 cargo +nightly fuzz build -s none -a -O >/dev/null  # every target at once
+failed=0
 for t in "${targets[@]}"; do
   log=$(mktemp)
   set +e
@@ -42,6 +43,7 @@ for t in "${targets[@]}"; do
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
   speed=$(grep -o 'stat::average_exec_per_sec: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
   echo "$t: exit $rc, $execs executions, $speed exec/s"
-  [ $rc -eq 0 ] || tail -30 "$log"
+  [ $rc -eq 0 ] || { tail -30 "$log"; failed=1; }
   rm -f "$log"
 done
+exit $failed
