@@ -225,11 +225,11 @@ pub fn run(args: &BenchArgs, given: &Given) -> Result<()> {
     let modes = modes(args, given, custom)?;
     args.render.install_threads()?;
     let t = Instant::now();
-    let volume = if custom {
+    let volume = std::sync::Arc::new(if custom {
         args.volume.load()?
     } else {
         voxray_core::synth::marschner_lobb(args.volume_size)?
-    };
+    });
     let prep_ms = t.elapsed().as_secs_f64() * 1e3;
     let (w, h) = if custom {
         parse_size(&args.render.size)?
@@ -269,15 +269,15 @@ pub fn run(args: &BenchArgs, given: &Given) -> Result<()> {
         let t0 = Instant::now();
         let renderer = match &gpu {
             Some(ctx) => Renderer::Gpu(
-                voxray_gpu::GpuRenderer::new(ctx, &volume)?,
+                voxray_gpu::GpuRenderer::new(ctx.clone(), volume.clone())?,
                 match args.gpu_stage {
                     GpuStage::Compute => voxray_gpu::Stage::Compute,
                     GpuStage::Fragment => voxray_gpu::Stage::Fragment,
                 },
             ),
-            None => Renderer::Cpu(voxray_cpu::CpuRenderer::new(&volume)?),
+            None => Renderer::Cpu(voxray_cpu::CpuRenderer::new(volume.clone())?),
         };
-        let (first, _) = renderer.frame(&volume, &settings, &camera, w, h)?;
+        let (first, _) = renderer.frame(&settings, &camera, w, h)?;
         let first_ms = t0.elapsed().as_secs_f64() * 1e3;
         if let Some(dir) = &args.png_dir {
             std::fs::create_dir_all(dir).map_err(|e| voxray_core::Error::io(dir, e))?;
@@ -291,7 +291,7 @@ pub fn run(args: &BenchArgs, given: &Given) -> Result<()> {
         for _ in 0..args.frames {
             cam = cam.rotate_about(focal, axis, step);
             let t = Instant::now();
-            let (_, stats) = renderer.frame(&volume, &settings, &cam, w, h)?;
+            let (_, stats) = renderer.frame(&settings, &cam, w, h)?;
             times.push(t.elapsed().as_secs_f64() * 1e3);
             // The CPU counts its samples as it renders; for the GPU count them here.
             match stats {
@@ -358,16 +358,16 @@ pub fn run(args: &BenchArgs, given: &Given) -> Result<()> {
     Ok(())
 }
 
-/// A frame from either backend; the CPU also reports what it evaluated.
-enum Renderer<'a> {
-    Cpu(voxray_cpu::CpuRenderer<'a>),
-    Gpu(voxray_gpu::GpuRenderer<'a>, voxray_gpu::Stage),
+/// A frame from either backend (the GPU in the stage asked for); the CPU
+/// also reports what it evaluated.
+enum Renderer {
+    Cpu(voxray_cpu::CpuRenderer),
+    Gpu(voxray_gpu::GpuRenderer, voxray_gpu::Stage),
 }
 
-impl Renderer<'_> {
+impl Renderer {
     fn frame(
         &self,
-        volume: &Volume,
         settings: &RenderSettings,
         camera: &Camera,
         w: u32,
@@ -378,7 +378,7 @@ impl Renderer<'_> {
                 .render(settings, camera, w, h)
                 .map(|o| (o.image, Some(o.stats))),
             Renderer::Gpu(r, stage) => r
-                .render_with(*stage, volume, settings, camera, w, h)
+                .render_with(*stage, settings, camera, w, h)
                 .map(|i| (i, None)),
         }
     }

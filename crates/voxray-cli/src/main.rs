@@ -161,20 +161,13 @@ fn render_command(
     args.install_threads()?;
     let volume = volume_args.load()?;
     let camera = args::camera(&volume, &view, w, h)?;
-    let image = match backend::choose(args.backend, args.quiet)? {
-        backend::Chosen::Gpu(ctx) => voxray_gpu::GpuRenderer::new(&ctx, &volume)?
-            .render(&volume, &settings, &camera, w, h)?,
-        backend::Chosen::Cpu => {
-            let renderer = voxray_cpu::CpuRenderer::new(&volume)?;
-            let bar = progress::Progress::new("rendering", args.quiet);
-            let out = renderer.render_with_progress(&settings, &camera, w, h, &|done, total| {
-                bar.update(done, total)
-            })?;
-            bar.finish();
-            out.image
-        }
-    };
-    image.save(output)
+    let renderer = backend::choose(args.backend, args.quiet)?.renderer(volume.into())?;
+    let bar = progress::Progress::new("rendering", args.quiet);
+    let frame = renderer.render_with_progress(&settings, &camera, w, h, &|done, total| {
+        bar.update(done, total)
+    })?;
+    bar.finish();
+    frame.image.save(output)
 }
 
 /// `voxray convert`: read with the reader flags, write by extension.

@@ -141,7 +141,7 @@ pub fn run(args: &StudyArgs) -> Result<()> {
         None
     } else {
         match voxray_gpu::GpuContext::new() {
-            Ok(ctx) => Some(ctx),
+            Ok(ctx) => Some(std::sync::Arc::new(ctx)),
             Err(e) if r.backend == crate::args::Backend::Gpu => return Err(e),
             Err(e) => {
                 if !r.quiet {
@@ -169,6 +169,7 @@ pub fn run(args: &StudyArgs) -> Result<()> {
         bar.set_position(done as u64);
         bar.set_message(what.to_string());
     };
+    let volume = std::sync::Arc::new(volume);
     let study = voxray_study::run(&volume, &config, gpu.as_ref(), &args.out, &progress)?;
     bar.finish_and_clear();
     let credit = (volume.name == "lobster").then_some(voxray_core::sample::LOBSTER_CREDIT);

@@ -8,6 +8,7 @@ pub mod error;
 pub mod formats;
 pub mod image;
 pub mod math;
+pub mod render;
 pub mod sample;
 pub mod settings;
 pub mod synth;
@@ -18,9 +19,10 @@ pub use camera::{Camera, PatientView, Projection, View};
 pub use error::{Error, Result};
 pub use image::Image;
 pub use math::{Phong, Vec3};
+pub use render::{Frame, Renderer, Stats};
 pub use settings::{Interpolation, Mode, RenderSettings, Resolved};
 pub use tf::TransferFunction;
-pub use volume::{Scalar, ScalarType, Volume, VoxelData};
+pub use volume::{Scalar, ScalarType, Volume, VoxelData, VoxelSource, Voxels};
 
 /// Where the shared data sets live (`VOXRAY_SHARED_DATA`, else `../shared/data`
 /// beside the workspace), or None when they are not on this machine.

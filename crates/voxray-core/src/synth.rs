@@ -74,6 +74,6 @@ pub fn marschner_lobb(n: usize) -> Result<Volume> {
         format!("marschner_lobb_{n}"),
         [n, n, n],
         [1.0; 3],
-        VoxelData::U8(v),
+        VoxelData::U8(v.into()),
     )
 }

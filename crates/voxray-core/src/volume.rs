@@ -91,17 +91,98 @@ impl std::fmt::Display for ScalarType {
     }
 }
 
+/// Memory someone else owns that a volume can read its voxels from without
+/// copying them (a numpy array, a memory map): it must keep the memory alive
+/// and unchanged while any `Voxels` refers to it.
+pub trait VoxelSource<T>: Send + Sync {
+    fn voxels(&self) -> &[T];
+}
+
+/// The voxels of one type: owned, or borrowed from a `VoxelSource` (shared
+/// by reference count, so cloning a volume never copies borrowed voxels).
+/// Reads as a slice (`Deref<Target = [T]>`).
+pub struct Voxels<T: 'static>(Store<T>);
+
+enum Store<T: 'static> {
+    Owned(Vec<T>),
+    Borrowed(std::sync::Arc<dyn VoxelSource<T>>),
+}
+
+impl<T> Voxels<T> {
+    /// Voxels read from memory someone else owns, not copied.
+    pub fn borrowed(source: std::sync::Arc<dyn VoxelSource<T>>) -> Self {
+        Voxels(Store::Borrowed(source))
+    }
+    /// Whether the voxels are the volume's own (not borrowed).
+    pub fn is_owned(&self) -> bool {
+        matches!(self.0, Store::Owned(_))
+    }
+}
+
+impl<T: Clone> Voxels<T> {
+    /// The voxels as a vector: moved when owned, copied when borrowed.
+    pub fn into_vec(self) -> Vec<T> {
+        match self.0 {
+            Store::Owned(v) => v,
+            Store::Borrowed(s) => s.voxels().to_vec(),
+        }
+    }
+}
+
+impl<T> From<Vec<T>> for Voxels<T> {
+    fn from(v: Vec<T>) -> Self {
+        Voxels(Store::Owned(v))
+    }
+}
+
+impl<T> std::ops::Deref for Voxels<T> {
+    type Target = [T];
+    #[inline(always)]
+    fn deref(&self) -> &[T] {
+        match &self.0 {
+            Store::Owned(v) => v,
+            Store::Borrowed(s) => s.voxels(),
+        }
+    }
+}
+
+impl<T: Clone> Clone for Voxels<T> {
+    fn clone(&self) -> Self {
+        Voxels(match &self.0 {
+            Store::Owned(v) => Store::Owned(v.clone()),
+            Store::Borrowed(s) => Store::Borrowed(s.clone()),
+        })
+    }
+}
+
+impl<T: PartialEq> PartialEq for Voxels<T> {
+    fn eq(&self, other: &Self) -> bool {
+        **self == **other
+    }
+}
+
+impl<T: std::fmt::Debug> std::fmt::Debug for Voxels<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let how = if self.is_owned() { "owned" } else { "borrowed" };
+        write!(f, "{} {how} voxels", self.len())?;
+        if self.len() <= 16 {
+            write!(f, " {:?}", &**self)?;
+        }
+        Ok(())
+    }
+}
+
 /// The voxels, in their stored type, x fastest, then y, then z.
 #[derive(Clone, Debug, PartialEq)]
 pub enum VoxelData {
-    I8(Vec<i8>),
-    U8(Vec<u8>),
-    I16(Vec<i16>),
-    U16(Vec<u16>),
-    I32(Vec<i32>),
-    U32(Vec<u32>),
-    F32(Vec<f32>),
-    F64(Vec<f64>),
+    I8(Voxels<i8>),
+    U8(Voxels<u8>),
+    I16(Voxels<i16>),
+    U16(Voxels<u16>),
+    I32(Voxels<i32>),
+    U32(Voxels<u32>),
+    F32(Voxels<f32>),
+    F64(Voxels<f64>),
 }
 
 /// Calls `$body` with `$v` bound to the typed voxel slice, whatever the type.
@@ -187,13 +268,16 @@ impl VoxelData {
                                 <$t>::from_le_bytes(a)
                             }
                         })
-                        .collect(),
+                        .collect::<Vec<_>>()
+                        .into(),
                 )
             }};
         }
         match ty {
-            ScalarType::I8 => VoxelData::I8(bytes.iter().map(|&b| b as i8).collect()),
-            ScalarType::U8 => VoxelData::U8(bytes.to_vec()),
+            ScalarType::I8 => {
+                VoxelData::I8(bytes.iter().map(|&b| b as i8).collect::<Vec<_>>().into())
+            }
+            ScalarType::U8 => VoxelData::U8(bytes.to_vec().into()),
             ScalarType::I16 => conv!(i16, I16),
             ScalarType::U16 => conv!(u16, U16),
             ScalarType::I32 => conv!(i32, I32),
@@ -369,7 +453,7 @@ impl Volume {
                 }
             }
         }
-        Volume::new(name, dims, spacing, VoxelData::F32(v))
+        Volume::new(name, dims, spacing, VoxelData::F32(v.into()))
     }
     pub fn scalar_type(&self) -> ScalarType {
         self.data.scalar_type()

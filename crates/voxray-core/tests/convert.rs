@@ -60,14 +60,44 @@ fn every_type_and_an_oblique_orientation_round_trip() {
     let dims = [5, 4, 3];
     let n = 60;
     let datas = [
-        VoxelData::I8((0..n).map(|i| (i as i8).wrapping_mul(37)).collect()),
-        VoxelData::U8((0..n).map(|i| (i * 7) as u8).collect()),
-        VoxelData::I16((0..n).map(|i| (i as i16 - 30) * 1000).collect()),
-        VoxelData::U16((0..n).map(|i| (i as u16) * 1000).collect()),
-        VoxelData::I32((0..n).map(|i| (i as i32 - 30) * 100_000).collect()),
-        VoxelData::U32((0..n).map(|i| (i as u32) * 70_000_000).collect()),
-        VoxelData::F32((0..n).map(|i| (i as f32 * 0.37).sin() * 1e5).collect()),
-        VoxelData::F64((0..n).map(|i| (i as f64 * 0.37).cos() / 3.0).collect()),
+        VoxelData::I8(
+            (0..n)
+                .map(|i| (i as i8).wrapping_mul(37))
+                .collect::<Vec<_>>()
+                .into(),
+        ),
+        VoxelData::U8((0..n).map(|i| (i * 7) as u8).collect::<Vec<_>>().into()),
+        VoxelData::I16(
+            (0..n)
+                .map(|i| (i as i16 - 30) * 1000)
+                .collect::<Vec<_>>()
+                .into(),
+        ),
+        VoxelData::U16((0..n).map(|i| (i as u16) * 1000).collect::<Vec<_>>().into()),
+        VoxelData::I32(
+            (0..n)
+                .map(|i| (i as i32 - 30) * 100_000)
+                .collect::<Vec<_>>()
+                .into(),
+        ),
+        VoxelData::U32(
+            (0..n)
+                .map(|i| (i as u32) * 70_000_000)
+                .collect::<Vec<_>>()
+                .into(),
+        ),
+        VoxelData::F32(
+            (0..n)
+                .map(|i| (i as f32 * 0.37).sin() * 1e5)
+                .collect::<Vec<_>>()
+                .into(),
+        ),
+        VoxelData::F64(
+            (0..n)
+                .map(|i| (i as f64 * 0.37).cos() / 3.0)
+                .collect::<Vec<_>>()
+                .into(),
+        ),
     ];
     // An oblique, flipped frame with spacings f32 cannot hold exactly.
     let (c, s) = (0.6f64, 0.8f64);

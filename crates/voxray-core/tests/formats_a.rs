@@ -375,7 +375,7 @@ fn nifti_time_and_component_axes() {
         &|_, _| {},
     )
     .unwrap();
-    assert_eq!(v.data, VoxelData::U8((16..24).collect()));
+    assert_eq!(v.data, VoxelData::U8((16..24).collect::<Vec<_>>().into()));
     assert_eq!(v.orientation, None, "no qform or sform: no orientation");
     let p = t.write("six.nii", &nifti1(&[2, 2, 2, 1, 1, 2], 2, 8, &[0; 16]));
     fails_plain(&p, "more than five dimensions");
@@ -561,7 +561,10 @@ fn metaimage_bad_files() {
         t.write(name, &b)
     };
     let p = local("ok.mha", "CompressedData = True\n", &body);
-    assert_eq!(formats::load(&p).unwrap().data, VoxelData::U8(noise(64, 3)));
+    assert_eq!(
+        formats::load(&p).unwrap().data,
+        VoxelData::U8(noise(64, 3).into())
+    );
     let p = local("corrupt.mha", "CompressedData = True\n", &corrupt);
     fails_plain(&p, "zlib");
     let p = local("bomb.mha", "CompressedData = True\n", &bomb("zlib"));
@@ -626,7 +629,7 @@ fn metaimage_notes_and_header_size() {
         let p = t.write("hs.mhd", format!("{MHD}DimSize = 2 2 2\nHeaderSize = {hs}\nElementType = MET_UCHAR\nElementDataFile = hs.raw\n").as_bytes());
         assert_eq!(
             formats::load(&p).unwrap().data,
-            VoxelData::U8(vec![1, 2, 3, 4, 5, 6, 7, 8]),
+            VoxelData::U8(vec![1, 2, 3, 4, 5, 6, 7, 8].into()),
             "HeaderSize {hs}"
         );
     }
@@ -634,7 +637,7 @@ fn metaimage_notes_and_header_size() {
     let p = t.write("ascii.mha", b"NDims = 3\nDimSize = 2 1 1\nBinaryData = False\nElementType = MET_SHORT\nElementDataFile = LOCAL\n-5 300\n");
     assert_eq!(
         formats::load(&p).unwrap().data,
-        VoxelData::I16(vec![-5, 300])
+        VoxelData::I16(vec![-5, 300].into())
     );
 }
 
@@ -670,7 +673,10 @@ fn nrrd_bad_files() {
     // bzip2: corrupt, truncated, a bomb that claims 64 bytes, huge sizes.
     let bz = bzip2(&noise(64, 5));
     let p = t.write("ok.nrrd", &nrrd_file(&format!("{u8s}encoding: bzip2"), &bz));
-    assert_eq!(formats::load(&p).unwrap().data, VoxelData::U8(noise(64, 5)));
+    assert_eq!(
+        formats::load(&p).unwrap().data,
+        VoxelData::U8(noise(64, 5).into())
+    );
     let mut bad = bz.clone();
     let n = bad.len();
     bad[n / 2] ^= 0x77;
@@ -845,23 +851,26 @@ fn nrrd_round_trip_keeps_the_orientation() {
 fn npy_round_trip_and_numpy_layout() {
     let t = TempDir::new("npy-rt");
     for data in [
-        VoxelData::I8(vec![-128, -1, 0, 1, 2, 3, 127, 5, 6, 7, 8, 9]),
-        VoxelData::U16(vec![0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, u16::MAX]),
-        VoxelData::F64(vec![
-            0.1,
-            -0.0,
-            1e300,
-            -1.5,
-            2.0,
-            3.0,
-            4.0,
-            5.0,
-            6.0,
-            7.0,
-            8.0,
-            f64::MIN_POSITIVE,
-        ]),
-        VoxelData::U32((0..12).map(|i| i * 1000000).collect()),
+        VoxelData::I8(vec![-128, -1, 0, 1, 2, 3, 127, 5, 6, 7, 8, 9].into()),
+        VoxelData::U16(vec![0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, u16::MAX].into()),
+        VoxelData::F64(
+            vec![
+                0.1,
+                -0.0,
+                1e300,
+                -1.5,
+                2.0,
+                3.0,
+                4.0,
+                5.0,
+                6.0,
+                7.0,
+                8.0,
+                f64::MIN_POSITIVE,
+            ]
+            .into(),
+        ),
+        VoxelData::U32((0..12).map(|i| i * 1000000).collect::<Vec<_>>().into()),
     ] {
         let vol = Volume::new("a", [3, 2, 2], [1.0; 3], data).unwrap();
         let p = t.path(&format!("v_{}.npy", vol.scalar_type().short_name()));
@@ -997,7 +1006,7 @@ fn vtk_bad_files() {
     );
     assert_eq!(
         formats::load(&p).unwrap().data,
-        VoxelData::I16(vec![1, 2, 3, 4, 5, 6, 7, 256])
+        VoxelData::I16(vec![1, 2, 3, 4, 5, 6, 7, 256].into())
     );
     fails_plain(
         &legacy("short.vtk", "BINARY", "2 2 2", 8, "short", &[0; 15]),

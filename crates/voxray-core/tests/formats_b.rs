@@ -898,7 +898,12 @@ fn zarr_writer_round_trip_with_pyramid_and_orientation() {
         "w16",
         v.dims,
         v.spacing,
-        voxray_core::VoxelData::U16((0..v.voxel_count()).map(|n| (n % 60000) as u16).collect()),
+        voxray_core::VoxelData::U16(
+            (0..v.voxel_count())
+                .map(|n| (n % 60000) as u16)
+                .collect::<Vec<_>>()
+                .into(),
+        ),
     )
     .unwrap()
     .with_orientation(voxray_core::volume::Orientation {
@@ -1133,7 +1138,7 @@ fn ruzstd_compress(data: &[u8]) -> Vec<u8> {
         "b",
         [2048, 2048, data.len() / (2048 * 2048)],
         [1.0; 3],
-        voxray_core::VoxelData::U8(data.to_vec()),
+        voxray_core::VoxelData::U8(data.to_vec().into()),
     )
     .unwrap();
     let out = dir.path("b.zarr");

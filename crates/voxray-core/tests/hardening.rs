@@ -24,20 +24,25 @@ fn err_of<T: std::fmt::Debug>(r: voxray_core::Result<T>) -> String {
 
 #[test]
 fn volumes_that_renderers_cannot_take_are_refused() {
-    let e = err_of(Volume::new("v", [0, 2, 2], [1.0; 3], VoxelData::U8(vec![])));
+    let e = err_of(Volume::new(
+        "v",
+        [0, 2, 2],
+        [1.0; 3],
+        VoxelData::U8(vec![].into()),
+    ));
     assert!(e.contains("x axis") && e.contains("0×2×2"), "{e}");
     let e = err_of(Volume::new(
         "v",
         [2, 2, 2],
         [1.0; 3],
-        VoxelData::U8(vec![0; 7]),
+        VoxelData::U8(vec![0; 7].into()),
     ));
     assert!(e.contains("need 8 values, got 7"), "{e}");
     let e = err_of(Volume::new(
         "v",
         [usize::MAX, usize::MAX, 2],
         [1.0; 3],
-        VoxelData::U8(vec![]),
+        VoxelData::U8(vec![].into()),
     ));
     assert!(e.contains("must hold 1 to"), "{e}");
     for bad in [f64::NAN, 0.0, -1.0, f64::INFINITY] {
@@ -45,7 +50,7 @@ fn volumes_that_renderers_cannot_take_are_refused() {
             "v",
             [2, 2, 2],
             [1.0, bad, 1.0],
-            VoxelData::U8(vec![0; 8]),
+            VoxelData::U8(vec![0; 8].into()),
         ));
         assert!(e.contains("spacing along y"), "{e}");
     }

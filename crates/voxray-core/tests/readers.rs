@@ -96,7 +96,7 @@ fn typed_values(ty: ScalarType) -> (VoxelData, Vec<u8>, Vec<u8>) {
             let v: Vec<$t> = vec![$($v),*];
             let le: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
             let be: Vec<u8> = v.iter().flat_map(|x| x.to_be_bytes()).collect();
-            (VoxelData::$variant(v), le, be)
+            (VoxelData::$variant(v.into()), le, be)
         }};
     }
     match ty {
@@ -295,7 +295,7 @@ fn attached_raw_little_endian() {
     assert_eq!(v.dims, [3, 2, 2]);
     assert_eq!(v.spacing, [1.0, 1.0, 1.0]);
     assert_eq!(v.name, "le");
-    assert_eq!(v.data, VoxelData::U16(vals));
+    assert_eq!(v.data, VoxelData::U16(vals.into()));
     assert_eq!(v.value_range, (7.0, 11007.0));
     assert_eq!(v.value(2, 1, 1), 11007.0);
     assert_eq!(v.value(1, 0, 0), 1007.0);
@@ -309,7 +309,7 @@ fn attached_raw_crlf_comments_and_key_values() {
     let mut bytes = header.as_bytes().to_vec();
     bytes.extend_from_slice(&[1, 2, 3, 4, 5, 6, 7, 8]);
     let v = load_ok(&dir.write("crlf.nrrd", &bytes));
-    assert_eq!(v.data, VoxelData::U8(vec![1, 2, 3, 4, 5, 6, 7, 8]));
+    assert_eq!(v.data, VoxelData::U8(vec![1, 2, 3, 4, 5, 6, 7, 8].into()));
 }
 
 #[test]
@@ -342,7 +342,7 @@ fn big_endian_int16_float_double_read_back_exactly() {
             &[0x01, 0x02, 0xff, 0xfe],
         ),
     );
-    assert_eq!(load_ok(&p).data, VoxelData::I16(vec![0x0102, -2]));
+    assert_eq!(load_ok(&p).data, VoxelData::I16(vec![0x0102, -2].into()));
     let p = dir.write(
         "be_known_f.nrrd",
         &nrrd_file(
@@ -350,7 +350,10 @@ fn big_endian_int16_float_double_read_back_exactly() {
             &[0x40, 0x49, 0x0f, 0xdb],
         ),
     );
-    assert_eq!(load_ok(&p).data, VoxelData::F32(vec![std::f32::consts::PI]));
+    assert_eq!(
+        load_ok(&p).data,
+        VoxelData::F32(vec![std::f32::consts::PI].into())
+    );
     let p = dir.write(
         "be_known_d.nrrd",
         &nrrd_file(
@@ -358,7 +361,7 @@ fn big_endian_int16_float_double_read_back_exactly() {
             &[0xc0, 0x04, 0, 0, 0, 0, 0, 0],
         ),
     );
-    assert_eq!(load_ok(&p).data, VoxelData::F64(vec![-2.5]));
+    assert_eq!(load_ok(&p).data, VoxelData::F64(vec![-2.5].into()));
 }
 
 #[test]
@@ -446,7 +449,7 @@ fn gzip_encoding() {
     );
     let v = load_ok(&p);
     assert_eq!(v.dims, [40, 30, 20]);
-    assert_eq!(v.data, VoxelData::U16(vals));
+    assert_eq!(v.data, VoxelData::U16(vals.into()));
     // Byte skip applies to the decompressed data.
     let mut skipped = vec![9u8, 9, 9];
     skipped.extend_from_slice(&[10, 20, 30, 40, 50, 60, 70, 80]);
@@ -459,7 +462,7 @@ fn gzip_encoding() {
     );
     assert_eq!(
         load_ok(&p).data,
-        VoxelData::U8(vec![10, 20, 30, 40, 50, 60, 70, 80])
+        VoxelData::U8(vec![10, 20, 30, 40, 50, 60, 70, 80].into())
     );
 }
 
@@ -475,7 +478,10 @@ fn ascii_encoding() {
     );
     let v = load_ok(&p);
     assert_eq!(v.dims, [3, 2, 1]);
-    assert_eq!(v.data, VoxelData::I16(vec![-5, 0, 7, 12, -32768, 32767]));
+    assert_eq!(
+        v.data,
+        VoxelData::I16(vec![-5, 0, 7, 12, -32768, 32767].into())
+    );
     let p = dir.write(
         "f.nrrd",
         &nrrd_file(
@@ -485,7 +491,7 @@ fn ascii_encoding() {
     );
     assert_eq!(
         load_ok(&p).data,
-        VoxelData::F32(vec![0.5, -1.25, 300.0, 0.0])
+        VoxelData::F32(vec![0.5, -1.25, 300.0, 0.0].into())
     );
     let p = dir.write(
         "d.nrrd",
@@ -494,7 +500,10 @@ fn ascii_encoding() {
             b"0.1 -2.5e-300",
         ),
     );
-    assert_eq!(load_ok(&p).data, VoxelData::F64(vec![0.1, -2.5e-300]));
+    assert_eq!(
+        load_ok(&p).data,
+        VoxelData::F64(vec![0.1, -2.5e-300].into())
+    );
 
     // Bad ascii: not a number, not an integer, out of range, too few, too many.
     for (i, (data, needle)) in [
@@ -594,7 +603,7 @@ fn spacings_and_space_directions() {
     let v = load_ok(&p);
     assert_eq!(v.dims, [2, 2, 2]);
     assert_eq!(v.spacing, [1.0, 2.0, 3.5]);
-    assert_eq!(v.data, VoxelData::U8(vec![1, 2, 3, 4, 5, 6, 7, 8]));
+    assert_eq!(v.data, VoxelData::U8(vec![1, 2, 3, 4, 5, 6, 7, 8].into()));
     // Zero, negative-by-direction is fine, but zero length is not.
     let p = dir.write(
         "z.nrrd",
@@ -822,7 +831,7 @@ fn truncated_and_oversized_raw_data() {
     );
     assert_eq!(
         load_ok(&p).data,
-        VoxelData::U8(vec![1, 2, 3, 4, 5, 6, 7, 8])
+        VoxelData::U8(vec![1, 2, 3, 4, 5, 6, 7, 8].into())
     );
 }
 
@@ -835,7 +844,7 @@ fn truncated_corrupt_and_oversized_gzip() {
     let fields = "type: uint8\ndimension: 3\nsizes: 16 16 16\nencoding: gzip";
     // The whole thing reads.
     let p = dir.write("ok.nrrd", &nrrd_file(fields, &gz));
-    assert_eq!(load_ok(&p).data, VoxelData::U8(voxels.clone()));
+    assert_eq!(load_ok(&p).data, VoxelData::U8(voxels.clone().into()));
     // Cut in the middle of the deflate data, and just before the trailer.
     for (name, cut) in [
         ("half.nrrd", gz.len() / 2),
@@ -1028,7 +1037,7 @@ fn raw_u16_big_endian_with_offset() {
     assert_eq!(v.name, "ct");
     assert_eq!(v.dims, [3, 2, 1]);
     assert_eq!(v.spacing, [0.5, 1.0, 2.5]);
-    assert_eq!(v.data, VoxelData::U16(vals));
+    assert_eq!(v.data, VoxelData::U16(vals.into()));
     assert_eq!(v.value_range, (0.0, 65534.0));
     // Every type, both endians, via RawSpec::new.
     for ty in ScalarType::ALL {
@@ -1115,12 +1124,12 @@ fn gzip_members_and_a_trailing_newline() {
     let mut gz = gzip(&voxels);
     gz.push(b'\n');
     let v = formats::load(dir.write("nl.nrrd", &nrrd_file(fields, &gz))).unwrap();
-    assert_eq!(v.data, VoxelData::U8(voxels.clone()));
+    assert_eq!(v.data, VoxelData::U8(voxels.clone().into()));
     // Two concatenated members make one stream.
     let mut two = gzip(&voxels[..1000]);
     two.extend(gzip(&voxels[1000..]));
     let v = formats::load(dir.write("two.nrrd", &nrrd_file(fields, &two))).unwrap();
-    assert_eq!(v.data, VoxelData::U8(voxels));
+    assert_eq!(v.data, VoxelData::U8(voxels.into()));
 }
 
 #[test]

@@ -8,6 +8,7 @@ pub mod sampler;
 use blocks::{Blocks, Dda};
 use rayon::prelude::*;
 use sampler::{Grid, Point, Sampler};
+use std::ops::Deref;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use voxray_core::math::{jitter_fraction, ray_box, window_unit, RaySegments, WindowMap};
 use voxray_core::{
@@ -17,46 +18,34 @@ use voxray_core::{
 /// Tile edge in pixels: neighbouring rays read neighbouring voxels.
 const TILE: u32 = 16;
 
-/// Counts from one frame, for benchmarks.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Stats {
-    /// Rays that met the box.
-    pub rays: u64,
-    /// Samples the rays span from entry to exit at this step (what a renderer
-    /// without early termination or skipping would take).
-    pub samples: u64,
-    /// Samples actually read from the volume.
-    pub evaluated: u64,
-}
+pub use voxray_core::Stats;
 
-impl std::ops::AddAssign for Stats {
-    fn add_assign(&mut self, o: Stats) {
-        self.rays += o.rays;
-        self.samples += o.samples;
-        self.evaluated += o.evaluated;
-    }
-}
-
+/// A frame with the CPU's sample counts.
 pub struct Rendered {
     pub image: Image,
     pub stats: Stats,
 }
 
 /// A renderer for one volume: holds what can be computed once per volume
-/// (the empty-space blocks) so that successive frames reuse it.
-pub struct CpuRenderer<'a> {
-    volume: &'a Volume,
+/// (the empty-space blocks) so that successive frames reuse it. `V` is how
+/// it holds the volume: borrowed (`&Volume`) or shared (`Arc<Volume>`, for a
+/// renderer that must own what it renders, as a Python object does).
+pub struct CpuRenderer<V: Deref<Target = Volume> = std::sync::Arc<Volume>> {
+    volume: V,
     blocks: Blocks,
 }
 
-impl<'a> CpuRenderer<'a> {
+impl<V: Deref<Target = Volume>> CpuRenderer<V> {
     /// Errors for a volume the renderers cannot take (fewer than 2 voxels
     /// along an axis, dimensions that do not match the data, a bad spacing).
-    pub fn new(volume: &'a Volume) -> Result<Self> {
-        Ok(CpuRenderer {
-            volume,
-            blocks: Blocks::new(volume)?,
-        })
+    pub fn new(volume: V) -> Result<Self> {
+        let blocks = Blocks::new(&volume)?;
+        Ok(CpuRenderer { volume, blocks })
+    }
+
+    /// The volume it renders.
+    pub fn volume(&self) -> &Volume {
+        &self.volume
     }
 
     pub fn render(
@@ -114,7 +103,7 @@ impl<'a> CpuRenderer<'a> {
         progress: &(dyn Fn(usize, usize) + Sync),
         finish: bool,
     ) -> Result<Rendered> {
-        let r = settings.resolve_frame(self.volume, camera, width, height)?;
+        let r = settings.resolve_frame(&self.volume, camera, width, height)?;
         let dims = self.volume.dims;
         with_voxels!(&self.volume.data, v => {
             if r.linear {
@@ -141,7 +130,7 @@ impl<'a> CpuRenderer<'a> {
             }
             _ => Vec::new(),
         };
-        let ctx = RayContext::new(self.volume, &self.blocks, &transparent, r, sampler);
+        let ctx = RayContext::new(&self.volume, &self.blocks, &transparent, r, sampler);
         let tiles_x = width.div_ceil(TILE);
         let tiles = (tiles_x * height.div_ceil(TILE)) as usize;
         let done = AtomicUsize::new(0);
@@ -190,6 +179,45 @@ pub fn render(
     height: u32,
 ) -> Result<Rendered> {
     CpuRenderer::new(volume)?.render(settings, camera, width, height)
+}
+
+impl<V: Deref<Target = Volume> + Send + Sync> voxray_core::Renderer for CpuRenderer<V> {
+    fn volume(&self) -> &Volume {
+        &self.volume
+    }
+    fn render(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<voxray_core::Frame> {
+        voxray_core::Renderer::render_with_progress(
+            self,
+            settings,
+            camera,
+            width,
+            height,
+            &|_, _| {},
+        )
+    }
+    fn render_with_progress(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<voxray_core::Frame> {
+        let r = CpuRenderer::render_with_progress(self, settings, camera, width, height, progress)?;
+        Ok(voxray_core::Frame {
+            image: r.image,
+            stats: Some(r.stats),
+        })
+    }
+    fn describe(&self) -> String {
+        format!("CPU, {} threads", rayon::current_num_threads())
+    }
 }
 
 /// Everything a ray needs, fixed for the frame.

@@ -32,7 +32,7 @@ fn plain() -> Volume {
             }
         }
     }
-    Volume::new("plain", N, [1.0; 3], VoxelData::U8(v))
+    Volume::new("plain", N, [1.0; 3], VoxelData::U8(v.into()))
         .unwrap()
         .with_orientation(Orientation::default())
         .unwrap()
@@ -64,7 +64,7 @@ fn stored(perm: [usize; 3], flip: [bool; 3]) -> Volume {
             origin[perm[axis]] = (dims[axis] - 1) as f64;
         }
     }
-    Volume::new("stored", dims, [1.0; 3], VoxelData::U8(v))
+    Volume::new("stored", dims, [1.0; 3], VoxelData::U8(v.into()))
         .unwrap()
         .with_orientation(Orientation { origin, directions })
         .unwrap()

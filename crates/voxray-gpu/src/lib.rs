@@ -27,6 +27,7 @@ pub use wgpu;
 pub use wgpu::Backends;
 
 use std::collections::HashMap;
+use std::ops::Deref;
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::{mpsc, Arc, Mutex, OnceLock};
 use voxray_core::{
@@ -665,8 +666,19 @@ pub enum Stage {
 }
 
 /// A volume uploaded to the GPU, ready to render frames.
-pub struct GpuRenderer<'c> {
-    ctx: &'c GpuContext,
+///
+/// `C` and `V` are how it holds the context and the volume: borrowed
+/// (`&GpuContext`, `&Volume`) or shared (`Arc`, the default: a renderer that
+/// owns what it renders, as a Python object or the viewer's loading thread
+/// needs).
+pub struct GpuRenderer<C = Arc<GpuContext>, V = Arc<Volume>>
+where
+    C: Deref<Target = GpuContext>,
+    V: Deref<Target = Volume>,
+{
+    ctx: C,
+    /// The volume uploaded, which settings resolve against.
+    volume: V,
     volume_info: VolumeInfo,
     texture_view: wgpu::TextureView,
     /// Texel value × this = data value (255 for 8-bit unorm textures).
@@ -690,12 +702,44 @@ struct VolumeInfo {
     box_size: voxray_core::Vec3,
 }
 
-impl<'c> GpuRenderer<'c> {
+impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V> {
     /// Uploads the volume once. A volume past the device's 3-D texture size
     /// gets an error saying both sizes; a failed upload (out of memory) an
-    /// error naming the volume.
-    pub fn new(ctx: &'c GpuContext, volume: &Volume) -> Result<Self> {
-        voxray_core::settings::check_volume(volume)?;
+    /// error naming the volume. The renderer shares the context and the
+    /// volume, so it can outlive the caller's references (a Python object,
+    /// the viewer's loading thread).
+    pub fn new(ctx: C, volume: V) -> Result<Self> {
+        voxray_core::settings::check_volume(&volume)?;
+        let blocks = voxray_core::blocks::Blocks::new(&volume)?;
+        let (texture_view, value_scale) = Self::upload_checked(&ctx, &volume)?;
+        Ok(GpuRenderer {
+            volume_info: VolumeInfo {
+                dims: volume.dims,
+                spacing: volume.spacing_vec(),
+                unit: volume.unit_step() as f32,
+                box_size: volume.box_size(),
+            },
+            ctx,
+            volume,
+            texture_view,
+            value_scale,
+            blocks,
+        })
+    }
+
+    /// The volume it renders.
+    pub fn volume(&self) -> &Volume {
+        &self.volume
+    }
+
+    /// The context it renders on.
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+
+    /// Checks the volume against the device's limits and uploads it: the
+    /// texture's view and the texel-to-data scale.
+    fn upload_checked(ctx: &GpuContext, volume: &Volume) -> Result<(wgpu::TextureView, f32)> {
         ctx.poll(false)?;
         let max = ctx.limits.max_texture_dimension_3d as usize;
         let [x, y, z] = volume.dims;
@@ -726,18 +770,7 @@ impl<'c> GpuRenderer<'c> {
         );
         let texture_view =
             ctx.scoped(&what, || Ok(Self::upload(ctx, volume, format, texel_bytes)))?;
-        Ok(GpuRenderer {
-            ctx,
-            volume_info: VolumeInfo {
-                dims: volume.dims,
-                spacing: volume.spacing_vec(),
-                unit: volume.unit_step() as f32,
-                box_size: volume.box_size(),
-            },
-            texture_view,
-            value_scale,
-            blocks: voxray_core::blocks::Blocks::new(volume)?,
-        })
+        Ok((texture_view, value_scale))
     }
 
     /// The volume's 3-D texture, written slab by slab.
@@ -960,20 +993,18 @@ impl<'c> GpuRenderer<'c> {
     /// `GpuContext::wait` waits for the frame.
     pub fn render_to_texture(
         &self,
-        volume: &Volume,
         settings: &RenderSettings,
         camera: &Camera,
         target: &wgpu::Texture,
     ) -> Result<()> {
         let (width, height) = (target.width(), target.height());
-        self.check_volume(volume)?;
         if target.format() != DISPLAY_FORMAT {
             return Err(Error::invalid(format!(
                 "render_to_texture draws into {DISPLAY_FORMAT:?}, not {:?}",
                 target.format()
             )));
         }
-        let r = settings.resolve_frame(volume, camera, width, height)?;
+        let r = settings.resolve_frame(&self.volume, camera, width, height)?;
         if r.mode == Mode::Xray && r.window.is_none() {
             return Err(Error::invalid(
                 "an X-ray frame drawn into a texture needs an explicit window",
@@ -1008,28 +1039,15 @@ impl<'c> GpuRenderer<'c> {
         Ok(())
     }
 
-    /// `volume` supplies what settings resolve against; it must be the uploaded one.
-    fn check_volume(&self, volume: &Volume) -> Result<()> {
-        if volume.dims != self.volume_info.dims || volume.spacing_vec() != self.volume_info.spacing
-        {
-            return Err(Error::invalid(format!(
-                "{}: not the volume this GPU renderer uploaded",
-                volume.name
-            )));
-        }
-        Ok(())
-    }
-
     /// Renders one frame with the default stage (fragment) and reads it back.
     pub fn render(
         &self,
-        volume: &Volume,
         settings: &RenderSettings,
         camera: &Camera,
         width: u32,
         height: u32,
     ) -> Result<Image> {
-        self.render_with(Stage::default(), volume, settings, camera, width, height)
+        self.render_with(Stage::default(), settings, camera, width, height)
     }
 
     /// Renders one frame with the given stage and reads it back. Where the
@@ -1037,14 +1055,12 @@ impl<'c> GpuRenderer<'c> {
     pub fn render_with(
         &self,
         stage: Stage,
-        volume: &Volume,
         settings: &RenderSettings,
         camera: &Camera,
         width: u32,
         height: u32,
     ) -> Result<Image> {
-        self.check_volume(volume)?;
-        let r = settings.resolve_frame(volume, camera, width, height)?;
+        let r = settings.resolve_frame(&self.volume, camera, width, height)?;
         let stage = if self.ctx.fragment_ok {
             stage
         } else {
@@ -1193,5 +1209,30 @@ impl<'c> GpuRenderer<'c> {
             r.finish_xray(&mut image);
         }
         Ok(image)
+    }
+}
+
+impl<C, V> voxray_core::Renderer for GpuRenderer<C, V>
+where
+    C: Deref<Target = GpuContext> + Send + Sync,
+    V: Deref<Target = Volume> + Send + Sync,
+{
+    fn volume(&self) -> &Volume {
+        &self.volume
+    }
+    fn render(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<voxray_core::Frame> {
+        Ok(voxray_core::Frame {
+            image: GpuRenderer::<C, V>::render(self, settings, camera, width, height)?,
+            stats: None,
+        })
+    }
+    fn describe(&self) -> String {
+        format!("GPU: {}", self.ctx.describe())
     }
 }

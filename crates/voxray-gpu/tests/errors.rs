@@ -92,7 +92,7 @@ fn a_target_wgpu_refuses_is_an_error() {
         wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC,
     );
     expect_err(
-        gpu.render_to_texture(&v, &settings(), &cam, &bad),
+        gpu.render_to_texture(&settings(), &cam, &bad),
         "a texture without RENDER_ATTACHMENT",
         &[
             "GPU error while drawing a frame into the display texture",
@@ -110,14 +110,14 @@ fn a_target_wgpu_refuses_is_an_error() {
         view_formats: &[],
     });
     expect_err(
-        gpu.render_to_texture(&v, &settings(), &cam, &srgb),
+        gpu.render_to_texture(&settings(), &cam, &srgb),
         "an sRGB texture",
         &["Rgba8UnormSrgb"],
     );
     let good = display_texture(&ctx, wgpu::TextureUsages::RENDER_ATTACHMENT);
-    gpu.render_to_texture(&v, &settings(), &cam, &good).unwrap();
+    gpu.render_to_texture(&settings(), &cam, &good).unwrap();
     ctx.wait().unwrap();
-    gpu.render(&v, &settings(), &cam, 32, 24).unwrap();
+    gpu.render(&settings(), &cam, 32, 24).unwrap();
 }
 
 /// A wgpu error in each stage voxray wraps in error scopes: pipeline
@@ -153,7 +153,7 @@ fn injected_wgpu_errors_become_errors() {
         };
         ctx.inject_fault(Fault::Pipeline);
         expect_err(
-            gpu.render_with(stage, &v, &s, &cam, 32, 24),
+            gpu.render_with(stage, &s, &cam, 32, 24),
             &format!("{stage:?} pipeline"),
             &[
                 "GPU error while making the",
@@ -161,18 +161,18 @@ fn injected_wgpu_errors_become_errors() {
                 "no_such_entry_point",
             ],
         );
-        gpu.render_with(stage, &v, &s, &cam, 32, 24).unwrap();
+        gpu.render_with(stage, &s, &cam, 32, 24).unwrap();
         ctx.inject_fault(Fault::Frame);
         expect_err(
-            gpu.render_with(stage, &v, &s, &cam, 32, 24),
+            gpu.render_with(stage, &s, &cam, 32, 24),
             &format!("{stage:?} frame"),
             &["GPU error while rendering a frame", "UNIFORM"],
         );
-        gpu.render_with(stage, &v, &s, &cam, 32, 24).unwrap();
+        gpu.render_with(stage, &s, &cam, 32, 24).unwrap();
     }
     ctx.inject_fault(Fault::Pipeline);
     expect_err(
-        gpu.render_to_texture(&v, &s, &cam, &target),
+        gpu.render_to_texture(&s, &cam, &target),
         "display pipeline",
         &[
             "GPU error while making the fragment pipeline",
@@ -181,14 +181,14 @@ fn injected_wgpu_errors_become_errors() {
     );
     ctx.inject_fault(Fault::Frame);
     expect_err(
-        gpu.render_to_texture(&v, &s, &cam, &target),
+        gpu.render_to_texture(&s, &cam, &target),
         "display frame",
         &[
             "GPU error while drawing a frame into the display texture",
             "UNIFORM",
         ],
     );
-    gpu.render_to_texture(&v, &s, &cam, &target).unwrap();
+    gpu.render_to_texture(&s, &cam, &target).unwrap();
     ctx.wait().unwrap();
 }
 
@@ -201,20 +201,20 @@ fn a_lost_device_is_an_error_for_every_later_call() {
     let gpu = GpuRenderer::new(&ctx, &v).unwrap();
     let cam = camera(&v);
     let s = settings();
-    gpu.render(&v, &s, &cam, 32, 24).unwrap();
+    gpu.render(&s, &cam, 32, 24).unwrap();
     let target = display_texture(&ctx, wgpu::TextureUsages::RENDER_ATTACHMENT);
     ctx.device.destroy();
     let start = Instant::now();
     for _ in 0..2 {
         for stage in [Stage::Fragment, Stage::Compute] {
             expect_err(
-                gpu.render_with(stage, &v, &s, &cam, 32, 24),
+                gpu.render_with(stage, &s, &cam, 32, 24),
                 "frame after loss",
                 &["GPU device lost"],
             );
         }
         expect_err(
-            gpu.render_to_texture(&v, &s, &cam, &target),
+            gpu.render_to_texture(&s, &cam, &target),
             "display frame after loss",
             &["GPU device lost"],
         );
@@ -305,21 +305,21 @@ fn invalid_inputs_are_refused_promptly() {
     for (what, s, c, w, h, needle) in &cases {
         for stage in [Stage::Fragment, Stage::Compute] {
             let start = Instant::now();
-            let r = gpu.render_with(stage, &v, s, c, *w, *h);
+            let r = gpu.render_with(stage, s, c, *w, *h);
             let took = start.elapsed();
             expect_err(r, &format!("{what} ({stage:?})"), &[needle]);
             assert!(took < Duration::from_secs(1), "{what}: {took:?}");
         }
         if *w == 64 {
             let start = Instant::now();
-            let r = gpu.render_to_texture(&v, s, c, &target);
+            let r = gpu.render_to_texture(s, c, &target);
             let took = start.elapsed();
             expect_err(r, &format!("{what} (display)"), &[needle]);
             assert!(took < Duration::from_secs(1), "{what}: {took:?}");
         }
     }
     // The renderer is unharmed.
-    gpu.render(&v, &s, &cam, 16, 16).unwrap();
+    gpu.render(&s, &cam, 16, 16).unwrap();
 }
 
 /// A camera that validates but stands so far away (1.6e9 units) that f32
@@ -365,7 +365,7 @@ fn a_ray_longer_than_the_box_stops_at_max_samples() {
         let gpu = GpuRenderer::new(&ctx, &v).unwrap();
         for stage in [Stage::Fragment, Stage::Compute] {
             let start = Instant::now();
-            let img = gpu.render_with(stage, &v, &s, &cam, 8, 8).unwrap();
+            let img = gpu.render_with(stage, &s, &cam, 8, 8).unwrap();
             assert!(start.elapsed() < Duration::from_secs(5));
             for p in &img.pixels {
                 assert!(
@@ -417,12 +417,12 @@ fn errors_on_a_host_device_never_reach_its_handler() {
     let cam = camera(&v);
     let s = settings();
     let bad = display_texture(&ctx, wgpu::TextureUsages::TEXTURE_BINDING);
-    assert!(gpu.render_to_texture(&v, &s, &cam, &bad).is_err());
+    assert!(gpu.render_to_texture(&s, &cam, &bad).is_err());
     for fault in [Fault::Pipeline, Fault::Frame] {
         ctx.inject_fault(fault);
-        assert!(gpu.render(&v, &s, &cam, 16, 16).is_err());
+        assert!(gpu.render(&s, &cam, 16, 16).is_err());
     }
-    gpu.render(&v, &s, &cam, 16, 16).unwrap();
+    gpu.render(&s, &cam, 16, 16).unwrap();
     ctx.wait().unwrap();
     assert_eq!(
         uncaught.load(Ordering::SeqCst),

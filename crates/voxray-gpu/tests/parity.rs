@@ -296,7 +296,7 @@ fn headsq() -> Option<Volume> {
 /// off by a uniform factor shows (with no window each image would be scaled
 /// by its own maximum, hiding it).
 fn xray_window(
-    cpu: &voxray_cpu::CpuRenderer,
+    cpu: &voxray_cpu::CpuRenderer<&Volume>,
     v: &Volume,
     s: &RenderSettings,
     cam: &Camera,
@@ -380,7 +380,7 @@ fn every_mode_and_interpolation(ctx: &GpuContext, path: &str) {
                             s.window = Some(xray_window(&cpu, v, &s, &cam, 96, 80));
                         }
                         let a = cpu.render(&s, &cam, 96, 80).unwrap().image;
-                        let b = gpu.render(v, &s, &cam, 96, 80).unwrap();
+                        let b = gpu.render(&s, &cam, 96, 80).unwrap();
                         let what = format!(
                             "{} {mode:?} {interpolation:?} shade {shade} az {az}",
                             v.name
@@ -457,7 +457,7 @@ fn exact_scenes(ctx: &GpuContext) {
             window: Some((0.0, 100.0)),
             ..Default::default()
         };
-        let img = gpu.render(&v, &s, &cam, 32, 32).unwrap();
+        let img = gpu.render(&s, &cam, 32, 32).unwrap();
         let hits: Vec<_> = img.pixels.iter().filter(|p| p[3] > 0.0).collect();
         assert!(hits.len() > 50);
         for p in hits {
@@ -484,7 +484,7 @@ fn exact_scenes(ctx: &GpuContext) {
             early_termination: 1.0,
             ..Default::default()
         };
-        let a = gpu.render(&v, &s, &cam, 16, 16).unwrap().get(8, 8)[3];
+        let a = gpu.render(&s, &cam, 16, 16).unwrap().get(8, 8)[3];
         assert!((a - expected).abs() < 1e-3, "step {step}: {a}");
     }
     // An isosurface sphere: the silhouette, anisotropic spacing included.
@@ -506,7 +506,7 @@ fn exact_scenes(ctx: &GpuContext) {
             1.0,
         )
         .unwrap();
-        let img = gpu.render(&v, &s, &cam, 64, 64).unwrap();
+        let img = gpu.render(&s, &cam, 64, 64).unwrap();
         let centre = v.box_size() * 0.5;
         for y in 0..64 {
             for x in 0..64 {
@@ -569,7 +569,7 @@ fn gl_backend_matches_the_cpu() {
             }
             worst.add(
                 &cpu.render(&s, &cam, 96, 96).unwrap().image,
-                &gpu.render(&v, &s, &cam, 96, 96).unwrap(),
+                &gpu.render(&s, &cam, 96, 96).unwrap(),
                 tolerance(p, mode, s.shade),
                 format!("GL {mode:?} {interpolation:?}"),
             );
@@ -591,7 +591,7 @@ fn volume_past_the_texture_limit_is_a_clear_error() {
         "wide",
         [max + 1, 2, 2],
         [1.0; 3],
-        voxray_core::VoxelData::U8(vec![0; (max + 1) * 4]),
+        voxray_core::VoxelData::U8(vec![0; (max + 1) * 4].into()),
     )
     .unwrap();
     let err = GpuRenderer::new(ctx, &v)
@@ -641,10 +641,10 @@ fn fragment_matches_compute(ctx: &GpuContext) {
         };
         // An odd width checks the padded rows of the texture read-back.
         let a = gpu
-            .render_with(voxray_gpu::Stage::Compute, &v, &s, &cam, 77, 64)
+            .render_with(voxray_gpu::Stage::Compute, &s, &cam, 77, 64)
             .unwrap();
         let b = gpu
-            .render_with(voxray_gpu::Stage::Fragment, &v, &s, &cam, 77, 64)
+            .render_with(voxray_gpu::Stage::Fragment, &s, &cam, 77, 64)
             .unwrap();
         assert_close(
             &a,
@@ -687,7 +687,7 @@ fn mip_walked_from_either_end(ctx: &GpuContext) {
                     empty_space_skipping: skip,
                     ..Default::default()
                 };
-                let g = gpu.render(&v, &s, &cam, 40, 40).unwrap();
+                let g = gpu.render(&s, &cam, 40, 40).unwrap();
                 let c = cpu.render(&s, &cam, 40, 40).unwrap().image;
                 assert_close(
                     &c,
@@ -783,9 +783,9 @@ fn display_texture_holds_the_bytes_of_the_read_back_frame() {
             background: [0.1, 0.2, 0.3],
             ..Default::default()
         };
-        gpu.render_to_texture(&v, &s, &cam, &texture).unwrap();
+        gpu.render_to_texture(&s, &cam, &texture).unwrap();
         let shown = read_display(ctx, &texture);
-        let expected = gpu.render(&v, &s, &cam, w, h).unwrap().to_rgb8();
+        let expected = gpu.render(&s, &cam, w, h).unwrap().to_rgb8();
         let worst = shown
             .iter()
             .zip(&expected)
@@ -803,5 +803,5 @@ fn display_texture_holds_the_bytes_of_the_read_back_frame() {
         mode: Mode::Xray,
         ..Default::default()
     };
-    assert!(gpu.render_to_texture(&v, &s, &cam, &texture).is_err());
+    assert!(gpu.render_to_texture(&s, &cam, &texture).is_err());
 }

@@ -25,7 +25,7 @@ fn context() -> Option<&'static GpuContext> {
 fn warm_up(ctx: &GpuContext) {
     // 8-bit volumes are R8Unorm textures, the others R32Float.
     let float = synth::constant([3, 3, 3], [1.0; 3], 1.0).unwrap();
-    let bytes = Volume::new("u8", [3, 3, 3], [1.0; 3], VoxelData::U8(vec![7; 27])).unwrap();
+    let bytes = Volume::new("u8", [3, 3, 3], [1.0; 3], VoxelData::U8(vec![7; 27].into())).unwrap();
     for v in [float, bytes] {
         warm_up_with(ctx, &v);
     }
@@ -43,7 +43,7 @@ fn warm_up_with(ctx: &GpuContext, v: &Volume) {
                     shade,
                     ..Default::default()
                 };
-                r.render(v, &s, &cam, 4, 4).unwrap();
+                r.render(&s, &cam, 4, 4).unwrap();
             }
         }
     }
@@ -69,7 +69,7 @@ fn random_settings_cameras_sizes_and_volumes_give_an_image_or_an_error() {
             budget: 2_000_000,
         },
         move |volume, settings, camera, w, h| {
-            GpuRenderer::new(ctx, volume)?.render(volume, settings, camera, w, h)
+            GpuRenderer::new(ctx, volume)?.render(settings, camera, w, h)
         },
         // The device's limits (largest texture, buffer), which it names.
         |e| e.to_string().contains("this GPU"),

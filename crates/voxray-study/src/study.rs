@@ -5,8 +5,11 @@ use crate::metrics;
 use crate::resample::{self, Rect};
 use serde::Serialize;
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
-use voxray_core::{Camera, Error, Image, Interpolation, RenderSettings, Result, View, Volume};
+use voxray_core::{
+    Camera, Error, Image, Interpolation, RenderSettings, Renderer, Result, View, Volume,
+};
 
 /// Step of the reference rendering, in voxel units.
 pub const REFERENCE_STEP: f32 = 0.05;
@@ -397,12 +400,14 @@ pub struct Study {
 }
 
 /// A CPU renderer, and a GPU one when a context is given.
-struct Renderers<'a> {
-    cpu: voxray_cpu::CpuRenderer<'a>,
-    gpu: Option<voxray_gpu::GpuRenderer<'a>>,
+struct Renderers {
+    cpu: Box<dyn Renderer>,
+    gpu: Option<Box<dyn Renderer>>,
 }
 
-impl Renderers<'_> {
+impl Renderers {
+    /// A frame and the samples its rays span (counted by the CPU as it
+    /// renders; for the GPU, here).
     fn frame(
         &self,
         volume: &Volume,
@@ -411,23 +416,22 @@ impl Renderers<'_> {
         camera: &Camera,
         size: u32,
     ) -> Result<(Image, u64)> {
-        match backend {
-            Backend::Cpu => self
-                .cpu
-                .render(settings, camera, size, size)
-                .map(|r| (r.image, r.stats.samples)),
-            Backend::Gpu => {
-                let gpu = self
-                    .gpu
-                    .as_ref()
-                    .expect("GPU series only with a GPU renderer");
-                let image = gpu.render(volume, settings, camera, size, size)?;
+        let r = match backend {
+            Backend::Cpu => &self.cpu,
+            Backend::Gpu => self
+                .gpu
+                .as_ref()
+                .expect("GPU series only with a GPU renderer"),
+        };
+        let frame = r.render(settings, camera, size, size)?;
+        let n = match frame.stats {
+            Some(s) => s.samples,
+            None => {
                 let dt = settings.step * volume.unit_step() as f32;
-                let n =
-                    voxray_core::camera::count_samples(camera, volume.box_size(), dt, size, size);
-                Ok((image, n))
+                voxray_core::camera::count_samples(camera, volume.box_size(), dt, size, size)
             }
-        }
+        };
+        Ok((frame.image, n))
     }
 }
 
@@ -437,9 +441,9 @@ pub type Progress<'a> = &'a dyn Fn(usize, usize, &str);
 /// Renders the grid, writing the images into `out/images/`, and returns the
 /// figures. `gpu`: the context for the GPU series (None: CPU only).
 pub fn run(
-    volume: &Volume,
+    volume: &Arc<Volume>,
     config: &Config,
-    gpu: Option<&voxray_gpu::GpuContext>,
+    gpu: Option<&Arc<voxray_gpu::GpuContext>>,
     out: &Path,
     progress: Progress,
 ) -> Result<Study> {
@@ -448,10 +452,14 @@ pub fn run(
     let images = out.join("images");
     std::fs::create_dir_all(&images).map_err(|e| Error::io(&images, e))?;
     let renderers = Renderers {
-        cpu: voxray_cpu::CpuRenderer::new(volume)?,
-        gpu: gpu
-            .map(|ctx| voxray_gpu::GpuRenderer::new(ctx, volume))
-            .transpose()?,
+        cpu: Box::new(voxray_cpu::CpuRenderer::new(volume.clone())?),
+        gpu: match gpu {
+            Some(ctx) => Some(Box::new(voxray_gpu::GpuRenderer::new(
+                ctx.clone(),
+                volume.clone(),
+            )?)),
+            None => None,
+        },
     };
     let (settings, series) = config.grid(gpu.is_some());
     let n = config.native;

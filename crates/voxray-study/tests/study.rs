@@ -7,8 +7,8 @@ use voxray_testkit::TempDir;
 
 /// The GPU context where there is one (required when VOXRAY_REQUIRE_GPU=1);
 /// without one, the CPU series only.
-fn gpu() -> Option<voxray_gpu::GpuContext> {
-    voxray_testkit::skip::gpu(voxray_gpu::GpuContext::new)
+fn gpu() -> Option<std::sync::Arc<voxray_gpu::GpuContext>> {
+    voxray_testkit::skip::gpu(voxray_gpu::GpuContext::new).map(std::sync::Arc::new)
 }
 
 fn quick_config() -> Config {
@@ -28,7 +28,7 @@ fn quick_config() -> Config {
 
 #[test]
 fn quick_study_on_a_small_volume() {
-    let volume = voxray_core::synth::marschner_lobb(40).unwrap();
+    let volume = std::sync::Arc::new(voxray_core::synth::marschner_lobb(40).unwrap());
     let dir = TempDir::new("study-quick");
     let out = dir.root();
     let config = quick_config();

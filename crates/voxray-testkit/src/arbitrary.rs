@@ -444,16 +444,30 @@ fn voxels(ty: ScalarType, n: usize) -> BoxedStrategy<VoxelData> {
         ]
     };
     match ty {
-        ScalarType::I8 => vec(any::<i8>(), n).prop_map(VoxelData::I8).boxed(),
-        ScalarType::U8 => vec(any::<u8>(), n).prop_map(VoxelData::U8).boxed(),
-        ScalarType::I16 => vec(any::<i16>(), n).prop_map(VoxelData::I16).boxed(),
-        ScalarType::U16 => vec(any::<u16>(), n).prop_map(VoxelData::U16).boxed(),
-        ScalarType::I32 => vec(any::<i32>(), n).prop_map(VoxelData::I32).boxed(),
-        ScalarType::U32 => vec(any::<u32>(), n).prop_map(VoxelData::U32).boxed(),
-        ScalarType::F32 => vec(prop_oneof![12 => -1e3f32..1e3, 1 => nasty_f32()], n)
-            .prop_map(VoxelData::F32)
+        ScalarType::I8 => vec(any::<i8>(), n)
+            .prop_map(|v| VoxelData::I8(v.into()))
             .boxed(),
-        ScalarType::F64 => vec(f64s(), n).prop_map(VoxelData::F64).boxed(),
+        ScalarType::U8 => vec(any::<u8>(), n)
+            .prop_map(|v| VoxelData::U8(v.into()))
+            .boxed(),
+        ScalarType::I16 => vec(any::<i16>(), n)
+            .prop_map(|v| VoxelData::I16(v.into()))
+            .boxed(),
+        ScalarType::U16 => vec(any::<u16>(), n)
+            .prop_map(|v| VoxelData::U16(v.into()))
+            .boxed(),
+        ScalarType::I32 => vec(any::<i32>(), n)
+            .prop_map(|v| VoxelData::I32(v.into()))
+            .boxed(),
+        ScalarType::U32 => vec(any::<u32>(), n)
+            .prop_map(|v| VoxelData::U32(v.into()))
+            .boxed(),
+        ScalarType::F32 => vec(prop_oneof![12 => -1e3f32..1e3, 1 => nasty_f32()], n)
+            .prop_map(|v| VoxelData::F32(v.into()))
+            .boxed(),
+        ScalarType::F64 => vec(f64s(), n)
+            .prop_map(|v| VoxelData::F64(v.into()))
+            .boxed(),
     }
 }
 

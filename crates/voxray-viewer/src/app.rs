@@ -78,21 +78,22 @@ pub(crate) struct Prepared {
     volume: Arc<Volume>,
     hist: Histogram,
     xray_max: f32,
-    gpu: Option<voxray_core::Result<voxray_gpu::GpuRenderer<'static>>>,
+    gpu: Option<voxray_core::Result<voxray_gpu::GpuRenderer>>,
 }
 
 impl Prepared {
-    fn new(volume: Volume, view: &View, gpu: Option<&'static voxray_gpu::GpuContext>) -> Self {
+    fn new(volume: Volume, view: &View, gpu: Option<Arc<voxray_gpu::GpuContext>>) -> Self {
         // The X-ray integral's range from a small render at the start view.
         let cam = ViewCamera::for_volume(&volume, view).camera(volume.box_size() * 0.5);
         let xray_max = voxray_cpu::CpuRenderer::new(&volume)
             .and_then(|r| r.line_integral_max(&RenderSettings::default(), &cam, 48, 48))
             .unwrap_or(1.0)
             .max(1e-6);
+        let volume = Arc::new(volume);
         Prepared {
             hist: Histogram::of(&volume),
-            gpu: gpu.map(|ctx| voxray_gpu::GpuRenderer::new(ctx, &volume)),
-            volume: Arc::new(volume),
+            gpu: gpu.map(|ctx| voxray_gpu::GpuRenderer::new(ctx, volume.clone())),
+            volume,
             xray_max,
         }
     }
@@ -509,9 +510,7 @@ impl ViewerApp {
         let s = self.settings();
         let cam = self.camera();
         let result = match (self.renderer, &self.gpu) {
-            (RendererKind::Gpu, Some(g)) => {
-                g.render_image(&self.volume, &s, &cam, size[0], size[1])
-            }
+            (RendererKind::Gpu, Some(g)) => g.render_image(&s, &cam, size[0], size[1]),
             _ => match self.cpu.last_full() {
                 Some(img) => Ok(img),
                 None => Err(voxray_core::Error::invalid(
@@ -916,7 +915,7 @@ impl ViewerApp {
             RendererKind::Gpu => {
                 if self.shown.as_ref() != Some(&key) {
                     if let Some(g) = &mut self.gpu {
-                        match g.render(&self.volume, &settings, &camera, size) {
+                        match g.render(&settings, &camera, size) {
                             Ok(ms) => {
                                 self.frame_ms = ms;
                                 if !key.full {

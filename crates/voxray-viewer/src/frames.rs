@@ -23,20 +23,20 @@ pub struct FrameKey {
 
 pub struct GpuView {
     state: egui_wgpu::RenderState,
-    /// Made once per viewer and kept for its life (renderers borrow it).
-    ctx: &'static GpuContext,
-    renderer: Option<GpuRenderer<'static>>,
+    /// Made once per viewer on eframe's device, shared with the renderers.
+    ctx: Arc<GpuContext>,
+    renderer: Option<GpuRenderer>,
     texture: Option<wgpu::Texture>,
     texture_id: Option<egui::TextureId>,
 }
 
 impl GpuView {
     pub fn new(state: egui_wgpu::RenderState) -> Self {
-        let ctx = Box::leak(Box::new(GpuContext::from_device(
+        let ctx = Arc::new(GpuContext::from_device(
             &state.adapter,
             state.device.clone(),
             state.queue.clone(),
-        )));
+        ));
         GpuView {
             state,
             ctx,
@@ -47,12 +47,12 @@ impl GpuView {
     }
 
     /// The context, for uploading a volume on another thread.
-    pub fn context(&self) -> &'static GpuContext {
-        self.ctx
+    pub fn context(&self) -> Arc<GpuContext> {
+        self.ctx.clone()
     }
 
     /// The renderer of a volume uploaded with `context()`.
-    pub fn set_renderer(&mut self, r: GpuRenderer<'static>) {
+    pub fn set_renderer(&mut self, r: GpuRenderer) {
         self.renderer = Some(r);
     }
 
@@ -73,13 +73,7 @@ impl GpuView {
     }
 
     /// Renders into the view's texture; returns the milliseconds the GPU took.
-    pub fn render(
-        &mut self,
-        volume: &Volume,
-        s: &RenderSettings,
-        cam: &Camera,
-        size: [u32; 2],
-    ) -> Result<f32> {
+    pub fn render(&mut self, s: &RenderSettings, cam: &Camera, size: [u32; 2]) -> Result<f32> {
         let Some(r) = &self.renderer else {
             return Err(voxray_core::Error::invalid("the volume is not on the GPU"));
         };
@@ -108,7 +102,7 @@ impl GpuView {
         }
         let texture = self.texture.as_ref().expect("made above");
         let start = Instant::now();
-        r.render_to_texture(volume, s, cam, texture)?;
+        r.render_to_texture(s, cam, texture)?;
         // Wait for the frame, so that the status line's time is the GPU's
         // (an Err, not a panic, when the device is lost).
         self.ctx.wait()?;
@@ -136,16 +130,9 @@ impl GpuView {
     }
 
     /// A full frame read back, for saving.
-    pub fn render_image(
-        &self,
-        volume: &Volume,
-        s: &RenderSettings,
-        cam: &Camera,
-        w: u32,
-        h: u32,
-    ) -> Result<Image> {
+    pub fn render_image(&self, s: &RenderSettings, cam: &Camera, w: u32, h: u32) -> Result<Image> {
         match &self.renderer {
-            Some(r) => r.render(volume, s, cam, w, h),
+            Some(r) => r.render(s, cam, w, h),
             None => Err(voxray_core::Error::invalid("the volume is not on the GPU")),
         }
     }
@@ -183,7 +170,7 @@ impl CpuWorker {
         let (done, rx) = mpsc::channel();
         let repaint = ctx.clone();
         std::thread::spawn(move || {
-            let renderer = voxray_cpu::CpuRenderer::new(&volume);
+            let renderer = voxray_cpu::CpuRenderer::new(volume);
             for job in jobs {
                 let start = Instant::now();
                 let result = match &renderer {

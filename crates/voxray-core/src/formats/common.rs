@@ -307,7 +307,7 @@ pub(crate) fn numbers<T: std::str::FromStr>(text: &str) -> Option<Vec<T>> {
 
 /// Typed voxels from bytes whose length is `count × size` (checked by the caller).
 pub(crate) fn voxels(ty: ScalarType, bytes: &[u8], big_endian: bool) -> VoxelData {
-    VoxelData::from_bytes(ty, bytes, big_endian)
+    VoxelData::from_bytes(ty, bytes, big_endian.into())
 }
 
 /// Parses `count` whitespace-separated numbers of type `ty` from text,
@@ -365,7 +365,7 @@ pub(crate) fn parse_ascii(
                 }
                 out.push(v as $t);
             }
-            VoxelData::$variant(out)
+            VoxelData::$variant(out.into())
         }};
     }
     Ok(match ty {
@@ -385,9 +385,14 @@ pub(crate) fn parse_ascii(
                     format!("ascii data: {v} does not fit float"),
                 ));
             }
-            VoxelData::F32(vals.into_iter().map(|v| v as f32).collect())
+            VoxelData::F32(
+                vals.into_iter()
+                    .map(|v| v as f32)
+                    .collect::<Vec<_>>()
+                    .into(),
+            )
         }
-        ScalarType::F64 => VoxelData::F64(vals),
+        ScalarType::F64 => VoxelData::F64(vals.into()),
     })
 }
 

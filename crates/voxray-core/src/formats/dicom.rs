@@ -1170,7 +1170,7 @@ fn voxels(planes: &[Plane]) -> (VoxelData, bool) {
                 let (s, i) = (p.slope, p.intercept);
                 each_value(&p.header, &p.bytes, |x| out.push(($map)(x, s, i)));
             }
-            VoxelData::$variant(out)
+            VoxelData::$variant(out.into())
         }};
     }
     let data = if h0.float {

@@ -422,13 +422,19 @@ fn scale(h: &Header, data: VoxelData, notes: &mut Vec<(String, String)>) -> Voxe
         ),
     ));
     match data {
-        VoxelData::F64(v) => VoxelData::F64(v.into_iter().map(|x| x * slope + inter).collect()),
+        VoxelData::F64(v) => VoxelData::F64(
+            v.into_iter()
+                .map(|x| x * slope + inter)
+                .collect::<Vec<_>>()
+                .into(),
+        ),
         other => {
             let n = other.len();
             VoxelData::F32(
                 (0..n)
                     .map(|i| (other.get_f64(i) * slope + inter) as f32)
-                    .collect(),
+                    .collect::<Vec<_>>()
+                    .into(),
             )
         }
     }

@@ -159,7 +159,7 @@ fn select(data: &VoxelData, dims: [u64; 3], e: Extra) -> VoxelData {
     macro_rules! each {
         ($($variant:ident),*) => {
             match data {
-                $(VoxelData::$variant(v) => VoxelData::$variant(pick(v, inner, n, e.index)),)*
+                $(VoxelData::$variant(v) => VoxelData::$variant(pick(v, inner, n, e.index).into()),)*
             }
         };
     }
@@ -666,7 +666,11 @@ fn decode<R: BufRead>(
                     check_length(path, have as usize, bytes, &declared())?;
                 }
             }
-            Ok(VoxelData::from_bytes(h.scalar_type, &buf, h.big_endian))
+            Ok(VoxelData::from_bytes(
+                h.scalar_type,
+                &buf,
+                h.big_endian.into(),
+            ))
         }
         Encoding::Gzip | Encoding::Bzip2 => {
             let kind = if h.encoding == Encoding::Gzip {
@@ -702,7 +706,11 @@ fn decode<R: BufRead>(
                     ));
                 }
                 progress(bytes as u64, bytes as u64);
-                return Ok(VoxelData::from_bytes(h.scalar_type, &out, h.big_endian));
+                return Ok(VoxelData::from_bytes(
+                    h.scalar_type,
+                    &out,
+                    h.big_endian.into(),
+                ));
             }
             let skip = h.byte_skip as usize;
             let wanted = bytes
@@ -713,7 +721,11 @@ fn decode<R: BufRead>(
             let decoded = out.get(skip..).unwrap_or(&[]);
             check_length(path, decoded.len(), bytes, &declared())?;
             progress(bytes as u64, bytes as u64);
-            Ok(VoxelData::from_bytes(h.scalar_type, decoded, h.big_endian))
+            Ok(VoxelData::from_bytes(
+                h.scalar_type,
+                decoded,
+                h.big_endian.into(),
+            ))
         }
         Encoding::Ascii => {
             // No number in a text file needs more than 64 characters with its
@@ -883,7 +895,7 @@ fn decode_ascii(path: &Path, ty: ScalarType, data: &[u8], count: usize) -> Resul
                 }
                 out.push(v as $t);
             }
-            VoxelData::$variant(out)
+            VoxelData::$variant(out.into())
         }};
     }
     Ok(match ty {
@@ -903,9 +915,14 @@ fn decode_ascii(path: &Path, ty: ScalarType, data: &[u8], count: usize) -> Resul
                     format!("ascii data: {v} does not fit float"),
                 ));
             }
-            VoxelData::F32(vals.into_iter().map(|v| v as f32).collect())
+            VoxelData::F32(
+                vals.into_iter()
+                    .map(|v| v as f32)
+                    .collect::<Vec<_>>()
+                    .into(),
+            )
         }
-        ScalarType::F64 => VoxelData::F64(vals),
+        ScalarType::F64 => VoxelData::F64(vals.into()),
     })
 }
 

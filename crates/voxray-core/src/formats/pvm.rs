@@ -267,7 +267,7 @@ fn read_pvm(path: &Path, b: &[u8], how: &str) -> Result<Volume> {
         )
     })?;
     let voxels = if h.components == 1 {
-        VoxelData::U8(data.to_vec())
+        VoxelData::U8(data.to_vec().into())
     } else {
         common::voxels(ScalarType::U16, data, true)
     };

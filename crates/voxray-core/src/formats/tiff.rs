@@ -393,7 +393,7 @@ fn concat(path: &Path, pieces: Vec<DecodingResult>) -> Result<VoxelData> {
                     _ => return Err(Error::file(path, "pages decode to different types")),
                 }
             }
-            VoxelData::$out(all)
+            VoxelData::$out(all.into())
         }};
     }
     Ok(match pieces.first() {
@@ -413,7 +413,7 @@ fn concat(path: &Path, pieces: Vec<DecodingResult>) -> Result<VoxelData> {
                     _ => return Err(Error::file(path, "pages decode to different types")),
                 }
             }
-            VoxelData::F32(all)
+            VoxelData::F32(all.into())
         }
         _ => {
             return Err(Error::file(

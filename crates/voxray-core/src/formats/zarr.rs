@@ -1366,7 +1366,7 @@ fn read_level(
         }
         progress(done, nchunks);
     }
-    let data = VoxelData::from_bytes(meta.dtype, &out, meta.big_endian);
+    let data = VoxelData::from_bytes(meta.dtype, &out, meta.big_endian.into());
     drop(out);
     let [x, y, z] = dims.map(|d| d as usize);
     Volume::new(name, [x, y, z], spacing, data).map_err(|e| bad(dir, e.to_string()))
@@ -1537,7 +1537,8 @@ fn downsample(v: &Volume) -> Result<Volume> {
         ($t:ty, $variant:ident) => {
             VoxelData::$variant(
                 mean.map(|m| m.round().clamp(<$t>::MIN as f64, <$t>::MAX as f64) as $t)
-                    .collect(),
+                    .collect::<Vec<_>>()
+                    .into(),
             )
         };
     }
@@ -1548,8 +1549,8 @@ fn downsample(v: &Volume) -> Result<Volume> {
         ScalarType::U16 => ints!(u16, U16),
         ScalarType::I32 => ints!(i32, I32),
         ScalarType::U32 => ints!(u32, U32),
-        ScalarType::F32 => VoxelData::F32(mean.map(|m| m as f32).collect()),
-        ScalarType::F64 => VoxelData::F64(mean.collect()),
+        ScalarType::F32 => VoxelData::F32(mean.map(|m| m as f32).collect::<Vec<_>>().into()),
+        ScalarType::F64 => VoxelData::F64(mean.collect::<Vec<_>>().into()),
     };
     let spacing = [
         v.spacing[0] * fx as f64,
