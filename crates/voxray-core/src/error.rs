@@ -12,6 +12,9 @@ pub enum Error {
     /// A setting or argument that cannot be used (bad window, zero step, ...).
     #[error("{0}")]
     Invalid(String),
+    /// The caller asked a render to stop (`Renderer::render_cancellable`).
+    #[error("the render was cancelled")]
+    Cancelled,
 }
 
 impl Error {

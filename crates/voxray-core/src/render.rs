@@ -4,6 +4,7 @@
 //! the GPU through the same calls.
 
 use crate::{Camera, Image, RenderSettings, Result, Volume};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Counts from one frame, for benchmarks (the CPU's; the GPU reports none).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -60,6 +61,24 @@ pub trait Renderer: Send + Sync {
         let frame = self.render(settings, camera, width, height)?;
         progress(1, 1);
         Ok(frame)
+    }
+    /// The same, giving up with `Error::Cancelled` once `cancel` is set
+    /// (another thread sets it: a Ctrl-C, a newer frame). The CPU looks at it
+    /// before each tile; renderers that cannot stop midway (a GPU frame is
+    /// short) look before the frame.
+    fn render_cancellable(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        progress: &(dyn Fn(usize, usize) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Frame> {
+        if cancel.load(Ordering::Relaxed) {
+            return Err(crate::Error::Cancelled);
+        }
+        self.render_with_progress(settings, camera, width, height, progress)
     }
     /// Which renderer, in words ("CPU, 2 threads", "GPU: llvmpipe (Vulkan)").
     fn describe(&self) -> String;

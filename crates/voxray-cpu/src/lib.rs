@@ -9,7 +9,7 @@ use blocks::{Blocks, Dda};
 use rayon::prelude::*;
 use sampler::{Grid, Point, Sampler};
 use std::ops::Deref;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use voxray_core::math::{jitter_fraction, ray_box, window_unit, RaySegments, WindowMap};
 use voxray_core::{
     with_voxels, Camera, Image, Mode, RenderSettings, Resolved, Result, ScalarType, Vec3, Volume,
@@ -67,7 +67,21 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         height: u32,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<Rendered> {
-        self.render_inner(settings, camera, width, height, progress, true)
+        self.render_inner(settings, camera, width, height, progress, None, true)
+    }
+
+    /// As `render_with_progress`, giving up with `Error::Cancelled` once
+    /// `cancel` is set: each tile looks at it before it starts.
+    pub fn render_cancellable(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        progress: &(dyn Fn(usize, usize) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Rendered> {
+        self.render_inner(settings, camera, width, height, progress, Some(cancel), true)
     }
 
     /// The largest X-ray line integral (data units × voxel units) over the
@@ -84,7 +98,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             mode: voxray_core::Mode::Xray,
             ..settings.clone()
         };
-        let out = self.render_inner(&s, camera, width, height, &|_, _| {}, false)?;
+        let out = self.render_inner(&s, camera, width, height, &|_, _| {}, None, false)?;
         Ok(out
             .image
             .pixels
@@ -101,29 +115,27 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         width: u32,
         height: u32,
         progress: &(dyn Fn(usize, usize) + Sync),
+        cancel: Option<&AtomicBool>,
         finish: bool,
     ) -> Result<Rendered> {
         let r = settings.resolve_frame(&self.volume, camera, width, height)?;
         let dims = self.volume.dims;
-        with_voxels!(&self.volume.data, v => {
+        let frame = FrameParams { r: &r, camera, width, height, progress, cancel };
+        let out = with_voxels!(&self.volume.data, v => {
             if r.linear {
-                Ok(self.run(&Grid::<_, true>::new(v, dims)?, &r, camera, width, height, progress, finish))
+                self.run(&Grid::<_, true>::new(v, dims)?, &frame, finish)
             } else {
-                Ok(self.run(&Grid::<_, false>::new(v, dims)?, &r, camera, width, height, progress, finish))
+                self.run(&Grid::<_, false>::new(v, dims)?, &frame, finish)
             }
-        })
+        });
+        match cancel {
+            Some(c) if c.load(Ordering::Relaxed) => Err(voxray_core::Error::Cancelled),
+            _ => Ok(out),
+        }
     }
 
-    fn run<S: Sampler>(
-        &self,
-        sampler: &S,
-        r: &Resolved,
-        camera: &Camera,
-        width: u32,
-        height: u32,
-        progress: &(dyn Fn(usize, usize) + Sync),
-        finish: bool,
-    ) -> Rendered {
+    fn run<S: Sampler>(&self, sampler: &S, frame: &FrameParams, finish: bool) -> Rendered {
+        let FrameParams { r, camera, width, height, progress, cancel } = *frame;
         let transparent = match (r.mode, r.window) {
             (Mode::Composite, Some(w)) if r.empty_space_skipping => {
                 self.blocks.transparent_mask(&r.table, w)
@@ -138,8 +150,12 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             .into_par_iter()
             .map(|t| {
                 let (x0, y0) = ((t as u32 % tiles_x) * TILE, (t as u32 / tiles_x) * TILE);
-                let mut out = Vec::with_capacity((TILE * TILE) as usize);
                 let mut stats = Stats::default();
+                if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+                    // The caller discards the frame: leave the tile empty.
+                    return (Vec::new(), stats);
+                }
+                let mut out = Vec::with_capacity((TILE * TILE) as usize);
                 for y in y0..(y0 + TILE).min(height) {
                     for x in x0..(x0 + TILE).min(width) {
                         let (o, d) = camera.ray(x, y, width, height);
@@ -167,6 +183,17 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         }
         Rendered { image, stats }
     }
+}
+
+/// One frame's parameters, as `run` reads them.
+#[derive(Clone, Copy)]
+struct FrameParams<'a> {
+    r: &'a Resolved,
+    camera: &'a Camera,
+    width: u32,
+    height: u32,
+    progress: &'a (dyn Fn(usize, usize) + Sync),
+    cancel: Option<&'a AtomicBool>,
 }
 
 /// Renders one frame (builds the empty-space blocks each call; keep a
@@ -210,6 +237,23 @@ impl<V: Deref<Target = Volume> + Send + Sync> voxray_core::Renderer for CpuRende
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<voxray_core::Frame> {
         let r = CpuRenderer::render_with_progress(self, settings, camera, width, height, progress)?;
+        Ok(voxray_core::Frame {
+            image: r.image,
+            stats: Some(r.stats),
+        })
+    }
+    fn render_cancellable(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        progress: &(dyn Fn(usize, usize) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<voxray_core::Frame> {
+        let r = CpuRenderer::render_cancellable(
+            self, settings, camera, width, height, progress, cancel,
+        )?;
         Ok(voxray_core::Frame {
             image: r.image,
             stats: Some(r.stats),

@@ -23,6 +23,8 @@
 
 use std::sync::Arc;
 
+pub mod options;
+
 pub use voxray_core::*;
 pub use voxray_cpu::CpuRenderer;
 pub use voxray_gpu::{GpuContext, GpuOptions, GpuRenderer, Stage};
