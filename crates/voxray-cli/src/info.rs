@@ -19,7 +19,7 @@ pub fn run(args: &VolumeArgs, as_json: bool, time: Option<u32>) -> Result<()> {
     let read_ms = reads[reads.len() / 2];
     let hist = v.histogram(BINS);
     let phys = v.physical_size();
-    let (lo, hi) = v.value_range;
+    let (lo, hi) = v.value_range();
     if as_json {
         let obj = json!({
             "name": v.name,
@@ -30,7 +30,7 @@ pub fn run(args: &VolumeArgs, as_json: bool, time: Option<u32>) -> Result<()> {
             "physical_size": phys,
             "voxels": v.voxel_count(),
             "histogram": { "bins": BINS, "min": lo, "max": hi, "counts": hist },
-            "threshold": v.threshold,
+            "threshold": v.threshold(),
             "orientation": v.orientation.map(|o| json!({
                 "space": "LPS",
                 "origin": o.origin,
@@ -64,7 +64,7 @@ pub fn run(args: &VolumeArgs, as_json: bool, time: Option<u32>) -> Result<()> {
     }
     outln!(
         "  threshold    {}  (Otsu: background below, object above)",
-        v.threshold
+        v.threshold()
     );
     match &v.orientation {
         Some(o) => {

@@ -257,10 +257,10 @@ impl RenderSettings {
         // In f32, as the renderers sample: a float64 volume's range may lie past
         // f32's, which would make the default window infinite.
         let f32_of = |v: f64| v.clamp(f32::MIN as f64, f32::MAX as f64) as f32;
-        let (vmin, vmax) = (f32_of(volume.value_range.0), f32_of(volume.value_range.1));
+        let (vmin, vmax) = (f32_of(volume.value_range().0), f32_of(volume.value_range().1));
         // Defaults that show the object (ARCHITECTURE.md, "Defaults"): the
         // volume's Otsu threshold separates background from object.
-        let threshold = f32_of(volume.threshold).clamp(vmin, vmax);
+        let threshold = f32_of(volume.threshold()).clamp(vmin, vmax);
         let window = match (self.window, self.mode) {
             (Some(w), _) => Some(w),
             (None, Mode::Xray) => None,

@@ -1,6 +1,7 @@
 //! The volume: a regular grid of scalar samples in data units.
 
 use crate::error::{Error, Result};
+use rayon::prelude::*;
 use crate::math::Vec3;
 
 /// The scalar types voxray reads, named as NRRD names them.
@@ -286,22 +287,6 @@ impl VoxelData {
             ScalarType::F64 => conv!(f64, F64),
         }
     }
-    /// Smallest and largest finite value (NaN and infinities are ignored).
-    fn range(&self) -> (f64, f64) {
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        with_voxels!(self, v => for x in v.iter() {
-            let x = x.to_f64();
-            if x.is_finite() {
-                lo = lo.min(x);
-                hi = hi.max(x);
-            }
-        });
-        if lo > hi {
-            (0.0, 0.0)
-        } else {
-            (lo, hi)
-        }
-    }
 }
 
 /// The longest axis a volume may have: positions along a ray are f32, which
@@ -356,19 +341,19 @@ impl Default for Orientation {
 /// Voxel (i, j, k) sits at the point (i·sx, j·sy, k·sz): the volume's box
 /// spans from the first to the last voxel centre, so its physical size is
 /// (dims − 1) × spacing (the VTK convention).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Volume {
     /// A short name for messages and titles (the file stem).
     pub name: String,
     pub dims: [usize; 3],
     pub spacing: [f64; 3],
+    /// The voxels. Their statistics (`value_range`, `threshold`) are made
+    /// from them on first use and kept: after changing them, call
+    /// `forget_statistics`.
     pub data: VoxelData,
-    /// Smallest and largest finite voxel value, in data units.
-    pub value_range: (f64, f64),
-    /// The value that best separates background from object (Otsu's
-    /// threshold over a 256-bin histogram), in data units: where the default
-    /// isovalue, and the default windows of composite and MinIP, start.
-    pub threshold: f64,
+    /// The value range and threshold, made on first use (reading a volume
+    /// does not wait for them).
+    stats: std::sync::OnceLock<Stats>,
     /// Where the volume sits in patient space; None when the file does not say.
     pub orientation: Option<Orientation>,
     /// What the reader has to say beside the voxels (other DICOM series,
@@ -401,15 +386,12 @@ impl Volume {
         if let Some(p) = spacing_problem(spacing) {
             return Err(Error::invalid(format!("{name}: {p}")));
         }
-        let value_range = data.range();
-        let threshold = otsu(&histogram(&data, value_range, 256), value_range);
         Ok(Volume {
             name,
             dims,
             spacing,
             data,
-            value_range,
-            threshold,
+            stats: std::sync::OnceLock::new(),
             orientation: None,
             notes: Vec::new(),
         })
@@ -486,10 +468,137 @@ impl Volume {
     pub fn unit_step(&self) -> f64 {
         self.spacing[0].min(self.spacing[1]).min(self.spacing[2])
     }
-    /// A histogram of `bins` equal bins over the value range.
+    /// A histogram of `bins` equal bins over the value range (finite values only).
     pub fn histogram(&self, bins: usize) -> Vec<u64> {
-        histogram(&self.data, self.value_range, bins)
+        histogram(&self.data, self.value_range(), bins)
     }
+    /// The smallest and largest finite voxel value, in data units ((0, 0)
+    /// when there is none).
+    pub fn value_range(&self) -> (f64, f64) {
+        self.statistics().range
+    }
+    /// The value that best separates background from object (Otsu's
+    /// threshold over a 256-bin histogram of the value range), in data
+    /// units: where the default isovalue, and the default windows of
+    /// composite and MinIP, start.
+    pub fn threshold(&self) -> f64 {
+        self.statistics().threshold
+    }
+    /// Drops the statistics made from `data`, for after it was changed.
+    pub fn forget_statistics(&mut self) {
+        self.stats = std::sync::OnceLock::new();
+    }
+    fn statistics(&self) -> Stats {
+        *self.stats.get_or_init(|| Stats::of(&self.data))
+    }
+}
+
+/// Equal volumes: the same name, grid, voxels, orientation and notes (the
+/// statistics follow from the voxels).
+impl PartialEq for Volume {
+    fn eq(&self, o: &Volume) -> bool {
+        self.name == o.name
+            && self.dims == o.dims
+            && self.spacing == o.spacing
+            && self.data == o.data
+            && self.orientation == o.orientation
+            && self.notes == o.notes
+    }
+}
+
+/// What the defaults are made from: the value range and Otsu's threshold.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Stats {
+    range: (f64, f64),
+    threshold: f64,
+}
+
+/// Voxels a parallel pass takes at a time.
+const CHUNK: usize = 1 << 20;
+
+impl Stats {
+    fn of(data: &VoxelData) -> Stats {
+        // 8- and 16-bit voxels: one pass counting every value, from which the
+        // range and the 256-bin histogram follow exactly as the general path
+        // would bin them.
+        macro_rules! exact {
+            ($v:expr, $t:ty) => {{
+                let offset = -(<$t>::MIN as i64);
+                let n = (<$t>::MAX as i64 + offset + 1) as usize;
+                let counts = $v
+                    .par_chunks(CHUNK)
+                    .map(|c| {
+                        let mut h = vec![0u64; n];
+                        for &x in c {
+                            h[(x as i64 + offset) as usize] += 1;
+                        }
+                        h
+                    })
+                    .reduce(|| vec![0u64; n], add_counts);
+                let lo = counts.iter().position(|&c| c > 0);
+                let hi = counts.iter().rposition(|&c| c > 0);
+                let range = match (lo, hi) {
+                    (Some(lo), Some(hi)) => ((lo as i64 - offset) as f64, (hi as i64 - offset) as f64),
+                    _ => (0.0, 0.0),
+                };
+                let mut h = vec![0u64; 256];
+                let scale = bin_scale(range, 256);
+                for (i, &c) in counts.iter().enumerate().filter(|(_, &c)| c > 0) {
+                    h[bin(((i as i64 - offset) as f64), range.0, scale, 256)] += c;
+                }
+                Stats { range, threshold: otsu(&h, range) }
+            }};
+        }
+        match data {
+            VoxelData::U8(v) => exact!(v, u8),
+            VoxelData::I8(v) => exact!(v, i8),
+            VoxelData::U16(v) => exact!(v, u16),
+            VoxelData::I16(v) => exact!(v, i16),
+            _ => {
+                let range = with_voxels!(data, v => v
+                    .par_chunks(CHUNK)
+                    .map(|c| {
+                        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                        for x in c {
+                            let x = x.to_f64();
+                            if x.is_finite() {
+                                lo = lo.min(x);
+                                hi = hi.max(x);
+                            }
+                        }
+                        (lo, hi)
+                    })
+                    .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1))));
+                let range = if range.0 > range.1 { (0.0, 0.0) } else { range };
+                Stats {
+                    range,
+                    threshold: otsu(&histogram(data, range, 256), range),
+                }
+            }
+        }
+    }
+}
+
+fn add_counts(mut a: Vec<u64>, b: Vec<u64>) -> Vec<u64> {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += y;
+    }
+    a
+}
+
+fn bin_scale(range: (f64, f64), bins: usize) -> f64 {
+    let (lo, hi) = range;
+    if hi > lo {
+        bins as f64 / (hi - lo)
+    } else {
+        0.0
+    }
+}
+
+/// The bin of value `x` (finite) among `bins` over a range from `lo`.
+#[inline(always)]
+fn bin(x: f64, lo: f64, scale: f64, bins: usize) -> usize {
+    (((x - lo) * scale) as usize).min(bins - 1)
 }
 
 /// What is wrong with `dims`, if anything: each axis holds 1 to `MAX_AXIS` voxels.
@@ -528,24 +637,23 @@ pub fn check_dims(name: &str, dims: [usize; 3]) -> Result<()> {
     }
 }
 
-/// A histogram of `bins` equal bins over `range` (finite values only).
+/// A histogram of `bins` equal bins over `range` (finite values only), in parallel.
 fn histogram(data: &VoxelData, range: (f64, f64), bins: usize) -> Vec<u64> {
     let bins = bins.max(1);
-    let mut h = vec![0u64; bins];
-    let (lo, hi) = range;
-    let scale = if hi > lo {
-        bins as f64 / (hi - lo)
-    } else {
-        0.0
-    };
-    with_voxels!(data, v => for x in v.iter() {
-        let x = x.to_f64();
-        if x.is_finite() {
-            let b = (((x - lo) * scale) as usize).min(bins - 1);
-            h[b] += 1;
-        }
-    });
-    h
+    let scale = bin_scale(range, bins);
+    with_voxels!(data, v => v
+        .par_chunks(CHUNK)
+        .map(|c| {
+            let mut h = vec![0u64; bins];
+            for x in c {
+                let x = x.to_f64();
+                if x.is_finite() {
+                    h[bin(x, range.0, scale, bins)] += 1;
+                }
+            }
+            h
+        })
+        .reduce(|| vec![0u64; bins], add_counts))
 }
 
 /// Otsu's threshold: the bin boundary that maximises the between-class

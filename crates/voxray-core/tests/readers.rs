@@ -296,7 +296,7 @@ fn attached_raw_little_endian() {
     assert_eq!(v.spacing, [1.0, 1.0, 1.0]);
     assert_eq!(v.name, "le");
     assert_eq!(v.data, VoxelData::U16(vals.into()));
-    assert_eq!(v.value_range, (7.0, 11007.0));
+    assert_eq!(v.value_range(), (7.0, 11007.0));
     assert_eq!(v.value(2, 1, 1), 11007.0);
     assert_eq!(v.value(1, 0, 0), 1007.0);
 }
@@ -657,7 +657,7 @@ fn write_round_trip_gzip_and_raw() {
         let back = load_ok(&p);
         assert_eq!(back.spacing, vol.spacing, "spacing must round-trip exactly");
         assert_eq!(back.data, vol.data);
-        assert_eq!(back.value_range, vol.value_range);
+        assert_eq!(back.value_range(), vol.value_range());
     }
 }
 
@@ -1038,7 +1038,7 @@ fn raw_u16_big_endian_with_offset() {
     assert_eq!(v.dims, [3, 2, 1]);
     assert_eq!(v.spacing, [0.5, 1.0, 2.5]);
     assert_eq!(v.data, VoxelData::U16(vals.into()));
-    assert_eq!(v.value_range, (0.0, 65534.0));
+    assert_eq!(v.value_range(), (0.0, 65534.0));
     // Every type, both endians, via RawSpec::new.
     for ty in ScalarType::ALL {
         let (want, le, be) = typed_values(ty);

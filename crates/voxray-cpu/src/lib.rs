@@ -260,7 +260,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 volume.scalar_type(),
                 ScalarType::U8 | ScalarType::I8 | ScalarType::U16 | ScalarType::I16
             )
-            .then_some((volume.value_range.0 as f32, volume.value_range.1 as f32)),
+            .then(|| { let (lo, hi) = volume.value_range(); (lo as f32, hi as f32) }),
         }
     }
 

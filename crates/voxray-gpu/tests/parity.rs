@@ -304,7 +304,7 @@ fn xray_window(
     h: u32,
 ) -> (f32, f32) {
     // No integral exceeds the largest value times the longest ray in unit steps.
-    let (lo, hi) = v.value_range;
+    let (lo, hi) = v.value_range();
     let bound = (lo.abs().max(hi.abs())
         * (v.box_size().length() as f64 / v.unit_step() + 2.0)
         * 1.01) as f32;
@@ -342,7 +342,7 @@ fn every_mode_and_interpolation(ctx: &GpuContext, path: &str) {
     for v in &volumes {
         let gpu = GpuRenderer::new(ctx, v).unwrap();
         let cpu = voxray_cpu::CpuRenderer::new(v).unwrap();
-        let (lo, hi) = (v.value_range.0 as f32, v.value_range.1 as f32);
+        let (lo, hi) = (v.value_range().0 as f32, v.value_range().1 as f32);
         let window = Some((lo + 0.15 * (hi - lo), hi));
         let iso = lo + 0.3 * (hi - lo);
         for (az, el, proj) in [

@@ -249,7 +249,7 @@ impl RenderPreset {
 /// Renders for a volume without a stored preset: a MIP and a shaded
 /// composite whose window starts above the most common (background) value.
 pub fn automatic(volume: &Volume) -> Vec<RenderPreset> {
-    let (lo, hi) = volume.value_range;
+    let (lo, hi) = volume.value_range();
     let hist = volume.histogram(256);
     let peak = hist
         .iter()

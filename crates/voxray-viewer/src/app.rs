@@ -288,7 +288,7 @@ impl ViewerApp {
         self.cpu = CpuWorker::new(volume.clone(), self.cpu.ctx());
         self.cpu_texture = None;
         self.shown = None;
-        let (lo, hi) = (volume.value_range.0 as f32, volume.value_range.1 as f32);
+        let (lo, hi) = (volume.value_range().0 as f32, volume.value_range().1 as f32);
         self.iso_value = 0.5 * (lo + hi);
         self.xray_range = (0.0, 1.5 * p.xray_max);
         self.window_sliders = [(0.0, SLIDER_MAX); 5];
@@ -319,8 +319,8 @@ impl ViewerApp {
             self.colorize = !matches!(initial.mode, Mode::Composite | Mode::Iso);
         }
         let (lo, hi) = (
-            self.volume.value_range.0 as f32,
-            self.volume.value_range.1 as f32,
+            self.volume.value_range().0 as f32,
+            self.volume.value_range().1 as f32,
         );
         if let Some(v) = initial.iso_value {
             self.iso_value = v.clamp(lo, hi);
@@ -342,7 +342,7 @@ impl ViewerApp {
         if mode == Mode::Xray {
             self.xray_range
         } else {
-            let (lo, hi) = self.volume.value_range;
+            let (lo, hi) = self.volume.value_range();
             (lo as f32, hi as f32)
         }
     }
@@ -701,8 +701,8 @@ impl ViewerApp {
         });
         self.window_sliders[i] = (a, b);
         let (lo, hi) = (
-            self.volume.value_range.0 as f32,
-            self.volume.value_range.1 as f32,
+            self.volume.value_range().0 as f32,
+            self.volume.value_range().1 as f32,
         );
         if mode == Mode::Iso {
             ui.add(egui::Slider::new(&mut self.iso_value, lo..=hi.max(lo + 1e-6)).text("Isovalue"));

@@ -18,7 +18,7 @@ impl Histogram {
     pub fn of(volume: &voxray_core::Volume) -> Self {
         Histogram {
             counts: volume.histogram(256),
-            range: (volume.value_range.0 as f32, volume.value_range.1 as f32),
+            range: (volume.value_range().0 as f32, volume.value_range().1 as f32),
         }
     }
     /// Count of the bin holding value `v` (0 outside the range).

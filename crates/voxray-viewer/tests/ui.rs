@@ -490,7 +490,7 @@ fn an_opened_file_replaces_the_volume_and_resets_the_sliders() {
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
     assert_eq!(h.state().volume().dims, [40, 30, 20]);
     // The sliders start over on the new volume's range.
-    let (lo, hi) = (v.value_range.0 as f32, v.value_range.1 as f32);
+    let (lo, hi) = (v.value_range().0 as f32, v.value_range().1 as f32);
     click_menu(&mut h, "Volume rendering", "MIP");
     assert_eq!(h.state().window(), (lo, hi));
     assert_eq!(
