@@ -2,9 +2,9 @@
 
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
-use voxray_core::formats::RawSpec;
+use voxray::options::{ReaderFlags, RenderOptions};
 use voxray_core::{
-    Camera, Error, Interpolation, Mode, Phong, Projection, RenderSettings, Result, ScalarType,
+    Camera, Error, Interpolation, Mode, Phong, Projection, RenderSettings, Result,
     TransferFunction, View, Volume,
 };
 
@@ -84,54 +84,21 @@ impl VolumeArgs {
         &self,
         path: &std::path::Path,
     ) -> Result<voxray_core::formats::ReadOptions> {
-        Ok(voxray_core::formats::ReadOptions {
+        self.reader_flags().read_options(path)
+    }
+
+    /// The reader's flags, as the library names them.
+    pub fn reader_flags(&self) -> ReaderFlags {
+        ReaderFlags {
+            dims: self.dims.clone(),
+            scalar_type: self.scalar_type.clone(),
+            spacing: self.spacing.clone(),
+            big_endian: self.endian == Endian::Big,
+            offset: self.offset,
             series: self.series.clone(),
             level: self.level,
             channel: self.channel,
             time: self.time,
-            raw: self.raw_spec(path)?,
-        })
-    }
-
-    fn raw_spec(&self, path: &std::path::Path) -> Result<Option<RawSpec>> {
-        match (&self.dims, &self.scalar_type) {
-            (None, None) => {
-                if self.spacing.is_some() || self.offset != 0 || self.endian != Endian::Little {
-                    return Err(Error::file(path, "--spacing, --endian and --offset describe raw files: give --dims and --type too"));
-                }
-                Ok(None)
-            }
-            (Some(_), None) | (None, Some(_)) => Err(Error::file(
-                path,
-                "a raw file needs both --dims X,Y,Z and --type TYPE",
-            )),
-            (Some(dims), Some(ty)) => {
-                let d = parse_list::<i64>(dims, 3, "--dims")?;
-                if d.iter().any(|&x| x <= 0) {
-                    return Err(Error::invalid(format!(
-                        "--dims must be positive, got {dims}"
-                    )));
-                }
-                let scalar_type = ScalarType::parse(ty).ok_or_else(|| {
-                    Error::invalid(format!(
-                        "unknown --type '{ty}' (u8, i8, u16, i16, u32, i32, f32, f64)"
-                    ))
-                })?;
-                let spacing = match &self.spacing {
-                    Some(s) => {
-                        let v = parse_list::<f64>(s, 3, "--spacing")?;
-                        [v[0], v[1], v[2]]
-                    }
-                    None => [1.0; 3],
-                };
-                Ok(Some(RawSpec {
-                    dims: [d[0] as u64, d[1] as u64, d[2] as u64],
-                    scalar_type,
-                    spacing,
-                    big_endian: self.endian == Endian::Big,
-                    offset: self.offset,
-                }))
-            }
         }
     }
 }
@@ -295,150 +262,27 @@ pub struct RenderArgs {
     pub quiet: bool,
 }
 
+pub use voxray::options::{
+    check_options_act, parse_color, parse_list, parse_range, parse_size, Given,
+};
+
 /// The options given on the command line (not left at their defaults), by
 /// clap id (the field name: `shade`, `clip_range`, ...).
-#[derive(Debug, Default, Clone)]
-pub struct Given(std::collections::BTreeSet<String>);
-
-impl Given {
-    pub fn of(m: &clap::ArgMatches) -> Given {
-        Given(
-            m.ids()
-                .map(|id| id.as_str())
-                .filter(|id| m.value_source(id) == Some(clap::parser::ValueSource::CommandLine))
-                .map(str::to_string)
-                .collect(),
-        )
-    }
-    pub fn has(&self, id: &str) -> bool {
-        self.0.contains(id)
-    }
-    /// The given ids among `ids`, as `--flag` names.
-    pub fn among(&self, ids: &[&str]) -> Vec<String> {
-        ids.iter()
-            .filter(|id| self.has(id))
-            .map(|id| flag(id))
-            .collect()
-    }
-}
-
-/// `clip_range` → `--clip-range`.
-pub fn flag(id: &str) -> String {
-    format!("--{}", id.replace('_', "-"))
-}
-
-/// The options that act only in some modes: an option given for a mode it
-/// does nothing in is refused (a flag that is accepted must act).
-pub fn check_options_act(given: &Given, mode: Mode, shade: bool) -> Result<()> {
-    let rules: &[(&str, bool, &str)] = &[
-        (
-            "shade",
-            mode == Mode::Composite,
-            "shades composite renders (iso is always shaded; xray, mip and minip are not)",
-        ),
-        ("iso", mode == Mode::Iso, "is the isovalue of --mode iso"),
-        ("iso_color", mode == Mode::Iso, "colours --mode iso"),
-        (
-            "clip_range",
-            matches!(mode, Mode::Mip | Mode::Minip),
-            "limits the samples of --mode mip and minip",
-        ),
-        (
-            "opacity_correction",
-            mode == Mode::Composite,
-            "corrects composite opacity",
-        ),
-        (
-            "alpha_exponent",
-            mode == Mode::Composite,
-            "shapes composite opacity",
-        ),
-        (
-            "early_termination",
-            mode == Mode::Composite,
-            "ends composite rays",
-        ),
-    ];
-    for (id, acts, what) in rules {
-        if given.has(id) && !acts {
-            return Err(Error::invalid(format!(
-                "{} {what}; it does nothing with --mode {}",
-                flag(id),
-                mode.name()
-            )));
-        }
-    }
-    let lit = mode == Mode::Iso || (mode == Mode::Composite && shade);
-    for id in ["ambient", "diffuse", "specular", "shininess"] {
-        if given.has(id) && !lit {
-            return Err(Error::invalid(format!(
-                "{} is a shading term: it acts with --mode iso, or --mode composite with --shade",
-                flag(id)
-            )));
-        }
-    }
-    Ok(())
-}
-
-pub fn parse_list<T: std::str::FromStr>(s: &str, n: usize, what: &str) -> Result<Vec<T>> {
-    let v: Option<Vec<T>> = s.split(',').map(|x| x.trim().parse().ok()).collect();
-    match v {
-        Some(v) if v.len() == n => Ok(v),
-        _ => Err(Error::invalid(format!(
-            "{what} needs {n} comma-separated numbers, got '{s}'"
-        ))),
-    }
-}
-
-pub fn parse_range(s: &str, what: &str) -> Result<(f32, f32)> {
-    let bad = || Error::invalid(format!("{what} must be MIN:MAX, got '{s}'"));
-    let (a, b) = s.split_once(':').ok_or_else(bad)?;
-    let (a, b): (f32, f32) = (
-        a.trim().parse().map_err(|_| bad())?,
-        b.trim().parse().map_err(|_| bad())?,
-    );
-    if !(a.is_finite() && b.is_finite()) || a > b {
-        return Err(Error::invalid(format!(
-            "{what} must be MIN:MAX with MIN ≤ MAX, got '{s}'"
-        )));
-    }
-    Ok((a, b))
-}
-
-pub fn parse_color(s: &str, what: &str) -> Result<[f32; 3]> {
-    let v = parse_list::<f32>(s, 3, what)?;
-    if v.iter().any(|c| !(0.0..=1.0).contains(c)) {
-        return Err(Error::invalid(format!(
-            "{what} components must be in [0, 1], got '{s}'"
-        )));
-    }
-    Ok([v[0], v[1], v[2]])
-}
-
-pub fn parse_size(s: &str) -> Result<(u32, u32)> {
-    let bad = || {
-        Error::invalid(format!(
-            "--size must be WxH (for example 512x512), got '{s}'"
-        ))
-    };
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let (w, h): (u32, u32) = (
-        w.trim().parse().map_err(|_| bad())?,
-        h.trim().parse().map_err(|_| bad())?,
-    );
-    if w == 0 || h == 0 || w > 16384 || h > 16384 {
-        return Err(Error::invalid(format!(
-            "--size must be between 1x1 and 16384x16384, got '{s}'"
-        )));
-    }
-    Ok((w, h))
+pub fn given_of(m: &clap::ArgMatches) -> Given {
+    Given::new(
+        m.ids()
+            .map(|id| id.as_str())
+            .filter(|id| m.value_source(id) == Some(clap::parser::ValueSource::CommandLine)),
+    )
 }
 
 impl RenderArgs {
-    pub fn settings(&self, mode: Mode) -> Result<RenderSettings> {
-        Ok(RenderSettings {
+    /// The options as values (the library's `RenderOptions`, which every
+    /// front end maps its arguments onto), text parsed, with what was given.
+    pub fn options(&self, mode: Mode, given: &Given) -> Result<RenderOptions> {
+        Ok(RenderOptions {
             mode,
-            interpolation: match self.interp {
+            interp: match self.interp {
                 InterpArg::Nearest => Interpolation::Nearest,
                 InterpArg::Linear => Interpolation::Linear,
             },
@@ -453,14 +297,28 @@ impl RenderArgs {
                 .as_deref()
                 .map(|w| parse_range(w, "--clip-range"))
                 .transpose()?,
-            transfer_function: self
+            tf: self
                 .tf
                 .as_deref()
                 .map(TransferFunction::resolve)
                 .transpose()?,
-            opacity_correction: self.opacity_correction == OnOff::On,
-            alpha_exponent: self.alpha_exponent,
-            early_termination: self.early_termination,
+            iso: self.iso,
+            iso_color: self
+                .iso_color
+                .as_deref()
+                .map(|c| parse_color(c, "--iso-color"))
+                .transpose()?,
+            size: parse_size(&self.size)?,
+            projection: match self.projection {
+                ProjectionArg::Perspective => Projection::Perspective,
+                ProjectionArg::Ortho => Projection::Orthographic,
+            },
+            fov: self.fov,
+            zoom: self.zoom,
+            azimuth: self.azimuth,
+            elevation: self.elevation,
+            view: self.view.map(Into::into),
+            background: parse_color(&self.background, "--background")?,
             shade: self.shade,
             phong: Phong {
                 ambient: self.ambient,
@@ -468,16 +326,22 @@ impl RenderArgs {
                 specular: self.specular,
                 shininess: self.shininess,
             },
-            iso_value: self.iso,
-            iso_color: self
-                .iso_color
-                .as_deref()
-                .map(|c| parse_color(c, "--iso-color"))
-                .transpose()?,
-            background: parse_color(&self.background, "--background")?,
+            opacity_correction: self.opacity_correction == OnOff::On,
+            alpha_exponent: self.alpha_exponent,
+            early_termination: self.early_termination,
             jitter: self.jitter,
-            empty_space_skipping: true,
+            backend: match self.backend {
+                Backend::Cpu => voxray::Backend::Cpu,
+                Backend::Gpu => voxray::Backend::Gpu,
+                Backend::Auto => voxray::Backend::Auto,
+            },
+            threads: self.threads,
+            given: given.clone(),
         })
+    }
+
+    pub fn settings(&self, mode: Mode) -> Result<RenderSettings> {
+        Ok(self.options(mode, &Given::default())?.settings())
     }
 
     /// The settings and view: `base` (a preset) where given, with every
@@ -489,43 +353,7 @@ impl RenderArgs {
         given: &Given,
         base: Option<(RenderSettings, View)>,
     ) -> Result<(RenderSettings, View)> {
-        let mine = self.settings(mode)?;
-        let my_view = self.view();
-        let Some((mut s, mut v)) = base else {
-            return Ok((mine, my_view));
-        };
-        macro_rules! take {
-            ($($id:literal => $dst:expr, $src:expr);* $(;)?) => {
-                $(if given.has($id) { $dst = $src; })*
-            };
-        }
-        take! {
-            "mode" => s.mode, mine.mode;
-            "interp" => s.interpolation, mine.interpolation;
-            "step" => s.step, mine.step;
-            "window" => s.window, mine.window;
-            "clip_range" => s.clip_range, mine.clip_range;
-            "tf" => s.transfer_function, mine.transfer_function.clone();
-            "iso" => s.iso_value, mine.iso_value;
-            "iso_color" => s.iso_color, mine.iso_color;
-            "background" => s.background, mine.background;
-            "shade" => s.shade, mine.shade;
-            "ambient" => s.phong.ambient, mine.phong.ambient;
-            "diffuse" => s.phong.diffuse, mine.phong.diffuse;
-            "specular" => s.phong.specular, mine.phong.specular;
-            "shininess" => s.phong.shininess, mine.phong.shininess;
-            "opacity_correction" => s.opacity_correction, mine.opacity_correction;
-            "alpha_exponent" => s.alpha_exponent, mine.alpha_exponent;
-            "early_termination" => s.early_termination, mine.early_termination;
-            "jitter" => s.jitter, mine.jitter;
-            "projection" => v.projection, my_view.projection;
-            "fov" => v.fov, my_view.fov;
-            "zoom" => v.zoom, my_view.zoom;
-            "azimuth" => v.azimuth, my_view.azimuth;
-            "elevation" => v.elevation, my_view.elevation;
-            "view" => v.anatomical, my_view.anatomical;
-        }
-        Ok((s, v))
+        Ok(self.options(mode, given)?.settings_over(base))
     }
 
     pub fn view(&self) -> View {
@@ -568,19 +396,7 @@ pub fn camera(volume: &Volume, view: &View, width: u32, height: u32) -> Result<C
     Camera::for_volume(volume, view, width as f32 / height as f32)
 }
 
-/// The bundled sample's gallery preset (`presets/gallery.json`) for `mode`:
-/// with no mode, the README picture (the "bone" render); composite: bone;
-/// mip and iso: their renders; other modes have none (their defaults apply).
-pub fn sample_preset(mode: Option<Mode>) -> Result<Option<(RenderSettings, View)>> {
-    let Some(p) = voxray_study::gallery::preset_for("lobster") else {
-        return Ok(None);
-    };
-    let pick = match mode {
-        None | Some(Mode::Composite) => p.renders.iter().find(|r| r.label == "bone"),
-        Some(m) => p.renders.iter().find(|r| r.mode().ok() == Some(m)),
-    };
-    pick.map(|r| r.settings("lobster")).transpose()
-}
+pub use voxray_study::gallery::sample_preset;
 
 impl VolumeArgs {
     /// The preset the sample starts from (None for other volumes).
@@ -595,9 +411,7 @@ impl VolumeArgs {
 /// `--threads N`: rayon's global pool with N workers (None: one per core).
 pub fn install_threads(threads: Option<usize>) -> Result<()> {
     if let Some(n) = threads {
-        if n == 0 {
-            return Err(Error::invalid("--threads must be at least 1"));
-        }
+        voxray::options::check_thread_count(n)?;
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build_global()

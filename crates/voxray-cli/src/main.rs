@@ -149,15 +149,10 @@ fn render_command(
         ));
     }
     let preset = volume_args.preset(given, mode)?;
-    let (settings, view) = args.settings_over(mode, given, preset)?;
-    args::check_options_act(given, settings.mode, settings.shade)?;
-    view.validate()?;
-    if given.has("threads") && args.backend == args::Backend::Gpu {
-        return Err(voxray_core::Error::invalid(
-            "--threads sets the CPU renderer's threads; it does nothing with --backend gpu",
-        ));
-    }
-    let (w, h) = args::parse_size(&args.size)?;
+    let options = args.options(mode, given)?;
+    let (settings, view) = options.settings_over(preset);
+    options.check(&settings, &view)?;
+    let (w, h) = options.size;
     args.install_threads()?;
     let volume = volume_args.load()?;
     let camera = args::camera(&volume, &view, w, h)?;
@@ -208,7 +203,7 @@ fn main() -> ExitCode {
     // that would do nothing in the chosen mode is refused.
     let given = matches
         .subcommand()
-        .map(|(_, m)| args::Given::of(m))
+        .map(|(_, m)| args::given_of(m))
         .unwrap_or_default();
     match run(cli, &given) {
         Ok(()) => ExitCode::SUCCESS,

@@ -13,6 +13,7 @@ pub mod sample;
 pub mod settings;
 pub mod synth;
 pub mod tf;
+pub mod trackball;
 pub mod volume;
 
 pub use camera::{Camera, PatientView, Projection, View};

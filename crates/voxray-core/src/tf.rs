@@ -271,6 +271,42 @@ impl TransferFunction {
         std::fs::write(path, self.to_paraview_json(range)).map_err(|e| Error::io(path, e))
     }
 
+    /// 8-bit RGB, `w`×`h` (`voxray tf show`): the colour bar (top third) and,
+    /// below it, the opacity curve on [0, 1] as a white line, the area under it
+    /// filled with the colour, over a checkerboard.
+    pub fn draw(&self, w: u32, h: u32) -> Vec<u8> {
+        let table = self.bake();
+        let bar = h / 3;
+        let mut out = Vec::with_capacity((w * h * 3) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                let e = crate::math::table_lookup(&table, x as f32 * 255.0 / (w - 1) as f32);
+                let px = if y < bar {
+                    [e[0], e[1], e[2]]
+                } else if y == bar {
+                    [0.0; 3]
+                } else {
+                    let level = 1.0 - (y - bar - 1) as f32 / (h - bar - 2) as f32;
+                    let checker = if ((x / 8) + (y / 8)) % 2 == 0 {
+                        0.35
+                    } else {
+                        0.25
+                    };
+                    let line = (level - e[3]).abs() < 1.5 / (h - bar) as f32;
+                    if line {
+                        [1.0; 3]
+                    } else if level < e[3] {
+                        [e[0], e[1], e[2]]
+                    } else {
+                        [checker; 3]
+                    }
+                };
+                out.extend(px.map(crate::image::to_u8));
+            }
+        }
+        out
+    }
+
     /// A built-in preset by name, or a ParaView JSON file (`file.json` or `file.json:PresetName`).
     pub fn resolve(spec: &str) -> Result<Self> {
         if let Some(p) = preset(spec) {

@@ -8,7 +8,10 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 use voxray_core::formats::{RawSpec, ReadOptions};
-use voxray_core::{Error, Mode, Result, ScalarType};
+use voxray_core::{
+    Error, Interpolation, Mode, PatientView, Phong, Projection, RenderSettings, Result,
+    ScalarType, TransferFunction, View,
+};
 
 use crate::Backend;
 
@@ -41,40 +44,55 @@ pub fn flag(id: &str) -> String {
     format!("--{}", id.replace('_', "-"))
 }
 
+/// The options that act only in some modes: (id, the modes it acts in,
+/// what it does).
+const MODE_RULES: &[(&str, &[Mode], &str)] = &[
+    (
+        "shade",
+        &[Mode::Composite],
+        "shades composite renders (iso is always shaded; xray, mip and minip are not)",
+    ),
+    ("iso", &[Mode::Iso], "is the isovalue of --mode iso"),
+    ("iso_color", &[Mode::Iso], "colours --mode iso"),
+    (
+        "clip_range",
+        &[Mode::Mip, Mode::Minip],
+        "limits the samples of --mode mip and minip",
+    ),
+    (
+        "opacity_correction",
+        &[Mode::Composite],
+        "corrects composite opacity",
+    ),
+    (
+        "alpha_exponent",
+        &[Mode::Composite],
+        "shapes composite opacity",
+    ),
+    ("early_termination", &[Mode::Composite], "ends composite rays"),
+];
+
+/// The shading terms: they act where there is shading.
+const SHADING_TERMS: [&str; 4] = ["ambient", "diffuse", "specular", "shininess"];
+
+/// Whether the option `id` acts in `mode` (with `shade` for composite):
+/// options of one mode (`--iso`, `--clip-range`, ...) and the shading
+/// terms act only there; every other option acts everywhere.
+pub fn acts(id: &str, mode: Mode, shade: bool) -> bool {
+    if let Some((_, modes, _)) = MODE_RULES.iter().find(|(r, _, _)| *r == id) {
+        return modes.contains(&mode);
+    }
+    if SHADING_TERMS.contains(&id) {
+        return mode == Mode::Iso || (mode == Mode::Composite && shade);
+    }
+    true
+}
+
 /// The options that act only in some modes: an option given for a mode it
 /// does nothing in is refused (an option that is accepted must act).
 pub fn check_options_act(given: &Given, mode: Mode, shade: bool) -> Result<()> {
-    let rules: &[(&str, bool, &str)] = &[
-        (
-            "shade",
-            mode == Mode::Composite,
-            "shades composite renders (iso is always shaded; xray, mip and minip are not)",
-        ),
-        ("iso", mode == Mode::Iso, "is the isovalue of --mode iso"),
-        ("iso_color", mode == Mode::Iso, "colours --mode iso"),
-        (
-            "clip_range",
-            matches!(mode, Mode::Mip | Mode::Minip),
-            "limits the samples of --mode mip and minip",
-        ),
-        (
-            "opacity_correction",
-            mode == Mode::Composite,
-            "corrects composite opacity",
-        ),
-        (
-            "alpha_exponent",
-            mode == Mode::Composite,
-            "shapes composite opacity",
-        ),
-        (
-            "early_termination",
-            mode == Mode::Composite,
-            "ends composite rays",
-        ),
-    ];
-    for (id, acts, what) in rules {
-        if given.has(id) && !acts {
+    for (id, _, what) in MODE_RULES {
+        if given.has(id) && !acts(id, mode, shade) {
             return Err(Error::invalid(format!(
                 "{} {what}; it does nothing with --mode {}",
                 flag(id),
@@ -82,9 +100,8 @@ pub fn check_options_act(given: &Given, mode: Mode, shade: bool) -> Result<()> {
             )));
         }
     }
-    let lit = mode == Mode::Iso || (mode == Mode::Composite && shade);
-    for id in ["ambient", "diffuse", "specular", "shininess"] {
-        if given.has(id) && !lit {
+    for id in SHADING_TERMS {
+        if given.has(id) && !acts(id, mode, shade) {
             return Err(Error::invalid(format!(
                 "{} is a shading term: it acts with --mode iso, or --mode composite with --shade",
                 flag(id)
@@ -131,9 +148,16 @@ pub fn parse_range(s: &str, what: &str) -> Result<(f32, f32)> {
         a.trim().parse().map_err(|_| bad())?,
         b.trim().parse().map_err(|_| bad())?,
     );
+    check_range((a, b), what, s)
+}
+
+/// A range given as two numbers: finite, MIN ≤ MAX; `text` is how the user
+/// wrote it, for the message.
+pub fn check_range(r: (f32, f32), what: &str, text: &str) -> Result<(f32, f32)> {
+    let (a, b) = r;
     if !(a.is_finite() && b.is_finite()) || a > b {
         return Err(Error::invalid(format!(
-            "{what} must be MIN:MAX with MIN ≤ MAX, got '{s}'"
+            "{what} must be MIN:MAX with MIN ≤ MAX, got '{text}'"
         )));
     }
     Ok((a, b))
@@ -142,12 +166,17 @@ pub fn parse_range(s: &str, what: &str) -> Result<(f32, f32)> {
 /// `R,G,B` with each component in [0, 1] (`--background`, `--iso-color`).
 pub fn parse_color(s: &str, what: &str) -> Result<[f32; 3]> {
     let v = parse_list::<f32>(s, 3, what)?;
-    if v.iter().any(|c| !(0.0..=1.0).contains(c)) {
+    check_color([v[0], v[1], v[2]], what, s)
+}
+
+/// A colour given as three numbers, each in [0, 1].
+pub fn check_color(c: [f32; 3], what: &str, text: &str) -> Result<[f32; 3]> {
+    if c.iter().any(|c| !(0.0..=1.0).contains(c)) {
         return Err(Error::invalid(format!(
-            "{what} components must be in [0, 1], got '{s}'"
+            "{what} components must be in [0, 1], got '{text}'"
         )));
     }
-    Ok([v[0], v[1], v[2]])
+    Ok(c)
 }
 
 /// `WxH`, 1×1 to 16384×16384 (`--size`).
@@ -158,16 +187,270 @@ pub fn parse_size(s: &str) -> Result<(u32, u32)> {
         ))
     };
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let (w, h): (u32, u32) = (
+    let (w, h): (i64, i64) = (
         w.trim().parse().map_err(|_| bad())?,
         h.trim().parse().map_err(|_| bad())?,
     );
-    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+    check_size((w, h), s)
+}
+
+/// An image size given as two numbers: 1×1 to 16384×16384.
+pub fn check_size(size: (i64, i64), text: &str) -> Result<(u32, u32)> {
+    let (w, h) = size;
+    if !((1..=16384).contains(&w) && (1..=16384).contains(&h)) {
         return Err(Error::invalid(format!(
-            "--size must be between 1x1 and 16384x16384, got '{s}'"
+            "--size must be between 1x1 and 16384x16384, got '{text}'"
         )));
     }
-    Ok((w, h))
+    Ok((w as u32, h as u32))
+}
+
+/// `--mode`: xray, mip, minip, composite or iso.
+pub fn parse_mode(s: &str) -> Result<Mode> {
+    Mode::ALL
+        .into_iter()
+        .find(|m| m.name() == s)
+        .ok_or_else(|| unknown("--mode", s, &Mode::ALL.map(Mode::name)))
+}
+
+/// `--interp`: nearest or linear.
+pub fn parse_interp(s: &str) -> Result<Interpolation> {
+    match s {
+        "nearest" => Ok(Interpolation::Nearest),
+        "linear" => Ok(Interpolation::Linear),
+        _ => Err(unknown("--interp", s, &["nearest", "linear"])),
+    }
+}
+
+/// `--projection`: perspective or ortho.
+pub fn parse_projection(s: &str) -> Result<Projection> {
+    match s {
+        "perspective" => Ok(Projection::Perspective),
+        "ortho" | "orthographic" => Ok(Projection::Orthographic),
+        _ => Err(unknown("--projection", s, &["perspective", "ortho"])),
+    }
+}
+
+/// `--view`: a side of the patient.
+pub fn parse_view(s: &str) -> Result<PatientView> {
+    PatientView::parse(s).ok_or_else(|| unknown("--view", s, &PatientView::ALL.map(PatientView::name)))
+}
+
+/// `--backend`: cpu, gpu or auto.
+pub fn parse_backend(s: &str) -> Result<Backend> {
+    Backend::parse(s).ok_or_else(|| unknown("--backend", s, &["cpu", "gpu", "auto"]))
+}
+
+/// `--opacity-correction`: on or off.
+pub fn parse_on_off(s: &str, what: &str) -> Result<bool> {
+    match s {
+        "on" => Ok(true),
+        "off" => Ok(false),
+        _ => Err(unknown(what, s, &["on", "off"])),
+    }
+}
+
+fn unknown(what: &str, got: &str, values: &[&str]) -> Error {
+    Error::invalid(format!(
+        "{what} must be one of {}, got '{got}'",
+        values.join(", ")
+    ))
+}
+
+/// The options of `voxray render` that set how the picture is made, by id
+/// (the flag's name with underscores), in `voxray render --help`'s order:
+/// every front end takes all of them under these names.
+pub const RENDER_OPTIONS: &[&str] = &[
+    "mode",
+    "interp",
+    "step",
+    "window",
+    "clip_range",
+    "tf",
+    "iso",
+    "iso_color",
+    "size",
+    "projection",
+    "fov",
+    "zoom",
+    "azimuth",
+    "elevation",
+    "view",
+    "background",
+    "shade",
+    "ambient",
+    "diffuse",
+    "specular",
+    "shininess",
+    "opacity_correction",
+    "alpha_exponent",
+    "early_termination",
+    "jitter",
+    "backend",
+    "threads",
+];
+
+/// `voxray render`'s options as values, whichever front end they came
+/// through (the command line's flags, the Python package's arguments),
+/// with which of them the user gave. Defaults are the command line's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderOptions {
+    pub mode: Mode,
+    pub interp: Interpolation,
+    pub step: f32,
+    pub window: Option<(f32, f32)>,
+    pub clip_range: Option<(f32, f32)>,
+    pub tf: Option<TransferFunction>,
+    pub iso: Option<f32>,
+    pub iso_color: Option<[f32; 3]>,
+    /// (width, height).
+    pub size: (u32, u32),
+    pub projection: Projection,
+    pub fov: f32,
+    pub zoom: f32,
+    pub azimuth: f32,
+    pub elevation: f32,
+    pub view: Option<PatientView>,
+    pub background: [f32; 3],
+    pub shade: bool,
+    pub phong: Phong,
+    pub opacity_correction: bool,
+    pub alpha_exponent: f32,
+    pub early_termination: f32,
+    pub jitter: Option<u64>,
+    pub backend: Backend,
+    pub threads: Option<usize>,
+    /// The options the user gave, by id (`RENDER_OPTIONS`).
+    pub given: Given,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        let s = RenderSettings::default();
+        let v = View::default();
+        RenderOptions {
+            mode: s.mode,
+            interp: s.interpolation,
+            step: s.step,
+            window: None,
+            clip_range: None,
+            tf: None,
+            iso: None,
+            iso_color: None,
+            size: (512, 512),
+            projection: v.projection,
+            fov: v.fov,
+            zoom: v.zoom,
+            azimuth: v.azimuth,
+            elevation: v.elevation,
+            view: None,
+            background: s.background,
+            shade: s.shade,
+            phong: s.phong,
+            opacity_correction: s.opacity_correction,
+            alpha_exponent: s.alpha_exponent,
+            early_termination: s.early_termination,
+            jitter: None,
+            backend: Backend::Cpu,
+            threads: None,
+            given: Given::default(),
+        }
+    }
+}
+
+impl RenderOptions {
+    /// The render settings these options give (not yet validated: that is
+    /// `RenderSettings::resolve_frame`'s job).
+    pub fn settings(&self) -> RenderSettings {
+        RenderSettings {
+            mode: self.mode,
+            interpolation: self.interp,
+            step: self.step,
+            window: self.window,
+            clip_range: self.clip_range,
+            transfer_function: self.tf.clone(),
+            opacity_correction: self.opacity_correction,
+            alpha_exponent: self.alpha_exponent,
+            early_termination: self.early_termination,
+            shade: self.shade,
+            phong: self.phong,
+            iso_value: self.iso,
+            iso_color: self.iso_color,
+            background: self.background,
+            jitter: self.jitter,
+            empty_space_skipping: true,
+        }
+    }
+
+    /// Where the orbit camera stands.
+    pub fn view(&self) -> View {
+        View {
+            azimuth: self.azimuth,
+            elevation: self.elevation,
+            zoom: self.zoom,
+            projection: self.projection,
+            fov: self.fov,
+            anatomical: self.view,
+        }
+    }
+
+    /// The settings and view: `base` (a preset) where given, with every
+    /// option the user gave over it; without a base, the options with their
+    /// defaults.
+    pub fn settings_over(&self, base: Option<(RenderSettings, View)>) -> (RenderSettings, View) {
+        let mine = self.settings();
+        let my_view = self.view();
+        let Some((mut s, mut v)) = base else {
+            return (mine, my_view);
+        };
+        let given = &self.given;
+        macro_rules! take {
+            ($($id:literal => $dst:expr, $src:expr);* $(;)?) => {
+                $(if given.has($id) { $dst = $src; })*
+            };
+        }
+        take! {
+            "mode" => s.mode, mine.mode;
+            "interp" => s.interpolation, mine.interpolation;
+            "step" => s.step, mine.step;
+            "window" => s.window, mine.window;
+            "clip_range" => s.clip_range, mine.clip_range;
+            "tf" => s.transfer_function, mine.transfer_function.clone();
+            "iso" => s.iso_value, mine.iso_value;
+            "iso_color" => s.iso_color, mine.iso_color;
+            "background" => s.background, mine.background;
+            "shade" => s.shade, mine.shade;
+            "ambient" => s.phong.ambient, mine.phong.ambient;
+            "diffuse" => s.phong.diffuse, mine.phong.diffuse;
+            "specular" => s.phong.specular, mine.phong.specular;
+            "shininess" => s.phong.shininess, mine.phong.shininess;
+            "opacity_correction" => s.opacity_correction, mine.opacity_correction;
+            "alpha_exponent" => s.alpha_exponent, mine.alpha_exponent;
+            "early_termination" => s.early_termination, mine.early_termination;
+            "jitter" => s.jitter, mine.jitter;
+            "projection" => v.projection, my_view.projection;
+            "fov" => v.fov, my_view.fov;
+            "zoom" => v.zoom, my_view.zoom;
+            "azimuth" => v.azimuth, my_view.azimuth;
+            "elevation" => v.elevation, my_view.elevation;
+            "view" => v.anatomical, my_view.anatomical;
+        }
+        (s, v)
+    }
+
+    /// What can be checked before the volume is read: every option given
+    /// acts in the mode (`check_options_act`), the view's numbers, the
+    /// thread count. The settings themselves are checked against the volume
+    /// by `RenderSettings::resolve_frame`.
+    pub fn check(&self, settings: &RenderSettings, view: &View) -> Result<()> {
+        check_options_act(&self.given, settings.mode, settings.shade)?;
+        view.validate()?;
+        check_threads(&self.given, self.backend)?;
+        if let Some(n) = self.threads {
+            check_thread_count(n)?;
+        }
+        Ok(())
+    }
 }
 
 /// The reader's options as the command line names them (`--series`,

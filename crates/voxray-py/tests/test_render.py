@@ -1,0 +1,164 @@
+"""voxray.render and voxray.Renderer: every option of `voxray render`, under
+its name, and the same bytes as the command line for every mode."""
+
+from __future__ import annotations
+
+import inspect
+import re
+
+import numpy as np
+import pytest
+
+import voxray
+from conftest import run_cli, write_nrrd
+
+# One setting per mode, options the mode acts on included.
+MODE_CASES = {
+    "xray": ["--mode", "xray", "--window", "0:3000"],
+    "mip": ["--mode", "mip", "--clip-range", "5:90", "--tf", "hot-metal", "--azimuth", "30"],
+    "minip": ["--mode", "minip", "--elevation", "20", "--projection", "ortho"],
+    "composite": ["--mode", "composite", "--tf", "viridis", "--shade", "--specular", "0.6",
+                  "--step", "0.7", "--background", "0.1,0.2,0.3", "--jitter", "7"],
+    "iso": ["--mode", "iso", "--iso", "40", "--iso-color", "0.9,0.6,0.3", "--zoom", "1.3",
+            "--fov", "40", "--interp", "nearest"],
+}
+
+
+def cli_to_kwargs(args: list[str]) -> dict:
+    """The command line's flags as render()'s keyword arguments, values as text."""
+    kw, i = {}, 0
+    while i < len(args):
+        name = args[i][2:].replace("-", "_")
+        if i + 1 < len(args) and not args[i + 1].startswith("--"):
+            kw[name] = args[i + 1]
+            i += 2
+        else:
+            kw[name] = True
+            i += 1
+    return kw
+
+
+@pytest.mark.parametrize("mode", list(MODE_CASES))
+def test_the_same_bytes_as_the_command_line(mode, tmp_path, voxray_bin, ball_array):
+    nrrd = write_nrrd(tmp_path / "ball.nrrd", ball_array, (1.0, 1.0, 1.5))
+    args = MODE_CASES[mode] + ["--size", "48x40", "--backend", "cpu"]
+    run_cli(voxray_bin, "render", str(nrrd), "-o", str(tmp_path / "x.npy"), "--quiet", *args)
+    run_cli(voxray_bin, "render", str(nrrd), "-o", str(tmp_path / "x.png"), "--quiet", *args)
+    cli = np.load(tmp_path / "x.npy")
+    kw = cli_to_kwargs(args)
+    for volume in (voxray.open(nrrd), voxray.Volume(ball_array, spacing=(1.0, 1.0, 1.5))):
+        f = voxray.render(volume, dtype="float32", **kw)
+        assert f.shape == (40, 48, 4) and f.dtype == np.float32
+        assert np.array_equal(np.asarray(f).view(np.uint32), cli.view(np.uint32)), mode
+        u = voxray.render(volume, **kw)
+        assert u.dtype == np.uint8 and u.shape == (40, 48, 4)
+        expected = (np.clip(cli, 0, 1) * 255.0).round().astype(np.uint8)
+        assert np.array_equal(u, expected)
+        png = _read_png(tmp_path / "x.png")
+        assert np.array_equal(np.asarray(u)[..., :3], png)
+    assert (cli[..., 3] > 0).any(), "the ball is in the picture"
+
+
+def _read_png(path):
+    try:
+        from PIL import Image
+    except ImportError:
+        pytest.skip("Pillow is not installed (to read the CLI's PNG)")
+    return np.asarray(Image.open(path).convert("RGB"))
+
+
+def test_python_values_and_command_line_text_are_the_same(ball_volume):
+    text = voxray.render(ball_volume, "composite", window="0:80", size="40x30",
+                         background="0.2,0,0", opacity_correction="off", backend="cpu")
+    values = voxray.render(ball_volume, "composite", window=(0, 80), size=(40, 30),
+                           background=(0.2, 0, 0), opacity_correction=False, backend="cpu")
+    assert np.array_equal(text, values)
+
+
+def test_every_command_line_option_is_an_argument(voxray_bin):
+    out = run_cli(voxray_bin, "render", "--help").stdout
+    flags = set(re.findall(r"--([a-z][a-z-]+)", out))
+    # What says where the volume comes from and where the picture goes is not a render option.
+    not_options = {"output", "sample", "quiet", "help", "dims", "type", "spacing", "endian",
+                   "offset", "series", "level", "channel", "time"}
+    wanted = {f.replace("-", "_") for f in flags} - not_options
+    params = set(inspect.signature(voxray.render).parameters)
+    assert wanted <= params, sorted(wanted - params)
+    assert wanted == set(voxray.render_options()), sorted(wanted ^ set(voxray.render_options()))
+    renderer = set(inspect.signature(voxray.Renderer.render).parameters)
+    assert wanted - {"backend", "threads"} <= renderer
+
+
+def test_the_sample_starts_from_its_preset_as_the_command_line_does(tmp_path, voxray_bin):
+    for extra in ([], ["--mode", "mip"], ["--mode", "composite", "--tf", "grey"]):
+        run_cli(voxray_bin, "render", "--sample", "-o", str(tmp_path / "s.npy"), "--quiet",
+                "--size", "64x48", "--backend", "cpu", *extra)
+        cli = np.load(tmp_path / "s.npy")
+        mine = voxray.render(voxray.sample(), size=(64, 48), backend="cpu", dtype="float32",
+                             **cli_to_kwargs(extra))
+        assert np.array_equal(np.asarray(mine), cli), extra
+
+
+def test_a_renderer_gives_the_same_frames(ball_volume):
+    r = voxray.Renderer(ball_volume, backend="cpu")
+    assert r.backend == "cpu" and "CPU" in r.describe()
+    for mode in ("xray", "mip", "minip", "composite", "iso"):
+        a = r.render(mode, size=(32, 32), azimuth=15)
+        b = voxray.render(ball_volume, mode, size=(32, 32), azimuth=15, backend="cpu")
+        assert np.array_equal(a, b), mode
+    with pytest.raises(TypeError, match="backend"):
+        r.render(backend="gpu")
+
+
+def test_threads_give_the_same_bytes(ball_volume):
+    one = voxray.render(ball_volume, "composite", shade=True, size=(50, 40), backend="cpu", threads=1)
+    two = voxray.render(ball_volume, "composite", shade=True, size=(50, 40), backend="cpu", threads=2)
+    assert np.array_equal(one, two)
+
+
+def test_a_camera_in_place_of_the_orbit_view(ball_volume):
+    cam = voxray.Camera.orbit(ball_volume, azimuth=40, elevation=10, size=(40, 40))
+    a = voxray.render(ball_volume, "mip", camera=cam, size=(40, 40), backend="cpu")
+    b = voxray.render(ball_volume, "mip", azimuth=40, elevation=10, size=(40, 40), backend="cpu")
+    assert np.array_equal(a, b)
+    with pytest.raises(ValueError, match="azimuth"):
+        voxray.render(ball_volume, camera=cam, azimuth=3)
+    look = voxray.Camera.look_at((60, 40, 80), (14, 12, 18), (0, 1, 0))
+    assert voxray.render(ball_volume, "mip", camera=look, size=(20, 20), backend="cpu")[..., 3].any()
+    with pytest.raises(ValueError, match="camera"):
+        voxray.Camera.look_at((1, 1, 1), (1, 1, 1))
+
+
+def test_images_are_arrays_that_display(ball_volume, tmp_path):
+    img = voxray.render(ball_volume, "mip", size=(30, 20), backend="cpu")
+    assert isinstance(img, voxray.Image) and isinstance(img, np.ndarray)
+    png = img._repr_png_()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    img.save(tmp_path / "a.png")
+    assert (tmp_path / "a.png").read_bytes()[:4] == b"\x89PNG"
+    assert ball_volume._repr_png_()[:4] == b"\x89PNG"
+    assert voxray.TransferFunction.preset("ct-bone")._repr_png_()[:4] == b"\x89PNG"
+
+
+def test_arrays_and_paths_render_directly(ball_array, tmp_path):
+    p = write_nrrd(tmp_path / "b.nrrd", ball_array)
+    a = voxray.render(ball_array, "mip", size=(16, 16), backend="cpu")
+    b = voxray.render(str(p), "mip", size=(16, 16), backend="cpu")
+    assert np.array_equal(a, b)
+
+
+def test_the_gpu_renders_or_says_why(ball_volume, request):
+    import os
+
+    try:
+        r = voxray.Renderer(ball_volume, backend="gpu")
+    except RuntimeError as e:
+        if os.environ.get("VOXRAY_REQUIRE_GPU", "") not in ("", "0"):
+            raise
+        assert "GPU" in str(e)
+        print(f"SKIP: no GPU adapter here: {e}")
+        pytest.skip(f"no GPU adapter: {e}")
+    assert r.backend == "gpu"
+    gpu = r.render("mip", size=(40, 40), dtype="float32")
+    cpu = voxray.render(ball_volume, "mip", size=(40, 40), backend="cpu", dtype="float32")
+    assert np.abs(np.asarray(gpu) - np.asarray(cpu)).max() < 0.02
