@@ -79,9 +79,16 @@ impl Image {
     }
 }
 
+/// A channel in [0, 1] as 8 bits: `(v.clamp(0, 1) × 255).round()` (half
+/// away from zero; NaN → 0), computed without `round`, which is a library
+/// call on baseline x86-64: the truncation and the fraction are exact for
+/// values below 256, so the result is the same to the bit (a test checks).
 #[inline]
 pub fn to_u8(v: f32) -> u8 {
-    (v.clamp(0.0, 1.0) * 255.0).round() as u8
+    let y = v.clamp(0.0, 1.0) * 255.0;
+    let i = y as u32; // truncates; NaN → 0
+    let up = (y - i as f32 >= 0.5) as u32;
+    (i + up) as u8
 }
 
 pub fn write_png_rgb8(path: impl AsRef<Path>, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
@@ -367,6 +374,27 @@ pub fn check_golden(
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn to_u8_rounds_as_round_does() {
+        let slow = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+        // Every 5th float from 0 to just past 1, the halves and their neighbours, and the odd ones.
+        let mut bits = 0u32;
+        while bits <= 1.01f32.to_bits() {
+            let v = f32::from_bits(bits);
+            assert_eq!(super::to_u8(v), slow(v), "{v:e}");
+            bits += 5;
+        }
+        for k in 0..=255u32 {
+            let h = (k as f32 + 0.5) / 255.0;
+            for v in [h, f32::from_bits(h.to_bits() - 1), f32::from_bits(h.to_bits() + 1)] {
+                assert_eq!(super::to_u8(v), slow(v), "{v:e}");
+            }
+        }
+        for v in [f32::NAN, -f32::NAN, f32::INFINITY, -f32::INFINITY, -0.0, -1.0, 2.0, f32::MAX] {
+            assert_eq!(super::to_u8(v), slow(v), "{v:e}");
+        }
+    }
+
     use super::*;
 
     #[test]

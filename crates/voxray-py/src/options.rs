@@ -8,7 +8,7 @@
 //! validates (`RenderSettings::resolve_frame`, `View::validate`).
 
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyString};
+use pyo3::types::PyDict;
 use voxray::options::{self as opt, Given, RenderOptions};
 use voxray::{Backend, Camera, Mode};
 
@@ -34,12 +34,11 @@ pub struct Parsed {
 const VIEW_OPTIONS: [&str; 6] = ["azimuth", "elevation", "zoom", "view", "projection", "fov"];
 
 fn number(v: &Bound<'_, PyAny>, id: &str) -> PyResult<f32> {
-    if v.is_instance_of::<PyString>() {
-        return Err(type_error(format!(
-            "{} must be a number, got {}",
-            opt::flag(id),
-            repr(v)
-        )));
+    if let Ok(s) = v.extract::<String>() {
+        // As the command line takes it.
+        return s.trim().parse::<f32>().map_err(|_| {
+            value_error(format!("{} must be a number, got '{s}'", opt::flag(id)))
+        });
     }
     v.extract::<f64>().map(|x| x as f32).map_err(|_| {
         type_error(format!("{} must be a number, got {}", opt::flag(id), repr(v)))
@@ -118,7 +117,12 @@ fn size(v: &Bound<'_, PyAny>) -> PyResult<(u32, u32)> {
 }
 
 fn whole(v: &Bound<'_, PyAny>, id: &str) -> PyResult<i128> {
-    if v.is_instance_of::<pyo3::types::PyBool>() || v.is_instance_of::<PyString>() {
+    if let Ok(s) = v.extract::<String>() {
+        return s.trim().parse::<i128>().map_err(|_| {
+            value_error(format!("{} must be a whole number, got '{s}'", opt::flag(id)))
+        });
+    }
+    if v.is_instance_of::<pyo3::types::PyBool>() {
         return Err(type_error(format!(
             "{} must be a whole number, got {}",
             opt::flag(id),

@@ -169,15 +169,51 @@ fn frame_of(
 
 static IMAGE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
-/// The frame as an (H, W, 4) array (a `voxray.Image`): uint8 as the
-/// command line's PNG rounds it, or float32 as its .npy holds it.
-fn to_array<'py>(py: Python<'py>, image: Image, out: OutType) -> PyResult<Bound<'py, PyAny>> {
-    let (w, h) = (image.width as usize, image.height as usize);
-    let flat = match out {
-        OutType::U8 => PyArray1::from_vec(py, image.to_rgba8()).into_any(),
-        OutType::F32 => PyArray1::from_vec(py, image.pixels.into_flattened()).into_any(),
+/// A frame's pixels as the array will hold them.
+pub enum Pixels {
+    U8(Vec<u8>),
+    F32(Vec<f32>),
+}
+
+/// What a render call hands back: the pixels, the size, and how long the
+/// renderer itself took (for measuring what the call adds around it).
+pub struct Rendered {
+    pixels: Pixels,
+    width: usize,
+    height: usize,
+    render_ms: f64,
+}
+
+/// The frame's pixels for numpy: uint8 rounded as the command line's PNG
+/// (`Image::to_rgba8`, in parallel), or float32 as its .npy holds them.
+fn pixels(image: Image, out: OutType) -> Pixels {
+    use rayon::prelude::*;
+    match out {
+        OutType::F32 => Pixels::F32(image.pixels.into_flattened()),
+        OutType::U8 => {
+            let mut bytes = vec![0u8; image.pixels.len() * 4];
+            bytes
+                .par_chunks_mut(4 * 4096)
+                .zip(image.pixels.par_chunks(4096))
+                .for_each(|(o, p)| {
+                    for (o, p) in o.chunks_exact_mut(4).zip(p) {
+                        for c in 0..4 {
+                            o[c] = voxray::image::to_u8(p[c]);
+                        }
+                    }
+                });
+            Pixels::U8(bytes)
+        }
+    }
+}
+
+/// The frame as an (H, W, 4) array (a `voxray.Image`), not copied again.
+fn to_array<'py>(py: Python<'py>, r: Rendered) -> PyResult<Bound<'py, PyAny>> {
+    let flat = match r.pixels {
+        Pixels::U8(v) => PyArray1::from_vec(py, v).into_any(),
+        Pixels::F32(v) => PyArray1::from_vec(py, v).into_any(),
     };
-    let shaped = flat.call_method1("reshape", ((h, w, 4),))?;
+    let shaped = flat.call_method1("reshape", ((r.height, r.width, 4),))?;
     let cls = IMAGE.import(py, "voxray._image", "Image")?;
     shaped.call_method1("view", (cls,))
 }
@@ -188,12 +224,21 @@ fn render_on(
     on_gpu: bool,
     threads: Option<Arc<rayon::ThreadPool>>,
     (settings, camera, w, h): (RenderSettings, Camera, u32, u32),
-) -> PyResult<Image> {
+    out: OutType,
+) -> PyResult<Rendered> {
     let frame = detached(py, threads, |cancel| {
-        renderer.render_cancellable(&settings, &camera, w, h, &|_, _| {}, cancel)
+        let t = std::time::Instant::now();
+        let f = renderer.render_cancellable(&settings, &camera, w, h, &|_, _| {}, cancel)?;
+        let render_ms = t.elapsed().as_secs_f64() * 1e3;
+        Ok(Rendered {
+            pixels: pixels(f.image, out),
+            width: w as usize,
+            height: h as usize,
+            render_ms,
+        })
     })?;
     match frame {
-        Ok(f) => Ok(f.image),
+        Ok(f) => Ok(f),
         Err(e) if on_gpu => Err(errors::gpu(e)),
         Err(e) => Err(errors::to_py(e)),
     }
@@ -217,8 +262,8 @@ pub fn render<'py>(
     let renderer = py
         .detach(|| chosen.renderer(v))
         .map_err(|e| if on_gpu { errors::gpu(e) } else { errors::to_py(e) })?;
-    let image = render_on(py, renderer.as_ref(), on_gpu, threads, frame)?;
-    to_array(py, image, p.out)
+    let r = render_on(py, renderer.as_ref(), on_gpu, threads, frame, p.out)?;
+    to_array(py, r)
 }
 
 /// Renderer(volume, backend="auto", threads=None)
@@ -233,6 +278,8 @@ pub struct PyRenderer {
     volume: Py<PyVolume>,
     on_gpu: bool,
     threads: Option<usize>,
+    /// How long the last frame took in the renderer (f64 bits).
+    last_ms: std::sync::atomic::AtomicU64,
 }
 
 #[pymethods]
@@ -261,6 +308,7 @@ impl PyRenderer {
             volume: volume.unbind(),
             on_gpu,
             threads: p.options.threads,
+            last_ms: Default::default(),
         })
     }
 
@@ -282,8 +330,10 @@ impl PyRenderer {
         let sample = self.volume.bind(py).borrow().sample;
         let frame = frame_of(py, self.renderer.volume(), sample, &p)?;
         let threads = pool(self.threads)?;
-        let image = render_on(py, self.renderer.as_ref(), self.on_gpu, threads, frame)?;
-        to_array(py, image, p.out)
+        let r = render_on(py, self.renderer.as_ref(), self.on_gpu, threads, frame, p.out)?;
+        self.last_ms
+            .store(r.render_ms.to_bits(), std::sync::atomic::Ordering::Relaxed);
+        to_array(py, r)
     }
 
     /// _time_rust(options, frames) -> list[float]: milliseconds per frame of
@@ -316,6 +366,13 @@ impl PyRenderer {
             }
         });
         times.map_err(|e| if self.on_gpu { errors::gpu(e) } else { errors::to_py(e) })
+    }
+
+    /// Milliseconds the last `render` spent in the renderer itself (the
+    /// rest of the call is what Python adds).
+    #[getter]
+    fn _last_render_ms(&self) -> f64 {
+        f64::from_bits(self.last_ms.load(std::sync::atomic::Ordering::Relaxed))
     }
 
     /// The volume it renders.

@@ -54,7 +54,8 @@ BAD = [
     (dict(background="2,0,0"), ValueError, "--background"),
     (dict(jitter=-1), ValueError, "--jitter"),
     # Python types the command line cannot be given.
-    (dict(step="fast"), TypeError, "--step"),
+    (dict(step="fast"), ValueError, "--step"),
+    (dict(step=[1]), TypeError, "--step"),
     (dict(size=3.5), TypeError, "--size"),
     (dict(window=object()), TypeError, "--window"),
     (dict(shade="yes"), TypeError, "--shade"),
@@ -66,8 +67,9 @@ BAD = [
 @pytest.mark.parametrize("options,exc,needle", BAD, ids=[repr(b[0]) for b in BAD])
 def test_bad_input_is_refused_with_the_command_lines_message(options, exc, needle):
     t = time.monotonic()
+    opts = {"size": (16, 16), "backend": "cpu", **options}
     with pytest.raises(exc) as e:
-        voxray.render(S, size=options.pop("size", (16, 16)), backend="cpu", **options)
+        voxray.render(S, **opts)
     assert needle in str(e.value), str(e.value)
     assert type(e.value).__name__ != "PanicException"
     assert time.monotonic() - t < 20

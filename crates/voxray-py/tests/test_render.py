@@ -52,7 +52,9 @@ def test_the_same_bytes_as_the_command_line(mode, tmp_path, voxray_bin, ball_arr
         assert np.array_equal(np.asarray(f).view(np.uint32), cli.view(np.uint32)), mode
         u = voxray.render(volume, **kw)
         assert u.dtype == np.uint8 and u.shape == (40, 48, 4)
-        expected = (np.clip(cli, 0, 1) * 255.0).round().astype(np.uint8)
+        # Rust rounds half away from zero (numpy's round is half to even).
+        scaled = (np.clip(cli, 0, 1) * np.float32(255)).astype(np.float64)
+        expected = np.floor(scaled + 0.5).astype(np.uint8)
         assert np.array_equal(u, expected)
         png = _read_png(tmp_path / "x.png")
         assert np.array_equal(np.asarray(u)[..., :3], png)
@@ -125,7 +127,7 @@ def test_a_camera_in_place_of_the_orbit_view(ball_volume):
         voxray.render(ball_volume, camera=cam, azimuth=3)
     look = voxray.Camera.look_at((60, 40, 80), (14, 12, 18), (0, 1, 0))
     assert voxray.render(ball_volume, "mip", camera=look, size=(20, 20), backend="cpu")[..., 3].any()
-    with pytest.raises(ValueError, match="camera"):
+    with pytest.raises(ValueError, match="focal point"):
         voxray.Camera.look_at((1, 1, 1), (1, 1, 1))
 
 
