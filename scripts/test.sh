@@ -73,10 +73,15 @@ fi
 rm -f "$log"
 "$py" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps "$wheels"/voxray-*.whl
 
-# The browser test's own packages (playwright-core drives Debian's chromium).
-e2e="$root/crates/voxray-py/tests/e2e"
-if [ "${VOXRAY_E2E:-auto}" != 0 ] && command -v npm >/dev/null && [ ! -d "$e2e/node_modules/playwright-core" ]; then
-  (cd "$e2e" && npm ci --silent --no-audit --no-fund) || echo "scripts/test.sh: npm ci failed: the JupyterLab test will skip" >&2
+# The browser test's own packages (playwright-core drives Debian's chromium), outside the clone too.
+e2e="$CARGO_TARGET_DIR/py-e2e"
+if [ "${VOXRAY_E2E:-auto}" != 0 ] && command -v npm >/dev/null; then
+  mkdir -p "$e2e"
+  cp "$root"/crates/voxray-py/tests/e2e/{package.json,package-lock.json,drive.mjs} "$e2e"/
+  if [ ! -d "$e2e/node_modules/playwright-core" ] || ! cmp -s "$e2e/package-lock.json" "$e2e/node_modules/.package-lock.json"; then
+    (cd "$e2e" && npm ci --silent --no-audit --no-fund) || echo "scripts/test.sh: npm ci failed: the JupyterLab test will skip" >&2
+  fi
+  export VOXRAY_E2E_DIR="$e2e"
 fi
 
 export VOXRAY_BIN="$CARGO_TARGET_DIR/debug/voxray"

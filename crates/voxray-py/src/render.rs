@@ -185,23 +185,18 @@ pub struct Rendered {
 }
 
 /// The frame's pixels for numpy: uint8 rounded as the command line's PNG
-/// (`Image::to_rgba8`, in parallel), or float32 as its .npy holds them.
+/// (`Image::to_rgba8`), or float32 as its .npy holds them.
 fn pixels(image: Image, out: OutType) -> Pixels {
-    use rayon::prelude::*;
     match out {
         OutType::F32 => Pixels::F32(image.pixels.into_flattened()),
         OutType::U8 => {
-            let mut bytes = vec![0u8; image.pixels.len() * 4];
-            bytes
-                .par_chunks_mut(4 * 4096)
-                .zip(image.pixels.par_chunks(4096))
-                .for_each(|(o, p)| {
-                    for (o, p) in o.chunks_exact_mut(4).zip(p) {
-                        for c in 0..4 {
-                            o[c] = voxray::image::to_u8(p[c]);
-                        }
-                    }
-                });
+            // One pass the compiler vectorises (to_u8 has no library call).
+            let bytes: Vec<u8> = image
+                .pixels
+                .as_flattened()
+                .iter()
+                .map(|&c| voxray::image::to_u8(c))
+                .collect();
             Pixels::U8(bytes)
         }
     }

@@ -55,13 +55,14 @@ def shared_data() -> pathlib.Path:
     env = os.environ.get("VOXRAY_SHARED_DATA")
     if env:
         p = pathlib.Path(env)
-        if p.is_dir():
-            return p
+        if not p.is_dir():
+            pytest.fail(f"VOXRAY_SHARED_DATA={env} names no folder")
+        return p
     for a in [REPO, *REPO.parents]:
         p = a / ".." / "shared" / "data"
         if (p / "volumes").is_dir():
             return p.resolve()
-    skip_or_fail("../shared/data is not on this machine (set VOXRAY_SHARED_DATA)", "VOXRAY_REQUIRE_DATA")
+    skip_or_fail("../shared/data is not on this machine (set VOXRAY_SHARED_DATA)", "VOXRAY_REQUIRE_SHARED_DATA")
 
 
 def ball(n: int = 24, dtype=np.float32) -> np.ndarray:
