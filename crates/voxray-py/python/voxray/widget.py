@@ -40,6 +40,17 @@ def _jpeg(image) -> Optional[bytes]:
     return buf.getvalue()
 
 
+def _size(size: Any):
+    """(width, height) from what render's size= takes (and one number for a square)."""
+    if isinstance(size, int):
+        return size, size
+    if isinstance(size, str):
+        w, _, h = size.lower().partition("x")
+        return int(w), int(h)
+    w, h = size
+    return int(w), int(h)
+
+
 class Widget(anywidget.AnyWidget):
     """Widget(volume, backend="auto", size=(512, 512), **render_options)
 
@@ -88,7 +99,7 @@ class Widget(anywidget.AnyWidget):
         view = {k: start.pop(k) for k in _VIEW if k in start}
         self._view = view
         self._arcball = Arcball(volume, **view)
-        w, h = (size, size) if isinstance(size, int) else tuple(size)
+        w, h = _size(size)
         self._tf_object: Optional[TransferFunction] = None
         tf = start.pop("tf", None)
         tf_name = ""
@@ -151,8 +162,7 @@ class Widget(anywidget.AnyWidget):
                 self._view = view
                 self._arcball = Arcball(self._volume, **view)
             if "size" in values:
-                s = values.pop("size")
-                self.width, self.height = (s, s) if isinstance(s, int) else tuple(s)
+                self.width, self.height = _size(values.pop("size"))
             values.pop("camera", None)
             self._extra.update(values)
         finally:

@@ -26,10 +26,24 @@ try {
   await page.goto(url);
   const cell = page.locator(".jp-Notebook .jp-Cell").first();
   await cell.waitFor();
-  await cell.locator(".cm-content").click();
-  await page.keyboard.press("Shift+Enter");
+  // Run the cell once the kernel is there (idle); try again through the Run menu if nothing shows.
+  await page.locator(".jp-StatusBar-Item", { hasText: "Idle" }).first().waitFor();
   const widget = page.locator(".voxray-widget[data-frame-id]");
-  await widget.waitFor();
+  for (let attempt = 0; ; attempt++) {
+    if (attempt === 0) {
+      await cell.locator(".cm-content").click();
+      await page.keyboard.press("Shift+Enter");
+    } else {
+      await page.locator(".lm-MenuBar-itemLabel", { hasText: /^Run$/ }).click();
+      await page.locator(".lm-Menu-itemLabel", { hasText: /^Run All Cells$/ }).click();
+    }
+    try {
+      await widget.waitFor({ timeout: 40000 });
+      break;
+    } catch (e) {
+      if (attempt >= 2) throw e;
+    }
+  }
   // A digest of what the picture shows (the frame drawn into a canvas).
   const digest = () =>
     page.evaluate(async () => {
@@ -75,6 +89,9 @@ try {
   await page.screenshot({ path: shot });
 } catch (e) {
   result.failure = String(e && e.stack ? e.stack : e);
+  for (const p of browser.contexts().flatMap((c) => c.pages())) {
+    await p.screenshot({ path: shot }).catch(() => {});
+  }
 } finally {
   await browser.close();
 }
