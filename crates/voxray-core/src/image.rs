@@ -386,11 +386,24 @@ mod tests {
         }
         for k in 0..=255u32 {
             let h = (k as f32 + 0.5) / 255.0;
-            for v in [h, f32::from_bits(h.to_bits() - 1), f32::from_bits(h.to_bits() + 1)] {
+            for v in [
+                h,
+                f32::from_bits(h.to_bits() - 1),
+                f32::from_bits(h.to_bits() + 1),
+            ] {
                 assert_eq!(super::to_u8(v), slow(v), "{v:e}");
             }
         }
-        for v in [f32::NAN, -f32::NAN, f32::INFINITY, -f32::INFINITY, -0.0, -1.0, 2.0, f32::MAX] {
+        for v in [
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            -f32::INFINITY,
+            -0.0,
+            -1.0,
+            2.0,
+            f32::MAX,
+        ] {
             assert_eq!(super::to_u8(v), slow(v), "{v:e}");
         }
     }

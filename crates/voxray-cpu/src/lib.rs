@@ -81,7 +81,15 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         progress: &(dyn Fn(usize, usize) + Sync),
         cancel: &AtomicBool,
     ) -> Result<Rendered> {
-        self.render_inner(settings, camera, width, height, progress, Some(cancel), true)
+        self.render_inner(
+            settings,
+            camera,
+            width,
+            height,
+            progress,
+            Some(cancel),
+            true,
+        )
     }
 
     /// The largest X-ray line integral (data units × voxel units) over the
@@ -120,7 +128,14 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
     ) -> Result<Rendered> {
         let r = settings.resolve_frame(&self.volume, camera, width, height)?;
         let dims = self.volume.dims;
-        let frame = FrameParams { r: &r, camera, width, height, progress, cancel };
+        let frame = FrameParams {
+            r: &r,
+            camera,
+            width,
+            height,
+            progress,
+            cancel,
+        };
         let out = with_voxels!(&self.volume.data, v => {
             if r.linear {
                 self.run(&Grid::<_, true>::new(v, dims)?, &frame, finish)
@@ -135,7 +150,14 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
     }
 
     fn run<S: Sampler>(&self, sampler: &S, frame: &FrameParams, finish: bool) -> Rendered {
-        let FrameParams { r, camera, width, height, progress, cancel } = *frame;
+        let FrameParams {
+            r,
+            camera,
+            width,
+            height,
+            progress,
+            cancel,
+        } = *frame;
         let transparent = match (r.mode, r.window) {
             (Mode::Composite, Some(w)) if r.empty_space_skipping => {
                 self.blocks.transparent_mask(&r.table, w)
@@ -304,7 +326,10 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 volume.scalar_type(),
                 ScalarType::U8 | ScalarType::I8 | ScalarType::U16 | ScalarType::I16
             )
-            .then(|| { let (lo, hi) = volume.value_range(); (lo as f32, hi as f32) }),
+            .then(|| {
+                let (lo, hi) = volume.value_range();
+                (lo as f32, hi as f32)
+            }),
         }
     }
 
@@ -848,5 +873,64 @@ mod tests {
                 "{x}"
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod cancel_tests {
+    use super::*;
+    use std::sync::atomic::AtomicBool;
+    use std::time::{Duration, Instant};
+
+    fn ball() -> Volume {
+        Volume::from_f32("ball", [48, 48, 48], [1.0; 3], |i, j, k| {
+            let r2 = [i, j, k]
+                .map(|c| (c as f32 - 23.5).powi(2))
+                .iter()
+                .sum::<f32>();
+            (400.0 - r2).max(0.0)
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn a_cancelled_render_gives_up_between_tiles() {
+        let v = ball();
+        let r = CpuRenderer::new(&v).unwrap();
+        let s = RenderSettings {
+            shade: true,
+            step: 0.02,
+            ..RenderSettings::new(Mode::Composite)
+        };
+        let cam = Camera::for_volume(&v, &voxray_core::View::default(), 1.0).unwrap();
+        // Set before: nothing is rendered.
+        let set = AtomicBool::new(true);
+        let e = r.render_cancellable(&s, &cam, 64, 64, &|_, _| {}, &set);
+        assert!(matches!(e, Err(voxray_core::Error::Cancelled)), "{e:?}");
+        // Set while it renders: it stops well before the frame would end.
+        let t = Instant::now();
+        let full = r.render(&s, &cam, 256, 256).unwrap();
+        let whole = t.elapsed();
+        let flag = AtomicBool::new(false);
+        let t = Instant::now();
+        let out = std::thread::scope(|sc| {
+            sc.spawn(|| {
+                std::thread::sleep(whole / 10);
+                flag.store(true, Ordering::Relaxed);
+            });
+            r.render_cancellable(&s, &cam, 256, 256, &|_, _| {}, &flag)
+        });
+        assert!(matches!(out, Err(voxray_core::Error::Cancelled)));
+        assert!(
+            t.elapsed() < whole / 2 + Duration::from_millis(50),
+            "{:?} of {whole:?}",
+            t.elapsed()
+        );
+        // Not set: the same frame as render.
+        let clear = AtomicBool::new(false);
+        let same = r
+            .render_cancellable(&s, &cam, 256, 256, &|_, _| {}, &clear)
+            .unwrap();
+        assert_eq!(same.image, full.image);
     }
 }

@@ -170,7 +170,9 @@ impl PyArcball {
     /// A drag from (x0, y0) to (x1, y1), in pixels from the top-left corner
     /// of a `width`×`height` view: turns the volume; returns whether it turned.
     fn drag(&mut self, x0: f32, y0: f32, x1: f32, y1: f32, width: f32, height: f32) -> bool {
-        let ok = [x0, y0, x1, y1, width, height].iter().all(|v| v.is_finite());
+        let ok = [x0, y0, x1, y1, width, height]
+            .iter()
+            .all(|v| v.is_finite());
         ok && self
             .cam
             .drag(self.centre, (x0, y0), (x1, y1), width, height)

@@ -36,12 +36,17 @@ const VIEW_OPTIONS: [&str; 6] = ["azimuth", "elevation", "zoom", "view", "projec
 fn number(v: &Bound<'_, PyAny>, id: &str) -> PyResult<f32> {
     if let Ok(s) = v.extract::<String>() {
         // As the command line takes it.
-        return s.trim().parse::<f32>().map_err(|_| {
-            value_error(format!("{} must be a number, got '{s}'", opt::flag(id)))
-        });
+        return s
+            .trim()
+            .parse::<f32>()
+            .map_err(|_| value_error(format!("{} must be a number, got '{s}'", opt::flag(id))));
     }
     v.extract::<f64>().map(|x| x as f32).map_err(|_| {
-        type_error(format!("{} must be a number, got {}", opt::flag(id), repr(v)))
+        type_error(format!(
+            "{} must be a number, got {}",
+            opt::flag(id),
+            repr(v)
+        ))
     })
 }
 
@@ -80,7 +85,12 @@ fn range(v: &Bound<'_, PyAny>, id: &str) -> PyResult<(f32, f32)> {
         return opt::parse_range(&s, &what).or_py();
     }
     let n = numbers(v, id, 2)?;
-    opt::check_range((n[0] as f32, n[1] as f32), &what, &format!("{}:{}", n[0], n[1])).or_py()
+    opt::check_range(
+        (n[0] as f32, n[1] as f32),
+        &what,
+        &format!("{}:{}", n[0], n[1]),
+    )
+    .or_py()
 }
 
 fn color(v: &Bound<'_, PyAny>, id: &str) -> PyResult<[f32; 3]> {
@@ -119,7 +129,10 @@ fn size(v: &Bound<'_, PyAny>) -> PyResult<(u32, u32)> {
 fn whole(v: &Bound<'_, PyAny>, id: &str) -> PyResult<i128> {
     if let Ok(s) = v.extract::<String>() {
         return s.trim().parse::<i128>().map_err(|_| {
-            value_error(format!("{} must be a whole number, got '{s}'", opt::flag(id)))
+            value_error(format!(
+                "{} must be a whole number, got '{s}'",
+                opt::flag(id)
+            ))
         });
     }
     if v.is_instance_of::<pyo3::types::PyBool>() {
@@ -253,7 +266,9 @@ pub fn parse(
             "jitter" => {
                 let n = whole(&v, id)?;
                 o.jitter = Some(u64::try_from(n).map_err(|_| {
-                    value_error(format!("--jitter must be a seed from 0 to 2^64 - 1, got {n}"))
+                    value_error(format!(
+                        "--jitter must be a seed from 0 to 2^64 - 1, got {n}"
+                    ))
                 })?)
             }
             "backend" => o.backend = opt::parse_backend(&text(&v, id)?).or_py()?,

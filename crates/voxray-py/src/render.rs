@@ -254,9 +254,13 @@ pub fn render<'py>(
     let on_gpu = matches!(chosen, Chosen::Gpu(_));
     let v = volume.inner.clone();
     drop(volume);
-    let renderer = py
-        .detach(|| chosen.renderer(v))
-        .map_err(|e| if on_gpu { errors::gpu(e) } else { errors::to_py(e) })?;
+    let renderer = py.detach(|| chosen.renderer(v)).map_err(|e| {
+        if on_gpu {
+            errors::gpu(e)
+        } else {
+            errors::to_py(e)
+        }
+    })?;
     let r = render_on(py, renderer.as_ref(), on_gpu, threads, frame, p.out)?;
     to_array(py, r)
 }
@@ -295,9 +299,13 @@ impl PyRenderer {
         let chosen = choose(py, p.options.backend)?;
         let on_gpu = matches!(chosen, Chosen::Gpu(_));
         let v = volume.borrow().inner.clone();
-        let renderer = py
-            .detach(|| chosen.renderer(v))
-            .map_err(|e| if on_gpu { errors::gpu(e) } else { errors::to_py(e) })?;
+        let renderer = py.detach(|| chosen.renderer(v)).map_err(|e| {
+            if on_gpu {
+                errors::gpu(e)
+            } else {
+                errors::to_py(e)
+            }
+        })?;
         Ok(PyRenderer {
             renderer,
             volume: volume.unbind(),
@@ -325,7 +333,14 @@ impl PyRenderer {
         let sample = self.volume.bind(py).borrow().sample;
         let frame = frame_of(py, self.renderer.volume(), sample, &p)?;
         let threads = pool(self.threads)?;
-        let r = render_on(py, self.renderer.as_ref(), self.on_gpu, threads, frame, p.out)?;
+        let r = render_on(
+            py,
+            self.renderer.as_ref(),
+            self.on_gpu,
+            threads,
+            frame,
+            p.out,
+        )?;
         self.last_ms
             .store(r.render_ms.to_bits(), std::sync::atomic::Ordering::Relaxed);
         to_array(py, r)
@@ -340,7 +355,13 @@ impl PyRenderer {
         options: &Bound<'_, PyDict>,
         frames: usize,
     ) -> PyResult<Vec<f64>> {
-        let p = options::parse(py, options, Backend::Auto, &|k| k != "backend" && k != "threads", "_time_rust")?;
+        let p = options::parse(
+            py,
+            options,
+            Backend::Auto,
+            &|k| k != "backend" && k != "threads",
+            "_time_rust",
+        )?;
         let sample = self.volume.bind(py).borrow().sample;
         let (settings, camera, w, h) = frame_of(py, self.renderer.volume(), sample, &p)?;
         let renderer = self.renderer.as_ref();
@@ -360,7 +381,13 @@ impl PyRenderer {
                 None => run(),
             }
         });
-        times.map_err(|e| if self.on_gpu { errors::gpu(e) } else { errors::to_py(e) })
+        times.map_err(|e| {
+            if self.on_gpu {
+                errors::gpu(e)
+            } else {
+                errors::to_py(e)
+            }
+        })
     }
 
     /// Milliseconds the last `render` spent in the renderer itself (the
@@ -427,16 +454,25 @@ pub fn encode_png<'py>(
     let bytes: Vec<u8> = if kind == "f" {
         let f = a.call_method1("astype", ("float32",))?;
         let f = np.call_method1("ascontiguousarray", (f,))?;
-        let arr = f.cast::<numpy::PyArrayDyn<f32>>().map_err(|e| type_error(e.to_string()))?;
+        let arr = f
+            .cast::<numpy::PyArrayDyn<f32>>()
+            .map_err(|e| type_error(e.to_string()))?;
         arr.readonly()
             .as_slice()
             .map_err(|e| value_error(e.to_string()))?
             .iter()
             .map(|&v| voxray::image::to_u8(v))
             .collect()
-    } else if kind == "u" && a.getattr("dtype")?.getattr("itemsize")?.extract::<usize>()? == 1 {
+    } else if kind == "u"
+        && a.getattr("dtype")?
+            .getattr("itemsize")?
+            .extract::<usize>()?
+            == 1
+    {
         let u = np.call_method1("ascontiguousarray", (&a,))?;
-        let arr = u.cast::<numpy::PyArrayDyn<u8>>().map_err(|e| type_error(e.to_string()))?;
+        let arr = u
+            .cast::<numpy::PyArrayDyn<u8>>()
+            .map_err(|e| type_error(e.to_string()))?;
         arr.readonly()
             .as_slice()
             .map_err(|e| value_error(e.to_string()))?
@@ -484,10 +520,7 @@ pub fn sample_preset<'py>(
     py: Python<'py>,
     mode: Option<&str>,
 ) -> PyResult<Option<Bound<'py, PyDict>>> {
-    let mode = mode
-        .map(voxray::options::parse_mode)
-        .transpose()
-        .or_py()?;
+    let mode = mode.map(voxray::options::parse_mode).transpose().or_py()?;
     let Some((s, v)) = voxray_study::gallery::sample_preset(mode).or_py()? else {
         return Ok(None);
     };

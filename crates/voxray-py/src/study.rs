@@ -31,11 +31,19 @@ pub fn study<'py>(
         options.del_item(k).ok();
         Ok(v.filter(|v| !v.is_none()))
     };
-    let quick = take("quick")?.map(|v| v.extract::<bool>()).transpose()?.unwrap_or(false);
-    let steps = take("steps")?.map(|v| v.extract::<Vec<f32>>()).transpose()?;
+    let quick = take("quick")?
+        .map(|v| v.extract::<bool>())
+        .transpose()?
+        .unwrap_or(false);
+    let steps = take("steps")?
+        .map(|v| v.extract::<Vec<f32>>())
+        .transpose()?;
     let native = take("native")?.map(|v| v.extract::<u32>()).transpose()?;
     let frames = take("frames")?.map(|v| v.extract::<usize>()).transpose()?;
-    let use_gpu = take("gpu")?.map(|v| v.extract::<bool>()).transpose()?.unwrap_or(true);
+    let use_gpu = take("gpu")?
+        .map(|v| v.extract::<bool>())
+        .transpose()?
+        .unwrap_or(true);
     let preset = take("preset")?.map(|v| v.extract::<String>()).transpose()?;
     let p = crate::options::parse(
         py,
@@ -63,8 +71,11 @@ pub fn study<'py>(
     let mut camera = None;
     let mut detail = None;
     if let Some(name) = name {
-        let found = g::preset_for(&name)
-            .and_then(|p| p.renders.into_iter().find(|x| x.mode().ok() == Some(base.mode)));
+        let found = g::preset_for(&name).and_then(|p| {
+            p.renders
+                .into_iter()
+                .find(|x| x.mode().ok() == Some(base.mode))
+        });
         match found {
             Some(r) => {
                 let (s, pv) = r.settings(&name).or_py()?;
@@ -190,12 +201,10 @@ pub fn gallery<'py>(
             let v = v.borrow();
             list.push((v.inner.name.clone(), v.inner.clone()));
         } else {
-            let p: PathBuf = item.extract().map_err(|_| {
-                type_error("gallery() takes paths or voxray.Volume objects")
-            })?;
-            let v = py
-                .detach(|| voxray::formats::load(&p))
-                .or_py()?;
+            let p: PathBuf = item
+                .extract()
+                .map_err(|_| type_error("gallery() takes paths or voxray.Volume objects"))?;
+            let v = py.detach(|| voxray::formats::load(&p)).or_py()?;
             let input = p
                 .file_name()
                 .map(|s| s.to_string_lossy().into_owned())
@@ -206,7 +215,10 @@ pub fn gallery<'py>(
     let order: Vec<String> = presets.iter().map(|p| p.volume.clone()).collect();
     list.sort_by_key(|(_, v)| {
         (
-            order.iter().position(|o| *o == v.name).unwrap_or(usize::MAX),
+            order
+                .iter()
+                .position(|o| *o == v.name)
+                .unwrap_or(usize::MAX),
             v.name.clone(),
         )
     });

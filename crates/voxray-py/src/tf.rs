@@ -60,10 +60,7 @@ fn from_json_value(
     v: &Bound<'_, PyAny>,
     name: Option<&str>,
 ) -> PyResult<TransferFunction> {
-    let text: String = py
-        .import("json")?
-        .call_method1("dumps", (v,))?
-        .extract()?;
+    let text: String = py.import("json")?.call_method1("dumps", (v,))?.extract()?;
     TransferFunction::parse_paraview(&text, name)
         .map_err(|m| value_error(format!("not a ParaView colour map: {m}")))
 }
@@ -233,11 +230,9 @@ impl PyTransferFunction {
                     midpoint: m.clamp(0.0, 1.0),
                     sharpness: s.clamp(0.0, 1.0),
                 },
-                _ => {
-                    return Err(value_error(format!(
-                        "an opacity point is (x, alpha) or (x, alpha, midpoint, sharpness), got {o:?}"
-                    )))
-                }
+                _ => return Err(value_error(format!(
+                    "an opacity point is (x, alpha) or (x, alpha, midpoint, sharpness), got {o:?}"
+                ))),
             };
             os.push(p);
         }

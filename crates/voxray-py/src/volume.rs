@@ -202,9 +202,10 @@ impl PyVolume {
                 o.origin = three(v, "origin")?;
             }
             if let Some(d) = directions {
-                let rows: Vec<Bound<'_, PyAny>> = d.try_iter()?.collect::<PyResult<_>>().map_err(
-                    |_| type_error("directions must be three rows of three numbers"),
-                )?;
+                let rows: Vec<Bound<'_, PyAny>> = d
+                    .try_iter()?
+                    .collect::<PyResult<_>>()
+                    .map_err(|_| type_error("directions must be three rows of three numbers"))?;
                 if rows.len() != 3 {
                     return Err(value_error(format!(
                         "directions must be three rows of three numbers (the x, y and z axes), got {}",
@@ -345,8 +346,7 @@ impl PyVolume {
             return Ok(());
         }
         let v = &self.inner;
-        let mut fresh =
-            Volume::new(v.name.clone(), v.dims, v.spacing, v.data.clone()).or_py()?;
+        let mut fresh = Volume::new(v.name.clone(), v.dims, v.spacing, v.data.clone()).or_py()?;
         fresh.orientation = v.orientation;
         fresh.notes = v.notes.clone();
         self.inner = Arc::new(fresh);

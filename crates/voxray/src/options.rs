@@ -9,8 +9,8 @@ use std::path::Path;
 
 use voxray_core::formats::{RawSpec, ReadOptions};
 use voxray_core::{
-    Error, Interpolation, Mode, PatientView, Phong, Projection, RenderSettings, Result,
-    ScalarType, TransferFunction, View,
+    Error, Interpolation, Mode, PatientView, Phong, Projection, RenderSettings, Result, ScalarType,
+    TransferFunction, View,
 };
 
 use crate::Backend;
@@ -69,7 +69,11 @@ const MODE_RULES: &[(&str, &[Mode], &str)] = &[
         &[Mode::Composite],
         "shapes composite opacity",
     ),
-    ("early_termination", &[Mode::Composite], "ends composite rays"),
+    (
+        "early_termination",
+        &[Mode::Composite],
+        "ends composite rays",
+    ),
 ];
 
 /// The shading terms: they act where there is shading.
@@ -233,7 +237,8 @@ pub fn parse_projection(s: &str) -> Result<Projection> {
 
 /// `--view`: a side of the patient.
 pub fn parse_view(s: &str) -> Result<PatientView> {
-    PatientView::parse(s).ok_or_else(|| unknown("--view", s, &PatientView::ALL.map(PatientView::name)))
+    PatientView::parse(s)
+        .ok_or_else(|| unknown("--view", s, &PatientView::ALL.map(PatientView::name)))
 }
 
 /// `--backend`: cpu, gpu or auto.
