@@ -8,13 +8,16 @@ use crate::error::{Error, Result};
 use crate::math::Vec3;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Projection {
     Perspective,
     Orthographic,
 }
 
-/// Where the orbit camera stands, as the CLI's flags give it.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Where the orbit camera stands, as the CLI's flags give it (serde: every
+/// field optional, as in `RenderSettings`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct View {
     pub azimuth: f32,
     pub elevation: f32,
@@ -30,7 +33,8 @@ pub struct View {
 
 /// The six standard views of a patient (3D Slicer's), in LPS space:
 /// anterior looks from the front at the face, superior from above, and so on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum PatientView {
     Anterior,
     Posterior,

@@ -303,6 +303,7 @@ pub fn window_unit(v: f32, lo: f32, hi: f32) -> f32 {
 /// Phong terms, headlight: the light and the eye both sit on the ray, so the
 /// light direction and the half vector are both −dir. Two-sided: |n·l|.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Phong {
     pub ambient: f32,
     pub diffuse: f32,

@@ -9,7 +9,8 @@ use crate::math::Phong;
 use crate::tf::{self, TransferFunction};
 use crate::volume::Volume;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Mode {
     /// Line integral of the samples (Riemann sum), windowed to grey.
     Xray,
@@ -52,7 +53,8 @@ impl Mode {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Interpolation {
     Nearest,
     Linear,
@@ -67,7 +69,11 @@ impl Interpolation {
     }
 }
 
-#[derive(Clone, Debug, PartialEq)]
+/// Everything a renderer needs besides the volume and the camera. Serde
+/// (JSON and the like): the field names below, enums in lower case, every
+/// field optional (missing ones take `Default`'s values).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct RenderSettings {
     pub mode: Mode,
     pub interpolation: Interpolation,
@@ -454,5 +460,62 @@ impl Resolved {
                 self.background_pixel()
             };
         }
+    }
+}
+
+#[cfg(test)]
+mod serde_tests {
+    use super::*;
+    use crate::camera::{PatientView, Projection, View};
+
+    #[test]
+    fn settings_and_views_round_trip_through_json() {
+        let s = RenderSettings {
+            mode: Mode::Iso,
+            interpolation: Interpolation::Nearest,
+            window: Some((-100.0, 900.0)),
+            transfer_function: Some(crate::tf::preset("ct-bone").unwrap()),
+            shade: true,
+            iso_value: Some(300.0),
+            jitter: Some(7),
+            ..RenderSettings::default()
+        };
+        let text = serde_json::to_string(&s).unwrap();
+        assert!(text.contains(r#""mode":"iso""#) && text.contains(r#""interpolation":"nearest""#));
+        assert_eq!(serde_json::from_str::<RenderSettings>(&text).unwrap(), s);
+        let v = View {
+            azimuth: 30.0,
+            projection: Projection::Orthographic,
+            anatomical: Some(PatientView::Left),
+            ..View::default()
+        };
+        let text = serde_json::to_string(&v).unwrap();
+        assert!(text.contains(r#""anatomical":"left""#), "{text}");
+        assert_eq!(serde_json::from_str::<View>(&text).unwrap(), v);
+    }
+
+    #[test]
+    fn missing_fields_take_the_defaults_and_unknown_ones_are_refused() {
+        let s: RenderSettings = serde_json::from_str(r#"{"mode": "mip", "step": 0.25}"#).unwrap();
+        assert_eq!(
+            s,
+            RenderSettings {
+                mode: Mode::Mip,
+                step: 0.25,
+                ..RenderSettings::default()
+            }
+        );
+        assert_eq!(serde_json::from_str::<View>("{}").unwrap(), View::default());
+        let e = serde_json::from_str::<RenderSettings>(r#"{"stepp": 1}"#).unwrap_err();
+        assert!(e.to_string().contains("stepp"), "{e}");
+        assert!(serde_json::from_str::<RenderSettings>(r#"{"mode": "hologram"}"#).is_err());
+        // Points come back sorted, as the table baking needs them.
+        let tf: TransferFunction = serde_json::from_str(
+            r#"{"name": "t", "colors": [{"x": 1, "rgb": [1, 1, 1]}, {"x": 0, "rgb": [0, 0, 0]}],
+                "opacity": [{"x": 1, "alpha": 1}, {"x": 0, "alpha": 0}]}"#,
+        )
+        .unwrap();
+        assert_eq!(tf.colors[0].x, 0.0);
+        assert_eq!(tf.opacity[0], crate::tf::OpacityPoint::new(0.0, 0.0));
     }
 }

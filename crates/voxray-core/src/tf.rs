@@ -11,22 +11,30 @@ use std::path::Path;
 /// Number of entries in a baked table.
 pub const TABLE_SIZE: usize = 256;
 
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ColorPoint {
     /// Position in [0, 1] over the window.
     pub x: f32,
     pub rgb: [f32; 3],
 }
 
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct OpacityPoint {
     /// Position in [0, 1] over the window.
     pub x: f32,
     pub alpha: f32,
     /// ParaView's shaping of the stretch to the next point: where the value is
     /// half-way (0..1, default 0.5) and how sharp the step is (0 linear, 1 a step).
+    #[serde(default = "half")]
     pub midpoint: f32,
+    #[serde(default)]
     pub sharpness: f32,
+}
+
+fn half() -> f32 {
+    0.5
 }
 
 impl OpacityPoint {
@@ -40,13 +48,38 @@ impl OpacityPoint {
     }
 }
 
-#[derive(Clone, Debug, PartialEq)]
+/// Colour and opacity over a window (serde: name, colors, opacity; the
+/// points sorted by x, as `sort` leaves them).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(from = "TfFields")]
 pub struct TransferFunction {
     pub name: String,
     /// Colour points, sorted by x.
     pub colors: Vec<ColorPoint>,
     /// Opacity points, sorted by x.
     pub opacity: Vec<OpacityPoint>,
+}
+
+/// What JSON gives, sorted into a `TransferFunction` on the way in (the
+/// table baking relies on sorted points).
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TfFields {
+    name: String,
+    colors: Vec<ColorPoint>,
+    opacity: Vec<OpacityPoint>,
+}
+
+impl From<TfFields> for TransferFunction {
+    fn from(f: TfFields) -> Self {
+        let mut tf = TransferFunction {
+            name: f.name,
+            colors: f.colors,
+            opacity: f.opacity,
+        };
+        tf.sort();
+        tf
+    }
 }
 
 impl TransferFunction {

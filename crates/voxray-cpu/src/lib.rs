@@ -879,8 +879,7 @@ mod tests {
 #[cfg(test)]
 mod cancel_tests {
     use super::*;
-    use std::sync::atomic::AtomicBool;
-    use std::time::{Duration, Instant};
+    use std::sync::atomic::{AtomicBool, AtomicUsize};
 
     fn ball() -> Volume {
         Volume::from_f32("ball", [48, 48, 48], [1.0; 3], |i, j, k| {
@@ -893,40 +892,40 @@ mod cancel_tests {
         .unwrap()
     }
 
+    // Counted in tiles, not timed, so a busy machine cannot fail it.
     #[test]
     fn a_cancelled_render_gives_up_between_tiles() {
         let v = ball();
         let r = CpuRenderer::new(&v).unwrap();
         let s = RenderSettings {
             shade: true,
-            step: 0.02,
             ..RenderSettings::new(Mode::Composite)
         };
         let cam = Camera::for_volume(&v, &voxray_core::View::default(), 1.0).unwrap();
-        // Set before: nothing is rendered.
+        // Set before: no tile is rendered.
         let set = AtomicBool::new(true);
-        let e = r.render_cancellable(&s, &cam, 64, 64, &|_, _| {}, &set);
-        assert!(matches!(e, Err(voxray_core::Error::Cancelled)), "{e:?}");
-        // Set while it renders: it stops well before the frame would end.
-        let t = Instant::now();
-        let full = r.render(&s, &cam, 256, 256).unwrap();
-        let whole = t.elapsed();
+        let tiles = AtomicUsize::new(0);
+        let count = |_: usize, _: usize| {
+            tiles.fetch_add(1, Ordering::Relaxed);
+        };
+        let e = r.render_cancellable(&s, &cam, 256, 256, &count, &set);
+        assert!(matches!(e, Err(voxray_core::Error::Cancelled)));
+        assert_eq!(tiles.load(Ordering::Relaxed), 0);
+        // Set by the first finished tile: only the tiles already under way finish.
         let flag = AtomicBool::new(false);
-        let t = Instant::now();
-        let out = std::thread::scope(|sc| {
-            sc.spawn(|| {
-                std::thread::sleep(whole / 10);
-                flag.store(true, Ordering::Relaxed);
-            });
-            r.render_cancellable(&s, &cam, 256, 256, &|_, _| {}, &flag)
-        });
-        assert!(matches!(out, Err(voxray_core::Error::Cancelled)));
-        assert!(
-            t.elapsed() < whole / 2 + Duration::from_millis(50),
-            "{:?} of {whole:?}",
-            t.elapsed()
-        );
-        // Not set: the same frame as render.
+        let (done, total) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        let stop = |_: usize, n: usize| {
+            total.store(n, Ordering::Relaxed);
+            done.fetch_add(1, Ordering::Relaxed);
+            flag.store(true, Ordering::Relaxed);
+        };
+        let e = r.render_cancellable(&s, &cam, 256, 256, &stop, &flag);
+        assert!(matches!(e, Err(voxray_core::Error::Cancelled)));
+        let (done, total) = (done.into_inner(), total.into_inner());
+        let workers = rayon::current_num_threads();
+        assert!(total >= 64 && done <= workers, "{done} of {total} tiles, {workers} workers");
+        // Never set: the same frame as render.
+        let full = r.render(&s, &cam, 256, 256).unwrap();
         let clear = AtomicBool::new(false);
         let same = r
             .render_cancellable(&s, &cam, 256, 256, &|_, _| {}, &clear)
