@@ -5,7 +5,8 @@
 #   scripts/test.sh --python   # only the Python part (the extension rebuilt as needed)
 #   scripts/test.sh -- ARGS    # ARGS go to pytest (-k NAME, -x, ...)
 #
-# The extension is built by maturin with `--profile dev` into the same target dir as the Rust tests:
+# The package is installed as README says, `pip install .` (maturin's PEP 517 backend, so that path is
+# tested), but with `--profile dev` (MATURIN_PEP517_ARGS) into the same target dir as the Rust tests:
 # `test` inherits `dev` unchanged (Cargo.toml), and crates/voxray-py names the features the rest of the
 # workspace turns on, so every dependency the tests compiled is reused (the build below fails when
 # anything but the Python-only crates compiles). It is installed into a virtual environment outside
@@ -50,14 +51,16 @@ if ! "$py" -c "import maturin, numpy, pytest, anywidget, nbclient, ipykernel, np
   "$py" -m pip install -q --disable-pip-version-check "${need[@]}"
 fi
 
-# Build the extension (reusing the Rust tests' artifacts) and install it.
-wheels="$CARGO_TARGET_DIR/py-wheels"
-rm -rf "$wheels"
+# Build the extension (reusing the Rust tests' artifacts) and install it: `pip install .`, in place
+# (no build isolation: maturin is in the venv already).
 log=$(mktemp)
-if ! "$venv/bin/maturin" build --profile dev --interpreter "$py" -o "$wheels" 2>&1 | tee "$log"; then
+if ! PATH="$venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" "$py" -m pip install -v --disable-pip-version-check \
+     --no-build-isolation --no-deps --force-reinstall "$root" >"$log" 2>&1; then
+  tail -n 60 "$log" >&2
   rm -f "$log"
   exit 1
 fi
+grep -E '^ *(Compiling|Finished|Built wheel)|📦' "$log" || true
 # Only the Python-only crates may compile here: anything else means the features this build resolves
 # no longer match `cargo test --workspace` (see crates/voxray-py/Cargo.toml).
 if true; then
@@ -71,7 +74,6 @@ if true; then
   fi
 fi
 rm -f "$log"
-"$py" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps "$wheels"/voxray-*.whl
 
 # The browser test's own packages (playwright-core drives Debian's chromium), outside the clone too.
 e2e="$CARGO_TARGET_DIR/py-e2e"

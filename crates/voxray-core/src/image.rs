@@ -83,11 +83,12 @@ impl Image {
 /// away from zero; NaN → 0), computed without `round`, which is a library
 /// call on baseline x86-64: the truncation and the fraction are exact for
 /// values below 256, so the result is the same to the bit (a test checks).
+/// Through i32, which SSE2 converts four at a time (u32 it cannot).
 #[inline]
 pub fn to_u8(v: f32) -> u8 {
     let y = v.clamp(0.0, 1.0) * 255.0;
-    let i = y as u32; // truncates; NaN → 0
-    let up = (y - i as f32 >= 0.5) as u32;
+    let i = y as i32; // truncates; NaN → 0
+    let up = (y - i as f32 >= 0.5) as i32;
     (i + up) as u8
 }
 

@@ -182,6 +182,9 @@ pub struct Rendered {
     width: usize,
     height: usize,
     render_ms: f64,
+    /// And how long the frame's conversion to the array's type took (uint8:
+    /// the rounding `Image::to_rgba8` does for a Rust caller too).
+    convert_ms: f64,
 }
 
 /// The frame's pixels for numpy: uint8 rounded as the command line's PNG
@@ -190,11 +193,14 @@ fn pixels(image: Image, out: OutType) -> Pixels {
     match out {
         OutType::F32 => Pixels::F32(image.pixels.into_flattened()),
         OutType::U8 => {
-            // One pass the compiler vectorises (to_u8 has no library call).
+            // A pass the compiler vectorises (to_u8 has no library call), split
+            // over the render's workers: the bulk of what a call adds to the render.
+            use rayon::prelude::*;
             let bytes: Vec<u8> = image
                 .pixels
                 .as_flattened()
-                .iter()
+                .par_iter()
+                .with_min_len(1 << 16)
                 .map(|&c| voxray::image::to_u8(c))
                 .collect();
             Pixels::U8(bytes)
@@ -225,11 +231,14 @@ fn render_on(
         let t = std::time::Instant::now();
         let f = renderer.render_cancellable(&settings, &camera, w, h, &|_, _| {}, cancel)?;
         let render_ms = t.elapsed().as_secs_f64() * 1e3;
+        let t = std::time::Instant::now();
+        let pixels = pixels(f.image, out);
         Ok(Rendered {
-            pixels: pixels(f.image, out),
+            pixels,
             width: w as usize,
             height: h as usize,
             render_ms,
+            convert_ms: t.elapsed().as_secs_f64() * 1e3,
         })
     })?;
     match frame {
@@ -277,8 +286,10 @@ pub struct PyRenderer {
     volume: Py<PyVolume>,
     on_gpu: bool,
     threads: Option<usize>,
-    /// How long the last frame took in the renderer (f64 bits).
+    /// How long the last frame took in the renderer, and its conversion to
+    /// the array's type (f64 bits).
     last_ms: std::sync::atomic::AtomicU64,
+    last_convert_ms: std::sync::atomic::AtomicU64,
 }
 
 #[pymethods]
@@ -312,6 +323,7 @@ impl PyRenderer {
             on_gpu,
             threads: p.options.threads,
             last_ms: Default::default(),
+            last_convert_ms: Default::default(),
         })
     }
 
@@ -343,6 +355,8 @@ impl PyRenderer {
         )?;
         self.last_ms
             .store(r.render_ms.to_bits(), std::sync::atomic::Ordering::Relaxed);
+        self.last_convert_ms
+            .store(r.convert_ms.to_bits(), std::sync::atomic::Ordering::Relaxed);
         to_array(py, r)
     }
 
@@ -395,6 +409,16 @@ impl PyRenderer {
     #[getter]
     fn _last_render_ms(&self) -> f64 {
         f64::from_bits(self.last_ms.load(std::sync::atomic::Ordering::Relaxed))
+    }
+
+    /// Milliseconds the last `render` spent turning the frame into the
+    /// array's type (0 for float32, the renderer's own output).
+    #[getter]
+    fn _last_convert_ms(&self) -> f64 {
+        f64::from_bits(
+            self.last_convert_ms
+                .load(std::sync::atomic::Ordering::Relaxed),
+        )
     }
 
     /// The volume it renders.

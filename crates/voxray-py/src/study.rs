@@ -16,6 +16,23 @@ fn json_loads<'py>(py: Python<'py>, text: &str) -> PyResult<Bound<'py, PyAny>> {
     py.import("json")?.call_method1("loads", (text,))
 }
 
+/// An option's value, or a `TypeError` that names the option (and not
+/// pyo3's "cannot be converted").
+fn arg<'py, T>(v: &Bound<'py, PyAny>, name: &str, what: &str) -> PyResult<T>
+where
+    T: for<'a> FromPyObject<'a, 'py>,
+{
+    v.extract::<T>().map_err(|_| {
+        let text = format!("{name} must be {what}, got {}", crate::volume::repr(v));
+        // A number out of range (a negative size) is a bad value, not a bad type.
+        if v.is_instance_of::<pyo3::types::PyInt>() && !v.is_instance_of::<pyo3::types::PyBool>() {
+            value_error(text)
+        } else {
+            type_error(text)
+        }
+    })
+}
+
 /// _voxray.study(volume, out, options): `voxray study`'s work. Options:
 /// quick, steps, native, frames, gpu (False: the CPU only), preset, and the
 /// render options (mode, tf, window, ...; size follows native).
@@ -32,19 +49,25 @@ pub fn study<'py>(
         Ok(v.filter(|v| !v.is_none()))
     };
     let quick = take("quick")?
-        .map(|v| v.extract::<bool>())
+        .map(|v| arg::<bool>(&v, "quick", "True or False"))
         .transpose()?
         .unwrap_or(false);
     let steps = take("steps")?
-        .map(|v| v.extract::<Vec<f32>>())
+        .map(|v| arg::<Vec<f32>>(&v, "steps", "a list of step sizes"))
         .transpose()?;
-    let native = take("native")?.map(|v| v.extract::<u32>()).transpose()?;
-    let frames = take("frames")?.map(|v| v.extract::<usize>()).transpose()?;
+    let native = take("native")?
+        .map(|v| arg::<u32>(&v, "native", "a whole number of pixels"))
+        .transpose()?;
+    let frames = take("frames")?
+        .map(|v| arg::<usize>(&v, "frames", "a whole number"))
+        .transpose()?;
     let use_gpu = take("gpu")?
-        .map(|v| v.extract::<bool>())
+        .map(|v| arg::<bool>(&v, "gpu", "True or False"))
         .transpose()?
         .unwrap_or(true);
-    let preset = take("preset")?.map(|v| v.extract::<String>()).transpose()?;
+    let preset = take("preset")?
+        .map(|v| arg::<String>(&v, "preset", "a preset's name"))
+        .transpose()?;
     let p = crate::options::parse(
         py,
         options,
@@ -167,10 +190,10 @@ pub fn gallery<'py>(
     for (k, v) in options.iter() {
         let k: String = k.extract()?;
         match k.as_str() {
-            "sample" => sample = v.extract()?,
-            "presets" => presets_file = v.extract()?,
-            "presets_only" => presets_only = v.extract()?,
-            "size" => size = v.extract()?,
+            "sample" => sample = arg(&v, "sample", "True or False")?,
+            "presets" => presets_file = arg(&v, "presets", "a path")?,
+            "presets_only" => presets_only = arg(&v, "presets_only", "True or False")?,
+            "size" => size = arg(&v, "size", "a whole number of pixels")?,
             _ => {
                 return Err(type_error(format!(
                     "gallery() got an unexpected keyword argument '{k}'"

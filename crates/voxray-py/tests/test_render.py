@@ -61,6 +61,31 @@ def test_the_same_bytes_as_the_command_line(mode, tmp_path, voxray_bin, ball_arr
     assert (cli[..., 3] > 0).any(), "the ball is in the picture"
 
 
+def _gpu_or_skip():
+    import os
+
+    try:
+        voxray.Renderer(voxray.Volume(np.zeros((2, 2, 2), np.uint8)), backend="gpu")
+    except RuntimeError as e:
+        if os.environ.get("VOXRAY_REQUIRE_GPU", "") not in ("", "0"):
+            raise
+        print(f"SKIP: no GPU adapter here: {e}")
+        pytest.skip(f"no GPU adapter: {e}")
+
+
+@pytest.mark.parametrize("mode", list(MODE_CASES))
+def test_the_same_bytes_as_the_command_line_on_the_gpu(mode, tmp_path, voxray_bin, ball_array):
+    """The GPU renderer, from both: the same adapter gives the same bits."""
+    _gpu_or_skip()
+    nrrd = write_nrrd(tmp_path / "ball.nrrd", ball_array, (1.0, 1.0, 1.5))
+    args = MODE_CASES[mode] + ["--size", "48x40", "--backend", "gpu"]
+    run_cli(voxray_bin, "render", str(nrrd), "-o", str(tmp_path / "x.npy"), "--quiet", *args)
+    cli = np.load(tmp_path / "x.npy")
+    f = voxray.render(voxray.open(nrrd), dtype="float32", **cli_to_kwargs(args))
+    assert np.array_equal(np.asarray(f).view(np.uint32), cli.view(np.uint32)), mode
+    assert (cli[..., 3] > 0).any()
+
+
 def _read_png(path):
     try:
         from PIL import Image
