@@ -6,7 +6,9 @@ Each format's file is written from one volume (default: the shared bonsai,
 256³) by that format's reference library, then read by it and by voxray
 (`voxray info FILE --json --timing N`, which times the read alone, in
 process, as the Python side does). Both sides: one warm-up read, then the
-median of N. Prints a Markdown table and writes JSON beside it.
+fastest of N (on a shared machine the minimum is the figure least disturbed
+by other work; the medians are in the JSON too). Prints a Markdown table and
+writes JSON beside it.
 
   python3 scripts/bench_readers.py [--voxray PATH] [--volume FILE.nrrd] [--repeat 5] [--out DIR]
 
@@ -18,22 +20,22 @@ from pathlib import Path
 import numpy as np
 
 
-def median_time(fn, repeat):
+def times_ms(fn, repeat):
     fn()  # warm the page cache and the library
     times = []
     for _ in range(repeat):
         t = time.perf_counter()
         fn()
         times.append((time.perf_counter() - t) * 1e3)
-    return statistics.median(times)
+    return min(times), statistics.median(times)
 
 
 def voxray_ms(voxray, path, repeat, extra=()):
     subprocess.run([voxray, "info", str(path), *extra, "--json"], check=True, capture_output=True)
     out = subprocess.run([voxray, "info", str(path), *extra, "--json", "--timing", str(repeat)],
-                         check=True, capture_output=True, text=True).stdout
+                         check=True, capture_output=True, text=True, encoding="utf-8").stdout
     info = json.loads(out)
-    return info["read_ms"], info["dims"], info["type"]
+    return info["read_min_ms"], info["read_ms"], info["dims"], info["type"]
 
 
 def load_source(path):
@@ -57,7 +59,9 @@ def make_files(vol, spacing, out):
 
     p = out / "v.nii"
     nib.save(nib.Nifti1Image(xyz, aff), p)
-    yield "NIfTI .nii", p, "nibabel", lambda: np.asanyarray(nib.load(p).dataobj)
+    # mmap=False: nibabel would otherwise map the file and read nothing; both
+    # sides are timed until the voxels are in memory.
+    yield "NIfTI .nii", p, "nibabel", lambda: np.asanyarray(nib.load(p, mmap=False).dataobj)
     p = out / "v.nii.gz"
     nib.save(nib.Nifti1Image(xyz, aff), p)
     yield "NIfTI .nii.gz", p, "nibabel", lambda: np.asanyarray(nib.load(p).dataobj)
@@ -146,12 +150,21 @@ def make_files(vol, spacing, out):
     try:
         from ome_zarr.io import parse_url
         from ome_zarr.writer import write_image
+        import shutil
+        shutil.rmtree(p, ignore_errors=True)  # ome-zarr-py refuses to overwrite
         store = parse_url(str(p), mode="w").store
         root = zarr.group(store=store)
         write_image(zyx, root, axes="zyx", scaler=None,
                     coordinate_transformations=[[{"type": "scale", "scale": [spacing[2], spacing[1], spacing[0]]}]],
                     storage_options=dict(chunks=(64, 64, 64)))
-        yield "OME-Zarr (blosc)", p, "zarr-python", lambda: zarr.open(str(p / "0"), mode="r")[:]
+        attrs = dict(zarr.open_group(str(p), mode="r").attrs)
+        ms = (attrs.get("ome") or attrs)["multiscales"][0]
+        level0 = p / ms["datasets"][0]["path"]
+        arr = zarr.open_array(str(level0), mode="r")
+        codecs = getattr(arr.metadata, "codecs", None) or [getattr(arr.metadata, "compressor", None)]
+        label = "OME-Zarr " + str(ms.get("version", attrs.get("ome", {}).get("version", ""))) + \
+            " (" + ", ".join(type(c).__name__ for c in codecs if c is not None) + ")"
+        yield label, p, "zarr-python", lambda: zarr.open_array(str(level0), mode="r")[:]
     except Exception as e:  # ome-zarr-py's API moves between releases
         print(f"OME-Zarr skipped: {e}", file=sys.stderr)
 
@@ -160,7 +173,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--voxray", default=None)
     ap.add_argument("--volume", default=None)
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     root = Path(__file__).resolve().parent.parent
@@ -172,10 +185,11 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for fmt, path, ref, read in make_files(vol, spacing, out):
-        ref_ms = median_time(read, a.repeat)
-        vx_ms, dims, ty = voxray_ms(voxray, path, a.repeat)
+        ref_ms, ref_med = times_ms(read, a.repeat)
+        vx_ms, vx_med, dims, ty = voxray_ms(voxray, path, a.repeat)
         rows.append(dict(format=fmt, reference=ref, reference_ms=round(ref_ms, 2),
-                         voxray_ms=round(vx_ms, 2), ratio=round(ref_ms / vx_ms, 2), dims=dims, type=ty))
+                         voxray_ms=round(vx_ms, 2), ratio=round(ref_ms / vx_ms, 2), dims=dims, type=ty,
+                         reference_median_ms=round(ref_med, 2), voxray_median_ms=round(vx_med, 2)))
         print(f"{fmt:24} {ref:12} {ref_ms:9.1f} ms   voxray {vx_ms:9.1f} ms   {ref_ms / vx_ms:5.2f}×", file=sys.stderr)
     print(f"| format | file | reference | reference ms | voxray ms | reference / voxray |")
     print("|---|---|---|---|---|---|")

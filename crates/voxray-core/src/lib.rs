@@ -14,6 +14,7 @@ pub mod settings;
 pub mod synth;
 pub mod tf;
 pub mod volume;
+mod mem;
 
 pub use camera::{Camera, PatientView, Projection, View};
 pub use error::{Error, Result};

@@ -255,36 +255,42 @@ impl VoxelData {
     /// Builds typed voxels from raw bytes of the given type and endianness.
     /// `bytes.len()` must be `count × size` (checked by the callers against the header).
     pub fn from_bytes(ty: ScalarType, bytes: &[u8], big_endian: bool) -> VoxelData {
-        macro_rules! conv {
-            ($t:ty, $variant:ident) => {{
-                const N: usize = std::mem::size_of::<$t>();
-                VoxelData::$variant(
-                    bytes
-                        .chunks_exact(N)
-                        .map(|c| {
-                            let a: [u8; N] = c.try_into().unwrap();
-                            if big_endian {
-                                <$t>::from_be_bytes(a)
-                            } else {
-                                <$t>::from_le_bytes(a)
-                            }
-                        })
-                        .collect::<Vec<_>>()
-                        .into(),
-                )
-            }};
-        }
-        match ty {
-            ScalarType::I8 => {
-                VoxelData::I8(bytes.iter().map(|&b| b as i8).collect::<Vec<_>>().into())
+        // One memcpy into an aligned typed buffer, then a byte swap in place where
+        // the file's order is not the machine's: this runs at memory speed.
+        fn typed<T: bytemuck::Pod + Send>(bytes: &[u8], swap: bool, f: fn(&mut T)) -> Vec<T> {
+            let n = bytes.len() / std::mem::size_of::<T>();
+            let mut out: Vec<T> = crate::mem::zeroed_vec(n);
+            bytemuck::cast_slice_mut::<T, u8>(&mut out).copy_from_slice(&bytes[..n * std::mem::size_of::<T>()]);
+            if swap {
+                use rayon::prelude::*;
+                out.par_chunks_mut(1 << 16).for_each(|c| c.iter_mut().for_each(f));
             }
+            out
+        }
+        let swap = big_endian != cfg!(target_endian = "big");
+        match ty {
+            ScalarType::I8 => VoxelData::I8(bytemuck::cast_slice::<u8, i8>(bytes).to_vec().into()),
             ScalarType::U8 => VoxelData::U8(bytes.to_vec().into()),
-            ScalarType::I16 => conv!(i16, I16),
-            ScalarType::U16 => conv!(u16, U16),
-            ScalarType::I32 => conv!(i32, I32),
-            ScalarType::U32 => conv!(u32, U32),
-            ScalarType::F32 => conv!(f32, F32),
-            ScalarType::F64 => conv!(f64, F64),
+            ScalarType::I16 => VoxelData::I16(typed(bytes, swap, |v: &mut i16| *v = v.swap_bytes()).into()),
+            ScalarType::U16 => VoxelData::U16(typed(bytes, swap, |v: &mut u16| *v = v.swap_bytes()).into()),
+            ScalarType::I32 => VoxelData::I32(typed(bytes, swap, |v: &mut i32| *v = v.swap_bytes()).into()),
+            ScalarType::U32 => VoxelData::U32(typed(bytes, swap, |v: &mut u32| *v = v.swap_bytes()).into()),
+            ScalarType::F32 => VoxelData::F32(
+                typed(bytes, swap, |v: &mut f32| *v = f32::from_bits(v.to_bits().swap_bytes())).into(),
+            ),
+            ScalarType::F64 => VoxelData::F64(
+                typed(bytes, swap, |v: &mut f64| *v = f64::from_bits(v.to_bits().swap_bytes())).into(),
+            ),
+        }
+    }
+
+    /// Like [`VoxelData::from_bytes`], taking the buffer: 8-bit data keeps it
+    /// (no copy), wider types are converted as there.
+    pub fn from_byte_vec(ty: ScalarType, bytes: Vec<u8>, big_endian: bool) -> VoxelData {
+        match ty {
+            ScalarType::U8 => VoxelData::U8(bytes.into()),
+            ScalarType::I8 => VoxelData::I8(bytemuck::allocation::cast_vec::<u8, i8>(bytes).into()),
+            _ => VoxelData::from_bytes(ty, &bytes, big_endian),
         }
     }
 }

@@ -1328,3 +1328,13 @@ fn fuzz_regressions_never_panic() {
     }
     println!("replayed {replayed} fuzz regression inputs");
 }
+
+#[test]
+fn vtk_color_scalars_out_of_range_are_refused() {
+    // ASCII COLOR_SCALARS hold floats in [0, 1] (vtkDataWriter's bytes / 255).
+    let t = TempDir::new("vtk-color");
+    let text = "# vtk DataFile Version 3.0\nx\nASCII\nDATASET STRUCTURED_POINTS\nDIMENSIONS 2 1 1\nSPACING 1 1 1\nORIGIN 0 0 0\nPOINT_DATA 2\nCOLOR_SCALARS c 1\n0.5 1\n";
+    let ok = t.write("ok.vtk", text.as_bytes());
+    assert_eq!(formats::load(&ok).unwrap().data, VoxelData::U8(vec![128, 255].into()));
+    fails_plain(&t.write("bad.vtk", text.replace("0.5 1", "0.5 2").as_bytes()), "outside [0, 1]");
+}

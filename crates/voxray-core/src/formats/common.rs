@@ -77,31 +77,93 @@ pub(crate) fn read_prefix<R: Read>(path: &Path, r: R, max: u64) -> Result<Vec<u8
 }
 
 /// Reads exactly `n` bytes (already checked against what the source holds),
-/// a chunk at a time, reporting progress in bytes.
+/// a chunk at a time, reporting progress in bytes. The bytes go straight into
+/// the output's spare capacity: no zero-fill, no second copy.
 pub(crate) fn read_exact_progress<R: Read>(
     path: &Path,
     r: &mut R,
     n: usize,
     progress: Progress,
 ) -> Result<Vec<u8>> {
-    let mut buf = vec![0u8; n];
-    let mut done = 0;
-    while done < n {
-        let end = (done + CHUNK).min(n);
-        r.read_exact(&mut buf[done..end]).map_err(|e| {
-            if e.kind() == std::io::ErrorKind::UnexpectedEof {
-                Error::file(
-                    path,
-                    format!("data is truncated: {n} bytes needed, fewer present"),
-                )
-            } else {
-                Error::io(path, e)
-            }
-        })?;
-        done = end;
-        progress(done as u64, n as u64);
+    let mut buf = crate::mem::byte_buffer(n);
+    while buf.len() < n {
+        let want = (n - buf.len()).min(CHUNK);
+        let got = r
+            .by_ref()
+            .take(want as u64)
+            .read_to_end(&mut buf)
+            .map_err(|e| Error::io(path, e))?;
+        if got < want {
+            return Err(Error::file(
+                path,
+                format!("data is truncated: {n} bytes needed, {} present", buf.len()),
+            ));
+        }
+        progress(buf.len() as u64, n as u64);
     }
     Ok(buf)
+}
+
+/// Inflates a whole gzip or zlib stream held in memory whose output is known
+/// to be `wanted` bytes, with libdeflate (about 1.7× zlib's speed), where it
+/// is built. None when the stream does not give exactly `wanted` bytes, is
+/// corrupt, or is not a kind libdeflate reads: the caller then runs the
+/// streaming decoder over the same bytes, which names the problem.
+pub(crate) fn inflate_exact(kind: Compression, data: &[u8], wanted: usize) -> Option<Vec<u8>> {
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        // One byte of room past `wanted` tells "exact" from "holds more".
+        let mut out = crate::mem::zeroed_vec::<u8>(wanted.checked_add(1)?);
+        let mut d = libdeflater::Decompressor::new();
+        let got = match kind {
+            Compression::Zlib => d.zlib_decompress(data, &mut out).ok()?,
+            Compression::Gzip => {
+                // libdeflate reads the first member and ignores what follows:
+                // accept only when the last member's size field (ISIZE, the
+                // last 4 bytes before any trailing whitespace) is this one's.
+                let end = data.iter().rposition(|b| !b.is_ascii_whitespace())? + 1;
+                let isize = u32::from_le_bytes(data.get(end.checked_sub(4)?..end)?.try_into().ok()?);
+                if isize != wanted as u32 {
+                    return None;
+                }
+                d.gzip_decompress(data, &mut out).ok()?
+            }
+            Compression::Bzip2 => return None,
+        };
+        if got != wanted {
+            return None;
+        }
+        out.truncate(wanted);
+        Some(out)
+    }
+    #[cfg(target_arch = "wasm32")]
+    {
+        let _ = (kind, data, wanted);
+        None
+    }
+}
+
+/// Whether `compressed` bytes are few enough to hold in memory for
+/// [`inflate_exact`]: deflate's worst case (stored blocks) adds 5 bytes per
+/// 64 KiB, so a stream for `wanted` bytes is never much longer; a longer
+/// file (a data file far larger than its header says) is streamed instead.
+pub(crate) fn fits_in_memory(compressed: u64, wanted: usize) -> bool {
+    compressed <= (wanted as u64).saturating_add(wanted as u64 / 100).saturating_add(1 << 20)
+}
+
+/// Inflates one zlib stream straight into `dst`, true when it fills `dst`
+/// exactly (libdeflate refuses a stream that holds more). False: use the
+/// streaming decoder, which names the problem.
+pub(crate) fn inflate_zlib_into(data: &[u8], dst: &mut [u8]) -> bool {
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        matches!(libdeflater::Decompressor::new().zlib_decompress(data, dst), Ok(n) if n == dst.len())
+    }
+    #[cfg(target_arch = "wasm32")]
+    {
+        let _ = (data, dst);
+        false
+    }
 }
 
 /// A decoder of `kind` over `r`.
@@ -126,14 +188,13 @@ pub(crate) fn decompress<R: BufRead>(
 ) -> Result<Vec<u8>> {
     let mut dec = decoder(kind, r);
     let limit = wanted.saturating_add(1);
-    let mut out = Vec::with_capacity(limit.min(64 << 20));
-    let mut chunk = vec![0u8; CHUNK.min(limit)];
+    let mut out = crate::mem::byte_buffer(limit.min(64 << 20));
     while out.len() < limit {
-        let want = (limit - out.len()).min(chunk.len());
-        let n = match dec.read(&mut chunk[..want]) {
-            Ok(0) => break,
-            Ok(n) => n,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+        let want = (limit - out.len()).min(CHUNK);
+        let before = out.len();
+        // Straight into the output's spare capacity (no staging buffer).
+        match (&mut dec).take(want as u64).read_to_end(&mut out) {
+            Ok(_) => {}
             Err(e) => {
                 let what = if e.kind() == std::io::ErrorKind::UnexpectedEof {
                     "truncated"
@@ -149,9 +210,11 @@ pub(crate) fn decompress<R: BufRead>(
                     ),
                 ));
             }
-        };
-        out.extend_from_slice(&chunk[..n]);
+        }
         progress(out.len().min(wanted) as u64, wanted as u64);
+        if out.len() - before < want {
+            break; // the stream ended
+        }
     }
     Ok(out)
 }

@@ -1166,6 +1166,7 @@ fn voxels(planes: &[Plane]) -> (VoxelData, bool) {
     macro_rules! fill {
         ($variant:ident, $t:ty, $map:expr) => {{
             let mut out: Vec<$t> = Vec::with_capacity(count);
+            crate::mem::advise_huge(&mut out);
             for p in planes {
                 let (s, i) = (p.slope, p.intercept);
                 each_value(&p.header, &p.bytes, |x| out.push(($map)(x, s, i)));

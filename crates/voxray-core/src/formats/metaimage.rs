@@ -6,8 +6,8 @@
 use super::common::{self, Compression};
 use super::{Progress, ReadOptions};
 use crate::error::{Error, Result};
-use crate::volume::{Orientation, ScalarType, Volume};
-use std::io::{BufReader, Read, Seek, SeekFrom};
+use crate::volume::{Orientation, ScalarType, Volume, VoxelData};
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 const MAX_HEADER_BYTES: u64 = 1 << 20;
@@ -561,8 +561,18 @@ fn read_one<R: Read + Seek>(
         source
             .seek(SeekFrom::Start(base + h.header_size.max(0) as u64))
             .map_err(|e| Error::io(path, e))?;
-        let reader = BufReader::new(source.take(clen));
-        let out = common::decompress(path, Compression::Zlib, reader, bytes, progress)?;
+        // The compressed bytes (no more than the file holds) in memory, then
+        // one libdeflate pass; the streaming decoder names any problem.
+        let out = if common::fits_in_memory(clen, bytes) {
+            let packed = common::read_exact_progress(path, &mut source.take(clen), clen as usize, progress)?;
+            match common::inflate_exact(Compression::Zlib, &packed, bytes) {
+                Some(out) => out,
+                None => common::decompress(path, Compression::Zlib, &packed[..], bytes, &|_, _| {})?,
+            }
+        } else {
+            let reader = std::io::BufReader::new(source.take(clen));
+            common::decompress(path, Compression::Zlib, reader, bytes, progress)?
+        };
         check_length(path, out.len(), bytes, &declared)?;
         return Ok(out);
     }
@@ -631,8 +641,7 @@ fn check_length(path: &Path, have: usize, need: usize, declared: &str) -> Result
 }
 
 fn finish(path: &Path, h: &Header, bytes: Vec<u8>) -> Result<Volume> {
-    let data = common::voxels(h.ty, &bytes, h.big_endian);
-    drop(bytes);
+    let data = VoxelData::from_byte_vec(h.ty, bytes, h.big_endian);
     let name = common::stem_without(path, &[".mha", ".mhd"]);
     let v = common::make_volume(path, name, h.dims, h.spacing, data)?;
     let mut v = common::orient(path, v, h.orientation)?;

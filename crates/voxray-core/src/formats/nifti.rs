@@ -499,7 +499,7 @@ fn read_voxels<R: Read>(
             ),
         ));
     }
-    let mut buf = Vec::with_capacity(lay.vol_bytes.min(64 << 20));
+    let mut buf = crate::mem::byte_buffer(lay.vol_bytes.min(64 << 20));
     let mut chunk = vec![0u8; (1 << 20).min(lay.vol_bytes.max(1))];
     while buf.len() < lay.vol_bytes {
         let want = (lay.vol_bytes - buf.len()).min(chunk.len());
@@ -568,8 +568,7 @@ fn finish(
         (spacing, orientation) = (s, o);
         from += ", exact values from voxray's extension";
     }
-    let data = common::voxels(lay.ty, &bytes, h.big_endian);
-    drop(bytes);
+    let data = VoxelData::from_byte_vec(lay.ty, bytes, h.big_endian);
     let mut notes = vec![(
         "format".to_string(),
         format!(

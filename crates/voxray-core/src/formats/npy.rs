@@ -6,7 +6,7 @@
 use super::common;
 use super::{Progress, ReadOptions};
 use crate::error::{Error, Result};
-use crate::volume::{ScalarType, Volume};
+use crate::volume::{ScalarType, Volume, VoxelData};
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
@@ -261,8 +261,7 @@ fn read_data<R: Read>(
         }
         buf = out;
     }
-    let data = common::voxels(h.ty, &buf, h.big_endian);
-    drop(buf);
+    let data = VoxelData::from_byte_vec(h.ty, buf, h.big_endian);
     let mut v = common::make_volume(
         path,
         common::stem_without(path, &[".npy"]),
@@ -288,7 +287,19 @@ pub fn from_bytes(path: &Path, bytes: &[u8], _options: &ReadOptions) -> Result<V
 pub fn read(path: impl AsRef<Path>, _options: &ReadOptions, progress: Progress) -> Result<Volume> {
     let path = path.as_ref();
     let (mut file, len) = super::open_regular(path)?;
-    let head = common::read_prefix(path, &mut file, MAX_HEADER as u64 + 12)?;
+    // The fixed part first, then exactly the header it declares (not a
+    // megabyte of voxels that would be read again).
+    let mut head = common::read_prefix(path, &mut file, 12)?;
+    let declared = match (head.get(6), head.get(8..12)) {
+        (Some(1), _) if head.len() >= 10 => 10 + u16::from_le_bytes([head[8], head[9]]) as u64,
+        (Some(2 | 3), Some(l)) => 12 + u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as u64,
+        _ => 12,
+    };
+    let more = declared.min(MAX_HEADER as u64 + 12).saturating_sub(head.len() as u64);
+    (&mut file)
+        .take(more)
+        .read_to_end(&mut head)
+        .map_err(|e| Error::io(path, e))?;
     let h = parse_header(path, &head)?;
     drop(head);
     file.seek(SeekFrom::Start(h.data_offset))

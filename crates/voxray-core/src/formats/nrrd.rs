@@ -666,11 +666,7 @@ fn decode<R: BufRead>(
                     check_length(path, have as usize, bytes, &declared())?;
                 }
             }
-            Ok(VoxelData::from_bytes(
-                h.scalar_type,
-                &buf,
-                h.big_endian.into(),
-            ))
+            Ok(VoxelData::from_byte_vec(h.scalar_type, buf, h.big_endian))
         }
         Encoding::Gzip | Encoding::Bzip2 => {
             let kind = if h.encoding == Encoding::Gzip {
@@ -717,7 +713,18 @@ fn decode<R: BufRead>(
                 .checked_add(skip)
                 .ok_or_else(|| Error::file(path, "byte skip too large"))?;
             common::check_ratio(path, kind, len, wanted as u64, &declared())?;
-            let out = members(path, kind, data, wanted)?;
+            let out = if kind == Compression::Gzip && common::fits_in_memory(len, wanted) {
+                // The compressed bytes (no more than the data holds) in
+                // memory, one libdeflate pass; the streaming decoder, over
+                // the same bytes, handles several members and names problems.
+                let packed = common::read_exact_progress(path, &mut data, len as usize, progress)?;
+                match common::inflate_exact(kind, &packed, wanted) {
+                    Some(out) => out,
+                    None => members(path, kind, &packed[..], wanted)?,
+                }
+            } else {
+                members(path, kind, data, wanted)?
+            };
             let decoded = out.get(skip..).unwrap_or(&[]);
             check_length(path, decoded.len(), bytes, &declared())?;
             progress(bytes as u64, bytes as u64);
@@ -766,7 +773,7 @@ fn members<R: BufRead>(path: &Path, kind: Compression, data: R, wanted: usize) -
 
 fn bunzip<R: BufRead>(path: &Path, data: R, wanted: usize) -> Result<Vec<u8>> {
     // Grows with what the stream gives: a header claiming more costs nothing.
-    let mut out = Vec::with_capacity(wanted.saturating_add(1).min(64 << 20));
+    let mut out = crate::mem::byte_buffer(wanted.saturating_add(1).min(64 << 20));
     let mut rest = data;
     loop {
         let mut member = bzip2::bufread::BzDecoder::new(rest);
@@ -804,7 +811,7 @@ fn bunzip<R: BufRead>(path: &Path, data: R, wanted: usize) -> Result<Vec<u8>> {
 /// bytes after the last member that are not another member (a stray newline
 /// some writers add) are ignored.
 fn gunzip<R: BufRead>(path: &Path, data: R, wanted: usize) -> Result<Vec<u8>> {
-    let mut out = Vec::with_capacity(wanted.saturating_add(1).min(64 << 20));
+    let mut out = crate::mem::byte_buffer(wanted.saturating_add(1).min(64 << 20));
     let mut rest = data;
     loop {
         let mut member = flate2::bufread::GzDecoder::new(rest);

@@ -61,8 +61,7 @@ pub fn read(path: impl AsRef<Path>, spec: &RawSpec) -> Result<Volume> {
         .map_err(|e| Error::io(path, e))?;
     let mut buf = vec![0u8; bytes];
     file.read_exact(&mut buf).map_err(|e| Error::io(path, e))?;
-    let data = VoxelData::from_bytes(spec.scalar_type, &buf, spec.big_endian.into());
-    drop(buf);
+    let data = VoxelData::from_byte_vec(spec.scalar_type, buf, spec.big_endian);
     Volume::new(
         super::volume_name(path),
         [x as usize, y as usize, z as usize],

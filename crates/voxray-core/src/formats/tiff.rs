@@ -19,9 +19,9 @@
 //! produce from their bytes (so a bomb fails before anything is allocated).
 //! Colour and multi-sample images are refused: voxray reads scalar volumes.
 
-use super::{Progress, ReadOptions};
+use super::{common, Progress, ReadOptions};
 use crate::error::{Error, Result};
-use crate::volume::{Volume, VoxelData};
+use crate::volume::{ScalarType, Volume, VoxelData};
 use std::io::{Read, Seek};
 use std::path::{Path, PathBuf};
 use tiff::decoder::{Decoder, DecodingResult, Limits};
@@ -94,8 +94,80 @@ pub fn read(path: &Path, options: &ReadOptions, progress: Progress) -> Result<Vo
         return read_folder(path, progress);
     }
     let (_, len) = super::open_regular(path)?;
-    let open = || super::open_regular(path).map(|(f, _)| std::io::BufReader::new(f));
+    let open = || super::open_regular(path).map(|(f, _)| f);
     read_stack(path, &open, len, options, progress)
+}
+
+/// A read buffer that survives seeks into what it holds. The decoder seeks
+/// before every tag value; `BufReader` drops its buffer on each seek, which
+/// costs a system call per tag, so walking a stack's IFDs cost more than
+/// reading its pixels. Reads as large as the buffer go straight through.
+struct SeekBuf<R> {
+    inner: R,
+    buf: Box<[u8]>,
+    /// The file position of `buf[0]`, and how much of `buf` is valid.
+    start: u64,
+    filled: usize,
+    /// The logical position, and whether `inner` is there.
+    pos: u64,
+    inner_at: Option<u64>,
+}
+
+impl<R: Read + Seek> SeekBuf<R> {
+    fn new(inner: R) -> Self {
+        SeekBuf { inner, buf: vec![0; 4096].into_boxed_slice(), start: 0, filled: 0, pos: 0, inner_at: Some(0) }
+    }
+    fn place_inner(&mut self) -> std::io::Result<()> {
+        if self.inner_at != Some(self.pos) {
+            self.inner.seek(std::io::SeekFrom::Start(self.pos))?;
+            self.inner_at = Some(self.pos);
+        }
+        Ok(())
+    }
+}
+
+impl<R: Read + Seek> Read for SeekBuf<R> {
+    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+        let end = self.start + self.filled as u64;
+        if self.pos < self.start || self.pos >= end {
+            if out.len() >= self.buf.len() {
+                self.place_inner()?;
+                let n = self.inner.read(out)?;
+                self.pos += n as u64;
+                self.inner_at = Some(self.pos);
+                return Ok(n);
+            }
+            self.place_inner()?;
+            self.filled = self.inner.read(&mut self.buf)?;
+            self.start = self.pos;
+            self.inner_at = Some(self.pos + self.filled as u64);
+            if self.filled == 0 {
+                return Ok(0);
+            }
+        }
+        let at = (self.pos - self.start) as usize;
+        let n = out.len().min(self.filled - at);
+        out[..n].copy_from_slice(&self.buf[at..at + n]);
+        self.pos += n as u64;
+        Ok(n)
+    }
+}
+
+impl<R: Read + Seek> Seek for SeekBuf<R> {
+    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.pos = match to {
+            std::io::SeekFrom::Start(p) => p,
+            std::io::SeekFrom::Current(d) => self.pos.checked_add_signed(d).ok_or_else(|| {
+                std::io::Error::new(std::io::ErrorKind::InvalidInput, "seek before the start")
+            })?,
+            std::io::SeekFrom::End(_) => {
+                let p = self.inner.seek(to)?;
+                self.inner_at = Some(p);
+                p
+            }
+        };
+        Ok(self.pos)
+    }
 }
 
 /// Reads a TIFF held in memory (the fuzzer's entry point); `path` names it.
@@ -249,24 +321,34 @@ fn check_page_data<R: Read + Seek>(
     Ok(need)
 }
 
-fn read_stack<R: Read + Seek>(
+fn read_stack<R: Read + Seek + Send>(
     path: &Path,
-    open: &dyn Fn() -> Result<R>,
+    open: &(dyn Fn() -> Result<R> + Sync),
     len: u64,
     options: &ReadOptions,
     progress: Progress,
 ) -> Result<Volume> {
-    let mut d = open_decoder(path, open()?, len, 0)?;
+    let mut d = open_decoder(path, SeekBuf::new(open()?), len, 0)?;
     let first = page_kind(path, &mut d, 0)?;
     let description = d
         .get_tag_ascii_string(Tag::ImageDescription)
         .unwrap_or_default();
     // Count the pages (each IFD costs a few bytes of the file; the decoder
-    // refuses cycles), at most one per 8 bytes of file.
+    // refuses cycles), at most one per 8 bytes of file, and check each one
+    // while the decoder is at it (so the IFDs are walked once): its kind, that
+    // its data lies in the file, and where its plain bytes are. Only the
+    // pages the layout selects must pass.
+    let check_here = |d: &mut Decoder<SeekBuf<R>>, p: usize| -> Result<(PageKind, Option<(u64, u64)>)> {
+        let kind = page_kind(path, d, p)?;
+        check_page_data(path, d, p, &kind, len)?;
+        Ok((kind, plain_strips(d, &kind)))
+    };
+    let mut checks = vec![Some(check_here(&mut d, 0))];
     let mut pages = 1usize;
     while d.more_images() {
         d.next_image()
             .map_err(|e| tiff_err(path, &format!("page {}", pages + 1), e))?;
+        checks.push(Some(check_here(&mut d, pages)));
         pages += 1;
         if pages as u64 > len / 8 {
             return Err(Error::file(path, "more pages than the file can hold"));
@@ -306,11 +388,13 @@ fn read_stack<R: Read + Seek>(
         [first.width as u64, first.height as u64, l.slices as u64],
         (first.bits as usize / 8).max(1),
     )?;
-    // Check every selected page before decoding any.
+    // Check every selected page before decoding any, and see whether the
+    // selected pages' pixels are one run of plain bytes in the file.
+    let mut run = Some((u64::MAX, u64::MAX));
     for &p in &selected {
-        d.seek_to_image(p)
-            .map_err(|e| tiff_err(path, &format!("page {}", p + 1), e))?;
-        let kind = page_kind(path, &mut d, p)?;
+        let (kind, plain) = checks.get_mut(p).and_then(Option::take).ok_or_else(|| {
+            Error::file(path, format!("the layout names page {}, the file has {pages}", p + 1))
+        })??;
         if kind != first {
             return Err(Error::file(
                 path,
@@ -322,8 +406,13 @@ fn read_stack<R: Read + Seek>(
                 ),
             ));
         }
-        check_page_data(path, &mut d, p, &kind, len)?;
+        run = match (run, plain) {
+            (Some((u64::MAX, _)), Some((a, b))) => Some((a, b)),
+            (Some((start, end)), Some((a, b))) if a == end => Some((start, b)),
+            _ => None,
+        };
     }
+    let big_endian = d.byte_order() == tiff::tags::ByteOrder::BigEndian;
     // Altogether no more than the whole file can expand to.
     if total_bytes as u64 > len.saturating_mul(4096).saturating_add(1 << 20) {
         return Err(Error::file(
@@ -332,16 +421,20 @@ fn read_stack<R: Read + Seek>(
         ));
     }
     let n = selected.len() as u64;
-    progress(0, n);
-    let mut pieces = Vec::with_capacity(selected.len());
-    let mut d = open_decoder(path, open()?, len, first.bytes())?;
-    for (z, &p) in selected.iter().enumerate() {
-        d.seek_to_image(p)
-            .map_err(|e| tiff_err(path, &format!("page {}", p + 1), e))?;
-        pieces.push(decode_page(path, &mut d, p)?);
-        progress(z as u64 + 1, n);
-    }
-    let data = concat(path, pieces)?;
+    let data = match (run, scalar_type(&first)) {
+        // Uncompressed pages stored back to back (as tifffile, ImageJ and
+        // most microscopes write them): one read, no decoding.
+        (Some((start, end)), Some(ty)) if end - start == total_bytes as u64 => {
+            let mut r = open()?;
+            r.seek(std::io::SeekFrom::Start(start)).map_err(|e| Error::io(path, e))?;
+            let bytes = common::read_exact_progress(path, &mut r, total_bytes, progress)?;
+            VoxelData::from_byte_vec(ty, bytes, big_endian)
+        }
+        _ => {
+            progress(0, n);
+            decode_pages(path, open, len, &first, &selected, progress)?
+        }
+    };
     // `cells.ome.tif` is named `cells`.
     let name = super::volume_name(path);
     let name = name
@@ -357,6 +450,115 @@ fn read_stack<R: Read + Seek>(
     .map_err(|e| Error::file(path, e.to_string()))?;
     v.notes = info.notes;
     Ok(v)
+}
+
+/// The bytes `[start, end)` of the file that hold the current page's pixels,
+/// when they are uncompressed strips, one after another, in pixel order, with
+/// no predictor, one sample per pixel and nothing between them.
+fn plain_strips<R: Read + Seek>(d: &mut Decoder<R>, kind: &PageKind) -> Option<(u64, u64)> {
+    let tag = |d: &mut Decoder<R>, t| d.find_tag_unsigned::<u32>(t).ok().flatten();
+    if tag(d, Tag::Compression).unwrap_or(1) != 1
+        || tag(d, Tag::Predictor).unwrap_or(1) != 1
+        || tag(d, Tag::SamplesPerPixel).unwrap_or(1) != 1
+        || tag(d, Tag::FillOrder).unwrap_or(1) != 1
+        || d.find_tag(Tag::TileOffsets).ok().flatten().is_some()
+    {
+        return None;
+    }
+    let offs = d.get_tag_u64_vec(Tag::StripOffsets).ok()?;
+    let cnts = d.get_tag_u64_vec(Tag::StripByteCounts).ok()?;
+    let start = *offs.first()?;
+    let mut end = start;
+    for (&o, &c) in offs.iter().zip(cnts.iter()) {
+        if o != end {
+            return None;
+        }
+        end = o.checked_add(c)?;
+    }
+    (offs.len() == cnts.len() && end - start == kind.bytes()).then_some((start, end))
+}
+
+/// The voxel type of a page kind; None for 16-bit floats (decoded apart, to f32).
+fn scalar_type(kind: &PageKind) -> Option<ScalarType> {
+    Some(match (kind.bits, kind.format) {
+        (8, 2) => ScalarType::I8,
+        (8, _) => ScalarType::U8,
+        (16, 2) => ScalarType::I16,
+        (16, 3) => return None,
+        (16, _) => ScalarType::U16,
+        (32, 2) => ScalarType::I32,
+        (32, 3) => ScalarType::F32,
+        (32, _) => ScalarType::U32,
+        (64, 3) => ScalarType::F64,
+        _ => return None,
+    })
+}
+
+/// Decodes the selected pages (all of `kind`, checked) straight into one
+/// typed buffer, runs of pages in parallel, each run with a decoder of its own.
+fn decode_pages<R: Read + Seek + Send>(
+    path: &Path,
+    open: &(dyn Fn() -> Result<R> + Sync),
+    len: u64,
+    kind: &PageKind,
+    selected: &[usize],
+    progress: Progress,
+) -> Result<VoxelData> {
+    let Some(ty) = scalar_type(kind) else {
+        // 16-bit floats: page by page through the crate's own buffers.
+        let mut pieces = Vec::with_capacity(selected.len());
+        let mut d = open_decoder(path, SeekBuf::new(open()?), len, kind.bytes())?;
+        for (z, &p) in selected.iter().enumerate() {
+            d.seek_to_image(p)
+                .map_err(|e| tiff_err(path, &format!("page {}", p + 1), e))?;
+            pieces.push(decode_page(path, &mut d, p)?);
+            progress(z as u64 + 1, selected.len() as u64);
+        }
+        return concat(path, pieces);
+    };
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let page = kind.bytes() as usize;
+    let n = selected.len();
+    // A few runs per thread, so that uneven pages still balance.
+    let runs = (rayon::current_num_threads() * 4).clamp(1, n.max(1));
+    let per = n.div_ceil(runs);
+    let done = AtomicU64::new(0);
+    let fill = |bytes: &mut [u8]| -> Result<()> {
+        bytes
+            .par_chunks_mut(page * per)
+            .zip(selected.par_chunks(per))
+            .try_for_each(|(out, pages)| {
+                let mut d = open_decoder(path, SeekBuf::new(open()?), len, kind.bytes())?;
+                for (k, &p) in pages.iter().enumerate() {
+                    let err = |e| tiff_err(path, &format!("page {}", p + 1), e);
+                    d.seek_to_image(p).map_err(err)?;
+                    d.read_image_bytes(&mut out[k * page..(k + 1) * page])
+                        .map_err(err)?;
+                    progress(done.fetch_add(1, Ordering::Relaxed) + 1, n as u64);
+                }
+                Ok(())
+            })
+    };
+    fn typed<T: bytemuck::Pod>(
+        count: usize,
+        fill: impl FnOnce(&mut [u8]) -> Result<()>,
+    ) -> Result<Vec<T>> {
+        let mut v = crate::mem::zeroed_vec(count);
+        fill(bytemuck::cast_slice_mut(&mut v))?;
+        Ok(v)
+    }
+    let count = page / ty.size() * n;
+    Ok(match ty {
+        ScalarType::I8 => VoxelData::I8(typed(count, fill)?.into()),
+        ScalarType::U8 => VoxelData::U8(typed(count, fill)?.into()),
+        ScalarType::I16 => VoxelData::I16(typed(count, fill)?.into()),
+        ScalarType::U16 => VoxelData::U16(typed(count, fill)?.into()),
+        ScalarType::I32 => VoxelData::I32(typed(count, fill)?.into()),
+        ScalarType::U32 => VoxelData::U32(typed(count, fill)?.into()),
+        ScalarType::F32 => VoxelData::F32(typed(count, fill)?.into()),
+        ScalarType::F64 => VoxelData::F64(typed(count, fill)?.into()),
+    })
 }
 
 fn decode_page<R: Read + Seek>(

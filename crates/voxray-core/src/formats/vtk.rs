@@ -9,7 +9,7 @@
 use super::common::{self, Compression};
 use super::{Progress, ReadOptions};
 use crate::error::{Error, Result};
-use crate::volume::{Orientation, ScalarType, Volume};
+use crate::volume::{Orientation, ScalarType, Volume, VoxelData};
 use std::io::Read;
 use std::path::Path;
 
@@ -45,6 +45,9 @@ pub struct LegacyHeader {
     pub origin: [f64; 3],
     pub ty: ScalarType,
     pub components: u64,
+    /// COLOR_SCALARS: unsigned char in binary files, floats in [0, 1] in
+    /// ASCII ones (vtkDataWriter writes 8-bit scalars this way).
+    pub color: bool,
     pub data_offset: usize,
 }
 
@@ -90,6 +93,7 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
     let mut origin = [0.0; 3];
     let mut points = None;
     let mut scalars: Option<(ScalarType, u64)> = None;
+    let mut color = false;
     loop {
         let line = next_line(&mut pos)?;
         let toks: Vec<&str> = line.split_whitespace().collect();
@@ -179,11 +183,24 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
                 }
                 scalars = Some((ty, nc));
             }
+            // vtkDataWriter writes an unsigned char array as COLOR_SCALARS
+            // NAME nValues, with no LOOKUP_TABLE line: the data follows.
+            "COLOR_SCALARS" if points.is_some() && scalars.is_none() => {
+                let nc: u64 = toks
+                    .get(2)
+                    .and_then(|t| t.parse().ok())
+                    .ok_or_else(|| err(format!("COLOR_SCALARS '{line}': no component count")))?;
+                if !(1..=4).contains(&nc) {
+                    return Err(err(format!("COLOR_SCALARS '{line}': 1 to 4 components")));
+                }
+                scalars = Some((ScalarType::U8, nc));
+                color = true;
+                break;
+            }
             "LOOKUP_TABLE" if scalars.is_some() => break,
             "VECTORS"
             | "NORMALS"
             | "TENSORS"
-            | "COLOR_SCALARS"
             | "TEXTURE_COORDINATES"
             | "FIELD"
             | "CELL_DATA"
@@ -225,6 +242,7 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
         origin,
         ty,
         components,
+        color,
         data_offset: pos.min(b.len()),
     })
 }
@@ -232,7 +250,7 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
 fn legacy_volume(
     path: &Path,
     h: &LegacyHeader,
-    data: &[u8],
+    mut data: Vec<u8>,
     options: &ReadOptions,
 ) -> Result<Volume> {
     let (count, _) = super::checked_sizes(path, h.dims, h.ty.size())?;
@@ -258,10 +276,31 @@ fn legacy_volume(
                 ),
             ));
         }
-        let bytes = common::component(&data[..need], h.ty.size(), h.components as usize, c);
-        common::voxels(h.ty, &bytes, true)
+        data.truncate(need);
+        let bytes = if h.components == 1 {
+            data
+        } else {
+            common::component(&data, h.ty.size(), h.components as usize, c)
+        };
+        VoxelData::from_byte_vec(h.ty, bytes, true)
+    } else if h.color {
+        // ASCII colour scalars are floats in [0, 1]: back to their bytes.
+        let all = common::parse_ascii(path, ScalarType::F32, &data, values, true)?;
+        let VoxelData::F32(f) = all else { unreachable!("parsed as f32") };
+        let mut bytes = Vec::with_capacity(values);
+        for &v in f.iter() {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(Error::file(
+                    path,
+                    format!("COLOR_SCALARS value {v} is outside [0, 1]"),
+                ));
+            }
+            bytes.push((v * 255.0).round() as u8);
+        }
+        let bytes = common::component(&bytes, 1, h.components as usize, c);
+        VoxelData::from_byte_vec(ScalarType::U8, bytes, false)
     } else {
-        let all = common::parse_ascii(path, h.ty, data, values, true)?;
+        let all = common::parse_ascii(path, h.ty, &data, values, true)?;
         if h.components > 1 {
             let bytes =
                 common::component(&all.to_le_bytes(), h.ty.size(), h.components as usize, c);
@@ -301,7 +340,7 @@ fn legacy_volume(
 /// Reads a legacy `.vtk` whose bytes are in memory.
 pub fn legacy_from_bytes(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Volume> {
     let h = parse_legacy(path, bytes)?;
-    legacy_volume(path, &h, &bytes[h.data_offset..], options)
+    legacy_volume(path, &h, bytes[h.data_offset..].to_vec(), options)
 }
 
 /// Reads a legacy `.vtk` file.
@@ -335,13 +374,15 @@ pub fn read_legacy(
     let mut rest = head;
     rest.drain(..h.data_offset);
     let more = take.saturating_sub(rest.len() as u64);
+    // `take` is bounded by the file's length and the header's sizes.
+    rest.reserve_exact(more as usize);
     (&mut file)
         .take(more)
         .read_to_end(&mut rest)
         .map_err(|e| Error::io(path, e))?;
     rest.truncate(take as usize);
     progress(take, take);
-    legacy_volume(path, &h, &rest, options)
+    legacy_volume(path, &h, rest, options)
 }
 
 // ------------------------------------------------------------------ .vti
@@ -803,36 +844,66 @@ fn binary_block(
             all.len() - hlen
         )));
     }
-    let mut out = Vec::with_capacity(need);
+    // Blocks are independent zlib streams: inflate them in parallel.
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let mut starts = Vec::with_capacity(sizes.len());
     let mut at = hlen;
-    for (i, &cs) in sizes.iter().enumerate() {
-        let raw = if i + 1 == sizes.len() && last != 0 {
+    for &cs in &sizes {
+        starts.push(at);
+        at += cs as usize;
+    }
+    let done = AtomicU64::new(0);
+    let raw_of = |i: usize| {
+        if i + 1 == sizes.len() && last != 0 {
             last
         } else {
             bsize
-        } as usize;
-        let block = &all[at..at + cs as usize];
-        at += cs as usize;
+        }
+    };
+    for (i, &cs) in sizes.iter().enumerate() {
         common::check_ratio(
             path,
             Compression::Zlib,
             cs,
-            raw as u64,
-            &format!("block {i} of {raw} bytes"),
+            raw_of(i),
+            &format!("block {i} of {} bytes", raw_of(i)),
         )?;
-        let got = common::decompress(path, Compression::Zlib, block, raw, &|_, _| {})?;
-        if got.len() != raw {
-            return Err(Error::file(
-                path,
-                format!(
-                    "compressed block {i} holds {} bytes, its header says {raw}",
-                    got.len()
-                ),
-            ));
-        }
-        out.extend_from_slice(&got);
-        progress(out.len() as u64, need as u64);
     }
+    let mut out = crate::mem::zeroed_vec::<u8>(need);
+    let mut pieces: Vec<&mut [u8]> = Vec::with_capacity(sizes.len());
+    let mut rest: &mut [u8] = &mut out;
+    for i in 0..sizes.len() {
+        let (a, b) = rest.split_at_mut(raw_of(i) as usize);
+        pieces.push(a);
+        rest = b;
+    }
+    pieces
+        .into_par_iter()
+        .enumerate()
+        .try_for_each(|(i, dst)| -> Result<()> {
+            let raw = dst.len();
+            let block = &all[starts[i]..starts[i] + sizes[i] as usize];
+            if common::inflate_zlib_into(block, dst) {
+                let d = done.fetch_add(raw as u64, Ordering::Relaxed) + raw as u64;
+                progress(d, need as u64);
+                return Ok(());
+            }
+            let got = common::decompress(path, Compression::Zlib, block, raw, &|_, _| {})?;
+            if got.len() != raw {
+                return Err(Error::file(
+                    path,
+                    format!(
+                        "compressed block {i} holds {} bytes, its header says {raw}",
+                        got.len()
+                    ),
+                ));
+            }
+            dst.copy_from_slice(&got);
+            let d = done.fetch_add(raw as u64, Ordering::Relaxed) + raw as u64;
+            progress(d, need as u64);
+            Ok(())
+        })?;
     Ok(out)
 }
 
@@ -898,9 +969,8 @@ fn vti_volume(path: &Path, b: &[u8], options: &ReadOptions, progress: Progress) 
             )))
         }
     };
-    let bytes = common::component(&bytes, ty.size(), nc as usize, c);
-    let data = common::voxels(ty, &bytes, false);
-    drop(bytes);
+    let bytes = if nc == 1 { bytes } else { common::component(&bytes, ty.size(), nc as usize, c) };
+    let data = VoxelData::from_byte_vec(ty, bytes, false);
     let spacing = v.spacing.map(f64::abs);
     if let Some(p) = crate::volume::spacing_problem(spacing) {
         return Err(err(p));

@@ -670,6 +670,15 @@ pub fn decode_chunk(path: &Path, meta: &ArrayMeta, stored: &[u8]) -> Result<Vec<
     Ok(data)
 }
 
+/// A zstd decoder over `data`: the reference C library where it is built
+/// (about 3× ruzstd's speed), ruzstd (pure Rust) on the web.
+#[cfg(not(target_arch = "wasm32"))]
+fn zstd_reader<'a>(path: &Path, data: &'a [u8]) -> Result<impl Read + 'a> {
+    zstd::stream::read::Decoder::with_buffer(data)
+        .map_err(|e| bad(path, format!("corrupt zstd data: {e}")))
+}
+
+#[cfg(target_arch = "wasm32")]
 fn zstd_reader<'a>(path: &Path, data: &'a [u8]) -> Result<impl Read + 'a> {
     ruzstd::decoding::StreamingDecoder::new(data)
         .map_err(|e| bad(path, format!("corrupt zstd data: {e}")))
@@ -1264,6 +1273,7 @@ fn read_level(
             format!("cannot allocate {bytes} bytes for {count} voxels"),
         )
     })?;
+    crate::mem::advise_huge(&mut out);
     if meta.fill.iter().all(|&b| b == 0) {
         out.resize(bytes, 0);
     } else {
@@ -1366,8 +1376,7 @@ fn read_level(
         }
         progress(done, nchunks);
     }
-    let data = VoxelData::from_bytes(meta.dtype, &out, meta.big_endian.into());
-    drop(out);
+    let data = VoxelData::from_byte_vec(meta.dtype, out, meta.big_endian);
     let [x, y, z] = dims.map(|d| d as usize);
     Volume::new(name, [x, y, z], spacing, data).map_err(|e| bad(dir, e.to_string()))
 }
