@@ -77,7 +77,7 @@ pub(crate) fn read_prefix<R: Read>(path: &Path, r: R, max: u64) -> Result<Vec<u8
 }
 
 /// Reads exactly `n` bytes (already checked against what the source holds),
-/// a chunk at a time, reporting progress in bytes. The bytes go straight into
+/// a piece at a time, reporting progress in bytes. The bytes go straight into
 /// the output's spare capacity: no zero-fill, no second copy.
 pub(crate) fn read_exact_progress<R: Read>(
     path: &Path,
@@ -85,9 +85,15 @@ pub(crate) fn read_exact_progress<R: Read>(
     n: usize,
     progress: Progress,
 ) -> Result<Vec<u8>> {
+    // Into the spare capacity (not a zeroed buffer: glibc reuses freed heap
+    // memory for calloc and must then clear it, which costs as much as the
+    // read). `read_to_end` starts each call with an 8 KiB read and doubles
+    // it, so the calls take large pieces: about a dozen system calls for
+    // 16 MiB, and a progress report per piece.
+    const PIECE: usize = 16 << 20;
     let mut buf = crate::mem::byte_buffer(n);
     while buf.len() < n {
-        let want = (n - buf.len()).min(CHUNK);
+        let want = (n - buf.len()).min(PIECE);
         let got = r
             .by_ref()
             .take(want as u64)

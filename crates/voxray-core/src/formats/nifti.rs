@@ -309,8 +309,9 @@ fn layout(path: &Path, h: &Header, options: &ReadOptions) -> Result<Layout> {
             "vox_offset {vox} points inside the {header_len}-byte header"
         )));
     }
-    let nvols = d[4] * d[5];
     let overflow = || err("the declared data size overflows".to_string());
+    // NIfTI-2 sizes are 64-bit: time points × components can overflow.
+    let nvols = d[4].checked_mul(d[5]).ok_or_else(overflow)?;
     let total = (vol_bytes as u64).checked_mul(nvols).ok_or_else(overflow)?;
     let end = vox.checked_add(total).ok_or_else(overflow)?;
     let index = t as u64 + d[4] * c as u64;
