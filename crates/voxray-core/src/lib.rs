@@ -15,6 +15,7 @@ pub mod synth;
 pub mod tf;
 pub mod trackball;
 pub mod volume;
+mod mem;
 
 pub use camera::{Camera, PatientView, Projection, View};
 pub use error::{Error, Result};

@@ -309,8 +309,9 @@ fn layout(path: &Path, h: &Header, options: &ReadOptions) -> Result<Layout> {
             "vox_offset {vox} points inside the {header_len}-byte header"
         )));
     }
-    let nvols = d[4] * d[5];
     let overflow = || err("the declared data size overflows".to_string());
+    // NIfTI-2 sizes are 64-bit: time points × components can overflow.
+    let nvols = d[4].checked_mul(d[5]).ok_or_else(overflow)?;
     let total = (vol_bytes as u64).checked_mul(nvols).ok_or_else(overflow)?;
     let end = vox.checked_add(total).ok_or_else(overflow)?;
     let index = t as u64 + d[4] * c as u64;
@@ -499,7 +500,7 @@ fn read_voxels<R: Read>(
             ),
         ));
     }
-    let mut buf = Vec::with_capacity(lay.vol_bytes.min(64 << 20));
+    let mut buf = crate::mem::byte_buffer(lay.vol_bytes.min(64 << 20));
     let mut chunk = vec![0u8; (1 << 20).min(lay.vol_bytes.max(1))];
     while buf.len() < lay.vol_bytes {
         let want = (lay.vol_bytes - buf.len()).min(chunk.len());
@@ -568,8 +569,7 @@ fn finish(
         (spacing, orientation) = (s, o);
         from += ", exact values from voxray's extension";
     }
-    let data = common::voxels(lay.ty, &bytes, h.big_endian);
-    drop(bytes);
+    let data = VoxelData::from_byte_vec(lay.ty, bytes, h.big_endian);
     let mut notes = vec![(
         "format".to_string(),
         format!(
