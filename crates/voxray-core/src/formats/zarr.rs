@@ -634,7 +634,7 @@ pub fn decode_chunk(path: &Path, meta: &ArrayMeta, stored: &[u8]) -> Result<Vec<
         };
         data = match codec {
             Codec::Blosc => blosc_decode(path, &data, limit as usize)?,
-            Codec::Zstd => bounded(path, "zstd", limit, zstd_reader(path, &data)?)?,
+            Codec::Zstd => zstd_decode(path, &data, limit)?,
             Codec::Gzip => bounded(
                 path,
                 "gzip",
@@ -670,18 +670,44 @@ pub fn decode_chunk(path: &Path, meta: &ArrayMeta, stored: &[u8]) -> Result<Vec<
     Ok(data)
 }
 
-/// A zstd decoder over `data`: the reference C library where it is built
-/// (about 3× ruzstd's speed), ruzstd (pure Rust) on the web.
+/// Decodes a whole zstd chunk of at most `limit` bytes with the reference C
+/// library (about 3× ruzstd's speed) in one call, into a buffer of exactly
+/// that room (so a bomb stops at the limit), with one decoder context per
+/// thread (making one costs as much as decoding a small chunk).
 #[cfg(not(target_arch = "wasm32"))]
-fn zstd_reader<'a>(path: &Path, data: &'a [u8]) -> Result<impl Read + 'a> {
-    zstd::stream::read::Decoder::with_buffer(data)
-        .map_err(|e| bad(path, format!("corrupt zstd data: {e}")))
+fn zstd_decode(path: &Path, data: &[u8], limit: u64) -> Result<Vec<u8>> {
+    use std::cell::RefCell;
+    thread_local! {
+        static CONTEXT: RefCell<Option<zstd::bulk::Decompressor<'static>>> = const { RefCell::new(None) };
+    }
+    let mut out = Vec::new();
+    out.try_reserve_exact(limit as usize)
+        .map_err(|_| bad(path, format!("cannot allocate {limit} bytes for a chunk")))?;
+    CONTEXT.with(|c| {
+        let mut c = c.borrow_mut();
+        if c.is_none() {
+            *c = Some(
+                zstd::bulk::Decompressor::new()
+                    .map_err(|e| bad(path, format!("cannot start a zstd decoder: {e}")))?,
+            );
+        }
+        let d = c.as_mut().expect("just made");
+        d.decompress_to_buffer(data, &mut out).map_err(|e| {
+            bad(
+                path,
+                format!("zstd data does not decode into the {limit} bytes its metadata allows (corrupt, or a compression bomb): {e}"),
+            )
+        })
+    })?;
+    Ok(out)
 }
 
+/// A zstd decoder over `data`: ruzstd (pure Rust) on the web.
 #[cfg(target_arch = "wasm32")]
-fn zstd_reader<'a>(path: &Path, data: &'a [u8]) -> Result<impl Read + 'a> {
-    ruzstd::decoding::StreamingDecoder::new(data)
-        .map_err(|e| bad(path, format!("corrupt zstd data: {e}")))
+fn zstd_decode(path: &Path, data: &[u8], limit: u64) -> Result<Vec<u8>> {
+    let r = ruzstd::decoding::StreamingDecoder::new(data)
+        .map_err(|e| bad(path, format!("corrupt zstd data: {e}")))?;
+    bounded(path, "zstd", limit, r)
 }
 
 /// Reads at most `limit + 1` bytes from a decompressor: more than `limit`
@@ -821,7 +847,7 @@ fn blosc_decode(path: &Path, src: &[u8], limit: usize) -> Result<Vec<u8>> {
                     v.len()
                 }
                 4 => {
-                    let v = bounded(path, "zstd", neblock as u64, zstd_reader(path, stream)?)?;
+                    let v = zstd_decode(path, stream, neblock as u64)?;
                     part[..v.len()].copy_from_slice(&v);
                     v.len()
                 }
