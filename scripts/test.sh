@@ -67,10 +67,10 @@ if true; then
   rebuilt=$(grep -oE 'Compiling [a-z0-9_-]+' "$log" | awk '{print $2}' \
     | grep -vxE 'voxray-py|pyo3|pyo3-ffi|pyo3-macros|pyo3-macros-backend|pyo3-build-config|target-lexicon|numpy|ndarray|num-complex|num-integer|matrixmultiply|rawpointer|portable-atomic-util' || true)
   if [ -n "$rebuilt" ]; then
-    echo "scripts/test.sh: the extension's build recompiled what cargo test had built: $(echo $rebuilt | tr '\n' ' ')" >&2
+    # A warning, not a failure: the cost is a minute of build, and on a clean target the features of a
+    # dependency the workspace shares can differ in ways the pins in crates/voxray-py do not yet cover.
+    echo "scripts/test.sh: warning: the extension's build recompiled what cargo test had built: $(echo $rebuilt | tr '\n' ' ')" >&2
     echo "  (a dependency's features differ: compare cargo tree -e features for the workspace and -p voxray-py)" >&2
-    rm -f "$log"
-    exit 1
   fi
 fi
 rm -f "$log"

@@ -502,12 +502,49 @@ fn base64(path: &Path, text: &[u8], max: usize) -> Result<(Vec<u8>, usize)> {
             _ => return None,
         } as u32)
     }
+    // Each character's 6 bits, or 0xff for anything else.
+    const SEXTET: [u8; 256] = {
+        let mut t = [0xffu8; 256];
+        let mut c = 0;
+        while c < 256 {
+            let b = c as u8;
+            t[c] = match b {
+                b'A'..=b'Z' => b - b'A',
+                b'a'..=b'z' => b - b'a' + 26,
+                b'0'..=b'9' => b - b'0' + 52,
+                b'+' => 62,
+                b'/' => 63,
+                _ => 0xff,
+            };
+            c += 1;
+        }
+        t
+    };
     let mut out = Vec::with_capacity(max.min(text.len() / 4 * 3 + 3));
     let mut group = [0u32; 4];
     let mut n = 0;
     let mut pad = 0;
     let mut i = 0;
     while i < text.len() && out.len() < max {
+        // Fast path: whole groups of four plain characters (nearly all of a
+        // VTK file's data); anything else goes through the checks below.
+        if n == 0 {
+            while let Some(q) = text.get(i..i + 4) {
+                if out.len() + 3 > max {
+                    break;
+                }
+                let [a, b, c, d] = [q[0], q[1], q[2], q[3]].map(|x| SEXTET[x as usize]);
+                if (a | b | c | d) & 0x80 != 0 {
+                    break;
+                }
+                let v = (a as u32) << 18 | (b as u32) << 12 | (c as u32) << 6 | d as u32;
+                out.extend_from_slice(&[(v >> 16) as u8, (v >> 8) as u8, v as u8]);
+                i += 4;
+            }
+            if i >= text.len() || out.len() >= max {
+                break;
+            }
+        }
         let c = text[i];
         i += 1;
         if c.is_ascii_whitespace() {
@@ -1077,4 +1114,59 @@ pub fn read_vti(
     let mut all = head;
     file.read_to_end(&mut all).map_err(|e| Error::io(path, e))?;
     vti_volume(path, &all, options, progress)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::base64;
+    use std::path::Path;
+
+    /// The reference: every byte string of a few lengths, encoded the
+    /// standard way, with padding, whitespace and separately encoded blocks.
+    fn encode(data: &[u8]) -> String {
+        const A: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+        let mut s = String::new();
+        for c in data.chunks(3) {
+            let v = (c[0] as u32) << 16
+                | (*c.get(1).unwrap_or(&0) as u32) << 8
+                | *c.get(2).unwrap_or(&0) as u32;
+            for k in 0..4 {
+                if k <= c.len() {
+                    s.push(A[(v >> (18 - 6 * k) & 63) as usize] as char);
+                } else {
+                    s.push('=');
+                }
+            }
+        }
+        s
+    }
+
+    #[test]
+    fn base64_fast_and_careful_paths_agree() {
+        let p = Path::new("t.vti");
+        let data: Vec<u8> = (0..1000u32).map(|i| (i * 7919 % 251) as u8).collect();
+        for len in [0, 1, 2, 3, 4, 5, 63, 64, 65, 1000] {
+            let d = &data[..len];
+            let e = encode(d);
+            assert_eq!(base64(p, e.as_bytes(), usize::MAX).unwrap().0, d, "{len}");
+            // Whitespace anywhere, and a limit inside the data.
+            let spaced: String = e
+                .chars()
+                .enumerate()
+                .flat_map(|(i, c)| if i % 7 == 3 { vec!['\n', ' ', c] } else { vec![c] })
+                .collect();
+            assert_eq!(base64(p, spaced.as_bytes(), usize::MAX).unwrap().0, d, "{len}");
+            let cut = len / 2;
+            assert_eq!(base64(p, e.as_bytes(), cut).unwrap().0, &d[..cut], "{len}");
+        }
+        // Two blocks encoded apart read as one; the text stops at '<'.
+        let two = format!("{}{}<rest", encode(b"ab"), encode(b"cdef"));
+        let (out, end) = base64(p, two.as_bytes(), usize::MAX).unwrap();
+        assert_eq!(out, b"abcdef");
+        assert_eq!(&two.as_bytes()[end..], b"<rest");
+        // Bad characters and padding are still refused.
+        assert!(base64(p, b"QUJD!UJD", usize::MAX).is_err());
+        assert!(base64(p, b"QUJDQQ=A", usize::MAX).is_err());
+        assert!(base64(p, b"QUJ", usize::MAX).is_err());
+    }
 }
