@@ -175,10 +175,10 @@ impl RenderSettings {
         }
     }
 
-    /// Validates the settings against `volume` and resolves them: the one
-    /// place where every setting is checked. Errors name the option and the value.
-    pub fn resolve(&self, volume: &Volume) -> Result<Resolved> {
-        check_volume(volume)?;
+    /// Checks every setting that does not depend on the volume (what
+    /// `resolve` checks first; the gallery's presets are checked with it
+    /// as they are read). Errors name the option and the value.
+    pub fn validate(&self) -> Result<()> {
         if !(self.step.is_finite() && (MIN_STEP..=MAX_STEP).contains(&self.step)) {
             return Err(Error::invalid(format!(
                 "step size must be a number from {MIN_STEP} to {MAX_STEP} voxels, got {}",
@@ -246,6 +246,14 @@ impl RenderSettings {
                 )));
             }
         }
+        Ok(())
+    }
+
+    /// Validates the settings against `volume` and resolves them: the one
+    /// place where every setting is checked. Errors name the option and the value.
+    pub fn resolve(&self, volume: &Volume) -> Result<Resolved> {
+        check_volume(volume)?;
+        self.validate()?;
         // The longest ray crosses the box's diagonal: a cap on the samples of
         // every ray, which both renderers apply, so no input can make a walk
         // unbounded (a NaN direction reads as an endless ray).
@@ -517,5 +525,13 @@ mod serde_tests {
         .unwrap();
         assert_eq!(tf.colors[0].x, 0.0);
         assert_eq!(tf.opacity[0], crate::tf::OpacityPoint::new(0.0, 0.0));
+        // A preset by name; an unknown name and a misspelt field say what is wrong.
+        let s: RenderSettings = serde_json::from_str(r#"{"transfer_function": "ct-bone"}"#).unwrap();
+        assert_eq!(s.transfer_function, crate::tf::preset("ct-bone"));
+        let e = serde_json::from_str::<RenderSettings>(r#"{"transfer_function": "ct-bones"}"#).unwrap_err();
+        assert!(e.to_string().contains("unknown transfer function preset 'ct-bones'"), "{e}");
+        let e = serde_json::from_str::<TransferFunction>(r#"{"name": "t", "colour": [], "opacity": []}"#)
+            .unwrap_err();
+        assert!(e.to_string().contains("colour"), "{e}");
     }
 }

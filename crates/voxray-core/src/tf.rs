@@ -49,9 +49,10 @@ impl OpacityPoint {
 }
 
 /// Colour and opacity over a window (serde: name, colors, opacity; the
-/// points sorted by x, as `sort` leaves them).
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(from = "TfFields")]
+/// points sorted by x, as `sort` leaves them). A built-in preset's name
+/// (`"ct-bone"`) deserializes to that preset, so settings files and the
+/// gallery's presets can name one instead of spelling out its points.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct TransferFunction {
     pub name: String,
     /// Colour points, sorted by x.
@@ -68,6 +69,33 @@ struct TfFields {
     name: String,
     colors: Vec<ColorPoint>,
     opacity: Vec<OpacityPoint>,
+}
+
+impl<'de> serde::Deserialize<'de> for TransferFunction {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        // By hand rather than an untagged enum, so that a misspelt field keeps
+        // serde's own message ("unknown field `colour`") instead of "no variant matched".
+        struct Either;
+        impl<'de> serde::de::Visitor<'de> for Either {
+            type Value = TransferFunction;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a preset's name or {name, colors, opacity}")
+            }
+            fn visit_str<E: serde::de::Error>(self, name: &str) -> std::result::Result<Self::Value, E> {
+                preset(name).ok_or_else(|| {
+                    E::custom(format!(
+                        "unknown transfer function preset '{name}' (presets: {})",
+                        preset_names().join(", ")
+                    ))
+                })
+            }
+            fn visit_map<M: serde::de::MapAccess<'de>>(self, m: M) -> std::result::Result<Self::Value, M::Error> {
+                use serde::Deserialize as _;
+                TfFields::deserialize(serde::de::value::MapAccessDeserializer::new(m)).map(Into::into)
+            }
+        }
+        d.deserialize_any(Either)
+    }
 }
 
 impl From<TfFields> for TransferFunction {

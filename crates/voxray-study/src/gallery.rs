@@ -3,78 +3,37 @@
 //! HTML contact sheet that shows them.
 
 use serde::Deserialize;
-use voxray_core::{
-    Error, Interpolation, Mode, Phong, Projection, RenderSettings, Result, TransferFunction, View,
-    Volume,
-};
+use voxray_core::{Error, Mode, Projection, RenderSettings, Result, TransferFunction, View, Volume};
 
 const PRESETS_JSON: &str = include_str!("../presets/gallery.json");
 
-/// A transfer function: a built-in preset's name, or points in data units
-/// over the render's window.
-#[derive(Clone, Debug, Deserialize)]
-#[serde(untagged)]
-pub enum TfSpec {
-    Name(String),
-    Points {
-        /// [value, r, g, b]
-        colors: Vec<[f32; 4]>,
-        /// [value, alpha] or [value, alpha, midpoint, sharpness]
-        opacity: Vec<Vec<f32>>,
-    },
-}
-
-/// One picture of a volume.
-#[derive(Clone, Debug, Deserialize)]
+/// One picture of a volume: the render settings and the view in the
+/// schema every part of voxray shares (`RenderSettings` and `View`'s serde
+/// form: field names as in Rust, every field optional; a transfer function
+/// is a preset's name or `{name, colors, opacity}` with positions in 0..1
+/// over the window), plus what only the gallery needs.
+#[derive(Clone, Debug, serde::Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RenderPreset {
     /// Short name, unique within the volume ("bone", "mip", …).
     pub label: String,
-    pub mode: String,
+    /// Everything the renderer takes besides the camera.
+    pub settings: RenderSettings,
+    /// The orbit camera (azimuth, elevation, zoom, projection, fov).
     #[serde(default)]
-    pub tf: Option<TfSpec>,
-    #[serde(default)]
-    pub window: Option<[f32; 2]>,
-    #[serde(default)]
-    pub clip_range: Option<[f32; 2]>,
-    #[serde(default)]
-    pub shade: bool,
-    /// ambient, diffuse, specular, shininess
-    #[serde(default)]
-    pub phong: Option<[f32; 4]>,
-    #[serde(default)]
-    pub iso: Option<f32>,
-    #[serde(default)]
-    pub iso_color: Option<[f32; 3]>,
-    #[serde(default)]
-    pub step: Option<f32>,
-    #[serde(default)]
-    pub alpha_exponent: Option<f32>,
-    #[serde(default)]
-    pub background: Option<[f32; 3]>,
-    #[serde(default)]
-    pub azimuth: f32,
-    #[serde(default)]
-    pub elevation: f32,
-    #[serde(default = "one")]
-    pub zoom: f32,
-    #[serde(default)]
-    pub ortho: bool,
+    pub view: View,
     /// Instead of azimuth and elevation: the direction from the volume's
     /// centre to the eye, and the view up, in world axes (for volumes whose
     /// up axis is z, which the orbit camera cannot roll to).
     #[serde(default)]
     pub direction: Option<[f32; 3]>,
+    /// The view up that goes with `direction`.
     #[serde(default)]
     pub up: Option<[f32; 3]>,
     /// The region a study shows enlarged: left, top and side as fractions of
     /// the image (for the lobster, its legs).
     #[serde(default)]
     pub detail: Option<[f32; 3]>,
-}
-
-fn one() -> f32 {
-    1.0
 }
 
 /// The presets of one volume, by its name (the file stem).
@@ -136,88 +95,25 @@ pub fn sample_preset(mode: Option<Mode>) -> Result<Option<(RenderSettings, View)
 }
 
 impl RenderPreset {
+    /// The render mode.
     pub fn mode(&self) -> Result<Mode> {
-        Mode::parse(&self.mode).ok_or_else(|| {
-            Error::invalid(format!(
-                "preset {}: unknown mode '{}'",
-                self.label, self.mode
-            ))
-        })
+        Ok(self.settings.mode)
     }
 
-    pub fn transfer_function(&self, name: &str) -> Result<Option<TransferFunction>> {
-        Ok(match &self.tf {
-            None => None,
-            Some(TfSpec::Name(n)) => Some(TransferFunction::resolve(n)?),
-            Some(TfSpec::Points { colors, opacity }) => {
-                let range = self.window.map(|[a, b]| (a, b)).unwrap_or((0.0, 255.0));
-                let c: Vec<(f32, [f32; 3])> =
-                    colors.iter().map(|p| (p[0], [p[1], p[2], p[3]])).collect();
-                let o: Vec<(f32, f32)> = opacity.iter().map(|p| (p[0], p[1])).collect();
-                let mut tf = TransferFunction::from_data_points(name, range, &c, &o);
-                // Midpoint and sharpness, where given, in the same order as sorted.
-                let mut shaped: Vec<(f32, f32, f32)> = opacity
-                    .iter()
-                    .filter(|p| p.len() >= 4)
-                    .map(|p| (p[0], p[2], p[3]))
-                    .collect();
-                shaped.sort_by(|a, b| a.0.total_cmp(&b.0));
-                for (x, mid, sharp) in shaped {
-                    let t = (x - range.0) / (range.1 - range.0);
-                    if let Some(p) = tf.opacity.iter_mut().find(|p| (p.x - t).abs() < 1e-6) {
-                        p.midpoint = mid;
-                        p.sharpness = sharp;
-                    }
-                }
-                Some(tf)
-            }
-        })
-    }
-
-    /// The render settings and view this preset stands for.
+    /// The render settings and view this preset stands for, checked as
+    /// every renderer checks them.
     pub fn settings(&self, volume: &str) -> Result<(RenderSettings, View)> {
-        let mode = self.mode()?;
-        let tf_name = format!("{volume}-{}", self.label);
-        let mut s = RenderSettings {
-            mode,
-            interpolation: Interpolation::Linear,
-            window: self.window.map(|[a, b]| (a, b)),
-            clip_range: self.clip_range.map(|[a, b]| (a, b)),
-            transfer_function: self.transfer_function(&tf_name)?,
-            shade: self.shade,
-            iso_value: self.iso,
-            iso_color: self.iso_color,
-            ..RenderSettings::default()
-        };
-        if let Some(st) = self.step {
-            s.step = st;
-        }
-        if let Some(x) = self.alpha_exponent {
-            s.alpha_exponent = x;
-        }
-        if let Some(b) = self.background {
-            s.background = b;
-        }
-        if let Some([a, d, sp, sh]) = self.phong {
-            s.phong = Phong {
-                ambient: a,
-                diffuse: d,
-                specular: sp,
-                shininess: sh,
-            };
-        }
-        let view = View {
-            azimuth: self.azimuth,
-            elevation: self.elevation,
-            zoom: self.zoom,
-            projection: if self.ortho {
-                Projection::Orthographic
-            } else {
-                Projection::Perspective
-            },
-            ..View::default()
-        };
-        Ok((s, view))
+        let bad = |e: Error| Error::invalid(format!("preset {volume}/{}: {e}", self.label));
+        self.settings.validate().map_err(bad)?;
+        self.view.validate().map_err(bad)?;
+        Ok((self.settings.clone(), self.view))
+    }
+
+    /// Whether the transfer function is one of the built-in presets (the
+    /// gallery names it) rather than the preset's own (written out as a file).
+    fn builtin_tf(&self) -> Option<&str> {
+        let tf = self.settings.transfer_function.as_ref()?;
+        (voxray_core::tf::preset(&tf.name).as_ref() == Some(tf)).then_some(tf.name.as_str())
     }
 }
 
@@ -278,40 +174,42 @@ pub fn automatic(volume: &Volume) -> Vec<RenderPreset> {
     let (lo, hi) = (lo as f32, hi as f32);
     let base = RenderPreset {
         label: "mip".into(),
-        mode: "mip".into(),
-        tf: None,
-        window: Some([lo, hi]),
-        clip_range: None,
-        shade: false,
-        phong: None,
-        iso: None,
-        iso_color: None,
-        step: None,
-        alpha_exponent: None,
-        background: None,
-        azimuth: 30.0,
-        elevation: 20.0,
-        zoom: 1.3,
-        ortho: false,
+        settings: RenderSettings {
+            mode: Mode::Mip,
+            window: Some((lo, hi)),
+            ..RenderSettings::default()
+        },
+        view: View {
+            azimuth: 30.0,
+            elevation: 20.0,
+            zoom: 1.3,
+            ..View::default()
+        },
         direction: None,
         up: None,
         detail: None,
     };
+    let tf = TransferFunction::from_data_points(
+        &format!("{}-composite", volume.name),
+        (start, hi),
+        &[
+            (start, [0.27, 0.0, 0.33]),
+            (start + (hi - start) * 0.5, [0.13, 0.57, 0.55]),
+            (hi, [0.99, 0.91, 0.14]),
+        ],
+        &[(start, 0.0), (hi, 0.6)],
+    );
     vec![
         base.clone(),
         RenderPreset {
             label: "composite".into(),
-            mode: "composite".into(),
-            tf: Some(TfSpec::Points {
-                colors: vec![
-                    [start, 0.27, 0.0, 0.33],
-                    [start + (hi - start) * 0.5, 0.13, 0.57, 0.55],
-                    [hi, 0.99, 0.91, 0.14],
-                ],
-                opacity: vec![vec![start, 0.0], vec![hi, 0.6]],
-            }),
-            window: Some([start, hi]),
-            shade: true,
+            settings: RenderSettings {
+                mode: Mode::Composite,
+                transfer_function: Some(tf),
+                window: Some((start, hi)),
+                shade: true,
+                ..RenderSettings::default()
+            },
             ..base
         },
     ]
@@ -335,57 +233,74 @@ pub struct Shot {
     pub preset: bool,
 }
 
-fn range_arg(r: [f32; 2]) -> String {
-    format!("{}:{}", r[0], r[1])
+fn range_arg((lo, hi): (f32, f32)) -> String {
+    format!("{lo}:{hi}")
 }
 
-/// The `voxray render` flags for a preset (the transfer function given as `tf_arg`).
+/// The `voxray render` flags for a preset (the transfer function given as
+/// `tf_arg`): the mode, and every setting that differs from the default.
 fn command(input: &str, p: &RenderPreset, tf_arg: Option<&str>, size: u32) -> String {
-    let mut c = format!("voxray render {input} -o {}.png --mode {}", p.label, p.mode);
+    let (s, v) = (&p.settings, &p.view);
+    let (ds, dv) = (RenderSettings::default(), View::default());
+    let mut c = format!("voxray render {input} -o {}.png --mode {}", p.label, s.mode.name());
     if let Some(t) = tf_arg {
         c += &format!(" --tf {t}");
     }
-    if let Some(w) = p.window {
+    if s.interpolation != ds.interpolation {
+        c += &format!(" --interp {}", s.interpolation.name());
+    }
+    if let Some(w) = s.window {
         c += &format!(" --window {}", range_arg(w));
     }
-    if let Some(w) = p.clip_range {
+    if let Some(w) = s.clip_range {
         c += &format!(" --clip-range {}", range_arg(w));
     }
-    if p.shade {
+    if s.shade {
         c += " --shade";
+        let ph = s.phong;
+        if ph != ds.phong {
+            c += &format!(
+                " --ambient {} --diffuse {} --specular {} --shininess {}",
+                ph.ambient, ph.diffuse, ph.specular, ph.shininess
+            );
+        }
     }
-    if let Some([a, d, s, h]) = p.phong {
-        c += &format!(" --ambient {a} --diffuse {d} --specular {s} --shininess {h}");
-    }
-    if let Some(i) = p.iso {
+    if let Some(i) = s.iso_value {
         c += &format!(" --iso {i}");
     }
-    if let Some([r, g, b]) = p.iso_color {
+    if let Some([r, g, b]) = s.iso_color {
         c += &format!(" --iso-color {r},{g},{b}");
     }
-    if let Some(s) = p.step {
-        c += &format!(" --step {s}");
+    if s.step != ds.step {
+        c += &format!(" --step {}", s.step);
     }
-    if let Some(x) = p.alpha_exponent {
-        c += &format!(" --alpha-exponent {x}");
+    if s.alpha_exponent != ds.alpha_exponent {
+        c += &format!(" --alpha-exponent {}", s.alpha_exponent);
     }
-    if let Some([r, g, b]) = p.background {
+    if s.background != ds.background {
+        let [r, g, b] = s.background;
         c += &format!(" --background {r},{g},{b}");
     }
-    if p.ortho {
+    if v.projection == Projection::Orthographic {
         c += " --projection ortho";
+    }
+    if v.fov != dv.fov {
+        c += &format!(" --fov {}", v.fov);
+    }
+    if let Some(a) = v.anatomical {
+        c += &format!(" --view {}", a.name());
     }
     match (p.direction, p.up) {
         (Some(d), Some(u)) => {
             c += &format!(
                 " --zoom {} --size {size}x{size}  (camera: from direction {},{},{} with up {},{},{}, which the orbit flags cannot give)",
-                p.zoom, d[0], d[1], d[2], u[0], u[1], u[2]
+                v.zoom, d[0], d[1], d[2], u[0], u[1], u[2]
             )
         }
         _ => {
             c += &format!(
                 " --azimuth {} --elevation {} --zoom {} --size {size}x{size}",
-                p.azimuth, p.elevation, p.zoom
+                v.azimuth, v.elevation, v.zoom
             )
         }
     }
@@ -419,24 +334,24 @@ pub fn render_volume(
         let ms = t.elapsed().as_secs_f64() * 1e3;
         let name = format!("{}-{}", volume.name, p.label);
         image.save_png(images.join(format!("{name}.png")))?;
-        let (tf_file, tf_arg) = match (&p.tf, &settings.transfer_function) {
-            (Some(TfSpec::Points { .. }), Some(tf)) => {
+        let (tf_file, tf_arg) = match (&settings.transfer_function, p.builtin_tf()) {
+            (Some(_), Some(n)) => (None, Some(n.to_string())),
+            (Some(tf), None) => {
                 std::fs::create_dir_all(&tfs).map_err(|e| Error::io(&tfs, e))?;
-                let w = p.window.unwrap_or([0.0, 255.0]);
-                tf.save_paraview(tfs.join(format!("{name}.json")), (w[0] as f64, w[1] as f64))?;
+                let (lo, hi) = settings.window.unwrap_or((0.0, 255.0));
+                tf.save_paraview(tfs.join(format!("{name}.json")), (lo as f64, hi as f64))?;
                 (
                     Some(format!("tf/{name}.json")),
                     Some(format!("tf/{name}.json")),
                 )
             }
-            (Some(TfSpec::Name(n)), _) => (None, Some(n.clone())),
             _ => (None, None),
         };
         shots.push(Shot {
             volume: volume.name.clone(),
             title: title.clone(),
             label: p.label.clone(),
-            mode: p.mode.clone(),
+            mode: settings.mode.name().to_string(),
             file: format!("images/{name}.png"),
             tf_file,
             command: command(input, p, tf_arg.as_deref(), size),

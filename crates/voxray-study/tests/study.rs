@@ -206,10 +206,17 @@ fn stored_presets_parse_and_cover_the_five() {
             .unwrap_or_else(|| panic!("no preset for {name}"));
         assert!(!v.renders.is_empty());
     }
-    let bad = r#"{"volumes": [{"volume": "x", "title": "x", "renders": [{"label": "a", "mode": "nope"}]}]}"#;
-    assert!(gallery::parse_presets(bad)
-        .unwrap_err()
-        .contains("unknown mode"));
+    // The render settings' own schema, with its messages: an unknown mode, a
+    // value out of range (named with the preset), the old flat fields.
+    let bad = r#"{"volumes": [{"volume": "x", "title": "x", "renders": [{"label": "a", "settings": {"mode": "nope"}}]}]}"#;
+    let e = gallery::parse_presets(bad).unwrap_err();
+    assert!(e.contains("unknown variant `nope`"), "{e}");
+    let bad = r#"{"volumes": [{"volume": "x", "title": "x", "renders": [{"label": "a", "settings": {"step": -1}}]}]}"#;
+    let e = gallery::parse_presets(bad).unwrap_err();
+    assert!(e.contains("x/a") && e.contains("step size"), "{e}");
+    let bad = r#"{"volumes": [{"volume": "x", "title": "x", "renders": [{"label": "a", "mode": "mip"}]}]}"#;
+    let e = gallery::parse_presets(bad).unwrap_err();
+    assert!(e.contains("unknown field `mode`"), "{e}");
 }
 
 #[test]
