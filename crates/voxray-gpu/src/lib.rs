@@ -45,6 +45,11 @@ pub struct GpuOptions {
     /// adapters without `FLOAT32_FILTERABLE` always get. Tests use it to
     /// check that path on any adapter.
     pub shader_filtering: bool,
+    /// Keep the empty-space blocks in a 2-D texture instead of a storage
+    /// buffer, as adapters whose fragment shaders have no storage buffers
+    /// (WebGL2) always do; such contexts have no compute stage either. Tests
+    /// use it to check that path on any adapter.
+    pub texture_blocks: bool,
 }
 
 /// A wgpu call that a test asks to fail on purpose (`GpuContext::inject_fault`),
@@ -80,6 +85,10 @@ pub struct GpuContext {
     pub hw_filter: bool,
     /// The adapter can draw into Rgba32Float (else the fragment stage falls back to compute).
     pub fragment_ok: bool,
+    /// The empty-space blocks live in a 2-D texture (`BLOCK_ROW` wide), not a
+    /// storage buffer, and there is no compute stage: where fragment shaders
+    /// have no storage buffers (WebGL2), or `GpuOptions::texture_blocks`.
+    pub texture_blocks: bool,
     /// Set once the device is lost (by wgpu's device-lost callback, or a
     /// failed poll) or the context could not be set up: every later call
     /// returns this message as its error.
@@ -100,6 +109,12 @@ fn capture<T>(device: &wgpu::Device, what: &str, f: impl FnOnce() -> T) -> Resul
 /// `capture`, returning what `f` made even when an error was caught (wgpu
 /// then hands back an invalid object, which is still a handle).
 fn capture_keeping<T>(device: &wgpu::Device, what: &str, f: impl FnOnce() -> T) -> (T, Result<()>) {
+    if !scopes_can_block() {
+        // A browser's WebGPU answers an error scope through the page's event
+        // loop, which cannot run while this waits: errors go to the device's
+        // uncaptured-error handler instead (the web viewer shows them).
+        return (f(), Ok(()));
+    }
     let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let internal = device.push_error_scope(wgpu::ErrorFilter::Internal);
@@ -122,6 +137,65 @@ fn capture_keeping<T>(device: &wgpu::Device, what: &str, f: impl FnOnce() -> T) 
         Ok(())
     };
     (out, status)
+}
+
+/// Set when a context is made on a browser's WebGPU (wasm is single-threaded:
+/// one flag serves the page).
+#[cfg(target_arch = "wasm32")]
+static BROWSER_WEBGPU: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether an error scope's result can be waited for here: everywhere but on
+/// a browser's WebGPU, whose answers come through the JavaScript event loop.
+fn scopes_can_block() -> bool {
+    #[cfg(target_arch = "wasm32")]
+    {
+        !BROWSER_WEBGPU.load(Ordering::Relaxed)
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        true
+    }
+}
+
+/// Width of the block table's texture (`GpuContext::texture_blocks`): block
+/// `b` is texel (b mod BLOCK_ROW, b / BLOCK_ROW). The shader's copy is in
+/// `shader_source`.
+const BLOCK_ROW: usize = 1024;
+
+/// The raycast shader's WGSL: `raycast.wgsl` as it is, or, with
+/// `texture_blocks`, its storage bindings replaced by the block table's
+/// texture and its compute entry point left out (GLSL ES 3.0, which WebGL2
+/// runs, has neither storage buffers nor compute shaders).
+pub(crate) fn shader_source(texture_blocks: bool) -> String {
+    let wgsl = include_str!("raycast.wgsl");
+    if !texture_blocks {
+        return wgsl.to_string();
+    }
+    let cut = |s: &str, begin: &str, end: &str, with: &str| -> String {
+        let a = s.find(begin).expect("raycast.wgsl marks the section");
+        let b = a + s[a..].find(end).expect("raycast.wgsl ends the section") + end.len();
+        format!("{}{}{}", &s[..a], with, &s[b..])
+    };
+    let table = format!(
+        "// The block table, BLOCK_ROW texels a row (lib.rs, `texture_blocks`).
+@group(0) @binding(4) var block_table: texture_2d<f32>;
+const BLOCK_ROW: u32 = {BLOCK_ROW}u;
+fn block_info_at(b: u32) -> vec4<f32> {{
+    return textureLoad(block_table, vec2<i32>(i32(b % BLOCK_ROW), i32(b / BLOCK_ROW)), 0);
+}}"
+    );
+    let s = cut(
+        wgsl,
+        "// BEGIN storage bindings",
+        "// END storage bindings",
+        &table,
+    );
+    cut(
+        &s,
+        "// BEGIN compute entry point",
+        "// END compute entry point",
+        "",
+    )
 }
 
 /// wgpu's error text is an indented tree over several lines: one line of it.
@@ -169,6 +243,14 @@ impl GpuContext {
 
     /// As `new`, with the given options (backends, shader-side filtering).
     pub fn with_options(options: GpuOptions) -> Result<GpuContext> {
+        #[cfg(target_arch = "wasm32")]
+        {
+            let _ = options;
+            Err(Error::invalid(
+                "in a browser the device is made asynchronously: wrap one with GpuContext::from_device",
+            ))
+        }
+        #[cfg(not(target_arch = "wasm32"))]
         pollster::block_on(Self::new_async(options))
     }
 
@@ -208,7 +290,15 @@ impl GpuContext {
         device.on_uncaptured_error(Arc::new(|e| {
             eprintln!("voxray-gpu: wgpu error: {}", one_line(&e.to_string()))
         }));
-        Self::from_device_with(&adapter, device, queue, opts.shader_filtering)
+        let ctx = Self::build(
+            &adapter,
+            device,
+            queue,
+            opts.shader_filtering,
+            opts.texture_blocks,
+        );
+        ctx.check()?;
+        Ok(ctx)
     }
 
     /// What voxray asks of a device: every limit the adapter has (big
@@ -245,7 +335,7 @@ impl GpuContext {
         device: wgpu::Device,
         queue: wgpu::Queue,
     ) -> GpuContext {
-        Self::build(adapter, device, queue, false)
+        Self::build(adapter, device, queue, false, false)
     }
 
     /// As `from_device`, optionally forcing shader-side filtering (see
@@ -256,7 +346,7 @@ impl GpuContext {
         queue: wgpu::Queue,
         shader_filtering: bool,
     ) -> Result<GpuContext> {
-        let ctx = Self::build(adapter, device, queue, shader_filtering);
+        let ctx = Self::build(adapter, device, queue, shader_filtering, false);
         ctx.check()?;
         Ok(ctx)
     }
@@ -266,6 +356,7 @@ impl GpuContext {
         device: wgpu::Device,
         queue: wgpu::Queue,
         shader_filtering: bool,
+        texture_blocks: bool,
     ) -> GpuContext {
         let broken = Arc::new(OnceLock::new());
         {
@@ -279,7 +370,18 @@ impl GpuContext {
             });
         }
         let adapter_info = adapter.get_info();
+        #[cfg(target_arch = "wasm32")]
+        if adapter_info.backend == wgpu::Backend::BrowserWebGpu {
+            BROWSER_WEBGPU.store(true, Ordering::Relaxed);
+        }
         let limits = device.limits();
+        // Fragment shaders with storage buffers (the output and the block
+        // table): not on WebGL2, whose GLSL ES 3.0 has none.
+        let texture_blocks = texture_blocks
+            || limits.max_storage_buffers_per_shader_stage < 2
+            || !adapter.get_downlevel_capabilities().flags.contains(
+                wgpu::DownlevelFlags::FRAGMENT_STORAGE | wgpu::DownlevelFlags::COMPUTE_SHADERS,
+            );
         let hw_filter = !shader_filtering
             && device
                 .features()
@@ -291,7 +393,7 @@ impl GpuContext {
             .contains(wgpu::TextureUsages::RENDER_ATTACHMENT);
         let ((module, layout, pipeline_layout, sampler), status) =
             capture_keeping(&device, "making the raycast shader and its layouts", || {
-                Self::make_shader(&device, hw_filter)
+                Self::make_shader(&device, hw_filter, texture_blocks)
             });
         if let Err(e) = status {
             // Every call checks `broken` before it uses what was made here.
@@ -310,6 +412,7 @@ impl GpuContext {
             sampler,
             hw_filter,
             fragment_ok,
+            texture_blocks,
             broken,
             fault: AtomicU8::new(0),
         }
@@ -319,6 +422,7 @@ impl GpuContext {
     fn make_shader(
         device: &wgpu::Device,
         hw_filter: bool,
+        texture_blocks: bool,
     ) -> (
         wgpu::ShaderModule,
         wgpu::BindGroupLayout,
@@ -349,14 +453,19 @@ impl GpuContext {
             device.create_shader_module_trusted(
                 wgpu::ShaderModuleDescriptor {
                     label: Some("raycast.wgsl"),
-                    source: wgpu::ShaderSource::Wgsl(include_str!("raycast.wgsl").into()),
+                    source: wgpu::ShaderSource::Wgsl(shader_source(texture_blocks).into()),
                 },
                 runtime_checks(),
             )
         };
+        let visibility = if texture_blocks {
+            wgpu::ShaderStages::FRAGMENT
+        } else {
+            wgpu::ShaderStages::COMPUTE | wgpu::ShaderStages::FRAGMENT
+        };
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
             binding,
-            visibility: wgpu::ShaderStages::COMPUTE | wgpu::ShaderStages::FRAGMENT,
+            visibility,
             ty,
             count: None,
         };
@@ -365,28 +474,46 @@ impl GpuContext {
             has_dynamic_offset: false,
             min_binding_size: None,
         };
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("raycast"),
-            entries: &[
-                entry(0, uniform),
-                entry(
-                    1,
-                    wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float {
-                            filterable: hw_filter,
-                        },
-                        view_dimension: wgpu::TextureViewDimension::D3,
-                        multisampled: false,
+        let mut entries = vec![
+            entry(0, uniform),
+            entry(
+                1,
+                wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float {
+                        filterable: hw_filter,
                     },
-                ),
-                entry(
-                    2,
-                    wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                ),
+                    view_dimension: wgpu::TextureViewDimension::D3,
+                    multisampled: false,
+                },
+            ),
+            entry(
+                2,
+                wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+            ),
+            entry(
+                5,
+                wgpu::BindingType::Sampler(if hw_filter {
+                    wgpu::SamplerBindingType::Filtering
+                } else {
+                    wgpu::SamplerBindingType::NonFiltering
+                }),
+            ),
+        ];
+        if texture_blocks {
+            entries.push(entry(
+                4,
+                wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+            ));
+        } else {
+            entries.extend([
                 entry(
                     3,
                     wgpu::BindingType::Buffer {
@@ -403,15 +530,11 @@ impl GpuContext {
                         min_binding_size: None,
                     },
                 ),
-                entry(
-                    5,
-                    wgpu::BindingType::Sampler(if hw_filter {
-                        wgpu::SamplerBindingType::Filtering
-                    } else {
-                        wgpu::SamplerBindingType::NonFiltering
-                    }),
-                ),
-            ],
+            ]);
+        }
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("raycast"),
+            entries: &entries,
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("raycast"),
@@ -692,7 +815,14 @@ where
 struct FrameResources {
     params: wgpu::Buffer,
     table: wgpu::TextureView,
-    blocks: wgpu::Buffer,
+    blocks: BlockTable,
+}
+
+/// Where a frame's block verdicts are bound: a storage buffer, or a texture
+/// where fragment shaders have no storage buffers (`texture_blocks`).
+enum BlockTable {
+    Buffer(wgpu::Buffer),
+    Texture(wgpu::TextureView),
 }
 
 struct VolumeInfo {
@@ -711,6 +841,18 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
     pub fn new(ctx: C, volume: V) -> Result<Self> {
         voxray_core::settings::check_volume(&volume)?;
         let blocks = voxray_core::blocks::Blocks::new(&volume)?;
+        if ctx.texture_blocks {
+            let rows = blocks.min.len().div_ceil(BLOCK_ROW);
+            if rows > ctx.limits.max_texture_dimension_2d as usize {
+                let [x, y, z] = volume.dims;
+                return Err(Error::invalid(format!(
+                    "{}: {x}×{y}×{z} voxels need a block table of {rows} rows, more than this GPU's largest 2-D texture ({}, {}); use --backend cpu",
+                    volume.name,
+                    ctx.limits.max_texture_dimension_2d,
+                    ctx.describe()
+                )));
+            }
+        }
         let (texture_view, value_scale) = Self::upload_checked(&ctx, &volume)?;
         Ok(GpuRenderer {
             volume_info: VolumeInfo {
@@ -880,11 +1022,15 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         );
         params.blocks = self.blocks.count.map(|c| c as u32);
         params.value_scale = self.value_scale;
-        let blocks_buf = self.buffer_with(
-            "blocks",
-            bytemuck::cast_slice(&info),
-            wgpu::BufferUsages::STORAGE,
-        );
+        let blocks = if self.ctx.texture_blocks {
+            BlockTable::Texture(self.block_texture(&info))
+        } else {
+            BlockTable::Buffer(self.buffer_with(
+                "blocks",
+                bytemuck::cast_slice(&info),
+                wgpu::BufferUsages::STORAGE,
+            ))
+        };
         let params_buf = self.buffer_with(
             "params",
             bytemuck::bytes_of(&params),
@@ -920,9 +1066,41 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         let frame = FrameResources {
             params: params_buf,
             table: table.create_view(&Default::default()),
-            blocks: blocks_buf,
+            blocks,
         };
         (params, frame)
+    }
+
+    /// The block table as an `Rgba32Float` texture, `BLOCK_ROW` blocks a row
+    /// (the last row padded); `GpuRenderer::new` checked that its rows fit.
+    fn block_texture(&self, info: &[[f32; 4]]) -> wgpu::TextureView {
+        use wgpu::util::DeviceExt;
+        let width = info.len().clamp(1, BLOCK_ROW);
+        let rows = info.len().div_ceil(width).max(1);
+        let mut texels = info.to_vec();
+        texels.resize(width * rows, [0.0; 4]);
+        self.ctx
+            .device
+            .create_texture_with_data(
+                &self.ctx.queue,
+                &wgpu::TextureDescriptor {
+                    label: Some("blocks"),
+                    size: wgpu::Extent3d {
+                        width: width as u32,
+                        height: rows as u32,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: wgpu::TextureFormat::Rgba32Float,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                    view_formats: &[],
+                },
+                wgpu::util::TextureDataOrder::LayerMajor,
+                bytemuck::cast_slice(&texels),
+            )
+            .create_view(&Default::default())
     }
 
     /// A buffer holding `contents`, written through the queue. (wgpu's
@@ -944,42 +1122,54 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         buffer
     }
 
-    fn bind_group(&self, frame: &FrameResources, out_buf: &wgpu::Buffer) -> wgpu::BindGroup {
+    /// The frame's bind group; `out_buf` is the compute stage's output (every
+    /// stage binds one, except where there are no storage buffers).
+    fn bind_group(
+        &self,
+        frame: &FrameResources,
+        out_buf: Option<&wgpu::Buffer>,
+    ) -> wgpu::BindGroup {
         let FrameResources {
             params: params_buf,
             table,
-            blocks: blocks_buf,
+            blocks,
         } = frame;
         let device = &self.ctx.device;
+        let mut entries = vec![
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: params_buf.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::TextureView(&self.texture_view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: wgpu::BindingResource::TextureView(table),
+            },
+            wgpu::BindGroupEntry {
+                binding: 4,
+                resource: match blocks {
+                    BlockTable::Buffer(b) => b.as_entire_binding(),
+                    BlockTable::Texture(t) => wgpu::BindingResource::TextureView(t),
+                },
+            },
+            wgpu::BindGroupEntry {
+                binding: 5,
+                resource: wgpu::BindingResource::Sampler(&self.ctx.sampler),
+            },
+        ];
+        if let Some(out) = out_buf {
+            entries.push(wgpu::BindGroupEntry {
+                binding: 3,
+                resource: out.as_entire_binding(),
+            });
+        }
         device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("raycast"),
             layout: &self.ctx.layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: params_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&self.texture_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: wgpu::BindingResource::TextureView(table),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: out_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 4,
-                    resource: blocks_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 5,
-                    resource: wgpu::BindingResource::Sampler(&self.ctx.sampler),
-                },
-            ],
+            entries: &entries,
         })
     }
 
@@ -1020,14 +1210,17 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
     fn draw_to_texture(&self, r: &Resolved, camera: &Camera, target: &wgpu::Texture) -> Result<()> {
         let (width, height) = (target.width(), target.height());
         let (params, frame) = self.prepare(r, camera, width, height);
-        // The compute entry point's storage output is not used by this stage.
-        let unused = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("unused pixels"),
-            size: 16,
-            usage: wgpu::BufferUsages::STORAGE,
-            mapped_at_creation: false,
+        // The compute entry point's storage output is not used by this stage
+        // (and not there at all without storage buffers).
+        let unused = (!self.ctx.texture_blocks).then(|| {
+            self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("unused pixels"),
+                size: 16,
+                usage: wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            })
         });
-        let bind = self.bind_group(&frame, &unused);
+        let bind = self.bind_group(&frame, unused.as_ref());
         let view = target.create_view(&Default::default());
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         let shade = r.shade && r.mode == Mode::Composite;
@@ -1061,13 +1254,26 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         height: u32,
     ) -> Result<Image> {
         let r = settings.resolve_frame(&self.volume, camera, width, height)?;
-        let stage = if self.ctx.fragment_ok {
-            stage
-        } else {
-            Stage::Compute
+        if cfg!(target_arch = "wasm32") {
+            // The read-back's mapping completes only once the page's event
+            // loop runs, which a synchronous call cannot wait for.
+            return Err(Error::invalid(
+                "a browser cannot wait for a GPU frame to be read back: draw into a texture (render_to_texture) or use the CPU renderer",
+            ));
+        }
+        let stage = match (self.ctx.fragment_ok, self.ctx.texture_blocks) {
+            (true, true) => Stage::Fragment,
+            (true, false) => stage,
+            (false, false) => Stage::Compute,
+            (false, true) => {
+                return Err(Error::invalid(format!(
+                    "{} can neither draw into Rgba32Float nor run compute shaders: frames can only be drawn into a display texture (render_to_texture); use --backend cpu",
+                    self.ctx.describe()
+                )))
+            }
         };
         let out_bytes = width as u64 * height as u64 * 16;
-        if out_bytes > self.ctx.limits.max_storage_buffer_binding_size {
+        if !self.ctx.texture_blocks && out_bytes > self.ctx.limits.max_storage_buffer_binding_size {
             return Err(Error::invalid(format!(
                 "a {width}×{height} image needs {out_bytes} bytes, more than this GPU's largest storage buffer ({}); use --backend cpu or a smaller --size",
                 self.ctx.limits.max_storage_buffer_binding_size
@@ -1091,11 +1297,15 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         let out_bytes = width as u64 * height as u64 * 16;
         let (params, frame) = self.prepare(r, camera, width, height);
         let device = &self.ctx.device;
-        let out_buf = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("pixels"),
-            size: out_bytes,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
+        // The compute stage's output; the fragment stage binds it unused
+        // (where there are storage buffers).
+        let out_buf = (!self.ctx.texture_blocks).then(|| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("pixels"),
+                size: out_bytes,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
         });
         // Rows of a texture copy are padded to 256 bytes.
         let row_bytes = match stage {
@@ -1108,7 +1318,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let bind = self.bind_group(&frame, &out_buf);
+        let bind = self.bind_group(&frame, out_buf.as_ref());
         let mut encoder = device.create_command_encoder(&Default::default());
         let shade = r.shade && r.mode == Mode::Composite;
         match stage {
@@ -1118,7 +1328,10 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
                 drop(pass);
-                encoder.copy_buffer_to_buffer(&out_buf, 0, &staging, 0, out_bytes);
+                let out = out_buf
+                    .as_ref()
+                    .expect("compute runs only with storage buffers");
+                encoder.copy_buffer_to_buffer(out, 0, &staging, 0, out_bytes);
             }
             Stage::Fragment => {
                 let target = device.create_texture(&wgpu::TextureDescriptor {

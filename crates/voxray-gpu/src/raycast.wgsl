@@ -58,10 +58,17 @@ const FLAG_JITTER: u32 = 8u;
 @group(0) @binding(1) var volume: texture_3d<f32>;
 // The transfer function's 256 entries (256×1 texels, loaded, not filtered).
 @group(0) @binding(2) var transfer_function: texture_2d<f32>;
+// BEGIN storage bindings: adapters whose fragment shaders have no storage
+// buffers (WebGL2) get these lines replaced (lib.rs, `shader_source`): no
+// `out_pixels`, and the block table in a 2-D texture.
 @group(0) @binding(3) var<storage, read_write> out_pixels: array<vec4<f32>>;
 // Per block: value range (with its one-voxel apron), all-zero flag,
 // transparent-under-this-frame's-table flag.
 @group(0) @binding(4) var<storage, read> block_info: array<vec4<f32>>;
+fn block_info_at(b: u32) -> vec4<f32> {
+    return block_info[b];
+}
+// END storage bindings
 @group(0) @binding(5) var volume_sampler: sampler;
 
 // ---------------------------------------------------------------- math
@@ -328,7 +335,7 @@ struct Ray {
 
 // Whether nothing in block `b` can change this ray's pixel from here on.
 fn skippable(st: Ray, b: u32) -> bool {
-    let info = block_info[b];
+    let info = block_info_at(b);
     if (MODE == 0u) {
         return info.z != 0.0;
     }
@@ -512,8 +519,8 @@ fn block_at(p: vec3<f32>) -> u32 {
 // RayContext::far_end_first: MIP (MinIP) walks from the end whose block holds
 // the larger (smaller) values, so that blocks that cannot beat it are skipped sooner.
 fn far_end_first(s: Segments, r: IndexRay) -> bool {
-    let near = block_info[block_at(r.o + r.d * s.t_entry)];
-    let far = block_info[block_at(r.o + r.d * seg_exit(s))];
+    let near = block_info_at(block_at(r.o + r.d * s.t_entry));
+    let far = block_info_at(block_at(r.o + r.d * seg_exit(s)));
     if (MODE == 1u) {
         return far.y > near.y;
     }
@@ -682,6 +689,7 @@ fn render_pixel(x: u32, y: u32) -> vec4<f32> {
     return finish(march(s, r, d), s, r, d);
 }
 
+// BEGIN compute entry point (left out where there are no storage buffers)
 // Compute: one invocation per pixel into a storage buffer.
 @compute @workgroup_size(8, 8, 1)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -690,6 +698,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     out_pixels[gid.y * P.width + gid.x] = render_pixel(gid.x, gid.y);
 }
+// END compute entry point
 
 // Fragment: a full-screen triangle into an Rgba32Float target (or a window).
 @vertex

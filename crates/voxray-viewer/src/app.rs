@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
+use web_time::Instant;
 use voxray_core::{
     Camera, Interpolation, Mode, Projection, RenderSettings, TransferFunction, Vec3, View, Volume,
 };
@@ -63,7 +64,8 @@ impl Default for Options {
 pub type ShotResult = Arc<Mutex<Option<Result<(), String>>>>;
 
 struct Loading {
-    path: PathBuf,
+    /// What is being read: a path, or in the browser a file's name or a URL.
+    label: String,
     bytes: u64,
     started: Instant,
     rx: mpsc::Receiver<voxray_core::Result<Prepared>>,
@@ -139,6 +141,14 @@ pub struct ViewerApp {
     shown: Option<FrameKey>,
     frame_ms: f32,
     frames: u64,
+    /// Full-quality frames finished so far (in the browser: seen completed).
+    full_frames: u64,
+    /// When the first full-quality frame was finished (seconds from the start).
+    first_full_s: Option<f64>,
+    started: Instant,
+    /// The view's rectangle in points at the last frame, and points per pixel.
+    view_rect: egui::Rect,
+    pixels_per_point: f32,
     // Interaction.
     /// egui's clock (seconds) at the last change, and now: the input's time,
     /// so that tests, which step the clock, see the same settling as people.
@@ -240,6 +250,11 @@ impl ViewerApp {
             shown: None,
             frame_ms: 0.0,
             frames: 0,
+            full_frames: 0,
+            first_full_s: None,
+            started: Instant::now(),
+            view_rect: egui::Rect::NOTHING,
+            pixels_per_point: 1.0,
             last_change: f64::NEG_INFINITY,
             now: 0.0,
             drag_last: None,
@@ -267,7 +282,15 @@ impl ViewerApp {
         app.adopt_volume(first);
         app.apply_start_settings(&options.settings);
         if let Some(p) = loading {
+            #[cfg(not(target_arch = "wasm32"))]
             app.open(&p, ctx);
+            #[cfg(target_arch = "wasm32")]
+            {
+                app.error = Some(format!(
+                    "{}: a page cannot open a path; drop the file on the page or use File ▸ Open…",
+                    p.display()
+                ));
+            }
         }
         app
     }
@@ -418,16 +441,52 @@ impl ViewerApp {
     }
 
     /// Starts loading `path` in the background; the current volume stays until it is read.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn open(&mut self, path: &Path, ctx: &egui::Context) {
-        let (tx, rx) = mpsc::channel();
         let p = path.to_path_buf();
+        let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        self.spawn_load(path.display().to_string(), bytes, ctx, move |progress| {
+            let options = voxray_core::formats::ReadOptions::default();
+            voxray_core::formats::load_with(&p, &options, progress)
+        });
+        if let Some(dir) = path.parent() {
+            if dir.is_dir() {
+                self.last_dir = dir.to_path_buf();
+            }
+        }
+    }
+
+    /// Starts reading a volume file whose bytes are in memory (a file the
+    /// page was given, or fetched), named `name` (its format is found from
+    /// its first bytes, then its name: `crate::bytes::load_bytes`). The
+    /// current volume stays until it is read.
+    pub fn open_bytes(&mut self, name: &str, bytes: Vec<u8>, ctx: &egui::Context) {
+        let n = name.to_string();
+        self.spawn_load(name.to_string(), bytes.len() as u64, ctx, move |_| {
+            crate::bytes::load_bytes(&n, bytes)
+        });
+    }
+
+    /// Runs `load` and prepares its volume away from the UI: on a thread
+    /// natively; in the browser as a later task of the page (after this
+    /// frame, so that the status line says what is loading).
+    fn spawn_load(
+        &mut self,
+        label: String,
+        bytes: u64,
+        ctx: &egui::Context,
+        load: impl FnOnce(voxray_core::formats::Progress) -> voxray_core::Result<Volume>
+            + Send
+            + 'static,
+    ) {
+        let (tx, rx) = mpsc::channel();
         let repaint = ctx.clone();
         let view = self.initial_view;
         let gpu = self.gpu.as_ref().map(|g| g.context());
         let progress = Arc::new((AtomicU64::new(0), AtomicU64::new(0)));
         let report = progress.clone();
         let ping = ctx.clone();
-        std::thread::spawn(move || {
+        let work = move || {
             let on_progress = |done: u64, total: u64| {
                 report.0.store(done, Ordering::Relaxed);
                 report.1.store(total, Ordering::Relaxed);
@@ -435,28 +494,26 @@ impl ViewerApp {
             };
             // A volume no renderer can take (a 2-D image, say) is refused
             // here, so the current one stays.
-            let options = voxray_core::formats::ReadOptions::default();
-            let loaded =
-                voxray_core::formats::load_with(&p, &options, &on_progress).and_then(|v| {
-                    voxray_core::settings::check_volume(&v)?;
-                    Ok(Prepared::new(v, &view, gpu))
-                });
+            let loaded = load(&on_progress).and_then(|v| {
+                voxray_core::settings::check_volume(&v)?;
+                Ok(Prepared::new(v, &view, gpu))
+            });
             let _ = tx.send(loaded);
             repaint.request_repaint();
-        });
-        if let Some(dir) = path.parent() {
-            if dir.is_dir() {
-                self.last_dir = dir.to_path_buf();
-            }
-        }
+        };
+        #[cfg(not(target_arch = "wasm32"))]
+        std::thread::spawn(work);
+        #[cfg(target_arch = "wasm32")]
+        crate::web::later(work);
         self.loading = Some(Loading {
-            path: path.to_path_buf(),
-            bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+            label,
+            bytes,
             started: Instant::now(),
             rx,
             progress,
         });
         self.error = None;
+        ctx.request_repaint();
     }
 
     fn poll_loading(&mut self) {
@@ -473,7 +530,7 @@ impl ViewerApp {
             }
             Err(mpsc::TryRecvError::Empty) => {}
             Err(mpsc::TryRecvError::Disconnected) => {
-                let p = l.path.display().to_string();
+                let p = l.label.clone();
                 self.loading = None;
                 self.error = Some(format!("{p}: the loader stopped unexpectedly"));
             }
@@ -506,6 +563,7 @@ impl ViewerApp {
     }
 
     /// Saves a full-quality frame of the current view at `size` pixels.
+    #[cfg(not(target_arch = "wasm32"))]
     fn save_image(&mut self, path: &Path, size: [u32; 2]) {
         let s = self.settings();
         let cam = self.camera();
@@ -521,6 +579,49 @@ impl ViewerApp {
         match result.and_then(|img| img.save_png(path)) {
             Ok(()) => self.message = Some(format!("saved {}", path.display())),
             Err(e) => self.error = Some(e.to_string()),
+        }
+    }
+
+    /// In the browser: downloads the view as `<volume>-<mode>.png`, the
+    /// pixels on screen (a page cannot wait for a GPU read-back, so the
+    /// canvas is captured and the view cut out of it).
+    #[cfg(target_arch = "wasm32")]
+    fn download_image(&mut self, ctx: &egui::Context) {
+        let name = format!("{}-{}.png", self.volume.name, self.settings.mode.name());
+        let rect = self.view_rect;
+        let ppp = self.pixels_per_point;
+        let repaint = ctx.clone();
+        ctx.send_viewport_cmd(egui::ViewportCommand::Screenshot(
+            egui::ScreenshotCallback::new(move |img| {
+                crate::web::download_view(&name, &img, rect, ppp);
+                repaint.request_repaint();
+            }),
+        ));
+        self.message = Some(format!(
+            "saving {}-{}.png",
+            self.volume.name,
+            self.settings.mode.name()
+        ));
+    }
+
+    /// A file chooser for `purpose`: natively the egui dialog; in the browser
+    /// the page's file input (to open) or a download (to save).
+    fn ask(&mut self, purpose: Purpose, name: &str, ctx: &egui::Context) {
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let _ = ctx;
+            self.dialog = Some(FileDialog::new(purpose, &self.last_dir, name));
+        }
+        #[cfg(target_arch = "wasm32")]
+        match purpose {
+            Purpose::OpenVolume | Purpose::LoadTransferFunction => crate::web::pick_file(purpose),
+            Purpose::SaveImage => self.download_image(ctx),
+            Purpose::SaveTransferFunction => {
+                let w = self.window();
+                let json = self.tf.to_paraview_json((w.0 as f64, w.1 as f64));
+                crate::web::download(name, "application/json", json.as_bytes());
+                self.message = Some(format!("saved {name}"));
+            }
         }
     }
 
@@ -541,12 +642,21 @@ impl ViewerApp {
             self.toggle_spin();
         }
         if ui.input(|i| i.key_pressed(Key::S)) {
-            let path = self.quick_save_path();
-            self.save_image(&path, view_size);
+            #[cfg(not(target_arch = "wasm32"))]
+            {
+                let path = self.quick_save_path();
+                self.save_image(&path, view_size);
+            }
+            #[cfg(target_arch = "wasm32")]
+            {
+                let _ = view_size;
+                self.download_image(ui.ctx());
+            }
         }
     }
 
     /// `<volume>-<mode>-N.png` in the last folder used, the first N not taken.
+    #[cfg(not(target_arch = "wasm32"))]
     fn quick_save_path(&self) -> PathBuf {
         let stem = format!("{}-{}", self.volume.name, self.settings.mode.name());
         (1..)
@@ -558,31 +668,32 @@ impl ViewerApp {
     fn menus(&mut self, ui: &mut egui::Ui) {
         egui::MenuBar::new().ui(ui, |ui| {
             ui.menu_button("File", |ui| {
+                let ctx = ui.ctx().clone();
                 if ui.button("Open…").clicked() {
-                    self.dialog = Some(FileDialog::new(Purpose::OpenVolume, &self.last_dir, ""));
+                    self.ask(Purpose::OpenVolume, "", &ctx);
+                    ui.close();
                 }
                 if ui.button("Save image…").clicked() {
                     let name = format!("{}-{}.png", self.volume.name, self.settings.mode.name());
-                    self.dialog = Some(FileDialog::new(Purpose::SaveImage, &self.last_dir, &name));
+                    self.ask(Purpose::SaveImage, &name, &ctx);
+                    ui.close();
                 }
                 if ui.button("Load transfer function…").clicked() {
-                    self.dialog = Some(FileDialog::new(
-                        Purpose::LoadTransferFunction,
-                        &self.last_dir,
-                        "",
-                    ));
+                    self.ask(Purpose::LoadTransferFunction, "", &ctx);
+                    ui.close();
                 }
                 if ui.button("Save transfer function…").clicked() {
                     let name = format!("{}.json", self.tf.name.replace(' ', "_"));
-                    self.dialog = Some(FileDialog::new(
-                        Purpose::SaveTransferFunction,
-                        &self.last_dir,
-                        &name,
-                    ));
+                    self.ask(Purpose::SaveTransferFunction, &name, &ctx);
+                    ui.close();
                 }
-                ui.separator();
-                if ui.button("Quit").clicked() {
-                    ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                // A page is closed by its browser.
+                #[cfg(not(target_arch = "wasm32"))]
+                {
+                    ui.separator();
+                    if ui.button("Quit").clicked() {
+                        ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                    }
                 }
             });
             ui.menu_button("Volume rendering", |ui| {
@@ -754,6 +865,7 @@ impl ViewerApp {
             ui.separator();
             let who = match (self.renderer, &self.gpu) {
                 (RendererKind::Gpu, Some(g)) => format!("GPU: {}", g.describe()),
+                _ if cfg!(target_arch = "wasm32") => "CPU: 1 thread (WebAssembly)".to_string(),
                 _ => format!("CPU: {} threads", rayon::current_num_threads()),
             };
             ui.label(who);
@@ -777,7 +889,7 @@ impl ViewerApp {
                 }
                 ui.label(format!(
                     "loading {} ({:.1} MB) … {:.1} s",
-                    l.path.display(),
+                    l.label,
                     l.bytes as f64 / 1e6,
                     l.started.elapsed().as_secs_f32()
                 ));
@@ -889,6 +1001,8 @@ impl ViewerApp {
         self.interact(ui, &resp);
         let rect = resp.rect;
         let ppp = ui.ctx().pixels_per_point();
+        self.view_rect = rect;
+        self.pixels_per_point = ppp;
         let full = [
             ((rect.width() * ppp).round() as u32).max(1),
             ((rect.height() * ppp).round() as u32).max(1),
@@ -915,11 +1029,17 @@ impl ViewerApp {
             RendererKind::Gpu => {
                 if self.shown.as_ref() != Some(&key) {
                     if let Some(g) = &mut self.gpu {
-                        match g.render(&settings, &camera, size) {
+                        match g.render(&settings, &camera, size, key.full) {
                             Ok(ms) => {
-                                self.frame_ms = ms;
-                                if !key.full {
-                                    self.adapt_scale(ms);
+                                // Natively the time is known now; in the
+                                // browser it comes with the frame's completion.
+                                if let Some(ms) = ms {
+                                    self.frame_ms = ms;
+                                    if key.full {
+                                        self.count_full();
+                                    } else {
+                                        self.adapt_scale(ms);
+                                    }
                                 }
                                 self.frames += 1;
                                 if key.full {
@@ -963,7 +1083,9 @@ impl ViewerApp {
                                 }
                             }
                             self.frame_ms = done.ms;
-                            if !done.key.full {
+                            if done.key.full {
+                                self.count_full();
+                            } else {
                                 self.adapt_scale(done.ms);
                             }
                             self.frames += 1;
@@ -992,6 +1114,80 @@ impl ViewerApp {
             ui.ctx().request_repaint_after(Duration::from_millis(30));
         }
         full
+    }
+
+    /// A full-quality frame is finished.
+    fn count_full(&mut self) {
+        self.full_frames += 1;
+        if self.first_full_s.is_none() {
+            self.first_full_s = Some(self.started.elapsed().as_secs_f64());
+            #[cfg(target_arch = "wasm32")]
+            crate::web::first_full_frame();
+        }
+    }
+
+    /// In the browser: the GPU frames whose completion came since the last UI frame.
+    #[cfg(target_arch = "wasm32")]
+    fn gpu_completions(&mut self, ctx: &egui::Context) {
+        let Some(g) = &mut self.gpu else { return };
+        let done = g.finished();
+        let pending = g.pending();
+        for (full, ms) in done {
+            self.frame_ms = ms;
+            if full {
+                self.count_full();
+            } else {
+                self.adapt_scale(ms);
+            }
+        }
+        if pending {
+            ctx.request_repaint_after(Duration::from_millis(5));
+        }
+    }
+
+    /// What the page's tests read (`window.voxray_state()` in the browser):
+    /// the settings, the frames, the messages and where the view is.
+    pub fn state_json(&self) -> serde_json::Value {
+        let s = self.settings();
+        let cam = self.camera();
+        let v = &self.volume;
+        let r = self.view_rect;
+        serde_json::json!({
+            "mode": s.mode.name(),
+            "mode_index": mode_index(s.mode),
+            "step": s.step,
+            "interpolation": s.interpolation.name(),
+            "window": s.window.map(|(a, b)| [a, b]),
+            "iso_value": s.iso_value,
+            "shade": s.shade,
+            "transfer_function": self.tf.name,
+            "renderer": match self.renderer { RendererKind::Gpu => "gpu", RendererKind::Cpu => "cpu" },
+            "gpu": self.gpu.as_ref().map(|g| g.describe()),
+            "gpu_ready": self.gpu.as_ref().is_some_and(|g| g.ready()),
+            "gpu_error": self.gpu_error,
+            "volume": { "name": v.name, "dims": v.dims, "spacing": v.spacing },
+            "frames": self.frames,
+            "full_frames": self.full_frames,
+            "shown_full": self.shown.as_ref().is_some_and(|k| k.full),
+            "first_full_s": self.first_full_s,
+            "frame_ms": self.frame_ms,
+            "moving": self.moving(),
+            "spinning": self.spin.is_some(),
+            "loading": self.loading.as_ref().map(|l| l.label.clone()),
+            "error": self.error,
+            "message": self.message,
+            "tf_editor": self.show_tf,
+            "camera": {
+                "eye": [cam.eye.x, cam.eye.y, cam.eye.z],
+                "forward": [cam.forward.x, cam.forward.y, cam.forward.z],
+                "up": [cam.up.x, cam.up.y, cam.up.z],
+                "half_height": cam.half_height,
+            },
+            "view": {
+                "x": r.left(), "y": r.top(), "width": r.width(), "height": r.height(),
+                "pixels_per_point": self.pixels_per_point,
+            },
+        })
     }
 
     /// Cost goes with the pixel count: scale each axis by the square root of
@@ -1048,25 +1244,16 @@ impl ViewerApp {
             self.touch();
         }
         match request {
-            Some(tfedit::Request::Load) => {
-                self.dialog = Some(FileDialog::new(
-                    Purpose::LoadTransferFunction,
-                    &self.last_dir,
-                    "",
-                ))
-            }
+            Some(tfedit::Request::Load) => self.ask(Purpose::LoadTransferFunction, "", ctx),
             Some(tfedit::Request::Save) => {
                 let name = format!("{}.json", self.tf.name.replace(' ', "_"));
-                self.dialog = Some(FileDialog::new(
-                    Purpose::SaveTransferFunction,
-                    &self.last_dir,
-                    &name,
-                ))
+                self.ask(Purpose::SaveTransferFunction, &name, ctx)
             }
             None => {}
         }
     }
 
+    #[cfg(not(target_arch = "wasm32"))]
     fn dialogs(&mut self, ctx: &egui::Context, view_size: [u32; 2]) {
         let Some(d) = &mut self.dialog else { return };
         let mut open = true;
@@ -1099,6 +1286,33 @@ impl ViewerApp {
                     Ok(()) => self.message = Some(format!("saved {}", path.display())),
                     Err(e) => self.error = Some(e.to_string()),
                 }
+            }
+        }
+    }
+
+    /// In the browser: files read, fetched or failed since the last frame.
+    #[cfg(target_arch = "wasm32")]
+    fn web_events(&mut self, ctx: &egui::Context) {
+        for event in crate::web::take_events() {
+            match event {
+                crate::web::Event::Reading(label) => {
+                    self.error = None;
+                    self.message = Some(format!("reading {label} …"));
+                }
+                crate::web::Event::Volume { name, bytes } => self.open_bytes(&name, bytes, ctx),
+                crate::web::Event::TransferFunction { name, text } => {
+                    match TransferFunction::parse_paraview(&text, None) {
+                        Ok(tf) => {
+                            self.tf = tf;
+                            self.tf_state.selected_color = None;
+                            self.message = Some(format!("loaded {name}"));
+                            self.touch();
+                        }
+                        Err(e) => self.error = Some(format!("{name}: {e}")),
+                    }
+                }
+                crate::web::Event::Failed(e) => self.error = Some(e),
+                crate::web::Event::Message(m) => self.message = Some(m),
             }
         }
     }
@@ -1147,15 +1361,29 @@ impl eframe::App for ViewerApp {
         self.now = ui.input(|i| i.time);
         self.poll_loading();
         // Files dropped on the window open like File ▸ Open.
-        let dropped: Vec<PathBuf> = ui.input(|i| {
-            i.raw
-                .dropped_files
-                .iter()
-                .map(|f| f.path().to_path_buf())
-                .collect()
-        });
-        if let Some(p) = dropped.first() {
-            self.open(p, &ui.ctx().clone());
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let dropped: Vec<PathBuf> = ui.input(|i| {
+                i.raw
+                    .dropped_files
+                    .iter()
+                    .map(|f| f.path().to_path_buf())
+                    .collect()
+            });
+            if let Some(p) = dropped.first() {
+                self.open(p, &ui.ctx().clone());
+            }
+        }
+        #[cfg(target_arch = "wasm32")]
+        {
+            // The page reads a dropped file asynchronously: it arrives as a web event.
+            let dropped = ui.input(|i| i.raw.dropped_files.first().cloned());
+            if let Some(f) = dropped {
+                crate::web::read_dropped(f);
+            }
+            let ctx = ui.ctx().clone();
+            self.web_events(&ctx);
+            self.gpu_completions(&ctx);
         }
         let mut view_size = [512, 512];
         egui::Panel::top("menu").show(ui, |ui| self.menus(ui));
@@ -1172,8 +1400,11 @@ impl eframe::App for ViewerApp {
         self.handle_keys(ui, view_size);
         let ctx = ui.ctx().clone();
         self.tf_editor(&ctx);
+        #[cfg(not(target_arch = "wasm32"))]
         self.dialogs(&ctx, view_size);
         self.painted_since_full = self.painted_since_full.saturating_add(1);
         self.screenshot(ui);
+        #[cfg(target_arch = "wasm32")]
+        crate::web::publish_state(self.state_json());
     }
 }

@@ -1,12 +1,16 @@
 //! Where the view's frames come from: the GPU raycaster drawing into a
 //! texture that egui shows (no read-back), or the CPU raycaster on a
-//! background thread whose last finished frame stays on screen.
+//! background thread whose last finished frame stays on screen. In the
+//! browser (wasm32, one thread) the CPU renders in the UI's own turn, and the
+//! GPU's frame time is taken from the queue's completion callback, since a
+//! page cannot wait for the GPU.
 
 use crate::app::RendererKind;
+#[cfg(not(target_arch = "wasm32"))]
 use std::sync::mpsc;
 use std::sync::Arc;
-use std::time::Instant;
 use voxray_core::{Camera, Image, RenderSettings, Result, Volume};
+use web_time::Instant;
 use voxray_gpu::{wgpu, GpuContext, GpuRenderer};
 
 /// Everything a frame depends on: a frame is rendered again only when this changes.
@@ -28,6 +32,10 @@ pub struct GpuView {
     renderer: Option<GpuRenderer>,
     texture: Option<wgpu::Texture>,
     texture_id: Option<egui::TextureId>,
+    /// Frames submitted whose completion has not been seen yet (the web's
+    /// way of timing them): (full quality, milliseconds once done).
+    #[cfg(target_arch = "wasm32")]
+    submitted: Arc<std::sync::Mutex<std::collections::VecDeque<(bool, Option<f32>)>>>,
 }
 
 impl GpuView {
@@ -37,12 +45,16 @@ impl GpuView {
             state.device.clone(),
             state.queue.clone(),
         ));
+        #[cfg(target_arch = "wasm32")]
+        crate::web::set_gpu(ctx.clone());
         GpuView {
             state,
             ctx,
             renderer: None,
             texture: None,
             texture_id: None,
+            #[cfg(target_arch = "wasm32")]
+            submitted: Default::default(),
         }
     }
 
@@ -72,8 +84,22 @@ impl GpuView {
         self.texture_id
     }
 
-    /// Renders into the view's texture; returns the milliseconds the GPU took.
-    pub fn render(&mut self, s: &RenderSettings, cam: &Camera, size: [u32; 2]) -> Result<f32> {
+    /// The wgpu device the view renders on (the benchmark hook draws on it too).
+    #[cfg(target_arch = "wasm32")]
+    pub fn shared_context(&self) -> Arc<GpuContext> {
+        self.ctx.clone()
+    }
+
+    /// Renders into the view's texture; returns the milliseconds the GPU
+    /// took (natively, where it waits for the frame), or None where the time
+    /// comes later (`finished`, in the browser).
+    pub fn render(
+        &mut self,
+        s: &RenderSettings,
+        cam: &Camera,
+        size: [u32; 2],
+        full: bool,
+    ) -> Result<Option<f32>> {
         let Some(r) = &self.renderer else {
             return Err(voxray_core::Error::invalid("the volume is not on the GPU"));
         };
@@ -103,10 +129,30 @@ impl GpuView {
         let texture = self.texture.as_ref().expect("made above");
         let start = Instant::now();
         r.render_to_texture(s, cam, texture)?;
-        // Wait for the frame, so that the status line's time is the GPU's
-        // (an Err, not a panic, when the device is lost).
-        self.ctx.wait()?;
-        let ms = start.elapsed().as_secs_f32() * 1e3;
+        #[cfg(not(target_arch = "wasm32"))]
+        let ms = {
+            let _ = full;
+            // Wait for the frame, so that the status line's time is the GPU's
+            // (an Err, not a panic, when the device is lost).
+            self.ctx.wait()?;
+            Some(start.elapsed().as_secs_f32() * 1e3)
+        };
+        #[cfg(target_arch = "wasm32")]
+        let ms = {
+            // A page cannot block on the GPU: the queue says when the frame
+            // is done (on WebGL2 during a later poll, on WebGPU through a promise).
+            let list = self.submitted.clone();
+            list.lock().unwrap().push_back((full, None));
+            self.ctx.queue.on_submitted_work_done(move || {
+                let ms = start.elapsed().as_secs_f32() * 1e3;
+                // The queue completes in order: the oldest frame still
+                // without a time is this one.
+                if let Some(entry) = list.lock().unwrap().iter_mut().find(|e| e.1.is_none()) {
+                    entry.1 = Some(ms);
+                }
+            });
+            None
+        };
         if stale {
             let view = texture.create_view(&Default::default());
             let mut er = self.state.renderer.write();
@@ -129,7 +175,29 @@ impl GpuView {
         Ok(ms)
     }
 
+    /// The frames whose completion came since the last call, oldest first:
+    /// (full quality, milliseconds from submission). Polls the device so
+    /// that WebGL2's completions are seen.
+    #[cfg(target_arch = "wasm32")]
+    pub fn finished(&mut self) -> Vec<(bool, f32)> {
+        let _ = self.ctx.device.poll(wgpu::PollType::Poll);
+        let mut l = self.submitted.lock().unwrap();
+        let mut out = Vec::new();
+        while let Some(&(full, Some(ms))) = l.front() {
+            out.push((full, ms));
+            l.pop_front();
+        }
+        out
+    }
+
+    /// Whether a submitted frame's completion is still awaited.
+    #[cfg(target_arch = "wasm32")]
+    pub fn pending(&self) -> bool {
+        !self.submitted.lock().unwrap().is_empty()
+    }
+
     /// A full frame read back, for saving.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn render_image(&self, s: &RenderSettings, cam: &Camera, w: u32, h: u32) -> Result<Image> {
         match &self.renderer {
             Some(r) => r.render(s, cam, w, h),
@@ -151,12 +219,36 @@ pub struct Done {
     pub ms: f32,
 }
 
+/// Renders one job (the worker thread's loop body; in the browser, the UI's).
+fn run_job(renderer: &Result<voxray_cpu::CpuRenderer>, job: Job) -> Done {
+    let start = Instant::now();
+    let result = match renderer {
+        Ok(renderer) => renderer
+            .render(&job.settings, &job.camera, job.size[0], job.size[1])
+            .map(|r| r.image),
+        Err(e) => Err(voxray_core::Error::invalid(e.to_string())),
+    };
+    Done {
+        key: job.key,
+        result,
+        ms: start.elapsed().as_secs_f32() * 1e3,
+    }
+}
+
 /// The CPU raycaster on its own thread: one frame at a time; while it works,
-/// only the newest request waits.
+/// only the newest request waits. In the browser (no threads) it renders
+/// when asked, in the UI's turn, single-threaded (rayon runs its work on
+/// the calling thread there).
 pub struct CpuWorker {
     ctx: egui::Context,
+    #[cfg(not(target_arch = "wasm32"))]
     tx: mpsc::Sender<Job>,
+    #[cfg(not(target_arch = "wasm32"))]
     rx: mpsc::Receiver<Done>,
+    #[cfg(target_arch = "wasm32")]
+    renderer: Result<voxray_cpu::CpuRenderer>,
+    #[cfg(target_arch = "wasm32")]
+    done: Option<Done>,
     busy: bool,
     /// The key of the job in flight, and of the newest waiting one.
     in_flight: Option<FrameKey>,
@@ -166,37 +258,32 @@ pub struct CpuWorker {
 
 impl CpuWorker {
     pub fn new(volume: Arc<Volume>, ctx: egui::Context) -> Self {
-        let (tx, jobs) = mpsc::channel::<Job>();
-        let (done, rx) = mpsc::channel();
-        let repaint = ctx.clone();
-        std::thread::spawn(move || {
-            let renderer = voxray_cpu::CpuRenderer::new(volume);
-            for job in jobs {
-                let start = Instant::now();
-                let result = match &renderer {
-                    Ok(renderer) => renderer
-                        .render(&job.settings, &job.camera, job.size[0], job.size[1])
-                        .map(|r| r.image),
-                    Err(e) => Err(voxray_core::Error::invalid(e.to_string())),
-                };
-                let ms = start.elapsed().as_secs_f32() * 1e3;
-                if done
-                    .send(Done {
-                        key: job.key,
-                        result,
-                        ms,
-                    })
-                    .is_err()
-                {
-                    break;
+        #[cfg(not(target_arch = "wasm32"))]
+        let (tx, rx) = {
+            let (tx, jobs) = mpsc::channel::<Job>();
+            let (done, rx) = mpsc::channel();
+            let repaint = ctx.clone();
+            std::thread::spawn(move || {
+                let renderer = voxray_cpu::CpuRenderer::new(volume);
+                for job in jobs {
+                    if done.send(run_job(&renderer, job)).is_err() {
+                        break;
+                    }
+                    repaint.request_repaint();
                 }
-                repaint.request_repaint();
-            }
-        });
+            });
+            (tx, rx)
+        };
         CpuWorker {
             ctx,
+            #[cfg(not(target_arch = "wasm32"))]
             tx,
+            #[cfg(not(target_arch = "wasm32"))]
             rx,
+            #[cfg(target_arch = "wasm32")]
+            renderer: voxray_cpu::CpuRenderer::new(volume),
+            #[cfg(target_arch = "wasm32")]
+            done: None,
             busy: false,
             in_flight: None,
             pending: None,
@@ -236,14 +323,34 @@ impl CpuWorker {
         }
     }
 
+    #[cfg(not(target_arch = "wasm32"))]
     fn send(&mut self, job: Job) {
         self.in_flight = Some(job.key.clone());
         self.busy = self.tx.send(job).is_ok();
     }
 
+    /// In the browser: render now; `poll` hands the frame over.
+    #[cfg(target_arch = "wasm32")]
+    fn send(&mut self, job: Job) {
+        self.in_flight = Some(job.key.clone());
+        self.done = Some(run_job(&self.renderer, job));
+        self.busy = true;
+        self.ctx.request_repaint();
+    }
+
+    #[cfg(not(target_arch = "wasm32"))]
+    fn receive(&mut self) -> Option<Done> {
+        self.rx.try_recv().ok()
+    }
+
+    #[cfg(target_arch = "wasm32")]
+    fn receive(&mut self) -> Option<Done> {
+        self.done.take()
+    }
+
     /// A finished frame, if one came.
     pub fn poll(&mut self) -> Option<Done> {
-        let done = self.rx.try_recv().ok()?;
+        let done = self.receive()?;
         self.busy = false;
         self.in_flight = None;
         if let Some(job) = self.pending.take() {

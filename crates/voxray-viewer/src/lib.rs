@@ -2,32 +2,65 @@
 //! is drawn by the GPU raycaster into a texture (or by the CPU raycaster on
 //! a background thread), with menus and sliders for every rendering setting,
 //! a transfer-function editor in its own viewport, and a virtual trackball.
-//! `voxray view` runs it; the tests drive it through egui_kittest.
+//! `voxray view` runs it; the tests drive it through egui_kittest. The same
+//! app compiles to WebAssembly (`web`, built by scripts/build-web.sh): a page
+//! on WebGPU or WebGL2, with the CPU renderer single-threaded beside it.
 
 pub mod app;
+pub mod bytes;
 mod files;
 mod frames;
 pub mod tfedit;
 pub mod trackball;
+#[cfg(target_arch = "wasm32")]
+pub mod web;
 
 pub use app::{Options, RendererKind, Source, ViewerApp, MODES};
 
 use std::sync::Arc;
-use voxray_core::{Error, Result};
+#[cfg(not(target_arch = "wasm32"))]
+use voxray_core::Error;
+use voxray_core::{Mode, RenderSettings, Result, View};
+
+/// The bundled sample's start: its gallery preset
+/// (crates/voxray-study/presets/gallery.json) for `mode`, as `voxray view`
+/// takes it: with no mode, the "bone" render of README's picture. The page
+/// starts from it, and the web tests' native reference renders with it.
+pub fn sample_start(mode: Option<Mode>) -> Result<Option<(RenderSettings, View)>> {
+    let Some(p) = voxray_study::gallery::preset_for("lobster") else {
+        return Ok(None);
+    };
+    let pick = match mode {
+        None | Some(Mode::Composite) => p.renders.iter().find(|r| r.label == "bone"),
+        Some(m) => p.renders.iter().find(|r| r.mode().ok() == Some(m)),
+    };
+    pick.map(|r| r.settings("lobster")).transpose()
+}
 
 /// How the viewer's wgpu device is made: as voxray-gpu asks for one (float
 /// filtering, the adapter's limits), by eframe on an adapter that can draw
 /// into the window.
 pub fn wgpu_setup() -> egui_wgpu::WgpuSetup {
-    egui_wgpu::WgpuSetup::CreateNew(egui_wgpu::WgpuSetupCreateNew {
+    wgpu_setup_on(None)
+}
+
+/// `wgpu_setup` on the given backends (None: `WGPU_BACKEND`, else every
+/// backend; in the browser WebGPU where it offers an adapter, else WebGL2).
+pub fn wgpu_setup_on(backends: Option<voxray_gpu::wgpu::Backends>) -> egui_wgpu::WgpuSetup {
+    let mut setup = egui_wgpu::WgpuSetupCreateNew {
         device_descriptor: Arc::new(voxray_gpu::GpuContext::device_descriptor),
         ..egui_wgpu::WgpuSetupCreateNew::without_display_handle()
-    })
+    };
+    if let Some(b) = backends {
+        setup.instance_descriptor.backends = b;
+    }
+    egui_wgpu::WgpuSetup::CreateNew(setup)
 }
 
 /// Opens the window and runs until it closes. With `options.screenshot`, it
 /// closes itself after saving the first full-quality frame, and says whether
-/// that worked.
+/// that worked. (In the browser: `web::start`.)
+#[cfg(not(target_arch = "wasm32"))]
 pub fn run(options: Options) -> Result<()> {
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
