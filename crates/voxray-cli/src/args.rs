@@ -572,14 +572,7 @@ pub fn camera(volume: &Volume, view: &View, width: u32, height: u32) -> Result<C
 /// with no mode, the README picture (the "bone" render); composite: bone;
 /// mip and iso: their renders; other modes have none (their defaults apply).
 pub fn sample_preset(mode: Option<Mode>) -> Result<Option<(RenderSettings, View)>> {
-    let Some(p) = voxray_study::gallery::preset_for("lobster") else {
-        return Ok(None);
-    };
-    let pick = match mode {
-        None | Some(Mode::Composite) => p.renders.iter().find(|r| r.label == "bone"),
-        Some(m) => p.renders.iter().find(|r| r.mode().ok() == Some(m)),
-    };
-    pick.map(|r| r.settings("lobster")).transpose()
+    voxray_study::gallery::sample_preset(mode)
 }
 
 impl VolumeArgs {

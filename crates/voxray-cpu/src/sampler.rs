@@ -94,6 +94,7 @@ pub struct Grid<'a, T, const LINEAR: bool> {
     /// fraction's int-to-float conversion is one instruction (usize's is not).
     max_cell: [i32; 3],
     /// The same as indices, for the integer clamp of the SSE path.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     max_cell_u: [usize; 3],
 }
 

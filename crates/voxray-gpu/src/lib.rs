@@ -254,6 +254,7 @@ impl GpuContext {
         pollster::block_on(Self::new_async(options))
     }
 
+    #[cfg(not(target_arch = "wasm32"))]
     async fn new_async(opts: GpuOptions) -> Result<GpuContext> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
         if let Some(b) = opts.backends {

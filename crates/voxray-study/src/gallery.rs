@@ -120,6 +120,21 @@ pub fn preset_for(name: &str) -> Option<VolumePreset> {
     presets().into_iter().find(|p| p.volume == name)
 }
 
+/// The bundled sample's preset for `mode`, as `voxray render --sample`,
+/// `voxray view` and the web page start from it: with no mode, the "bone"
+/// render of README's picture; composite: bone; mip and iso: their renders;
+/// other modes have none (their defaults apply).
+pub fn sample_preset(mode: Option<Mode>) -> Result<Option<(RenderSettings, View)>> {
+    let Some(p) = preset_for("lobster") else {
+        return Ok(None);
+    };
+    let pick = match mode {
+        None | Some(Mode::Composite) => p.renders.iter().find(|r| r.label == "bone"),
+        Some(m) => p.renders.iter().find(|r| r.mode().ok() == Some(m)),
+    };
+    pick.map(|r| r.settings("lobster")).transpose()
+}
+
 impl RenderPreset {
     pub fn mode(&self) -> Result<Mode> {
         Mode::parse(&self.mode).ok_or_else(|| {

@@ -5,15 +5,17 @@ use crate::frames::{CpuWorker, FrameKey, GpuView};
 use crate::tfedit::{self, EditorState, Histogram};
 use crate::trackball::{self, Spin, ViewCamera, SPIN_THRESHOLD};
 use egui::{Key, PointerButton, Sense};
-use std::path::{Path, PathBuf};
+#[cfg(not(target_arch = "wasm32"))]
+use std::path::Path;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use web_time::Instant;
 use voxray_core::{
     Camera, Interpolation, Mode, Projection, RenderSettings, TransferFunction, Vec3, View, Volume,
 };
+use web_time::Instant;
 
 /// Which raycaster draws the view.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -149,6 +151,8 @@ pub struct ViewerApp {
     /// The view's rectangle in points at the last frame, and points per pixel.
     view_rect: egui::Rect,
     pixels_per_point: f32,
+    /// Where the step slider's rail is (points; the web tests click it).
+    step_rect: egui::Rect,
     // Interaction.
     /// egui's clock (seconds) at the last change, and now: the input's time,
     /// so that tests, which step the clock, see the same settling as people.
@@ -162,7 +166,10 @@ pub struct ViewerApp {
     loading: Option<Loading>,
     error: Option<String>,
     message: Option<String>,
+    /// The file chooser and its folder (natively; a page has its file input).
+    #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
     dialog: Option<FileDialog>,
+    #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
     last_dir: PathBuf,
     tf_state: EditorState,
     show_tf: bool,
@@ -255,6 +262,7 @@ impl ViewerApp {
             started: Instant::now(),
             view_rect: egui::Rect::NOTHING,
             pixels_per_point: 1.0,
+            step_rect: egui::Rect::NOTHING,
             last_change: f64::NEG_INFINITY,
             now: 0.0,
             drag_last: None,
@@ -296,6 +304,7 @@ impl ViewerApp {
     }
 
     /// Where `run` finds the screenshot's outcome.
+    #[cfg(not(target_arch = "wasm32"))]
     pub(crate) fn shot_result(&self) -> Option<ShotResult> {
         self.shot.as_ref().map(|s| s.result.clone())
     }
@@ -785,10 +794,15 @@ impl ViewerApp {
         let before = self.settings();
         let mode = self.settings.mode;
         ui.heading(MODES[mode_index(mode)].1);
-        ui.add(
+        let step = ui.add(
             egui::Slider::new(&mut self.settings.step, 0.1..=5.0)
                 .step_by(0.1)
                 .text("Ray step size"),
+        );
+        // The rail: the first slider_width points of the widget.
+        self.step_rect = egui::Rect::from_min_size(
+            step.rect.min,
+            egui::vec2(ui.spacing().slider_width, step.rect.height()),
         );
         let (rlo, rhi) = self.mode_range(mode);
         let data = |v: f32| rlo + (rhi - rlo) * v / SLIDER_MAX;
@@ -1033,12 +1047,18 @@ impl ViewerApp {
                             Ok(ms) => {
                                 // Natively the time is known now; in the
                                 // browser it comes with the frame's completion.
-                                if let Some(ms) = ms {
-                                    self.frame_ms = ms;
-                                    if key.full {
-                                        self.count_full();
-                                    } else {
-                                        self.adapt_scale(ms);
+                                match ms {
+                                    Some(ms) => {
+                                        self.frame_ms = ms;
+                                        if key.full {
+                                            self.count_full();
+                                        } else {
+                                            self.adapt_scale(ms);
+                                        }
+                                    }
+                                    // Come back to see the completion (`gpu_completions`).
+                                    None => {
+                                        ui.ctx().request_repaint_after(Duration::from_millis(5))
                                     }
                                 }
                                 self.frames += 1;
@@ -1163,6 +1183,11 @@ impl ViewerApp {
             "transfer_function": self.tf.name,
             "renderer": match self.renderer { RendererKind::Gpu => "gpu", RendererKind::Cpu => "cpu" },
             "gpu": self.gpu.as_ref().map(|g| g.describe()),
+            "gpu_filter": self.gpu.as_ref().map(|g| {
+                let c = g.context();
+                if c.hw_filter { "texture unit" } else { "shader" }
+            }),
+            "gpu_texture_blocks": self.gpu.as_ref().map(|g| g.context().texture_blocks),
             "gpu_ready": self.gpu.as_ref().is_some_and(|g| g.ready()),
             "gpu_error": self.gpu_error,
             "volume": { "name": v.name, "dims": v.dims, "spacing": v.spacing },
@@ -1186,6 +1211,10 @@ impl ViewerApp {
             "view": {
                 "x": r.left(), "y": r.top(), "width": r.width(), "height": r.height(),
                 "pixels_per_point": self.pixels_per_point,
+            },
+            "step_slider": {
+                "x": self.step_rect.left(), "y": self.step_rect.top(),
+                "width": self.step_rect.width(), "height": self.step_rect.height(),
             },
         })
     }

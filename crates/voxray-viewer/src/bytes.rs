@@ -12,69 +12,14 @@ use voxray_core::formats::{self, Format, ReadOptions};
 use voxray_core::{Error, Result, Volume};
 
 /// The format of a file named `name` whose bytes are `bytes`: by content
-/// first (magic numbers), then by the name's extension.
+/// first (magic numbers), then by the name's extension, as
+/// `formats::detect` finds it for a path.
 pub fn detect(name: &str, bytes: &[u8]) -> Result<Format> {
-    let path = Path::new(name);
-    let magic = &bytes[..bytes.len().min(352)];
-    if magic.starts_with(b"NRRD") {
-        return Ok(Format::Nrrd);
-    }
-    if formats::nifti::is_nifti_header(magic) {
-        return Ok(Format::Nifti);
-    }
-    if formats::npy::is_npy(magic) {
-        return Ok(Format::Npy);
-    }
-    if formats::pvm::is_pvm(magic) {
-        return Ok(Format::Pvm);
-    }
-    if magic.starts_with(b"# vtk DataFile") {
-        return Ok(Format::VtkLegacy);
-    }
-    if formats::vtk::looks_like_vti(magic) {
-        return Ok(Format::Vti);
-    }
-    if magic.len() >= 132 && &magic[128..132] == b"DICM" {
-        return Ok(Format::Dicom);
-    }
-    if [b"II*\0", b"MM\0*", b"II+\0", b"MM\0+"]
-        .iter()
-        .any(|m| magic.starts_with(*m))
-    {
-        return Ok(Format::Tiff);
-    }
-    if formats::metaimage::looks_like_metaimage(magic) {
-        return Ok(Format::MetaImage);
-    }
-    let lower = name.to_ascii_lowercase();
-    let base = lower.strip_suffix(".gz").unwrap_or(&lower);
-    if base.ends_with(".nii") || base.ends_with(".hdr") || base.ends_with(".img") {
-        return Ok(Format::Nifti);
-    }
-    if lower.ends_with(".zarr") || lower.ends_with("zarr.json") || lower.ends_with(".zattrs") {
-        return Ok(Format::OmeZarr);
-    }
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    Ok(match ext.as_str() {
-        "nrrd" | "nhdr" => Format::Nrrd,
-        "mha" | "mhd" => Format::MetaImage,
-        "npy" => Format::Npy,
-        "pvm" => Format::Pvm,
-        "vtk" => Format::VtkLegacy,
-        "vti" => Format::Vti,
-        "dcm" | "dicom" | "ima" => Format::Dicom,
-        "tif" | "tiff" | "btf" | "tf8" => Format::Tiff,
-        "raw" => Format::Raw,
-        _ => {
-            return Err(Error::file(
-                path,
-                "unknown volume format (the page reads NRRD .nrrd, NIfTI .nii/.nii.gz, MetaImage .mha, NumPy .npy, VTK .vtk/.vti, PVM .pvm, single DICOM files and TIFF stacks)",
-            ))
-        }
+    formats::detect_bytes(Path::new(name), bytes).map_err(|_| {
+        Error::file(
+            Path::new(name),
+            "unknown volume format (the page reads NRRD .nrrd, NIfTI .nii/.nii.gz, MetaImage .mha, NumPy .npy, VTK .vtk/.vti, PVM .pvm, single DICOM files and TIFF stacks)",
+        )
     })
 }
 
@@ -99,7 +44,14 @@ pub fn load_bytes(name: &str, bytes: Vec<u8>) -> Result<Volume> {
                 e
             }
         }),
-        Format::Nifti => formats::nifti::from_bytes(path, &bytes, &options),
+        Format::Nifti => formats::nifti::from_bytes(path, &bytes, &options).map_err(|e| {
+            let base = lower.strip_suffix(".gz").unwrap_or(&lower);
+            if base.ends_with(".hdr") || base.ends_with(".img") {
+                elsewhere(e, "a NIfTI .hdr/.img pair is two files")
+            } else {
+                e
+            }
+        }),
         Format::MetaImage => formats::metaimage::from_bytes(path, &bytes, &options).map_err(|e| {
             if lower.ends_with(".mhd") {
                 elsewhere(e, "a .mhd header's voxels are in the data file it names")
@@ -111,7 +63,16 @@ pub fn load_bytes(name: &str, bytes: Vec<u8>) -> Result<Volume> {
         Format::Pvm => formats::pvm::from_bytes(path, &bytes, &options),
         Format::VtkLegacy => formats::vtk::legacy_from_bytes(path, &bytes, &options),
         Format::Vti => formats::vtk::vti_from_bytes(path, &bytes, &options),
-        Format::Dicom => formats::dicom::from_bytes(path, bytes),
+        Format::Dicom => formats::dicom::from_bytes(path, bytes).and_then(|v| {
+            if v.dims[2] < 2 {
+                Err(Error::file(
+                    path,
+                    "is one DICOM slice: a series is a folder of files, which a page cannot open (open an enhanced multi-frame file, or convert the folder: voxray convert SERIES/ OUT.nrrd)",
+                ))
+            } else {
+                Ok(v)
+            }
+        }),
         Format::Tiff => formats::tiff::from_bytes(path, &bytes, &options),
         Format::OmeZarr => Err(Error::file(
             path,
@@ -121,5 +82,35 @@ pub fn load_bytes(name: &str, bytes: Vec<u8>) -> Result<Volume> {
             path,
             "a headerless raw file needs its layout (--dims, --type), which a page cannot ask for: convert it (voxray convert) or give it a header",
         )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SAMPLE: &[u8] = include_bytes!("../../voxray-core/data/lobster.nrrd");
+
+    #[test]
+    fn reads_the_sample_by_its_bytes_whatever_its_name() {
+        for name in ["lobster.nrrd", "no-extension", "misnamed.npy"] {
+            let v = load_bytes(name, SAMPLE.to_vec()).unwrap();
+            assert_eq!(v.dims, [301, 324, 56], "{name}");
+        }
+    }
+
+    #[test]
+    fn what_a_page_cannot_open_says_so() {
+        let err =
+            |name: &str, bytes: &[u8]| load_bytes(name, bytes.to_vec()).unwrap_err().to_string();
+        assert!(err("junk.bin", b"hello").contains("unknown volume format"));
+        assert!(err("v.raw", &[0u8; 64]).contains("headerless raw"));
+        assert!(err("cells.zarr", b"{}").contains("OME-Zarr is a folder"));
+        let nhdr = b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: v.raw\n\n";
+        let e = err("v.nhdr", nhdr);
+        assert!(e.contains("a page is given one file"), "{e}");
+        // A truncated file is an error naming it, not a panic.
+        let e = err("cut.nrrd", &SAMPLE[..SAMPLE.len() / 2]);
+        assert!(e.contains("cut.nrrd"), "{e}");
     }
 }

@@ -1,6 +1,8 @@
 //! A small file chooser drawn with egui: a path field, the folder's entries,
 //! and a button. Native dialogs would need a desktop portal or GTK at run
-//! time; this one works wherever the window does (Xvfb, tests).
+//! time; this one works wherever the window does (Xvfb, tests). A page uses
+//! its file input and downloads instead (`crate::web`); only `Purpose` is used there.
+#![cfg_attr(target_arch = "wasm32", allow(dead_code))]
 
 use std::path::{Path, PathBuf};
 

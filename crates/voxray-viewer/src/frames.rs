@@ -10,8 +10,8 @@ use crate::app::RendererKind;
 use std::sync::mpsc;
 use std::sync::Arc;
 use voxray_core::{Camera, Image, RenderSettings, Result, Volume};
-use web_time::Instant;
 use voxray_gpu::{wgpu, GpuContext, GpuRenderer};
+use web_time::Instant;
 
 /// Everything a frame depends on: a frame is rendered again only when this changes.
 #[derive(Clone, Debug, PartialEq)]
@@ -40,11 +40,25 @@ pub struct GpuView {
 
 impl GpuView {
     pub fn new(state: egui_wgpu::RenderState) -> Self {
-        let ctx = Arc::new(GpuContext::from_device(
-            &state.adapter,
-            state.device.clone(),
-            state.queue.clone(),
-        ));
+        // The page's `?filter=shader` forces the shader's own trilinear
+        // interpolation, the path of adapters whose float textures do not filter.
+        #[cfg(target_arch = "wasm32")]
+        let forced = crate::web::shader_filtering();
+        #[cfg(not(target_arch = "wasm32"))]
+        let forced = false;
+        let ctx = Arc::new(if forced {
+            GpuContext::from_device_with(
+                &state.adapter,
+                state.device.clone(),
+                state.queue.clone(),
+                true,
+            )
+            .unwrap_or_else(|_| {
+                GpuContext::from_device(&state.adapter, state.device.clone(), state.queue.clone())
+            })
+        } else {
+            GpuContext::from_device(&state.adapter, state.device.clone(), state.queue.clone())
+        });
         #[cfg(target_arch = "wasm32")]
         crate::web::set_gpu(ctx.clone());
         GpuView {
@@ -82,12 +96,6 @@ impl GpuView {
 
     pub fn texture_id(&self) -> Option<egui::TextureId> {
         self.texture_id
-    }
-
-    /// The wgpu device the view renders on (the benchmark hook draws on it too).
-    #[cfg(target_arch = "wasm32")]
-    pub fn shared_context(&self) -> Arc<GpuContext> {
-        self.ctx.clone()
     }
 
     /// Renders into the view's texture; returns the milliseconds the GPU
@@ -364,6 +372,7 @@ impl CpuWorker {
         Some(done)
     }
 
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn last_full(&self) -> Option<Image> {
         self.last_full.clone()
     }

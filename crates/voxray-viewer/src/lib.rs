@@ -19,23 +19,7 @@ pub use app::{Options, RendererKind, Source, ViewerApp, MODES};
 
 use std::sync::Arc;
 #[cfg(not(target_arch = "wasm32"))]
-use voxray_core::Error;
-use voxray_core::{Mode, RenderSettings, Result, View};
-
-/// The bundled sample's start: its gallery preset
-/// (crates/voxray-study/presets/gallery.json) for `mode`, as `voxray view`
-/// takes it: with no mode, the "bone" render of README's picture. The page
-/// starts from it, and the web tests' native reference renders with it.
-pub fn sample_start(mode: Option<Mode>) -> Result<Option<(RenderSettings, View)>> {
-    let Some(p) = voxray_study::gallery::preset_for("lobster") else {
-        return Ok(None);
-    };
-    let pick = match mode {
-        None | Some(Mode::Composite) => p.renders.iter().find(|r| r.label == "bone"),
-        Some(m) => p.renders.iter().find(|r| r.mode().ok() == Some(m)),
-    };
-    pick.map(|r| r.settings("lobster")).transpose()
-}
+use voxray_core::{Error, Result};
 
 /// How the viewer's wgpu device is made: as voxray-gpu asks for one (float
 /// filtering, the adapter's limits), by eframe on an adapter that can draw

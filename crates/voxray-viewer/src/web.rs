@@ -4,9 +4,12 @@
 //! `start(canvas_id)` runs `ViewerApp` in eframe's web runner on wgpu:
 //! WebGPU where the browser offers an adapter, else WebGL2 (`?backend=webgpu`
 //! or `?backend=webgl` picks one). The page's query string also takes
-//! `?url=…` (a volume fetched over HTTP at start), `?renderer=cpu`,
-//! `?gpu=off` (no GPU raycaster: the CPU renderer alone) and `?mode=…` (the
-//! sample's preset for that mode). Files come from the hidden
+//! `?url=…` (a volume fetched over HTTP at start), `?renderer=cpu|gpu` (by
+//! default the GPU, except on a software rasterizer, where the CPU is faster),
+//! `?gpu=off` (no GPU raycaster: the CPU renderer alone), `?mode=…` (the
+//! sample's preset for that mode), `?filter=shader` (the shader's own
+//! trilinear filtering, as where float textures do not filter) and
+//! `?tf_editor=1` (the editor open at start). Files come from the hidden
 //! `<input type=file id=voxray-file>` of index.html (File ▸ Open…) or by
 //! drag and drop onto the canvas; they are read in the page, then parsed by
 //! `crate::bytes`. The page has one thread: the CPU renderer runs in it,
@@ -33,9 +36,15 @@ pub enum Event {
     /// A file or URL is being read.
     Reading(String),
     /// A volume file's bytes.
-    Volume { name: String, bytes: Vec<u8> },
+    Volume {
+        name: String,
+        bytes: Vec<u8>,
+    },
     /// A transfer function's ParaView JSON.
-    TransferFunction { name: String, text: String },
+    TransferFunction {
+        name: String,
+        text: String,
+    },
     /// Reading failed.
     Failed(String),
     Message(String),
@@ -49,6 +58,12 @@ thread_local! {
     static FIRST_FULL_MS: Cell<Option<f64>> = const { Cell::new(None) };
     static GPU_ERRORS: RefCell<Vec<String>> = const { RefCell::new(Vec::new()) };
     static PICK: Cell<Option<Purpose>> = const { Cell::new(None) };
+    static SHADER_FILTERING: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Whether the page asked for the shader's own filtering (`?filter=shader`).
+pub(crate) fn shader_filtering() -> bool {
+    SHADER_FILTERING.with(|f| f.get())
 }
 
 fn push(event: Event) {
@@ -206,9 +221,7 @@ fn watch_file_input() {
     let Some(input) = file_input() else { return };
     let target = input.clone();
     let on_change = Closure::<dyn FnMut(web_sys::Event)>::new(move |_: web_sys::Event| {
-        let purpose = PICK
-            .with(|p| p.take())
-            .unwrap_or(Purpose::OpenVolume);
+        let purpose = PICK.with(|p| p.take()).unwrap_or(Purpose::OpenVolume);
         if let Some(file) = target.files().and_then(|f| f.get(0)) {
             read_file(file, purpose);
         }
@@ -270,11 +283,23 @@ pub fn download(name: &str, mime: &str, bytes: &[u8]) {
         a.set_href(&url);
         a.set_download(name);
         a.click();
-        web_sys::Url::revoke_object_url(&url)?;
+        // The download reads the blob after this returns: free it a while later.
+        let revoke = Closure::once_into_js(move || {
+            let _ = web_sys::Url::revoke_object_url(&url);
+        });
+        web_sys::window()
+            .ok_or("no window")?
+            .set_timeout_with_callback_and_timeout_and_arguments_0(
+                revoke.unchecked_ref(),
+                60_000,
+            )?;
         Ok(())
     })();
     if let Err(e) = result {
-        push(Event::Failed(format!("{name}: download failed: {}", js_text(&e))));
+        push(Event::Failed(format!(
+            "{name}: download failed: {}",
+            js_text(&e)
+        )));
     }
 }
 
@@ -343,19 +368,22 @@ pub async fn start(canvas_id: String) -> Result<(), JsValue> {
         _ => None,
     };
     let mode = query("mode").and_then(|m| Mode::parse(&m));
-    let (settings, view) = crate::sample_start(mode)
+    let (settings, view) = voxray_study::gallery::sample_preset(mode)
         .map_err(|e| e.to_string())?
         .unwrap_or_default();
     let mut settings = settings;
     if let Some(m) = mode {
         settings.mode = m;
     }
-    let renderer = match query("renderer").as_deref() {
-        Some("cpu") => RendererKind::Cpu,
-        _ => RendererKind::Gpu,
+    let asked = match query("renderer").as_deref() {
+        Some("cpu") => Some(RendererKind::Cpu),
+        Some("gpu") => Some(RendererKind::Gpu),
+        _ => None,
     };
     let no_gpu = query("gpu").as_deref() == Some("off");
+    SHADER_FILTERING.with(|f| f.set(query("filter").as_deref() == Some("shader")));
     let url = query("url");
+    let tf_editor = query("tf_editor").is_some_and(|v| v != "0");
     let options = eframe::WebOptions {
         wgpu_options: egui_wgpu::WgpuConfiguration {
             wgpu_setup: crate::wgpu_setup_on(backends),
@@ -378,6 +406,24 @@ pub async fn start(canvas_id: String) -> Result<(), JsValue> {
                 } else {
                     cc.wgpu_render_state.clone()
                 };
+                // A software rasterizer (SwiftShader, llvmpipe: what a browser
+                // without a usable GPU draws WebGL2 with) runs the raycast
+                // shader several times slower than the CPU renderer runs in
+                // WebAssembly: the page starts on the CPU there, and says so.
+                let software = render_state
+                    .as_ref()
+                    .map(|rs| rs.adapter.get_info())
+                    .filter(|i| i.device_type == wgpu::DeviceType::Cpu);
+                let renderer = asked.unwrap_or(if software.is_some() {
+                    RendererKind::Cpu
+                } else {
+                    RendererKind::Gpu
+                });
+                if let (None, Some(_)) = (asked, &software) {
+                    push(Event::Message(
+                        "the GPU is a software rasterizer: the CPU renders faster here (Renderer ▸ GPU to compare)".into(),
+                    ));
+                }
                 let app = ViewerApp::with_render_state(
                     &cc.egui_ctx,
                     render_state,
@@ -386,6 +432,7 @@ pub async fn start(canvas_id: String) -> Result<(), JsValue> {
                         view,
                         renderer,
                         window_size: [1100.0, 720.0],
+                        tf_editor,
                         ..Options::default()
                     },
                 );
@@ -522,9 +569,13 @@ pub async fn bench(
     let nf = volume.dims[0] as f32;
     let dir = Vec3::new(1.6 * nf, 0.9 * nf, 1.2 * nf).normalize();
     let distance = Camera::fit_distance(size.length() * 0.5, 30.0, 1.0);
-    let mut cam =
-        Camera::look_at(centre + dir * distance, centre, Vec3::new(0.0, 0.0, 1.0), 30.0)
-            .map_err(err)?;
+    let mut cam = Camera::look_at(
+        centre + dir * distance,
+        centre,
+        Vec3::new(0.0, 0.0, 1.0),
+        30.0,
+    )
+    .map_err(err)?;
     let axis = Vec3::new(0.0, 0.0, 1.0);
     let step = 360.0 / frames.max(1) as f32;
     let mut times = Vec::new();

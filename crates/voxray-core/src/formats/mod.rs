@@ -149,11 +149,20 @@ pub fn detect(path: &Path) -> Result<Format> {
         ));
     }
     // The first bytes: enough for a NIfTI-1 header's magic at byte 344.
-    let mut magic = Vec::with_capacity(352);
+    let mut magic = Vec::with_capacity(DETECT_BYTES);
     std::fs::File::open(path)
-        .and_then(|f| f.take(352).read_to_end(&mut magic))
+        .and_then(|f| f.take(DETECT_BYTES as u64).read_to_end(&mut magic))
         .map_err(|e| Error::io(path, e))?;
-    let magic = &magic[..];
+    detect_bytes(path, &magic)
+}
+
+/// How many first bytes `detect_bytes` looks at (a NIfTI-1 header's magic is at byte 344).
+pub const DETECT_BYTES: usize = 352;
+
+/// Which reader a file named `path` whose first bytes are `magic` needs (`detect` for a file whose bytes are
+/// in memory, as in a web page): by the bytes first, then by the name.
+pub fn detect_bytes(path: &Path, magic: &[u8]) -> Result<Format> {
+    let magic = &magic[..magic.len().min(DETECT_BYTES)];
     if magic.starts_with(b"NRRD") {
         return Ok(Format::Nrrd);
     }

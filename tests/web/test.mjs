@@ -1,0 +1,297 @@
+// The web page in headless Chromium (scripts/test-web.sh runs this):
+//   node test.mjs --site DIR --voxray BIN [--out DIR] [--only NAME]
+// --site: the built page (scripts/build-web.sh); --voxray: the native CLI, which renders the reference pictures
+// (`voxray render --sample --backend cpu` at the page's view size); --out: where pictures and timings go
+// (default: a temporary folder). Every test fails on any console error or uncaught exception in the page.
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { execFileSync } from 'node:child_process';
+import { serve, launch, decodePng, encodePng, compare } from './common.mjs';
+
+const args = { site: null, voxray: null, out: null, only: null };
+const av = process.argv.slice(2);
+for (let i = 0; i < av.length; i++) args[av[i].replace(/^--/, '')] = av[++i];
+for (const k of ['site', 'voxray']) if (!args[k]) { console.error(`test.mjs: --${k} is required`); process.exit(2); }
+const out = args.out || fs.mkdtempSync(path.join(os.tmpdir(), 'voxray-web-'));
+fs.mkdirSync(out, { recursive: true });
+
+// ---------------------------------------------------------------- fixtures
+
+/// A float32 .npy (indexed z, y, x): a ball of radius 0.8 with a linear fall-off, nx×ny×nz voxels.
+function ballNpy(nx, ny, nz) {
+  let header = `{'descr': '<f4', 'fortran_order': False, 'shape': (${nz}, ${ny}, ${nx}), }`;
+  header += ' '.repeat(63 - ((10 + header.length) % 64)) + '\n';
+  const head = Buffer.alloc(10);
+  Buffer.from([0x93, 0x4e, 0x55, 0x4d, 0x50, 0x59, 1, 0]).copy(head);
+  head.writeUInt16LE(header.length, 8);
+  const data = new Float32Array(nx * ny * nz);
+  for (let z = 0; z < nz; z++) for (let y = 0; y < ny; y++) for (let x = 0; x < nx; x++) {
+    const r = Math.hypot(2 * x / (nx - 1) - 1, 2 * y / (ny - 1) - 1, 2 * z / (nz - 1) - 1);
+    data[(z * ny + y) * nx + x] = Math.max(0, 1000 * (1 - r / 0.8));
+  }
+  return Buffer.concat([head, Buffer.from(header, 'latin1'), Buffer.from(data.buffer)]);
+}
+const fixtures = path.join(out, 'fixtures');
+fs.mkdirSync(fixtures, { recursive: true });
+fs.writeFileSync(path.join(fixtures, 'ball.npy'), ballNpy(56, 48, 40));
+fs.writeFileSync(path.join(fixtures, 'bad.nrrd'), 'NRRD0004\ntype: uchar\ndimension: 3\nsizes: 64 64 64\nencoding: raw\n\nnot enough voxels');
+
+// ---------------------------------------------------------------- the page
+
+const server = await serve({ '/fixtures/': fixtures, '/': args.site });
+const browser = await launch();
+
+/// Opens the page (`query` like '?renderer=cpu'), waits for its first full-quality frame.
+async function open(query = '') {
+  const context = await browser.newContext({ viewport: { width: 1100, height: 720 }, deviceScaleFactor: 1, acceptDownloads: true });
+  const page = await context.newPage();
+  const problems = [];
+  page.on('console', (m) => { if (m.type() === 'error') problems.push(`console error: ${m.text()}`); });
+  page.on('pageerror', (e) => problems.push(`uncaught: ${e.message}`));
+  const t0 = Date.now();
+  await page.goto(`${server.url}/${query}`);
+  const p = {
+    page, context, problems,
+    state: () => page.evaluate(() => window.voxray_state && window.voxray_state()),
+    /// Waits until a full-quality frame newer than `after` (a state) is on screen and nothing moves or loads.
+    settled: async (after = null, timeout = 60000) => {
+      await page.waitForFunction((n) => {
+        if (window.voxray_failed) return true;
+        const s = window.voxray_state && window.voxray_state();
+        return s && s.full_frames > n && s.shown_full && !s.moving && !s.loading && !s.spinning;
+      }, after ? after.full_frames : 0, { timeout, polling: 50 });
+      const failed = await page.evaluate(() => window.voxray_failed);
+      if (failed) throw new Error(`the page failed: ${failed}`);
+      // Two more frames, so that the canvas shows what the state says.
+      await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+      return p.state();
+    },
+    /// The view's pixels as { width, height, data }.
+    view: async (s) => {
+      const v = (s || (await p.state())).view;
+      const png = await page.screenshot({ clip: { x: v.x, y: v.y, width: v.width, height: v.height } });
+      return decodePng(png);
+    },
+    close: () => context.close(),
+  };
+  p.first = await p.settled();
+  p.loadMs = Date.now() - t0;
+  return p;
+}
+
+/// The native CPU render of the sample at the view's size, with the page's start settings (the sample's preset).
+const references = {};
+function reference(s, extra = []) {
+  const key = `${s.view.width}x${s.view.height}${extra.join('_')}`;
+  if (!references[key]) {
+    const file = path.join(out, `reference-${key}.png`);
+    execFileSync(args.voxray, ['render', '--sample', '--backend', 'cpu', '--size', `${s.view.width}x${s.view.height}`, ...extra, '-o', file, '--quiet'], { stdio: 'inherit' });
+    references[key] = decodePng(fs.readFileSync(file));
+  }
+  return references[key];
+}
+
+/// The picture shows the volume: not one flat colour.
+function notBlank(img) {
+  const first = img.data.readUInt32LE(0);
+  let other = 0;
+  for (let i = 0; i < img.width * img.height; i++) if (img.data.readUInt32LE(4 * i) !== first) other++;
+  return other / (img.width * img.height);
+}
+
+const check = (cond, what) => { if (!cond) throw new Error(what); };
+const results = {};
+const tests = [];
+const test = (name, fn) => tests.push({ name, fn });
+
+// ---------------------------------------------------------------- tests
+
+test('the sample opens at start and matches the native CPU render; on a software GPU the page renders on the CPU', async () => {
+  const p = await open();
+  try {
+    const s = p.first;
+    check(s.volume.name === 'lobster' && s.gpu, `starts on the sample with a GPU device: ${JSON.stringify(s)}`);
+    if (/SwiftShader|llvmpipe|software/i.test(s.gpu)) {
+      check(s.renderer === 'cpu' && /software rasterizer/.test(s.message), `renderer ${s.renderer}, message ${s.message}`);
+    }
+    const img = await p.view(s);
+    fs.writeFileSync(path.join(out, 'web-start.png'), encodePng(img));
+    check(notBlank(img) > 0.05, `the view is blank (${notBlank(img)})`);
+    const d = compare(img, reference(s));
+    results.start = { ...d, renderer: s.renderer, gpu: s.gpu, first_full_frame_ms: s.first_full_page_ms, frame_ms: s.frame_ms };
+    console.log(`  ${s.renderer} vs native CPU: mean |Δ| ${d.mean.map((x) => x.toFixed(3)).join(' ')} /255, ${(100 * d.far).toFixed(2)} % of pixels past 8/255`);
+    console.log(`  page load to first full frame: ${Math.round(s.first_full_page_ms)} ms (${s.renderer}, the frame ${Math.round(s.frame_ms)} ms)`);
+    check(d.mean.every((m) => m <= 2), `mean difference ${d.mean} > 2/255`);
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
+for (const [query, what] of [['?renderer=gpu', 'the texture unit\'s'], ['?renderer=gpu&filter=shader', 'the shader\'s own (as where float textures do not filter)']]) {
+  test(`the GPU renderer (WebGL2) with ${what} filtering matches the native CPU render`, async () => {
+    const p = await open(query);
+    try {
+      const s = p.first;
+      check(s.renderer === 'gpu' && s.gpu_ready, `renderer ${s.renderer}, GPU ${s.gpu}, error ${s.gpu_error}`);
+      check((s.gpu_filter === 'shader') === query.includes('filter=shader'), `filtering: ${s.gpu_filter}`);
+      const img = await p.view(s);
+      check(notBlank(img) > 0.05, 'the view is blank');
+      const d = compare(img, reference(s));
+      results[`gpu_${s.gpu_filter.replace(' ', '_')}`] = { ...d, gpu: s.gpu, first_full_frame_ms: s.first_full_page_ms, frame_ms: s.frame_ms };
+      console.log(`  ${s.gpu}, ${s.gpu_filter} filtering vs native CPU: mean |Δ| ${d.mean.map((x) => x.toFixed(3)).join(' ')} /255, ${(100 * d.far).toFixed(2)} % past 8/255; first full frame ${Math.round(s.first_full_page_ms)} ms`);
+      check(d.mean.every((m) => m <= 2), `mean difference ${d.mean} > 2/255`);
+      check(p.problems.length === 0, p.problems.join('\n'));
+    } finally { await p.close(); }
+  });
+}
+
+test('the transfer-function editor opens in the page (README\'s screenshot)', async () => {
+  const p = await open('?tf_editor=1');
+  try {
+    const s = p.first;
+    check(s.tf_editor, 'the editor is not open');
+    const withEditor = await p.view(s);
+    const q = await open();
+    const without = await q.view(q.first);
+    await q.close();
+    check(Math.max(...compare(withEditor, without).mean) > 1, 'the editor is not drawn over the view');
+    await p.page.screenshot({ path: path.join(out, 'web-page.png') });
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
+test('the CPU renderer in the page matches the native one', async () => {
+  const p = await open('?renderer=cpu');
+  try {
+    const s = p.first;
+    check(s.renderer === 'cpu', `renderer ${s.renderer}`);
+    const d = compare(await p.view(s), reference(s));
+    console.log(`  wasm CPU vs native CPU: mean |Δ| ${d.mean.map((x) => x.toFixed(4)).join(' ')} /255 (frame ${Math.round(s.frame_ms)} ms)`);
+    check(d.mean.every((m) => m <= 2), `mean difference ${d.mean} > 2/255`);
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
+test('keys 0–4 switch modes and change the picture; a drag turns it; the step slider sets the step', async () => {
+  const p = await open();
+  try {
+    let s = p.first;
+    const { page } = p;
+    const v = s.view;
+    let before = await p.view(s);
+    // Keys go to the canvas: give it the focus (a click without movement changes nothing).
+    await page.mouse.click(v.x + v.width / 2, v.y + v.height / 2);
+    const names = ['xray', 'mip', 'minip', 'composite', 'iso'];
+    for (const k of [0, 1, 2, 4, 3]) {
+      await page.keyboard.press(`Digit${k}`);
+      const t = await p.settled(s);
+      check(t.mode === names[k], `key ${k}: mode ${t.mode}`);
+      const img = await p.view(t);
+      const d = compare(img, before);
+      check(Math.max(...d.mean) > 1, `key ${k} (${names[k]}): the picture hardly changed (${d.mean})`);
+      before = img;
+      s = t;
+    }
+    // A slow drag (no spin) to the right turns the volume about the view's up.
+    const cx = v.x + v.width / 2, cy = v.y + v.height / 2;
+    await page.mouse.move(cx - 100, cy);
+    await page.mouse.down();
+    for (let i = 1; i <= 20; i++) { await page.mouse.move(cx - 100 + 10 * i, cy); await page.waitForTimeout(30); }
+    await page.waitForTimeout(300);
+    await page.mouse.up();
+    const turned = await p.settled(s);
+    const e0 = s.camera.eye, e1 = turned.camera.eye;
+    check(Math.hypot(e1[0] - e0[0], e1[1] - e0[1], e1[2] - e0[2]) > 10, `the drag did not move the eye: ${e0} → ${e1}`);
+    check(!turned.spinning, 'a slow drag left it spinning');
+    const dragged = await p.view(turned);
+    check(Math.max(...compare(dragged, before).mean) > 1, 'the drag did not change the picture');
+    // The step slider: a click at 70 % of its rail.
+    const r = turned.step_slider;
+    await page.mouse.click(r.x + 0.7 * r.width, r.y + r.height / 2);
+    const stepped = await p.settled(turned);
+    check(Math.abs(stepped.step - turned.step) > 1, `step ${turned.step} → ${stepped.step}`);
+    check(Math.max(...compare(await p.view(stepped), dragged).mean) > 0.05, 'the step changed nothing on screen');
+    console.log(`  modes ok; drag moved the eye ${e0.map(Math.round)} → ${e1.map(Math.round)}; step ${turned.step} → ${stepped.step}`);
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
+test('a file given through the file input opens and renders; a bad one shows its error and the volume stays', async () => {
+  const p = await open();
+  try {
+    const { page } = p;
+    let s = p.first;
+    await page.setInputFiles('#voxray-file', path.join(fixtures, 'ball.npy'));
+    s = await p.settled(s);
+    check(s.volume.name === 'ball' && s.volume.dims.join() === '56,48,40', `opened ${JSON.stringify(s.volume)}, error ${s.error}`);
+    check(!s.error, `error: ${s.error}`);
+    const ball = await p.view(s);
+    check(notBlank(ball) > 0.05, 'the ball is not drawn');
+    fs.writeFileSync(path.join(out, 'web-ball.png'), encodePng(ball));
+    await page.setInputFiles('#voxray-file', path.join(fixtures, 'bad.nrrd'));
+    await page.waitForFunction(() => window.voxray_state().error, null, { timeout: 30000 });
+    s = await p.state();
+    check(/bad\.nrrd/.test(s.error), `error names the file: ${s.error}`);
+    check(s.volume.name === 'ball', `the current volume stays: ${s.volume.name}`);
+    await page.screenshot({ path: path.join(out, 'web-error.png') });
+    console.log(`  bad file: ${s.error}`);
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
+test('?url= fetches a volume over HTTP; a missing one says so', async () => {
+  const p = await open('?url=fixtures/ball.npy');
+  try {
+    let s = p.first;
+    if (s.volume.name !== 'ball') s = await p.settled(s);
+    check(s.volume.name === 'ball', `volume ${s.volume.name}, error ${s.error}`);
+  } finally { await p.close(); }
+  const q = await open('?url=fixtures/missing.nrrd');
+  try {
+    await q.page.waitForFunction(() => window.voxray_state().error, null, { timeout: 30000 });
+    const s = await q.state();
+    check(/missing\.nrrd.*404/.test(s.error) && s.volume.name === 'lobster', `error ${s.error}, volume ${s.volume.name}`);
+    // The failed fetch itself is the browser's console error (a 404), the one expected here.
+    check(q.problems.every((m) => /404/.test(m)), q.problems.join('\n'));
+  } finally { await q.close(); }
+});
+
+test('S downloads the view as a PNG', async () => {
+  const p = await open();
+  try {
+    const s = p.first;
+    const v = s.view;
+    await p.page.mouse.click(v.x + v.width / 2, v.y + v.height / 2);
+    await p.page.waitForTimeout(500);
+    const now = await p.view();
+    const [download] = await Promise.all([p.page.waitForEvent('download', { timeout: 30000 }), p.page.keyboard.press('KeyS')]);
+    const file = path.join(out, 'download.png');
+    await download.saveAs(file);
+    const img = decodePng(fs.readFileSync(file));
+    check(img.width === v.width && img.height === v.height, `downloaded ${img.width}×${img.height}, view ${v.width}×${v.height}`);
+    check(/lobster-composite\.png/.test(download.suggestedFilename()), download.suggestedFilename());
+    const d = compare(img, now);
+    check(Math.max(...d.mean) < 1, `the download is not the view: mean |Δ| ${d.mean}`);
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
+// ---------------------------------------------------------------- run
+
+let failed = 0;
+for (const t of tests) {
+  if (args.only && !t.name.includes(args.only)) continue;
+  const t0 = Date.now();
+  try {
+    await t.fn();
+    console.log(`ok   ${t.name} (${((Date.now() - t0) / 1000).toFixed(1)} s)`);
+  } catch (e) {
+    failed++;
+    console.log(`FAIL ${t.name} (${((Date.now() - t0) / 1000).toFixed(1)} s)\n  ${String(e.stack || e).split('\n').join('\n  ')}`);
+  }
+}
+await browser.close();
+await server.close();
+fs.writeFileSync(path.join(out, 'results.json'), JSON.stringify(results, null, 1));
+console.log(`${failed ? 'FAILED' : 'passed'}: ${tests.length - failed} of ${tests.length}; pictures and results.json in ${out}`);
+process.exit(failed ? 1 : 0);
