@@ -32,9 +32,22 @@ function ballNpy(nx, ny, nz) {
   }
   return Buffer.concat([head, Buffer.from(header, 'latin1'), Buffer.from(data.buffer)]);
 }
+/// A uint8 .npy of nx×ny×nz voxels, a ramp along x.
+function rampNpy(nx, ny, nz) {
+  let header = `{'descr': '|u1', 'fortran_order': False, 'shape': (${nz}, ${ny}, ${nx}), }`;
+  header += ' '.repeat(63 - ((10 + header.length) % 64)) + '\n';
+  const head = Buffer.alloc(10);
+  Buffer.from([0x93, 0x4e, 0x55, 0x4d, 0x50, 0x59, 1, 0]).copy(head);
+  head.writeUInt16LE(header.length, 8);
+  const data = Buffer.alloc(nx * ny * nz);
+  for (let i = 0; i < data.length; i++) data[i] = Math.round((255 * (i % nx)) / (nx - 1));
+  return Buffer.concat([head, Buffer.from(header, 'latin1'), data]);
+}
 const fixtures = path.join(out, 'fixtures');
 fs.mkdirSync(fixtures, { recursive: true });
 fs.writeFileSync(path.join(fixtures, 'ball.npy'), ballNpy(56, 48, 40));
+// Wider than WebGL2's largest 3-D texture (2048 per side on SwiftShader; at least 256 anywhere).
+fs.writeFileSync(path.join(fixtures, 'wide.npy'), rampNpy(4100, 3, 2));
 fs.writeFileSync(path.join(fixtures, 'bad.nrrd'), 'NRRD0004\ntype: uchar\ndimension: 3\nsizes: 64 64 64\nencoding: raw\n\nnot enough voxels');
 
 // ---------------------------------------------------------------- the page
@@ -235,6 +248,45 @@ test('a file given through the file input opens and renders; a bad one shows its
     check(s.volume.name === 'ball', `the current volume stays: ${s.volume.name}`);
     await page.screenshot({ path: path.join(out, 'web-error.png') });
     console.log(`  bad file: ${s.error}`);
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
+test('a file dropped on the page opens; several files dropped say what the page can open', async () => {
+  const p = await open();
+  try {
+    const { page } = p;
+    let s = p.first;
+    const drop = (names) => page.evaluate(async (names) => {
+      const dt = new DataTransfer();
+      for (const n of names) dt.items.add(new File([await (await fetch(`fixtures/${n}`)).arrayBuffer()], n));
+      const canvas = document.getElementById('voxray-canvas');
+      for (const type of ['dragenter', 'dragover', 'drop']) {
+        canvas.dispatchEvent(new DragEvent(type, { dataTransfer: dt, bubbles: true, cancelable: true, clientX: 600, clientY: 300 }));
+      }
+    }, names);
+    await drop(['ball.npy']);
+    s = await p.settled(s);
+    check(s.volume.name === 'ball' && !s.error, `dropped: ${s.volume.name}, error ${s.error}`);
+    await drop(['ball.npy', 'bad.nrrd']);
+    await page.waitForFunction(() => window.voxray_state().error, null, { timeout: 30000 });
+    s = await p.state();
+    check(/2 files dropped.*one file/.test(s.error) && s.volume.name === 'ball', `error ${s.error}`);
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
+test('a volume past WebGL2\'s largest 3-D texture says so and renders on the CPU', async () => {
+  const p = await open('?renderer=gpu');
+  try {
+    const { page } = p;
+    let s = p.first;
+    await page.setInputFiles('#voxray-file', path.join(fixtures, 'wide.npy'));
+    s = await p.settled(s);
+    check(s.volume.name === 'wide', `volume ${s.volume.name}, error ${s.error}`);
+    check(/largest 3-D texture.*CPU renderer draws it/.test(s.gpu_error) && s.renderer === 'cpu', `GPU error ${s.gpu_error}, renderer ${s.renderer}`);
+    check(notBlank(await p.view(s)) > 0.01, 'the CPU did not draw it');
+    console.log(`  ${s.gpu_error}`);
     check(p.problems.length === 0, p.problems.join('\n'));
   } finally { await p.close(); }
 });

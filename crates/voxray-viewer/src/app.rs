@@ -333,7 +333,11 @@ impl ViewerApp {
             }
             (Some(g), Some(Err(e))) => {
                 g.clear_renderer();
-                self.gpu_error = Some(e.to_string());
+                // The GPU crate's advice is the CLI's; here the CPU takes over.
+                self.gpu_error = Some(
+                    e.to_string()
+                        .replace("; use --backend cpu", ": the CPU renderer draws it"),
+                );
                 self.renderer = RendererKind::Cpu;
             }
             _ => {}
@@ -1406,9 +1410,16 @@ impl eframe::App for ViewerApp {
         #[cfg(target_arch = "wasm32")]
         {
             // The page reads a dropped file asynchronously: it arrives as a web event.
-            let dropped = ui.input(|i| i.raw.dropped_files.first().cloned());
-            if let Some(f) = dropped {
-                crate::web::read_dropped(f);
+            let dropped = ui.input(|i| i.raw.dropped_files.clone());
+            match dropped.as_slice() {
+                [] => {}
+                [one] => crate::web::read_dropped(one.clone()),
+                many => {
+                    self.error = Some(format!(
+                        "{} files dropped: the page opens one file at a time (a DICOM series or an OME-Zarr folder cannot be opened in a page: make one file of it with voxray convert)",
+                        many.len()
+                    ))
+                }
             }
             let ctx = ui.ctx().clone();
             self.web_events(&ctx);

@@ -15,6 +15,11 @@ use voxray_core::{Error, Result, Volume};
 /// first (magic numbers), then by the name's extension, as
 /// `formats::detect` finds it for a path.
 pub fn detect(name: &str, bytes: &[u8]) -> Result<Format> {
+    // A folder dropped on a page arrives as an entry of its name (when it
+    // can be read at all): an OME-Zarr store is one.
+    if name.trim_end_matches('/').to_ascii_lowercase().ends_with(".zarr") {
+        return Ok(Format::OmeZarr);
+    }
     formats::detect_bytes(Path::new(name), bytes).map_err(|_| {
         Error::file(
             Path::new(name),

@@ -158,14 +158,30 @@ fn deliver(purpose: Purpose, name: String, bytes: Vec<u8>) {
     }
 }
 
+/// The largest file the page reads: a wasm32 page has at most 4 GiB of
+/// memory, and a volume is held as its file's bytes, its voxels and (for the
+/// GPU, above 8 bits) a 32-bit float copy of each slab being uploaded.
+const MAX_FILE_BYTES: f64 = 1024.0 * 1024.0 * 1024.0;
+
 /// Reads a browser `File` and hands it over.
 fn read_file(file: web_sys::File, purpose: Purpose) {
     let name = file.name();
+    if file.size() > MAX_FILE_BYTES {
+        push(Event::Failed(format!(
+            "{name}: {:.1} GB is more than the page can hold (it reads files up to 1 GiB; the native viewer, voxray view, reads larger ones)",
+            file.size() / 1e9
+        )));
+        return;
+    }
     push(Event::Reading(name.clone()));
     wasm_bindgen_futures::spawn_local(async move {
         match JsFuture::from(file.array_buffer()).await {
             Ok(buf) => deliver(purpose, name, js_sys::Uint8Array::new(&buf).to_vec()),
-            Err(e) => push(Event::Failed(format!("{name}: {}", js_text(&e)))),
+            // What a dropped folder gives.
+            Err(e) => push(Event::Failed(format!(
+                "{name}: {} (if it is a folder, such as a DICOM series or OME-Zarr: a page cannot open folders; make one file of it with voxray convert)",
+                js_text(&e)
+            ))),
         }
     });
 }
@@ -173,17 +189,19 @@ fn read_file(file: web_sys::File, purpose: Purpose) {
 /// Reads a file dropped on the canvas (egui hands it over; reading it is asynchronous).
 pub fn read_dropped(file: egui::DroppedFileHandle) {
     let name = file.path().display().to_string();
+    let purpose = if name.to_ascii_lowercase().ends_with(".json") {
+        Purpose::LoadTransferFunction
+    } else {
+        Purpose::OpenVolume
+    };
+    if let Some(f) = file.web_file() {
+        read_file(f.clone(), purpose);
+        return;
+    }
     push(Event::Reading(name.clone()));
     wasm_bindgen_futures::spawn_local(async move {
         match file.bytes_async().await {
-            Ok(bytes) => {
-                let purpose = if name.to_ascii_lowercase().ends_with(".json") {
-                    Purpose::LoadTransferFunction
-                } else {
-                    Purpose::OpenVolume
-                };
-                deliver(purpose, name, bytes)
-            }
+            Ok(bytes) => deliver(purpose, name, bytes),
             Err(e) => push(Event::Failed(format!("{name}: {e}"))),
         }
     });
