@@ -17,8 +17,8 @@ mkdir -p "$work/vtkjs/dist"
 [ -f "$peers/js/src/bench.js" ] || { echo "bench-web.sh: no vtk.js peer at $peers/js" >&2; exit 1; }
 site=${VOXRAY_WEB_SITE:-}
 if [ -z "$site" ]; then
-  scripts/build-web.sh --out "$CARGO_TARGET_DIR/web"
-  site=$CARGO_TARGET_DIR/web
+  scripts/build-web.sh --out "$CARGO_TARGET_DIR/site"
+  site=$CARGO_TARGET_DIR/site
 fi
 (cd tests/web && npm ci --no-audit --no-fund --loglevel=error)
 # The peer's page, bundled with the pinned vtk.js.

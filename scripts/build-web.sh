@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds the viewer as a static web page: OUT/index.html, OUT/voxray_viewer_bg.wasm and its JavaScript glue
-# (OUT defaults to target/web, or $CARGO_TARGET_DIR/web). Serve OUT with any static server, e.g.
-#   python3 -m http.server -d target/web 8000     # then open http://localhost:8000/
+# (OUT defaults to target/site, or $CARGO_TARGET_DIR/site). Serve OUT with any static server, e.g.
+#   python3 -m http.server -d target/site 8000     # then open http://localhost:8000/
 # Needs the wasm32-unknown-unknown target (rustup target add wasm32-unknown-unknown); installs wasm-bindgen-cli at
 # the version Cargo.lock pins into $VOXRAY_WEB_TOOLS (default $CARGO_TARGET_DIR/web-tools) unless it is on PATH.
 # Options: --out DIR, --profile NAME (default web: release with fat LTO; "dev" builds fast for debugging).
@@ -9,7 +9,9 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 target=${CARGO_TARGET_DIR:-$root/target}
-out=$target/web
+# Not target/web: that is cargo's own folder for the web profile's host artifacts (build scripts, proc
+# macros), which the `rm -rf` below would delete, rebuilding everything each time.
+out=$target/site
 profile=web
 while [ $# -gt 0 ]; do
   case $1 in
@@ -49,6 +51,10 @@ dir=$profile
 [ "$profile" = dev ] && dir=debug
 wasm=$target/wasm32-unknown-unknown/$dir/voxray_viewer.wasm
 
+case $(realpath -m "$out") in
+  "$(realpath -m "$target")" | "$(realpath -m "$target/$profile")" | "$(realpath -m "$target/debug")" | "$(realpath -m "$target/release")")
+    echo "build-web.sh: --out $out is one of cargo's own folders; give another" >&2; exit 2 ;;
+esac
 rm -rf "$out"
 mkdir -p "$out"
 "$bindgen" --target web --no-typescript --out-dir "$out" "$wasm"

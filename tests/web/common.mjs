@@ -31,14 +31,20 @@ export async function serve(mounts) {
   return { url: `http://127.0.0.1:${server.address().port}`, close: () => new Promise((r) => server.close(r)) };
 }
 
-/// Debian's chromium, headless, WebGL2 on SwiftShader through ANGLE (the vtk.js peer's flags).
-export async function launch() {
+/// Flags that make headless Chromium offer WebGPU, on SwiftShader's Vulkan: without the Vulkan ones the adapter
+/// exists but what a WebGPU canvas shows never reaches the page's picture (screenshots stay white).
+export const WEBGPU_FLAGS = ['--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader',
+  '--use-webgpu-adapter=swiftshader'];
+
+/// Debian's chromium, headless, WebGL2 on SwiftShader through ANGLE (the vtk.js peer's flags); `extra` flags added
+/// (`--enable-unsafe-webgpu` offers WebGPU on SwiftShader too, which headless Chromium otherwise does not).
+export async function launch(extra = []) {
   return chromium.launch({
     executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
     headless: true,
     args: ['--no-sandbox', '--disable-quic', '--no-first-run', '--disable-background-networking',
       '--disable-component-update', '--disable-sync', '--ignore-gpu-blocklist',
-      '--use-gl=angle', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'],
+      '--use-gl=angle', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', ...extra],
   });
 }
 

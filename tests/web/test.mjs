@@ -7,7 +7,7 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { execFileSync } from 'node:child_process';
-import { serve, launch, decodePng, encodePng, compare } from './common.mjs';
+import { serve, launch, decodePng, encodePng, compare, WEBGPU_FLAGS } from './common.mjs';
 
 const args = { site: null, voxray: null, out: null, only: null };
 const av = process.argv.slice(2);
@@ -32,6 +32,27 @@ function ballNpy(nx, ny, nz) {
   }
   return Buffer.concat([head, Buffer.from(header, 'latin1'), Buffer.from(data.buffer)]);
 }
+/// The voxels of a ball (radius 0.8 of the box, falling off linearly), x fastest, scaled to `top`.
+function ballVoxels(nx, ny, nz, top) {
+  const v = new Float64Array(nx * ny * nz);
+  for (let z = 0; z < nz; z++) for (let y = 0; y < ny; y++) for (let x = 0; x < nx; x++) {
+    const r = Math.hypot(2 * x / (nx - 1) - 1, 2 * y / (ny - 1) - 1, 2 * z / (nz - 1) - 1);
+    v[(z * ny + y) * nx + x] = Math.round(Math.max(0, top * (1 - r / 0.8)));
+  }
+  return v;
+}
+/// A MetaImage .mha (header and voxels in one file) of a ball, int16 little-endian.
+function ballMha(nx, ny, nz) {
+  const head = `ObjectType = Image\nNDims = 3\nDimSize = ${nx} ${ny} ${nz}\nElementSpacing = 1 1 2\nElementType = MET_SHORT\n`
+    + 'ElementByteOrderMSB = False\nElementDataFile = LOCAL\n';
+  return Buffer.concat([Buffer.from(head, 'latin1'), Buffer.from(Int16Array.from(ballVoxels(nx, ny, nz, 3000)).buffer)]);
+}
+/// A legacy VTK file (binary STRUCTURED_POINTS) of a ball, uint8.
+function ballVtk(nx, ny, nz) {
+  const head = `# vtk DataFile Version 3.0\nball\nBINARY\nDATASET STRUCTURED_POINTS\nDIMENSIONS ${nx} ${ny} ${nz}\n`
+    + `SPACING 1 1 1\nORIGIN 0 0 0\nPOINT_DATA ${nx * ny * nz}\nSCALARS v unsigned_char 1\nLOOKUP_TABLE default\n`;
+  return Buffer.concat([Buffer.from(head, 'latin1'), Buffer.from(Uint8Array.from(ballVoxels(nx, ny, nz, 255)))]);
+}
 /// A uint8 .npy of nx×ny×nz voxels, a ramp along x.
 function rampNpy(nx, ny, nz) {
   let header = `{'descr': '|u1', 'fortran_order': False, 'shape': (${nz}, ${ny}, ${nx}), }`;
@@ -46,18 +67,27 @@ function rampNpy(nx, ny, nz) {
 const fixtures = path.join(out, 'fixtures');
 fs.mkdirSync(fixtures, { recursive: true });
 fs.writeFileSync(path.join(fixtures, 'ball.npy'), ballNpy(56, 48, 40));
-// Wider than WebGL2's largest 3-D texture (2048 per side on SwiftShader; at least 256 anywhere).
-fs.writeFileSync(path.join(fixtures, 'wide.npy'), rampNpy(4100, 3, 2));
+fs.writeFileSync(path.join(fixtures, 'ball.mha'), ballMha(40, 36, 20));
+fs.writeFileSync(path.join(fixtures, 'ball.vtk'), ballVtk(30, 30, 30));
+// The native CLI writes the sample as NIfTI (gzipped), a format the page reads from bytes too.
+execFileSync(args.voxray, ['convert', '--sample', path.join(fixtures, 'lobster.nii.gz'), '--force'], { stdio: 'inherit' });
+// Wider than the largest 3-D texture of WebGL2 and WebGPU here (2048 per side on SwiftShader; 2048 is WebGPU's
+// default limit and common in WebGL2), and thick enough to be seen.
+fs.writeFileSync(path.join(fixtures, 'wide.npy'), rampNpy(4100, 64, 64));
 fs.writeFileSync(path.join(fixtures, 'bad.nrrd'), 'NRRD0004\ntype: uchar\ndimension: 3\nsizes: 64 64 64\nencoding: raw\n\nnot enough voxels');
 
 // ---------------------------------------------------------------- the page
 
 const server = await serve({ '/fixtures/': fixtures, '/': args.site });
 const browser = await launch();
+// A second browser that offers WebGPU (on SwiftShader), started when a test needs it.
+let webgpuBrowser = null;
 
-/// Opens the page (`query` like '?renderer=cpu'), waits for its first full-quality frame.
-async function open(query = '') {
-  const context = await browser.newContext({ viewport: { width: 1100, height: 720 }, deviceScaleFactor: 1, acceptDownloads: true });
+/// Opens the page (`query` like '?renderer=cpu'), waits for its first full-quality frame; `webgpu`: in the browser
+/// that offers WebGPU.
+async function open(query = '', { webgpu = false } = {}) {
+  if (webgpu && !webgpuBrowser) webgpuBrowser = await launch(WEBGPU_FLAGS);
+  const context = await (webgpu ? webgpuBrowser : browser).newContext({ viewport: { width: 1100, height: 720 }, deviceScaleFactor: 1, acceptDownloads: true });
   const page = await context.newPage();
   const problems = [];
   page.on('console', (m) => { if (m.type() === 'error') problems.push(`console error: ${m.text()}`); });
@@ -158,6 +188,22 @@ for (const [query, what] of [['?renderer=gpu', 'the texture unit\'s'], ['?render
   });
 }
 
+test('WebGPU where the browser offers it: the GPU renderer on WebGPU matches the native CPU render', async () => {
+  const p = await open('?renderer=gpu', { webgpu: true });
+  try {
+    const s = p.first;
+    // No ?backend=: the page takes WebGPU because this browser offers an adapter (the other one falls back to WebGL2).
+    check(s.renderer === 'gpu' && s.gpu_ready && /WebGpu/i.test(s.gpu), `renderer ${s.renderer}, GPU ${s.gpu}, error ${s.gpu_error}`);
+    const img = await p.view(s);
+    check(notBlank(img) > 0.05, 'the view is blank');
+    const d = compare(img, reference(s));
+    results.webgpu = { ...d, gpu: s.gpu, gpu_filter: s.gpu_filter, first_full_frame_ms: s.first_full_page_ms, frame_ms: s.frame_ms };
+    console.log(`  ${s.gpu}, ${s.gpu_filter} filtering vs native CPU: mean |Δ| ${d.mean.map((x) => x.toFixed(3)).join(' ')} /255, ${(100 * d.far).toFixed(2)} % past 8/255; first full frame ${Math.round(s.first_full_page_ms)} ms`);
+    check(d.mean.every((m) => m <= 2), `mean difference ${d.mean} > 2/255`);
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
 test('the transfer-function editor opens in the page (README\'s screenshot)', async () => {
   const p = await open('?tf_editor=1');
   try {
@@ -173,11 +219,11 @@ test('the transfer-function editor opens in the page (README\'s screenshot)', as
   } finally { await p.close(); }
 });
 
-test('the CPU renderer in the page matches the native one', async () => {
-  const p = await open('?renderer=cpu');
+test('without a GPU raycaster (?gpu=off) the CPU renderer in the page draws and matches the native one', async () => {
+  const p = await open('?gpu=off');
   try {
     const s = p.first;
-    check(s.renderer === 'cpu', `renderer ${s.renderer}`);
+    check(s.renderer === 'cpu' && s.gpu === null, `renderer ${s.renderer}, GPU ${s.gpu}`);
     const d = compare(await p.view(s), reference(s));
     console.log(`  wasm CPU vs native CPU: mean |Δ| ${d.mean.map((x) => x.toFixed(4)).join(' ')} /255 (frame ${Math.round(s.frame_ms)} ms)`);
     check(d.mean.every((m) => m <= 2), `mean difference ${d.mean} > 2/255`);
@@ -225,6 +271,87 @@ test('keys 0–4 switch modes and change the picture; a drag turns it; the step 
     check(Math.abs(stepped.step - turned.step) > 1, `step ${turned.step} → ${stepped.step}`);
     check(Math.max(...compare(await p.view(stepped), dragged).mean) > 0.05, 'the step changed nothing on screen');
     console.log(`  modes ok; drag moved the eye ${e0.map(Math.round)} → ${e1.map(Math.round)}; step ${turned.step} → ${stepped.step}`);
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
+/// Clicks the centre of a widget the app reports (`state.widgets[name]`), once it is drawn.
+async function clickWidget(p, name) {
+  await p.page.waitForFunction((n) => window.voxray_state()?.widgets?.[n], name, { timeout: 10000, polling: 50 });
+  const r = (await p.state()).widgets[name];
+  await p.page.mouse.click(r.x + r.width / 2, r.y + r.height / 2);
+}
+
+test('the menus: Interpolation ▸ Nearest Neighbor changes the picture; Renderer ▸ GPU and ▸ CPU switch renderers', async () => {
+  const p = await open();
+  try {
+    let s = p.first;
+    const linear = await p.view(s);
+    check(s.interpolation === 'linear', `interpolation ${s.interpolation}`);
+    await clickWidget(p, 'Interpolation');
+    await clickWidget(p, 'Nearest Neighbor');
+    s = await p.settled(s);
+    check(s.interpolation === 'nearest', `interpolation ${s.interpolation}`);
+    const nearest = await p.view(s);
+    const dn = compare(nearest, linear);
+    check(Math.max(...dn.mean) > 0.2, `nearest looks like linear: mean |Δ| ${dn.mean}`);
+    // Each renderer by the menu (the page starts on the CPU on a software GPU, else on the GPU).
+    await p.page.waitForFunction(() => window.voxray_state().gpu_ready, null, { timeout: 30000 });
+    for (const which of s.renderer === 'cpu' ? ['GPU', 'CPU'] : ['CPU', 'GPU']) {
+      await clickWidget(p, 'Renderer');
+      await clickWidget(p, which);
+      const t = await p.settled(s);
+      check(t.renderer === which.toLowerCase(), `Renderer ▸ ${which}: renderer ${t.renderer}`);
+      // Both draw the same picture.
+      const d = compare(await p.view(t), nearest);
+      check(d.mean.every((m) => m <= 2), `${which} differs: mean |Δ| ${d.mean}`);
+      s = t;
+    }
+    console.log(`  nearest vs linear: mean |Δ| ${dn.mean.map((x) => x.toFixed(2)).join(' ')} /255`);
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
+test('a fast drag leaves it spinning at reduced resolution (adaptive quality); Space stops it at full quality', async () => {
+  const p = await open();
+  try {
+    const { page } = p;
+    const s = p.first;
+    const v = s.view;
+    const cx = v.x + v.width / 2, cy = v.y + v.height / 2;
+    await page.mouse.move(cx - 150, cy);
+    await page.mouse.down();
+    await page.waitForTimeout(100);
+    for (let i = 1; i <= 6; i++) { await page.mouse.move(cx - 150 + 50 * i, cy); await page.waitForTimeout(15); }
+    await page.mouse.up();
+    await page.waitForFunction(() => window.voxray_state().spinning, null, { timeout: 10000, polling: 20 });
+    // While it spins, frames come at a reduced size, adapted to the frame time.
+    await page.waitForFunction((n) => { const t = window.voxray_state(); return t.frames > n + 3 && !t.shown_full; }, s.frames, { timeout: 30000, polling: 20 });
+    const spinning = await p.state();
+    const fullWidth = Math.round(v.width * v.pixels_per_point);
+    check(spinning.spinning && spinning.shown_size[0] < fullWidth, `spinning ${spinning.spinning}, frame ${spinning.shown_size} of ${fullWidth} wide`);
+    const e0 = spinning.camera.eye;
+    await page.waitForTimeout(300);
+    const e1 = (await p.state()).camera.eye;
+    check(Math.hypot(e1[0] - e0[0], e1[1] - e0[1], e1[2] - e0[2]) > 1, 'the spin does not turn the view');
+    await page.keyboard.press('Space');
+    const stopped = await p.settled(spinning);
+    check(!stopped.spinning && stopped.shown_full && stopped.shown_size[0] === fullWidth, `after Space: spinning ${stopped.spinning}, frame ${stopped.shown_size}`);
+    console.log(`  spinning frames ${spinning.shown_size.join('×')} (scale ${spinning.interactive_scale.toFixed(2)}), at rest ${stopped.shown_size.join('×')}`);
+    check(p.problems.length === 0, p.problems.join('\n'));
+  } finally { await p.close(); }
+});
+
+test('files in the single-file formats open through the file input: NIfTI (.nii.gz), MetaImage (.mha), VTK (.vtk)', async () => {
+  const p = await open();
+  try {
+    let s = p.first;
+    for (const [file, name, dims] of [['lobster.nii.gz', 'lobster', '301,324,56'], ['ball.mha', 'ball', '40,36,20'], ['ball.vtk', 'ball', '30,30,30']]) {
+      await p.page.setInputFiles('#voxray-file', path.join(fixtures, file));
+      s = await p.settled(s);
+      check(!s.error && s.volume.name === name && s.volume.dims.join() === dims, `${file}: ${JSON.stringify(s.volume)}, error ${s.error}`);
+      check(notBlank(await p.view(s)) > 0.05, `${file} is not drawn`);
+    }
     check(p.problems.length === 0, p.problems.join('\n'));
   } finally { await p.close(); }
 });
@@ -285,7 +412,9 @@ test('a volume past WebGL2\'s largest 3-D texture says so and renders on the CPU
     s = await p.settled(s);
     check(s.volume.name === 'wide', `volume ${s.volume.name}, error ${s.error}`);
     check(/largest 3-D texture.*CPU renderer draws it/.test(s.gpu_error) && s.renderer === 'cpu', `GPU error ${s.gpu_error}, renderer ${s.renderer}`);
-    check(notBlank(await p.view(s)) > 0.01, 'the CPU did not draw it');
+    const wide = await p.view(s);
+    fs.writeFileSync(path.join(out, 'web-wide.png'), encodePng(wide));
+    check(notBlank(wide) > 0.01, `the CPU did not draw it (${notBlank(wide)})`);
     console.log(`  ${s.gpu_error}`);
     check(p.problems.length === 0, p.problems.join('\n'));
   } finally { await p.close(); }
@@ -330,9 +459,10 @@ test('S downloads the view as a PNG', async () => {
 
 // ---------------------------------------------------------------- run
 
-let failed = 0;
+let failed = 0, ran = 0;
 for (const t of tests) {
   if (args.only && !t.name.includes(args.only)) continue;
+  ran++;
   const t0 = Date.now();
   try {
     await t.fn();
@@ -343,7 +473,9 @@ for (const t of tests) {
   }
 }
 await browser.close();
+if (webgpuBrowser) await webgpuBrowser.close();
 await server.close();
 fs.writeFileSync(path.join(out, 'results.json'), JSON.stringify(results, null, 1));
-console.log(`${failed ? 'FAILED' : 'passed'}: ${tests.length - failed} of ${tests.length}; pictures and results.json in ${out}`);
-process.exit(failed ? 1 : 0);
+console.log(`${failed ? 'FAILED' : 'passed'}: ${ran - failed} of ${ran}; pictures and results.json in ${out}`);
+// --only that matches nothing is a mistake, not a pass.
+process.exit(failed || ran === 0 ? 1 : 0);

@@ -740,10 +740,14 @@ impl GpuContext {
 
     /// "name (backend)", for status lines and stderr.
     pub fn describe(&self) -> String {
-        format!(
-            "{} ({:?})",
-            self.adapter_info.name, self.adapter_info.backend
-        )
+        let info = &self.adapter_info;
+        // A browser's WebGPU names no adapter (it hides the hardware).
+        let name = match (info.name.as_str(), info.device_type) {
+            ("", wgpu::DeviceType::Cpu) => "software adapter",
+            ("", _) => "adapter",
+            (n, _) => n,
+        };
+        format!("{name} ({:?})", info.backend)
     }
 }
 

@@ -153,6 +153,9 @@ pub struct ViewerApp {
     pixels_per_point: f32,
     /// Where the step slider's rail is (points; the web tests click it).
     step_rect: egui::Rect,
+    /// Where some menus and their items were at the last frame they were
+    /// drawn (points; the web tests click them, as a page has no widget tree).
+    widget_rects: std::collections::BTreeMap<&'static str, egui::Rect>,
     // Interaction.
     /// egui's clock (seconds) at the last change, and now: the input's time,
     /// so that tests, which step the clock, see the same settling as people.
@@ -263,6 +266,7 @@ impl ViewerApp {
             view_rect: egui::Rect::NOTHING,
             pixels_per_point: 1.0,
             step_rect: egui::Rect::NOTHING,
+            widget_rects: Default::default(),
             last_change: f64::NEG_INFINITY,
             now: 0.0,
             drag_last: None,
@@ -679,6 +683,8 @@ impl ViewerApp {
     }
 
     fn menus(&mut self, ui: &mut egui::Ui) {
+        // Only what is drawn this frame: a menu's items while it is open.
+        self.widget_rects.clear();
         egui::MenuBar::new().ui(ui, |ui| {
             ui.menu_button("File", |ui| {
                 let ctx = ui.ctx().clone();
@@ -722,40 +728,42 @@ impl ViewerApp {
                     }
                 }
             });
-            ui.menu_button("Interpolation", |ui| {
+            let menu = ui.menu_button("Interpolation", |ui| {
                 for (m, label) in [
                     (Interpolation::Nearest, "Nearest Neighbor"),
                     (Interpolation::Linear, "Linear"),
                 ] {
-                    if ui.radio(self.settings.interpolation == m, label).clicked() {
+                    let r = ui.radio(self.settings.interpolation == m, label);
+                    self.widget_rects.insert(label, r.rect);
+                    if r.clicked() {
                         self.settings.interpolation = m;
                         self.touch();
                         ui.close();
                     }
                 }
             });
-            ui.menu_button("Renderer", |ui| {
+            self.widget_rects.insert("Interpolation", menu.response.rect);
+            let menu = ui.menu_button("Renderer", |ui| {
                 let gpu_ok = self.gpu.as_ref().is_some_and(|g| g.ready());
-                if ui
-                    .add_enabled(
-                        gpu_ok,
-                        egui::RadioButton::new(self.renderer == RendererKind::Gpu, "GPU"),
-                    )
-                    .clicked()
-                {
+                let r = ui.add_enabled(
+                    gpu_ok,
+                    egui::RadioButton::new(self.renderer == RendererKind::Gpu, "GPU"),
+                );
+                self.widget_rects.insert("GPU", r.rect);
+                if r.clicked() {
                     self.renderer = RendererKind::Gpu;
                     self.touch();
                     ui.close();
                 }
-                if ui
-                    .radio(self.renderer == RendererKind::Cpu, "CPU")
-                    .clicked()
-                {
+                let r = ui.radio(self.renderer == RendererKind::Cpu, "CPU");
+                self.widget_rects.insert("CPU", r.rect);
+                if r.clicked() {
                     self.renderer = RendererKind::Cpu;
                     self.touch();
                     ui.close();
                 }
             });
+            self.widget_rects.insert("Renderer", menu.response.rect);
             ui.menu_button("View", |ui| {
                 if ui
                     .checkbox(&mut self.show_tf, "Transfer function editor")
@@ -1198,6 +1206,9 @@ impl ViewerApp {
             "frames": self.frames,
             "full_frames": self.full_frames,
             "shown_full": self.shown.as_ref().is_some_and(|k| k.full),
+            // The last frame's pixels: smaller than the view's while it moves.
+            "shown_size": self.shown.as_ref().map(|k| k.size),
+            "interactive_scale": self.interactive_scale,
             "first_full_s": self.first_full_s,
             "frame_ms": self.frame_ms,
             "moving": self.moving(),
@@ -1220,6 +1231,11 @@ impl ViewerApp {
                 "x": self.step_rect.left(), "y": self.step_rect.top(),
                 "width": self.step_rect.width(), "height": self.step_rect.height(),
             },
+            "widgets": self.widget_rects.iter().map(|(k, r)| {
+                (k.to_string(), serde_json::json!({
+                    "x": r.left(), "y": r.top(), "width": r.width(), "height": r.height(),
+                }))
+            }).collect::<serde_json::Map<_, _>>(),
         })
     }
 
