@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# voxray's web page against vtk.js 37.4.3 (vtkVolumeMapper) on the benchmark scene (../shared/bench/peers/SCENE.md),
-# side by side in one headless Chromium (WebGL2 on SwiftShader, the vtk.js peer's flags), alternating, ROUNDS rounds:
+# voxray's web page (its CPU renderer, and its GPU one on WebGL2 and on WebGPU) against vtk.js 37.4.3 (vtkVolumeMapper)
+# on the benchmark scene (../shared/bench/peers/SCENE.md), side by side in one headless Chromium (SwiftShader: the
+# vtk.js peer's WebGL2 flags, and WebGPU), the order rotated each round, ROUNDS rounds:
 #   scripts/bench-web.sh [ROUNDS=3] [extra tests/web/bench.mjs options, e.g. --modes composite,mip,composite-shaded]
 # Builds the page (scripts/build-web.sh) unless $VOXRAY_WEB_SITE names a built one. Needs chromium, node, npm,
 # python3 with numpy (the peers' volgen.py writes the volume) and the peers' folder ($VOXRAY_PEERS, default

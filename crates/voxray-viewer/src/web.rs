@@ -559,8 +559,10 @@ async fn gpu_sync(ctx: &GpuContext, gl: Option<&web_sys::WebGl2RenderingContext>
 /// Times the benchmark scene in this page: `mode` composite, mip or
 /// composite-shaded; `frames` frames after frame 0, each turned
 /// 360/frames degrees about +z; `n`³ voxels, `image`² pixels; `renderer`
-/// gpu (the viewer's device) or cpu (this thread). Returns JSON: frame 0's
-/// milliseconds (upload included), each frame's, the backend and adapter.
+/// gpu (the viewer's device) or cpu (this thread; each frame also converted
+/// to 8 bits and uploaded to a texture on the page's device, as the viewer
+/// shows it). Returns JSON: frame 0's milliseconds (upload included), each
+/// frame's, the backend and adapter.
 #[wasm_bindgen]
 pub async fn bench(
     mode: String,
@@ -600,18 +602,59 @@ pub async fn bench(
     let first_ms;
     let backend;
     if renderer == "cpu" {
+        // The frame on screen: the viewer hands each CPU frame to egui as an
+        // 8-bit texture; here it goes to one on the page's device likewise.
+        let ctx = GPU.with(|g| g.borrow().clone());
+        let shown = ctx.as_ref().map(|c| {
+            c.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("bench cpu frame"),
+                size: wgpu::Extent3d {
+                    width: image,
+                    height: image,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::Rgba8Unorm,
+                usage: wgpu::TextureUsages::COPY_DST | wgpu::TextureUsages::TEXTURE_BINDING,
+                view_formats: &[],
+            })
+        });
+        let show = |img: &voxray_core::image::Image| {
+            if let (Some(c), Some(t)) = (&ctx, &shown) {
+                c.queue.write_texture(
+                    t.as_image_copy(),
+                    &img.to_rgba8(),
+                    wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(4 * image),
+                        rows_per_image: None,
+                    },
+                    t.size(),
+                );
+                c.queue.submit([]);
+            }
+        };
         let t = page_ms();
         let r = voxray_cpu::CpuRenderer::new(volume.clone()).map_err(err)?;
-        r.render(&settings, &cam, image, image).map_err(err)?;
+        show(&r.render(&settings, &cam, image, image).map_err(err)?.image);
         first_ms = page_ms() - t;
         for _ in 0..frames {
             cam = cam.rotate_about(centre, axis, step);
             let t = page_ms();
-            r.render(&settings, &cam, image, image).map_err(err)?;
+            show(&r.render(&settings, &cam, image, image).map_err(err)?.image);
             times.push(page_ms() - t);
             next_task().await;
         }
-        backend = "CPU (WebAssembly, 1 thread)".to_string();
+        backend = format!(
+            "CPU (WebAssembly, 1 thread){}",
+            if ctx.is_some() {
+                ", each frame uploaded as an 8-bit texture"
+            } else {
+                ""
+            }
+        );
     } else {
         let ctx = GPU
             .with(|g| g.borrow().clone())
