@@ -8,7 +8,7 @@ pub mod sampler;
 use blocks::{Blocks, Dda};
 use rayon::prelude::*;
 use sampler::{Grid, Point, Sampler};
-use std::ops::Deref;
+use std::ops::{Deref, Range};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use voxray_core::math::{jitter_fraction, ray_box, window_unit, RaySegments, WindowMap};
 use voxray_core::{
@@ -67,7 +67,46 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         height: u32,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<Rendered> {
-        self.render_inner(settings, camera, width, height, progress, true)
+        self.render_inner(settings, camera, width, height, 0..height, progress, true)
+    }
+
+    /// Rows `rows` of the `width`×`height` frame `render` gives, as an image
+    /// `width` × `rows.len()`: a frame in bands, for a caller that must not
+    /// be busy for a whole frame at once (a browser page's one thread). Each
+    /// pixel is the one `render` gives, except that X-ray pixels stay raw
+    /// line integrals until `finish_bands` maps the assembled frame (its
+    /// default window spans the whole frame's maximum).
+    pub fn render_rows(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        rows: Range<u32>,
+    ) -> Result<Rendered> {
+        if rows.start > rows.end || rows.end > height {
+            return Err(voxray_core::Error::invalid(format!(
+                "rows {}..{} of a frame {height} high",
+                rows.start, rows.end
+            )));
+        }
+        self.render_inner(settings, camera, width, height, rows, &|_, _| {}, false)
+    }
+
+    /// Finishes a frame assembled from `render_rows` bands into what `render`
+    /// gives (X-ray: the window and colours; other modes are finished).
+    pub fn finish_bands(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        image: &mut Image,
+    ) -> Result<()> {
+        if settings.mode == Mode::Xray {
+            settings
+                .resolve_frame(&self.volume, camera, image.width, image.height)?
+                .finish_xray(image);
+        }
+        Ok(())
     }
 
     /// The largest X-ray line integral (data units × voxel units) over the
@@ -84,7 +123,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             mode: voxray_core::Mode::Xray,
             ..settings.clone()
         };
-        let out = self.render_inner(&s, camera, width, height, &|_, _| {}, false)?;
+        let out = self.render_inner(&s, camera, width, height, 0..height, &|_, _| {}, false)?;
         Ok(out
             .image
             .pixels
@@ -94,12 +133,14 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             .fold(0.0, f32::max))
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn render_inner(
         &self,
         settings: &RenderSettings,
         camera: &Camera,
         width: u32,
         height: u32,
+        rows: Range<u32>,
         progress: &(dyn Fn(usize, usize) + Sync),
         finish: bool,
     ) -> Result<Rendered> {
@@ -107,13 +148,15 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         let dims = self.volume.dims;
         with_voxels!(&self.volume.data, v => {
             if r.linear {
-                Ok(self.run(&Grid::<_, true>::new(v, dims)?, &r, camera, width, height, progress, finish))
+                Ok(self.run(&Grid::<_, true>::new(v, dims)?, &r, camera, width, height, rows, progress, finish))
             } else {
-                Ok(self.run(&Grid::<_, false>::new(v, dims)?, &r, camera, width, height, progress, finish))
+                Ok(self.run(&Grid::<_, false>::new(v, dims)?, &r, camera, width, height, rows, progress, finish))
             }
         })
     }
 
+    /// Traces the rows `rows` of a `width`×`height` frame (all of it: `0..height`).
+    #[allow(clippy::too_many_arguments)]
     fn run<S: Sampler>(
         &self,
         sampler: &S,
@@ -121,6 +164,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         camera: &Camera,
         width: u32,
         height: u32,
+        rows: Range<u32>,
         progress: &(dyn Fn(usize, usize) + Sync),
         finish: bool,
     ) -> Rendered {
@@ -131,8 +175,9 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             _ => Vec::new(),
         };
         let ctx = RayContext::new(&self.volume, &self.blocks, &transparent, r, sampler);
+        let (top, band) = (rows.start, rows.end - rows.start);
         let tiles_x = width.div_ceil(TILE);
-        let tiles = (tiles_x * height.div_ceil(TILE)) as usize;
+        let tiles = (tiles_x * band.div_ceil(TILE)) as usize;
         let done = AtomicUsize::new(0);
         let results: Vec<(Vec<[f32; 4]>, Stats)> = (0..tiles)
             .into_par_iter()
@@ -140,7 +185,8 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
                 let (x0, y0) = ((t as u32 % tiles_x) * TILE, (t as u32 / tiles_x) * TILE);
                 let mut out = Vec::with_capacity((TILE * TILE) as usize);
                 let mut stats = Stats::default();
-                for y in y0..(y0 + TILE).min(height) {
+                // Rays are those of the whole frame: the band's row y is the frame's top + y.
+                for y in top + y0..top + (y0 + TILE).min(band) {
                     for x in x0..(x0 + TILE).min(width) {
                         let (o, d) = camera.ray(x, y, width, height);
                         let offset = r.jitter_seed.map_or(0.5, |s| jitter_fraction(s, x, y));
@@ -151,7 +197,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
                 (out, stats)
             })
             .collect();
-        let mut image = Image::new(width, height);
+        let mut image = Image::new(width, band);
         let mut stats = Stats::default();
         for (t, (px, s)) in results.into_iter().enumerate() {
             stats += s;
@@ -260,7 +306,10 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 volume.scalar_type(),
                 ScalarType::U8 | ScalarType::I8 | ScalarType::U16 | ScalarType::I16
             )
-            .then(|| { let (lo, hi) = volume.value_range(); (lo as f32, hi as f32) }),
+            .then(|| {
+                let (lo, hi) = volume.value_range();
+                (lo as f32, hi as f32)
+            }),
         }
     }
 

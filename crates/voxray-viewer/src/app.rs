@@ -742,7 +742,8 @@ impl ViewerApp {
                     }
                 }
             });
-            self.widget_rects.insert("Interpolation", menu.response.rect);
+            self.widget_rects
+                .insert("Interpolation", menu.response.rect);
             let menu = ui.menu_button("Renderer", |ui| {
                 let gpu_ok = self.gpu.as_ref().is_some_and(|g| g.ready());
                 let r = ui.add_enabled(

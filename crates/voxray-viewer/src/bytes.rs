@@ -17,7 +17,11 @@ use voxray_core::{Error, Result, Volume};
 pub fn detect(name: &str, bytes: &[u8]) -> Result<Format> {
     // A folder dropped on a page arrives as an entry of its name (when it
     // can be read at all): an OME-Zarr store is one.
-    if name.trim_end_matches('/').to_ascii_lowercase().ends_with(".zarr") {
+    if name
+        .trim_end_matches('/')
+        .to_ascii_lowercase()
+        .ends_with(".zarr")
+    {
         return Ok(Format::OmeZarr);
     }
     formats::detect_bytes(Path::new(name), bytes).map_err(|_| {

@@ -1,14 +1,20 @@
 //! Where the view's frames come from: the GPU raycaster drawing into a
 //! texture that egui shows (no read-back), or the CPU raycaster on a
 //! background thread whose last finished frame stays on screen. In the
-//! browser (wasm32, one thread) the CPU renders in the UI's own turn, and the
-//! GPU's frame time is taken from the queue's completion callback, since a
-//! page cannot wait for the GPU.
+//! browser (wasm32, one thread) the CPU renders in bands of rows, each a task
+//! of its own, so that input and painting go on between them, and the GPU's
+//! frame time is taken from the queue's completion callback, since a page
+//! cannot wait for the GPU.
 
 use crate::app::RendererKind;
 #[cfg(not(target_arch = "wasm32"))]
 use std::sync::mpsc;
 use std::sync::Arc;
+#[cfg(target_arch = "wasm32")]
+use std::{
+    cell::{Cell, RefCell},
+    rc::Rc,
+};
 use voxray_core::{Camera, Image, RenderSettings, Result, Volume};
 use voxray_gpu::{wgpu, GpuContext, GpuRenderer};
 use web_time::Instant;
@@ -227,7 +233,8 @@ pub struct Done {
     pub ms: f32,
 }
 
-/// Renders one job (the worker thread's loop body; in the browser, the UI's).
+/// Renders one job (the worker thread's loop body).
+#[cfg(not(target_arch = "wasm32"))]
 fn run_job(renderer: &Result<voxray_cpu::CpuRenderer>, job: Job) -> Done {
     let start = Instant::now();
     let result = match renderer {
@@ -243,10 +250,64 @@ fn run_job(renderer: &Result<voxray_cpu::CpuRenderer>, job: Job) -> Done {
     }
 }
 
+/// What a band of a CPU frame may take in the browser: the page handles
+/// input and paints between bands (a frame at rest takes up to a second
+/// there, single-threaded).
+#[cfg(target_arch = "wasm32")]
+const BAND_MS: f64 = 30.0;
+
+/// Renders one job in bands of rows (`render_rows`), yielding to the page
+/// between them; None when a newer job (`current` past `seq`) took over.
+/// The milliseconds are the rendering's own, without the waits between.
+#[cfg(target_arch = "wasm32")]
+async fn run_job_in_bands(
+    renderer: &Result<voxray_cpu::CpuRenderer>,
+    job: &Job,
+    current: &Cell<u64>,
+    seq: u64,
+    rows_per_ms: &Cell<f64>,
+) -> Option<(Result<Image>, f32)> {
+    let r = match renderer {
+        Ok(r) => r,
+        Err(e) => return Some((Err(voxray_core::Error::invalid(e.to_string())), 0.0)),
+    };
+    let [w, h] = job.size;
+    let mut pixels = Vec::with_capacity(w as usize * h as usize);
+    let mut ms = 0.0;
+    let mut y = 0;
+    while y < h {
+        let rows = ((rows_per_ms.get() * BAND_MS) as u32).clamp(1, h - y);
+        let start = Instant::now();
+        match r.render_rows(&job.settings, &job.camera, w, h, y..y + rows) {
+            Ok(part) => pixels.extend(part.image.pixels),
+            Err(e) => return Some((Err(e), ms as f32)),
+        }
+        let took = start.elapsed().as_secs_f64() * 1e3;
+        ms += took;
+        // The next band's height from this one's speed (settings and the
+        // view's content change it from frame to frame).
+        rows_per_ms.set(rows as f64 / took.max(0.1));
+        y += rows;
+        if y < h {
+            crate::web::next_task().await;
+            if current.get() != seq {
+                return None;
+            }
+        }
+    }
+    let mut image = Image::new(w, h);
+    image.pixels = pixels;
+    let result = r
+        .finish_bands(&job.settings, &job.camera, &mut image)
+        .map(|()| image);
+    Some((result, ms as f32))
+}
+
 /// The CPU raycaster on its own thread: one frame at a time; while it works,
-/// only the newest request waits. In the browser (no threads) it renders
-/// when asked, in the UI's turn, single-threaded (rayon runs its work on
-/// the calling thread there).
+/// only the newest request waits. In the browser (no threads) it renders in
+/// bands between the page's other work, single-threaded (rayon runs its
+/// work on the calling thread there), and a newer request abandons a
+/// full-quality frame in progress (the view moved on).
 pub struct CpuWorker {
     ctx: egui::Context,
     #[cfg(not(target_arch = "wasm32"))]
@@ -254,9 +315,15 @@ pub struct CpuWorker {
     #[cfg(not(target_arch = "wasm32"))]
     rx: mpsc::Receiver<Done>,
     #[cfg(target_arch = "wasm32")]
-    renderer: Result<voxray_cpu::CpuRenderer>,
+    renderer: Rc<Result<voxray_cpu::CpuRenderer>>,
+    /// The frame the page's rendering task finished.
     #[cfg(target_arch = "wasm32")]
-    done: Option<Done>,
+    done: Rc<RefCell<Option<Done>>>,
+    /// The number of the newest job; a task whose number it no longer is stops.
+    #[cfg(target_arch = "wasm32")]
+    current: Rc<Cell<u64>>,
+    #[cfg(target_arch = "wasm32")]
+    rows_per_ms: Rc<Cell<f64>>,
     busy: bool,
     /// The key of the job in flight, and of the newest waiting one.
     in_flight: Option<FrameKey>,
@@ -289,9 +356,14 @@ impl CpuWorker {
             #[cfg(not(target_arch = "wasm32"))]
             rx,
             #[cfg(target_arch = "wasm32")]
-            renderer: voxray_cpu::CpuRenderer::new(volume),
+            renderer: Rc::new(voxray_cpu::CpuRenderer::new(volume)),
             #[cfg(target_arch = "wasm32")]
-            done: None,
+            done: Default::default(),
+            #[cfg(target_arch = "wasm32")]
+            current: Default::default(),
+            // A first band of a few rows; then as fast as they go.
+            #[cfg(target_arch = "wasm32")]
+            rows_per_ms: Rc::new(Cell::new(0.5)),
             busy: false,
             in_flight: None,
             pending: None,
@@ -324,6 +396,13 @@ impl CpuWorker {
             camera,
             size,
         };
+        // In the browser a full-quality frame takes long and blocks nothing
+        // else of this worker's: a newer request starts at once.
+        #[cfg(target_arch = "wasm32")]
+        if self.busy && self.in_flight.as_ref().is_some_and(|k| k.full) {
+            self.send(job);
+            return;
+        }
         if self.busy {
             self.pending = Some(job);
         } else {
@@ -337,13 +416,33 @@ impl CpuWorker {
         self.busy = self.tx.send(job).is_ok();
     }
 
-    /// In the browser: render now; `poll` hands the frame over.
+    /// In the browser: a task of the page renders it in bands (and gives
+    /// up when a newer job comes); `poll` hands the frame over.
     #[cfg(target_arch = "wasm32")]
     fn send(&mut self, job: Job) {
         self.in_flight = Some(job.key.clone());
-        self.done = Some(run_job(&self.renderer, job));
         self.busy = true;
-        self.ctx.request_repaint();
+        let seq = self.current.get() + 1;
+        self.current.set(seq);
+        let (renderer, done, current, rate, ctx) = (
+            self.renderer.clone(),
+            self.done.clone(),
+            self.current.clone(),
+            self.rows_per_ms.clone(),
+            self.ctx.clone(),
+        );
+        wasm_bindgen_futures::spawn_local(async move {
+            if let Some((result, ms)) =
+                run_job_in_bands(&renderer, &job, &current, seq, &rate).await
+            {
+                *done.borrow_mut() = Some(Done {
+                    key: job.key,
+                    result,
+                    ms,
+                });
+                ctx.request_repaint();
+            }
+        });
     }
 
     #[cfg(not(target_arch = "wasm32"))]
@@ -353,7 +452,7 @@ impl CpuWorker {
 
     #[cfg(target_arch = "wasm32")]
     fn receive(&mut self) -> Option<Done> {
-        self.done.take()
+        self.done.borrow_mut().take()
     }
 
     /// A finished frame, if one came.

@@ -13,7 +13,7 @@
 //! `<input type=file id=voxray-file>` of index.html (File ▸ Open…) or by
 //! drag and drop onto the canvas; they are read in the page, then parsed by
 //! `crate::bytes`. The page has one thread: the CPU renderer runs in it,
-//! single-threaded.
+//! single-threaded, in bands of rows between the page's other tasks.
 //!
 //! For tests: `state()` is the app's `state_json` of the last frame, and
 //! `bench(…)` times the benchmark scene (shared/bench/peers/SCENE.md) on the
@@ -129,7 +129,7 @@ pub fn later(f: impl FnOnce() + 'static) {
 }
 
 /// Resolves in a later task of the event loop (`setTimeout(…, 0)`).
-async fn next_task() {
+pub(crate) async fn next_task() {
     let promise = js_sys::Promise::new(&mut |resolve, _| {
         if let Some(w) = web_sys::window() {
             let _ = w.set_timeout_with_callback_and_timeout_and_arguments_0(&resolve, 0);
