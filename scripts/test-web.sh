@@ -8,12 +8,12 @@
 # VOXRAY_WEB_NO_INSTALL=1 to fail instead. $CHROMIUM names another browser binary. The native CLI renders the
 # reference pictures ($VOXRAY_BIN, else built here in the test profile, which `cargo test --workspace` has built).
 # Pictures (web-page.png: README's screenshot) and results.json go to $VOXRAY_WEB_OUT (default
-# $CARGO_TARGET_DIR/web-test).
+# $CARGO_TARGET_DIR/web-results).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-$root/target}
-out=${VOXRAY_WEB_OUT:-$CARGO_TARGET_DIR/web-test}
+out=${VOXRAY_WEB_OUT:-$CARGO_TARGET_DIR/web-results}
 chromium=${CHROMIUM:-/usr/bin/chromium}
 
 # apt-get install, waiting while another apt holds the lock (a CI image may be updating itself).
@@ -45,7 +45,8 @@ fi
 export CHROMIUM=$chromium
 
 start=$(date +%s)
-scripts/build-web.sh --out "$CARGO_TARGET_DIR/site"
+# The web-test profile builds much faster than the shipped web one (no LTO); VOXRAY_WEB_PROFILE=web tests that.
+scripts/build-web.sh --out "$CARGO_TARGET_DIR/site-test" --profile "${VOXRAY_WEB_PROFILE:-web-test}"
 if [ -z "${VOXRAY_BIN:-}" ]; then
   cargo build --profile test -p voxray-cli --bin voxray
   VOXRAY_BIN=$CARGO_TARGET_DIR/debug/voxray
@@ -53,5 +54,5 @@ fi
 # playwright-core only (the optional vtk.js and esbuild are for scripts/bench-web.sh).
 (cd tests/web && npm ci --omit=optional --no-audit --no-fund --loglevel=error)
 built=$(date +%s)
-node tests/web/test.mjs --site "$CARGO_TARGET_DIR/site" --voxray "$VOXRAY_BIN" --out "$out"
+node tests/web/test.mjs --site "$CARGO_TARGET_DIR/site-test" --voxray "$VOXRAY_BIN" --out "$out"
 echo "test-web.sh: $(( built - start )) s building, $(( $(date +%s) - built )) s in the browser"

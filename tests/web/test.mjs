@@ -275,11 +275,25 @@ test('keys 0–4 switch modes and change the picture; a drag turns it; the step 
   } finally { await p.close(); }
 });
 
-/// Clicks the centre of a widget the app reports (`state.widgets[name]`), once it is drawn.
+/// Clicks the centre of a widget the app reports (`state.widgets[name]`) once it is drawn and has stayed in place for
+/// a few frames (egui lays a new popup out in a first, hidden pass); the pointer first hovers it, and the press and
+/// the release come in frames of their own, as a hand's would.
 async function clickWidget(p, name) {
-  await p.page.waitForFunction((n) => window.voxray_state()?.widgets?.[n], name, { timeout: 10000, polling: 50 });
-  const r = (await p.state()).widgets[name];
-  await p.page.mouse.click(r.x + r.width / 2, r.y + r.height / 2);
+  const frames = (n) => p.page.evaluate((n) => new Promise((r) => { const f = (k) => (k ? requestAnimationFrame(() => f(k - 1)) : r()); f(n); }), n);
+  let last = null;
+  for (let tries = 0; ; tries++) {
+    const r = (await p.state())?.widgets?.[name];
+    if (r && last && JSON.stringify(r) === JSON.stringify(last)) break;
+    if (tries > 200) throw new Error(`no widget ${name} on the page`);
+    last = r;
+    await frames(3);
+  }
+  await p.page.mouse.move(last.x + last.width / 2, last.y + last.height / 2);
+  await frames(2);
+  await p.page.mouse.down();
+  await frames(2);
+  await p.page.mouse.up();
+  await frames(2);
 }
 
 test('the menus: Interpolation ▸ Nearest Neighbor changes the picture; Renderer ▸ GPU and ▸ CPU switch renderers', async () => {

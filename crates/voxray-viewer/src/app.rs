@@ -164,6 +164,9 @@ pub struct ViewerApp {
     drag_last: Option<egui::Pos2>,
     /// Recent rotation steps of a drag: (time, world axis, degrees).
     drag_history: Vec<(f64, Vec3, f32)>,
+    /// egui's clock at the previous `interact`: whether a drag's last step
+    /// came in the frame just before its release.
+    previous_interact: f64,
     spin: Option<Spin>,
     // Files and messages.
     loading: Option<Loading>,
@@ -272,6 +275,7 @@ impl ViewerApp {
             drag_last: None,
             drag_history: Vec::new(),
             spin: None,
+            previous_interact: 0.0,
             loading: None,
             error: None,
             message: None,
@@ -981,11 +985,21 @@ impl ViewerApp {
             }
         }
         if resp.drag_stopped() {
-            // A fast release leaves the volume spinning at the release speed.
+            // A fast release leaves the volume spinning at the release speed:
+            // the pointer moved within the last 0.1 s, or (where frames come
+            // slower than that: the page's CPU renderer, a software GPU) in
+            // the frame just before, if that was at most 0.35 s ago.
+            let moved_last_frame = self.drag_history.last().is_some_and(|(t, _, _)| {
+                *t == self.previous_interact && now - t <= 0.35
+            });
+            let since = match self.drag_history.last() {
+                Some((t, _, _)) if moved_last_frame => t - 0.1,
+                _ => now - 0.1,
+            };
             let recent: Vec<_> = self
                 .drag_history
                 .iter()
-                .filter(|(t, _, _)| now - t <= 0.1)
+                .filter(|(t, _, _)| *t >= since)
                 .collect();
             if let (Some(first), Some(last)) = (recent.first(), recent.last()) {
                 let span = (now - first.0).max(1.0 / 60.0) as f32;
@@ -1013,6 +1027,7 @@ impl ViewerApp {
                 self.touch();
             }
         }
+        self.previous_interact = now;
         if let Some(s) = self.spin {
             let dt = ui.input(|i| i.stable_dt).min(0.1);
             self.cam.turn(centre, s.axis, s.speed * dt);
