@@ -13,7 +13,9 @@ pub mod sample;
 pub mod settings;
 pub mod synth;
 pub mod tf;
+pub mod trackball;
 pub mod volume;
+mod mem;
 
 pub use camera::{Camera, PatientView, Projection, View};
 pub use error::{Error, Result};

@@ -11,22 +11,30 @@ use std::path::Path;
 /// Number of entries in a baked table.
 pub const TABLE_SIZE: usize = 256;
 
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ColorPoint {
     /// Position in [0, 1] over the window.
     pub x: f32,
     pub rgb: [f32; 3],
 }
 
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct OpacityPoint {
     /// Position in [0, 1] over the window.
     pub x: f32,
     pub alpha: f32,
     /// ParaView's shaping of the stretch to the next point: where the value is
     /// half-way (0..1, default 0.5) and how sharp the step is (0 linear, 1 a step).
+    #[serde(default = "half")]
     pub midpoint: f32,
+    #[serde(default)]
     pub sharpness: f32,
+}
+
+fn half() -> f32 {
+    0.5
 }
 
 impl OpacityPoint {
@@ -40,13 +48,38 @@ impl OpacityPoint {
     }
 }
 
-#[derive(Clone, Debug, PartialEq)]
+/// Colour and opacity over a window (serde: name, colors, opacity; the
+/// points sorted by x, as `sort` leaves them).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(from = "TfFields")]
 pub struct TransferFunction {
     pub name: String,
     /// Colour points, sorted by x.
     pub colors: Vec<ColorPoint>,
     /// Opacity points, sorted by x.
     pub opacity: Vec<OpacityPoint>,
+}
+
+/// What JSON gives, sorted into a `TransferFunction` on the way in (the
+/// table baking relies on sorted points).
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TfFields {
+    name: String,
+    colors: Vec<ColorPoint>,
+    opacity: Vec<OpacityPoint>,
+}
+
+impl From<TfFields> for TransferFunction {
+    fn from(f: TfFields) -> Self {
+        let mut tf = TransferFunction {
+            name: f.name,
+            colors: f.colors,
+            opacity: f.opacity,
+        };
+        tf.sort();
+        tf
+    }
 }
 
 impl TransferFunction {
@@ -269,6 +302,42 @@ impl TransferFunction {
     pub fn save_paraview(&self, path: impl AsRef<Path>, range: (f64, f64)) -> Result<()> {
         let path = path.as_ref();
         std::fs::write(path, self.to_paraview_json(range)).map_err(|e| Error::io(path, e))
+    }
+
+    /// 8-bit RGB, `w`×`h` (`voxray tf show`): the colour bar (top third) and,
+    /// below it, the opacity curve on [0, 1] as a white line, the area under it
+    /// filled with the colour, over a checkerboard.
+    pub fn draw(&self, w: u32, h: u32) -> Vec<u8> {
+        let table = self.bake();
+        let bar = h / 3;
+        let mut out = Vec::with_capacity((w * h * 3) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                let e = crate::math::table_lookup(&table, x as f32 * 255.0 / (w - 1) as f32);
+                let px = if y < bar {
+                    [e[0], e[1], e[2]]
+                } else if y == bar {
+                    [0.0; 3]
+                } else {
+                    let level = 1.0 - (y - bar - 1) as f32 / (h - bar - 2) as f32;
+                    let checker = if ((x / 8) + (y / 8)) % 2 == 0 {
+                        0.35
+                    } else {
+                        0.25
+                    };
+                    let line = (level - e[3]).abs() < 1.5 / (h - bar) as f32;
+                    if line {
+                        [1.0; 3]
+                    } else if level < e[3] {
+                        [e[0], e[1], e[2]]
+                    } else {
+                        [checker; 3]
+                    }
+                };
+                out.extend(px.map(crate::image::to_u8));
+            }
+        }
+        out
     }
 
     /// A built-in preset by name, or a ParaView JSON file (`file.json` or `file.json:PresetName`).

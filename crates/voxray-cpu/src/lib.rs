@@ -9,7 +9,7 @@ use blocks::{Blocks, Dda};
 use rayon::prelude::*;
 use sampler::{Grid, Point, Sampler};
 use std::ops::{Deref, Range};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use voxray_core::math::{jitter_fraction, ray_box, window_unit, RaySegments, WindowMap};
 use voxray_core::{
     with_voxels, Camera, Image, Mode, RenderSettings, Resolved, Result, ScalarType, Vec3, Volume,
@@ -67,7 +67,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         height: u32,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<Rendered> {
-        self.render_inner(settings, camera, width, height, 0..height, progress, true)
+        self.render_inner(settings, camera, width, height, 0..height, progress, None, true)
     }
 
     /// Rows `rows` of the `width`×`height` frame `render` gives, as an image
@@ -90,7 +90,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
                 rows.start, rows.end
             )));
         }
-        self.render_inner(settings, camera, width, height, rows, &|_, _| {}, false)
+        self.render_inner(settings, camera, width, height, rows, &|_, _| {}, None, false)
     }
 
     /// Finishes a frame assembled from `render_rows` bands into what `render`
@@ -109,6 +109,29 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         Ok(())
     }
 
+    /// As `render_with_progress`, giving up with `Error::Cancelled` once
+    /// `cancel` is set: each tile looks at it before it starts.
+    pub fn render_cancellable(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        progress: &(dyn Fn(usize, usize) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Rendered> {
+        self.render_inner(
+            settings,
+            camera,
+            width,
+            height,
+            0..height,
+            progress,
+            Some(cancel),
+            true,
+        )
+    }
+
     /// The largest X-ray line integral (data units × voxel units) over the
     /// rays of this view: what the default X-ray window reaches up to, and
     /// the range the viewer's X-ray window sliders span.
@@ -123,7 +146,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             mode: voxray_core::Mode::Xray,
             ..settings.clone()
         };
-        let out = self.render_inner(&s, camera, width, height, 0..height, &|_, _| {}, false)?;
+        let out = self.render_inner(&s, camera, width, height, 0..height, &|_, _| {}, None, false)?;
         Ok(out
             .image
             .pixels
@@ -142,32 +165,43 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         height: u32,
         rows: Range<u32>,
         progress: &(dyn Fn(usize, usize) + Sync),
+        cancel: Option<&AtomicBool>,
         finish: bool,
     ) -> Result<Rendered> {
         let r = settings.resolve_frame(&self.volume, camera, width, height)?;
         let dims = self.volume.dims;
-        with_voxels!(&self.volume.data, v => {
+        let frame = FrameParams {
+            r: &r,
+            camera,
+            width,
+            height,
+            rows,
+            progress,
+            cancel,
+        };
+        let out = with_voxels!(&self.volume.data, v => {
             if r.linear {
-                Ok(self.run(&Grid::<_, true>::new(v, dims)?, &r, camera, width, height, rows, progress, finish))
+                self.run(&Grid::<_, true>::new(v, dims)?, &frame, finish)
             } else {
-                Ok(self.run(&Grid::<_, false>::new(v, dims)?, &r, camera, width, height, rows, progress, finish))
+                self.run(&Grid::<_, false>::new(v, dims)?, &frame, finish)
             }
-        })
+        });
+        match cancel {
+            Some(c) if c.load(Ordering::Relaxed) => Err(voxray_core::Error::Cancelled),
+            _ => Ok(out),
+        }
     }
 
-    /// Traces the rows `rows` of a `width`×`height` frame (all of it: `0..height`).
-    #[allow(clippy::too_many_arguments)]
-    fn run<S: Sampler>(
-        &self,
-        sampler: &S,
-        r: &Resolved,
-        camera: &Camera,
-        width: u32,
-        height: u32,
-        rows: Range<u32>,
-        progress: &(dyn Fn(usize, usize) + Sync),
-        finish: bool,
-    ) -> Rendered {
+    fn run<S: Sampler>(&self, sampler: &S, frame: &FrameParams, finish: bool) -> Rendered {
+        let FrameParams {
+            r,
+            camera,
+            width,
+            height,
+            ref rows,
+            progress,
+            cancel,
+        } = *frame;
         let transparent = match (r.mode, r.window) {
             (Mode::Composite, Some(w)) if r.empty_space_skipping => {
                 self.blocks.transparent_mask(&r.table, w)
@@ -183,8 +217,12 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             .into_par_iter()
             .map(|t| {
                 let (x0, y0) = ((t as u32 % tiles_x) * TILE, (t as u32 / tiles_x) * TILE);
-                let mut out = Vec::with_capacity((TILE * TILE) as usize);
                 let mut stats = Stats::default();
+                if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+                    // The caller discards the frame: leave the tile empty.
+                    return (Vec::new(), stats);
+                }
+                let mut out = Vec::with_capacity((TILE * TILE) as usize);
                 // Rays are those of the whole frame: the band's row y is the frame's top + y.
                 for y in top + y0..top + (y0 + TILE).min(band) {
                     for x in x0..(x0 + TILE).min(width) {
@@ -213,6 +251,18 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         }
         Rendered { image, stats }
     }
+}
+
+/// One frame's parameters, as `run` reads them.
+struct FrameParams<'a> {
+    r: &'a Resolved,
+    camera: &'a Camera,
+    width: u32,
+    height: u32,
+    /// The rows traced (all of them: `0..height`).
+    rows: Range<u32>,
+    progress: &'a (dyn Fn(usize, usize) + Sync),
+    cancel: Option<&'a AtomicBool>,
 }
 
 /// Renders one frame (builds the empty-space blocks each call; keep a
@@ -256,6 +306,23 @@ impl<V: Deref<Target = Volume> + Send + Sync> voxray_core::Renderer for CpuRende
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<voxray_core::Frame> {
         let r = CpuRenderer::render_with_progress(self, settings, camera, width, height, progress)?;
+        Ok(voxray_core::Frame {
+            image: r.image,
+            stats: Some(r.stats),
+        })
+    }
+    fn render_cancellable(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        progress: &(dyn Fn(usize, usize) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<voxray_core::Frame> {
+        let r = CpuRenderer::render_cancellable(
+            self, settings, camera, width, height, progress, cancel,
+        )?;
         Ok(voxray_core::Frame {
             image: r.image,
             stats: Some(r.stats),
@@ -853,5 +920,63 @@ mod tests {
                 "{x}"
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod cancel_tests {
+    use super::*;
+    use std::sync::atomic::{AtomicBool, AtomicUsize};
+
+    fn ball() -> Volume {
+        Volume::from_f32("ball", [48, 48, 48], [1.0; 3], |i, j, k| {
+            let r2 = [i, j, k]
+                .map(|c| (c as f32 - 23.5).powi(2))
+                .iter()
+                .sum::<f32>();
+            (400.0 - r2).max(0.0)
+        })
+        .unwrap()
+    }
+
+    // Counted in tiles, not timed, so a busy machine cannot fail it.
+    #[test]
+    fn a_cancelled_render_gives_up_between_tiles() {
+        let v = ball();
+        let r = CpuRenderer::new(&v).unwrap();
+        let s = RenderSettings {
+            shade: true,
+            ..RenderSettings::new(Mode::Composite)
+        };
+        let cam = Camera::for_volume(&v, &voxray_core::View::default(), 1.0).unwrap();
+        // Set before: no tile is rendered.
+        let set = AtomicBool::new(true);
+        let tiles = AtomicUsize::new(0);
+        let count = |_: usize, _: usize| {
+            tiles.fetch_add(1, Ordering::Relaxed);
+        };
+        let e = r.render_cancellable(&s, &cam, 256, 256, &count, &set);
+        assert!(matches!(e, Err(voxray_core::Error::Cancelled)));
+        assert_eq!(tiles.load(Ordering::Relaxed), 0);
+        // Set by the first finished tile: only the tiles already under way finish.
+        let flag = AtomicBool::new(false);
+        let (done, total) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        let stop = |_: usize, n: usize| {
+            total.store(n, Ordering::Relaxed);
+            done.fetch_add(1, Ordering::Relaxed);
+            flag.store(true, Ordering::Relaxed);
+        };
+        let e = r.render_cancellable(&s, &cam, 256, 256, &stop, &flag);
+        assert!(matches!(e, Err(voxray_core::Error::Cancelled)));
+        let (done, total) = (done.into_inner(), total.into_inner());
+        let workers = rayon::current_num_threads();
+        assert!(total >= 64 && done <= workers, "{done} of {total} tiles, {workers} workers");
+        // Never set: the same frame as render.
+        let full = r.render(&s, &cam, 256, 256).unwrap();
+        let clear = AtomicBool::new(false);
+        let same = r
+            .render_cancellable(&s, &cam, 256, 256, &|_, _| {}, &clear)
+            .unwrap();
+        assert_eq!(same.image, full.image);
     }
 }

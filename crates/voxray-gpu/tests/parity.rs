@@ -58,6 +58,23 @@ fn shader_context() -> Option<&'static GpuContext> {
     .as_ref()
 }
 
+/// A context that keeps the empty-space blocks in a texture and has no
+/// compute stage, as on WebGL2 (whose fragment shaders have no storage
+/// buffers), whatever the adapter offers.
+fn texture_blocks_context() -> Option<&'static GpuContext> {
+    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
+    CTX.get_or_init(|| {
+        open(
+            GpuOptions {
+                texture_blocks: true,
+                ..Default::default()
+            },
+            "block table in a texture",
+        )
+    })
+    .as_ref()
+}
+
 /// How far a GPU image may be from the CPU's: the mean difference per
 /// channel (RGBA, clamped to [0, 1]) over the pixels where either ray met
 /// the volume (alpha > 0 in either image), the largest difference of any
@@ -425,6 +442,13 @@ fn every_mode_and_interpolation_matches_the_cpu_with_shader_filtering() {
     let Some(ctx) = shader_context() else { return };
     assert!(!ctx.hw_filter);
     every_mode_and_interpolation(ctx, "shader filtering");
+}
+
+#[test]
+fn every_mode_and_interpolation_matches_the_cpu_with_the_block_table_in_a_texture() {
+    let Some(ctx) = texture_blocks_context() else { return };
+    assert!(ctx.texture_blocks);
+    every_mode_and_interpolation(ctx, "block table in a texture (WebGL2's way)");
 }
 
 #[test]

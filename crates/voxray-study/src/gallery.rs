@@ -120,10 +120,11 @@ pub fn preset_for(name: &str) -> Option<VolumePreset> {
     presets().into_iter().find(|p| p.volume == name)
 }
 
-/// The bundled sample's preset for `mode`, as `voxray render --sample`,
-/// `voxray view` and the web page start from it: with no mode, the "bone"
-/// render of README's picture; composite: bone; mip and iso: their renders;
-/// other modes have none (their defaults apply).
+/// The bundled sample's gallery preset for `mode`, as `voxray render
+/// --sample`, `voxray view`, the web page and the Python package's
+/// `voxray.sample()` start from it: with no mode, the README picture (the
+/// "bone" render); composite: bone; mip and iso: their renders; other modes
+/// have none (their defaults apply).
 pub fn sample_preset(mode: Option<Mode>) -> Result<Option<(RenderSettings, View)>> {
     let Some(p) = preset_for("lobster") else {
         return Ok(None);
