@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Builds the viewer as a static web page: OUT/index.html, OUT/voxray_viewer_bg.wasm and its JavaScript glue
+# Builds the viewer as a static web page: OUT/index.html, OUT/voxray_viewer_bg.wasm, its JavaScript glue and worker.js
 # (OUT defaults to target/site, or $CARGO_TARGET_DIR/site). Serve OUT with any static server, e.g.
 #   python3 -m http.server -d target/site 8000     # then open http://localhost:8000/
 # Needs the wasm32-unknown-unknown target (rustup target add wasm32-unknown-unknown); installs wasm-bindgen-cli at
@@ -63,7 +63,7 @@ if command -v wasm-opt >/dev/null && [ "$profile" = web ]; then
   wasm-opt -O2 --enable-bulk-memory --enable-nontrapping-float-to-int --enable-sign-ext --enable-mutable-globals \
     "$out/voxray_viewer_bg.wasm" -o "$out/voxray_viewer_bg.wasm.opt" && mv "$out/voxray_viewer_bg.wasm.opt" "$out/voxray_viewer_bg.wasm"
 fi
-cp web/index.html "$out/"
+cp web/index.html web/worker.js "$out/"
 bytes=$(stat -c %s "$out/voxray_viewer_bg.wasm")
 gz=$(gzip -9 -c "$out/voxray_viewer_bg.wasm" | wc -c)
 echo "build-web.sh: $out ($(( $(date +%s) - start )) s; voxray_viewer_bg.wasm $(( bytes / 1024 )) KiB, gzipped $(( gz / 1024 )) KiB)"

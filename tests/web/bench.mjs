@@ -4,6 +4,7 @@
 // renders with where the GPU is a software one, as here), its GPU renderer on WebGL2 (vtk.js's API) and on WebGPU.
 //   node bench.mjs --site DIR --vtkjs DIR --volume ml_256.raw [--rounds 3] [--frames 20]
 //        [--modes composite,mip] [--runs cpu,webgl,webgpu] [--out results.json]
+// (--runs also takes cpu1: the CPU renderer on the page's one thread, without its workers)
 // --site: the built page (scripts/build-web.sh); --vtkjs: a folder with page.html and dist/bench.js (the peers'
 // js/ folder, bundled); --volume: volgen.py's bytes, which voxray's own Marschner–Lobb must equal (checked).
 // Prints a markdown table and one JSON line per run.
@@ -55,6 +56,7 @@ async function vtkjs(mode) {
 
 const RUNS = {
   cpu: { label: 'voxray CPU', renderer: 'cpu', backend: 'webgl' },
+  cpu1: { label: 'voxray CPU 1 thread', renderer: 'cpu-1', backend: 'webgl' },
   webgl: { label: 'voxray WebGL2', renderer: 'gpu', backend: 'webgl' },
   webgpu: { label: 'voxray WebGPU', renderer: 'gpu', backend: 'webgpu' },
 };
@@ -85,7 +87,7 @@ async function voxray(mode, run) {
 
 const modes = args.modes.split(',');
 const runs = args.runs.split(',');
-for (const r of runs) if (!RUNS[r]) { console.error(`bench.mjs: unknown run ${r} (cpu, webgl, webgpu)`); process.exit(2); }
+for (const r of runs) if (!RUNS[r]) { console.error(`bench.mjs: unknown run ${r} (cpu, cpu1, webgl, webgpu)`); process.exit(2); }
 const results = [];
 for (let round = 0; round < args.rounds; round++) {
   for (const mode of modes) {

@@ -158,6 +158,9 @@ test('the sample opens at start and matches the native CPU render; on a software
     if (/SwiftShader|llvmpipe|software/i.test(s.gpu)) {
       check(s.renderer === 'cpu' && /software rasterizer/.test(s.message), `renderer ${s.renderer}, message ${s.message}`);
     }
+    // The CPU renderer runs on a web worker per core (up to 8).
+    const cores = await p.page.evaluate(() => navigator.hardwareConcurrency);
+    check(s.cpu_threads === (cores < 2 ? 1 : Math.min(cores, 8)), `${s.cpu_threads} CPU threads on ${cores} cores`);
     const img = await p.view(s);
     fs.writeFileSync(path.join(out, 'web-start.png'), encodePng(img));
     check(notBlank(img) > 0.05, `the view is blank (${notBlank(img)})`);
@@ -219,11 +222,11 @@ test('the transfer-function editor opens in the page (README\'s screenshot)', as
   } finally { await p.close(); }
 });
 
-test('without a GPU raycaster (?gpu=off) the CPU renderer in the page draws and matches the native one', async () => {
-  const p = await open('?gpu=off');
+test('without a GPU raycaster (?gpu=off) the CPU renderer on the page\'s one thread (?workers=1) draws and matches the native one', async () => {
+  const p = await open('?gpu=off&workers=1');
   try {
     const s = p.first;
-    check(s.renderer === 'cpu' && s.gpu === null, `renderer ${s.renderer}, GPU ${s.gpu}`);
+    check(s.renderer === 'cpu' && s.gpu === null && s.cpu_threads === 1, `renderer ${s.renderer}, GPU ${s.gpu}, ${s.cpu_threads} threads`);
     const d = compare(await p.view(s), reference(s));
     console.log(`  wasm CPU vs native CPU: mean |Δ| ${d.mean.map((x) => x.toFixed(4)).join(' ')} /255 (frame ${Math.round(s.frame_ms)} ms)`);
     check(d.mean.every((m) => m <= 2), `mean difference ${d.mean} > 2/255`);

@@ -446,7 +446,9 @@ fn every_mode_and_interpolation_matches_the_cpu_with_shader_filtering() {
 
 #[test]
 fn every_mode_and_interpolation_matches_the_cpu_with_the_block_table_in_a_texture() {
-    let Some(ctx) = texture_blocks_context() else { return };
+    let Some(ctx) = texture_blocks_context() else {
+        return;
+    };
     assert!(ctx.texture_blocks);
     every_mode_and_interpolation(ctx, "block table in a texture (WebGL2's way)");
 }

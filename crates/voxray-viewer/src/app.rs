@@ -896,8 +896,11 @@ impl ViewerApp {
             ui.separator();
             let who = match (self.renderer, &self.gpu) {
                 (RendererKind::Gpu, Some(g)) => format!("GPU: {}", g.describe()),
-                _ if cfg!(target_arch = "wasm32") => "CPU: 1 thread (WebAssembly)".to_string(),
-                _ => format!("CPU: {} threads", rayon::current_num_threads()),
+                _ if cfg!(target_arch = "wasm32") => match self.cpu.threads() {
+                    1 => "CPU: 1 thread (WebAssembly)".to_string(),
+                    n => format!("CPU: {n} web workers (WebAssembly)"),
+                },
+                _ => format!("CPU: {} threads", self.cpu.threads()),
             };
             ui.label(who);
             ui.separator();
@@ -1217,6 +1220,7 @@ impl ViewerApp {
             }),
             "gpu_texture_blocks": self.gpu.as_ref().map(|g| g.context().texture_blocks),
             "gpu_ready": self.gpu.as_ref().is_some_and(|g| g.ready()),
+            "cpu_threads": self.cpu.threads(),
             "gpu_error": self.gpu_error,
             "volume": { "name": v.name, "dims": v.dims, "spacing": v.spacing },
             "frames": self.frames,

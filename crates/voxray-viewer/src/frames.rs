@@ -316,6 +316,9 @@ pub struct CpuWorker {
     rx: mpsc::Receiver<Done>,
     #[cfg(target_arch = "wasm32")]
     renderer: Rc<Result<voxray_cpu::CpuRenderer>>,
+    /// The volume, for the page's workers (`crate::workers`).
+    #[cfg(target_arch = "wasm32")]
+    volume: Arc<Volume>,
     /// The frame the page's rendering task finished.
     #[cfg(target_arch = "wasm32")]
     done: Rc<RefCell<Option<Done>>>,
@@ -356,7 +359,9 @@ impl CpuWorker {
             #[cfg(not(target_arch = "wasm32"))]
             rx,
             #[cfg(target_arch = "wasm32")]
-            renderer: Rc::new(voxray_cpu::CpuRenderer::new(volume)),
+            renderer: Rc::new(voxray_cpu::CpuRenderer::new(volume.clone())),
+            #[cfg(target_arch = "wasm32")]
+            volume,
             #[cfg(target_arch = "wasm32")]
             done: Default::default(),
             #[cfg(target_arch = "wasm32")]
@@ -431,10 +436,33 @@ impl CpuWorker {
             self.rows_per_ms.clone(),
             self.ctx.clone(),
         );
+        let pool = self.pool();
+        let volume = self.volume.clone();
         wasm_bindgen_futures::spawn_local(async move {
-            if let Some((result, ms)) =
-                run_job_in_bands(&renderer, &job, &current, seq, &rate).await
-            {
+            let mut outcome = None;
+            if let (Some(pool), Ok(r)) = (pool, &*renderer) {
+                let [w, h] = job.size;
+                match pool.render(&volume, &job.settings, &job.camera, w, h).await {
+                    Some(Ok((mut image, ms))) => {
+                        let result = r
+                            .finish_bands(&job.settings, &job.camera, &mut image)
+                            .map(|()| image);
+                        outcome = Some((result, ms as f32));
+                    }
+                    Some(Err(e)) => {
+                        // The workers failed: this thread renders from now on (`pool`).
+                        web_sys::console::warn_1(&format!("voxray: {e}").into());
+                    }
+                    // A newer frame of this worker's took over; or another
+                    // user of the pool did (the benchmark): render it here.
+                    None if current.get() != seq => return,
+                    None => {}
+                }
+            }
+            if outcome.is_none() {
+                outcome = run_job_in_bands(&renderer, &job, &current, seq, &rate).await;
+            }
+            if let Some((result, ms)) = outcome {
                 *done.borrow_mut() = Some(Done {
                     key: job.key,
                     result,
@@ -443,6 +471,27 @@ impl CpuWorker {
                 ctx.request_repaint();
             }
         });
+    }
+
+    /// The page's workers, where there are several and the volume is small
+    /// enough to copy to each, and they have not failed.
+    #[cfg(target_arch = "wasm32")]
+    fn pool(&self) -> Option<Rc<crate::workers::Pool>> {
+        let bytes = self.volume.voxel_count() * self.volume.scalar_type().size();
+        crate::web::pool()
+            .filter(|p| p.broken().is_none() && bytes <= crate::workers::MAX_SHARED_BYTES)
+    }
+
+    /// How many threads render its frames (the status line).
+    pub fn threads(&self) -> usize {
+        #[cfg(target_arch = "wasm32")]
+        {
+            self.pool().map_or(1, |p| p.len())
+        }
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            rayon::current_num_threads()
+        }
     }
 
     #[cfg(not(target_arch = "wasm32"))]

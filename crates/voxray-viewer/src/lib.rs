@@ -14,6 +14,8 @@ pub mod tfedit;
 pub mod trackball;
 #[cfg(target_arch = "wasm32")]
 pub mod web;
+#[cfg(target_arch = "wasm32")]
+pub mod workers;
 
 pub use app::{Options, RendererKind, Source, ViewerApp, MODES};
 

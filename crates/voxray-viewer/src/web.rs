@@ -59,6 +59,12 @@ thread_local! {
     static GPU_ERRORS: RefCell<Vec<String>> = const { RefCell::new(Vec::new()) };
     static PICK: Cell<Option<Purpose>> = const { Cell::new(None) };
     static SHADER_FILTERING: Cell<bool> = const { Cell::new(false) };
+    static POOL: RefCell<Option<std::rc::Rc<crate::workers::Pool>>> = const { RefCell::new(None) };
+}
+
+/// The page's CPU workers (`crate::workers`), when it has several.
+pub(crate) fn pool() -> Option<std::rc::Rc<crate::workers::Pool>> {
+    POOL.with(|p| p.borrow().clone())
 }
 
 /// Whether the page asked for the shader's own filtering (`?filter=shader`).
@@ -369,13 +375,19 @@ fn query(key: &str) -> Option<String> {
 }
 
 /// Starts the viewer on the canvas with id `canvas_id`: the bundled sample
-/// with its gallery preset (as `voxray view`), or `?url=`'s volume.
+/// with its gallery preset (as `voxray view`), or `?url=`'s volume. `module`
+/// is the page's compiled `WebAssembly.Module`: the CPU workers run it too
+/// (one per core, `?workers=N` to choose; 0 or 1 for none; undefined: none).
 #[wasm_bindgen]
-pub async fn start(canvas_id: String) -> Result<(), JsValue> {
+pub async fn start(canvas_id: String, module: JsValue) -> Result<(), JsValue> {
     let _ = eframe::WebLogger::init(log::LevelFilter::Warn);
-    let document = web_sys::window()
-        .and_then(|w| w.document())
-        .ok_or("no document")?;
+    let window = web_sys::window().ok_or("no window")?;
+    let cores = window.navigator().hardware_concurrency() as usize;
+    let workers = query("workers")
+        .and_then(|n| n.parse::<usize>().ok())
+        .unwrap_or(cores.clamp(1, 8));
+    POOL.with(|p| *p.borrow_mut() = crate::workers::Pool::start(workers, &module));
+    let document = window.document().ok_or("no document")?;
     let canvas: web_sys::HtmlCanvasElement = document
         .get_element_by_id(&canvas_id)
         .ok_or_else(|| format!("no element #{canvas_id}"))?
@@ -559,7 +571,8 @@ async fn gpu_sync(ctx: &GpuContext, gl: Option<&web_sys::WebGl2RenderingContext>
 /// Times the benchmark scene in this page: `mode` composite, mip or
 /// composite-shaded; `frames` frames after frame 0, each turned
 /// 360/frames degrees about +z; `n`³ voxels, `image`² pixels; `renderer`
-/// gpu (the viewer's device) or cpu (this thread; each frame also converted
+/// gpu (the viewer's device), cpu (the page's workers, as the viewer renders
+/// on them where it has them) or cpu-1 (this thread; each frame also converted
 /// to 8 bits and uploaded to a texture on the page's device, as the viewer
 /// shows it). Returns JSON: frame 0's milliseconds (upload included), each
 /// frame's, the backend and adapter.
@@ -601,7 +614,7 @@ pub async fn bench(
     let mut times = Vec::new();
     let first_ms;
     let backend;
-    if renderer == "cpu" {
+    if renderer == "cpu" || renderer == "cpu-1" {
         // The frame on screen: the viewer hands each CPU frame to egui as an
         // 8-bit texture; here it goes to one on the page's device likewise.
         let ctx = GPU.with(|g| g.borrow().clone());
@@ -636,19 +649,42 @@ pub async fn bench(
                 c.queue.submit([]);
             }
         };
-        let t = page_ms();
+        // As the viewer renders: on the page's workers where it has them.
+        let pool = pool().filter(|p| p.broken().is_none() && renderer != "cpu-1");
         let r = voxray_cpu::CpuRenderer::new(volume.clone()).map_err(err)?;
-        show(&r.render(&settings, &cam, image, image).map_err(err)?.image);
+        let frame = |cam: Camera| {
+            let (r, pool, volume, settings) = (&r, pool.clone(), volume.clone(), settings.clone());
+            async move {
+                match pool {
+                    Some(p) => {
+                        let (mut img, _) = p
+                            .render(&volume, &settings, &cam, image, image)
+                            .await
+                            .ok_or("the benchmark's frame was taken over")?
+                            .map_err(err)?;
+                        r.finish_bands(&settings, &cam, &mut img).map_err(err)?;
+                        Ok::<_, JsValue>(img)
+                    }
+                    None => Ok(r.render(&settings, &cam, image, image).map_err(err)?.image),
+                }
+            }
+        };
+        let t = page_ms();
+        show(&frame(cam).await?);
         first_ms = page_ms() - t;
         for _ in 0..frames {
             cam = cam.rotate_about(centre, axis, step);
             let t = page_ms();
-            show(&r.render(&settings, &cam, image, image).map_err(err)?.image);
+            show(&frame(cam).await?);
             times.push(page_ms() - t);
             next_task().await;
         }
         backend = format!(
-            "CPU (WebAssembly, 1 thread){}",
+            "CPU (WebAssembly, {}){}",
+            match &pool {
+                Some(p) => format!("{} web workers", p.len()),
+                None => "1 thread".into(),
+            },
             if ctx.is_some() {
                 ", each frame uploaded as an 8-bit texture"
             } else {
