@@ -67,7 +67,16 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         height: u32,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<Rendered> {
-        self.render_inner(settings, camera, width, height, 0..height, progress, None, true)
+        self.render_inner(
+            settings,
+            camera,
+            width,
+            height,
+            0..height,
+            progress,
+            None,
+            true,
+        )
     }
 
     /// Rows `rows` of the `width`×`height` frame `render` gives, as an image
@@ -90,7 +99,16 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
                 rows.start, rows.end
             )));
         }
-        self.render_inner(settings, camera, width, height, rows, &|_, _| {}, None, false)
+        self.render_inner(
+            settings,
+            camera,
+            width,
+            height,
+            rows,
+            &|_, _| {},
+            None,
+            false,
+        )
     }
 
     /// Finishes a frame assembled from `render_rows` bands into what `render`
@@ -146,7 +164,16 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             mode: voxray_core::Mode::Xray,
             ..settings.clone()
         };
-        let out = self.render_inner(&s, camera, width, height, 0..height, &|_, _| {}, None, false)?;
+        let out = self.render_inner(
+            &s,
+            camera,
+            width,
+            height,
+            0..height,
+            &|_, _| {},
+            None,
+            false,
+        )?;
         Ok(out
             .image
             .pixels
@@ -970,7 +997,10 @@ mod cancel_tests {
         assert!(matches!(e, Err(voxray_core::Error::Cancelled)));
         let (done, total) = (done.into_inner(), total.into_inner());
         let workers = rayon::current_num_threads();
-        assert!(total >= 64 && done <= workers, "{done} of {total} tiles, {workers} workers");
+        assert!(
+            total >= 64 && done <= workers,
+            "{done} of {total} tiles, {workers} workers"
+        );
         // Never set: the same frame as render.
         let full = r.render(&s, &cam, 256, 256).unwrap();
         let clear = AtomicBool::new(false);
