@@ -992,9 +992,10 @@ impl ViewerApp {
             // the pointer moved within the last 0.1 s, or (where frames come
             // slower than that: the page's CPU renderer, a software GPU) in
             // the frame just before, if that was at most 0.35 s ago.
-            let moved_last_frame = self.drag_history.last().is_some_and(|(t, _, _)| {
-                *t == self.previous_interact && now - t <= 0.35
-            });
+            let moved_last_frame = self
+                .drag_history
+                .last()
+                .is_some_and(|(t, _, _)| *t == self.previous_interact && now - t <= 0.35);
             let since = match self.drag_history.last() {
                 Some((t, _, _)) if moved_last_frame => t - 0.1,
                 _ => now - 0.1,
