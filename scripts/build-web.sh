@@ -34,9 +34,12 @@ for b in "$tools/bin/wasm-bindgen" "$(command -v wasm-bindgen || true)"; do
 done
 if [ -z "$bindgen" ]; then
   echo "build-web.sh: installing wasm-bindgen-cli $version into $tools" >&2
-  # --locked first; if the lock file names a crate version the registry no longer has, resolve afresh.
+  # --locked first; if the lock file names a crate version the registry no longer has (a mirror may lag), resolve
+  # afresh. Optimised lightly: it builds in much less time and still binds the page in seconds.
+  export CARGO_PROFILE_RELEASE_OPT_LEVEL=1 CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 CARGO_PROFILE_RELEASE_LTO=false
   cargo install wasm-bindgen-cli --version "=$version" --locked --root "$tools" --target-dir "$target/web-tools-build" \
     || cargo install wasm-bindgen-cli --version "=$version" --root "$tools" --target-dir "$target/web-tools-build"
+  unset CARGO_PROFILE_RELEASE_OPT_LEVEL CARGO_PROFILE_RELEASE_CODEGEN_UNITS CARGO_PROFILE_RELEASE_LTO
   bindgen=$tools/bin/wasm-bindgen
 fi
 

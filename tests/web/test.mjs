@@ -222,14 +222,24 @@ test('the transfer-function editor opens in the page (README\'s screenshot)', as
   } finally { await p.close(); }
 });
 
-test('without a GPU raycaster (?gpu=off) the CPU renderer on the page\'s one thread (?workers=1) draws and matches the native one', async () => {
+test('without a GPU raycaster (?gpu=off) the CPU renderer matches the native one, on the page\'s thread and in web workers alike', async () => {
   const p = await open('?gpu=off&workers=1');
   try {
     const s = p.first;
     check(s.renderer === 'cpu' && s.gpu === null && s.cpu_threads === 1, `renderer ${s.renderer}, GPU ${s.gpu}, ${s.cpu_threads} threads`);
-    const d = compare(await p.view(s), reference(s));
+    const one = await p.view(s);
+    const d = compare(one, reference(s));
     console.log(`  wasm CPU vs native CPU: mean |Δ| ${d.mean.map((x) => x.toFixed(4)).join(' ')} /255 (frame ${Math.round(s.frame_ms)} ms)`);
     check(d.mean.every((m) => m <= 2), `mean difference ${d.mean} > 2/255`);
+    // The web workers' frame, assembled from bands, is this one exactly.
+    const q = await open('?gpu=off');
+    try {
+      check(q.first.cpu_threads > 1 || (await q.page.evaluate(() => navigator.hardwareConcurrency)) < 2, `${q.first.cpu_threads} CPU threads`);
+      const w = compare(await q.view(q.first), one);
+      check(w.mean.every((m) => m === 0), `workers and one thread differ: mean |Δ| ${w.mean}`);
+      console.log(`  ${q.first.cpu_threads} web workers: the same picture (frame ${Math.round(q.first.frame_ms)} ms)`);
+      check(q.problems.length === 0, q.problems.join('\n'));
+    } finally { await q.close(); }
     check(p.problems.length === 0, p.problems.join('\n'));
   } finally { await p.close(); }
 });

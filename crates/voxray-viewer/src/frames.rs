@@ -486,7 +486,7 @@ impl CpuWorker {
     pub fn threads(&self) -> usize {
         #[cfg(target_arch = "wasm32")]
         {
-            self.pool().map_or(1, |p| p.len())
+            self.pool().map_or(1, |p| p.workers())
         }
         #[cfg(not(target_arch = "wasm32"))]
         {

@@ -682,7 +682,7 @@ pub async fn bench(
         backend = format!(
             "CPU (WebAssembly, {}){}",
             match &pool {
-                Some(p) => format!("{} web workers", p.len()),
+                Some(p) => format!("{} web workers", p.workers()),
                 None => "1 thread".into(),
             },
             if ctx.is_some() {

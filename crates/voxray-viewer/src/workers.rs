@@ -112,10 +112,9 @@ pub fn worker_band(job: String, y0: u32, y1: u32) -> Result<Vec<f32>, JsValue> {
     let camera = camera_from(&job.camera, job.orthographic);
     WORKER.with(|w| {
         let w = w.borrow();
-        let Some((id, r)) = w.as_ref().filter(|(id, _)| *id == job.volume) else {
+        let Some((_, r)) = w.as_ref().filter(|(id, _)| *id == job.volume) else {
             return Err(JsValue::from_str("the worker does not have this volume"));
         };
-        let _ = id;
         let band = r
             .render_rows(&job.settings, &camera, job.width, job.height, y0..y1)
             .map_err(|e| e.to_string())?;
@@ -213,7 +212,8 @@ impl Pool {
         }))
     }
 
-    pub fn len(&self) -> usize {
+    /// How many workers render.
+    pub fn workers(&self) -> usize {
         self.workers.len()
     }
 
