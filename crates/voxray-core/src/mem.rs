@@ -4,6 +4,7 @@
 //! 4 MiB and more before they are first written; elsewhere this is a no-op.
 
 /// Buffers at least this large get the huge-page hint.
+#[cfg(target_os = "linux")]
 const HUGE: usize = 4 << 20;
 
 /// Hints that `v`'s allocation (not yet written) should use huge pages.

@@ -8,7 +8,7 @@ pub mod sampler;
 use blocks::{Blocks, Dda};
 use rayon::prelude::*;
 use sampler::{Grid, Point, Sampler};
-use std::ops::Deref;
+use std::ops::{Deref, Range};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use voxray_core::math::{jitter_fraction, ray_box, window_unit, RaySegments, WindowMap};
 use voxray_core::{
@@ -67,7 +67,64 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         height: u32,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<Rendered> {
-        self.render_inner(settings, camera, width, height, progress, None, true)
+        self.render_inner(
+            settings,
+            camera,
+            width,
+            height,
+            0..height,
+            progress,
+            None,
+            true,
+        )
+    }
+
+    /// Rows `rows` of the `width`×`height` frame `render` gives, as an image
+    /// `width` × `rows.len()`: a frame in bands, for a caller that must not
+    /// be busy for a whole frame at once (a browser page's one thread). Each
+    /// pixel is the one `render` gives, except that X-ray pixels stay raw
+    /// line integrals until `finish_bands` maps the assembled frame (its
+    /// default window spans the whole frame's maximum).
+    pub fn render_rows(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        rows: Range<u32>,
+    ) -> Result<Rendered> {
+        if rows.start > rows.end || rows.end > height {
+            return Err(voxray_core::Error::invalid(format!(
+                "rows {}..{} of a frame {height} high",
+                rows.start, rows.end
+            )));
+        }
+        self.render_inner(
+            settings,
+            camera,
+            width,
+            height,
+            rows,
+            &|_, _| {},
+            None,
+            false,
+        )
+    }
+
+    /// Finishes a frame assembled from `render_rows` bands into what `render`
+    /// gives (X-ray: the window and colours; other modes are finished).
+    pub fn finish_bands(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        image: &mut Image,
+    ) -> Result<()> {
+        if settings.mode == Mode::Xray {
+            settings
+                .resolve_frame(&self.volume, camera, image.width, image.height)?
+                .finish_xray(image);
+        }
+        Ok(())
     }
 
     /// As `render_with_progress`, giving up with `Error::Cancelled` once
@@ -86,6 +143,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             camera,
             width,
             height,
+            0..height,
             progress,
             Some(cancel),
             true,
@@ -106,7 +164,16 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             mode: voxray_core::Mode::Xray,
             ..settings.clone()
         };
-        let out = self.render_inner(&s, camera, width, height, &|_, _| {}, None, false)?;
+        let out = self.render_inner(
+            &s,
+            camera,
+            width,
+            height,
+            0..height,
+            &|_, _| {},
+            None,
+            false,
+        )?;
         Ok(out
             .image
             .pixels
@@ -116,12 +183,14 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             .fold(0.0, f32::max))
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn render_inner(
         &self,
         settings: &RenderSettings,
         camera: &Camera,
         width: u32,
         height: u32,
+        rows: Range<u32>,
         progress: &(dyn Fn(usize, usize) + Sync),
         cancel: Option<&AtomicBool>,
         finish: bool,
@@ -133,6 +202,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             camera,
             width,
             height,
+            rows,
             progress,
             cancel,
         };
@@ -155,6 +225,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             camera,
             width,
             height,
+            ref rows,
             progress,
             cancel,
         } = *frame;
@@ -165,8 +236,9 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             _ => Vec::new(),
         };
         let ctx = RayContext::new(&self.volume, &self.blocks, &transparent, r, sampler);
+        let (top, band) = (rows.start, rows.end - rows.start);
         let tiles_x = width.div_ceil(TILE);
-        let tiles = (tiles_x * height.div_ceil(TILE)) as usize;
+        let tiles = (tiles_x * band.div_ceil(TILE)) as usize;
         let done = AtomicUsize::new(0);
         let results: Vec<(Vec<[f32; 4]>, Stats)> = (0..tiles)
             .into_par_iter()
@@ -178,7 +250,8 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
                     return (Vec::new(), stats);
                 }
                 let mut out = Vec::with_capacity((TILE * TILE) as usize);
-                for y in y0..(y0 + TILE).min(height) {
+                // Rays are those of the whole frame: the band's row y is the frame's top + y.
+                for y in top + y0..top + (y0 + TILE).min(band) {
                     for x in x0..(x0 + TILE).min(width) {
                         let (o, d) = camera.ray(x, y, width, height);
                         let offset = r.jitter_seed.map_or(0.5, |s| jitter_fraction(s, x, y));
@@ -189,7 +262,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
                 (out, stats)
             })
             .collect();
-        let mut image = Image::new(width, height);
+        let mut image = Image::new(width, band);
         let mut stats = Stats::default();
         for (t, (px, s)) in results.into_iter().enumerate() {
             stats += s;
@@ -208,12 +281,13 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
 }
 
 /// One frame's parameters, as `run` reads them.
-#[derive(Clone, Copy)]
 struct FrameParams<'a> {
     r: &'a Resolved,
     camera: &'a Camera,
     width: u32,
     height: u32,
+    /// The rows traced (all of them: `0..height`).
+    rows: Range<u32>,
     progress: &'a (dyn Fn(usize, usize) + Sync),
     cancel: Option<&'a AtomicBool>,
 }
@@ -923,7 +997,10 @@ mod cancel_tests {
         assert!(matches!(e, Err(voxray_core::Error::Cancelled)));
         let (done, total) = (done.into_inner(), total.into_inner());
         let workers = rayon::current_num_threads();
-        assert!(total >= 64 && done <= workers, "{done} of {total} tiles, {workers} workers");
+        assert!(
+            total >= 64 && done <= workers,
+            "{done} of {total} tiles, {workers} workers"
+        );
         // Never set: the same frame as render.
         let full = r.render(&s, &cam, 256, 256).unwrap();
         let clear = AtomicBool::new(false);

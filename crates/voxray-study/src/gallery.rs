@@ -80,9 +80,10 @@ pub fn preset_for(name: &str) -> Option<VolumePreset> {
 }
 
 /// The bundled sample's gallery preset for `mode`, as `voxray render
-/// --sample` (and the Python package's `voxray.sample()`) start from it:
-/// with no mode, the README picture (the "bone" render); composite: bone;
-/// mip and iso: their renders; other modes have none (their defaults apply).
+/// --sample`, `voxray view`, the web page and the Python package's
+/// `voxray.sample()` start from it: with no mode, the README picture (the
+/// "bone" render); composite: bone; mip and iso: their renders; other modes
+/// have none (their defaults apply).
 pub fn sample_preset(mode: Option<Mode>) -> Result<Option<(RenderSettings, View)>> {
     let Some(p) = preset_for("lobster") else {
         return Ok(None);
