@@ -291,13 +291,16 @@ test('keys 0–4 switch modes and change the picture; a drag turns it; the step 
 /// Clicks the centre of a widget the app reports (`state.widgets[name]`) once it is drawn and has stayed in place for
 /// a few frames (egui lays a new popup out in a first, hidden pass); the pointer first hovers it, and the press and
 /// the release come in frames of their own, as a hand's would.
-async function clickWidget(p, name) {
+async function clickWidget(p, name, { tries: most = 200, quiet = false } = {}) {
   const frames = (n) => p.page.evaluate((n) => new Promise((r) => { const f = (k) => (k ? requestAnimationFrame(() => f(k - 1)) : r()); f(n); }), n);
   let last = null;
   for (let tries = 0; ; tries++) {
     const r = (await p.state())?.widgets?.[name];
     if (r && last && JSON.stringify(r) === JSON.stringify(last)) break;
-    if (tries > 200) throw new Error(`no widget ${name} on the page`);
+    if (tries > most) {
+      if (quiet) return false;
+      throw new Error(`no widget ${name} on the page`);
+    }
     last = r;
     await frames(3);
   }
@@ -307,6 +310,17 @@ async function clickWidget(p, name) {
   await frames(2);
   await p.page.mouse.up();
   await frames(2);
+  return true;
+}
+
+/// Opens the menu `menu` and clicks its entry `item`. A click can land while the menu is still closing from the
+/// previous pick (a slow frame on a loaded machine), so where the entry does not show, the menu is opened again.
+async function pickFromMenu(p, menu, item) {
+  for (let attempt = 0; attempt < 4; attempt++) {
+    await clickWidget(p, menu);
+    if (await clickWidget(p, item, { tries: 40, quiet: true })) return;
+  }
+  throw new Error(`no entry ${item} in the ${menu} menu`);
 }
 
 test('the menus: Interpolation ▸ Nearest Neighbor changes the picture; Renderer ▸ GPU and ▸ CPU switch renderers', async () => {
@@ -315,8 +329,7 @@ test('the menus: Interpolation ▸ Nearest Neighbor changes the picture; Rendere
     let s = p.first;
     const linear = await p.view(s);
     check(s.interpolation === 'linear', `interpolation ${s.interpolation}`);
-    await clickWidget(p, 'Interpolation');
-    await clickWidget(p, 'Nearest Neighbor');
+    await pickFromMenu(p, 'Interpolation', 'Nearest Neighbor');
     s = await p.settled(s);
     check(s.interpolation === 'nearest', `interpolation ${s.interpolation}`);
     const nearest = await p.view(s);
@@ -325,8 +338,7 @@ test('the menus: Interpolation ▸ Nearest Neighbor changes the picture; Rendere
     // Each renderer by the menu (the page starts on the CPU on a software GPU, else on the GPU).
     await p.page.waitForFunction(() => window.voxray_state().gpu_ready, null, { timeout: 30000 });
     for (const which of s.renderer === 'cpu' ? ['GPU', 'CPU'] : ['CPU', 'GPU']) {
-      await clickWidget(p, 'Renderer');
-      await clickWidget(p, which);
+      await pickFromMenu(p, 'Renderer', which);
       const t = await p.settled(s);
       check(t.renderer === which.toLowerCase(), `Renderer ▸ ${which}: renderer ${t.renderer}`);
       // Both draw the same picture.
