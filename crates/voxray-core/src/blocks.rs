@@ -27,6 +27,8 @@ fn block_of(v: f32, count: usize) -> usize {
 /// Cells per block edge.
 pub const BLOCK: usize = 8;
 
+/// The volume's blocks, `BLOCK` cells a side, with each block's value range
+/// (x fastest, then y, then z); see the module docs.
 #[derive(Debug)]
 pub struct Blocks {
     /// Blocks per axis.
@@ -34,6 +36,7 @@ pub struct Blocks {
     /// Value range of the voxels each block's samples can read, widened where
     /// f32 interpolation of the stored type may round past it.
     pub min: Vec<f32>,
+    /// Top of each block's range (see `min`).
     pub max: Vec<f32>,
     /// Every voxel of the block is exactly 0.
     pub zero: Vec<bool>,

@@ -7,10 +7,13 @@
 use crate::error::{Error, Result};
 use crate::math::Vec3;
 
+/// How rays leave the camera.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Projection {
+    /// Rays from the eye through the image plane (things farther away look smaller).
     Perspective,
+    /// Parallel rays along the view direction, one per pixel (no foreshortening).
     Orthographic,
 }
 
@@ -19,10 +22,14 @@ pub enum Projection {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct View {
+    /// Degrees about the view up, turning the eye around the volume; 0 looks at the
+    /// box from its +z side (from the side given by `anatomical` when set).
     pub azimuth: f32,
+    /// Degrees toward the view up (90 looks straight down on the volume).
     pub elevation: f32,
     /// 1 fits the box's bounding sphere in the view; 2 shows it twice as large.
     pub zoom: f32,
+    /// Perspective (the default) or orthographic.
     pub projection: Projection,
     /// Vertical field of view in degrees (perspective).
     pub fov: f32,
@@ -36,15 +43,22 @@ pub struct View {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PatientView {
+    /// From the front, at the face.
     Anterior,
+    /// From behind.
     Posterior,
+    /// From the patient's left.
     Left,
+    /// From the patient's right.
     Right,
+    /// From above the head.
     Superior,
+    /// From below the feet.
     Inferior,
 }
 
 impl PatientView {
+    /// All six views, anterior first.
     pub const ALL: [PatientView; 6] = [
         PatientView::Anterior,
         PatientView::Posterior,
@@ -53,6 +67,7 @@ impl PatientView {
         PatientView::Superior,
         PatientView::Inferior,
     ];
+    /// The view's lower-case name, as `--view` and serde spell it (`anterior`, ...).
     pub fn name(self) -> &'static str {
         match self {
             PatientView::Anterior => "anterior",
@@ -63,6 +78,7 @@ impl PatientView {
             PatientView::Inferior => "inferior",
         }
     }
+    /// The view named `s`, in any case; None for any other word.
     pub fn parse(s: &str) -> Option<PatientView> {
         PatientView::ALL
             .into_iter()
@@ -106,6 +122,7 @@ impl View {
 
 /// The zoom range: from a speck to a thousandth of the volume.
 pub const MIN_ZOOM: f32 = 0.001;
+/// The largest zoom (see `MIN_ZOOM`).
 pub const MAX_ZOOM: f32 = 1000.0;
 
 fn check_fov(fov: f32) -> Result<()> {
@@ -137,10 +154,16 @@ impl Default for View {
 /// A camera: an eye, an orthonormal basis and the image-plane scale.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
+    /// Where the rays start (perspective) or the centre of the image plane
+    /// (orthographic), in the box frame's physical units.
     pub eye: Vec3,
+    /// The view direction, a unit vector.
     pub forward: Vec3,
+    /// The image's right, a unit vector perpendicular to `forward` and `up`.
     pub right: Vec3,
+    /// The image's up, a unit vector.
     pub up: Vec3,
+    /// Whether rays fan out from `eye` or run parallel to `forward`.
     pub projection: Projection,
     /// Perspective: tan of half the vertical view angle. Orthographic: half
     /// the height of the view in world units.

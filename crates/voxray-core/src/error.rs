@@ -3,12 +3,19 @@
 
 use std::path::{Path, PathBuf};
 
+/// What can go wrong in voxray: a bad input file, an unusable setting, or a
+/// cancelled render.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// A problem with one input file: it could not be opened, or its contents
     /// are not what its header (or the flags) promise.
     #[error("{}: {message}", path.display())]
-    File { path: PathBuf, message: String },
+    File {
+        /// The file, as the caller named it.
+        path: PathBuf,
+        /// What is wrong with it, in words the user can act on.
+        message: String,
+    },
     /// A setting or argument that cannot be used (bad window, zero step, ...).
     #[error("{0}")]
     Invalid(String),
@@ -18,12 +25,14 @@ pub enum Error {
 }
 
 impl Error {
+    /// An error in the file at `path`, with what is wrong with it.
     pub fn file(path: impl AsRef<Path>, message: impl Into<String>) -> Self {
         Error::File {
             path: path.as_ref().to_path_buf(),
             message: message.into(),
         }
     }
+    /// An unusable setting or argument, with the message to show the user.
     pub fn invalid(message: impl Into<String>) -> Self {
         Error::Invalid(message.into())
     }
@@ -38,4 +47,5 @@ impl Error {
     }
 }
 
+/// `std::result::Result` with voxray's `Error`.
 pub type Result<T> = std::result::Result<T, Error>;

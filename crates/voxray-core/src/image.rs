@@ -4,14 +4,20 @@
 use crate::error::{Error, Result};
 use std::path::Path;
 
+/// A rendered image: `width`×`height` float RGBA pixels, each channel 0..1.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Image {
+    /// Pixels per row.
     pub width: u32,
+    /// Rows.
     pub height: u32,
+    /// RGBA per pixel, row by row from the top: colour composited over the
+    /// background, alpha the accumulated opacity.
     pub pixels: Vec<[f32; 4]>,
 }
 
 impl Image {
+    /// A `width`×`height` image of transparent black.
     pub fn new(width: u32, height: u32) -> Self {
         Image {
             width,
@@ -19,6 +25,7 @@ impl Image {
             pixels: vec![[0.0; 4]; width as usize * height as usize],
         }
     }
+    /// Pixel (x, y), row 0 at the top.
     pub fn get(&self, x: u32, y: u32) -> [f32; 4] {
         self.pixels[(y * self.width + x) as usize]
     }
@@ -33,6 +40,7 @@ impl Image {
     pub fn to_rgba8(&self) -> Vec<u8> {
         self.pixels.iter().flat_map(|p| p.map(to_u8)).collect()
     }
+    /// An 8-bit RGB PNG (the colour is already composited over the background).
     pub fn save_png(&self, path: impl AsRef<Path>) -> Result<()> {
         write_png_rgb8(path, self.width, self.height, &self.to_rgb8())
     }
@@ -92,10 +100,12 @@ pub fn to_u8(v: f32) -> u8 {
     (i + up) as u8
 }
 
+/// Writes 8-bit RGB samples (`width`×`height`×3, rows from the top) as a PNG.
 pub fn write_png_rgb8(path: impl AsRef<Path>, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
     write_png(path, width, height, rgb, png::ColorType::Rgb)
 }
 
+/// Writes 8-bit RGBA samples (`width`×`height`×4, rows from the top) as a PNG.
 pub fn write_png_rgba8(path: impl AsRef<Path>, width: u32, height: u32, rgba: &[u8]) -> Result<()> {
     write_png(path, width, height, rgba, png::ColorType::Rgba)
 }
@@ -204,8 +214,11 @@ fn rgba_of(channels: usize, samples: Vec<u8>) -> Vec<u8> {
 /// differ by any amount).
 #[derive(Clone, Copy, Debug)]
 pub struct Tolerance {
+    /// A channel differs when it is more than this off, of 255.
     pub channel_delta: u8,
+    /// The largest share of pixels (0..1) that may have a channel that differs.
     pub max_share: f64,
+    /// No channel of any pixel may be more than this off, of 255.
     pub max_delta: u8,
 }
 
@@ -218,6 +231,7 @@ impl Tolerance {
     };
 }
 
+/// How two 8-bit images differ (`compare_u8`).
 #[derive(Clone, Copy, Debug)]
 pub struct Comparison {
     /// The largest difference of any channel of any pixel, of 255.
@@ -257,10 +271,12 @@ pub fn compare_u8(a: &[u8], b: &[u8], channels: usize, channel_delta: u8) -> Com
     }
 }
 
+/// `compare_u8` for 8-bit RGB (3 samples per pixel).
 pub fn compare_rgb8(a: &[u8], b: &[u8], channel_delta: u8) -> Comparison {
     compare_u8(a, b, 3, channel_delta)
 }
 
+/// `compare_u8` for 8-bit RGBA (4 samples per pixel).
 pub fn compare_rgba8(a: &[u8], b: &[u8], channel_delta: u8) -> Comparison {
     compare_u8(a, b, 4, channel_delta)
 }

@@ -2,6 +2,8 @@
 //! dependency: volumes and their readers, transfer functions, the camera,
 //! render settings, the shared ray math, and images.
 
+#![warn(missing_docs)]
+
 pub mod blocks;
 pub mod camera;
 pub mod error;

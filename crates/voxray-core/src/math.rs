@@ -5,34 +5,45 @@
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
+/// A 3-vector of f32: a point, a direction or a size (world units in the box frame).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Vec3 {
+    /// The x component.
     pub x: f32,
+    /// The y component.
     pub y: f32,
+    /// The z component.
     pub z: f32,
 }
 
 impl Vec3 {
+    /// The zero vector.
     pub const ZERO: Vec3 = Vec3 {
         x: 0.0,
         y: 0.0,
         z: 0.0,
     };
+    /// The vector (x, y, z).
     pub const fn new(x: f32, y: f32, z: f32) -> Self {
         Vec3 { x, y, z }
     }
+    /// The vector (v, v, v).
     pub fn splat(v: f32) -> Self {
         Vec3 { x: v, y: v, z: v }
     }
+    /// The vector `[x, y, z]`.
     pub fn from_array(a: [f32; 3]) -> Self {
         Vec3::new(a[0], a[1], a[2])
     }
+    /// The components as `[x, y, z]`.
     pub fn to_array(self) -> [f32; 3] {
         [self.x, self.y, self.z]
     }
+    /// Dot product.
     pub fn dot(self, o: Vec3) -> f32 {
         self.x * o.x + self.y * o.y + self.z * o.z
     }
+    /// Cross product (right-handed).
     pub fn cross(self, o: Vec3) -> Vec3 {
         Vec3::new(
             self.y * o.z - self.z * o.y,
@@ -40,9 +51,11 @@ impl Vec3 {
             self.x * o.y - self.y * o.x,
         )
     }
+    /// Euclidean length.
     pub fn length(self) -> f32 {
         self.dot(self).sqrt()
     }
+    /// The unit vector along `self`; the zero vector stays zero rather than NaN.
     pub fn normalize(self) -> Vec3 {
         let l = self.length();
         if l > 0.0 {
@@ -51,18 +64,23 @@ impl Vec3 {
             self
         }
     }
+    /// Component-wise product.
     pub fn mul_elem(self, o: Vec3) -> Vec3 {
         Vec3::new(self.x * o.x, self.y * o.y, self.z * o.z)
     }
+    /// Component-wise quotient.
     pub fn div_elem(self, o: Vec3) -> Vec3 {
         Vec3::new(self.x / o.x, self.y / o.y, self.z / o.z)
     }
+    /// The smallest component.
     pub fn min_elem(self) -> f32 {
         self.x.min(self.y).min(self.z)
     }
+    /// The largest component.
     pub fn max_elem(self) -> f32 {
         self.x.max(self.y).max(self.z)
     }
+    /// Component `axis`: 0 is x, 1 is y, anything else z.
     pub fn get(self, axis: usize) -> f32 {
         match axis {
             0 => self.x,
@@ -242,13 +260,16 @@ pub fn table_lookup(table: &[[f32; 4]; 256], x: f32) -> [f32; 4] {
 /// land on table coordinates [0, 255]; values outside are outside the window.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WindowMap {
+    /// Data value at table coordinate 0 (the window's low end, in data units).
     pub lo: f32,
+    /// Data value at table coordinate 255 (the window's high end, in data units).
     pub hi: f32,
     /// 255 / (hi − lo), or 0 for a window of zero width.
     pub scale: f32,
 }
 
 impl WindowMap {
+    /// The map of the window [lo, hi], in data units.
     pub fn new(lo: f32, hi: f32) -> Self {
         WindowMap {
             lo,
@@ -256,6 +277,7 @@ impl WindowMap {
             scale: if hi > lo { 255.0 / (hi - lo) } else { 0.0 },
         }
     }
+    /// True when `v` lies in the window [lo, hi] (NaN does not).
     #[inline(always)]
     pub fn contains(&self, v: f32) -> bool {
         v >= self.lo && v <= self.hi
@@ -305,9 +327,13 @@ pub fn window_unit(v: f32, lo: f32, hi: f32) -> f32 {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Phong {
+    /// Light every sample gets whatever its gradient (0 to 10; default 0.2).
     pub ambient: f32,
+    /// Weight of the diffuse term |n·l| (0 to 10; default 0.7).
     pub diffuse: f32,
+    /// Weight of the highlight, added to every colour channel (0 to 10; default 0.3).
     pub specular: f32,
+    /// Exponent of the highlight: larger is tighter (0 to 10 000; default 20).
     pub shininess: f32,
 }
 

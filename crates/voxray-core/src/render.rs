@@ -29,6 +29,7 @@ impl std::ops::AddAssign for Stats {
 /// One rendered frame.
 #[derive(Clone, Debug)]
 pub struct Frame {
+    /// The rendered pixels.
     pub image: Image,
     /// The CPU's sample counts; None where the renderer does not count.
     pub stats: Option<Stats>,

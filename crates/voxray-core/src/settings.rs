@@ -9,6 +9,7 @@ use crate::math::Phong;
 use crate::tf::{self, TransferFunction};
 use crate::volume::Volume;
 
+/// What a ray computes from its samples.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
@@ -25,6 +26,7 @@ pub enum Mode {
 }
 
 impl Mode {
+    /// Every mode, in the order of the variants (as `--mode` lists them).
     pub const ALL: [Mode; 5] = [
         Mode::Xray,
         Mode::Mip,
@@ -32,6 +34,7 @@ impl Mode {
         Mode::Composite,
         Mode::Iso,
     ];
+    /// The lower-case name, as `--mode` and serde spell it.
     pub fn name(self) -> &'static str {
         match self {
             Mode::Xray => "xray",
@@ -41,6 +44,8 @@ impl Mode {
             Mode::Iso => "iso",
         }
     }
+    /// The mode named `s`, in any case and with its aliases (`x-ray`, `dvr`,
+    /// `isosurface`, ...); None for any other word.
     pub fn parse(s: &str) -> Option<Mode> {
         Some(match s.to_ascii_lowercase().as_str() {
             "xray" | "x-ray" => Mode::Xray,
@@ -53,14 +58,18 @@ impl Mode {
     }
 }
 
+/// How a sample between voxel centres is read.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Interpolation {
+    /// The value of the voxel whose centre is nearest (ties round up).
     Nearest,
+    /// Trilinear interpolation of the cell's eight voxels.
     Linear,
 }
 
 impl Interpolation {
+    /// The lower-case name, as `--interp` and serde spell it.
     pub fn name(self) -> &'static str {
         match self {
             Interpolation::Nearest => "nearest",
@@ -75,7 +84,9 @@ impl Interpolation {
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RenderSettings {
+    /// What each ray computes (default composite).
     pub mode: Mode,
+    /// How samples are read between voxel centres (default linear).
     pub interpolation: Interpolation,
     /// Step along the ray in voxel units (1 = the smallest spacing).
     pub step: f32,
@@ -101,12 +112,14 @@ pub struct RenderSettings {
     pub early_termination: f32,
     /// Composite: gradient Phong shading.
     pub shade: bool,
+    /// The Phong terms for shaded composite and for iso.
     pub phong: Phong,
     /// Iso: the isovalue in data units (default the volume's Otsu threshold).
     pub iso_value: Option<f32>,
     /// Iso: surface colour (default the transfer function's colour at the
     /// isovalue, or light grey without a transfer function).
     pub iso_color: Option<[f32; 3]>,
+    /// The colour the image is composited over, RGB 0..1 (default black).
     pub background: [f32; 3],
     /// Seed for jittering each ray's first sample; None = no jitter.
     pub jitter: Option<u64>,
@@ -141,11 +154,15 @@ impl Default for RenderSettings {
 /// Settings resolved against a volume: what a renderer reads.
 #[derive(Clone, Debug)]
 pub struct Resolved {
+    /// What each ray computes.
     pub mode: Mode,
+    /// Trilinear interpolation; false reads the nearest voxel.
     pub linear: bool,
+    /// Step along the ray in voxel units (times `Volume::unit_step` in world units).
     pub step: f32,
     /// The window; for xray None means "0 to the image's maximum", found by the renderer.
     pub window: Option<(f32, f32)>,
+    /// mip/minip: only samples in this range take part (infinite ends when open).
     pub clip_range: (f32, f32),
     /// Baked table. For composite, α has the exponent and the step's opacity
     /// correction applied per entry; the renderer corrects only the last,
@@ -154,20 +171,31 @@ pub struct Resolved {
     /// xray/mip/minip: colour the windowed value through the table (a
     /// transfer function was given) rather than grey.
     pub colorize: bool,
+    /// Whether the table's α was opacity-corrected for the step; then the last,
+    /// shorter segment of each ray is corrected for its own length.
     pub opacity_correction: bool,
+    /// Stop a ray once its accumulated opacity reaches this (1 = never).
     pub early_termination: f32,
+    /// Composite: gradient Phong shading.
     pub shade: bool,
+    /// The Phong terms for shaded composite and for iso.
     pub phong: Phong,
+    /// Iso: the isovalue in data units.
     pub iso_value: f32,
+    /// Iso: the surface colour, RGB 0..1.
     pub iso_color: [f32; 3],
+    /// The colour the image is composited over, RGB 0..1.
     pub background: [f32; 3],
+    /// The jitter seed folded to 32 bits (`math::fold_seed`); None = no jitter.
     pub jitter_seed: Option<u32>,
+    /// Jump over blocks that cannot change the picture (`blocks`).
     pub empty_space_skipping: bool,
     /// No ray takes more samples than this: the box diagonal over the step, plus 2.
     pub max_samples: u32,
 }
 
 impl RenderSettings {
+    /// The default settings in `mode`.
     pub fn new(mode: Mode) -> Self {
         RenderSettings {
             mode,

@@ -11,24 +11,29 @@ use std::path::Path;
 /// Number of entries in a baked table.
 pub const TABLE_SIZE: usize = 256;
 
+/// A colour point of a transfer function.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ColorPoint {
     /// Position in [0, 1] over the window.
     pub x: f32,
+    /// RGB, each 0..1.
     pub rgb: [f32; 3],
 }
 
+/// An opacity point of a transfer function.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OpacityPoint {
     /// Position in [0, 1] over the window.
     pub x: f32,
+    /// Opacity at `x`, 0..1: per unit step (one voxel) when opacity correction is on.
     pub alpha: f32,
     /// ParaView's shaping of the stretch to the next point: where the value is
     /// half-way (0..1, default 0.5) and how sharp the step is (0 linear, 1 a step).
     #[serde(default = "half")]
     pub midpoint: f32,
+    /// How sharp the stretch to the next point is: 0 linear, 1 a step (default 0).
     #[serde(default)]
     pub sharpness: f32,
 }
@@ -38,6 +43,7 @@ fn half() -> f32 {
 }
 
 impl OpacityPoint {
+    /// A point of opacity `alpha` at `x`, linear to the next (midpoint 0.5, sharpness 0).
     pub fn new(x: f32, alpha: f32) -> Self {
         OpacityPoint {
             x,
@@ -54,6 +60,7 @@ impl OpacityPoint {
 /// gallery's presets can name one instead of spelling out its points.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct TransferFunction {
+    /// Its name (a preset's own for presets), as the editor shows it and ParaView files store it.
     pub name: String,
     /// Colour points, sorted by x.
     pub colors: Vec<ColorPoint>,
@@ -141,6 +148,7 @@ impl TransferFunction {
         tf
     }
 
+    /// Sorts both point lists by x (what `bake` and the lookups rely on).
     pub fn sort(&mut self) {
         self.colors.sort_by(|a, b| a.x.total_cmp(&b.x));
         self.opacity.sort_by(|a, b| a.x.total_cmp(&b.x));
@@ -208,6 +216,7 @@ impl TransferFunction {
         Self::parse_paraview(&text, name).map_err(|m| Error::file(path, m))
     }
 
+    /// `load_paraview` from the JSON text itself; errors are messages without the file.
     pub fn parse_paraview(text: &str, name: Option<&str>) -> std::result::Result<Self, String> {
         let v: Value = serde_json::from_str(text).map_err(|e| format!("not valid JSON: {e}"))?;
         let presets: Vec<&Value> = match &v {
@@ -327,6 +336,7 @@ impl TransferFunction {
         serde_json::to_string_pretty(&v).unwrap()
     }
 
+    /// Writes `to_paraview_json(range)` to `path`.
     pub fn save_paraview(&self, path: impl AsRef<Path>, range: (f64, f64)) -> Result<()> {
         let path = path.as_ref();
         std::fs::write(path, self.to_paraview_json(range)).map_err(|e| Error::io(path, e))

@@ -43,7 +43,9 @@ pub fn arc(a: Vec3, b: Vec3) -> Option<(Vec3, f32)> {
 pub struct ViewCamera {
     /// At zoom 1, turned, not panned.
     pub base: Camera,
+    /// The point the view turns about and pans with, in world units (at first the box centre).
     pub focal: Vec3,
+    /// Magnification over `base` (1 fits the volume in the view).
     pub zoom: f32,
 }
 
@@ -140,6 +142,7 @@ impl ViewCamera {
             self.focal - self.base.right * (dx * per_pixel) + self.base.up * (dy * per_pixel);
     }
 
+    /// Zooms by `factor` (above 1 is closer), keeping the zoom within 0.05 to 50.
     pub fn zoom_by(&mut self, factor: f32) {
         self.zoom = (self.zoom * factor).clamp(0.05, 50.0);
     }

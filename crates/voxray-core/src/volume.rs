@@ -7,17 +7,26 @@ use crate::math::Vec3;
 /// The scalar types voxray reads, named as NRRD names them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ScalarType {
+    /// Signed 8-bit integer (`int8`).
     I8,
+    /// Unsigned 8-bit integer (`uint8`).
     U8,
+    /// Signed 16-bit integer (`int16`).
     I16,
+    /// Unsigned 16-bit integer (`uint16`).
     U16,
+    /// Signed 32-bit integer (`int32`).
     I32,
+    /// Unsigned 32-bit integer (`uint32`).
     U32,
+    /// 32-bit float (`float`).
     F32,
+    /// 64-bit float (`double`).
     F64,
 }
 
 impl ScalarType {
+    /// Every scalar type, in the order of the variants.
     pub const ALL: [ScalarType; 8] = [
         ScalarType::I8,
         ScalarType::U8,
@@ -28,6 +37,7 @@ impl ScalarType {
         ScalarType::F32,
         ScalarType::F64,
     ];
+    /// Bytes per voxel.
     pub fn size(self) -> usize {
         match self {
             ScalarType::I8 | ScalarType::U8 => 1,
@@ -81,6 +91,7 @@ impl ScalarType {
             _ => return None,
         })
     }
+    /// True for the floating-point types (whose voxels may be NaN or infinite).
     pub fn is_float(self) -> bool {
         matches!(self, ScalarType::F32 | ScalarType::F64)
     }
@@ -96,6 +107,7 @@ impl std::fmt::Display for ScalarType {
 /// copying them (a numpy array, a memory map): it must keep the memory alive
 /// and unchanged while any `Voxels` refers to it.
 pub trait VoxelSource<T>: Send + Sync {
+    /// The voxels, x fastest, then y, then z; the same memory on every call.
     fn voxels(&self) -> &[T];
 }
 
@@ -176,13 +188,21 @@ impl<T: std::fmt::Debug> std::fmt::Debug for Voxels<T> {
 /// The voxels, in their stored type, x fastest, then y, then z.
 #[derive(Clone, Debug, PartialEq)]
 pub enum VoxelData {
+    /// Signed 8-bit voxels.
     I8(Voxels<i8>),
+    /// Unsigned 8-bit voxels.
     U8(Voxels<u8>),
+    /// Signed 16-bit voxels.
     I16(Voxels<i16>),
+    /// Unsigned 16-bit voxels.
     U16(Voxels<u16>),
+    /// Signed 32-bit voxels.
     I32(Voxels<i32>),
+    /// Unsigned 32-bit voxels.
     U32(Voxels<u32>),
+    /// 32-bit float voxels.
     F32(Voxels<f32>),
+    /// 64-bit float voxels.
     F64(Voxels<f64>),
 }
 
@@ -205,8 +225,11 @@ macro_rules! with_voxels {
 
 /// A stored scalar that the renderers read as f32 (data units).
 pub trait Scalar: Copy + Send + Sync + 'static {
+    /// The value as f32 (rounded for 32-bit integers beyond 2^24 and for f64).
     fn to_f32(self) -> f32;
+    /// The value as f64 (exact for every stored type).
     fn to_f64(self) -> f64;
+    /// Appends the value's little-endian bytes to `out`.
     fn write_le(self, out: &mut Vec<u8>);
 }
 
@@ -224,6 +247,7 @@ macro_rules! impl_scalar {
 impl_scalar!(i8, u8, i16, u16, i32, u32, f32, f64);
 
 impl VoxelData {
+    /// The stored type.
     pub fn scalar_type(&self) -> ScalarType {
         match self {
             VoxelData::I8(_) => ScalarType::I8,
@@ -236,9 +260,11 @@ impl VoxelData {
             VoxelData::F64(_) => ScalarType::F64,
         }
     }
+    /// Number of voxels.
     pub fn len(&self) -> usize {
         with_voxels!(self, v => v.len())
     }
+    /// True when there are no voxels.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -309,6 +335,7 @@ pub const MAX_AXIS: usize = 1 << 21;
 /// `voxray convert`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Orientation {
+    /// Where voxel (0, 0, 0) sits, in LPS, in the spacing's units (mm in medical files).
     pub origin: [f64; 3],
     /// Unit vector of each index axis (i, j, k) in LPS.
     pub directions: [[f64; 3]; 3],
@@ -351,7 +378,10 @@ impl Default for Orientation {
 pub struct Volume {
     /// A short name for messages and titles (the file stem).
     pub name: String,
+    /// Voxels along x, y and z, each 1 to `MAX_AXIS`.
     pub dims: [usize; 3],
+    /// Distance between voxel centres along x, y and z, in physical units (mm in
+    /// medical files); finite and positive.
     pub spacing: [f64; 3],
     /// The voxels. Their statistics (`value_range`, `threshold`) are made
     /// from them on first use and kept: after changing them, call
@@ -426,6 +456,7 @@ impl Volume {
         self.orientation = Some(o);
         Ok(self)
     }
+    /// A volume of f32 voxels with voxel (i, j, k) = `f(i, j, k)`, checked as `new` checks.
     pub fn from_f32(
         name: &str,
         dims: [usize; 3],
@@ -443,15 +474,19 @@ impl Volume {
         }
         Volume::new(name, dims, spacing, VoxelData::F32(v.into()))
     }
+    /// The voxels' stored type.
     pub fn scalar_type(&self) -> ScalarType {
         self.data.scalar_type()
     }
+    /// Number of voxels: the product of `dims`.
     pub fn voxel_count(&self) -> usize {
         self.dims[0] * self.dims[1] * self.dims[2]
     }
+    /// Linear index of voxel (i, j, k) in `data` (x fastest).
     pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
         i + self.dims[0] * (j + self.dims[1] * k)
     }
+    /// Value of voxel (i, j, k), in data units.
     pub fn value(&self, i: usize, j: usize, k: usize) -> f64 {
         self.data.get_f64(self.index(i, j, k))
     }
@@ -459,10 +494,12 @@ impl Volume {
     pub fn physical_size(&self) -> [f64; 3] {
         [0, 1, 2].map(|a| (self.dims[a].saturating_sub(1)) as f64 * self.spacing[a])
     }
+    /// `physical_size` as a `Vec3`: the box from the origin that rays are cast through.
     pub fn box_size(&self) -> Vec3 {
         let s = self.physical_size();
         Vec3::new(s[0] as f32, s[1] as f32, s[2] as f32)
     }
+    /// `spacing` as a `Vec3` (f32).
     pub fn spacing_vec(&self) -> Vec3 {
         Vec3::new(
             self.spacing[0] as f32,

@@ -2,6 +2,8 @@
 //! against it. Rays run in parallel in tiles with rayon; each pixel depends
 //! only on its own ray, so the image is the same bytes whatever the thread count.
 
+#![warn(missing_docs)]
+
 pub use voxray_core::blocks;
 pub mod sampler;
 
@@ -22,7 +24,9 @@ pub use voxray_core::Stats;
 
 /// A frame with the CPU's sample counts.
 pub struct Rendered {
+    /// The rendered pixels.
     pub image: Image,
+    /// How many rays met the box and how many samples they spanned and read.
     pub stats: Stats,
 }
 
@@ -48,6 +52,8 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         &self.volume
     }
 
+    /// One frame: `settings` resolved against the volume, seen through `camera`,
+    /// `width`×`height` pixels (all checked by `RenderSettings::resolve_frame`).
     pub fn render(
         &self,
         settings: &RenderSettings,

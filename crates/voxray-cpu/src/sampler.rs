@@ -7,7 +7,9 @@ use voxray_core::{Scalar, Vec3};
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
+/// Reads the volume at a point in voxel-index coordinates (`Grid`, nearest or trilinear).
 pub trait Sampler: Sync {
+    /// The value at `p` (voxel-index coordinates, clamped to the grid), in data units.
     fn sample(&self, p: Vec3) -> f32;
     /// The same value for a point already in the sampler's own form.
     #[inline(always)]
@@ -33,6 +35,7 @@ pub struct Point {
 }
 
 impl Point {
+    /// `p` in the samplers' form.
     #[inline(always)]
     pub fn new(p: Vec3) -> Point {
         #[cfg(target_arch = "x86_64")]
@@ -45,6 +48,7 @@ impl Point {
         #[cfg(not(target_arch = "x86_64"))]
         Point { v: p }
     }
+    /// The point as a `Vec3`.
     #[inline(always)]
     pub fn vec3(self) -> Vec3 {
         #[cfg(target_arch = "x86_64")]
@@ -426,6 +430,7 @@ pub fn floor_i32(v: f32) -> i32 {
     unsafe { v.to_int_unchecked::<i32>() }
 }
 
+/// `floor_i32` as an index.
 #[inline(always)]
 pub fn floor_index(v: f32) -> usize {
     floor_i32(v) as usize

@@ -18,6 +18,8 @@
 //! lost device makes that call and every later one an `Err` starting
 //! "GPU device lost".
 
+#![warn(missing_docs)]
+
 mod params;
 
 pub use params::Params;
@@ -68,9 +70,13 @@ pub enum Fault {
 
 /// An adapter and device, made once and shared by renderers.
 pub struct GpuContext {
+    /// The device every renderer on this context creates its resources on.
     pub device: wgpu::Device,
+    /// The device's queue: uploads and frame submissions.
     pub queue: wgpu::Queue,
+    /// The adapter's name, backend and type (`describe`).
     pub adapter_info: wgpu::AdapterInfo,
+    /// The device's limits: uploads and frames larger than these are refused with an `Err`.
     pub limits: wgpu::Limits,
     module: wgpu::ShaderModule,
     pipeline_layout: wgpu::PipelineLayout,

@@ -5,49 +5,89 @@
 use voxray_core::math::WindowMap;
 use voxray_core::{Camera, Mode, Projection, Resolved, Vec3};
 
+/// The uniform block `raycast.wgsl` reads: one frame's resolved settings and
+/// camera, member for member as the shader's `Params`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct Params {
+    /// The camera's eye, in world units (`Camera::eye`).
     pub eye: [f32; 3],
+    /// `Camera::half_height`: tan of half the view angle, or half the view height.
     pub half_height: f32,
+    /// The unit view direction.
     pub forward: [f32; 3],
+    /// 0 perspective, 1 orthographic.
     pub projection: u32,
+    /// The image's unit right.
     pub right: [f32; 3],
+    /// Image width / height.
     pub aspect: f32,
+    /// The image's unit up.
     pub up: [f32; 3],
+    /// One unit step in world units (the smallest spacing).
     pub unit: f32,
+    /// The box's physical size, in world units.
     pub box_size: [f32; 3],
+    /// The step along the ray in world units (`step` × `unit`).
     pub dt: f32,
+    /// 1 / spacing per axis: gradients in data units per world unit.
     pub inv_spacing: [f32; 3],
+    /// 0 xray, 1 mip, 2 minip, 3 composite, 4 iso.
     pub mode: u32,
+    /// Voxels along x, y and z.
     pub dims: [u32; 3],
+    /// 1 trilinear, 0 nearest.
     pub linear: u32,
+    /// The value window (lo, hi) in data units; (0, 1) where `Resolved::window`
+    /// is None (xray's default window).
     pub window: [f32; 2],
+    /// mip/minip: only samples in (lo, hi) take part.
     pub clip: [f32; 2],
+    /// RGB 0..1 the image is composited over.
     pub background: [f32; 3],
+    /// Stop a ray once its accumulated opacity reaches this (1 = never).
     pub early_termination: f32,
+    /// Iso: the surface colour, RGB 0..1.
     pub iso_color: [f32; 3],
+    /// Iso: the isovalue in data units.
     pub iso_value: f32,
+    /// The Phong terms: ambient, diffuse, specular, shininess.
     pub phong: [f32; 4],
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// `FLAG_SHADE`, `FLAG_CORRECTION`, `FLAG_COLORIZE`, `FLAG_JITTER`, or-ed.
     pub flags: u32,
+    /// The jitter seed (used with `FLAG_JITTER`).
     pub jitter_seed: u32,
+    /// `WindowMap::scale` of the window: 255 / (hi − lo), or 0 for a zero-width window.
     pub scale: f32,
+    /// The step in voxel units (`Resolved::step`).
     pub step: f32,
+    /// 1: jump over blocks that cannot change the pixel.
     pub skip: u32,
+    /// Texel × this = data value (255 for 8-bit data in an `R8Unorm` texture, else 1).
     pub value_scale: f32,
+    /// Blocks per axis (`voxray_core::blocks`, `BLOCK` cells each).
     pub blocks: [u32; 3],
     /// Resolved::max_samples: no ray takes more.
     pub max_samples: u32,
 }
 
+/// Composite: gradient Phong shading.
 pub const FLAG_SHADE: u32 = 1;
+/// The table's α is opacity-corrected: correct the last, shorter segment too.
 pub const FLAG_CORRECTION: u32 = 2;
+/// xray/mip/minip: colour the windowed value through the table rather than grey.
 pub const FLAG_COLORIZE: u32 = 4;
+/// Offset each ray's first sample by `jitter_seed`'s hash.
 pub const FLAG_JITTER: u32 = 8;
 
 impl Params {
+    /// The block for one frame of `r` through `camera`, `width`×`height` pixels, for a
+    /// volume of `dims` voxels in a box of `box_size` with `spacing` and unit step
+    /// `unit`. `value_scale` (1) and `blocks` (none) are left for the renderer to set.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         r: &Resolved,

@@ -40,8 +40,11 @@ pub struct RenderPreset {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VolumePreset {
+    /// The volume's name (its file stem), as `Volume::name` gives it.
     pub volume: String,
+    /// The volume's heading on the contact sheet ("Lobster (CT, 301×324×56)").
     pub title: String,
+    /// Its pictures, in the order the sheet shows them.
     pub renders: Vec<RenderPreset>,
 }
 
@@ -219,9 +222,13 @@ pub fn automatic(volume: &Volume) -> Vec<RenderPreset> {
 /// One picture of the gallery.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Shot {
+    /// The volume's name.
     pub volume: String,
+    /// The volume's heading on the sheet (its name where it has no stored presets).
     pub title: String,
+    /// The preset's label ("bone", "mip", …).
     pub label: String,
+    /// The render mode (`Mode::name`).
     pub mode: String,
     /// The PNG, relative to the sheet.
     pub file: String,
@@ -229,6 +236,7 @@ pub struct Shot {
     pub tf_file: Option<String>,
     /// A `voxray render` command that makes the same picture.
     pub command: String,
+    /// Time of the CPU render, in milliseconds.
     pub ms: f64,
     /// The stored preset (false: chosen automatically from the histogram).
     pub preset: bool,

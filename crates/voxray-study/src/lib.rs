@@ -6,6 +6,8 @@
 //! HTML report with plots, a narrative drawn from the figures, CSV and JSON.
 //! The gallery renders volumes with presets chosen to look their best.
 
+#![warn(missing_docs)]
+
 pub mod gallery;
 pub mod metrics;
 pub mod narrative;

@@ -25,6 +25,8 @@ fn round(x: f64, d: i32) -> f64 {
     (x * f).round() / f
 }
 
+/// The figures as CSV (`results.csv`): one row per measurement, with whether
+/// it is on the speed–quality Pareto front and its image files.
 pub fn csv(study: &Study) -> String {
     let front = crate::plots::pareto_front(&study.measurements);
     let mut s = String::from(
@@ -66,6 +68,8 @@ pub fn csv(study: &Study) -> String {
     s
 }
 
+/// The study as JSON (`results.json`): the figures, the setup, the series and
+/// the narrative's sentences.
 pub fn json(study: &Study, narrative: &[String]) -> String {
     let front = crate::plots::pareto_front(&study.measurements);
     let rows: Vec<_> = study

@@ -14,14 +14,18 @@ use voxray_core::{
 /// Step of the reference rendering, in voxel units.
 pub const REFERENCE_STEP: f32 = 0.05;
 
+/// Which renderer a setting runs on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Backend {
+    /// The CPU reference raycaster.
     Cpu,
+    /// The GPU raycaster.
     Gpu,
 }
 
 impl Backend {
+    /// `cpu` or `gpu`, as ids and the JSON spell it.
     pub fn name(self) -> &'static str {
         match self {
             Backend::Cpu => "cpu",
@@ -33,16 +37,20 @@ impl Backend {
 /// One point of the grid: what differs from the base settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Setting {
+    /// The renderer.
     pub backend: Backend,
+    /// Trilinear sampling; false reads the nearest voxel.
     pub linear: bool,
     /// Ray step in voxel units.
     pub step: f32,
     /// Edge of the square image rendered, in pixels.
     pub size: u32,
+    /// Opacity correction for the step (off only in the uncorrected series).
     pub opacity_correction: bool,
 }
 
 impl Setting {
+    /// `linear` or `nearest`.
     pub fn interp(&self) -> &'static str {
         if self.linear {
             "linear"
@@ -91,7 +99,9 @@ pub fn fmt_step(s: f32) -> String {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Sweep {
+    /// The step size, at the native image size.
     Step,
+    /// The image size, at the base step.
     Size,
 }
 
@@ -99,7 +109,9 @@ pub enum Sweep {
 /// and one row of the image grids.
 #[derive(Clone, Debug, Serialize)]
 pub struct Series {
+    /// The line's name in the plots and grids (`CPU linear`, `GPU linear sizes`, ...).
     pub name: String,
+    /// What the series sweeps.
     pub sweep: Sweep,
     /// Indices into the study's measurements, in sweep order.
     pub members: Vec<usize>,
@@ -110,12 +122,14 @@ pub struct Series {
 pub struct Config {
     /// Everything but the swept parameters (mode, transfer function, window, shading…).
     pub base: RenderSettings,
+    /// The orbit camera's view (unless `camera` is given).
     pub view: View,
     /// A camera to use instead of the orbit camera of `view` (gallery presets
     /// with their own view direction).
     pub camera: Option<Camera>,
     /// Edge of the full-size (native) square image.
     pub native: u32,
+    /// The steps the step series sweep, in voxel units.
     pub steps: Vec<f32>,
     /// Image edges as fractions of the native one.
     pub size_factors: Vec<f32>,
@@ -127,6 +141,7 @@ pub struct Config {
     pub gpu: bool,
     /// Region shown enlarged; None: found in the reference.
     pub detail: Option<Rect>,
+    /// Made by `quick`: the GPU's step series then sample linearly only.
     pub quick: bool,
 }
 
@@ -166,6 +181,7 @@ impl Config {
         }
     }
 
+    /// The image edge at `factor` times the native one, in pixels (at least 4).
     pub fn size(&self, factor: f32) -> u32 {
         ((self.native as f32 * factor).round() as u32).max(4)
     }
@@ -193,6 +209,8 @@ impl Config {
         }
     }
 
+    /// Checks the grid: a native edge of 4 to 4096 pixels, positive steps, at least
+    /// one timed frame, and a detail region inside the native image.
     pub fn validate(&self) -> Result<()> {
         if self.native < 4 || self.native > 4096 {
             return Err(Error::invalid(format!(
@@ -333,67 +351,104 @@ pub struct Files {
     pub image: String,
     /// Resized to the native size (what was compared); the same as `image` at native size.
     pub compared: String,
+    /// Difference from the reference as a heat map (`metrics::diff_heat`, gain
+    /// `DIFF_GAIN`), at the native size.
     pub diff: String,
+    /// The detail region of `compared`, at 1× (the report enlarges it).
     pub detail: String,
+    /// The detail region of `diff`, at 1×.
     pub detail_diff: String,
 }
 
 /// One setting's figures.
 #[derive(Clone, Debug, Serialize)]
 pub struct Measurement {
+    /// `Setting::id`: the stem of its image files.
     pub id: String,
+    /// `Setting::label`: the setting in words.
     pub label: String,
+    /// What was rendered.
     pub setting: Setting,
     /// Median time of the timed frames, in milliseconds.
     pub median_ms: f64,
+    /// Fastest timed frame, in milliseconds.
     pub min_ms: f64,
+    /// Slowest timed frame, in milliseconds.
     pub max_ms: f64,
+    /// Frames timed.
     pub frames: usize,
     /// Samples the rays span per frame (the CPU's count; the same formula for the GPU).
     pub samples_per_frame: u64,
+    /// `samples_per_frame` over the median time.
     pub samples_per_s: f64,
     /// Against the reference; +∞ for an identical image.
     pub psnr_db: f64,
+    /// SSIM against the reference (1 for an identical image).
     pub ssim: f64,
     /// Mean opacity of the image, and its difference from the reference's.
     pub mean_alpha: f64,
+    /// `mean_alpha` minus the reference's: above 0 is more opaque than the reference.
     pub alpha_bias: f64,
     /// Size series: PSNR of the resized image against the native rendering
     /// with the same settings (None elsewhere).
     pub psnr_vs_native_db: Option<f64>,
+    /// Its images, relative to the report's folder.
     pub files: Files,
 }
 
 /// The reference rendering.
 #[derive(Clone, Debug, Serialize)]
 pub struct Reference {
+    /// Step `REFERENCE_STEP`, linear, native size, corrected, on the CPU.
     pub setting: Setting,
+    /// Time of its one frame, in milliseconds.
     pub ms: f64,
+    /// Mean opacity of the image.
     pub mean_alpha: f64,
+    /// Its image, relative to the report's folder.
     pub image: String,
+    /// Its detail region at 1×, relative to the report's folder.
     pub detail: String,
 }
 
 /// A finished study: what was run, on what, and the figures.
 #[derive(Clone, Debug, Serialize)]
 pub struct Study {
+    /// The volume's name.
     pub volume: String,
+    /// The volume's voxels along x, y and z.
     pub dims: [usize; 3],
+    /// The volume's spacing along x, y and z.
     pub spacing: [f64; 3],
+    /// The base settings' mode (`Mode::name`).
     pub mode: String,
+    /// The base settings' transfer function by name; None: grey.
     pub transfer_function: Option<String>,
+    /// Whether the base settings shade.
     pub shade: bool,
+    /// The view's azimuth and elevation (degrees) and zoom.
     pub view: [f32; 3],
+    /// Edge of the native square image, in pixels.
     pub native: u32,
+    /// Whether the reduced grid ran (`Config::quick`).
     pub quick: bool,
+    /// Frames rendered and thrown away before timing, per setting (at least 1).
     pub warmup: usize,
+    /// The CPU's model name (the architecture where unknown).
     pub cpu: String,
+    /// The machine's available parallelism (rayon's default thread count).
     pub threads: usize,
+    /// The GPU adapter (`GpuContext::describe`); None for a CPU-only study.
     pub gpu: Option<String>,
+    /// The region shown enlarged, in native-image pixels.
     pub detail: Rect,
+    /// How many times the report enlarges the detail (to about 256 pixels, at least 2).
     pub detail_zoom: u32,
+    /// The reference rendering.
     pub reference: Reference,
+    /// One per setting of the grid.
     pub measurements: Vec<Measurement>,
+    /// The grid's series: settings that differ in one parameter.
     pub series: Vec<Series>,
     /// The base setting's index in `measurements`.
     pub base: usize,
@@ -657,6 +712,7 @@ fn cpu_name() -> String {
         .unwrap_or_else(|| std::env::consts::ARCH.to_string())
 }
 
+/// The median of `v` (sorted in place); 0 for an empty slice.
 pub fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return 0.0;

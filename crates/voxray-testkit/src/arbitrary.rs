@@ -270,12 +270,21 @@ pub fn view(nasty: u32) -> impl Strategy<Value = View> {
 pub enum CameraSpec {
     /// `Camera::for_volume` (the orbit camera, or with `view.anatomical` the
     /// patient-space one) at the image's aspect or at `aspect`.
-    Orbit { view: View, aspect: Option<f32> },
+    Orbit {
+        /// The view: azimuth, elevation, zoom, projection, side of the patient.
+        view: View,
+        /// Width / height; None: the image's own.
+        aspect: Option<f32>,
+    },
     /// `Camera::look_at`.
     LookAt {
+        /// The eye, in world units.
         eye: Vec3,
+        /// The point looked at.
         focal: Vec3,
+        /// The view up (need not be perpendicular to the view).
         up: Vec3,
+        /// Vertical field of view in degrees.
         fov: f32,
     },
     /// A camera struct built field by field: whatever its values.
@@ -474,10 +483,15 @@ fn voxels(ty: ScalarType, n: usize) -> BoxedStrategy<VoxelData> {
 /// One call of a renderer.
 #[derive(Clone, Debug)]
 pub struct Case {
+    /// The volume rendered (small, of any scalar type; see `volume`).
     pub volume: Volume,
+    /// The settings, valid or not.
     pub settings: RenderSettings,
+    /// How the camera is made.
     pub camera: CameraSpec,
+    /// Image width in pixels (0 and oversized included).
     pub width: u32,
+    /// Image height in pixels (0 and oversized included).
     pub height: u32,
 }
 

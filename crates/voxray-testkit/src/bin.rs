@@ -1,3 +1,6 @@
+//! Running the `voxray` binary (or another program) from a test and checking
+//! how it ended: success, or a failure with a message and without a panic.
+
 use std::process::{Command, Output, Stdio};
 
 /// The `voxray` binary (or any command-line program) as tests run it: with no
@@ -12,6 +15,7 @@ pub fn text(b: &[u8]) -> String {
 }
 
 impl Bin {
+    /// The program at `path` (for voxray, `env!("CARGO_BIN_EXE_voxray")`).
     pub const fn new(path: &'static str) -> Bin {
         Bin(path)
     }

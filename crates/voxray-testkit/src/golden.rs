@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use voxray_core::image::{check_golden, Tolerance};
 use voxray_core::Image;
 
+/// Golden images checked as a set: `check` each, then `finish` fails once,
+/// naming every image that differed.
 pub struct Goldens {
     dir: PathBuf,
     failures_dir: PathBuf,
@@ -32,6 +34,7 @@ impl Goldens {
         }
     }
 
+    /// The golden file of `name`: `<dir>/<name>.png`.
     pub fn path(&self, name: &str) -> PathBuf {
         self.dir.join(format!("{name}.png"))
     }

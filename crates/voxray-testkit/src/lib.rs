@@ -16,6 +16,8 @@
 //! - [`robustness`]: the renderers' property over those: an image or an
 //!   error in time, never a panic or a hang.
 
+#![warn(missing_docs)]
+
 pub mod arbitrary;
 pub mod golden;
 pub mod images;

@@ -6,6 +6,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 pub struct TempDir(PathBuf);
 
 impl TempDir {
+    /// A fresh, empty folder for the test `test` (panics if it cannot be made).
     pub fn new(test: &str) -> TempDir {
         static COUNTER: AtomicUsize = AtomicUsize::new(0);
         let nanos = std::time::SystemTime::now()

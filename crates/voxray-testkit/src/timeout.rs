@@ -6,6 +6,7 @@
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+/// How a call run by `within` ended.
 #[derive(Debug)]
 pub enum Outcome<T> {
     /// It returned this, after this long.

@@ -20,7 +20,10 @@ use web_time::Instant;
 /// Which raycaster draws the view.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RendererKind {
+    /// The GPU raycaster, drawing into a texture on the window's wgpu device.
     Gpu,
+    /// The CPU raycaster, off the UI thread (in a page: in bands between frames, or in
+    /// web workers), its frames uploaded as a texture.
     Cpu,
 }
 
@@ -34,11 +37,16 @@ pub enum Source {
     Volume(Volume),
 }
 
+/// How the viewer starts: the volume, the settings and view, the renderer,
+/// the window, and a screenshot to take.
 pub struct Options {
+    /// The volume to open (default the bundled lobster).
     pub source: Source,
     /// Initial settings; a window given here is kept, else the sliders' defaults hold.
     pub settings: RenderSettings,
+    /// The start view (the trackball turns it from there).
     pub view: View,
+    /// The raycaster to start with (default the GPU; the CPU where there is no wgpu device).
     pub renderer: RendererKind,
     /// Inner size of the window in points.
     pub window_size: [f32; 2],
@@ -116,6 +124,8 @@ const SLIDER_MAX: f32 = 1000.0;
 /// How long after the last change the view counts as still moving.
 const SETTLE: Duration = Duration::from_millis(250);
 
+/// The viewer: an eframe app holding the volume, the settings its controls
+/// edit, the trackball camera, and the GPU or CPU renderer that draws the view.
 pub struct ViewerApp {
     volume: Arc<Volume>,
     /// Counts volumes loaded, so frames of an old one are never shown as new.
@@ -212,6 +222,8 @@ pub const MODES: [(Mode, &str); 5] = [
 ];
 
 impl ViewerApp {
+    /// The app in eframe's creation context (its wgpu render state, when there
+    /// is one, draws the GPU view).
     pub fn new(cc: &eframe::CreationContext<'_>, options: Options) -> Self {
         Self::with_render_state(&cc.egui_ctx, cc.wgpu_render_state.clone(), options)
     }
@@ -421,24 +433,31 @@ impl ViewerApp {
         s
     }
 
+    /// The camera the view is rendered with now.
     pub fn camera(&self) -> Camera {
         self.cam.camera(self.volume.box_size() * 0.5)
     }
+    /// The transfer function the editor holds (composite, iso, and colourised modes).
     pub fn transfer_function(&self) -> &TransferFunction {
         &self.tf
     }
+    /// The raycaster drawing the view.
     pub fn renderer(&self) -> RendererKind {
         self.renderer
     }
+    /// Whether the volume keeps turning after a fast release (`Spin`).
     pub fn spinning(&self) -> bool {
         self.spin.is_some()
     }
+    /// The volume shown (the previous one while a new one loads).
     pub fn volume(&self) -> &Volume {
         &self.volume
     }
+    /// The error on show (a file that could not be read, a failed frame), if any.
     pub fn error(&self) -> Option<&str> {
         self.error.as_deref()
     }
+    /// Whether a volume is being read in the background.
     pub fn is_loading(&self) -> bool {
         self.loading.is_some()
     }

@@ -6,6 +6,8 @@
 //! app compiles to WebAssembly (`web`, built by scripts/build-web.sh): a page
 //! on WebGPU or WebGL2, with the CPU renderer single-threaded beside it.
 
+#![warn(missing_docs)]
+
 pub mod app;
 pub mod bytes;
 mod files;

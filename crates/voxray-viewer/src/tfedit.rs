@@ -10,11 +10,14 @@ use voxray_core::tf::{ColorPoint, OpacityPoint, TransferFunction};
 /// Counts of the volume's values over its value range.
 #[derive(Clone, Debug, Default)]
 pub struct Histogram {
+    /// Counts of equal bins over `range` (256 in `of`).
     pub counts: Vec<u64>,
+    /// The volume's value range (min, max), in data units.
     pub range: (f32, f32),
 }
 
 impl Histogram {
+    /// The histogram of `volume`: 256 bins over its value range.
     pub fn of(volume: &voxray_core::Volume) -> Self {
         Histogram {
             counts: volume.histogram(256),
@@ -40,11 +43,16 @@ impl Histogram {
 /// What the editor asks of the app.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Request {
+    /// Load a transfer function (ParaView colour-map JSON).
     Load,
+    /// Save the transfer function as ParaView JSON, over the current window.
     Save,
 }
 
+/// What the editor keeps between frames: the histogram's scale, the selection, a drag.
 pub struct EditorState {
+    /// Draw the histogram's counts on a log scale (the default: scans are mostly
+    /// background, which flattens a linear one).
     pub log_scale: bool,
     /// Index of the selected colour point.
     pub selected_color: Option<usize>,

@@ -9,7 +9,9 @@ use voxray_core::Vec3;
 /// (world) at `speed` degrees per second.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Spin {
+    /// The world axis the volume turns about, a unit vector.
     pub axis: Vec3,
+    /// Degrees per second.
     pub speed: f32,
 }
 

@@ -37,16 +37,22 @@ pub enum Event {
     Reading(String),
     /// A volume file's bytes.
     Volume {
+        /// The file's name (for a URL, its last path segment): the format is found
+        /// from the bytes, then from the name.
         name: String,
+        /// The whole file, as read in the page.
         bytes: Vec<u8>,
     },
     /// A transfer function's ParaView JSON.
     TransferFunction {
+        /// The file's name.
         name: String,
+        /// The JSON text.
         text: String,
     },
     /// Reading failed.
     Failed(String),
+    /// A note for the status line (a saved download, the renderer chosen).
     Message(String),
 }
 

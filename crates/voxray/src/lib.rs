@@ -21,6 +21,8 @@
 //! # Ok::<(), voxray::Error>(())
 //! ```
 
+#![warn(missing_docs)]
+
 use std::sync::Arc;
 
 pub mod options;
@@ -42,6 +44,7 @@ pub enum Backend {
 }
 
 impl Backend {
+    /// The backend named `s` (`cpu`, `gpu`, `auto`), in any case; None for any other word.
     pub fn parse(s: &str) -> Option<Backend> {
         Some(match s.to_ascii_lowercase().as_str() {
             "cpu" => Backend::Cpu,
@@ -56,7 +59,9 @@ impl Backend {
 /// made on it).
 #[derive(Clone)]
 pub enum Chosen {
+    /// The CPU raycaster.
     Cpu,
+    /// The GPU raycaster on this context.
     Gpu(Arc<GpuContext>),
 }
 

@@ -21,12 +21,15 @@ use crate::Backend;
 pub struct Given(BTreeSet<String>);
 
 impl Given {
+    /// The set of `ids`.
     pub fn new<S: Into<String>>(ids: impl IntoIterator<Item = S>) -> Given {
         Given(ids.into_iter().map(Into::into).collect())
     }
+    /// Marks `id` as given.
     pub fn insert(&mut self, id: impl Into<String>) {
         self.0.insert(id.into());
     }
+    /// Whether the user gave `id`.
     pub fn has(&self, id: &str) -> bool {
         self.0.contains(id)
     }
@@ -300,30 +303,53 @@ pub const RENDER_OPTIONS: &[&str] = &[
 /// with which of them the user gave. Defaults are the command line's.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderOptions {
+    /// `--mode`: what each ray computes.
     pub mode: Mode,
+    /// `--interp`: nearest or trilinear sampling.
     pub interp: Interpolation,
+    /// `--step`: the step along the ray, in voxel units.
     pub step: f32,
+    /// `--window MIN:MAX`, in data units (None: the mode's default window).
     pub window: Option<(f32, f32)>,
+    /// `--clip-range MIN:MAX`, in data units (mip/minip).
     pub clip_range: Option<(f32, f32)>,
+    /// `--tf`: the transfer function (a preset, or one the front end read from a file).
     pub tf: Option<TransferFunction>,
+    /// `--iso`: the isovalue in data units (None: the volume's Otsu threshold).
     pub iso: Option<f32>,
+    /// `--iso-color R,G,B`, each 0..1.
     pub iso_color: Option<[f32; 3]>,
     /// (width, height).
     pub size: (u32, u32),
+    /// `--projection`: perspective or orthographic.
     pub projection: Projection,
+    /// `--fov`: the vertical field of view in degrees (perspective).
     pub fov: f32,
+    /// `--zoom`: 1 fits the volume in the view.
     pub zoom: f32,
+    /// `--azimuth`, in degrees.
     pub azimuth: f32,
+    /// `--elevation`, in degrees.
     pub elevation: f32,
+    /// `--view`: look from this side of the patient.
     pub view: Option<PatientView>,
+    /// `--background R,G,B`, each 0..1.
     pub background: [f32; 3],
+    /// `--shade`: gradient Phong shading (composite).
     pub shade: bool,
+    /// `--ambient`, `--diffuse`, `--specular`, `--shininess`.
     pub phong: Phong,
+    /// `--opacity-correction on|off`: correct the table's opacity for the step.
     pub opacity_correction: bool,
+    /// `--alpha-exponent`: α^X before opacity correction.
     pub alpha_exponent: f32,
+    /// `--early-termination`: stop a ray at this accumulated opacity (1 = never).
     pub early_termination: f32,
+    /// `--jitter SEED`: jitter each ray's first sample (None: no jitter).
     pub jitter: Option<u64>,
+    /// `--backend` (default the CPU).
     pub backend: Backend,
+    /// `--threads`: the CPU renderer's threads (None: rayon's default, one per core).
     pub threads: Option<usize>,
     /// The options the user gave, by id (`RENDER_OPTIONS`).
     pub given: Given,
@@ -470,11 +496,17 @@ pub struct ReaderFlags {
     pub scalar_type: Option<String>,
     /// `X,Y,Z` (default 1,1,1).
     pub spacing: Option<String>,
+    /// `--endian big` (default little).
     pub big_endian: bool,
+    /// `--offset`: bytes to skip at the start of a raw file.
     pub offset: u64,
+    /// `--series UID`: the DICOM series to open.
     pub series: Option<String>,
+    /// `--level N`: the OME-Zarr resolution level.
     pub level: Option<usize>,
+    /// `--channel N`: the channel of a multi-channel file.
     pub channel: Option<usize>,
+    /// `--time N`: the time point of a time series.
     pub time: Option<usize>,
 }
 

@@ -48,22 +48,32 @@ pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
 /// The formats voxray reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
+    /// NRRD (`.nrrd`, or a `.nhdr` header beside its data).
     Nrrd,
+    /// NIfTI-1 and NIfTI-2 (`.nii`, `.nii.gz`, `.hdr`/`.img` pairs).
     Nifti,
+    /// MetaImage (`.mha`, or a `.mhd` header beside its data).
     MetaImage,
+    /// A DICOM series (a folder of slices, or `.dcm` / `.ima` files).
     Dicom,
+    /// A TIFF stack (`.tif`, `.tiff`, BigTIFF).
     Tiff,
     /// Legacy `.vtk` STRUCTURED_POINTS.
     VtkLegacy,
     /// XML ImageData `.vti`.
     Vti,
+    /// PVM (`.pvm`, V^3's format, DDS-compressed or not).
     Pvm,
+    /// A NumPy array (`.npy`).
     Npy,
+    /// OME-Zarr (a folder with `.zattrs`, `.zgroup` or `zarr.json`).
     OmeZarr,
+    /// A headerless raw file, its layout given by the flags (`RawSpec`).
     Raw,
 }
 
 impl Format {
+    /// The format's name as messages print it ("NRRD", "OME-Zarr", ...).
     pub fn name(self) -> &'static str {
         match self {
             Format::Nrrd => "NRRD",

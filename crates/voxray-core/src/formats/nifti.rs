@@ -16,21 +16,38 @@ const NIFTI2_SIZE: usize = 540;
 /// What the header says.
 #[derive(Debug, Clone)]
 pub struct Header {
+    /// 1 (NIfTI-1, 348-byte header) or 2 (NIfTI-2, 540 bytes).
     pub version: u8,
+    /// Fields and voxels are big-endian (told by `sizeof_hdr`).
     pub big_endian: bool,
     /// The magic's pair form (`ni1`/`ni2`): the voxels are in a separate `.img`.
     pub pair: bool,
+    /// NIfTI's datatype code (2 uint8, 4 int16, 16 float32, ...).
     pub datatype: i16,
+    /// `dim[0]`: the number of dimensions (1 to 7); `dim[1..]`: their sizes.
     pub dim: [i64; 8],
+    /// `pixdim[1..]`: the voxel size along each axis; the sign of `pixdim[0]`
+    /// (qfac) flips the qform's third axis.
     pub pixdim: [f64; 8],
+    /// Byte offset of the voxels in the `.nii` (or `.img`) file.
     pub vox_offset: f64,
+    /// Stored values are read as `stored × scl_slope + scl_inter`; a slope of 0
+    /// or not finite means no scaling.
     pub scl_slope: f64,
+    /// Added after `scl_slope`.
     pub scl_inter: f64,
+    /// Above 0: the qform (`quatern`, `qoffset`) places the volume.
     pub qform_code: i32,
+    /// Above 0: the sform (`srow`) places the volume, ahead of the qform.
     pub sform_code: i32,
+    /// The qform's rotation: quaternion components b, c, d (a follows from unit length).
     pub quatern: [f64; 3],
+    /// The qform's translation: where voxel (0, 0, 0) sits, in RAS+.
     pub qoffset: [f64; 3],
+    /// The sform: the rows x, y, z of the affine from voxel indices to RAS+
+    /// (the last column is the translation).
     pub srow: [[f64; 4]; 3],
+    /// The `descrip` text, kept as a note.
     pub descrip: String,
 }
 

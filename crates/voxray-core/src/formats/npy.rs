@@ -16,8 +16,11 @@ const MAX_HEADER: usize = 1 << 20;
 /// What the header says.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Header {
+    /// The `descr` dtype.
     pub ty: ScalarType,
+    /// The dtype's byte order is big-endian (`>`).
     pub big_endian: bool,
+    /// `fortran_order`: the first axis of `shape` varies fastest in the data.
     pub fortran: bool,
     /// The shape as numpy gives it.
     pub shape: Vec<u64>,
@@ -25,6 +28,7 @@ pub struct Header {
     pub data_offset: u64,
 }
 
+/// True when `first` (a file's first bytes) starts with the `.npy` magic.
 pub fn is_npy(first: &[u8]) -> bool {
     first.starts_with(MAGIC)
 }

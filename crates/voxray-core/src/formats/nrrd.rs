@@ -37,8 +37,12 @@ struct Extra {
 /// What the header says, before any data is read.
 #[derive(Debug)]
 pub struct Header {
+    /// The stored type (`type:`).
     pub scalar_type: ScalarType,
+    /// Voxels along x, y and z (`sizes:`, an extra channel or time axis left out).
     pub dims: [u64; 3],
+    /// Voxel size along x, y and z (from `spacings:` or the space directions;
+    /// 1 where the header gives none).
     pub spacing: [f64; 3],
     encoding: Encoding,
     big_endian: bool,
@@ -55,6 +59,7 @@ pub struct Header {
     notes: Vec<(String, String)>,
 }
 
+/// Reads a NRRD file with the default options.
 pub fn read(path: impl AsRef<Path>) -> Result<Volume> {
     read_with(path, &ReadOptions::default(), &|_, _| {})
 }

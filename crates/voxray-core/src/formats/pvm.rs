@@ -34,6 +34,8 @@ pub const DDS_MAX_RATIO: u64 = 127 * 8 / 10 + 1;
 /// The header lines are short; a PVM whose header is longer is not one.
 const MAX_HEADER: usize = 4096;
 
+/// True when `first` (a file's first bytes) starts with a PVM or DDS
+/// (compressed PVM) magic line.
 pub fn is_pvm(first: &[u8]) -> bool {
     first.starts_with(DDS_V3D)
         || first.starts_with(DDS_V3E)
@@ -149,9 +151,13 @@ fn deinterleave(data: Vec<u8>, skip: usize, block: usize) -> Vec<u8> {
 /// What a PVM header says.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Header {
+    /// 1, 2 or 3 (`PVM`, `PVM2`, `PVM3`).
     pub version: u8,
+    /// Voxels along x, y and z.
     pub dims: [u64; 3],
+    /// Voxel size along x, y and z (1 in version 1, which does not give it).
     pub spacing: [f64; 3],
+    /// Bytes per voxel: 1 (8-bit) or 2 (16-bit, big-endian).
     pub components: u64,
     /// Where the voxels start.
     pub data_offset: usize,

@@ -8,15 +8,20 @@ use std::path::Path;
 /// The layout of a headerless raw file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RawSpec {
+    /// Voxels along x, y and z.
     pub dims: [u64; 3],
+    /// The stored type.
     pub scalar_type: ScalarType,
+    /// Distance between voxel centres along x, y and z (default 1).
     pub spacing: [f64; 3],
+    /// Multi-byte values are big-endian (default little-endian).
     pub big_endian: bool,
     /// Bytes to skip at the start of the file (a header of another format).
     pub offset: u64,
 }
 
 impl RawSpec {
+    /// The layout of `dims` voxels of `scalar_type`: unit spacing, little-endian, no offset.
     pub fn new(dims: [u64; 3], scalar_type: ScalarType) -> Self {
         RawSpec {
             dims,

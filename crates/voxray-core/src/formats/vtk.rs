@@ -39,15 +39,22 @@ fn legacy_type(path: &Path, name: &str) -> Result<ScalarType> {
 /// A legacy file's header, up to its data.
 #[derive(Debug, Clone)]
 pub struct LegacyHeader {
+    /// BINARY data (big-endian), rather than ASCII.
     pub binary: bool,
+    /// Points along x, y and z (`DIMENSIONS`).
     pub dims: [u64; 3],
+    /// Distance between points along x, y and z (`SPACING`, default 1).
     pub spacing: [f64; 3],
+    /// Where the first point sits (`ORIGIN`, default 0).
     pub origin: [f64; 3],
+    /// The type of the `SCALARS` or `COLOR_SCALARS`.
     pub ty: ScalarType,
+    /// Values per point (1 to 4); one of them is read (`--channel`).
     pub components: u64,
     /// COLOR_SCALARS: unsigned char in binary files, floats in [0, 1] in
     /// ASCII ones (vtkDataWriter writes 8-bit scalars this way).
     pub color: bool,
+    /// Byte offset of the data after the header.
     pub data_offset: usize,
 }
 

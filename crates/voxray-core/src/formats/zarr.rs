@@ -1513,6 +1513,7 @@ pub enum Compression {
 pub struct WriteOptions {
     /// Chunk edge in voxels (chunks are `chunk`³, clipped to the volume).
     pub chunk: usize,
+    /// How chunks are compressed (default zstd).
     pub compression: Compression,
     /// Levels are added while the longest axis is longer than this.
     pub coarsest: usize,
