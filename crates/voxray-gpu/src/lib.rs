@@ -28,7 +28,7 @@ pub use wgpu::Backends;
 
 use std::collections::HashMap;
 use std::ops::Deref;
-use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::sync::{mpsc, Arc, Mutex, OnceLock};
 use voxray_core::{
     with_voxels, Camera, Error, Image, Mode, RenderSettings, Resolved, Result, Scalar, Volume,
@@ -813,21 +813,67 @@ where
     value_scale: f32,
     /// The empty-space blocks, shared with the CPU renderer's rules.
     blocks: voxray_core::blocks::Blocks,
+    /// What frames reuse; locked for the whole of a frame, so that frames
+    /// from several threads take their turns on the shared buffers.
+    cache: Mutex<Cache>,
+    /// Bytes written to the GPU through the queue since the renderer was made.
+    uploaded: AtomicU64,
 }
 
-/// What one frame binds beside the volume: its uniforms, its transfer
-/// function and the blocks' verdicts under it (a few kB, made per frame).
-struct FrameResources {
-    params: wgpu::Buffer,
-    table: wgpu::TextureView,
-    blocks: BlockTable,
+/// What frames keep between them, each part rebuilt only when what it
+/// depends on changes: the uniform buffer (rewritten each frame: the one
+/// upload of a frame that only moves the camera), the transfer-function
+/// texture (rewritten when the table changes), the block table (its
+/// verdicts recomputed and rewritten when the table or window changes), the
+/// output and read-back buffers (per image size and stage), the bind group.
+/// A frame that fails drops it all, so nothing a failed frame left can
+/// poison the next.
+#[derive(Default)]
+struct Cache {
+    params: Option<wgpu::Buffer>,
+    /// The texture and the table it holds.
+    table: Option<(wgpu::Texture, wgpu::TextureView, Vec<[f32; 4]>)>,
+    /// The block table and what its transparency verdicts were computed under.
+    blocks: Option<(BlockTable, BlockKey)>,
+    /// The output of `render_with`, for the size and stage it was made for.
+    output: Option<Output>,
+    /// The 16-byte storage buffer that stages other than compute bind as
+    /// the (unused) output.
+    unused: Option<wgpu::Buffer>,
+    /// The bind group, and which output buffer it binds.
+    bind: Option<(BindFor, wgpu::BindGroup)>,
+}
+
+/// What the blocks' transparency verdicts depend on: the table and the
+/// window (composite), or nothing (other modes: no block is transparent).
+type BlockKey = Option<(Vec<[f32; 4]>, (f32, f32))>;
+
+/// The output buffer a bind group binds.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum BindFor {
+    /// The compute stage's pixels, for this image size.
+    Pixels(u32, u32),
+    /// The 16-byte stand-in (or none, where there are no storage buffers).
+    Unused,
+}
+
+/// A frame's output and read-back for one image size and stage.
+struct Output {
+    key: (u32, u32, Stage),
+    /// The compute stage's storage output.
+    pixels: Option<wgpu::Buffer>,
+    /// The fragment stage's render target.
+    target: Option<wgpu::Texture>,
+    staging: wgpu::Buffer,
+    /// Bytes per row in `staging` (texture copies pad rows to 256 bytes).
+    row_bytes: u64,
 }
 
 /// Where a frame's block verdicts are bound: a storage buffer, or a texture
 /// where fragment shaders have no storage buffers (`texture_blocks`).
 enum BlockTable {
     Buffer(wgpu::Buffer),
-    Texture(wgpu::TextureView),
+    Texture(wgpu::Texture, wgpu::TextureView),
 }
 
 struct VolumeInfo {
@@ -859,6 +905,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             }
         }
         let (texture_view, value_scale) = Self::upload_checked(&ctx, &volume)?;
+        let bytes_uploaded = volume.data.len() as u64 * if value_scale == 255.0 { 1 } else { 4 };
         Ok(GpuRenderer {
             volume_info: VolumeInfo {
                 dims: volume.dims,
@@ -871,7 +918,23 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             texture_view,
             value_scale,
             blocks,
+            cache: Mutex::new(Cache::default()),
+            uploaded: AtomicU64::new(bytes_uploaded),
         })
+    }
+
+    /// Bytes written to the GPU through the queue since the renderer was
+    /// made: the volume, then per frame the uniforms (a few hundred bytes)
+    /// and whatever a changed setting needs (the transfer function, 4 kB; the
+    /// block table's verdicts, 16 bytes a block).
+    pub fn bytes_uploaded(&self) -> u64 {
+        self.uploaded.load(Ordering::Relaxed)
+    }
+
+    /// A queue write, counted.
+    fn write_buffer(&self, buffer: &wgpu::Buffer, data: &[u8]) {
+        self.uploaded.fetch_add(data.len() as u64, Ordering::Relaxed);
+        self.ctx.queue.write_buffer(buffer, 0, data);
     }
 
     /// The volume it renders.
@@ -990,31 +1053,17 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         texture.create_view(&Default::default())
     }
 
-    /// The frame's uniforms and block buffer (made per frame: a few kB).
+    /// Brings the cache up to date for this frame: writes the uniforms,
+    /// and the transfer function and block verdicts where they changed.
     fn prepare(
         &self,
+        cache: &mut Cache,
         r: &Resolved,
         camera: &Camera,
         width: u32,
         height: u32,
-    ) -> (Params, FrameResources) {
+    ) -> Params {
         let device = &self.ctx.device;
-        // Per block: range, all-zero, and transparent under this frame's table.
-        let transparent = match (r.mode, r.window) {
-            (Mode::Composite, Some(w)) => self.blocks.transparent_mask(&r.table, w),
-            _ => Vec::new(),
-        };
-        let info: Vec<[f32; 4]> = (0..self.blocks.min.len())
-            .map(|i| {
-                let t = transparent.get(i).copied().unwrap_or(false);
-                [
-                    self.blocks.min[i],
-                    self.blocks.max[i],
-                    self.blocks.zero[i] as u32 as f32,
-                    t as u32 as f32,
-                ]
-            })
-            .collect();
         let mut params = Params::new(
             r,
             camera,
@@ -1027,123 +1076,203 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         );
         params.blocks = self.blocks.count.map(|c| c as u32);
         params.value_scale = self.value_scale;
-        let blocks = if self.ctx.texture_blocks {
-            BlockTable::Texture(self.block_texture(&info))
-        } else {
-            BlockTable::Buffer(self.buffer_with(
-                "blocks",
-                bytemuck::cast_slice(&info),
-                wgpu::BufferUsages::STORAGE,
-            ))
-        };
-        let params_buf = self.buffer_with(
-            "params",
-            bytemuck::bytes_of(&params),
-            if self.ctx.take_fault(Fault::Frame) {
-                wgpu::BufferUsages::STORAGE
-            } else {
-                wgpu::BufferUsages::UNIFORM
-            },
-        );
-        use wgpu::util::DeviceExt;
+        if self.ctx.take_fault(Fault::Frame) {
+            // A uniform buffer that cannot be bound as one, bound afresh: the
+            // frame fails, and the cache with it.
+            cache.params = Some(device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("params"),
+                size: std::mem::size_of::<Params>() as u64,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }));
+            cache.bind = None;
+        }
+        let params_buf = cache.params.get_or_insert_with(|| {
+            cache.bind = None;
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("params"),
+                size: std::mem::size_of::<Params>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        });
+        self.write_buffer(params_buf, bytemuck::bytes_of(&params));
+
         // The transfer function: 256 RGBA texels, read with textureLoad (the
         // shader interpolates between entries exactly as the CPU does). 2-D,
         // 256×1, because GL backends have no 1-D textures.
-        let table = device.create_texture_with_data(
-            &self.ctx.queue,
-            &wgpu::TextureDescriptor {
+        let size = wgpu::Extent3d {
+            width: voxray_core::tf::TABLE_SIZE as u32,
+            height: 1,
+            depth_or_array_layers: 1,
+        };
+        if cache.table.is_none() {
+            let texture = device.create_texture(&wgpu::TextureDescriptor {
                 label: Some("transfer function"),
-                size: wgpu::Extent3d {
-                    width: voxray_core::tf::TABLE_SIZE as u32,
-                    height: 1,
-                    depth_or_array_layers: 1,
-                },
+                size,
                 mip_level_count: 1,
                 sample_count: 1,
                 dimension: wgpu::TextureDimension::D2,
                 format: wgpu::TextureFormat::Rgba32Float,
                 usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
                 view_formats: &[],
-            },
-            wgpu::util::TextureDataOrder::LayerMajor,
-            bytemuck::cast_slice(&r.table),
-        );
-        let frame = FrameResources {
-            params: params_buf,
-            table: table.create_view(&Default::default()),
-            blocks,
+            });
+            let view = texture.create_view(&Default::default());
+            cache.table = Some((texture, view, Vec::new()));
+            cache.bind = None;
+        }
+        let (texture, _, held) = cache.table.as_mut().expect("made above");
+        if held.as_slice() != r.table.as_slice() {
+            let bytes: &[u8] = bytemuck::cast_slice(&r.table[..]);
+            self.uploaded.fetch_add(bytes.len() as u64, Ordering::Relaxed);
+            self.ctx.queue.write_texture(
+                texture.as_image_copy(),
+                bytes,
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(size.width * 16),
+                    rows_per_image: Some(1),
+                },
+                size,
+            );
+            *held = r.table.to_vec();
+        }
+
+        // Per block: range, all-zero, and transparent under this frame's
+        // table and window (recomputed only when those change).
+        let key: BlockKey = match (r.mode, r.window) {
+            (Mode::Composite, Some(w)) => Some((r.table.to_vec(), w)),
+            _ => None,
         };
-        (params, frame)
+        if cache.blocks.as_ref().is_none_or(|(_, k)| *k != key) {
+            let transparent = match &key {
+                Some((_, w)) => self.blocks.transparent_mask(&r.table, *w),
+                None => Vec::new(),
+            };
+            let info: Vec<[f32; 4]> = (0..self.blocks.min.len())
+                .map(|i| {
+                    let t = transparent.get(i).copied().unwrap_or(false);
+                    [
+                        self.blocks.min[i],
+                        self.blocks.max[i],
+                        self.blocks.zero[i] as u32 as f32,
+                        t as u32 as f32,
+                    ]
+                })
+                .collect();
+            match cache.blocks.take() {
+                // The same size every time: rewrite what is there.
+                Some((BlockTable::Buffer(b), _)) => {
+                    self.write_buffer(&b, bytemuck::cast_slice(&info));
+                    cache.blocks = Some((BlockTable::Buffer(b), key));
+                }
+                Some((BlockTable::Texture(t, v), _)) => {
+                    self.write_block_texture(&t, &info);
+                    cache.blocks = Some((BlockTable::Texture(t, v), key));
+                }
+                None => {
+                    let table = if self.ctx.texture_blocks {
+                        let t = self.block_texture(info.len());
+                        self.write_block_texture(&t, &info);
+                        let v = t.create_view(&Default::default());
+                        BlockTable::Texture(t, v)
+                    } else {
+                        let b = self.buffer(
+                            "blocks",
+                            (info.len() * 16) as u64,
+                            wgpu::BufferUsages::STORAGE,
+                        );
+                        self.write_buffer(&b, bytemuck::cast_slice(&info));
+                        BlockTable::Buffer(b)
+                    };
+                    cache.blocks = Some((table, key));
+                    cache.bind = None;
+                }
+            }
+        }
+        params
     }
 
-    /// The block table as an `Rgba32Float` texture, `BLOCK_ROW` blocks a row
+    /// An `Rgba32Float` texture for the block table, `BLOCK_ROW` blocks a row
     /// (the last row padded); `GpuRenderer::new` checked that its rows fit.
-    fn block_texture(&self, info: &[[f32; 4]]) -> wgpu::TextureView {
-        use wgpu::util::DeviceExt;
-        let width = info.len().clamp(1, BLOCK_ROW);
-        let rows = info.len().div_ceil(width).max(1);
+    fn block_texture(&self, blocks: usize) -> wgpu::Texture {
+        let width = blocks.clamp(1, BLOCK_ROW);
+        let rows = blocks.div_ceil(width).max(1);
+        self.ctx.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("blocks"),
+            size: wgpu::Extent3d {
+                width: width as u32,
+                height: rows as u32,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        })
+    }
+
+    /// Writes the block table into `block_texture`'s texture, padded to whole rows.
+    fn write_block_texture(&self, texture: &wgpu::Texture, info: &[[f32; 4]]) {
+        let (width, rows) = (texture.width() as usize, texture.height() as usize);
         let mut texels = info.to_vec();
         texels.resize(width * rows, [0.0; 4]);
-        self.ctx
-            .device
-            .create_texture_with_data(
-                &self.ctx.queue,
-                &wgpu::TextureDescriptor {
-                    label: Some("blocks"),
-                    size: wgpu::Extent3d {
-                        width: width as u32,
-                        height: rows as u32,
-                        depth_or_array_layers: 1,
-                    },
-                    mip_level_count: 1,
-                    sample_count: 1,
-                    dimension: wgpu::TextureDimension::D2,
-                    format: wgpu::TextureFormat::Rgba32Float,
-                    usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-                    view_formats: &[],
-                },
-                wgpu::util::TextureDataOrder::LayerMajor,
-                bytemuck::cast_slice(&texels),
-            )
-            .create_view(&Default::default())
+        let bytes: &[u8] = bytemuck::cast_slice(&texels);
+        self.uploaded.fetch_add(bytes.len() as u64, Ordering::Relaxed);
+        self.ctx.queue.write_texture(
+            texture.as_image_copy(),
+            bytes,
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(width as u32 * 16),
+                rows_per_image: Some(rows as u32),
+            },
+            texture.size(),
+        );
     }
 
-    /// A buffer holding `contents`, written through the queue. (wgpu's
+    /// A buffer of at least `size` bytes that the queue can write. (wgpu's
     /// `create_buffer_init` maps the new buffer and panics when that fails,
     /// as it does on a lost device or out of memory; a queue write reports
     /// to the error scopes instead.)
-    fn buffer_with(&self, label: &str, contents: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
-        let size = (contents.len() as u64).div_ceil(wgpu::COPY_BUFFER_ALIGNMENT)
-            * wgpu::COPY_BUFFER_ALIGNMENT;
-        let buffer = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+    fn buffer(&self, label: &str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+        let size = size.div_ceil(wgpu::COPY_BUFFER_ALIGNMENT) * wgpu::COPY_BUFFER_ALIGNMENT;
+        self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(label),
             size: size.max(16),
             usage: usage | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
-        });
-        let mut padded = contents.to_vec();
-        padded.resize(size as usize, 0);
-        self.ctx.queue.write_buffer(&buffer, 0, &padded);
-        buffer
+        })
     }
 
-    /// The frame's bind group; `out_buf` is the compute stage's output (every
-    /// stage binds one, except where there are no storage buffers).
-    fn bind_group(
-        &self,
-        frame: &FrameResources,
-        out_buf: Option<&wgpu::Buffer>,
-    ) -> wgpu::BindGroup {
-        let FrameResources {
-            params: params_buf,
-            table,
-            blocks,
-        } = frame;
+    /// The frame's bind group, made again only when a resource it binds
+    /// was: `output` is which output buffer it binds (the compute stage's
+    /// pixels, or the 16-byte stand-in the other stages bind unused; none at
+    /// all where there are no storage buffers).
+    fn bind_group(&self, cache: &mut Cache, output: BindFor) -> wgpu::BindGroup {
+        if let Some((k, b)) = &cache.bind {
+            if *k == output {
+                return b.clone();
+            }
+        }
         let device = &self.ctx.device;
+        if output == BindFor::Unused && !self.ctx.texture_blocks && cache.unused.is_none() {
+            cache.unused = Some(device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("unused pixels"),
+                size: 16,
+                usage: wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            }));
+        }
+        let params = cache.params.as_ref().expect("prepare made it");
+        let (_, table, _) = cache.table.as_ref().expect("prepare made it");
+        let (blocks, _) = cache.blocks.as_ref().expect("prepare made it");
         let mut entries = vec![
             wgpu::BindGroupEntry {
                 binding: 0,
-                resource: params_buf.as_entire_binding(),
+                resource: params.as_entire_binding(),
             },
             wgpu::BindGroupEntry {
                 binding: 1,
@@ -1157,7 +1286,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
                 binding: 4,
                 resource: match blocks {
                     BlockTable::Buffer(b) => b.as_entire_binding(),
-                    BlockTable::Texture(t) => wgpu::BindingResource::TextureView(t),
+                    BlockTable::Texture(_, v) => wgpu::BindingResource::TextureView(v),
                 },
             },
             wgpu::BindGroupEntry {
@@ -1165,17 +1294,33 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
                 resource: wgpu::BindingResource::Sampler(&self.ctx.sampler),
             },
         ];
-        if let Some(out) = out_buf {
+        let out = match output {
+            BindFor::Pixels(..) => cache.output.as_ref().and_then(|o| o.pixels.as_ref()),
+            BindFor::Unused => cache.unused.as_ref(),
+        };
+        if let Some(out) = out {
             entries.push(wgpu::BindGroupEntry {
                 binding: 3,
                 resource: out.as_entire_binding(),
             });
         }
-        device.create_bind_group(&wgpu::BindGroupDescriptor {
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("raycast"),
             layout: &self.ctx.layout,
             entries: &entries,
-        })
+        });
+        cache.bind = Some((output, bind.clone()));
+        bind
+    }
+
+    /// Runs `f` on the cache, dropping the cache when `f` fails.
+    fn with_cache<T>(&self, f: impl FnOnce(&mut Cache) -> Result<T>) -> Result<T> {
+        let mut cache = self.cache.lock().unwrap_or_else(|p| p.into_inner());
+        let out = f(&mut cache);
+        if out.is_err() {
+            *cache = Cache::default();
+        }
+        out
     }
 
     /// Renders one frame into `target`, a 2-D `DISPLAY_FORMAT` texture made
@@ -1206,26 +1351,25 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             ));
         }
         self.ctx.poll(false)?;
-        self.ctx
-            .scoped("drawing a frame into the display texture", || {
-                self.draw_to_texture(&r, camera, target)
-            })
+        self.with_cache(|cache| {
+            self.ctx
+                .scoped("drawing a frame into the display texture", || {
+                    self.draw_to_texture(cache, &r, camera, target)
+                })
+        })
     }
 
-    fn draw_to_texture(&self, r: &Resolved, camera: &Camera, target: &wgpu::Texture) -> Result<()> {
+    fn draw_to_texture(
+        &self,
+        cache: &mut Cache,
+        r: &Resolved,
+        camera: &Camera,
+        target: &wgpu::Texture,
+    ) -> Result<()> {
         let (width, height) = (target.width(), target.height());
-        let (params, frame) = self.prepare(r, camera, width, height);
-        // The compute entry point's storage output is not used by this stage
-        // (and not there at all without storage buffers).
-        let unused = (!self.ctx.texture_blocks).then(|| {
-            self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("unused pixels"),
-                size: 16,
-                usage: wgpu::BufferUsages::STORAGE,
-                mapped_at_creation: false,
-            })
-        });
-        let bind = self.bind_group(&frame, unused.as_ref());
+        let params = self.prepare(cache, r, camera, width, height);
+        // The compute entry point's storage output is not used by this stage.
+        let bind = self.bind_group(cache, BindFor::Unused);
         let view = target.create_view(&Default::default());
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         let shade = r.shade && r.mode == Mode::Composite;
@@ -1285,14 +1429,17 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             )));
         }
         self.ctx.poll(false)?;
-        self.ctx.scoped("rendering a frame", || {
-            self.draw_and_read(stage, &r, camera, width, height)
+        self.with_cache(|cache| {
+            self.ctx.scoped("rendering a frame", || {
+                self.draw_and_read(cache, stage, &r, camera, width, height)
+            })
         })
     }
 
     /// The frame of `render_with`, drawn and read back (inside its error scopes).
     fn draw_and_read(
         &self,
+        cache: &mut Cache,
         stage: Stage,
         r: &Resolved,
         camera: &Camera,
@@ -1300,46 +1447,24 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         height: u32,
     ) -> Result<Image> {
         let out_bytes = width as u64 * height as u64 * 16;
-        let (params, frame) = self.prepare(r, camera, width, height);
+        let params = self.prepare(cache, r, camera, width, height);
         let device = &self.ctx.device;
-        // The compute stage's output; the fragment stage binds it unused
-        // (where there are storage buffers).
-        let out_buf = (!self.ctx.texture_blocks).then(|| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("pixels"),
-                size: out_bytes,
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            })
-        });
-        // Rows of a texture copy are padded to 256 bytes.
-        let row_bytes = match stage {
-            Stage::Compute => width as u64 * 16,
-            Stage::Fragment => (width as u64 * 16).div_ceil(256) * 256,
-        };
-        let staging = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: row_bytes * height as u64,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let bind = self.bind_group(&frame, out_buf.as_ref());
-        let mut encoder = device.create_command_encoder(&Default::default());
-        let shade = r.shade && r.mode == Mode::Composite;
-        match stage {
-            Stage::Compute => {
-                let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.ctx.pipeline(params.mode, shade, r.linear)?);
-                pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
-                drop(pass);
-                let out = out_buf
-                    .as_ref()
-                    .expect("compute runs only with storage buffers");
-                encoder.copy_buffer_to_buffer(out, 0, &staging, 0, out_bytes);
-            }
-            Stage::Fragment => {
-                let target = device.create_texture(&wgpu::TextureDescriptor {
+        if cache.output.as_ref().is_none_or(|o| o.key != (width, height, stage)) {
+            // Rows of a texture copy are padded to 256 bytes.
+            let row_bytes = match stage {
+                Stage::Compute => width as u64 * 16,
+                Stage::Fragment => (width as u64 * 16).div_ceil(256) * 256,
+            };
+            let pixels = (stage == Stage::Compute).then(|| {
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("pixels"),
+                    size: out_bytes,
+                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                    mapped_at_creation: false,
+                })
+            });
+            let target = (stage == Stage::Fragment).then(|| {
+                device.create_texture(&wgpu::TextureDescriptor {
                     label: Some("image"),
                     size: wgpu::Extent3d {
                         width,
@@ -1352,7 +1477,51 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
                     format: wgpu::TextureFormat::Rgba32Float,
                     usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
                     view_formats: &[],
-                });
+                })
+            });
+            let staging = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("readback"),
+                size: row_bytes * height as u64,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            cache.output = Some(Output {
+                key: (width, height, stage),
+                pixels,
+                target,
+                staging,
+                row_bytes,
+            });
+            if matches!(cache.bind, Some((BindFor::Pixels(..), _))) {
+                cache.bind = None;
+            }
+        }
+        let bind = self.bind_group(
+            cache,
+            match stage {
+                Stage::Compute => BindFor::Pixels(width, height),
+                Stage::Fragment => BindFor::Unused,
+            },
+        );
+        let output = cache.output.as_ref().expect("made above");
+        let (staging, row_bytes) = (&output.staging, output.row_bytes);
+        let mut encoder = device.create_command_encoder(&Default::default());
+        let shade = r.shade && r.mode == Mode::Composite;
+        match stage {
+            Stage::Compute => {
+                let mut pass = encoder.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&self.ctx.pipeline(params.mode, shade, r.linear)?);
+                pass.set_bind_group(0, &bind, &[]);
+                pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
+                drop(pass);
+                let out = output
+                    .pixels
+                    .as_ref()
+                    .expect("compute runs only with storage buffers");
+                encoder.copy_buffer_to_buffer(out, 0, staging, 0, out_bytes);
+            }
+            Stage::Fragment => {
+                let target = output.target.as_ref().expect("made for the fragment stage");
                 let view = target.create_view(&Default::default());
                 let pipeline = self
                     .ctx
@@ -1367,7 +1536,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
                 encoder.copy_texture_to_buffer(
                     target.as_image_copy(),
                     wgpu::TexelCopyBufferInfo {
-                        buffer: &staging,
+                        buffer: staging,
                         layout: wgpu::TexelCopyBufferLayout {
                             offset: 0,
                             bytes_per_row: Some(row_bytes as u32),
