@@ -33,6 +33,9 @@ pub struct Rendered {
 pub struct CpuRenderer<V: Deref<Target = Volume> = std::sync::Arc<Volume>> {
     volume: V,
     blocks: Blocks,
+    /// Whether rays take their samples eight at a time where the CPU can
+    /// (AVX2); the same bytes either way.
+    wide: bool,
 }
 
 impl<V: Deref<Target = Volume>> CpuRenderer<V> {
@@ -40,7 +43,18 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
     /// along an axis, dimensions that do not match the data, a bad spacing).
     pub fn new(volume: V) -> Result<Self> {
         let blocks = Blocks::new(&volume)?;
-        Ok(CpuRenderer { volume, blocks })
+        Ok(CpuRenderer {
+            volume,
+            blocks,
+            wide: true,
+        })
+    }
+
+    /// Turns the eight-wide sampling (AVX2, where the CPU has it) on or off:
+    /// the images are the same bytes either way (a test holds them to it);
+    /// off exists to show that, and to time the difference.
+    pub fn set_wide(&mut self, on: bool) {
+        self.wide = on;
     }
 
     /// The volume it renders.
@@ -208,7 +222,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         };
         let out = with_voxels!(&self.volume.data, v => {
             if r.linear {
-                self.run(&Grid::<_, true>::new(v, dims)?, &frame, finish)
+                self.run(&Grid::<_, true>::new(v, dims)?.with_wide(self.wide), &frame, finish)
             } else {
                 self.run(&Grid::<_, false>::new(v, dims)?, &frame, finish)
             }
@@ -566,6 +580,23 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     ) -> (u32, u64) {
         let start = k;
         let full_end = end.min(seg.count - 1);
+        if O::BATCH {
+            // Eight samples at a time where the sampler has a wide path: the
+            // same values, so the op sees what it would one at a time (those
+            // past a sample that ends the ray are computed and dropped).
+            while k + 8 <= full_end {
+                let Some(values) = self.sampler.sample8(ray.base, ray.dp, k) else {
+                    break;
+                };
+                for (i, v) in values.into_iter().enumerate() {
+                    let kk = k + i as u32;
+                    if !op.visit_sampled(kk, Point::along(ray.base, ray.dp, kk as f32), v) {
+                        return (kk, (kk - start + 1) as u64);
+                    }
+                }
+                k += 8;
+            }
+        }
         while k < full_end {
             // Each point from its index, not by adding steps: the samples then
             // do not depend on where a run starts, so skipping cannot move them.
@@ -743,6 +774,14 @@ trait RayOp {
     fn skippable(&self, b: usize) -> bool;
     /// Takes sample `k` at index-space point `p`; false ends the ray.
     fn visit(&mut self, k: u32, p: Point) -> bool;
+    /// Whether `visit` is `visit_sampled` of the sample at `p`, so that
+    /// samples can be taken eight at a time (`Sampler::sample8`).
+    const BATCH: bool = false;
+    /// `visit` with the sample at `p` already taken (`v`).
+    #[inline(always)]
+    fn visit_sampled(&mut self, k: u32, p: Point, _v: f32) -> bool {
+        self.visit(k, p)
+    }
     /// Samples up to `last` were jumped over.
     #[inline(always)]
     fn skipped(&mut self, _seg: &RaySegments, _last: u32) {}
@@ -764,7 +803,11 @@ impl<S: Sampler> RayOp for XrayOp<'_, '_, S> {
     }
     #[inline(always)]
     fn visit(&mut self, k: u32, p: Point) -> bool {
-        let v = self.ctx.sampler.sample_at(p);
+        self.visit_sampled(k, p, self.ctx.sampler.sample_at(p))
+    }
+    const BATCH: bool = true;
+    #[inline(always)]
+    fn visit_sampled(&mut self, k: u32, _p: Point, v: f32) -> bool {
         if k + 1 < self.count {
             self.full += v;
         } else {
@@ -793,8 +836,12 @@ impl<S: Sampler> RayOp for ExtremumOp<'_, '_, S> {
         bmin > bmax || (self.max_mode && bmax <= self.best) || (!self.max_mode && bmin >= self.best)
     }
     #[inline(always)]
-    fn visit(&mut self, _k: u32, p: Point) -> bool {
-        let v = self.ctx.sampler.sample_at(p);
+    fn visit(&mut self, k: u32, p: Point) -> bool {
+        self.visit_sampled(k, p, self.ctx.sampler.sample_at(p))
+    }
+    const BATCH: bool = true;
+    #[inline(always)]
+    fn visit_sampled(&mut self, _k: u32, _p: Point, v: f32) -> bool {
         if v >= self.lo
             && v <= self.hi
             && (if self.max_mode {
@@ -830,9 +877,13 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
     }
     #[inline(always)]
     fn visit(&mut self, k: u32, p: Point) -> bool {
+        self.visit_sampled(k, p, self.ctx.sampler.sample_at(p))
+    }
+    const BATCH: bool = true;
+    #[inline(always)]
+    fn visit_sampled(&mut self, k: u32, p: Point, v: f32) -> bool {
         let ctx = self.ctx;
         let r = ctx.r;
-        let v = ctx.sampler.sample_at(p);
         if self.check_window && !self.map.contains(v) {
             return true;
         }

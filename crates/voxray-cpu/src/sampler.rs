@@ -20,6 +20,14 @@ pub trait Sampler: Sync {
     fn gradient(&self, p: Vec3, inv_spacing: Vec3) -> Vec3 {
         central_differences(self, p, inv_spacing)
     }
+    /// Eight samples of a ray at once, at `base + dp·(k + i)` for i in
+    /// 0..8, each with the bits `sample_at(Point::along(base, dp, k + i))`
+    /// gives; None where there is no wide path (or not for these points),
+    /// and the caller takes them one at a time.
+    #[inline(always)]
+    fn sample8(&self, _base: Point, _dp: Point, _k: u32) -> Option<[f32; 8]> {
+        None
+    }
 }
 
 /// A point in index space in the form the samplers take fastest: an SSE
@@ -96,6 +104,9 @@ pub struct Grid<'a, T, const LINEAR: bool> {
     /// The same as indices, for the integer clamp of the SSE path.
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     max_cell_u: [usize; 3],
+    /// Whether `sample8` runs (AVX2 here, a voxel type it can gather, and
+    /// every index within i32).
+    wide: bool,
 }
 
 impl<'a, T: CellLoad, const LINEAR: bool> Grid<'a, T, LINEAR> {
@@ -143,7 +154,29 @@ impl<'a, T: CellLoad, const LINEAR: bool> Grid<'a, T, LINEAR> {
                 )
             },
             max_cell_u: dims.map(|d| d - 2),
+            wide: false,
         })
+    }
+
+    /// Turns the eight-wide path (`Sampler::sample8`) on where this CPU and
+    /// voxel type have it; off gives the same bits, one sample at a time.
+    pub fn with_wide(mut self, on: bool) -> Self {
+        self.wide = on && T::GATHER != Gather::None && self.data.len() < (i32::MAX as usize) / 2 && {
+            #[cfg(target_arch = "x86_64")]
+            {
+                std::arch::is_x86_feature_detected!("avx2")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            {
+                false
+            }
+        };
+        self
+    }
+
+    /// Whether `sample8` runs.
+    pub fn wide(&self) -> bool {
+        self.wide
     }
 
     #[inline(always)]
@@ -170,6 +203,16 @@ impl<T: CellLoad, const LINEAR: bool> Sampler for Grid<'_, T, LINEAR> {
             return self.sample_sse_v(p.v);
         }
         self.sample_scalar(p.vec3())
+    }
+    #[inline(always)]
+    fn sample8(&self, base: Point, dp: Point, k: u32) -> Option<[f32; 8]> {
+        #[cfg(target_arch = "x86_64")]
+        if LINEAR && self.wide {
+            // SAFETY: `wide` is set only where the CPU has AVX2 (`with_wide`).
+            return unsafe { self.sample8_avx2(base.v, dp.v, k) };
+        }
+        let _ = (base, dp, k);
+        None
     }
     #[inline(always)]
     fn gradient(&self, p: Vec3, inv_spacing: Vec3) -> Vec3 {
@@ -334,6 +377,146 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
     }
 }
 
+impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
+    /// `sample_sse_v` for eight points at once, lane by lane the same
+    /// operations in the same order (no fused multiply-add), so the same
+    /// bits; the corners come by AVX2 gathers, two voxels (an x pair) a
+    /// lane. None when a gather could read past the data's end (the 8-bit
+    /// types read two bytes past the pair; in the last cells of a volume).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn sample8_avx2(&self, base: __m128, dp: __m128, k: u32) -> Option<[f32; 8]> {
+        let lane = |v: __m128, i: usize| {
+            let mut a = [0.0f32; 4];
+            _mm_storeu_ps(a.as_mut_ptr(), v);
+            a[i]
+        };
+        let ks = _mm256_cvtepi32_ps(_mm256_add_epi32(
+            _mm256_set1_epi32(k as i32),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        ));
+        let (mut fr, mut idx) = ([_mm256_setzero_ps(); 3], [_mm256_setzero_si256(); 3]);
+        for a in 0..3 {
+            // base + dp·k, clamped to [0, n − 1] (NaN → 0, as maxps takes
+            // the second operand), the corner floor(min(c, n − 1.5)).
+            let p = _mm256_add_ps(
+                _mm256_set1_ps(lane(base, a)),
+                _mm256_mul_ps(_mm256_set1_ps(lane(dp, a)), ks),
+            );
+            let c = _mm256_min_ps(
+                _mm256_max_ps(p, _mm256_setzero_ps()),
+                _mm256_set1_ps(self.max[a]),
+            );
+            let corner = _mm256_cvttps_epi32(_mm256_min_ps(c, _mm256_set1_ps(lane(self.limit_v, a))));
+            fr[a] = _mm256_sub_ps(c, _mm256_cvtepi32_ps(corner));
+            idx[a] = _mm256_min_epu32(corner, _mm256_set1_epi32(self.max_cell_u[a] as i32));
+        }
+        let (sy, sz) = (self.sy as i32, self.sz as i32);
+        let b = _mm256_add_epi32(
+            idx[0],
+            _mm256_add_epi32(
+                _mm256_mullo_epi32(idx[1], _mm256_set1_epi32(sy)),
+                _mm256_mullo_epi32(idx[2], _mm256_set1_epi32(sz)),
+            ),
+        );
+        if T::OVERREAD > 0 {
+            // The last pair read is at b + sz + sy; its gather reads OVERREAD more.
+            let last = self.data.len() as i64 - 2 - T::OVERREAD as i64 - sy as i64 - sz as i64;
+            if last < 0 {
+                return None;
+            }
+            let over = _mm256_cmpgt_epi32(b, _mm256_set1_epi32(last as i32));
+            if _mm256_movemask_epi8(over) != 0 {
+                return None;
+            }
+        }
+        let ptr = self.data.as_ptr();
+        let row = |off: i32| {
+            let (lo, hi) = pairs8(ptr, _mm256_add_epi32(b, _mm256_set1_epi32(off)));
+            _mm256_add_ps(lo, _mm256_mul_ps(_mm256_sub_ps(hi, lo), fr[0]))
+        };
+        let (c00, c10, c01, c11) = (row(0), row(sy), row(sz), row(sz + sy));
+        let c0 = _mm256_add_ps(c00, _mm256_mul_ps(_mm256_sub_ps(c10, c00), fr[1]));
+        let c1 = _mm256_add_ps(c01, _mm256_mul_ps(_mm256_sub_ps(c11, c01), fr[1]));
+        let v = _mm256_add_ps(c0, _mm256_mul_ps(_mm256_sub_ps(c1, c0), fr[2]));
+        let mut out = [0.0f32; 8];
+        _mm256_storeu_ps(out.as_mut_ptr(), v);
+        Some(out)
+    }
+}
+
+/// How a voxel type's x pairs are gathered eight at a time (`pairs8`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Gather {
+    /// No wide path for this type.
+    None,
+    /// 8-bit: a 32-bit gather at the pair's byte, two bytes read past it.
+    U8,
+    I8,
+    /// 16-bit: a 32-bit gather holds the pair exactly.
+    U16,
+    I16,
+    /// 32-bit float: two gathers.
+    F32,
+}
+
+/// The x pairs (v[i], v[i + 1]) at the eight indices `idx` into `data`, as
+/// two vectors of f32 (`to_f32` of each: exact for these types).
+///
+/// # Safety
+/// AVX2; every v[i] and v[i + 1] in bounds, and for the 8-bit types the two
+/// bytes after them too.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn pairs8<T: CellLoad>(data: *const T, idx: __m256i) -> (__m256, __m256) {
+    let word = |scale_bytes: i32| -> __m256i {
+        match scale_bytes {
+            1 => _mm256_i32gather_epi32::<1>(data as *const i32, idx),
+            _ => _mm256_i32gather_epi32::<2>(data as *const i32, idx),
+        }
+    };
+    let cvt = _mm256_cvtepi32_ps;
+    match T::GATHER {
+        Gather::U8 => {
+            let g = word(1);
+            let m = _mm256_set1_epi32(0xFF);
+            (
+                cvt(_mm256_and_si256(g, m)),
+                cvt(_mm256_and_si256(_mm256_srli_epi32::<8>(g), m)),
+            )
+        }
+        Gather::I8 => {
+            let g = word(1);
+            (
+                cvt(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<24>(g))),
+                cvt(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<16>(g))),
+            )
+        }
+        Gather::U16 => {
+            let g = word(2);
+            (
+                cvt(_mm256_and_si256(g, _mm256_set1_epi32(0xFFFF))),
+                cvt(_mm256_srli_epi32::<16>(g)),
+            )
+        }
+        Gather::I16 => {
+            let g = word(2);
+            (
+                cvt(_mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(g))),
+                cvt(_mm256_srai_epi32::<16>(g)),
+            )
+        }
+        Gather::F32 => (
+            _mm256_i32gather_ps::<4>(data as *const f32, idx),
+            _mm256_i32gather_ps::<4>(data as *const f32, _mm256_add_epi32(idx, _mm256_set1_epi32(1))),
+        ),
+        Gather::None => (_mm256_setzero_ps(), _mm256_setzero_ps()),
+    }
+}
+
 /// A voxel type whose eight cell corners can be loaded as two SSE vectors.
 pub trait CellLoad: Scalar {
     /// The corners of the cell at `p` (its lower corner) as lo = [c000, c010,
@@ -342,6 +525,10 @@ pub trait CellLoad: Scalar {
     ///
     /// # Safety
     /// `p`, `p + 1`, `p + sy (+1)`, `p + sz (+1)` and `p + sz + sy (+1)` must be in bounds.
+    /// How `sample8` gathers this type's voxels.
+    const GATHER: Gather = Gather::None;
+    /// Bytes its gather reads past a pair.
+    const OVERREAD: usize = 0;
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     unsafe fn corners(p: *const Self, sy: usize, sz: usize) -> (__m128, __m128) {
@@ -353,13 +540,20 @@ pub trait CellLoad: Scalar {
     }
 }
 
-impl CellLoad for i8 {}
+impl CellLoad for i8 {
+    const GATHER: Gather = Gather::I8;
+    const OVERREAD: usize = 2;
+}
 impl CellLoad for i32 {}
 impl CellLoad for u32 {}
-impl CellLoad for f32 {}
+impl CellLoad for f32 {
+    const GATHER: Gather = Gather::F32;
+}
 impl CellLoad for f64 {}
 
 impl CellLoad for u8 {
+    const GATHER: Gather = Gather::U8;
+    const OVERREAD: usize = 2;
     /// Four 2-byte loads (each an x pair), widened in the vector unit.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
@@ -383,6 +577,7 @@ unsafe fn pairs16(p: *const u8, sy: usize, sz: usize) -> __m128i {
 }
 
 impl CellLoad for u16 {
+    const GATHER: Gather = Gather::U16;
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     unsafe fn corners(p: *const u16, sy: usize, sz: usize) -> (__m128, __m128) {
@@ -394,6 +589,7 @@ impl CellLoad for u16 {
 }
 
 impl CellLoad for i16 {
+    const GATHER: Gather = Gather::I16;
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     unsafe fn corners(p: *const i16, sy: usize, sz: usize) -> (__m128, __m128) {
@@ -493,6 +689,65 @@ mod tests {
         check(|i| ((i * 40999) as i32).wrapping_sub(1_000_000));
         check(|i| (i as f32 * 0.37).sin() * 1000.0);
         check(|i| (i as f64 * 0.37).cos() * 1e6);
+    }
+
+    /// The eight-wide path gives `sample_sse`'s bits for every type it
+    /// gathers, at points inside, at and past the faces, NaN included, and
+    /// declines (None) only in the last cells where a gather could read past
+    /// the data.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn eight_wide_sampling_matches_one_at_a_time_bit_for_bit() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("skipping: this CPU has no AVX2");
+            return;
+        }
+        fn check<T: CellLoad>(make: impl Fn(usize) -> T) -> (usize, usize) {
+            let dims = [9, 6, 7];
+            let v: Vec<T> = (0..9 * 6 * 7).map(&make).collect();
+            let g: Grid<T, true> = Grid::new(&v, dims).unwrap().with_wide(true);
+            assert!(g.wide(), "{}", std::any::type_name::<T>());
+            let (mut taken, mut declined) = (0, 0);
+            let mut s = 987654321u32;
+            let mut r = || {
+                s ^= s << 13;
+                s ^= s >> 17;
+                s ^= s << 5;
+                (s % 20000) as f32 / 10000.0 - 0.3
+            };
+            for i in 0..4000 {
+                let base = Vec3::new(r() * 10.0, r() * 6.0, r() * 7.0);
+                let mut dp = Vec3::new(r(), r(), r()) * 0.7;
+                if i % 97 == 0 {
+                    dp.y = f32::NAN;
+                }
+                let k = (i % 50) as u32;
+                let (b, d) = (Point::new(base), Point::new(dp));
+                match g.sample8(b, d, k) {
+                    Some(got) => {
+                        taken += 1;
+                        for (j, x) in got.into_iter().enumerate() {
+                            let want = g.sample_at(Point::along(b, d, (k + j as u32) as f32));
+                            assert_eq!(x.to_bits(), want.to_bits(), "{base:?} {dp:?} {k}+{j}");
+                        }
+                    }
+                    None => declined += 1,
+                }
+            }
+            (taken, declined)
+        }
+        let (t, d) = check(|i| (i * 37 % 256) as u8);
+        assert!(t > 1000 && d > 0, "u8: {t} taken, {d} declined near the end");
+        check(|i| ((i * 37 % 256) as i8).wrapping_sub(100));
+        let (t, d) = check(|i| (i * 4099 % 65536) as u16);
+        assert_eq!((t, d), (4000, 0), "u16 never reads past its pairs");
+        check(|i| ((i * 4099 % 65536) as i16).wrapping_sub(30000));
+        check(|i| (i as f32 * 0.37).sin() * 1000.0);
+        // Types without a gather, and the switch turned off, take none.
+        let v: Vec<f64> = (0..8).map(|i| i as f64).collect();
+        assert!(!Grid::<f64, true>::new(&v, [2, 2, 2]).unwrap().with_wide(true).wide());
+        let v: Vec<u16> = (0..8).collect();
+        assert!(!Grid::<u16, true>::new(&v, [2, 2, 2]).unwrap().with_wide(false).wide());
     }
 
     #[test]

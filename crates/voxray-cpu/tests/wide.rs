@@ -1,0 +1,87 @@
+//! Rays that take their samples eight at a time (AVX2 gathers, where the CPU
+//! has them) give the bytes of rays that take them one at a time, in every
+//! mode, for every voxel type the wide path reads, with and without
+//! skipping, jitter and shading, and on a volume with anisotropic spacing
+//! whose rays end in its last cells (where the 8-bit gathers decline).
+
+use std::sync::Arc;
+use voxray_core::{Camera, Mode, RenderSettings, View, Volume, VoxelData};
+use voxray_cpu::CpuRenderer;
+
+fn volumes() -> Vec<Volume> {
+    let ml = voxray_core::synth::marschner_lobb(28).unwrap();
+    let VoxelData::U8(v) = &ml.data else {
+        panic!("the Marschner–Lobb volume is 8-bit")
+    };
+    let v: Vec<u8> = v.to_vec();
+    let dims = ml.dims;
+    let with = |name: &str, data: VoxelData, spacing: [f64; 3]| {
+        Volume::new(name, dims, spacing, data).unwrap()
+    };
+    vec![
+        with("u8", VoxelData::U8(v.clone().into()), [1.0, 1.0, 1.0]),
+        with("u8 anisotropic", VoxelData::U8(v.clone().into()), [1.0, 0.7, 2.0]),
+        with(
+            "i8",
+            VoxelData::I8(v.iter().map(|&x| (x as i16 - 128) as i8).collect::<Vec<_>>().into()),
+            [1.0; 3],
+        ),
+        with(
+            "u16",
+            VoxelData::U16(v.iter().map(|&x| x as u16 * 257).collect::<Vec<_>>().into()),
+            [1.0; 3],
+        ),
+        with(
+            "i16",
+            VoxelData::I16(v.iter().map(|&x| x as i16 * 100 - 12000).collect::<Vec<_>>().into()),
+            [1.0; 3],
+        ),
+        with(
+            "f32",
+            VoxelData::F32(v.iter().map(|&x| x as f32 * 0.37 - 9.0).collect::<Vec<_>>().into()),
+            [1.0; 3],
+        ),
+    ]
+}
+
+#[test]
+fn eight_samples_at_a_time_give_the_same_bytes() {
+    let (w, h) = (41, 33);
+    for volume in volumes() {
+        let volume = Arc::new(volume);
+        let wide = CpuRenderer::new(volume.clone()).unwrap();
+        let mut narrow = CpuRenderer::new(volume.clone()).unwrap();
+        narrow.set_wide(false);
+        for (i, mode) in Mode::ALL.into_iter().enumerate() {
+            let cam = Camera::for_volume(
+                &volume,
+                &View {
+                    azimuth: 25.0 + 40.0 * i as f32,
+                    elevation: 15.0,
+                    ..View::default()
+                },
+                w as f32 / h as f32,
+            )
+            .unwrap();
+            for (shade, jitter, skipping) in [(false, None, true), (true, Some(5), true), (false, None, false)] {
+                let s = RenderSettings {
+                    mode,
+                    shade: shade && mode == Mode::Composite,
+                    jitter,
+                    empty_space_skipping: skipping,
+                    step: if jitter.is_some() { 0.37 } else { 0.5 },
+                    ..RenderSettings::default()
+                };
+                let a = wide.render(&s, &cam, w, h).unwrap();
+                let b = narrow.render(&s, &cam, w, h).unwrap();
+                let bits = |p: &[[f32; 4]]| p.iter().flat_map(|c| c.map(f32::to_bits)).collect::<Vec<_>>();
+                assert!(
+                    bits(&a.image.pixels) == bits(&b.image.pixels),
+                    "{} {mode:?} shade {shade} jitter {jitter:?} skipping {skipping}: the wide path differs",
+                    volume.name
+                );
+                assert!(a.image.pixels.iter().any(|p| p[3] > 0.0), "{} {mode:?}: an empty picture", volume.name);
+            }
+        }
+    }
+}
