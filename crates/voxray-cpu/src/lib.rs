@@ -588,11 +588,8 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 let Some(values) = self.sampler.sample8(ray.base, ray.dp, k) else {
                     break;
                 };
-                for (i, v) in values.into_iter().enumerate() {
-                    let kk = k + i as u32;
-                    if !op.visit_sampled(kk, Point::along(ray.base, ray.dp, kk as f32), v) {
-                        return (kk, (kk - start + 1) as u64);
-                    }
+                if let Some(kk) = op.visit8(k, ray, values) {
+                    return (kk, (kk - start + 1) as u64);
                 }
                 k += 8;
             }
@@ -782,6 +779,18 @@ trait RayOp {
     fn visit_sampled(&mut self, k: u32, p: Point, _v: f32) -> bool {
         self.visit(k, p)
     }
+    /// Samples `k..k + 8` of `ray`, whose values are `values`, in order;
+    /// Some(the sample that ended the ray).
+    #[inline(always)]
+    fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8]) -> Option<u32> {
+        for (i, v) in values.into_iter().enumerate() {
+            let kk = k + i as u32;
+            if !self.visit_sampled(kk, Point::along(ray.base, ray.dp, kk as f32), v) {
+                return Some(kk);
+            }
+        }
+        None
+    }
     /// Samples up to `last` were jumped over.
     #[inline(always)]
     fn skipped(&mut self, _seg: &RaySegments, _last: u32) {}
@@ -883,6 +892,39 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
     #[inline(always)]
     fn visit_sampled(&mut self, k: u32, p: Point, v: f32) -> bool {
         let ctx = self.ctx;
+        self.take(k, v, || ctx.sampler.gradient(p.vec3(), ctx.inv_spacing))
+    }
+    #[inline(always)]
+    fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8]) -> Option<u32> {
+        let ctx = self.ctx;
+        // The eight gradients in one go, the first time a sample needs one
+        // (most runs of samples that shade need several).
+        let mut gradients: Option<Option<[Vec3; 8]>> = None;
+        for (i, v) in values.into_iter().enumerate() {
+            let kk = k + i as u32;
+            let p = Point::along(ray.base, ray.dp, kk as f32);
+            let more = self.take(kk, v, || {
+                match gradients.get_or_insert_with(|| {
+                    ctx.sampler.gradient8(ray.base, ray.dp, k, ctx.inv_spacing)
+                }) {
+                    Some(g) => g[i],
+                    None => ctx.sampler.gradient(p.vec3(), ctx.inv_spacing),
+                }
+            });
+            if !more {
+                return Some(kk);
+            }
+        }
+        None
+    }
+}
+
+impl<S: Sampler> CompositeOp<'_, '_, S> {
+    /// Composites sample `k` of value `v`; `gradient` gives the shading
+    /// normal's direction, asked for only where the sample is shaded.
+    #[inline(always)]
+    fn take(&mut self, k: u32, v: f32, gradient: impl FnOnce() -> Vec3) -> bool {
+        let ctx = self.ctx;
         let r = ctx.r;
         if self.check_window && !self.map.contains(v) {
             return true;
@@ -903,11 +945,7 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
             a = 1.0 - (1.0 - a).powf(self.seg.last / self.seg.dt);
         }
         let c = if r.shade {
-            r.phong.shade(
-                [e[0], e[1], e[2]],
-                ctx.sampler.gradient(p.vec3(), ctx.inv_spacing),
-                self.d,
-            )
+            r.phong.shade([e[0], e[1], e[2]], gradient(), self.d)
         } else {
             [e[0], e[1], e[2]]
         };

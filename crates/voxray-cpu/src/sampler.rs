@@ -28,6 +28,13 @@ pub trait Sampler: Sync {
     fn sample8(&self, _base: Point, _dp: Point, _k: u32) -> Option<[f32; 8]> {
         None
     }
+    /// `gradient` at the same eight points as `sample8`, each with the bits
+    /// `gradient(Point::along(base, dp, k + i).vec3(), inv_spacing)` gives;
+    /// None where there is no wide path (or not for these points).
+    #[inline(always)]
+    fn gradient8(&self, _base: Point, _dp: Point, _k: u32, _inv_spacing: Vec3) -> Option<[Vec3; 8]> {
+        None
+    }
 }
 
 /// A point in index space in the form the samplers take fastest: an SSE
@@ -212,6 +219,16 @@ impl<T: CellLoad, const LINEAR: bool> Sampler for Grid<'_, T, LINEAR> {
             return unsafe { self.sample8_avx2(base.v, dp.v, k) };
         }
         let _ = (base, dp, k);
+        None
+    }
+    #[inline(always)]
+    fn gradient8(&self, base: Point, dp: Point, k: u32, inv_spacing: Vec3) -> Option<[Vec3; 8]> {
+        #[cfg(target_arch = "x86_64")]
+        if LINEAR && self.wide {
+            // SAFETY: `wide` is set only where the CPU has AVX2 (`with_wide`).
+            return unsafe { self.gradient8_avx2(base.v, dp.v, k, inv_spacing) };
+        }
+        let _ = (base, dp, k, inv_spacing);
         None
     }
     #[inline(always)]
@@ -414,26 +431,119 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
             fr[a] = _mm256_sub_ps(c, _mm256_cvtepi32_ps(corner));
             idx[a] = _mm256_min_epu32(corner, _mm256_set1_epi32(self.max_cell_u[a] as i32));
         }
-        let (sy, sz) = (self.sy as i32, self.sz as i32);
-        let b = _mm256_add_epi32(
+        let b = self.linear8(idx);
+        if !self.gatherable8(b) {
+            return None;
+        }
+        let mut out = [0.0f32; 8];
+        _mm256_storeu_ps(out.as_mut_ptr(), self.cell8(b, fr));
+        Some(out)
+    }
+
+    /// `gradient_linear` for eight points at once: per lane the same
+    /// operations in the same order, so the same bits.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn gradient8_avx2(
+        &self,
+        base: __m128,
+        dp: __m128,
+        k: u32,
+        inv_spacing: Vec3,
+    ) -> Option<[Vec3; 8]> {
+        let lane = |v: __m128, i: usize| {
+            let mut a = [0.0f32; 4];
+            _mm_storeu_ps(a.as_mut_ptr(), v);
+            a[i]
+        };
+        let ks = _mm256_cvtepi32_ps(_mm256_add_epi32(
+            _mm256_set1_epi32(k as i32),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        ));
+        let zero = _mm256_setzero_si256();
+        let (mut fr, mut idx) = ([_mm256_setzero_ps(); 3], [zero; 3]);
+        for a in 0..3 {
+            let p = _mm256_add_ps(
+                _mm256_set1_ps(lane(base, a)),
+                _mm256_mul_ps(_mm256_set1_ps(lane(dp, a)), ks),
+            );
+            let c = _mm256_min_ps(
+                _mm256_max_ps(p, _mm256_setzero_ps()),
+                _mm256_set1_ps(self.max[a]),
+            );
+            let i = _mm256_min_epi32(_mm256_cvttps_epi32(c), _mm256_set1_epi32(self.max_cell[a]));
+            fr[a] = _mm256_sub_ps(c, _mm256_cvtepi32_ps(i));
+            idx[a] = i;
+        }
+        let b = self.linear8(idx);
+        let strides = [1, self.sy as i32, self.sz as i32];
+        let inv = [inv_spacing.x, inv_spacing.y, inv_spacing.z];
+        let one = _mm256_set1_epi32(1);
+        let mut g = [_mm256_setzero_ps(); 3];
+        for a in 0..3 {
+            // 1 where there is a cell below (above) along the axis, else 0.
+            let down = _mm256_and_si256(_mm256_cmpgt_epi32(idx[a], zero), one);
+            let up = _mm256_and_si256(
+                _mm256_cmpgt_epi32(_mm256_set1_epi32(self.max_cell[a]), idx[a]),
+                one,
+            );
+            let stride = _mm256_set1_epi32(strides[a]);
+            let hi_b = _mm256_add_epi32(b, _mm256_mullo_epi32(up, stride));
+            let lo_b = _mm256_sub_epi32(b, _mm256_mullo_epi32(down, stride));
+            if !self.gatherable8(hi_b) {
+                return None;
+            }
+            let (hi, lo) = (self.cell8(hi_b, fr), self.cell8(lo_b, fr));
+            let n = _mm256_cvtepi32_ps(_mm256_add_epi32(down, up));
+            let d = _mm256_div_ps(_mm256_mul_ps(_mm256_sub_ps(hi, lo), _mm256_set1_ps(inv[a])), n);
+            // Two voxels along this axis (no neighbour either way): 0.
+            g[a] = _mm256_and_ps(d, _mm256_cmp_ps::<_CMP_GT_OQ>(n, _mm256_setzero_ps()));
+        }
+        let mut xyz = [[0.0f32; 8]; 3];
+        for a in 0..3 {
+            _mm256_storeu_ps(xyz[a].as_mut_ptr(), g[a]);
+        }
+        Some(std::array::from_fn(|i| Vec3::new(xyz[0][i], xyz[1][i], xyz[2][i])))
+    }
+
+    /// The linear index of each lane's voxel (i32: `with_wide` checked that
+    /// every index fits).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn linear8(&self, idx: [__m256i; 3]) -> __m256i {
+        _mm256_add_epi32(
             idx[0],
             _mm256_add_epi32(
-                _mm256_mullo_epi32(idx[1], _mm256_set1_epi32(sy)),
-                _mm256_mullo_epi32(idx[2], _mm256_set1_epi32(sz)),
+                _mm256_mullo_epi32(idx[1], _mm256_set1_epi32(self.sy as i32)),
+                _mm256_mullo_epi32(idx[2], _mm256_set1_epi32(self.sz as i32)),
             ),
-        );
-        if T::OVERREAD > 0 {
-            // The last pair read is at b + sz + sy; its gather reads OVERREAD more.
-            let last = self.data.len() as i64 - 2 - T::OVERREAD as i64 - sy as i64 - sz as i64;
-            if last < 0 {
-                return None;
-            }
-            let over = _mm256_cmpgt_epi32(b, _mm256_set1_epi32(last as i32));
-            if _mm256_movemask_epi8(over) != 0 {
-                return None;
-            }
+        )
+    }
+
+    /// Whether `cell8` may read the cells whose lower corners are `b`: the
+    /// 8-bit types' gathers read past the pair, which in the last cells of
+    /// the volume would be past the data's end.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn gatherable8(&self, b: __m256i) -> bool {
+        if T::OVERREAD == 0 {
+            return true;
         }
+        // The last pair read is at b + sz + sy; its gather reads OVERREAD more.
+        let last =
+            self.data.len() as i64 - 2 - T::OVERREAD as i64 - self.sy as i64 - self.sz as i64;
+        last >= 0 && _mm256_movemask_epi8(_mm256_cmpgt_epi32(b, _mm256_set1_epi32(last as i32))) == 0
+    }
+
+    /// `cell_sse` for eight cells (lower corners `b`) at fractions `fr`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn cell8(&self, b: __m256i, fr: [__m256; 3]) -> __m256 {
         let ptr = self.data.as_ptr();
+        let (sy, sz) = (self.sy as i32, self.sz as i32);
         let row = |off: i32| {
             let (lo, hi) = pairs8(ptr, _mm256_add_epi32(b, _mm256_set1_epi32(off)));
             _mm256_add_ps(lo, _mm256_mul_ps(_mm256_sub_ps(hi, lo), fr[0]))
@@ -441,10 +551,7 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
         let (c00, c10, c01, c11) = (row(0), row(sy), row(sz), row(sz + sy));
         let c0 = _mm256_add_ps(c00, _mm256_mul_ps(_mm256_sub_ps(c10, c00), fr[1]));
         let c1 = _mm256_add_ps(c01, _mm256_mul_ps(_mm256_sub_ps(c11, c01), fr[1]));
-        let v = _mm256_add_ps(c0, _mm256_mul_ps(_mm256_sub_ps(c1, c0), fr[2]));
-        let mut out = [0.0f32; 8];
-        _mm256_storeu_ps(out.as_mut_ptr(), v);
-        Some(out)
+        _mm256_add_ps(c0, _mm256_mul_ps(_mm256_sub_ps(c1, c0), fr[2]))
     }
 }
 
@@ -732,6 +839,16 @@ mod tests {
                         }
                     }
                     None => declined += 1,
+                }
+                let inv = Vec3::new(1.0, 0.5, 0.25);
+                if let Some(got) = g.gradient8(b, d, k, inv) {
+                    for (j, x) in got.into_iter().enumerate() {
+                        let p = Point::along(b, d, (k + j as u32) as f32).vec3();
+                        let want = g.gradient(p, inv);
+                        for (u, w) in [(x.x, want.x), (x.y, want.y), (x.z, want.z)] {
+                            assert_eq!(u.to_bits(), w.to_bits(), "gradient at {p:?}: {x:?} vs {want:?}");
+                        }
+                    }
                 }
             }
             (taken, declined)
