@@ -37,6 +37,9 @@ pub struct Rendered {
 pub struct CpuRenderer<V: Deref<Target = Volume> = std::sync::Arc<Volume>> {
     volume: V,
     blocks: Blocks,
+    /// Whether rays take their samples eight at a time where the CPU can
+    /// (AVX2); the same bytes either way.
+    wide: bool,
 }
 
 impl<V: Deref<Target = Volume>> CpuRenderer<V> {
@@ -44,7 +47,18 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
     /// along an axis, dimensions that do not match the data, a bad spacing).
     pub fn new(volume: V) -> Result<Self> {
         let blocks = Blocks::new(&volume)?;
-        Ok(CpuRenderer { volume, blocks })
+        Ok(CpuRenderer {
+            volume,
+            blocks,
+            wide: true,
+        })
+    }
+
+    /// Turns the eight-wide sampling (AVX2, where the CPU has it) on or off:
+    /// the images are the same bytes either way (a test holds them to it);
+    /// off exists to show that, and to time the difference.
+    pub fn set_wide(&mut self, on: bool) {
+        self.wide = on;
     }
 
     /// The volume it renders.
@@ -214,7 +228,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         };
         let out = with_voxels!(&self.volume.data, v => {
             if r.linear {
-                self.run(&Grid::<_, true>::new(v, dims)?, &frame, finish)
+                self.run(&Grid::<_, true>::new(v, dims)?.with_wide(self.wide), &frame, finish)
             } else {
                 self.run(&Grid::<_, false>::new(v, dims)?, &frame, finish)
             }
@@ -572,6 +586,20 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     ) -> (u32, u64) {
         let start = k;
         let full_end = end.min(seg.count - 1);
+        if O::BATCH {
+            // Eight samples at a time where the sampler has a wide path: the
+            // same values, so the op sees what it would one at a time (those
+            // past a sample that ends the ray are computed and dropped).
+            while k + 8 <= full_end {
+                let Some(values) = self.sampler.sample8(ray.base, ray.dp, k) else {
+                    break;
+                };
+                if let Some(kk) = op.visit8(k, ray, values) {
+                    return (kk, (kk - start + 1) as u64);
+                }
+                k += 8;
+            }
+        }
         while k < full_end {
             // Each point from its index, not by adding steps: the samples then
             // do not depend on where a run starts, so skipping cannot move them.
@@ -749,6 +777,26 @@ trait RayOp {
     fn skippable(&self, b: usize) -> bool;
     /// Takes sample `k` at index-space point `p`; false ends the ray.
     fn visit(&mut self, k: u32, p: Point) -> bool;
+    /// Whether `visit` is `visit_sampled` of the sample at `p`, so that
+    /// samples can be taken eight at a time (`Sampler::sample8`).
+    const BATCH: bool = false;
+    /// `visit` with the sample at `p` already taken (`v`).
+    #[inline(always)]
+    fn visit_sampled(&mut self, k: u32, p: Point, _v: f32) -> bool {
+        self.visit(k, p)
+    }
+    /// Samples `k..k + 8` of `ray`, whose values are `values`, in order;
+    /// Some(the sample that ended the ray).
+    #[inline(always)]
+    fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8]) -> Option<u32> {
+        for (i, v) in values.into_iter().enumerate() {
+            let kk = k + i as u32;
+            if !self.visit_sampled(kk, Point::along(ray.base, ray.dp, kk as f32), v) {
+                return Some(kk);
+            }
+        }
+        None
+    }
     /// Samples up to `last` were jumped over.
     #[inline(always)]
     fn skipped(&mut self, _seg: &RaySegments, _last: u32) {}
@@ -770,7 +818,11 @@ impl<S: Sampler> RayOp for XrayOp<'_, '_, S> {
     }
     #[inline(always)]
     fn visit(&mut self, k: u32, p: Point) -> bool {
-        let v = self.ctx.sampler.sample_at(p);
+        self.visit_sampled(k, p, self.ctx.sampler.sample_at(p))
+    }
+    const BATCH: bool = true;
+    #[inline(always)]
+    fn visit_sampled(&mut self, k: u32, _p: Point, v: f32) -> bool {
         if k + 1 < self.count {
             self.full += v;
         } else {
@@ -799,8 +851,12 @@ impl<S: Sampler> RayOp for ExtremumOp<'_, '_, S> {
         bmin > bmax || (self.max_mode && bmax <= self.best) || (!self.max_mode && bmin >= self.best)
     }
     #[inline(always)]
-    fn visit(&mut self, _k: u32, p: Point) -> bool {
-        let v = self.ctx.sampler.sample_at(p);
+    fn visit(&mut self, k: u32, p: Point) -> bool {
+        self.visit_sampled(k, p, self.ctx.sampler.sample_at(p))
+    }
+    const BATCH: bool = true;
+    #[inline(always)]
+    fn visit_sampled(&mut self, _k: u32, _p: Point, v: f32) -> bool {
         if v >= self.lo
             && v <= self.hi
             && (if self.max_mode {
@@ -836,9 +892,46 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
     }
     #[inline(always)]
     fn visit(&mut self, k: u32, p: Point) -> bool {
+        self.visit_sampled(k, p, self.ctx.sampler.sample_at(p))
+    }
+    const BATCH: bool = true;
+    #[inline(always)]
+    fn visit_sampled(&mut self, k: u32, p: Point, v: f32) -> bool {
+        let ctx = self.ctx;
+        self.take(k, v, || ctx.sampler.gradient(p.vec3(), ctx.inv_spacing))
+    }
+    #[inline(always)]
+    fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8]) -> Option<u32> {
+        let ctx = self.ctx;
+        // The eight gradients in one go, the first time a sample needs one
+        // (most runs of samples that shade need several).
+        let mut gradients: Option<Option<[Vec3; 8]>> = None;
+        for (i, v) in values.into_iter().enumerate() {
+            let kk = k + i as u32;
+            let p = Point::along(ray.base, ray.dp, kk as f32);
+            let more = self.take(kk, v, || {
+                match gradients.get_or_insert_with(|| {
+                    ctx.sampler.gradient8(ray.base, ray.dp, k, ctx.inv_spacing)
+                }) {
+                    Some(g) => g[i],
+                    None => ctx.sampler.gradient(p.vec3(), ctx.inv_spacing),
+                }
+            });
+            if !more {
+                return Some(kk);
+            }
+        }
+        None
+    }
+}
+
+impl<S: Sampler> CompositeOp<'_, '_, S> {
+    /// Composites sample `k` of value `v`; `gradient` gives the shading
+    /// normal's direction, asked for only where the sample is shaded.
+    #[inline(always)]
+    fn take(&mut self, k: u32, v: f32, gradient: impl FnOnce() -> Vec3) -> bool {
         let ctx = self.ctx;
         let r = ctx.r;
-        let v = ctx.sampler.sample_at(p);
         if self.check_window && !self.map.contains(v) {
             return true;
         }
@@ -858,11 +951,7 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
             a = 1.0 - (1.0 - a).powf(self.seg.last / self.seg.dt);
         }
         let c = if r.shade {
-            r.phong.shade(
-                [e[0], e[1], e[2]],
-                ctx.sampler.gradient(p.vec3(), ctx.inv_spacing),
-                self.d,
-            )
+            r.phong.shade([e[0], e[1], e[2]], gradient(), self.d)
         } else {
             [e[0], e[1], e[2]]
         };
