@@ -564,11 +564,13 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
 pub enum Gather {
     /// No wide path for this type.
     None,
-    /// 8-bit: a 32-bit gather at the pair's byte, two bytes read past it.
+    /// Unsigned 8-bit: a 32-bit gather at the pair's byte, two bytes read past it.
     U8,
+    /// Signed 8-bit, gathered as `U8`.
     I8,
-    /// 16-bit: a 32-bit gather holds the pair exactly.
+    /// Unsigned 16-bit: a 32-bit gather holds the pair exactly.
     U16,
+    /// Signed 16-bit, gathered as `U16`.
     I16,
     /// 32-bit float: two gathers.
     F32,
@@ -630,16 +632,16 @@ unsafe fn pairs8<T: CellLoad>(data: *const T, idx: __m256i) -> (__m256, __m256) 
 
 /// A voxel type whose eight cell corners can be loaded as two SSE vectors.
 pub trait CellLoad: Scalar {
+    /// How `sample8` gathers this type's voxels.
+    const GATHER: Gather = Gather::None;
+    /// Bytes its gather reads past a pair.
+    const OVERREAD: usize = 0;
     /// The corners of the cell at `p` (its lower corner) as lo = [c000, c010,
     /// c001, c011] and hi = [c100, c110, c101, c111], with y stride `sy` and z
     /// stride `sz`.
     ///
     /// # Safety
     /// `p`, `p + 1`, `p + sy (+1)`, `p + sz (+1)` and `p + sz + sy (+1)` must be in bounds.
-    /// How `sample8` gathers this type's voxels.
-    const GATHER: Gather = Gather::None;
-    /// Bytes its gather reads past a pair.
-    const OVERREAD: usize = 0;
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     unsafe fn corners(p: *const Self, sy: usize, sz: usize) -> (__m128, __m128) {
