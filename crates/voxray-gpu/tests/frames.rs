@@ -68,6 +68,7 @@ fn a_frame_that_only_moves_the_camera_uploads_only_its_uniforms() {
     };
     let uniforms = std::mem::size_of::<voxray_gpu::Params>() as u64;
     assert!(uniforms <= 512, "the uniforms are {uniforms} bytes");
+    eprintln!("uniforms: {uniforms} bytes a frame");
     let mut last = volume_bytes;
     let mut delta = || {
         let now = gpu.bytes_uploaded();
