@@ -2,6 +2,11 @@
 //! volume), timed per mode. Frame 0 (building the empty-space blocks, first
 //! touch of the volume) is reported apart; then `--frames` frames, each after
 //! turning the camera by 360/frames degrees.
+//!
+//! A given volume is seen with the rendering options' orbit camera, or with
+//! `--scene-camera` with the scene's camera rule (what
+//! `scripts/bench_vs_peers.sh` uses to time other volumes side by side with
+//! VTK: `scripts/peer_vtk_scene.py` builds the same camera).
 
 use crate::args::{check_options_act, parse_size, Backend, Given, RenderArgs, VolumeArgs};
 use clap::{Args, ValueEnum};
@@ -51,7 +56,8 @@ pub enum GpuStage {
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// A volume to time instead of the benchmark scene (with the rendering options given).
+    /// A volume to time instead of the benchmark scene (with the rendering options given;
+    /// the camera of those options, or the scene's with --scene-camera).
     #[command(flatten)]
     pub volume: VolumeArgs,
     /// One mode only (default: composite, composite-shaded, mip, iso).
@@ -66,9 +72,14 @@ pub struct BenchArgs {
     /// GPU backend: cast the rays in a compute or a fragment shader.
     #[arg(long, value_enum, default_value = "fragment")]
     pub gpu_stage: GpuStage,
-    /// Save frame 0 of each mode as DIR/bench_MODE.png.
+    /// Save frame 0 of each mode as DIR/bench_MODE_BACKEND.png.
     #[arg(long, value_name = "DIR")]
     pub png_dir: Option<std::path::PathBuf>,
+    /// With INPUT: the benchmark scene's camera (SCENE.md: from the centre along
+    /// (1.6, 0.9, 1.2), view up +z, 30° perspective fitted to the bounding sphere
+    /// as VTK's ResetCamera, turned about +z) instead of the orbit camera.
+    #[arg(long)]
+    pub scene_camera: bool,
     /// Rendering options (used with a given volume; the scene fixes its own).
     #[command(flatten)]
     pub render: RenderArgs,
@@ -110,13 +121,14 @@ pub fn scene_settings(mode: BenchMode) -> RenderSettings {
 }
 
 /// The scene's first camera: from centre + (1.6, 0.9, 1.2)·n, view up +z,
-/// 30° perspective, moved along that line until the bounding sphere fits.
-pub fn scene_camera(volume: &Volume) -> Result<(Camera, Vec3)> {
+/// 30° perspective, moved along that line until the bounding sphere fits an
+/// image of width / height `aspect` (VTK's ResetCamera, the narrower angle
+/// when the image is taller than wide). Any box: only the direction counts.
+pub fn scene_camera(volume: &Volume, aspect: f32) -> Result<(Camera, Vec3)> {
     let size = volume.box_size();
     let centre = size * 0.5;
-    let n = volume.dims[0] as f32;
-    let dir = Vec3::new(1.6 * n, 0.9 * n, 1.2 * n).normalize();
-    let distance = Camera::fit_distance(size.length() * 0.5, 30.0, 1.0);
+    let dir = Vec3::new(1.6, 0.9, 1.2).normalize();
+    let distance = Camera::fit_distance(size.length() * 0.5, 30.0, aspect);
     Ok((
         Camera::look_at(
             centre + dir * distance,
@@ -137,12 +149,12 @@ const SCENE_FIXES: &[&str] = &[
     "tf",
     "iso",
     "iso_color",
-    "size",
     "projection",
     "fov",
     "zoom",
     "azimuth",
     "elevation",
+    "view",
     "background",
     "ambient",
     "diffuse",
@@ -154,6 +166,9 @@ const SCENE_FIXES: &[&str] = &[
     "jitter",
 ];
 
+/// The camera options `--scene-camera` replaces.
+const CAMERA_OPTIONS: &[&str] = &["projection", "fov", "zoom", "azimuth", "elevation", "view"];
+
 /// The modes to time: every option given must act (or it is refused).
 fn modes(args: &BenchArgs, given: &Given, custom: bool) -> Result<Vec<BenchMode>> {
     if !(1..=100_000).contains(&args.frames) {
@@ -162,13 +177,29 @@ fn modes(args: &BenchArgs, given: &Given, custom: bool) -> Result<Vec<BenchMode>
             args.frames
         )));
     }
+    // The image size: the scene's is 512×512 unless given (as its volume's edge is).
+    parse_size(&args.render.size)?;
     if custom {
         if given.has("volume_size") {
             return Err(Error::invalid(
                 "--volume-size sizes the benchmark scene's volume; it does nothing with INPUT or --sample",
             ));
         }
+        if args.scene_camera {
+            let camera = given.among(CAMERA_OPTIONS);
+            if !camera.is_empty() {
+                return Err(Error::invalid(format!(
+                    "--scene-camera fixes the camera (SCENE.md), so {} would do nothing",
+                    camera.join(", ")
+                )));
+            }
+        }
     } else {
+        if args.scene_camera {
+            return Err(Error::invalid(
+                "--scene-camera gives INPUT the benchmark scene's camera; the scene has it already",
+            ));
+        }
         if !(2..=2048).contains(&args.volume_size) {
             return Err(Error::invalid(format!(
                 "--volume-size must be 2 to 2048 voxels, got {}",
@@ -231,11 +262,7 @@ pub fn run(args: &BenchArgs, given: &Given) -> Result<()> {
         voxray_core::synth::marschner_lobb(args.volume_size)?
     });
     let prep_ms = t.elapsed().as_secs_f64() * 1e3;
-    let (w, h) = if custom {
-        parse_size(&args.render.size)?
-    } else {
-        (512, 512)
-    };
+    let (w, h) = parse_size(&args.render.size)?;
     let threads = rayon::current_num_threads();
     let gpu = match crate::backend::choose(args.render.backend, true)? {
         crate::backend::Chosen::Gpu(ctx) => Some(ctx),
@@ -247,24 +274,31 @@ pub fn run(args: &BenchArgs, given: &Given) -> Result<()> {
         None => format!("cpu backend, {threads} threads"),
     };
     let [x, y, z] = volume.dims;
+    let with_scene_camera = !custom || args.scene_camera;
     eprintln!(
-        "voxray bench: {} {x}×{y}×{z} {} ({:.0} ms to {}), {w}×{h}, {} frames + frame 0, {device}",
+        "voxray bench: {} {x}×{y}×{z} {} ({:.0} ms to {}), {w}×{h}, {} camera, {} frames + frame 0, {device}",
         volume.name,
         volume.scalar_type(),
         prep_ms,
         if custom { "load" } else { "generate" },
+        if with_scene_camera { "scene" } else { "orbit" },
         args.frames
     );
     let mut rows = Vec::new();
     for mode in modes {
-        let (settings, camera, focal, axis) = if custom {
+        let settings = if custom {
             let mut s = args.render.settings(mode.mode())?;
             s.shade = mode == BenchMode::CompositeShaded;
-            let cam = args.render.camera(&volume, w, h)?;
-            (s, cam, volume.box_size() * 0.5, cam.up)
+            s
         } else {
-            let (cam, focal) = scene_camera(&volume)?;
-            (scene_settings(mode), cam, focal, Vec3::new(0.0, 0.0, 1.0))
+            scene_settings(mode)
+        };
+        let (camera, focal, axis) = if with_scene_camera {
+            let (cam, focal) = scene_camera(&volume, w as f32 / h as f32)?;
+            (cam, focal, Vec3::new(0.0, 0.0, 1.0))
+        } else {
+            let cam = args.render.camera(&volume, w, h)?;
+            (cam, volume.box_size() * 0.5, cam.up)
         };
         let t0 = Instant::now();
         let renderer = match &gpu {
@@ -313,6 +347,9 @@ pub fn run(args: &BenchArgs, given: &Given) -> Result<()> {
             "volume": volume.name,
             "dims": volume.dims,
             "image": [w, h],
+            "camera": if with_scene_camera { "scene" } else { "orbit" },
+            "tf": settings.transfer_function.as_ref().map(|t| t.name.clone()),
+            "window": settings.window,
             "step": settings.step,
             "interp": settings.interpolation.name(),
             "frames": args.frames,
@@ -399,4 +436,58 @@ fn median(v: &mut [f64]) -> Option<f64> {
 
 fn round3(x: f64) -> f64 {
     (x * 1000.0).round() / 1000.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// scripts/bench_vs_peers.sh gives VTK the scene's transfer functions as
+    /// the ParaView files scripts/scenes/ml*.json: they must be the very points
+    /// of the built-in scene.
+    #[test]
+    fn the_scene_transfer_functions_are_the_scripts_files() {
+        for (file, mip) in [("ml.json", false), ("ml-mip.json", true)] {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../scripts/scenes")
+                .join(file);
+            let text = std::fs::read_to_string(&path).unwrap();
+            let from_file = TransferFunction::parse_paraview(&text, None).unwrap();
+            let scene = scene_tf(mip);
+            assert_eq!(from_file.colors.len(), scene.colors.len(), "{file}");
+            assert_eq!(from_file.opacity.len(), scene.opacity.len(), "{file}");
+            for (a, b) in from_file.colors.iter().zip(&scene.colors) {
+                assert!(
+                    (a.x - b.x).abs() < 1e-6 && a.rgb == b.rgb,
+                    "{file}: {a:?} {b:?}"
+                );
+            }
+            for (a, b) in from_file.opacity.iter().zip(&scene.opacity) {
+                assert!(
+                    (a.x - b.x).abs() < 1e-6 && a.alpha == b.alpha,
+                    "{file}: {a:?} {b:?}"
+                );
+                assert_eq!((a.midpoint, a.sharpness), (0.5, 0.0), "{file}");
+            }
+        }
+    }
+
+    /// The scene camera on any box: along (1.6, 0.9, 1.2) from the centre, at
+    /// VTK's ResetCamera distance, view up in the plane of +z.
+    #[test]
+    fn the_scene_camera_fits_any_box() {
+        let volume = voxray_core::synth::marschner_lobb(9).unwrap();
+        let (cam, focal) = scene_camera(&volume, 1.0).unwrap();
+        let size = volume.box_size();
+        assert!((focal - size * 0.5).length() < 1e-5);
+        let back = (cam.eye - focal).normalize();
+        assert!((back - Vec3::new(1.6, 0.9, 1.2).normalize()).length() < 1e-5);
+        let radius = size.length() * 0.5;
+        let d = (cam.eye - focal).length();
+        assert!((d - radius / 15f32.to_radians().sin()).abs() < 1e-3 * d);
+        assert!(cam.up.z > 0.0 && cam.right.z.abs() < 1e-5);
+        // A tall image fits the narrower, horizontal angle: farther away.
+        let (tall, _) = scene_camera(&volume, 0.5).unwrap();
+        assert!((tall.eye - focal).length() > d * 1.5);
+    }
 }

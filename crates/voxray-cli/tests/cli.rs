@@ -511,6 +511,59 @@ fn bench_small() {
     assert!(r["samples_per_s"].as_f64().is_some_and(|m| m >= 0.0), "{r}");
 }
 
+/// A given volume with the benchmark scene's camera and a transfer function
+/// file (what scripts/bench_vs_peers.sh times against VTK), and the scene
+/// itself at another image size.
+#[test]
+fn bench_scene_camera_and_size() {
+    let tf = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scripts/scenes/ct-bone.json"
+    );
+    let out = ok(&[
+        "bench",
+        "--sample",
+        "--scene-camera",
+        "--tf",
+        tf,
+        "--window",
+        "0:255",
+        "--size",
+        "48x32",
+        "--frames",
+        "2",
+        "--mode",
+        "composite",
+    ]);
+    let row = out
+        .lines()
+        .find(|l| l.trim_start().starts_with('{'))
+        .map(|l| json_of(l.trim()))
+        .expect("a JSON row");
+    assert_eq!(row["camera"], "scene", "{row}");
+    assert_eq!(row["tf"], "bench-ct-bone", "{row}");
+    assert_eq!(row["image"], serde_json::json!([48, 32]), "{row}");
+    assert_eq!(row["window"], serde_json::json!([0.0, 255.0]), "{row}");
+    let out = ok(&[
+        "bench",
+        "--volume-size",
+        "16",
+        "--size",
+        "40x40",
+        "--frames",
+        "1",
+        "--mode",
+        "mip",
+    ]);
+    let row = out
+        .lines()
+        .find(|l| l.trim_start().starts_with('{'))
+        .map(|l| json_of(l.trim()))
+        .expect("a JSON row");
+    assert_eq!(row["image"], serde_json::json!([40, 40]), "{row}");
+    assert_eq!(row["camera"], "scene", "{row}");
+}
+
 // ------------------------------------------------------------------ backends
 
 /// With no adapter (here: only a backend Linux does not have), `--backend gpu`

@@ -73,6 +73,18 @@ fn bench_arguments_are_checked_not_panicked() {
         &["bench", "--backend", "cpu", "--gpu-stage", "compute"],
         "--gpu-stage",
     );
+    refused(&["bench", "--size", "0x5"], "--size");
+    refused(&["bench", "--view", "anterior"], "--view");
+    // The scene camera is for a given volume, and replaces the orbit camera's options.
+    refused(&["bench", "--scene-camera"], "--scene-camera");
+    refused(
+        &["bench", "--sample", "--scene-camera", "--fov", "40"],
+        "--fov",
+    );
+    refused(
+        &["bench", "--sample", "--scene-camera", "--azimuth", "10"],
+        "--azimuth",
+    );
 }
 
 #[test]
