@@ -1,52 +1,47 @@
 #!/usr/bin/env bash
-# Times voxray (CPU and GPU backends) and VTK (FixedPoint CPU mapper and GPU
-# mapper, from shared/bench/peers) on the benchmark scene, side by side in one
-# run, alternating so that machine drift hits all alike.
-#   scripts/bench_vs_peers.sh [ROUNDS]      (default 2; needs ../shared/bench/peers)
+# Times voxray (CPU and GPU backends) and VTK 9.7.2 (FixedPoint CPU mapper and
+# GPU mapper, from shared/bench/peers) side by side on several scenes, in one
+# run, alternating renderers so that machine drift hits all alike, and compares
+# their images.
+#   scripts/bench_vs_peers.sh [ROUNDS] [--scenes a,b,...] [--out DIR] [--frames N] [--frames-512 N]
+# ROUNDS defaults to 1 (one round of every scene takes about 20 minutes on 2
+# cores). The scenes (`--list` names them; scripts/bench_scenes.py defines them):
+#   ml-256     SCENE.md's scene: Marschner-Lobb 256³, 512², every mode
+#   foot-bone  foot.nrrd (256³ CT) at 512², sparse bone transfer function:
+#              composite, shaded composite, MIP
+#   foot-soft  the same CT with a dense soft-tissue transfer function:
+#              composite, shaded composite
+#   ml-512     SCENE.md's field at 512³, 1024², every mode (4 frames by default)
+# All share SCENE.md's camera rule, step 0.5, trilinear; the CT scenes' transfer
+# functions are the ParaView JSON files in scripts/scenes/, read by voxray
+# (`bench --tf`) and by scripts/peer_vtk_scene.py alike.
 # Here the GPU is Mesa's software one: lavapipe for voxray (Vulkan), llvmpipe
-# for VTK (OpenGL). Prints one line per measurement and a markdown table of
-# medians at the end.
+# for VTK (OpenGL). Writes into DIR (default $CARGO_TARGET_DIR/bench-peers):
+# table.md (also printed), results.json (every measurement, PSNRs), scaling.png
+# (time per frame against voxels and pixels) and png/ (frame 0 of each run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-rounds=${1:-2}
+rounds=1
+args=()
+out=${CARGO_TARGET_DIR:-target}/bench-peers
+while [ $# -gt 0 ]; do
+  case $1 in
+    --scenes|--frames|--frames-512) args+=("$1" "$2"); shift 2 ;;
+    --scenes=*|--frames=*|--frames-512=*) args+=("$1"); shift ;;
+    --out) out=$2; shift 2 ;;
+    --out=*) out=${1#--out=}; shift ;;
+    --list) args+=(--list); shift ;;
+    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+    [0-9]*) rounds=$1; shift ;;
+    *) echo "bench_vs_peers.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+  esac
+done
 peers_src=${VOXRAY_PEERS:-../shared/bench/peers}
 P=$("$peers_src/setup.sh" | tail -1)
-cargo build --release --quiet
+"$P/venv/bin/python" -c "import matplotlib, PIL" 2>/dev/null || "$P/venv/bin/pip" install -q matplotlib
+cargo build --release --quiet -p voxray-cli
 voxray=${CARGO_TARGET_DIR:-target}/release/voxray
-out=$(mktemp -d)
-vtk() { # who mode args...
-  local who=$1 m=$2; shift 2
-  (cd "$P" && venv/bin/python peer_vtk.py "$@" --size 256 --image 512 --frames 20) \
-    | tail -1 | python3 -c "import json,sys; d=json.load(sys.stdin); print('$who', '$m', d['median_s']*1e3)" | tee -a "$out/all"
-}
-vox() { # who mode backend
-  "$voxray" bench --mode "$2" --backend "$3" --frames 20 2>/dev/null | grep '^{' \
-    | python3 -c "import json,sys; d=json.load(sys.stdin); print('$1', '$2', d['median_ms'])" | tee -a "$out/all"
-}
-for r in $(seq "$rounds"); do
-  for m in composite composite-shaded mip iso; do
-    case $m in
-      composite) a=(--mode composite) ;;
-      composite-shaded) a=(--mode composite --shade) ;;
-      mip) a=(--mode mip) ;;
-      iso) a=(--mode iso) ;;
-    esac
-    # VTK's FixedPoint mapper has no isosurface mode.
-    [ "$m" != iso ] && vtk vtk-cpu "$m" --mapper fixed "${a[@]}"
-    vox voxray-cpu "$m" cpu
-    vtk vtk-gpu "$m" --mapper gpu "${a[@]}"
-    vox voxray-gpu "$m" gpu
-  done
-done
-python3 - "$out/all" <<'PY'
-import sys, statistics, collections
-t = collections.defaultdict(list)
-for line in open(sys.argv[1]):
-    who, mode, ms = line.split(); t[(who, mode)].append(float(ms))
-med = lambda k: statistics.median(t[k]) if t[k] else float("nan")
-print("| mode | VTK FixedPoint | voxray cpu | ratio | VTK GPU (llvmpipe) | voxray gpu (lavapipe) | ratio |")
-print("|---|---|---|---|---|---|---|")
-for m in ["composite", "composite-shaded", "mip", "iso"]:
-    vc, xc, vg, xg = med(("vtk-cpu", m)), med(("voxray-cpu", m)), med(("vtk-gpu", m)), med(("voxray-gpu", m))
-    print(f"| {m} | {vc:.0f} ms | {xc:.0f} ms | {vc/xc:.2f}× | {vg:.0f} ms | {xg:.0f} ms | {vg/xg:.2f}× |")
-PY
+mkdir -p "$out"
+rm -rf "$out/png" "$out/log.jsonl"
+exec "$P/venv/bin/python" scripts/bench_scenes.py --voxray "$voxray" --peers "$P" --out "$out" \
+  --rounds "$rounds" ${args[@]+"${args[@]}"}
