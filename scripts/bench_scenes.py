@@ -5,7 +5,8 @@ of each saved as PNG and compared (PSNR). Run by bench_vs_peers.sh with the
 peers' venv python (VTK, numpy, matplotlib); see that script for the use.
 
   bench_scenes.py --voxray BIN --peers DIR --out DIR [--rounds N] [--scenes a,b]
-                  [--frames-512 N] [--list]
+                  [--frames N] [--frames-512 N] [--list]
+  bench_scenes.py --out DIR --again     (table, PSNRs and plot again from DIR's results.json and png/)
 
 Writes into --out: table.md (the markdown table, also printed), results.json
 (every measurement, the PSNRs, the scenes), scaling.png (time per frame against
@@ -19,16 +20,28 @@ REPO = os.path.dirname(HERE)
 SCENES_DIR = os.path.join(HERE, "scenes")
 
 ap = argparse.ArgumentParser()
-ap.add_argument("--voxray", required=True)
-ap.add_argument("--peers", required=True, help="the installed peers (setup.sh's folder)")
-ap.add_argument("--out", required=True)
+ap.add_argument("--voxray")
+ap.add_argument("--peers", help="the installed peers (setup.sh's folder)")
+ap.add_argument("--out", help="the output folder (required but with --list)")
 ap.add_argument("--rounds", type=int, default=1)
 ap.add_argument("--scenes", default=None, help="comma-separated scene names (default: all)")
 ap.add_argument("--frames", type=int, default=20, help="frames timed after frame 0, 256-voxel scenes")
 ap.add_argument("--frames-512", type=int, default=4, help="frames timed after frame 0, 512³ at 1024²")
 ap.add_argument("--data", default=None, help="folder of the shared volumes (default: $VOXRAY_SHARED_DATA/volumes or ../shared/data/volumes)")
 ap.add_argument("--list", action="store_true", help="list the scenes and exit")
+ap.add_argument("--again", action="store_true", help="no runs: remake the outputs from --out's results.json")
 a = ap.parse_args()
+previous = None
+if a.again and not a.out:
+    sys.exit("--again needs --out")
+if a.again:
+    with open(os.path.join(a.out, "results.json")) as f:
+        previous = json.load(f)
+    a.rounds, a.scenes = previous["rounds"], ",".join(previous["scenes"])
+    a.frames = next((s["frames"] for s in previous["scenes"].values() if s["image"] <= 512), a.frames)
+    a.frames_512 = next((s["frames"] for s in previous["scenes"].values() if s["image"] > 512), a.frames_512)
+elif not (a.voxray and a.peers and a.out) and not a.list:
+    sys.exit("give --voxray, --peers and --out (or --out and --again)")
 
 
 def data_dir():
@@ -82,8 +95,8 @@ def frames_of(s):
 
 PHONG = ["--ambient", "0.2", "--diffuse", "0.7", "--specular", "0.3", "--shininess", "20"]
 os.makedirs(os.path.join(a.out, "png"), exist_ok=True)
-PY = os.path.join(a.peers, "venv", "bin", "python")
-env_vtk = dict(os.environ, MESA_SHADER_CACHE_DIR=os.path.join(a.peers, "cache", "mesa_shader_cache"))
+PY = os.path.join(a.peers or "", "venv", "bin", "python")
+env_vtk = dict(os.environ, MESA_SHADER_CACHE_DIR=os.path.join(a.peers or "", "cache", "mesa_shader_cache"))
 env_vox = dict(os.environ, WGPU_BACKEND=os.environ.get("WGPU_BACKEND", "vulkan"))
 
 
@@ -130,7 +143,7 @@ def last_json(text):
 
 
 runs = []
-log = open(os.path.join(a.out, "log.jsonl"), "a")
+log = None if a.again else open(os.path.join(a.out, "log.jsonl"), "a")
 
 
 def run(scene, mode, who, rnd):
@@ -177,7 +190,7 @@ def run(scene, mode, who, rnd):
 
 t_start = time.perf_counter()
 load0 = os.getloadavg()
-for rnd in range(1, a.rounds + 1):
+for rnd in range(1, 0 if a.again else a.rounds + 1):
     for scene in names:
         for mode in SCENES[scene]["modes"]:
             # VTK's FixedPoint mapper has no isosurface mode.
@@ -185,6 +198,10 @@ for rnd in range(1, a.rounds + 1):
             for who in order:
                 run(scene, mode, who, rnd)
 total_s = time.perf_counter() - t_start
+load1 = os.getloadavg()
+if previous:
+    runs, total_s = previous["runs"], previous["total_s"]
+    load0, load1 = previous["loadavg_start"], previous["loadavg_end"]
 try:
     os.rmdir(os.path.join(a.out, "png", "tmp"))
 except OSError:
@@ -294,7 +311,7 @@ if failed:
     lines.append("Failed runs: " + "; ".join(f"{r['scene']} {r['mode']} {r['renderer']} round {r['round']}: {r['error'].splitlines()[-1][:200]}" for r in failed))
 lines.append("")
 lines.append(f"One run of {a.rounds} round(s) took {total_s / 60:.1f} min; load average {load0[0]:.1f} at the start, "
-             f"{os.getloadavg()[0]:.1f} at the end ({os.cpu_count()} cores).")
+             f"{load1[0]:.1f} at the end ({os.cpu_count()} cores).")
 table = "\n".join(lines)
 with open(os.path.join(a.out, "table.md"), "w") as f:
     f.write(table + "\n")
@@ -306,6 +323,7 @@ ml = [n for n in names if SCENES[n]["kind"] == "ml"]
 if ml:
     try:
         import matplotlib
+        import matplotlib.ticker
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
         modes = MODES4
@@ -334,7 +352,12 @@ if ml:
             tl = [f"{SCENES[n]['size']}³ vox\n{SCENES[n]['image']}² px" for n in ml]
             for ax in (top, bot):
                 ax.set_xscale("log"); ax.set_yscale("log")
-                ax.set_xticks(ticks); ax.set_xticklabels(tl); ax.minorticks_off()
+                ax.set_xticks(ticks); ax.set_xticklabels(tl)
+                ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+                ax.yaxis.set_minor_locator(matplotlib.ticker.LogLocator(base=10, subs=(2.0, 5.0)))
+                ax.yaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+                ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+                ax.tick_params(axis="y", which="minor", labelsize=7)
                 ax.set_xlim(ticks[0] / 3, ticks[-1] * 3)
                 ax.grid(True, which="both", alpha=0.3)
             if len(ticks) > 1:
@@ -378,10 +401,12 @@ for scene in names:
 result = {
     "when": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "git": git("rev-parse", "HEAD"), "git_dirty": bool(git("status", "--porcelain")),
     "host": platform.node(), "cores": os.cpu_count(), "rounds": a.rounds, "total_s": round(total_s, 1),
-    "loadavg_start": load0, "loadavg_end": os.getloadavg(),
+    "loadavg_start": load0, "loadavg_end": load1,
     "scenes": {k: dict(SCENES[k], frames=frames_of(SCENES[k])) for k in names},
     "summary": summary, "psnr": psnrs, "runs": runs, "table": "table.md", "plot": plot and os.path.basename(plot),
 }
+if previous:  # the runs' own time and commit
+    result.update({k: previous[k] for k in ("when", "git", "git_dirty", "host", "cores") if k in previous})
 with open(os.path.join(a.out, "results.json"), "w") as f:
     json.dump(result, f, indent=1)
 print(f"\nwrote {a.out}/table.md, results.json" + (", scaling.png" if plot else "") + ", png/", file=sys.stderr)
