@@ -44,7 +44,13 @@ if [ -z "$bindgen" ]; then
 fi
 
 if ! rustup target list --installed 2>/dev/null | grep -qx wasm32-unknown-unknown; then
-  rustup target add wasm32-unknown-unknown
+  # The download can be slow or fail on a busy mirror: try a few times before giving up.
+  for try in 1 2 3 4; do
+    rustup target add wasm32-unknown-unknown && break
+    [ "$try" = 4 ] && { echo "build-web.sh: could not add the wasm32-unknown-unknown target" >&2; exit 1; }
+    echo "build-web.sh: rustup target add failed (try $try): retrying in 15 s" >&2
+    sleep 15
+  done
 fi
 
 start=$(date +%s)
