@@ -393,6 +393,9 @@ struct RayContext<'a, S> {
     unit: f32,
     /// Table coordinates at or below `.0` and at or above `.1` have opacity 0.
     opaque: (f32, f32),
+    /// MIP: the table coordinate up to which every value shows as the
+    /// bottom of the window does (`dim_stretch`).
+    mip_dim: f32,
     /// The volume's value range, where interpolated samples provably stay
     /// inside it (integers up to 16 bits are exact in f32); None otherwise.
     value_range: Option<(f32, f32)>,
@@ -416,6 +419,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             box_size: volume.box_size(),
             unit: volume.unit_step() as f32,
             opaque: opaque_stretch(&r.table),
+            mip_dim: dim_stretch(r),
             value_range: matches!(
                 volume.scalar_type(),
                 ScalarType::U8 | ScalarType::I8 | ScalarType::U16 | ScalarType::I16
@@ -640,9 +644,13 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         } else {
             f32::INFINITY
         };
+        let (wlo, whi) = self.r.window.unwrap_or((0.0, 1.0));
         let mut op = ExtremumOp {
             ctx: self,
             max_mode,
+            dim: if max_mode { self.mip_dim } else { f32::NEG_INFINITY },
+            wlo,
+            whi,
             lo,
             hi,
             best,
@@ -653,7 +661,6 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         } else {
             self.march(seg, ray, skip, &mut op)
         };
-        let (wlo, whi) = self.r.window.unwrap_or((0.0, 1.0));
         // No sample in the clip range: the ray shows the bottom of the window.
         let t = if op.best.is_finite() {
             window_unit(op.best, wlo, whi)
@@ -728,6 +735,24 @@ fn lookup(table: &[[f32; 4]; 256], x: f32) -> [f32; 4] {
     }
     #[cfg(not(target_arch = "x86_64"))]
     voxray_core::math::table_lookup(table, x)
+}
+
+/// How far up the table a MIP pixel looks the same as the bottom of the
+/// window, which is also what a ray with no sample shows: the last of the
+/// leading entries whose colour is entry 0's (with a transfer function),
+/// else 0 (grey: black only at the bottom). A value whose table coordinate
+/// is at or below it gives exactly entry 0's colour (the lookup blends two
+/// equal entries, or takes one with a weight of 0), so a MIP ray may skip
+/// the blocks whose largest value maps there: if the maximum is elsewhere
+/// it is larger, and if not the pixel is the same.
+fn dim_stretch(r: &Resolved) -> f32 {
+    if !r.colorize {
+        return 0.0;
+    }
+    let rgb = |e: &[f32; 4]| [e[0], e[1], e[2]];
+    let first = rgb(&r.table[0]);
+    let same = r.table.iter().take_while(|e| rgb(e) == first).count();
+    (same.max(1) - 1) as f32
 }
 
 /// Where a linearly interpolated table can have opacity: strictly between
@@ -835,6 +860,12 @@ impl<S: Sampler> RayOp for XrayOp<'_, '_, S> {
 struct ExtremumOp<'c, 'a, S> {
     ctx: &'c RayContext<'a, S>,
     max_mode: bool,
+    /// MIP: a block whose largest value maps at or below this table
+    /// coordinate cannot change the pixel (see `extremum`); −∞ for MinIP.
+    dim: f32,
+    /// The window the extremum is shown through.
+    wlo: f32,
+    whi: f32,
     /// The clip range: only samples in it take part.
     lo: f32,
     hi: f32,
@@ -847,8 +878,12 @@ impl<S: Sampler> RayOp for ExtremumOp<'_, '_, S> {
     fn skippable(&self, b: usize) -> bool {
         let blocks = self.ctx.blocks;
         let (bmin, bmax) = (blocks.min[b].max(self.lo), blocks.max[b].min(self.hi));
-        // Nothing in the block takes part, or nothing in it can beat the best so far.
-        bmin > bmax || (self.max_mode && bmax <= self.best) || (!self.max_mode && bmin >= self.best)
+        // Nothing in the block takes part, or nothing in it can beat the best
+        // so far, or (MIP) everything in it shows as the colour of no sample.
+        bmin > bmax
+            || (self.max_mode
+                && (bmax <= self.best || window_unit(bmax, self.wlo, self.whi) * 255.0 <= self.dim))
+            || (!self.max_mode && bmin >= self.best)
     }
     #[inline(always)]
     fn visit(&mut self, k: u32, p: Point) -> bool {
