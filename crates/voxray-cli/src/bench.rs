@@ -12,9 +12,7 @@ use crate::args::{check_options_act, parse_size, Backend, Given, RenderArgs, Vol
 use clap::{Args, ValueEnum};
 use serde_json::json;
 use std::time::Instant;
-use voxray_core::{
-    Camera, Error, Mode, Phong, RenderSettings, Result, TransferFunction, Vec3, Volume,
-};
+use voxray_core::{Camera, Error, Mode, RenderSettings, Result, Vec3};
 
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BenchMode {
@@ -85,59 +83,9 @@ pub struct BenchArgs {
     pub render: RenderArgs,
 }
 
-/// The scene's transfer function (SCENE.md), in data units over 0..255.
-fn scene_tf(mip: bool) -> TransferFunction {
-    let colors = [
-        (0.0, [0.5, 0.5, 0.5]),
-        (128.0, [0.6, 0.6, 0.6]),
-        (192.0, [0.2, 0.45, 1.0]),
-        (255.0, [1.0, 0.45, 0.1]),
-    ];
-    let opacity: &[(f32, f32)] = if mip {
-        &[(0.0, 0.0), (255.0, 1.0)]
-    } else {
-        &[(0.0, 0.0), (128.0, 0.0), (255.0, 0.1)]
-    };
-    TransferFunction::from_data_points("bench", (0.0, 255.0), &colors, opacity)
-}
-
 /// Settings of the benchmark scene for one mode.
 pub fn scene_settings(mode: BenchMode) -> RenderSettings {
-    RenderSettings {
-        mode: mode.mode(),
-        step: 0.5,
-        window: Some((0.0, 255.0)),
-        transfer_function: Some(scene_tf(mode == BenchMode::Mip)),
-        shade: mode == BenchMode::CompositeShaded,
-        phong: Phong {
-            ambient: 0.2,
-            diffuse: 0.7,
-            specular: 0.3,
-            shininess: 20.0,
-        },
-        iso_value: Some(128.0),
-        ..RenderSettings::default()
-    }
-}
-
-/// The scene's first camera: from centre + (1.6, 0.9, 1.2)·n, view up +z,
-/// 30° perspective, moved along that line until the bounding sphere fits an
-/// image of width / height `aspect` (VTK's ResetCamera, the narrower angle
-/// when the image is taller than wide). Any box: only the direction counts.
-pub fn scene_camera(volume: &Volume, aspect: f32) -> Result<(Camera, Vec3)> {
-    let size = volume.box_size();
-    let centre = size * 0.5;
-    let dir = Vec3::new(1.6, 0.9, 1.2).normalize();
-    let distance = Camera::fit_distance(size.length() * 0.5, 30.0, aspect);
-    Ok((
-        Camera::look_at(
-            centre + dir * distance,
-            centre,
-            Vec3::new(0.0, 0.0, 1.0),
-            30.0,
-        )?,
-        centre,
-    ))
+    voxray_study::scene::settings(mode.mode(), mode == BenchMode::CompositeShaded)
 }
 
 /// The render options the benchmark scene fixes itself (SCENE.md).
@@ -294,7 +242,7 @@ pub fn run(args: &BenchArgs, given: &Given) -> Result<()> {
             scene_settings(mode)
         };
         let (camera, focal, axis) = if with_scene_camera {
-            let (cam, focal) = scene_camera(&volume, w as f32 / h as f32)?;
+            let (cam, focal) = voxray_study::scene::camera(&volume, w as f32 / h as f32)?;
             (cam, focal, Vec3::new(0.0, 0.0, 1.0))
         } else {
             let cam = args.render.camera(&volume, w, h)?;
@@ -452,8 +400,8 @@ mod tests {
                 .join("../../scripts/scenes")
                 .join(file);
             let text = std::fs::read_to_string(&path).unwrap();
-            let from_file = TransferFunction::parse_paraview(&text, None).unwrap();
-            let scene = scene_tf(mip);
+            let from_file = voxray_core::TransferFunction::parse_paraview(&text, None).unwrap();
+            let scene = voxray_study::scene::transfer_function(mip);
             assert_eq!(from_file.colors.len(), scene.colors.len(), "{file}");
             assert_eq!(from_file.opacity.len(), scene.opacity.len(), "{file}");
             for (a, b) in from_file.colors.iter().zip(&scene.colors) {
@@ -477,7 +425,7 @@ mod tests {
     #[test]
     fn the_scene_camera_fits_any_box() {
         let volume = voxray_core::synth::marschner_lobb(9).unwrap();
-        let (cam, focal) = scene_camera(&volume, 1.0).unwrap();
+        let (cam, focal) = voxray_study::scene::camera(&volume, 1.0).unwrap();
         let size = volume.box_size();
         assert!((focal - size * 0.5).length() < 1e-5);
         let back = (cam.eye - focal).normalize();
@@ -487,7 +435,7 @@ mod tests {
         assert!((d - radius / 15f32.to_radians().sin()).abs() < 1e-3 * d);
         assert!(cam.up.z > 0.0 && cam.right.z.abs() < 1e-5);
         // A tall image fits the narrower, horizontal angle: farther away.
-        let (tall, _) = scene_camera(&volume, 0.5).unwrap();
+        let (tall, _) = voxray_study::scene::camera(&volume, 0.5).unwrap();
         assert!((tall.eye - focal).length() > d * 1.5);
     }
 }

@@ -14,6 +14,7 @@ pub mod narrative;
 pub mod plots;
 pub mod report;
 pub mod resample;
+pub mod scene;
 pub mod study;
 
 pub use resample::Rect;

@@ -25,7 +25,7 @@ use crate::app::{Options, RendererKind, ViewerApp};
 use crate::files::Purpose;
 use std::cell::{Cell, RefCell};
 use std::sync::Arc;
-use voxray_core::{Camera, Mode, Phong, RenderSettings, TransferFunction, Vec3};
+use voxray_core::{Camera, Mode, Vec3};
 use voxray_gpu::{wgpu, GpuContext, GpuRenderer};
 use wasm_bindgen::prelude::*;
 use wasm_bindgen::JsCast;
@@ -502,40 +502,6 @@ pub fn ml_volume(n: usize) -> Result<Vec<u8>, JsValue> {
     }
 }
 
-/// The scene's transfer function (SCENE.md; `voxray bench`'s).
-fn scene_settings(mode: Mode) -> RenderSettings {
-    let colors = [
-        (0.0, [0.5, 0.5, 0.5]),
-        (128.0, [0.6, 0.6, 0.6]),
-        (192.0, [0.2, 0.45, 1.0]),
-        (255.0, [1.0, 0.45, 0.1]),
-    ];
-    let opacity: &[(f32, f32)] = if mode == Mode::Mip {
-        &[(0.0, 0.0), (255.0, 1.0)]
-    } else {
-        &[(0.0, 0.0), (128.0, 0.0), (255.0, 0.1)]
-    };
-    RenderSettings {
-        mode,
-        step: 0.5,
-        window: Some((0.0, 255.0)),
-        transfer_function: Some(TransferFunction::from_data_points(
-            "bench",
-            (0.0, 255.0),
-            &colors,
-            opacity,
-        )),
-        phong: Phong {
-            ambient: 0.2,
-            diffuse: 0.7,
-            specular: 0.3,
-            shininess: 20.0,
-        },
-        iso_value: Some(128.0),
-        ..RenderSettings::default()
-    }
-}
-
 /// Waits until the GPU has finished what was submitted: on WebGL2 as the
 /// vtk.js peer does (`finish`, then a one-pixel `readPixels` of the canvas's
 /// drawing buffer), on WebGPU for the queue's completion.
@@ -598,23 +564,11 @@ pub async fn bench(
         "iso" => (Mode::Iso, false),
         other => return Err(format!("unknown bench mode {other}").into()),
     };
-    let mut settings = scene_settings(mode);
-    settings.shade = shade;
+    let settings = voxray_study::scene::settings(mode, shade);
     let t0 = page_ms();
     let volume = Arc::new(voxray_core::synth::marschner_lobb(n).map_err(err)?);
     let generate_ms = page_ms() - t0;
-    let size = volume.box_size();
-    let centre = size * 0.5;
-    let nf = volume.dims[0] as f32;
-    let dir = Vec3::new(1.6 * nf, 0.9 * nf, 1.2 * nf).normalize();
-    let distance = Camera::fit_distance(size.length() * 0.5, 30.0, 1.0);
-    let mut cam = Camera::look_at(
-        centre + dir * distance,
-        centre,
-        Vec3::new(0.0, 0.0, 1.0),
-        30.0,
-    )
-    .map_err(err)?;
+    let (mut cam, centre) = voxray_study::scene::camera(&volume, 1.0).map_err(err)?;
     let axis = Vec3::new(0.0, 0.0, 1.0);
     let step = 360.0 / frames.max(1) as f32;
     let mut times = Vec::new();
