@@ -410,29 +410,14 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn sample8_avx2(&self, base: __m128, dp: __m128, k: u32) -> Option<[f32; 8]> {
-        let lane = |v: __m128, i: usize| {
-            let mut a = [0.0f32; 4];
-            _mm_storeu_ps(a.as_mut_ptr(), v);
-            a[i]
-        };
-        let ks = _mm256_cvtepi32_ps(_mm256_add_epi32(
-            _mm256_set1_epi32(k as i32),
-            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-        ));
+        let c = self.points8(base, dp, k);
+        let mut limit = [0.0f32; 4];
+        _mm_storeu_ps(limit.as_mut_ptr(), self.limit_v);
         let (mut fr, mut idx) = ([_mm256_setzero_ps(); 3], [_mm256_setzero_si256(); 3]);
         for a in 0..3 {
-            // base + dp·k, clamped to [0, n − 1] (NaN → 0, as maxps takes
-            // the second operand), the corner floor(min(c, n − 1.5)).
-            let p = _mm256_add_ps(
-                _mm256_set1_ps(lane(base, a)),
-                _mm256_mul_ps(_mm256_set1_ps(lane(dp, a)), ks),
-            );
-            let c = _mm256_min_ps(
-                _mm256_max_ps(p, _mm256_setzero_ps()),
-                _mm256_set1_ps(self.max[a]),
-            );
-            let corner = _mm256_cvttps_epi32(_mm256_min_ps(c, _mm256_set1_ps(lane(self.limit_v, a))));
-            fr[a] = _mm256_sub_ps(c, _mm256_cvtepi32_ps(corner));
+            // The corner floor(min(c, n − 1.5)), as `sample_sse_v` takes it.
+            let corner = _mm256_cvttps_epi32(_mm256_min_ps(c[a], _mm256_set1_ps(limit[a])));
+            fr[a] = _mm256_sub_ps(c[a], _mm256_cvtepi32_ps(corner));
             idx[a] = _mm256_min_epu32(corner, _mm256_set1_epi32(self.max_cell_u[a] as i32));
         }
         let b = self.linear8(idx);
@@ -458,28 +443,13 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
         k: u32,
         inv_spacing: Vec3,
     ) -> Option<[Vec3; 8]> {
-        let lane = |v: __m128, i: usize| {
-            let mut a = [0.0f32; 4];
-            _mm_storeu_ps(a.as_mut_ptr(), v);
-            a[i]
-        };
-        let ks = _mm256_cvtepi32_ps(_mm256_add_epi32(
-            _mm256_set1_epi32(k as i32),
-            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-        ));
+        let c = self.points8(base, dp, k);
         let zero = _mm256_setzero_si256();
         let (mut fr, mut idx) = ([_mm256_setzero_ps(); 3], [zero; 3]);
         for a in 0..3 {
-            let p = _mm256_add_ps(
-                _mm256_set1_ps(lane(base, a)),
-                _mm256_mul_ps(_mm256_set1_ps(lane(dp, a)), ks),
-            );
-            let c = _mm256_min_ps(
-                _mm256_max_ps(p, _mm256_setzero_ps()),
-                _mm256_set1_ps(self.max[a]),
-            );
-            let i = _mm256_min_epi32(_mm256_cvttps_epi32(c), _mm256_set1_epi32(self.max_cell[a]));
-            fr[a] = _mm256_sub_ps(c, _mm256_cvtepi32_ps(i));
+            // The corner min(floor(c), n − 2), as `gradient_linear` takes it.
+            let i = _mm256_min_epi32(_mm256_cvttps_epi32(c[a]), _mm256_set1_epi32(self.max_cell[a]));
+            fr[a] = _mm256_sub_ps(c[a], _mm256_cvtepi32_ps(i));
             idx[a] = i;
         }
         let b = self.linear8(idx);
@@ -511,6 +481,25 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
             _mm256_storeu_ps(xyz[a].as_mut_ptr(), g[a]);
         }
         Some(std::array::from_fn(|i| Vec3::new(xyz[0][i], xyz[1][i], xyz[2][i])))
+    }
+
+    /// The eight points `base + dp·(k + i)` per axis, clamped to [0, n − 1]
+    /// (NaN → 0, as maxps takes the second operand): `Point::along` and the
+    /// samplers' clamp, lane by lane.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn points8(&self, base: __m128, dp: __m128, k: u32) -> [__m256; 3] {
+        let (mut b, mut d) = ([0.0f32; 4], [0.0f32; 4]);
+        _mm_storeu_ps(b.as_mut_ptr(), base);
+        _mm_storeu_ps(d.as_mut_ptr(), dp);
+        let ks = _mm256_cvtepi32_ps(_mm256_add_epi32(
+            _mm256_set1_epi32(k as i32),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        ));
+        std::array::from_fn(|a| {
+            let p = _mm256_add_ps(_mm256_set1_ps(b[a]), _mm256_mul_ps(_mm256_set1_ps(d[a]), ks));
+            _mm256_min_ps(_mm256_max_ps(p, _mm256_setzero_ps()), _mm256_set1_ps(self.max[a]))
+        })
     }
 
     /// The linear index of each lane's voxel (i32: `with_wide` checked that

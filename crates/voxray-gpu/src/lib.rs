@@ -1129,28 +1129,23 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         }
         let (texture, _, held) = cache.table.as_mut().expect("made above");
         if held.as_slice() != r.table.as_slice() {
-            let bytes: &[u8] = bytemuck::cast_slice(&r.table[..]);
-            self.uploaded.fetch_add(bytes.len() as u64, Ordering::Relaxed);
-            self.ctx.queue.write_texture(
-                texture.as_image_copy(),
-                bytes,
-                wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(size.width * 16),
-                    rows_per_image: Some(1),
-                },
-                size,
-            );
+            self.write_texture(texture, bytemuck::cast_slice(&r.table[..]));
             *held = r.table.to_vec();
         }
 
         // Per block: range, all-zero, and transparent under this frame's
         // table and window (recomputed only when those change).
-        let key: BlockKey = match (r.mode, r.window) {
-            (Mode::Composite, Some(w)) => Some((r.table.to_vec(), w)),
+        let window = match (r.mode, r.window) {
+            (Mode::Composite, Some(w)) => Some(w),
             _ => None,
         };
-        if cache.blocks.as_ref().is_none_or(|(_, k)| *k != key) {
+        let current = |k: &BlockKey| match (k, window) {
+            (Some((t, kw)), Some(w)) => *kw == w && t.as_slice() == r.table.as_slice(),
+            (None, None) => true,
+            _ => false,
+        };
+        if cache.blocks.as_ref().is_none_or(|(_, k)| !current(k)) {
+            let key: BlockKey = window.map(|w| (r.table.to_vec(), w));
             let transparent = match &key {
                 Some((_, w)) => self.blocks.transparent_mask(&r.table, *w),
                 None => Vec::new(),
@@ -1225,15 +1220,19 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         let (width, rows) = (texture.width() as usize, texture.height() as usize);
         let mut texels = info.to_vec();
         texels.resize(width * rows, [0.0; 4]);
-        let bytes: &[u8] = bytemuck::cast_slice(&texels);
+        self.write_texture(texture, bytemuck::cast_slice(&texels));
+    }
+
+    /// A queue write of a whole `Rgba32Float` 2-D texture, counted.
+    fn write_texture(&self, texture: &wgpu::Texture, bytes: &[u8]) {
         self.uploaded.fetch_add(bytes.len() as u64, Ordering::Relaxed);
         self.ctx.queue.write_texture(
             texture.as_image_copy(),
             bytes,
             wgpu::TexelCopyBufferLayout {
                 offset: 0,
-                bytes_per_row: Some(width as u32 * 16),
-                rows_per_image: Some(rows as u32),
+                bytes_per_row: Some(texture.width() * 16),
+                rows_per_image: Some(texture.height()),
             },
             texture.size(),
         );
