@@ -45,6 +45,48 @@ pub struct VolumeArgs {
     pub time: Option<usize>,
 }
 
+/// `voxray render --bricked`: a volume read in bricks, from one level of
+/// its pyramid, within a memory budget.
+#[derive(Args, Debug, Clone)]
+pub struct BrickArgs {
+    /// Render through bricks from a resolution pyramid (an OME-Zarr folder is read a brick at a time, never
+    /// whole); --level picks the level, else the level rule (about one voxel per pixel).
+    #[arg(long)]
+    pub bricked: bool,
+    /// --bricked: cells per brick edge (a multiple of 8).
+    #[arg(long, default_value_t = voxray_core::bricks::BRICK, value_name = "N")]
+    pub brick: usize,
+    /// --bricked: the most memory the bricks may take (512M, 4G, ...; default half the available memory).
+    #[arg(long, value_name = "SIZE")]
+    pub memory_budget: Option<String>,
+    /// --bricked without --level: voxels per pixel wanted (2 picks a finer level than 1).
+    #[arg(long, default_value_t = 1.0, value_name = "Q")]
+    pub level_quality: f64,
+}
+
+impl BrickArgs {
+    /// The options that only act with --bricked, refused without it.
+    pub fn check_unused(&self, given: &Given) -> Result<()> {
+        for (id, flag) in [
+            ("brick", "--brick"),
+            ("memory_budget", "--memory-budget"),
+            ("level_quality", "--level-quality"),
+        ] {
+            if given.has(id) {
+                return Err(Error::invalid(format!("{flag} acts only with --bricked")));
+            }
+        }
+        Ok(())
+    }
+    /// The memory budget in bytes.
+    pub fn budget(&self) -> Result<usize> {
+        match &self.memory_budget {
+            Some(t) => voxray_core::bricks::parse_bytes(t),
+            None => Ok(voxray_core::bricks::default_budget()),
+        }
+    }
+}
+
 #[derive(ValueEnum, Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum Endian {
     #[default]

@@ -11,6 +11,7 @@ macro_rules! outln {
 mod args;
 mod backend;
 mod bench;
+mod bricked;
 mod gallery;
 mod info;
 mod progress;
@@ -48,6 +49,8 @@ enum Command {
         mode: args::ModeOpt,
         #[command(flatten)]
         render: RenderArgs,
+        #[command(flatten)]
+        bricks: args::BrickArgs,
     },
     /// Convert a volume to another format, chosen by OUTPUT's extension (.nrrd, .nii.gz, .npy, .ome.zarr).
     Convert {
@@ -92,7 +95,15 @@ fn run(cli: Cli, given: &args::Given) -> Result<()> {
             output,
             mode,
             render,
-        } => render_command(&volume, &output, mode.mode.into(), &render, given),
+            bricks,
+        } => {
+            if bricks.bricked {
+                bricked::render(&volume, &output, mode.mode.into(), &render, &bricks, given)
+            } else {
+                bricks.check_unused(given)?;
+                render_command(&volume, &output, mode.mode.into(), &render, given)
+            }
+        }
         Command::Info {
             volume,
             json,
@@ -138,16 +149,7 @@ fn render_command(
     given: &args::Given,
 ) -> Result<()> {
     // Check what can be checked before a slow load.
-    let ext = output
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase());
-    if !matches!(ext.as_deref(), Some("png") | Some("npy")) {
-        return Err(voxray_core::Error::file(
-            output,
-            "output must end in .png or .npy",
-        ));
-    }
+    check_output(output)?;
     let preset = volume_args.preset(given, mode)?;
     let options = args.options(mode, given)?;
     let (settings, view) = options.settings_over(preset);
@@ -163,6 +165,21 @@ fn render_command(
     })?;
     bar.finish();
     frame.image.save(output)
+}
+
+/// `render`'s output is a .png or a .npy.
+fn check_output(output: &std::path::Path) -> Result<()> {
+    let ext = output
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    if !matches!(ext.as_deref(), Some("png") | Some("npy")) {
+        return Err(voxray_core::Error::file(
+            output,
+            "output must end in .png or .npy",
+        ));
+    }
+    Ok(())
 }
 
 /// `voxray convert`: read with the reader flags, write by extension.

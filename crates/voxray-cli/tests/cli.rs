@@ -644,3 +644,44 @@ fn gpu_backend_renders_like_the_cpu() {
     assert!(c.mean_abs <= 1.0 && c.share_over <= 0.005, "{c:?}");
     assert!(pa.iter().any(|&v| v > 20), "the picture is not empty");
 }
+
+// ---------------------------------------------------------------- bricked
+
+/// `render --bricked` of an OME-Zarr folder (read a brick at a time) gives
+/// the dense render's PNG at level 0, a coarser level with a smaller budget,
+/// and clear errors for what cannot work.
+#[test]
+fn render_bricked_from_ome_zarr() {
+    let dir = TempDir::new("render-bricked");
+    let zarr = dir.path("lobster.ome.zarr");
+    ok(&["convert", "--sample", s(&zarr)]);
+    let common = ["--mode", "composite", "--tf", "ct-bone", "--size", "96x80", "--quiet"];
+    let dense = dir.path("dense.png");
+    let bricked = dir.path("bricked.png");
+    ok(&[&["render", s(&zarr), "--level", "0", "-o", s(&dense)][..], &common].concat());
+    ok(&[&["render", s(&zarr), "--bricked", "--level", "0", "--brick", "16", "-o", s(&bricked)][..], &common].concat());
+    assert_eq!(
+        std::fs::read(&dense).unwrap(),
+        std::fs::read(&bricked).unwrap(),
+        "bricked level 0 is the dense image"
+    );
+    // The level rule, and its report.
+    let out = VOXRAY.run(&["render", s(&zarr), "--bricked", "--size", "24x24", "-o", s(&bricked)]);
+    let err = text(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("voxray: level ") && !err.contains("voxray: level 0 "),
+        "24 pixels take a coarse level: {err}"
+    );
+    fails(
+        &["render", s(&zarr), "--bricked", "--level", "0", "--memory-budget", "64k", "-o", s(&bricked)],
+        &["--level 0", "memory budget"],
+    );
+    fails(
+        &["render", s(&zarr), "--bricked", "--memory-budget", "lots", "-o", s(&bricked)],
+        &["--memory-budget lots"],
+    );
+    fails(&["render", s(&zarr), "--bricked", "--brick", "12", "-o", s(&bricked)], &["brick size 12"]);
+    fails(&["render", s(&zarr), "--memory-budget", "1G", "-o", s(&bricked)], &["--memory-budget acts only with --bricked"]);
+    fails(&["render", s(&zarr), "--bricked", "--backend", "gpu", "-o", s(&bricked)], &["--backend cpu"]);
+}

@@ -48,13 +48,88 @@ impl Blocks {
         crate::settings::check_volume(volume)?;
         let dims = volume.dims;
         let count = dims.map(|d| (d.max(2) - 1).div_ceil(BLOCK));
-        let exact = matches!(
-            volume.scalar_type(),
-            ScalarType::U8 | ScalarType::I8 | ScalarType::U16 | ScalarType::I16
-        );
         let per_slab: Vec<Vec<(f32, f32, bool)>> = with_voxels!(&volume.data, v => {
             (0..count[2]).into_par_iter().map(|bz| slab_ranges(v, dims, count, bz)).collect()
         });
+        Ok(Blocks::assemble(count, volume.scalar_type(), per_slab))
+    }
+
+    /// The blocks of one level of a bricked volume, from its bricks (`bricks[id]`
+    /// for every brick of `grid`): the same ranges `new` finds in the dense
+    /// level, since each block's cells and apron lie in its brick.
+    pub fn from_bricks(
+        grid: &crate::bricks::BrickGrid,
+        scalar_type: ScalarType,
+        bricks: &[std::sync::Arc<crate::bricks::Brick>],
+    ) -> crate::Result<Blocks> {
+        let dims = grid.dims;
+        crate::volume::check_dims("bricked volume", dims)?;
+        if bricks.len() != grid.len() || bricks.iter().any(|b| b.data.len() != grid.stored()) {
+            return Err(crate::Error::invalid(format!(
+                "{} bricks of {} voxels for a grid of {} bricks of {}",
+                bricks.len(),
+                bricks.first().map_or(0, |b| b.data.len()),
+                grid.len(),
+                grid.stored()
+            )));
+        }
+        let count = dims.map(|d| (d.max(2) - 1).div_ceil(BLOCK));
+        let side = grid.side();
+        let per_slab: Vec<Vec<(f32, f32, bool)>> = (0..count[2])
+            .into_par_iter()
+            .map(|bz| {
+                let span = |b: usize, axis: usize| {
+                    (
+                        (b * BLOCK).saturating_sub(1),
+                        ((b + 1) * BLOCK + 1).min(dims[axis] - 1),
+                    )
+                };
+                let mut out = Vec::with_capacity(count[0] * count[1]);
+                let (z0, z1) = span(bz, 2);
+                for by in 0..count[1] {
+                    let (y0, y1) = span(by, 1);
+                    for bx in 0..count[0] {
+                        let (x0, x1) = span(bx, 0);
+                        // The brick holding the block's cells, and the block's
+                        // first voxel in its storage.
+                        let b = [bx, by, bz].map(|c| c * BLOCK / grid.edge);
+                        let o = grid.origin(b);
+                        let brick = &bricks[grid.id(b)];
+                        let local = |v: usize, a: usize| (v as i64 - o[a]) as usize;
+                        let (mut lo, mut hi, mut zero) = (f32::INFINITY, f32::NEG_INFINITY, true);
+                        with_voxels!(&brick.data, v => {
+                            for z in z0..=z1 {
+                                for y in y0..=y1 {
+                                    let row = (local(z, 2) * side + local(y, 1)) * side;
+                                    for x in &v[row + local(x0, 0)..=row + local(x1, 0)] {
+                                        let x = x.to_f32();
+                                        lo = lo.min(x);
+                                        hi = hi.max(x);
+                                        zero &= x == 0.0;
+                                    }
+                                }
+                            }
+                        });
+                        out.push((lo, hi, zero));
+                    }
+                }
+                out
+            })
+            .collect();
+        Ok(Blocks::assemble(count, scalar_type, per_slab))
+    }
+
+    /// Blocks from their raw ranges, slab by slab, with the rounding margin
+    /// of types whose interpolation may round past their range.
+    fn assemble(
+        count: [usize; 3],
+        scalar_type: ScalarType,
+        per_slab: Vec<Vec<(f32, f32, bool)>>,
+    ) -> Blocks {
+        let exact = matches!(
+            scalar_type,
+            ScalarType::U8 | ScalarType::I8 | ScalarType::U16 | ScalarType::I16
+        );
         let n = count[0] * count[1] * count[2];
         let (mut min, mut max, mut zero) = (
             Vec::with_capacity(n),
@@ -73,12 +148,12 @@ impl Blocks {
             max.push(hi + m);
             zero.push(z);
         }
-        Ok(Blocks {
+        Blocks {
             count,
             min,
             max,
             zero,
-        })
+        }
     }
 
     /// The block holding index-space point `p`: its coordinates and linear index.

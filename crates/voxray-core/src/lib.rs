@@ -5,6 +5,7 @@
 #![warn(missing_docs)]
 
 pub mod blocks;
+pub mod bricks;
 pub mod camera;
 pub mod error;
 pub mod formats;
@@ -24,7 +25,7 @@ pub use error::{Error, Result};
 pub use image::Image;
 pub use math::{Phong, Vec3};
 pub use render::{Frame, Renderer, Stats};
-pub use settings::{Interpolation, Mode, RenderSettings, Resolved};
+pub use settings::{Interpolation, Mode, RenderSettings, Resolved, VolumeFacts};
 pub use tf::TransferFunction;
 pub use volume::{Scalar, ScalarType, Volume, VoxelData, VoxelSource, Voxels};
 

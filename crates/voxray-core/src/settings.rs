@@ -281,12 +281,28 @@ impl RenderSettings {
     /// place where every setting is checked. Errors name the option and the value.
     pub fn resolve(&self, volume: &Volume) -> Result<Resolved> {
         check_volume(volume)?;
+        self.resolve_facts(&VolumeFacts::of(volume))
+    }
+
+    /// `resolve` from what it needs to know of a volume, for a renderer
+    /// that does not hold the volume whole (a bricked one).
+    pub fn resolve_facts(&self, volume: &VolumeFacts) -> Result<Resolved> {
+        crate::volume::check_dims(&volume.name, volume.dims)?;
+        if volume.dims.iter().any(|&n| n < 2) {
+            return Err(Error::invalid(format!(
+                "{}: cannot render a volume of {}×{}×{} voxels: it needs at least 2 along each axis",
+                volume.name, volume.dims[0], volume.dims[1], volume.dims[2]
+            )));
+        }
+        if let Some(p) = crate::volume::spacing_problem(volume.spacing) {
+            return Err(Error::invalid(format!("{}: {p}", volume.name)));
+        }
         self.validate()?;
         // The longest ray crosses the box's diagonal: a cap on the samples of
         // every ray, which both renderers apply, so no input can make a walk
         // unbounded (a NaN direction reads as an endless ray).
-        let dt = self.step as f64 * volume.unit_step();
-        let size = volume.physical_size();
+        let dt = self.step as f64 * volume.spacing.iter().copied().fold(f64::INFINITY, f64::min);
+        let size = [0, 1, 2].map(|a| (volume.dims[a] - 1) as f64 * volume.spacing[a]);
         let diagonal = (size[0] * size[0] + size[1] * size[1] + size[2] * size[2]).sqrt();
         let max_samples = (diagonal / dt).ceil() + 2.0;
         if max_samples > MAX_SAMPLES_PER_RAY as f64 {
@@ -299,10 +315,10 @@ impl RenderSettings {
         // In f32, as the renderers sample: a float64 volume's range may lie past
         // f32's, which would make the default window infinite.
         let f32_of = |v: f64| v.clamp(f32::MIN as f64, f32::MAX as f64) as f32;
-        let (vmin, vmax) = (f32_of(volume.value_range().0), f32_of(volume.value_range().1));
+        let (vmin, vmax) = (f32_of(volume.value_range.0), f32_of(volume.value_range.1));
         // Defaults that show the object (ARCHITECTURE.md, "Defaults"): the
         // volume's Otsu threshold separates background from object.
-        let threshold = f32_of(volume.threshold()).clamp(vmin, vmax);
+        let threshold = f32_of(volume.threshold).clamp(vmin, vmax);
         let window = match (self.window, self.mode) {
             (Some(w), _) => Some(w),
             (None, Mode::Xray) => None,
@@ -400,6 +416,35 @@ impl RenderSettings {
         check_image_size(width, height)?;
         camera.validate()?;
         self.resolve(volume)
+    }
+}
+
+/// What resolving settings needs to know of a volume: its grid, for the
+/// step and the longest ray, and its statistics, for the defaults.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VolumeFacts {
+    /// The name errors give.
+    pub name: String,
+    /// Voxels per axis.
+    pub dims: [usize; 3],
+    /// Voxel spacing.
+    pub spacing: [f64; 3],
+    /// The smallest and largest value (`Volume::value_range`).
+    pub value_range: (f64, f64),
+    /// Otsu's threshold (`Volume::threshold`).
+    pub threshold: f64,
+}
+
+impl VolumeFacts {
+    /// A volume's facts.
+    pub fn of(volume: &Volume) -> VolumeFacts {
+        VolumeFacts {
+            name: volume.name.clone(),
+            dims: volume.dims,
+            spacing: volume.spacing,
+            value_range: volume.value_range(),
+            threshold: volume.threshold(),
+        }
     }
 }
 

@@ -527,6 +527,61 @@ impl Volume {
     pub fn threshold(&self) -> f64 {
         self.statistics().threshold
     }
+    /// The next level of a resolution pyramid (OME-Zarr's and the bricked
+    /// renderers'): halves every axis longer than one voxel, averaging each 2×2×2 block (the
+    /// voxels that exist at odd edges); integers are rounded to nearest.
+    pub fn halved(&self) -> Result<Volume> {
+            let v = self;
+        let [nx, ny, nz] = v.dims;
+        let half = |n: usize| if n > 1 { n.div_ceil(2) } else { 1 };
+        let (mx, my, mz) = (half(nx), half(ny), half(nz));
+        let f = |n: usize| if n > 1 { 2 } else { 1 };
+        let (fx, fy, fz) = (f(nx), f(ny), f(nz));
+        let mut sums = vec![0f64; mx * my * mz];
+        let mut counts = vec![0u8; mx * my * mz];
+        crate::with_voxels!(&v.data, d => {
+            for k in 0..nz {
+                for j in 0..ny {
+                    let row = nx * (j + ny * k);
+                    let orow = mx * (j / fy + my * (k / fz));
+                    for i in 0..nx {
+                        let o = orow + i / fx;
+                        sums[o] += Scalar::to_f64(d[row + i]);
+                        counts[o] += 1;
+                    }
+                }
+            }
+        });
+        let mean = sums
+            .iter()
+            .zip(counts.iter())
+            .map(|(s, &c)| s / c.max(1) as f64);
+        macro_rules! ints {
+            ($t:ty, $variant:ident) => {
+                VoxelData::$variant(
+                    mean.map(|m| m.round().clamp(<$t>::MIN as f64, <$t>::MAX as f64) as $t)
+                        .collect::<Vec<_>>()
+                        .into(),
+                )
+            };
+        }
+        let data = match v.scalar_type() {
+            ScalarType::I8 => ints!(i8, I8),
+            ScalarType::U8 => ints!(u8, U8),
+            ScalarType::I16 => ints!(i16, I16),
+            ScalarType::U16 => ints!(u16, U16),
+            ScalarType::I32 => ints!(i32, I32),
+            ScalarType::U32 => ints!(u32, U32),
+            ScalarType::F32 => VoxelData::F32(mean.map(|m| m as f32).collect::<Vec<_>>().into()),
+            ScalarType::F64 => VoxelData::F64(mean.collect::<Vec<_>>().into()),
+        };
+        let spacing = [
+            v.spacing[0] * fx as f64,
+            v.spacing[1] * fy as f64,
+            v.spacing[2] * fz as f64,
+        ];
+        Volume::new(v.name.clone(), [mx, my, mz], spacing, data)
+    }
     /// Drops the statistics made from `data`, for after it was changed.
     pub fn forget_statistics(&mut self) {
         self.stats = std::sync::OnceLock::new();

@@ -5,6 +5,7 @@
 #![warn(missing_docs)]
 
 pub use voxray_core::blocks;
+pub mod bricked;
 pub mod sampler;
 
 use blocks::{Blocks, Dda};
@@ -240,68 +241,108 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
     }
 
     fn run<S: Sampler>(&self, sampler: &S, frame: &FrameParams, finish: bool) -> Rendered {
-        let FrameParams {
-            r,
-            camera,
-            width,
-            height,
-            ref rows,
-            progress,
-            cancel,
-        } = *frame;
-        let transparent = match (r.mode, r.window) {
-            (Mode::Composite, Some(w)) if r.empty_space_skipping => {
-                self.blocks.transparent_mask(&r.table, w)
-            }
-            _ => Vec::new(),
-        };
-        let ctx = RayContext::new(&self.volume, &self.blocks, &transparent, r, sampler);
-        let (top, band) = (rows.start, rows.end - rows.start);
-        let tiles_x = width.div_ceil(TILE);
-        let tiles = (tiles_x * band.div_ceil(TILE)) as usize;
-        let done = AtomicUsize::new(0);
-        let results: Vec<(Vec<[f32; 4]>, Stats)> = (0..tiles)
-            .into_par_iter()
-            .map(|t| {
-                let (x0, y0) = ((t as u32 % tiles_x) * TILE, (t as u32 / tiles_x) * TILE);
-                let mut stats = Stats::default();
-                if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-                    // The caller discards the frame: leave the tile empty.
-                    return (Vec::new(), stats);
-                }
-                let mut out = Vec::with_capacity((TILE * TILE) as usize);
-                // Rays are those of the whole frame: the band's row y is the frame's top + y.
-                for y in top + y0..top + (y0 + TILE).min(band) {
-                    for x in x0..(x0 + TILE).min(width) {
-                        let (o, d) = camera.ray(x, y, width, height);
-                        let offset = r.jitter_seed.map_or(0.5, |s| jitter_fraction(s, x, y));
-                        out.push(ctx.trace(o, d, offset, &mut stats));
-                    }
-                }
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, tiles);
-                (out, stats)
-            })
-            .collect();
-        let mut image = Image::new(width, band);
-        let mut stats = Stats::default();
-        for (t, (px, s)) in results.into_iter().enumerate() {
-            stats += s;
-            let (x0, y0) = ((t as u32 % tiles_x) * TILE, (t as u32 / tiles_x) * TILE);
-            let w = (x0 + TILE).min(width) - x0;
-            for (i, p) in px.into_iter().enumerate() {
-                let (x, y) = (x0 + i as u32 % w, y0 + i as u32 / w);
-                image.pixels[(y * width + x) as usize] = p;
-            }
-        }
-        if r.mode == Mode::Xray && finish {
-            r.finish_xray(&mut image);
-        }
-        Rendered { image, stats }
+        render_frame(&Geometry::of(&self.volume), &self.blocks, sampler, frame, finish)
     }
 }
 
+/// Where a volume (or one level of a bricked volume) lies: what a ray needs
+/// to go from world to index space and to cut its samples.
+pub(crate) struct Geometry {
+    /// World → index space: subtract `offset`, divide by the spacing.
+    pub inv_spacing: Vec3,
+    /// Where voxel (0, 0, 0) lies (0, except for a coarser level).
+    pub offset: Vec3,
+    /// The box rays are cast through (level 0's).
+    pub box_size: Vec3,
+    /// One unit step in world units (level 0's smallest spacing).
+    pub unit: f32,
+    /// The voxel type, and the value range (for the exactness of the window test).
+    pub scalar_type: ScalarType,
+    pub value_range: (f64, f64),
+}
+
+impl Geometry {
+    fn of(volume: &Volume) -> Geometry {
+        let sp = volume.spacing_vec();
+        Geometry {
+            inv_spacing: Vec3::new(1.0 / sp.x, 1.0 / sp.y, 1.0 / sp.z),
+            offset: Vec3::ZERO,
+            box_size: volume.box_size(),
+            unit: volume.unit_step() as f32,
+            scalar_type: volume.scalar_type(),
+            value_range: volume.value_range(),
+        }
+    }
+}
+
+/// One frame of rays through `sampler`, skipping with `blocks`: the tiles in
+/// parallel, assembled into the image.
+pub(crate) fn render_frame<S: Sampler>(
+    geometry: &Geometry,
+    blocks: &Blocks,
+    sampler: &S,
+    frame: &FrameParams,
+    finish: bool,
+) -> Rendered {
+    let FrameParams {
+        r,
+        camera,
+        width,
+        height,
+        ref rows,
+        progress,
+        cancel,
+    } = *frame;
+    let transparent = match (r.mode, r.window) {
+        (Mode::Composite, Some(w)) if r.empty_space_skipping => blocks.transparent_mask(&r.table, w),
+        _ => Vec::new(),
+    };
+    let ctx = RayContext::new(geometry, blocks, &transparent, r, sampler);
+    let (top, band) = (rows.start, rows.end - rows.start);
+    let tiles_x = width.div_ceil(TILE);
+    let tiles = (tiles_x * band.div_ceil(TILE)) as usize;
+    let done = AtomicUsize::new(0);
+    let results: Vec<(Vec<[f32; 4]>, Stats)> = (0..tiles)
+        .into_par_iter()
+        .map(|t| {
+            let (x0, y0) = ((t as u32 % tiles_x) * TILE, (t as u32 / tiles_x) * TILE);
+            let mut stats = Stats::default();
+            if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+                // The caller discards the frame: leave the tile empty.
+                return (Vec::new(), stats);
+            }
+            let mut out = Vec::with_capacity((TILE * TILE) as usize);
+            // Rays are those of the whole frame: the band's row y is the frame's top + y.
+            for y in top + y0..top + (y0 + TILE).min(band) {
+                for x in x0..(x0 + TILE).min(width) {
+                    let (o, d) = camera.ray(x, y, width, height);
+                    let offset = r.jitter_seed.map_or(0.5, |s| jitter_fraction(s, x, y));
+                    out.push(ctx.trace(o, d, offset, &mut stats));
+                }
+            }
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, tiles);
+            (out, stats)
+        })
+        .collect();
+    let mut image = Image::new(width, band);
+    let mut stats = Stats::default();
+    for (t, (px, s)) in results.into_iter().enumerate() {
+        stats += s;
+        let (x0, y0) = ((t as u32 % tiles_x) * TILE, (t as u32 / tiles_x) * TILE);
+        let w = (x0 + TILE).min(width) - x0;
+        for (i, p) in px.into_iter().enumerate() {
+            let (x, y) = (x0 + i as u32 % w, y0 + i as u32 / w);
+            image.pixels[(y * width + x) as usize] = p;
+        }
+    }
+    if r.mode == Mode::Xray && finish {
+        r.finish_xray(&mut image);
+    }
+    Rendered { image, stats }
+}
+
 /// One frame's parameters, as `run` reads them.
-struct FrameParams<'a> {
+pub(crate) struct FrameParams<'a> {
     r: &'a Resolved,
     camera: &'a Camera,
     width: u32,
@@ -386,8 +427,9 @@ struct RayContext<'a, S> {
     blocks: &'a Blocks,
     transparent: &'a [bool],
     r: &'a Resolved,
-    /// World → index space: divide by the spacing.
+    /// World → index space: subtract `offset`, divide by the spacing.
     inv_spacing: Vec3,
+    offset: Vec3,
     box_size: Vec3,
     /// One unit step in world units (the smallest spacing).
     unit: f32,
@@ -403,29 +445,29 @@ struct RayContext<'a, S> {
 
 impl<'a, S: Sampler> RayContext<'a, S> {
     fn new(
-        volume: &Volume,
+        g: &Geometry,
         blocks: &'a Blocks,
         transparent: &'a [bool],
         r: &'a Resolved,
         sampler: &'a S,
     ) -> Self {
-        let sp = volume.spacing_vec();
         RayContext {
             sampler,
             blocks,
             transparent,
             r,
-            inv_spacing: Vec3::new(1.0 / sp.x, 1.0 / sp.y, 1.0 / sp.z),
-            box_size: volume.box_size(),
-            unit: volume.unit_step() as f32,
+            inv_spacing: g.inv_spacing,
+            offset: g.offset,
+            box_size: g.box_size,
+            unit: g.unit,
             opaque: opaque_stretch(&r.table),
             mip_dim: dim_stretch(r),
             value_range: matches!(
-                volume.scalar_type(),
+                g.scalar_type,
                 ScalarType::U8 | ScalarType::I8 | ScalarType::U16 | ScalarType::I16
             )
             .then(|| {
-                let (lo, hi) = volume.value_range();
+                let (lo, hi) = g.value_range;
                 (lo as f32, hi as f32)
             }),
         }
@@ -440,7 +482,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         stats.rays += 1;
         stats.samples += seg.count as u64;
         let ray = IndexRay::new(
-            o.mul_elem(self.inv_spacing),
+            (o - self.offset).mul_elem(self.inv_spacing),
             d.mul_elem(self.inv_spacing),
             &seg,
         );

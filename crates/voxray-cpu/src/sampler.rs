@@ -702,6 +702,118 @@ impl CellLoad for i16 {
     }
 }
 
+/// A level of a bricked volume (`voxray_core::bricks`) as a sampler: the
+/// same values, to the bit, as a `Grid` over the dense level. Each sample
+/// finds its cell in the level exactly as `Grid` does, then reads the cell
+/// (and, for the gradient, its neighbours) from the brick that holds it,
+/// whose apron has every voxel that needs.
+pub struct BrickedGrid<'a, T, const LINEAR: bool> {
+    /// Each brick's voxels as a grid of `side`³ (x fastest), by brick index.
+    bricks: Vec<Grid<'a, T, LINEAR>>,
+    dims: [usize; 3],
+    edge: usize,
+    count: [usize; 3],
+    side: usize,
+    max: [f32; 3],
+    max_cell: [i32; 3],
+}
+
+impl<'a, T: CellLoad, const LINEAR: bool> BrickedGrid<'a, T, LINEAR> {
+    /// The sampler of the level `grid` describes, from its bricks' voxels
+    /// (`bricks[id]`, each `grid.stored()` long). Errors if any is missing
+    /// or of the wrong size.
+    pub fn new(grid: &voxray_core::bricks::BrickGrid, bricks: Vec<&'a [T]>) -> voxray_core::Result<Self> {
+        if bricks.len() != grid.len() {
+            return Err(voxray_core::Error::invalid(format!(
+                "{} bricks for a grid of {}",
+                bricks.len(),
+                grid.len()
+            )));
+        }
+        let side = grid.side();
+        let bricks = bricks
+            .into_iter()
+            .map(|b| Grid::new(b, [side; 3]))
+            .collect::<voxray_core::Result<Vec<_>>>()?;
+        let dims = grid.dims;
+        Ok(BrickedGrid {
+            bricks,
+            dims,
+            edge: grid.edge,
+            count: grid.count,
+            side,
+            max: dims.map(|d| (d - 1) as f32),
+            max_cell: dims.map(|d| (d - 2) as i32),
+        })
+    }
+
+    /// The brick holding level voxel (or cell corner) `i`, and `i` in its storage.
+    #[inline(always)]
+    fn locate(&self, i: [usize; 3]) -> (&Grid<'a, T, LINEAR>, usize) {
+        let b = [0, 1, 2].map(|a| (i[a] / self.edge).min(self.count[a] - 1));
+        let l = [0, 1, 2].map(|a| i[a] + voxray_core::bricks::APRON_LO - b[a] * self.edge);
+        let id = b[0] + self.count[0] * (b[1] + self.count[1] * b[2]);
+        (&self.bricks[id], l[0] + self.side * (l[1] + self.side * l[2]))
+    }
+
+    /// The clamped point, its cell's lower corner (as `Grid::sample_scalar`
+    /// finds it) and the fractions.
+    #[inline(always)]
+    fn cell_of(&self, p: Vec3) -> ([i32; 3], [f32; 3]) {
+        let c = [
+            clamp(p.x, self.max[0]),
+            clamp(p.y, self.max[1]),
+            clamp(p.z, self.max[2]),
+        ];
+        let i = [0, 1, 2].map(|a| floor_i32(c[a]).min(self.max_cell[a]));
+        (i, [0, 1, 2].map(|a| c[a] - i[a] as f32))
+    }
+}
+
+impl<T: CellLoad, const LINEAR: bool> Sampler for BrickedGrid<'_, T, LINEAR> {
+    #[inline(always)]
+    fn sample(&self, p: Vec3) -> f32 {
+        if LINEAR {
+            let (i, f) = self.cell_of(p);
+            let (g, b) = self.locate(i.map(|v| v as usize));
+            g.cell(b, f)
+        } else {
+            let x = clamp(p.x, self.max[0]);
+            let y = clamp(p.y, self.max[1]);
+            let z = clamp(p.z, self.max[2]);
+            let i = [
+                floor_index(x + 0.5).min(self.dims[0] - 1),
+                floor_index(y + 0.5).min(self.dims[1] - 1),
+                floor_index(z + 0.5).min(self.dims[2] - 1),
+            ];
+            let (g, b) = self.locate(i);
+            g.at(b)
+        }
+    }
+    #[inline(always)]
+    fn gradient(&self, p: Vec3, inv_spacing: Vec3) -> Vec3 {
+        if !LINEAR {
+            return central_differences(self, p, inv_spacing);
+        }
+        // `Grid::gradient_linear`, with the neighbour cells read from the
+        // apron of the sample's brick.
+        let (i, f) = self.cell_of(p);
+        let (g, b) = self.locate(i.map(|v| v as usize));
+        let strides = [1, self.side, self.side * self.side];
+        let inv = [inv_spacing.x, inv_spacing.y, inv_spacing.z];
+        let d = [0, 1, 2].map(|a| {
+            let (down, up) = ((i[a] > 0) as usize, (i[a] < self.max_cell[a]) as usize);
+            if down + up == 0 {
+                return 0.0;
+            }
+            let hi = g.cell(b + up * strides[a], f);
+            let lo = g.cell(b - down * strides[a], f);
+            (hi - lo) * inv[a] / (down + up) as f32
+        });
+        Vec3::new(d[0], d[1], d[2])
+    }
+}
+
 /// `v` clamped to [0, hi]; NaN becomes 0. Written as comparisons so it
 /// compiles to one max and one min instruction.
 #[inline(always)]

@@ -903,6 +903,8 @@ struct Multiscale {
     /// Each level's path and scale/translation (per axis).
     levels: Vec<(String, Vec<f64>, Vec<f64>)>,
     voxray_orientation: Option<Orientation>,
+    /// Level 0's value range and threshold, where voxray wrote them.
+    voxray_statistics: Option<((f64, f64), f64)>,
 }
 
 fn role_of(path: &Path, name: &str, ty: Option<&str>) -> Result<Role> {
@@ -1046,10 +1048,20 @@ fn parse_multiscales(path: &Path, attrs: &Value) -> Result<Multiscale> {
                 directions: [f(dirs.first()?)?, f(dirs.get(1)?)?, f(dirs.get(2)?)?],
             })
         });
+    let voxray_statistics = attrs
+        .get("voxray")
+        .and_then(|v| v.get("statistics"))
+        .and_then(|st| {
+            let r = st.get("value_range")?.as_array()?;
+            let (lo, hi) = (r.first()?.as_f64()?, r.get(1)?.as_f64()?);
+            let t = st.get("threshold")?.as_f64()?;
+            (lo.is_finite() && hi.is_finite() && t.is_finite() && lo <= hi).then_some(((lo, hi), t))
+        });
     Ok(Multiscale {
         axes,
         levels,
         voxray_orientation,
+        voxray_statistics,
     })
 }
 
@@ -1209,6 +1221,208 @@ pub fn read(path: &Path, options: &ReadOptions, progress: Progress) -> Result<Vo
     Ok(v)
 }
 
+/// One resolution level of an opened image: its array, and its grid in x,
+/// y, z order.
+#[derive(Clone, Debug)]
+struct ImageLevel {
+    dir: PathBuf,
+    meta: ArrayMeta,
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    translation: [f64; 3],
+}
+
+/// An OME-Zarr image (or plain array) opened for reading boxes of voxels
+/// from any of its levels, one chunk at a time: what the bricked renderers
+/// read a volume bigger than memory through. One channel and time point
+/// (`ReadOptions`'s), as [`read`] reads.
+#[derive(Clone, Debug)]
+pub struct ZarrImage {
+    name: String,
+    axes: Vec<Role>,
+    levels: Vec<ImageLevel>,
+    options: ReadOptions,
+    statistics: Option<((f64, f64), f64)>,
+}
+
+impl ZarrImage {
+    /// Opens the image at `path` (its folder, or a metadata file in it):
+    /// reads every level's metadata, no voxels.
+    pub fn open(path: &Path, options: &ReadOptions) -> Result<ZarrImage> {
+        let dir = if path.is_file() {
+            path.parent().unwrap_or(Path::new(".")).to_path_buf()
+        } else {
+            path.to_path_buf()
+        };
+        let name = {
+            let n = super::volume_name(&dir);
+            n.strip_suffix(".ome").map(str::to_string).unwrap_or(n)
+        };
+        let mut statistics = None;
+        let (axes, listed): (Vec<Role>, Vec<(PathBuf, Vec<f64>, Vec<f64>)>) = match group_attrs(
+            &dir,
+        )? {
+            None => {
+                let meta = array_meta_at(&dir)?;
+                let n = meta.shape.len();
+                if n > 3 {
+                    return Err(bad(
+                            &dir,
+                            format!("is a plain {n}-D Zarr array without OME metadata: voxray reads up to 3-D (z, y, x)"),
+                        ));
+                }
+                (
+                    [Role::Z, Role::Y, Role::X][3 - n..].to_vec(),
+                    vec![(dir.clone(), vec![1.0; n], vec![0.0; n])],
+                )
+            }
+            Some((attrs, _)) => {
+                let ms = parse_multiscales(&dir, &attrs)?;
+                statistics = ms.voxray_statistics;
+                let levels = ms
+                    .levels
+                    .iter()
+                    .map(|(p, s, t)| {
+                        (
+                            p.split('/').fold(dir.clone(), |q, c| q.join(c)),
+                            s.clone(),
+                            t.clone(),
+                        )
+                    })
+                    .collect();
+                (ms.axes, levels)
+            }
+        };
+        let pos = |r: Role| axes.iter().position(|&a| a == r);
+        let mut levels = Vec::with_capacity(listed.len());
+        for (ldir, scale, translation) in listed {
+            let meta = array_meta_at(&ldir)?;
+            if meta.shape.len() != axes.len() {
+                return Err(bad(
+                    &ldir,
+                    format!(
+                        "has {} dimensions, the multiscales metadata names {} axes",
+                        meta.shape.len(),
+                        axes.len()
+                    ),
+                ));
+            }
+            let along = |r: Role, v: &[f64], default: f64| pos(r).map(|a| v[a]).unwrap_or(default);
+            let dims64 =
+                [Role::X, Role::Y, Role::Z].map(|r| pos(r).map(|a| meta.shape[a]).unwrap_or(1));
+            super::checked_sizes(&ldir, dims64, meta.dtype.size())?;
+            let dims = dims64.map(|d| d as usize);
+            crate::volume::check_dims(&ldir.display().to_string(), dims)?;
+            let spacing = [Role::X, Role::Y, Role::Z].map(|r| along(r, &scale, 1.0).abs());
+            if let Some(p) = crate::volume::spacing_problem(spacing) {
+                return Err(bad(&ldir, format!("its scale transform gives {p}")));
+            }
+            let translation = [Role::X, Role::Y, Role::Z].map(|r| along(r, &translation, 0.0));
+            if let Some(first) = levels.first() {
+                let first: &ImageLevel = first;
+                if meta.dtype != first.meta.dtype {
+                    return Err(bad(&ldir, "holds another voxel type than level 0"));
+                }
+            }
+            levels.push(ImageLevel {
+                dir: ldir,
+                meta,
+                dims,
+                spacing,
+                translation,
+            });
+        }
+        let image = ZarrImage {
+            name,
+            axes,
+            levels,
+            options: options.clone(),
+            statistics,
+        };
+        // The channel and time point exist (checked by a one-voxel read's bounds).
+        for (r, pick, what) in [
+            (Role::C, options.channel.unwrap_or(0), "channel"),
+            (Role::T, options.time.unwrap_or(0), "time point"),
+        ] {
+            match image.axes.iter().position(|&a| a == r) {
+                Some(a) if pick as u64 >= image.levels[0].meta.shape[a] => {
+                    return Err(bad(
+                        &dir,
+                        format!(
+                            "has {} {what}(s): {what} {pick} does not exist",
+                            image.levels[0].meta.shape[a]
+                        ),
+                    ))
+                }
+                None if pick > 0 => {
+                    return Err(bad(
+                        &dir,
+                        format!("has no {what} axis: {what} {pick} does not exist"),
+                    ))
+                }
+                _ => {}
+            }
+        }
+        Ok(image)
+    }
+
+    /// The image's name (its folder's, without `.ome.zarr`).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// The voxel type.
+    pub fn scalar_type(&self) -> ScalarType {
+        self.levels[0].meta.dtype
+    }
+    /// Level 0's value range and Otsu threshold, where the file has them
+    /// (voxray writes them).
+    pub fn statistics(&self) -> Option<((f64, f64), f64)> {
+        self.statistics
+    }
+    /// How many resolution levels it has (level 0 the finest).
+    pub fn level_count(&self) -> usize {
+        self.levels.len()
+    }
+    /// Level `l`'s voxels per axis (x, y, z).
+    pub fn dims(&self, l: usize) -> [usize; 3] {
+        self.levels[l].dims
+    }
+    /// Level `l`'s voxel spacing (x, y, z).
+    pub fn spacing(&self, l: usize) -> [f64; 3] {
+        self.levels[l].spacing
+    }
+    /// Where level `l`'s first voxel lies (its translation, x, y, z).
+    pub fn translation(&self, l: usize) -> [f64; 3] {
+        self.levels[l].translation
+    }
+    /// The voxels `origin .. origin + dims` of level `l`, which must lie inside it.
+    pub fn read_box(&self, l: usize, origin: [usize; 3], dims: [usize; 3]) -> Result<VoxelData> {
+        let level = self.levels.get(l).ok_or_else(|| {
+            bad(
+                &self.levels[0].dir,
+                format!(
+                    "has {} level(s): level {l} does not exist",
+                    self.levels.len()
+                ),
+            )
+        })?;
+        let bytes = read_region(
+            &level.dir,
+            &level.meta,
+            &self.axes,
+            origin.map(|v| v as u64),
+            dims.map(|v| v as u64),
+            &self.options,
+            &|_, _| {},
+        )?;
+        Ok(VoxelData::from_byte_vec(
+            level.meta.dtype,
+            bytes,
+            level.meta.big_endian,
+        ))
+    }
+}
+
 fn spatial_shape(axes: &[Role], shape: &[u64]) -> String {
     let get = |r: Role| {
         axes.iter()
@@ -1239,12 +1453,54 @@ fn read_level(
     options: &ReadOptions,
     progress: Progress,
 ) -> Result<Volume> {
-    let n = axes.len();
     let pos = |r: Role| axes.iter().position(|&a| a == r);
     let size = |r: Role| pos(r).map(|a| meta.shape[a]).unwrap_or(1);
-    // The region read: one index on t and c, everything on z, y, x.
+    let dims = [size(Role::X), size(Role::Y), size(Role::Z)];
+    let spacing =
+        [Role::X, Role::Y, Role::Z].map(|r| pos(r).map(|a| scale[a].abs()).unwrap_or(1.0));
+    if let Some(p) = crate::volume::spacing_problem(spacing) {
+        return Err(bad(dir, format!("its scale transform gives {p}")));
+    }
+    let out = read_region(dir, meta, axes, [0; 3], dims, options, progress)?;
+    let data = VoxelData::from_byte_vec(meta.dtype, out, meta.big_endian);
+    let [x, y, z] = dims.map(|d| d as usize);
+    Volume::new(name, [x, y, z], spacing, data).map_err(|e| bad(dir, e.to_string()))
+}
+
+/// The bytes (the array's own order) of one channel and time point of an
+/// array over the box of voxels `origin .. origin + dims` (x, y, z), which
+/// must lie inside it: only the chunks that meet the box are read.
+fn read_region(
+    dir: &Path,
+    meta: &ArrayMeta,
+    axes: &[Role],
+    origin: [u64; 3],
+    dims: [u64; 3],
+    options: &ReadOptions,
+    progress: Progress,
+) -> Result<Vec<u8>> {
+    let n = axes.len();
+    let pos = |r: Role| axes.iter().position(|&a| a == r);
+    // The region read: one index on t and c, the box on z, y, x.
     let mut lo = vec![0u64; n];
     let mut hi = meta.shape.clone();
+    for (k, r) in [Role::X, Role::Y, Role::Z].into_iter().enumerate() {
+        let (a, b) = (origin[k], origin[k].checked_add(dims[k]));
+        let limit = pos(r).map(|a| meta.shape[a]).unwrap_or(1);
+        if b.is_none_or(|b| b > limit) || dims[k] == 0 {
+            return Err(bad(
+                dir,
+                format!(
+                    "a region of {dims:?} voxels at {origin:?} does not lie inside the array (shape {:?})",
+                    meta.shape
+                ),
+            ));
+        }
+        if let Some(ax) = pos(r) {
+            lo[ax] = a;
+            hi[ax] = a + dims[k];
+        }
+    }
     for (r, pick, what) in [
         (Role::C, options.channel.unwrap_or(0), "channel"),
         (Role::T, options.time.unwrap_or(0), "time point"),
@@ -1268,14 +1524,8 @@ fn read_level(
             ));
         }
     }
-    let dims = [size(Role::X), size(Role::Y), size(Role::Z)];
-    let spacing =
-        [Role::X, Role::Y, Role::Z].map(|r| pos(r).map(|a| scale[a].abs()).unwrap_or(1.0));
     let esize = meta.dtype.size();
     let (count, bytes) = super::checked_sizes(dir, dims, esize)?;
-    if let Some(p) = crate::volume::spacing_problem(spacing) {
-        return Err(bad(dir, format!("its scale transform gives {p}")));
-    }
     // The chunks the region touches.
     let clo: Vec<u64> = (0..n).map(|a| lo[a] / meta.chunks[a]).collect();
     let chi: Vec<u64> = (0..n).map(|a| hi[a].div_ceil(meta.chunks[a])).collect();
@@ -1402,9 +1652,7 @@ fn read_level(
         }
         progress(done, nchunks);
     }
-    let data = VoxelData::from_byte_vec(meta.dtype, out, meta.big_endian);
-    let [x, y, z] = dims.map(|d| d as usize);
-    Volume::new(name, [x, y, z], spacing, data).map_err(|e| bad(dir, e.to_string()))
+    Ok(out)
 }
 
 /// Copies the part of chunk `idx` inside [lo, hi) into the output.
@@ -1542,60 +1790,6 @@ fn dtype_name(ty: ScalarType) -> &'static str {
     }
 }
 
-/// Halves every axis longer than one voxel, averaging each 2×2×2 block (the
-/// voxels that exist at odd edges); integers are rounded to nearest.
-fn downsample(v: &Volume) -> Result<Volume> {
-    let [nx, ny, nz] = v.dims;
-    let half = |n: usize| if n > 1 { n.div_ceil(2) } else { 1 };
-    let (mx, my, mz) = (half(nx), half(ny), half(nz));
-    let f = |n: usize| if n > 1 { 2 } else { 1 };
-    let (fx, fy, fz) = (f(nx), f(ny), f(nz));
-    let mut sums = vec![0f64; mx * my * mz];
-    let mut counts = vec![0u8; mx * my * mz];
-    crate::with_voxels!(&v.data, d => {
-        for k in 0..nz {
-            for j in 0..ny {
-                let row = nx * (j + ny * k);
-                let orow = mx * (j / fy + my * (k / fz));
-                for i in 0..nx {
-                    let o = orow + i / fx;
-                    sums[o] += crate::volume::Scalar::to_f64(d[row + i]);
-                    counts[o] += 1;
-                }
-            }
-        }
-    });
-    let mean = sums
-        .iter()
-        .zip(counts.iter())
-        .map(|(s, &c)| s / c.max(1) as f64);
-    macro_rules! ints {
-        ($t:ty, $variant:ident) => {
-            VoxelData::$variant(
-                mean.map(|m| m.round().clamp(<$t>::MIN as f64, <$t>::MAX as f64) as $t)
-                    .collect::<Vec<_>>()
-                    .into(),
-            )
-        };
-    }
-    let data = match v.scalar_type() {
-        ScalarType::I8 => ints!(i8, I8),
-        ScalarType::U8 => ints!(u8, U8),
-        ScalarType::I16 => ints!(i16, I16),
-        ScalarType::U16 => ints!(u16, U16),
-        ScalarType::I32 => ints!(i32, I32),
-        ScalarType::U32 => ints!(u32, U32),
-        ScalarType::F32 => VoxelData::F32(mean.map(|m| m as f32).collect::<Vec<_>>().into()),
-        ScalarType::F64 => VoxelData::F64(mean.collect::<Vec<_>>().into()),
-    };
-    let spacing = [
-        v.spacing[0] * fx as f64,
-        v.spacing[1] * fy as f64,
-        v.spacing[2] * fz as f64,
-    ];
-    Volume::new(v.name.clone(), [mx, my, mz], spacing, data)
-}
-
 fn zstd_compress(data: &[u8]) -> Vec<u8> {
     ruzstd::encoding::compress_to_vec(data, ruzstd::encoding::CompressionLevel::Fastest)
 }
@@ -1676,7 +1870,7 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume, options: &WriteOptions) ->
         .unwrap_or(1)
         > options.coarsest.max(1)
     {
-        let next = downsample(levels.last().unwrap())?;
+        let next = levels.last().unwrap().halved()?;
         if next.dims == levels.last().unwrap().dims {
             break;
         }
@@ -1782,10 +1976,15 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume, options: &WriteOptions) ->
             "metadata": {"method": "voxray: 2×2×2 mean", "version": env!("CARGO_PKG_VERSION")},
         }],
     });
+    // Level 0's statistics, which the defaults (window, threshold) come
+    // from: a bricked reader then need not read level 0 whole to find them.
+    let (lo, hi) = volume.value_range();
+    attrs["voxray"] = json!({
+        "statistics": {"value_range": [lo, hi], "threshold": volume.threshold()},
+    });
     if let Some(o) = volume.orientation {
-        attrs["voxray"] = json!({
-            "orientation": {"origin": o.origin, "directions": o.directions, "space": "LPS"},
-        });
+        attrs["voxray"]["orientation"] =
+            json!({"origin": o.origin, "directions": o.directions, "space": "LPS"});
     }
     write_json(&path.join(".zattrs"), &attrs)
 }

@@ -1,0 +1,102 @@
+//! `voxray render --bricked`: one level of a resolution pyramid, read in
+//! bricks through a cache within a memory budget, on the CPU raycaster. An
+//! OME-Zarr folder is read a brick at a time (only the chunks the level's
+//! bricks meet); any other file is read whole and its levels built in memory.
+
+use crate::args::{self, Backend, BrickArgs, Given, RenderArgs, VolumeArgs};
+use std::path::Path;
+use std::sync::Arc;
+use voxray_core::bricks::{BrickCache, BrickSource, VolumeSource, ZarrSource};
+use voxray_core::formats::Format;
+use voxray_core::{Camera, Error, Mode, Result};
+use voxray_cpu::bricked::{BrickedRenderer, LevelChoice};
+
+/// Levels are built down to this many voxels along the longest axis.
+const COARSEST: usize = 32;
+
+pub fn render(
+    volume_args: &VolumeArgs,
+    output: &Path,
+    mode: Mode,
+    args: &RenderArgs,
+    bricks: &BrickArgs,
+    given: &Given,
+) -> Result<()> {
+    crate::check_output(output)?;
+    if args.backend == Backend::Gpu {
+        return Err(Error::invalid(
+            "--bricked renders on the CPU for now (--backend cpu): the GPU's brick pool is not built yet",
+        ));
+    }
+    let budget = bricks.budget()?;
+    let preset = volume_args.preset(given, mode)?;
+    let options = args.options(mode, given)?;
+    let (settings, view) = options.settings_over(preset);
+    options.check(&settings, &view)?;
+    let (w, h) = options.size;
+    args.install_threads()?;
+    let zarr_input = volume_args
+        .input
+        .as_deref()
+        .filter(|_| !volume_args.sample)
+        .map(voxray_core::formats::detect)
+        .transpose()?
+        == Some(Format::OmeZarr);
+    let source: Arc<dyn BrickSource> = if zarr_input {
+        let path = volume_args.input.as_deref().expect("checked above");
+        let mut read = volume_args.read_options(path)?;
+        read.level = None; // every level is the source's; --level picks the one drawn
+        Arc::new(ZarrSource::open(path, &read)?)
+    } else {
+        let volume = volume_args.load()?;
+        Arc::new(VolumeSource::new(Arc::new(volume), COARSEST))
+    };
+    let camera = match source.dense() {
+        Some(v) => args::camera(v, &view, w, h)?,
+        None => {
+            if view.anatomical.is_some() {
+                eprintln!(
+                    "voxray: --bricked reads no orientation from {}: --view takes its axes as LPS (x left, y posterior, z superior)",
+                    source.name()
+                );
+            }
+            let l0 = source.levels()[0];
+            let size = [0, 1, 2].map(|a| ((l0.dims[a] - 1) as f64 * l0.spacing[a]) as f32);
+            Camera::orbit(
+                voxray_core::Vec3::new(size[0], size[1], size[2]),
+                &view,
+                w as f32 / h as f32,
+            )?
+        }
+    };
+    let choice = match volume_args.level {
+        Some(l) => LevelChoice::Fixed(l),
+        None => LevelChoice::Auto {
+            quality: bricks.level_quality,
+        },
+    };
+    let cache = Arc::new(BrickCache::new(budget));
+    let renderer = BrickedRenderer::new(source.clone(), cache.clone(), bricks.brick)?;
+    let bar = crate::progress::Progress::new("rendering", args.quiet);
+    let frame = renderer.render(&settings, &camera, w, h, choice, &|done, total| {
+        bar.update(done, total)
+    })?;
+    bar.finish();
+    if !args.quiet {
+        let l = renderer.levels()[frame.level];
+        let st = cache.stats();
+        eprintln!(
+            "voxray: level {} ({}×{}×{} voxels; levels 0 to {}), bricks of {}³ cells read: {}, held: {} MiB of a {} MiB budget",
+            frame.level,
+            l.dims[0],
+            l.dims[1],
+            l.dims[2],
+            renderer.levels().len() - 1,
+            bricks.brick,
+            frame.loaded,
+            st.bytes >> 20,
+            budget >> 20
+        );
+    }
+    frame.rendered.image.save(output)
+}

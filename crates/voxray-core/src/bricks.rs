@@ -1,0 +1,597 @@
+//! Bricks: a volume read in fixed-size cubes of cells, from any level of a
+//! resolution pyramid, through a cache with a memory budget. What lets the
+//! renderers draw a volume bigger than memory, or than one texture.
+//!
+//! **Grid.** Level `l`'s cells (the cubes between eight voxel centres) are cut
+//! into bricks of `edge`³ cells (`BRICK`, 64, by default; any multiple of the
+//! skipping blocks' 8). A brick stores its cells' corners plus an apron of
+//! one voxel each way (`APRON_LO`, `APRON_HI`), `edge + 3` voxels a side.
+//! Trilinear sampling reads the cell's eight corners, and the gradient the
+//! neighbouring cells on each side, so a sample whose cell lies in a brick
+//! reads only that brick, and a bricked renderer gives the dense renderer's
+//! bytes; the skipping blocks' ranges (their cells and a one-voxel apron) are
+//! made from the bricks too. Apron voxels past the volume's faces repeat the face (the
+//! samplers clamp there and never read them).
+//!
+//! **Levels.** Level 0 is the volume; level `l + 1` halves every axis of more
+//! than one voxel (`Volume::halved`: 2×2×2 averages), doubling its spacing and
+//! placing its first voxel at the centre of the two it averages (OME-Zarr's
+//! convention, which `formats::zarr::write` writes). `Level::offset` is that
+//! position in level 0's world frame.
+//!
+//! **Sources and cache.** A `BrickSource` reads boxes of voxels from a level:
+//! a dense volume in memory (`VolumeSource`, which builds its coarser levels
+//! when first asked), or an OME-Zarr image on disk (`ZarrSource`, only the
+//! chunks a brick meets). `BrickCache` keeps the bricks last used within a
+//! byte budget and drops the least recently used past it.
+
+use crate::error::{Error, Result};
+use crate::volume::{Scalar, ScalarType, Volume, VoxelData};
+use std::collections::{BTreeMap, HashMap};
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// Cells per brick edge, by default.
+pub const BRICK: usize = 64;
+/// Voxels a brick stores below its first cell along each axis.
+pub const APRON_LO: usize = 1;
+/// Voxels a brick stores past its last cell's upper corner along each axis.
+pub const APRON_HI: usize = 1;
+
+/// One level of a pyramid: its grid and where it lies.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Level {
+    /// Voxels per axis.
+    pub dims: [usize; 3],
+    /// Voxel spacing per axis (world units).
+    pub spacing: [f64; 3],
+    /// Where voxel (0, 0, 0) lies in level 0's world frame (0 for level 0).
+    pub offset: [f64; 3],
+}
+
+impl Level {
+    /// Level 0 of a volume.
+    pub fn of(volume: &Volume) -> Level {
+        Level {
+            dims: volume.dims,
+            spacing: volume.spacing,
+            offset: [0.0; 3],
+        }
+    }
+    /// The next coarser level (`Volume::halved`'s grid).
+    pub fn halved(&self) -> Level {
+        let mut next = *self;
+        for a in 0..3 {
+            if self.dims[a] > 1 {
+                next.dims[a] = self.dims[a].div_ceil(2);
+                next.spacing[a] = self.spacing[a] * 2.0;
+                next.offset[a] = self.offset[a] + 0.5 * self.spacing[a];
+            }
+        }
+        next
+    }
+    /// The smallest spacing: the length of one unit step at this level.
+    pub fn unit(&self) -> f64 {
+        self.spacing.iter().copied().fold(f64::INFINITY, f64::min)
+    }
+    /// Voxels in the level.
+    pub fn voxels(&self) -> u64 {
+        self.dims.iter().map(|&d| d as u64).product()
+    }
+}
+
+/// Level 0 and the coarser levels below it, halving until the longest axis
+/// is at most `coarsest` voxels (or an axis would fall below the 2 voxels a
+/// renderer needs).
+pub fn pyramid(level0: Level, coarsest: usize) -> Vec<Level> {
+    let mut levels = vec![level0];
+    loop {
+        let last = *levels.last().unwrap();
+        if last.dims.iter().copied().max().unwrap_or(1) <= coarsest.max(2) {
+            return levels;
+        }
+        let next = last.halved();
+        if next.dims == last.dims || next.dims.iter().any(|&d| d < 2) {
+            return levels;
+        }
+        levels.push(next);
+    }
+}
+
+/// The bricks of one level: `edge`³ cells each, `count` per axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BrickGrid {
+    /// The level's voxels per axis.
+    pub dims: [usize; 3],
+    /// Cells per brick edge.
+    pub edge: usize,
+    /// Bricks per axis.
+    pub count: [usize; 3],
+}
+
+impl BrickGrid {
+    /// Errors unless every axis has 2 or more voxels and `edge` is a
+    /// multiple of the skipping blocks' edge from 8 to 1024.
+    pub fn new(dims: [usize; 3], edge: usize) -> Result<BrickGrid> {
+        let block = crate::blocks::BLOCK;
+        if edge < block || edge > 1024 || edge % block != 0 {
+            return Err(Error::invalid(format!(
+                "brick size {edge}: it must be a multiple of {block} from {block} to 1024"
+            )));
+        }
+        if dims.iter().any(|&d| d < 2) {
+            return Err(Error::invalid(format!(
+                "cannot cut {}×{}×{} voxels into bricks: each axis needs at least 2",
+                dims[0], dims[1], dims[2]
+            )));
+        }
+        Ok(BrickGrid {
+            dims,
+            edge,
+            count: dims.map(|d| (d - 1).div_ceil(edge)),
+        })
+    }
+    /// Voxels a brick stores per axis: its cells' voxels and the apron.
+    pub fn side(&self) -> usize {
+        self.edge + APRON_LO + APRON_HI + 1
+    }
+    /// Voxels a brick stores.
+    pub fn stored(&self) -> usize {
+        self.side().pow(3)
+    }
+    /// How many bricks there are.
+    pub fn len(&self) -> usize {
+        self.count[0] * self.count[1] * self.count[2]
+    }
+    /// Whether there are none (never, for a grid `new` accepted).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The linear index of brick `b` (x fastest).
+    pub fn id(&self, b: [usize; 3]) -> usize {
+        b[0] + self.count[0] * (b[1] + self.count[1] * b[2])
+    }
+    /// The brick coordinates of linear index `id`.
+    pub fn coords(&self, id: usize) -> [usize; 3] {
+        [
+            id % self.count[0],
+            id / self.count[0] % self.count[1],
+            id / (self.count[0] * self.count[1]),
+        ]
+    }
+    /// The level voxel stored first by brick `b` (may lie one before the volume).
+    pub fn origin(&self, b: [usize; 3]) -> [i64; 3] {
+        b.map(|c| (c * self.edge) as i64 - APRON_LO as i64)
+    }
+}
+
+/// One brick's voxels (`BrickGrid::side`³, x fastest) and their range.
+#[derive(Debug)]
+pub struct Brick {
+    /// The stored voxels: the cells', the apron's, faces repeated past the volume.
+    pub data: VoxelData,
+    /// The smallest and largest value it stores.
+    pub range: (f64, f64),
+}
+
+impl Brick {
+    /// The memory it holds.
+    pub fn bytes(&self) -> usize {
+        self.data.len() * self.data.scalar_type().size()
+    }
+}
+
+/// Reads boxes of voxels from the levels of a volume.
+pub trait BrickSource: Send + Sync {
+    /// The volume's name.
+    fn name(&self) -> &str;
+    /// The voxel type (the same at every level).
+    fn scalar_type(&self) -> ScalarType;
+    /// The levels, finest first.
+    fn levels(&self) -> &[Level];
+    /// The voxels `origin .. origin + dims` of level `level` (inside it), x fastest.
+    fn read_box(&self, level: usize, origin: [usize; 3], dims: [usize; 3]) -> Result<VoxelData>;
+    /// A whole level as a dense volume, read through `read_box` (for the
+    /// small coarse levels: statistics, previews).
+    fn read_level(&self, level: usize) -> Result<Volume> {
+        let l = self.levels()[level];
+        let data = self.read_box(level, [0; 3], l.dims)?;
+        Volume::new(self.name(), l.dims, l.spacing, data)
+    }
+    /// Level 0 in memory, where the source holds it.
+    fn dense(&self) -> Option<&Volume> {
+        None
+    }
+    /// Level 0's value range and Otsu threshold (`Volume::value_range`,
+    /// `Volume::threshold`) where known without reading it whole.
+    fn statistics(&self) -> Option<((f64, f64), f64)> {
+        self.dense().map(|v| (v.value_range(), v.threshold()))
+    }
+}
+
+/// Reads brick `id` of `grid` (level `level` of `source`).
+pub fn load_brick(
+    source: &dyn BrickSource,
+    level: usize,
+    grid: &BrickGrid,
+    id: usize,
+) -> Result<Brick> {
+    let b = grid.coords(id);
+    let origin = grid.origin(b);
+    let side = grid.side();
+    // The part of the stored box inside the level.
+    let lo = [0, 1, 2].map(|a| origin[a].max(0) as usize);
+    let hi = [0, 1, 2].map(|a| ((origin[a] + side as i64) as usize).min(grid.dims[a]));
+    let size = [0, 1, 2].map(|a| hi[a] - lo[a]);
+    let read = source.read_box(level, lo, size)?;
+    if read.len() != size[0] * size[1] * size[2] {
+        return Err(Error::invalid(format!(
+            "{}: level {level} gave {} voxels for a box of {}×{}×{}",
+            source.name(),
+            read.len(),
+            size[0],
+            size[1],
+            size[2]
+        )));
+    }
+    // Stored voxel s reads level voxel clamp(origin + s) (faces repeated).
+    let map = |a: usize| -> Vec<usize> {
+        (0..side)
+            .map(|s| (origin[a] + s as i64).clamp(lo[a] as i64, hi[a] as i64 - 1) as usize - lo[a])
+            .collect()
+    };
+    let (mx, my, mz) = (map(0), map(1), map(2));
+    fn fill<T: Scalar>(
+        v: &[T],
+        size: [usize; 3],
+        mx: &[usize],
+        my: &[usize],
+        mz: &[usize],
+    ) -> (Vec<T>, (f64, f64)) {
+        let mut out = Vec::with_capacity(mx.len() * my.len() * mz.len());
+        for &z in mz {
+            for &y in my {
+                let row = (z * size[1] + y) * size[0];
+                out.extend(mx.iter().map(|&x| v[row + x]));
+            }
+        }
+        let range = v
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                let x = x.to_f64();
+                (lo.min(x), hi.max(x))
+            });
+        (out, range)
+    }
+    macro_rules! brick {
+        ($($variant:ident),*) => {
+            match &read {
+                $(VoxelData::$variant(v) => {
+                    let (out, range) = fill(v, size, &mx, &my, &mz);
+                    Brick { data: VoxelData::$variant(out.into()), range }
+                })*
+            }
+        };
+    }
+    Ok(brick!(I8, U8, I16, U16, I32, U32, F32, F64))
+}
+
+/// A dense volume in memory as a brick source; its coarser levels are built
+/// (`Volume::halved`) the first time they are read.
+pub struct VolumeSource {
+    levels: Vec<Level>,
+    volumes: Vec<OnceLock<Arc<Volume>>>,
+}
+
+impl VolumeSource {
+    /// The source of `volume`, with levels down to `coarsest` voxels along
+    /// the longest axis.
+    pub fn new(volume: Arc<Volume>, coarsest: usize) -> VolumeSource {
+        let levels = pyramid(Level::of(&volume), coarsest);
+        let volumes: Vec<OnceLock<Arc<Volume>>> = levels.iter().map(|_| OnceLock::new()).collect();
+        let _ = volumes[0].set(volume);
+        VolumeSource { levels, volumes }
+    }
+    /// Level `l` as a volume (built from level `l − 1` when first asked).
+    pub fn level(&self, l: usize) -> Result<Arc<Volume>> {
+        if let Some(v) = self.volumes[l].get() {
+            return Ok(v.clone());
+        }
+        let finer = self.level(l - 1)?;
+        let v = Arc::new(finer.halved()?);
+        Ok(self.volumes[l].get_or_init(|| v).clone())
+    }
+}
+
+impl BrickSource for VolumeSource {
+    fn name(&self) -> &str {
+        &self.volumes[0].get().expect("level 0 is set in new").name
+    }
+    fn scalar_type(&self) -> ScalarType {
+        self.volumes[0]
+            .get()
+            .expect("level 0 is set in new")
+            .scalar_type()
+    }
+    fn levels(&self) -> &[Level] {
+        &self.levels
+    }
+    fn read_box(&self, level: usize, origin: [usize; 3], dims: [usize; 3]) -> Result<VoxelData> {
+        let v = self.level(level)?;
+        if (0..3).any(|a| origin[a] + dims[a] > v.dims[a]) {
+            return Err(Error::invalid(format!(
+                "{}: a box of {dims:?} voxels at {origin:?} does not lie inside level {level} ({:?})",
+                v.name, v.dims
+            )));
+        }
+        Ok(copy_box(&v.data, v.dims, origin, dims))
+    }
+    fn read_level(&self, level: usize) -> Result<Volume> {
+        Ok((*self.level(level)?).clone())
+    }
+    fn dense(&self) -> Option<&Volume> {
+        self.volumes[0].get().map(|v| &**v)
+    }
+}
+
+/// The box `origin .. origin + size` of a dense grid of `dims`.
+fn copy_box(data: &VoxelData, dims: [usize; 3], origin: [usize; 3], size: [usize; 3]) -> VoxelData {
+    fn rows<T: Scalar>(v: &[T], dims: [usize; 3], o: [usize; 3], s: [usize; 3]) -> Vec<T> {
+        let mut out = Vec::with_capacity(s[0] * s[1] * s[2]);
+        for z in o[2]..o[2] + s[2] {
+            for y in o[1]..o[1] + s[1] {
+                let row = (z * dims[1] + y) * dims[0] + o[0];
+                out.extend_from_slice(&v[row..row + s[0]]);
+            }
+        }
+        out
+    }
+    macro_rules! boxed {
+        ($($variant:ident),*) => {
+            match data {
+                $(VoxelData::$variant(v) => VoxelData::$variant(rows(v, dims, origin, size).into()),)*
+            }
+        };
+    }
+    boxed!(I8, U8, I16, U16, I32, U32, F32, F64)
+}
+
+/// An OME-Zarr image on disk as a brick source: each brick reads only the
+/// chunks it meets.
+#[cfg(feature = "zarr")]
+pub struct ZarrSource {
+    image: crate::formats::zarr::ZarrImage,
+    levels: Vec<Level>,
+}
+
+#[cfg(feature = "zarr")]
+impl ZarrSource {
+    /// Opens the image at `path` (metadata only). Its levels are the file's;
+    /// each level's offset is its translation less level 0's.
+    pub fn open(
+        path: &std::path::Path,
+        options: &crate::formats::ReadOptions,
+    ) -> Result<ZarrSource> {
+        let image = crate::formats::zarr::ZarrImage::open(path, options)?;
+        let t0 = image.translation(0);
+        let levels = (0..image.level_count())
+            .map(|l| {
+                let t = image.translation(l);
+                Level {
+                    dims: image.dims(l),
+                    spacing: image.spacing(l),
+                    offset: [t[0] - t0[0], t[1] - t0[1], t[2] - t0[2]],
+                }
+            })
+            .take_while(|l| l.dims.iter().all(|&d| d >= 2))
+            .collect();
+        Ok(ZarrSource { image, levels })
+    }
+}
+
+#[cfg(feature = "zarr")]
+impl BrickSource for ZarrSource {
+    fn name(&self) -> &str {
+        self.image.name()
+    }
+    fn scalar_type(&self) -> ScalarType {
+        self.image.scalar_type()
+    }
+    fn levels(&self) -> &[Level] {
+        &self.levels
+    }
+    fn read_box(&self, level: usize, origin: [usize; 3], dims: [usize; 3]) -> Result<VoxelData> {
+        self.image.read_box(level, origin, dims)
+    }
+    fn statistics(&self) -> Option<((f64, f64), f64)> {
+        self.image.statistics()
+    }
+}
+
+/// Which brick: level and linear index.
+pub type BrickKey = (usize, usize);
+
+/// The bricks last used, within a memory budget: a brick asked for is read
+/// once and kept until bricks used more recently need its room.
+pub struct BrickCache {
+    budget: usize,
+    inner: Mutex<CacheInner>,
+}
+
+#[derive(Default)]
+struct CacheInner {
+    bricks: HashMap<BrickKey, (Arc<Brick>, u64)>,
+    /// Last use → key, oldest first.
+    order: BTreeMap<u64, BrickKey>,
+    clock: u64,
+    bytes: usize,
+    loads: u64,
+    evictions: u64,
+}
+
+/// What a cache holds and has done.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CacheStats {
+    /// Bricks held.
+    pub bricks: usize,
+    /// Their bytes.
+    pub bytes: usize,
+    /// Bricks read from their source so far.
+    pub loads: u64,
+    /// Bricks dropped to stay within the budget so far.
+    pub evictions: u64,
+}
+
+impl BrickCache {
+    /// A cache that holds at most `budget` bytes of bricks (one brick more,
+    /// if a single brick is larger than the budget).
+    pub fn new(budget: usize) -> BrickCache {
+        BrickCache {
+            budget,
+            inner: Mutex::new(CacheInner::default()),
+        }
+    }
+    /// The budget in bytes.
+    pub fn budget(&self) -> usize {
+        self.budget
+    }
+    /// Brick `key` of `grid`, read from `source` unless held.
+    pub fn get(
+        &self,
+        source: &dyn BrickSource,
+        grid: &BrickGrid,
+        key: BrickKey,
+    ) -> Result<Arc<Brick>> {
+        if let Some(b) = self.touch(key) {
+            return Ok(b);
+        }
+        // Read outside the lock, so that threads read bricks side by side
+        // (two that want the same brick both read it; one copy is kept).
+        let brick = Arc::new(load_brick(source, key.0, grid, key.1)?);
+        let mut c = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        c.loads += 1;
+        if let Some((held, _)) = c.bricks.get(&key) {
+            return Ok(held.clone());
+        }
+        c.clock += 1;
+        let stamp = c.clock;
+        c.bytes += brick.bytes();
+        c.bricks.insert(key, (brick.clone(), stamp));
+        c.order.insert(stamp, key);
+        while c.bytes > self.budget && c.bricks.len() > 1 {
+            let (&oldest, &k) = c.order.iter().next().expect("order lists every brick");
+            c.order.remove(&oldest);
+            if let Some((b, _)) = c.bricks.remove(&k) {
+                c.bytes -= b.bytes();
+                c.evictions += 1;
+            }
+        }
+        Ok(brick)
+    }
+    /// The brick if held, marked as just used.
+    pub fn touch(&self, key: BrickKey) -> Option<Arc<Brick>> {
+        let mut c = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        c.clock += 1;
+        let stamp = c.clock;
+        let (brick, old) = {
+            let (b, s) = c.bricks.get_mut(&key)?;
+            let old = std::mem::replace(s, stamp);
+            (b.clone(), old)
+        };
+        c.order.remove(&old);
+        c.order.insert(stamp, key);
+        Some(brick)
+    }
+    /// What it holds and has done.
+    pub fn stats(&self) -> CacheStats {
+        let c = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        CacheStats {
+            bricks: c.bricks.len(),
+            bytes: c.bytes,
+            loads: c.loads,
+            evictions: c.evictions,
+        }
+    }
+}
+
+/// The default memory budget: half the machine's available memory (Linux's
+/// `MemAvailable`), else 4 GiB.
+pub fn default_budget() -> usize {
+    #[cfg(target_os = "linux")]
+    if let Ok(text) = std::fs::read_to_string("/proc/meminfo") {
+        if let Some(kb) = text
+            .lines()
+            .find_map(|l| l.strip_prefix("MemAvailable:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<usize>().ok())
+        {
+            return kb.saturating_mul(1024) / 2;
+        }
+    }
+    4 << 30
+}
+
+/// A size in bytes from `4G`, `512M`, `64k`, `1.5GiB` or a plain number:
+/// the `--memory-budget` option's form.
+pub fn parse_bytes(text: &str) -> Result<usize> {
+    let t = text.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let scale: f64 = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1.0,
+        "k" | "kb" | "kib" => 1024.0,
+        "m" | "mb" | "mib" => 1024.0 * 1024.0,
+        "g" | "gb" | "gib" => 1024.0 * 1024.0 * 1024.0,
+        "t" | "tb" | "tib" => 1024f64.powi(4),
+        _ => f64::NAN,
+    };
+    match num.parse::<f64>() {
+        Ok(n) if scale.is_finite() && n.is_finite() && n * scale >= 1.0 && n * scale < 1e18 => {
+            Ok((n * scale) as usize)
+        }
+        _ => Err(Error::invalid(format!(
+            "--memory-budget {text}: give a size such as 512M, 4G or a number of bytes"
+        ))),
+    }
+}
+
+/// The world size of one pixel where the view first meets the box
+/// `[0, box_size]` (at the eye, if it is inside): the finest detail a frame
+/// can show. Orthographic views have one size everywhere.
+pub fn pixel_footprint(camera: &crate::Camera, box_size: crate::Vec3, height: u32) -> f64 {
+    let per_unit = 2.0 * camera.half_height as f64 / height.max(1) as f64;
+    match camera.projection {
+        crate::camera::Projection::Orthographic => per_unit,
+        crate::camera::Projection::Perspective => {
+            // Distance from the eye to the nearest point of the box.
+            let e = camera.eye;
+            let gap = |v: f32, hi: f32| {
+                (if v < 0.0 {
+                    -v
+                } else if v > hi {
+                    v - hi
+                } else {
+                    0.0
+                }) as f64
+            };
+            let (dx, dy, dz) = (
+                gap(e.x, box_size.x),
+                gap(e.y, box_size.y),
+                gap(e.z, box_size.z),
+            );
+            (dx * dx + dy * dy + dz * dz).sqrt() * per_unit
+        }
+    }
+}
+
+/// The level rule both renderers follow: the coarsest level whose voxels
+/// (its smallest spacing) are at most `footprint / quality`, so that one
+/// voxel covers about one pixel at quality 1 (2: two voxels a pixel, finer);
+/// level 0 when even it is coarser than that.
+pub fn level_for_footprint(levels: &[Level], footprint: f64, quality: f64) -> usize {
+    let limit = footprint / quality.max(1e-6);
+    (0..levels.len())
+        .rev()
+        .find(|&l| levels[l].unit() <= limit * (1.0 + 1e-9))
+        .unwrap_or(0)
+}

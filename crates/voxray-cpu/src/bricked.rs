@@ -1,0 +1,296 @@
+//! The CPU raycaster over a bricked volume (`voxray_core::bricks`): a frame
+//! picks one level of the pyramid (the level rule, or the caller's), reads
+//! that level's bricks through the cache, and casts the same rays as
+//! `CpuRenderer` through a `BrickedGrid`. At level 0 the image is the dense
+//! renderer's, to the byte; a coarser level samples with its own voxel size
+//! as the step, and the opacity correction counts that step in level 0's
+//! unit steps, so a slab's opacity does not change with the level.
+
+use crate::sampler::BrickedGrid;
+use crate::{render_frame, FrameParams, Geometry, Rendered};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use voxray_core::blocks::Blocks;
+use voxray_core::bricks::{self, Brick, BrickCache, BrickGrid, BrickSource, Level};
+use voxray_core::{Camera, Error, RenderSettings, Result, Vec3, VolumeFacts, VoxelData};
+
+/// Which level a frame draws.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LevelChoice {
+    /// The level rule (`bricks::level_for_footprint`) at this quality, then
+    /// coarser while the level's bricks do not fit the cache's budget.
+    Auto {
+        /// Voxels per pixel wanted (1: about one).
+        quality: f64,
+    },
+    /// This level (an error if its bricks do not fit the budget).
+    Fixed(usize),
+}
+
+impl Default for LevelChoice {
+    fn default() -> Self {
+        LevelChoice::Auto { quality: 1.0 }
+    }
+}
+
+/// A frame and how it was made.
+pub struct BrickedFrame {
+    /// The image and the sample counts.
+    pub rendered: Rendered,
+    /// The level drawn.
+    pub level: usize,
+    /// Bricks the frame read (from the cache or the source).
+    pub bricks: usize,
+    /// Bricks read from the source for this frame.
+    pub loaded: u64,
+}
+
+/// A renderer for one bricked volume: the source, the cache its bricks live
+/// in, and each level's skipping blocks once made.
+pub struct BrickedRenderer {
+    source: Arc<dyn BrickSource>,
+    cache: Arc<BrickCache>,
+    edge: usize,
+    facts: VolumeFacts,
+    blocks: Mutex<HashMap<usize, Arc<Blocks>>>,
+}
+
+impl BrickedRenderer {
+    /// The renderer of `source`, with bricks of `edge`³ cells kept in
+    /// `cache`. The defaults' statistics (window, threshold) are level 0's
+    /// where the source knows them (a volume in memory, an OME-Zarr image
+    /// voxray wrote), else the coarsest level's.
+    pub fn new(source: Arc<dyn BrickSource>, cache: Arc<BrickCache>, edge: usize) -> Result<Self> {
+        let levels = source.levels();
+        let Some(l0) = levels.first().copied() else {
+            return Err(Error::invalid(format!(
+                "{}: no levels to render",
+                source.name()
+            )));
+        };
+        BrickGrid::new(l0.dims, edge)?;
+        let (value_range, threshold) = match source.statistics() {
+            Some(s) => s,
+            None => {
+                let coarse = source.read_level(levels.len() - 1)?;
+                (coarse.value_range(), coarse.threshold())
+            }
+        };
+        let facts = VolumeFacts {
+            name: source.name().to_string(),
+            dims: l0.dims,
+            spacing: l0.spacing,
+            value_range,
+            threshold,
+        };
+        Ok(BrickedRenderer {
+            source,
+            cache,
+            edge,
+            facts,
+            blocks: Mutex::new(HashMap::new()),
+        })
+    }
+
+    /// The levels, finest first.
+    pub fn levels(&self) -> &[Level] {
+        self.source.levels()
+    }
+
+    /// What settings resolve against (level 0's grid, the statistics).
+    pub fn facts(&self) -> &VolumeFacts {
+        &self.facts
+    }
+
+    /// The cache the bricks live in.
+    pub fn cache(&self) -> &BrickCache {
+        &self.cache
+    }
+
+    /// The bytes level `l`'s bricks take.
+    pub fn level_bytes(&self, l: usize) -> u64 {
+        let grid = BrickGrid::new(self.levels()[l].dims, self.edge)
+            .expect("levels have 2+ voxels per axis");
+        grid.len() as u64 * grid.stored() as u64 * self.source.scalar_type().size() as u64
+    }
+
+    /// The level a frame of `camera` at `height` pixels draws under `choice`.
+    pub fn choose_level(&self, choice: LevelChoice, camera: &Camera, height: u32) -> Result<usize> {
+        let levels = self.levels();
+        let budget = self.cache.budget() as u64;
+        match choice {
+            LevelChoice::Fixed(l) => {
+                if l >= levels.len() {
+                    return Err(Error::invalid(format!(
+                        "--level {l}: {} has levels 0 to {}",
+                        self.facts.name,
+                        levels.len() - 1
+                    )));
+                }
+                if self.level_bytes(l) > budget {
+                    return Err(Error::invalid(format!(
+                        "--level {l}: its bricks take {} MiB, more than the memory budget of {} MiB",
+                        self.level_bytes(l) >> 20,
+                        budget >> 20
+                    )));
+                }
+                Ok(l)
+            }
+            LevelChoice::Auto { quality } => {
+                if !(quality.is_finite() && quality > 0.0) {
+                    return Err(Error::invalid(format!(
+                        "--level-quality {quality}: it must be a positive number"
+                    )));
+                }
+                let box_size = Vec3::new(
+                    ((levels[0].dims[0] - 1) as f64 * levels[0].spacing[0]) as f32,
+                    ((levels[0].dims[1] - 1) as f64 * levels[0].spacing[1]) as f32,
+                    ((levels[0].dims[2] - 1) as f64 * levels[0].spacing[2]) as f32,
+                );
+                let footprint = bricks::pixel_footprint(camera, box_size, height);
+                let mut l = bricks::level_for_footprint(levels, footprint, quality);
+                while self.level_bytes(l) > budget {
+                    if l + 1 == levels.len() {
+                        return Err(Error::invalid(format!(
+                            "{}: even its coarsest level's bricks ({} MiB) exceed the memory budget of {} MiB",
+                            self.facts.name,
+                            self.level_bytes(l) >> 20,
+                            budget >> 20
+                        )));
+                    }
+                    l += 1;
+                }
+                Ok(l)
+            }
+        }
+    }
+
+    /// One frame (see the module docs): `settings` resolved against level
+    /// 0, the level chosen by `choice`, `progress(done, total)` in bricks
+    /// read and then in tiles.
+    pub fn render(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        choice: LevelChoice,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<BrickedFrame> {
+        voxray_core::settings::check_image_size(width, height)?;
+        camera.validate()?;
+        let level = self.choose_level(choice, camera, height)?;
+        let l = self.levels()[level];
+        // The step in level 0's unit steps: the level's own voxel size times
+        // the setting, which the opacity correction and the X-ray sum then use.
+        let scale = (l.unit() / self.levels()[0].unit()) as f32;
+        let level_settings = RenderSettings {
+            step: settings.step * scale,
+            ..settings.clone()
+        };
+        let r = level_settings.resolve_facts(&self.facts)?;
+        let grid = BrickGrid::new(l.dims, self.edge)?;
+        let before = self.cache.stats().loads;
+        let held = self.bricks_of(level, &grid, progress)?;
+        let blocks = self.blocks_of(level, &grid, &held)?;
+        let sp = l.spacing;
+        let geometry = Geometry {
+            inv_spacing: Vec3::new(
+                (1.0 / sp[0]) as f32,
+                (1.0 / sp[1]) as f32,
+                (1.0 / sp[2]) as f32,
+            ),
+            offset: Vec3::new(l.offset[0] as f32, l.offset[1] as f32, l.offset[2] as f32),
+            box_size: Vec3::new(
+                ((self.facts.dims[0] - 1) as f64 * self.facts.spacing[0]) as f32,
+                ((self.facts.dims[1] - 1) as f64 * self.facts.spacing[1]) as f32,
+                ((self.facts.dims[2] - 1) as f64 * self.facts.spacing[2]) as f32,
+            ),
+            unit: self.levels()[0].unit() as f32,
+            scalar_type: self.source.scalar_type(),
+            value_range: self.facts.value_range,
+        };
+        let frame = FrameParams {
+            r: &r,
+            camera,
+            width,
+            height,
+            rows: 0..height,
+            progress,
+            cancel: None,
+        };
+        macro_rules! draw {
+            ($($variant:ident),*) => {{
+                let first = held.first().map(|b| b.data.scalar_type());
+                match first {
+                    $(Some(voxray_core::ScalarType::$variant) => {
+                        let slices: Vec<_> = held
+                            .iter()
+                            .map(|b| match &b.data {
+                                VoxelData::$variant(v) => Ok(&v[..]),
+                                _ => Err(Error::invalid("a brick of another voxel type")),
+                            })
+                            .collect::<Result<_>>()?;
+                        if r.linear {
+                            render_frame(&geometry, &blocks, &BrickedGrid::<_, true>::new(&grid, slices)?, &frame, true)
+                        } else {
+                            render_frame(&geometry, &blocks, &BrickedGrid::<_, false>::new(&grid, slices)?, &frame, true)
+                        }
+                    })*
+                    None => return Err(Error::invalid("a level without bricks")),
+                }
+            }};
+        }
+        let rendered = draw!(I8, U8, I16, U16, I32, U32, F32, F64);
+        Ok(BrickedFrame {
+            rendered,
+            level,
+            bricks: held.len(),
+            loaded: self.cache.stats().loads - before,
+        })
+    }
+
+    /// Every brick of a level, from the cache or read (in parallel).
+    fn bricks_of(
+        &self,
+        level: usize,
+        grid: &BrickGrid,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<Vec<Arc<Brick>>> {
+        use rayon::prelude::*;
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let done = AtomicUsize::new(0);
+        let n = grid.len();
+        (0..n)
+            .into_par_iter()
+            .map(|id| {
+                let b = self.cache.get(&*self.source, grid, (level, id));
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, n);
+                b
+            })
+            .collect()
+    }
+
+    /// A level's skipping blocks, made from its bricks the first time.
+    fn blocks_of(
+        &self,
+        level: usize,
+        grid: &BrickGrid,
+        held: &[Arc<Brick>],
+    ) -> Result<Arc<Blocks>> {
+        if let Some(b) = self
+            .blocks
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&level)
+        {
+            return Ok(b.clone());
+        }
+        let b = Arc::new(Blocks::from_bricks(grid, self.source.scalar_type(), held)?);
+        self.blocks
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(level, b.clone());
+        Ok(b)
+    }
+}
