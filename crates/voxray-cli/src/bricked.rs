@@ -1,14 +1,15 @@
 //! `voxray render --bricked`: one level of a resolution pyramid, read in
-//! bricks through a cache within a memory budget, on the CPU raycaster. An
-//! OME-Zarr folder is read a brick at a time (only the chunks the level's
-//! bricks meet); any other file is read whole and its levels built in memory.
+//! bricks through a cache within a memory budget, on the CPU raycaster or
+//! the GPU's brick pool. An OME-Zarr folder is read a brick at a time (only
+//! the chunks the level's bricks meet); any other file is read whole and its
+//! levels built in memory.
 
-use crate::args::{self, Backend, BrickArgs, Given, RenderArgs, VolumeArgs};
+use crate::args::{self, BrickArgs, Given, RenderArgs, VolumeArgs};
 use std::path::Path;
 use std::sync::Arc;
 use voxray_core::bricks::{BrickCache, BrickSource, VolumeSource, ZarrSource};
 use voxray_core::formats::Format;
-use voxray_core::{Camera, Error, Mode, Result};
+use voxray_core::{Camera, Mode, Result};
 use voxray_cpu::bricked::{BrickedRenderer, LevelChoice};
 
 /// Levels are built down to this many voxels along the longest axis.
@@ -23,11 +24,6 @@ pub fn render(
     given: &Given,
 ) -> Result<()> {
     crate::check_output(output)?;
-    if args.backend == Backend::Gpu {
-        return Err(Error::invalid(
-            "--bricked renders on the CPU for now (--backend cpu): the GPU's brick pool is not built yet",
-        ));
-    }
     let budget = bricks.budget()?;
     let preset = volume_args.preset(given, mode)?;
     let options = args.options(mode, given)?;
@@ -76,27 +72,50 @@ pub fn render(
         },
     };
     let cache = Arc::new(BrickCache::new(budget));
-    let renderer = BrickedRenderer::new(source.clone(), cache.clone(), bricks.brick)?;
-    let bar = crate::progress::Progress::new("rendering", args.quiet);
-    let frame = renderer.render(&settings, &camera, w, h, choice, &|done, total| {
-        bar.update(done, total)
-    })?;
-    bar.finish();
+    let levels = source.levels().to_vec();
+    let (image, level, loaded) = match crate::backend::choose(args.backend, args.quiet)? {
+        voxray::Chosen::Cpu => {
+            let renderer = BrickedRenderer::new(source.clone(), cache.clone(), bricks.brick)?;
+            let bar = crate::progress::Progress::new("rendering", args.quiet);
+            let frame = renderer.render(&settings, &camera, w, h, choice, &|done, total| {
+                bar.update(done, total)
+            })?;
+            bar.finish();
+            (frame.rendered.image, frame.level, frame.loaded)
+        }
+        voxray::Chosen::Gpu(ctx) => {
+            let renderer = voxray_gpu::bricked::BrickedGpuRenderer::new(
+                ctx,
+                source.clone(),
+                cache.clone(),
+                bricks.brick,
+                Default::default(),
+            )?;
+            let frame = renderer.render(&settings, &camera, w, h, choice)?;
+            if !args.quiet {
+                eprintln!(
+                    "voxray: {} of the level's {} bricks in the GPU's pool",
+                    frame.resident, frame.bricks
+                );
+            }
+            (frame.image, frame.level, cache.stats().loads)
+        }
+    };
     if !args.quiet {
-        let l = renderer.levels()[frame.level];
+        let l = levels[level];
         let st = cache.stats();
         eprintln!(
             "voxray: level {} ({}×{}×{} voxels; levels 0 to {}), bricks of {}³ cells read: {}, held: {} MiB of a {} MiB budget",
-            frame.level,
+            level,
             l.dims[0],
             l.dims[1],
             l.dims[2],
-            renderer.levels().len() - 1,
+            levels.len() - 1,
             bricks.brick,
-            frame.loaded,
+            loaded,
             st.bytes >> 20,
             budget >> 20
         );
     }
-    frame.rendered.image.save(output)
+    image.save(output)
 }

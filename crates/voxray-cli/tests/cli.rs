@@ -683,5 +683,8 @@ fn render_bricked_from_ome_zarr() {
     );
     fails(&["render", s(&zarr), "--bricked", "--brick", "12", "-o", s(&bricked)], &["brick size 12"]);
     fails(&["render", s(&zarr), "--memory-budget", "1G", "-o", s(&bricked)], &["--memory-budget acts only with --bricked"]);
-    fails(&["render", s(&zarr), "--bricked", "--backend", "gpu", "-o", s(&bricked)], &["--backend cpu"]);
+    // The GPU's brick pool where there is an adapter, else the CPU.
+    let auto = dir.path("auto.png");
+    ok(&[&["render", s(&zarr), "--bricked", "--backend", "auto", "-o", s(&auto)][..], &common].concat());
+    assert_eq!(png_size(&auto), (96, 80));
 }

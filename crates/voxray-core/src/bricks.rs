@@ -595,3 +595,167 @@ pub fn level_for_footprint(levels: &[Level], footprint: f64, quality: f64) -> us
         .find(|&l| levels[l].unit() <= limit * (1.0 + 1e-9))
         .unwrap_or(0)
 }
+
+/// Which level a frame draws.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LevelChoice {
+    /// The level rule (`level_for_footprint`) at this quality, then coarser
+    /// while the level does not fit (the memory budget, a GPU's pool).
+    Auto {
+        /// Voxels per pixel wanted (1: about one).
+        quality: f64,
+    },
+    /// This level (an error if it does not fit).
+    Fixed(usize),
+}
+
+impl Default for LevelChoice {
+    fn default() -> Self {
+        LevelChoice::Auto { quality: 1.0 }
+    }
+}
+
+/// The level a frame of `camera` at `height` pixels draws under `choice`:
+/// the first (from the rule's, or the fixed one) for which `fits` says
+/// `Ok(())`; its `Err` says why a level does not fit, and is the error for a
+/// fixed level or when no level fits.
+pub fn choose_level(
+    name: &str,
+    levels: &[Level],
+    choice: LevelChoice,
+    camera: &crate::Camera,
+    height: u32,
+    fits: impl Fn(usize) -> std::result::Result<(), String>,
+) -> Result<usize> {
+    match choice {
+        LevelChoice::Fixed(l) => {
+            if l >= levels.len() {
+                return Err(Error::invalid(format!(
+                    "--level {l}: {name} has levels 0 to {}",
+                    levels.len() - 1
+                )));
+            }
+            fits(l).map_err(|why| Error::invalid(format!("--level {l}: {why}")))?;
+            Ok(l)
+        }
+        LevelChoice::Auto { quality } => {
+            if !(quality.is_finite() && quality > 0.0) {
+                return Err(Error::invalid(format!(
+                    "--level-quality {quality}: it must be a positive number"
+                )));
+            }
+            let l0 = levels[0];
+            let box_size = crate::Vec3::new(
+                ((l0.dims[0] - 1) as f64 * l0.spacing[0]) as f32,
+                ((l0.dims[1] - 1) as f64 * l0.spacing[1]) as f32,
+                ((l0.dims[2] - 1) as f64 * l0.spacing[2]) as f32,
+            );
+            let footprint = pixel_footprint(camera, box_size, height);
+            let first = level_for_footprint(levels, footprint, quality);
+            let mut why = String::new();
+            for l in first..levels.len() {
+                match fits(l) {
+                    Ok(()) => return Ok(l),
+                    Err(w) => why = w,
+                }
+            }
+            Err(Error::invalid(format!(
+                "{name}: not even its coarsest level fits: {why}"
+            )))
+        }
+    }
+}
+
+/// The settings a frame of level `level` renders with: the step scaled by
+/// the level's voxel size over level 0's, so that the level samples at its
+/// own resolution while the opacity correction and the X-ray sum count the
+/// step in level 0's unit steps (a slab keeps its opacity at every level).
+pub fn level_settings(
+    settings: &crate::RenderSettings,
+    levels: &[Level],
+    level: usize,
+) -> crate::RenderSettings {
+    let scale = (levels[level].unit() / levels[0].unit()) as f32;
+    crate::RenderSettings {
+        step: settings.step * scale,
+        ..settings.clone()
+    }
+}
+
+/// The bytes a level's bricks take.
+pub fn level_bytes(level: &Level, edge: usize, scalar: ScalarType) -> u64 {
+    match BrickGrid::new(level.dims, edge) {
+        Ok(g) => g.len() as u64 * g.stored() as u64 * scalar.size() as u64,
+        Err(_) => u64::MAX,
+    }
+}
+
+/// What settings resolve against for a bricked volume: level 0's grid, and
+/// level 0's statistics where the source knows them (a volume in memory, an
+/// OME-Zarr image voxray wrote), else the coarsest level's.
+pub fn facts_of(source: &dyn BrickSource) -> Result<crate::VolumeFacts> {
+    let levels = source.levels();
+    let Some(l0) = levels.first().copied() else {
+        return Err(Error::invalid(format!(
+            "{}: no levels to render",
+            source.name()
+        )));
+    };
+    let (value_range, threshold) = match source.statistics() {
+        Some(s) => s,
+        None => {
+            let coarse = source.read_level(levels.len() - 1)?;
+            (coarse.value_range(), coarse.threshold())
+        }
+    };
+    Ok(crate::VolumeFacts {
+        name: source.name().to_string(),
+        dims: l0.dims,
+        spacing: l0.spacing,
+        value_range,
+        threshold,
+    })
+}
+
+/// Which bricks of a level a frame can read a sample of that matters: all of
+/// them, except (with empty-space skipping) those whose every block the
+/// frame's rays jump over whatever they hold (`Blocks` and the mode's rule:
+/// all zero for X-ray, outside the clip range for MIP and MinIP, fully
+/// transparent for composite; none for iso, whose verdicts depend on the
+/// ray). A sample that still falls in a brick left out (a ray's last samples
+/// at the far face are taken without skipping) can read any value of the
+/// brick's range with the same result: the renderers read its smallest.
+pub fn needed_bricks(
+    grid: &BrickGrid,
+    blocks: &crate::blocks::Blocks,
+    r: &crate::Resolved,
+) -> Vec<bool> {
+    use crate::Mode;
+    if !r.empty_space_skipping || r.mode == Mode::Iso {
+        return vec![true; grid.len()];
+    }
+    let transparent = match (r.mode, r.window) {
+        (Mode::Composite, Some(w)) => blocks.transparent_mask(&r.table, w),
+        (Mode::Composite, None) => return vec![true; grid.len()],
+        _ => Vec::new(),
+    };
+    let (lo, hi) = r.clip_range;
+    let skipped = |b: usize| match r.mode {
+        Mode::Xray => blocks.zero[b],
+        Mode::Mip | Mode::Minip => blocks.min[b].max(lo) > blocks.max[b].min(hi),
+        Mode::Composite => transparent[b],
+        Mode::Iso => false,
+    };
+    let per = grid.edge / crate::blocks::BLOCK;
+    (0..grid.len())
+        .map(|id| {
+            let c = grid.coords(id);
+            let range = |a: usize| c[a] * per..((c[a] + 1) * per).min(blocks.count[a]);
+            range(2).any(|z| {
+                range(1).any(|y| {
+                    range(0).any(|x| !skipped(x + blocks.count[0] * (y + blocks.count[1] * z)))
+                })
+            })
+        })
+        .collect()
+}

@@ -11,27 +11,9 @@ use crate::{render_frame, FrameParams, Geometry, Rendered};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use voxray_core::blocks::Blocks;
+pub use voxray_core::bricks::LevelChoice;
 use voxray_core::bricks::{self, Brick, BrickCache, BrickGrid, BrickSource, Level};
 use voxray_core::{Camera, Error, RenderSettings, Result, Vec3, VolumeFacts, VoxelData};
-
-/// Which level a frame draws.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum LevelChoice {
-    /// The level rule (`bricks::level_for_footprint`) at this quality, then
-    /// coarser while the level's bricks do not fit the cache's budget.
-    Auto {
-        /// Voxels per pixel wanted (1: about one).
-        quality: f64,
-    },
-    /// This level (an error if its bricks do not fit the budget).
-    Fixed(usize),
-}
-
-impl Default for LevelChoice {
-    fn default() -> Self {
-        LevelChoice::Auto { quality: 1.0 }
-    }
-}
 
 /// A frame and how it was made.
 pub struct BrickedFrame {
@@ -61,28 +43,8 @@ impl BrickedRenderer {
     /// where the source knows them (a volume in memory, an OME-Zarr image
     /// voxray wrote), else the coarsest level's.
     pub fn new(source: Arc<dyn BrickSource>, cache: Arc<BrickCache>, edge: usize) -> Result<Self> {
-        let levels = source.levels();
-        let Some(l0) = levels.first().copied() else {
-            return Err(Error::invalid(format!(
-                "{}: no levels to render",
-                source.name()
-            )));
-        };
-        BrickGrid::new(l0.dims, edge)?;
-        let (value_range, threshold) = match source.statistics() {
-            Some(s) => s,
-            None => {
-                let coarse = source.read_level(levels.len() - 1)?;
-                (coarse.value_range(), coarse.threshold())
-            }
-        };
-        let facts = VolumeFacts {
-            name: source.name().to_string(),
-            dims: l0.dims,
-            spacing: l0.spacing,
-            value_range,
-            threshold,
-        };
+        let facts = bricks::facts_of(&*source)?;
+        BrickGrid::new(facts.dims, edge)?;
         Ok(BrickedRenderer {
             source,
             cache,
@@ -109,60 +71,33 @@ impl BrickedRenderer {
 
     /// The bytes level `l`'s bricks take.
     pub fn level_bytes(&self, l: usize) -> u64 {
-        let grid = BrickGrid::new(self.levels()[l].dims, self.edge)
-            .expect("levels have 2+ voxels per axis");
-        grid.len() as u64 * grid.stored() as u64 * self.source.scalar_type().size() as u64
+        bricks::level_bytes(&self.levels()[l], self.edge, self.source.scalar_type())
     }
 
-    /// The level a frame of `camera` at `height` pixels draws under `choice`.
+    /// The level a frame of `camera` at `height` pixels draws under
+    /// `choice`: the level rule's, or coarser while its bricks exceed the
+    /// cache's budget.
     pub fn choose_level(&self, choice: LevelChoice, camera: &Camera, height: u32) -> Result<usize> {
-        let levels = self.levels();
         let budget = self.cache.budget() as u64;
-        match choice {
-            LevelChoice::Fixed(l) => {
-                if l >= levels.len() {
-                    return Err(Error::invalid(format!(
-                        "--level {l}: {} has levels 0 to {}",
-                        self.facts.name,
-                        levels.len() - 1
-                    )));
-                }
-                if self.level_bytes(l) > budget {
-                    return Err(Error::invalid(format!(
-                        "--level {l}: its bricks take {} MiB, more than the memory budget of {} MiB",
-                        self.level_bytes(l) >> 20,
+        bricks::choose_level(
+            &self.facts.name,
+            self.levels(),
+            choice,
+            camera,
+            height,
+            |l| {
+                let need = self.level_bytes(l);
+                if need > budget {
+                    Err(format!(
+                        "its bricks take {} MiB, more than the memory budget of {} MiB",
+                        need >> 20,
                         budget >> 20
-                    )));
+                    ))
+                } else {
+                    Ok(())
                 }
-                Ok(l)
-            }
-            LevelChoice::Auto { quality } => {
-                if !(quality.is_finite() && quality > 0.0) {
-                    return Err(Error::invalid(format!(
-                        "--level-quality {quality}: it must be a positive number"
-                    )));
-                }
-                let box_size = Vec3::new(
-                    ((levels[0].dims[0] - 1) as f64 * levels[0].spacing[0]) as f32,
-                    ((levels[0].dims[1] - 1) as f64 * levels[0].spacing[1]) as f32,
-                    ((levels[0].dims[2] - 1) as f64 * levels[0].spacing[2]) as f32,
-                );
-                let footprint = bricks::pixel_footprint(camera, box_size, height);
-                let mut l = bricks::level_for_footprint(levels, footprint, quality);
-                while self.level_bytes(l) > budget {
-                    if l + 1 == levels.len() {
-                        return Err(Error::invalid(format!(
-                            "{}: even its coarsest level's bricks ({} MiB) exceed the memory budget of {} MiB",
-                            self.facts.name,
-                            self.level_bytes(l) >> 20,
-                            budget >> 20
-                        )));
-                    }
-                    l += 1;
-                }
-                Ok(l)
-            }
-        }
+            },
+        )
     }
 
     /// One frame (see the module docs): `settings` resolved against level
@@ -181,14 +116,8 @@ impl BrickedRenderer {
         camera.validate()?;
         let level = self.choose_level(choice, camera, height)?;
         let l = self.levels()[level];
-        // The step in level 0's unit steps: the level's own voxel size times
-        // the setting, which the opacity correction and the X-ray sum then use.
-        let scale = (l.unit() / self.levels()[0].unit()) as f32;
-        let level_settings = RenderSettings {
-            step: settings.step * scale,
-            ..settings.clone()
-        };
-        let r = level_settings.resolve_facts(&self.facts)?;
+        let r =
+            bricks::level_settings(settings, self.levels(), level).resolve_facts(&self.facts)?;
         let grid = BrickGrid::new(l.dims, self.edge)?;
         let before = self.cache.stats().loads;
         let held = self.bricks_of(level, &grid, progress)?;

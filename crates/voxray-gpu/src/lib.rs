@@ -20,6 +20,7 @@
 
 #![warn(missing_docs)]
 
+pub mod bricked;
 mod params;
 
 pub use params::Params;
@@ -82,10 +83,10 @@ pub struct GpuContext {
     pipeline_layout: wgpu::PipelineLayout,
     layout: wgpu::BindGroupLayout,
     /// One pipeline per (mode, shading, linear), made on first use.
-    pipelines: Mutex<HashMap<(u32, bool, bool), wgpu::ComputePipeline>>,
+    pipelines: Mutex<HashMap<(u32, bool, bool, bool), wgpu::ComputePipeline>>,
     /// The same for the fragment-shader path.
     /// Keyed also by the target: Rgba32Float (read back) or Rgba8Unorm (display).
-    render_pipelines: Mutex<HashMap<(u32, bool, bool, bool), wgpu::RenderPipeline>>,
+    render_pipelines: Mutex<HashMap<(u32, bool, bool, bool, bool), wgpu::RenderPipeline>>,
     sampler: wgpu::Sampler,
     /// Trilinear sampling by the texture unit (else in the shader).
     pub hw_filter: bool,
@@ -167,6 +168,8 @@ fn scopes_can_block() -> bool {
 /// `b` is texel (b mod BLOCK_ROW, b / BLOCK_ROW). The shader's copy is in
 /// `shader_source`.
 const BLOCK_ROW: usize = 1024;
+/// Page-table entries per row of its texture (the shader's `PAGE_ROW`).
+pub(crate) const PAGE_ROW: usize = 1024;
 
 /// The raycast shader's WGSL: `raycast.wgsl` as it is, or, with
 /// `texture_blocks`, its storage bindings replaced by the block table's
@@ -501,6 +504,15 @@ impl GpuContext {
                     multisampled: false,
                 },
             ),
+            // Bricked levels' page table (a 1×1 stand-in otherwise).
+            entry(
+                6,
+                wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+            ),
             entry(
                 5,
                 wgpu::BindingType::Sampler(if hw_filter {
@@ -628,12 +640,13 @@ impl GpuContext {
     }
 
     /// The shader's override constants for one pipeline.
-    fn constants(&self, mode: u32, shade: bool, linear: bool) -> [(&'static str, f64); 4] {
+    fn constants(&self, mode: u32, shade: bool, linear: bool, bricked: bool) -> [(&'static str, f64); 5] {
         [
             ("MODE", mode as f64),
             ("SHADE", shade as u32 as f64),
             ("LINEAR", linear as u32 as f64),
             ("HW_FILTER", self.hw_filter as u32 as f64),
+            ("BRICKED", bricked as u32 as f64),
         ]
     }
 
@@ -648,12 +661,12 @@ impl GpuContext {
 
     /// The pipeline specialised for one mode, shading and interpolation.
     /// A pipeline that fails is not kept, so a later frame tries again.
-    fn pipeline(&self, mode: u32, shade: bool, linear: bool) -> Result<wgpu::ComputePipeline> {
+    fn pipeline(&self, mode: u32, shade: bool, linear: bool, bricked: bool) -> Result<wgpu::ComputePipeline> {
         let mut cache = self.pipelines.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(p) = cache.get(&(mode, shade, linear)) {
+        if let Some(p) = cache.get(&(mode, shade, linear, bricked)) {
             return Ok(p.clone());
         }
-        let constants = self.constants(mode, shade, linear);
+        let constants = self.constants(mode, shade, linear, bricked);
         let pipeline = capture(
             &self.device,
             &format!("making the compute pipeline (mode {mode}, shade {shade}, linear {linear})"),
@@ -672,7 +685,7 @@ impl GpuContext {
                     })
             },
         )?;
-        cache.insert((mode, shade, linear), pipeline.clone());
+        cache.insert((mode, shade, linear, bricked), pipeline.clone());
         Ok(pipeline)
     }
 
@@ -684,16 +697,17 @@ impl GpuContext {
         shade: bool,
         linear: bool,
         display: bool,
+        bricked: bool,
     ) -> Result<wgpu::RenderPipeline> {
         let mut cache = self
             .render_pipelines
             .lock()
             .unwrap_or_else(|e| e.into_inner());
-        let key = (mode, shade, linear, display);
+        let key = (mode, shade, linear, display, bricked);
         if let Some(p) = cache.get(&key) {
             return Ok(p.clone());
         }
-        let constants = self.constants(mode, shade, linear);
+        let constants = self.constants(mode, shade, linear, bricked);
         let options = || wgpu::PipelineCompilationOptions {
             constants: &constants,
             ..Default::default()
@@ -810,20 +824,70 @@ where
     C: Deref<Target = GpuContext>,
     V: Deref<Target = Volume>,
 {
-    ctx: C,
+    frames: Frames<C>,
     /// The volume uploaded, which settings resolve against.
     volume: V,
-    volume_info: VolumeInfo,
-    texture_view: wgpu::TextureView,
-    /// Texel value × this = data value (255 for 8-bit unorm textures).
-    value_scale: f32,
-    /// The empty-space blocks, shared with the CPU renderer's rules.
-    blocks: voxray_core::blocks::Blocks,
+    field: Field,
+}
+
+/// What draws frames on a context: the cache frames reuse, and the count of
+/// bytes uploaded. Shared by the dense renderer and the bricked one.
+pub(crate) struct Frames<C> {
+    pub(crate) ctx: C,
     /// What frames reuse; locked for the whole of a frame, so that frames
     /// from several threads take their turns on the shared buffers.
     cache: Mutex<Cache>,
     /// Bytes written to the GPU through the queue since the renderer was made.
-    uploaded: AtomicU64,
+    pub(crate) uploaded: AtomicU64,
+}
+
+/// What a frame samples: a dense volume's texture, or one level of a
+/// bricked volume (its brick pool and page table), with its blocks.
+pub(crate) struct Field {
+    /// Unique per field: a bind group made for another field is made again.
+    id: u64,
+    info: VolumeInfo,
+    texture_view: wgpu::TextureView,
+    /// Texel value × this = data value (255 for 8-bit unorm textures).
+    value_scale: f32,
+    /// The empty-space blocks, shared with the CPU renderer's rules.
+    blocks: Arc<voxray_core::blocks::Blocks>,
+    /// Bricked: the page table and the brick layout.
+    pages: Option<Pages>,
+}
+
+impl Field {
+    pub(crate) fn new(
+        info: VolumeInfo,
+        texture_view: wgpu::TextureView,
+        value_scale: f32,
+        blocks: Arc<voxray_core::blocks::Blocks>,
+        pages: Option<Pages>,
+    ) -> Field {
+        static NEXT: AtomicU64 = AtomicU64::new(1);
+        Field {
+            id: NEXT.fetch_add(1, Ordering::Relaxed),
+            info,
+            texture_view,
+            value_scale,
+            blocks,
+            pages,
+        }
+    }
+}
+
+/// A bricked level's page table (per brick: its slot in the pool, or −1
+/// and the value every sample of it reads) and layout.
+pub(crate) struct Pages {
+    pub(crate) view: wgpu::TextureView,
+    /// Cells per brick edge.
+    pub(crate) edge: u32,
+    /// Bricks per axis.
+    pub(crate) count: [u32; 3],
+    /// Voxels a brick stores per axis.
+    pub(crate) side: u32,
+    /// Brick slots per axis of the pool texture.
+    pub(crate) slots: [u32; 3],
 }
 
 /// What frames keep between them, each part rebuilt only when what it
@@ -846,8 +910,10 @@ struct Cache {
     /// The 16-byte storage buffer that stages other than compute bind as
     /// the (unused) output.
     unused: Option<wgpu::Buffer>,
-    /// The bind group, and which output buffer it binds.
-    bind: Option<(BindFor, wgpu::BindGroup)>,
+    /// The bind group, and which field and output buffer it binds.
+    bind: Option<((u64, BindFor), wgpu::BindGroup)>,
+    /// A 1×1 page table for fields that are not bricked.
+    no_pages: Option<(wgpu::Texture, wgpu::TextureView)>,
 }
 
 /// What the blocks' transparency verdicts depend on: the table and the
@@ -882,11 +948,15 @@ enum BlockTable {
     Texture(wgpu::Texture, wgpu::TextureView),
 }
 
-struct VolumeInfo {
-    dims: [usize; 3],
-    spacing: voxray_core::Vec3,
-    unit: f32,
-    box_size: voxray_core::Vec3,
+pub(crate) struct VolumeInfo {
+    pub(crate) dims: [usize; 3],
+    pub(crate) spacing: voxray_core::Vec3,
+    /// One unit step in world units (level 0's, for a coarser level).
+    pub(crate) unit: f32,
+    /// The box rays are cast through (level 0's).
+    pub(crate) box_size: voxray_core::Vec3,
+    /// Where voxel (0, 0, 0) lies (0, except for a coarser level).
+    pub(crate) offset: voxray_core::Vec3,
 }
 
 impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V> {
@@ -912,20 +982,23 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         }
         let (texture_view, value_scale) = Self::upload_checked(&ctx, &volume)?;
         let bytes_uploaded = volume.data.len() as u64 * if value_scale == 255.0 { 1 } else { 4 };
-        Ok(GpuRenderer {
-            volume_info: VolumeInfo {
+        let field = Field::new(
+            VolumeInfo {
                 dims: volume.dims,
                 spacing: volume.spacing_vec(),
                 unit: volume.unit_step() as f32,
                 box_size: volume.box_size(),
+                offset: voxray_core::Vec3::ZERO,
             },
-            ctx,
-            volume,
             texture_view,
             value_scale,
-            blocks,
-            cache: Mutex::new(Cache::default()),
-            uploaded: AtomicU64::new(bytes_uploaded),
+            Arc::new(blocks),
+            None,
+        );
+        Ok(GpuRenderer {
+            frames: Frames::new(ctx, bytes_uploaded),
+            volume,
+            field,
         })
     }
 
@@ -934,13 +1007,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
     /// and whatever a changed setting needs (the transfer function, 4 kB; the
     /// block table's verdicts, 16 bytes a block).
     pub fn bytes_uploaded(&self) -> u64 {
-        self.uploaded.load(Ordering::Relaxed)
-    }
-
-    /// A queue write, counted.
-    fn write_buffer(&self, buffer: &wgpu::Buffer, data: &[u8]) {
-        self.uploaded.fetch_add(data.len() as u64, Ordering::Relaxed);
-        self.ctx.queue.write_buffer(buffer, 0, data);
+        self.frames.uploaded.load(Ordering::Relaxed)
     }
 
     /// The volume it renders.
@@ -950,7 +1017,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
 
     /// The context it renders on.
     pub fn context(&self) -> &GpuContext {
-        &self.ctx
+        &self.frames.ctx
     }
 
     /// Checks the volume against the device's limits and uploads it: the
@@ -1059,10 +1126,77 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         texture.create_view(&Default::default())
     }
 
+    /// Renders one frame into `target`, a 2-D `DISPLAY_FORMAT` texture made
+    /// with `RENDER_ATTACHMENT` usage, and leaves it on the GPU: the viewer
+    /// shows it in its window with no read-back. The pixels are those of
+    /// `render` converted to 8 bits as a PNG holds them, opaque. An X-ray
+    /// frame needs an explicit window here (the image maximum that the
+    /// default window uses is not known without reading the frame back).
+    /// A target wgpu refuses (another usage, several layers) is an `Err`;
+    /// `GpuContext::wait` waits for the frame.
+    pub fn render_to_texture(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        target: &wgpu::Texture,
+    ) -> Result<()> {
+        let (width, height) = (target.width(), target.height());
+        if target.format() != DISPLAY_FORMAT {
+            return Err(Error::invalid(format!(
+                "render_to_texture draws into {DISPLAY_FORMAT:?}, not {:?}",
+                target.format()
+            )));
+        }
+        let r = settings.resolve_frame(&self.volume, camera, width, height)?;
+        self.frames.to_texture(&self.field, &r, camera, target)
+    }
+
+    /// Renders one frame with the default stage (fragment) and reads it back.
+    pub fn render(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<Image> {
+        self.render_with(Stage::default(), settings, camera, width, height)
+    }
+
+    /// Renders one frame with the given stage and reads it back. Where the
+    /// adapter cannot draw into Rgba32Float (GL), the fragment stage runs as compute.
+    pub fn render_with(
+        &self,
+        stage: Stage,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<Image> {
+        let r = settings.resolve_frame(&self.volume, camera, width, height)?;
+        self.frames.render_resolved(&self.field, stage, &r, camera, width, height)
+    }
+}
+
+impl<C: Deref<Target = GpuContext>> Frames<C> {
+    fn new(ctx: C, uploaded: u64) -> Self {
+        Frames {
+            ctx,
+            cache: Mutex::new(Cache::default()),
+            uploaded: AtomicU64::new(uploaded),
+        }
+    }
+
+    /// A queue write, counted.
+    fn write_buffer(&self, buffer: &wgpu::Buffer, data: &[u8]) {
+        self.uploaded.fetch_add(data.len() as u64, Ordering::Relaxed);
+        self.ctx.queue.write_buffer(buffer, 0, data);
+    }
+
     /// Brings the cache up to date for this frame: writes the uniforms,
     /// and the transfer function and block verdicts where they changed.
     fn prepare(
         &self,
+        field: &Field,
         cache: &mut Cache,
         r: &Resolved,
         camera: &Camera,
@@ -1073,15 +1207,22 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         let mut params = Params::new(
             r,
             camera,
-            &self.volume_info.box_size,
-            self.volume_info.spacing,
-            self.volume_info.unit,
-            self.volume_info.dims,
+            &field.info.box_size,
+            field.info.spacing,
+            field.info.unit,
+            field.info.dims,
             width,
             height,
         );
-        params.blocks = self.blocks.count.map(|c| c as u32);
-        params.value_scale = self.value_scale;
+        params.blocks = field.blocks.count.map(|c| c as u32);
+        params.value_scale = field.value_scale;
+        params.offset = field.info.offset.to_array();
+        if let Some(p) = &field.pages {
+            params.brick_edge = p.edge;
+            params.brick_count = p.count;
+            params.brick_side = p.side;
+            params.pool_slots = p.slots;
+        }
         if self.ctx.take_fault(Fault::Frame) {
             // A uniform buffer that cannot be bound as one, bound afresh: the
             // frame fails, and the cache with it.
@@ -1147,16 +1288,16 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         if cache.blocks.as_ref().is_none_or(|(_, k)| !current(k)) {
             let key: BlockKey = window.map(|w| (r.table.to_vec(), w));
             let transparent = match &key {
-                Some((_, w)) => self.blocks.transparent_mask(&r.table, *w),
+                Some((_, w)) => field.blocks.transparent_mask(&r.table, *w),
                 None => Vec::new(),
             };
-            let info: Vec<[f32; 4]> = (0..self.blocks.min.len())
+            let info: Vec<[f32; 4]> = (0..field.blocks.min.len())
                 .map(|i| {
                     let t = transparent.get(i).copied().unwrap_or(false);
                     [
-                        self.blocks.min[i],
-                        self.blocks.max[i],
-                        self.blocks.zero[i] as u32 as f32,
+                        field.blocks.min[i],
+                        field.blocks.max[i],
+                        field.blocks.zero[i] as u32 as f32,
                         t as u32 as f32,
                     ]
                 })
@@ -1215,6 +1356,27 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         })
     }
 
+    /// An `Rgba32Float` texture for a page table of `bricks` entries,
+    /// `PAGE_ROW` a row (the last row padded).
+    pub(crate) fn page_texture(&self, bricks: usize) -> wgpu::Texture {
+        let width = bricks.clamp(1, PAGE_ROW);
+        let rows = bricks.div_ceil(width).max(1);
+        self.ctx.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("page table"),
+            size: wgpu::Extent3d {
+                width: width as u32,
+                height: rows as u32,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        })
+    }
+
     /// Writes the block table into `block_texture`'s texture, padded to whole rows.
     fn write_block_texture(&self, texture: &wgpu::Texture, info: &[[f32; 4]]) {
         let (width, rows) = (texture.width() as usize, texture.height() as usize);
@@ -1256,9 +1418,9 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
     /// was: `output` is which output buffer it binds (the compute stage's
     /// pixels, or the 16-byte stand-in the other stages bind unused; none at
     /// all where there are no storage buffers).
-    fn bind_group(&self, cache: &mut Cache, output: BindFor) -> wgpu::BindGroup {
+    fn bind_group(&self, field: &Field, cache: &mut Cache, output: BindFor) -> wgpu::BindGroup {
         if let Some((k, b)) = &cache.bind {
-            if *k == output {
+            if *k == (field.id, output) {
                 return b.clone();
             }
         }
@@ -1271,6 +1433,11 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
                 mapped_at_creation: false,
             }));
         }
+        if field.pages.is_none() && cache.no_pages.is_none() {
+            let t = self.page_texture(1);
+            let v = t.create_view(&Default::default());
+            cache.no_pages = Some((t, v));
+        }
         let params = cache.params.as_ref().expect("prepare made it");
         let (_, table, _) = cache.table.as_ref().expect("prepare made it");
         let (blocks, _) = cache.blocks.as_ref().expect("prepare made it");
@@ -1281,7 +1448,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             },
             wgpu::BindGroupEntry {
                 binding: 1,
-                resource: wgpu::BindingResource::TextureView(&self.texture_view),
+                resource: wgpu::BindingResource::TextureView(&field.texture_view),
             },
             wgpu::BindGroupEntry {
                 binding: 2,
@@ -1297,6 +1464,13 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             wgpu::BindGroupEntry {
                 binding: 5,
                 resource: wgpu::BindingResource::Sampler(&self.ctx.sampler),
+            },
+            wgpu::BindGroupEntry {
+                binding: 6,
+                resource: wgpu::BindingResource::TextureView(match &field.pages {
+                    Some(p) => &p.view,
+                    None => &cache.no_pages.as_ref().expect("made above").1,
+                }),
             },
         ];
         let out = match output {
@@ -1314,7 +1488,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             layout: &self.ctx.layout,
             entries: &entries,
         });
-        cache.bind = Some((output, bind.clone()));
+        cache.bind = Some(((field.id, output), bind.clone()));
         bind
     }
 
@@ -1328,28 +1502,14 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         out
     }
 
-    /// Renders one frame into `target`, a 2-D `DISPLAY_FORMAT` texture made
-    /// with `RENDER_ATTACHMENT` usage, and leaves it on the GPU: the viewer
-    /// shows it in its window with no read-back. The pixels are those of
-    /// `render` converted to 8 bits as a PNG holds them, opaque. An X-ray
-    /// frame needs an explicit window here (the image maximum that the
-    /// default window uses is not known without reading the frame back).
-    /// A target wgpu refuses (another usage, several layers) is an `Err`;
-    /// `GpuContext::wait` waits for the frame.
-    pub fn render_to_texture(
+    /// `GpuRenderer::render_to_texture` of `field` with `r` resolved.
+    fn to_texture(
         &self,
-        settings: &RenderSettings,
+        field: &Field,
+        r: &Resolved,
         camera: &Camera,
         target: &wgpu::Texture,
     ) -> Result<()> {
-        let (width, height) = (target.width(), target.height());
-        if target.format() != DISPLAY_FORMAT {
-            return Err(Error::invalid(format!(
-                "render_to_texture draws into {DISPLAY_FORMAT:?}, not {:?}",
-                target.format()
-            )));
-        }
-        let r = settings.resolve_frame(&self.volume, camera, width, height)?;
         if r.mode == Mode::Xray && r.window.is_none() {
             return Err(Error::invalid(
                 "an X-ray frame drawn into a texture needs an explicit window",
@@ -1359,55 +1519,44 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         self.with_cache(|cache| {
             self.ctx
                 .scoped("drawing a frame into the display texture", || {
-                    self.draw_to_texture(cache, &r, camera, target)
+                    self.draw_to_texture(field, cache, r, camera, target)
                 })
         })
     }
 
     fn draw_to_texture(
         &self,
+        field: &Field,
         cache: &mut Cache,
         r: &Resolved,
         camera: &Camera,
         target: &wgpu::Texture,
     ) -> Result<()> {
         let (width, height) = (target.width(), target.height());
-        let params = self.prepare(cache, r, camera, width, height);
+        let params = self.prepare(field, cache, r, camera, width, height);
         // The compute entry point's storage output is not used by this stage.
-        let bind = self.bind_group(cache, BindFor::Unused);
+        let bind = self.bind_group(field, cache, BindFor::Unused);
         let view = target.create_view(&Default::default());
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         let shade = r.shade && r.mode == Mode::Composite;
         let pipeline = self
             .ctx
-            .render_pipeline(params.mode, shade, r.linear, true)?;
+            .render_pipeline(params.mode, shade, r.linear, true, field.pages.is_some())?;
         draw(&mut encoder, &view, &pipeline, &bind, wgpu::Color::BLACK);
         self.ctx.queue.submit([encoder.finish()]);
         Ok(())
     }
 
-    /// Renders one frame with the default stage (fragment) and reads it back.
-    pub fn render(
+    /// `GpuRenderer::render_with` of `field` with `r` resolved.
+    fn render_resolved(
         &self,
-        settings: &RenderSettings,
-        camera: &Camera,
-        width: u32,
-        height: u32,
-    ) -> Result<Image> {
-        self.render_with(Stage::default(), settings, camera, width, height)
-    }
-
-    /// Renders one frame with the given stage and reads it back. Where the
-    /// adapter cannot draw into Rgba32Float (GL), the fragment stage runs as compute.
-    pub fn render_with(
-        &self,
+        field: &Field,
         stage: Stage,
-        settings: &RenderSettings,
+        r: &Resolved,
         camera: &Camera,
         width: u32,
         height: u32,
     ) -> Result<Image> {
-        let r = settings.resolve_frame(&self.volume, camera, width, height)?;
         if cfg!(target_arch = "wasm32") {
             // The read-back's mapping completes only once the page's event
             // loop runs, which a synchronous call cannot wait for.
@@ -1436,7 +1585,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         self.ctx.poll(false)?;
         self.with_cache(|cache| {
             self.ctx.scoped("rendering a frame", || {
-                self.draw_and_read(cache, stage, &r, camera, width, height)
+                self.draw_and_read(field, cache, stage, r, camera, width, height)
             })
         })
     }
@@ -1444,6 +1593,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
     /// The frame of `render_with`, drawn and read back (inside its error scopes).
     fn draw_and_read(
         &self,
+        field: &Field,
         cache: &mut Cache,
         stage: Stage,
         r: &Resolved,
@@ -1452,7 +1602,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         height: u32,
     ) -> Result<Image> {
         let out_bytes = width as u64 * height as u64 * 16;
-        let params = self.prepare(cache, r, camera, width, height);
+        let params = self.prepare(field, cache, r, camera, width, height);
         let device = &self.ctx.device;
         if cache.output.as_ref().is_none_or(|o| o.key != (width, height, stage)) {
             // Rows of a texture copy are padded to 256 bytes.
@@ -1497,11 +1647,12 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
                 staging,
                 row_bytes,
             });
-            if matches!(cache.bind, Some((BindFor::Pixels(..), _))) {
+            if matches!(cache.bind, Some(((_, BindFor::Pixels(..)), _))) {
                 cache.bind = None;
             }
         }
         let bind = self.bind_group(
+            field,
             cache,
             match stage {
                 Stage::Compute => BindFor::Pixels(width, height),
@@ -1515,7 +1666,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         match stage {
             Stage::Compute => {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.ctx.pipeline(params.mode, shade, r.linear)?);
+                pass.set_pipeline(&self.ctx.pipeline(params.mode, shade, r.linear, field.pages.is_some())?);
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
                 drop(pass);
@@ -1530,7 +1681,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
                 let view = target.create_view(&Default::default());
                 let pipeline = self
                     .ctx
-                    .render_pipeline(params.mode, shade, r.linear, false)?;
+                    .render_pipeline(params.mode, shade, r.linear, false, field.pages.is_some())?;
                 draw(
                     &mut encoder,
                     &view,
@@ -1625,6 +1776,6 @@ where
         })
     }
     fn describe(&self) -> String {
-        format!("GPU: {}", self.ctx.describe())
+        format!("GPU: {}", self.frames.ctx.describe())
     }
 }

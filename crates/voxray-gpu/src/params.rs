@@ -73,6 +73,19 @@ pub struct Params {
     pub blocks: [u32; 3],
     /// Resolved::max_samples: no ray takes more.
     pub max_samples: u32,
+    /// Where voxel (0, 0, 0) lies in the world (0, except for a coarser
+    /// level of a bricked volume): rays go to index space as (o − offset) / spacing.
+    pub offset: [f32; 3],
+    /// Bricked: cells per brick edge.
+    pub brick_edge: u32,
+    /// Bricked: bricks per axis.
+    pub brick_count: [u32; 3],
+    /// Bricked: voxels a brick stores per axis (edge + 3).
+    pub brick_side: u32,
+    /// Bricked: brick slots per axis of the pool texture.
+    pub pool_slots: [u32; 3],
+    /// Bricked: page-table entries per row of its texture.
+    pub page_row: u32,
 }
 
 /// Composite: gradient Phong shading.
@@ -147,6 +160,12 @@ impl Params {
             value_scale: 1.0,
             blocks: [0; 3],
             max_samples: r.max_samples,
+            offset: [0.0; 3],
+            brick_edge: 1,
+            brick_count: [1; 3],
+            brick_side: 1,
+            pool_slots: [1; 3],
+            page_row: crate::PAGE_ROW as u32,
         }
     }
 }
@@ -203,6 +222,12 @@ mod tests {
             ("value_scale", offset_of!(Params, value_scale)),
             ("blocks", offset_of!(Params, blocks)),
             ("max_samples", offset_of!(Params, max_samples)),
+            ("offset", offset_of!(Params, offset)),
+            ("brick_edge", offset_of!(Params, brick_edge)),
+            ("brick_count", offset_of!(Params, brick_count)),
+            ("brick_side", offset_of!(Params, brick_side)),
+            ("pool_slots", offset_of!(Params, pool_slots)),
+            ("page_row", offset_of!(Params, page_row)),
         ];
         assert_eq!(members.len(), rust.len(), "member count");
         for (m, (name, offset)) in members.iter().zip(rust) {

@@ -34,6 +34,12 @@ struct Params {
     value_scale: f32,       // texel × this = data value (255 for 8-bit unorm)
     blocks: vec3<u32>,      // blocks per axis (voxray_core::blocks, BLOCK cells each)
     max_samples: u32,       // Resolved::max_samples: no ray takes more
+    offset: vec3<f32>,      // where voxel (0, 0, 0) lies (a coarser level's: not 0)
+    brick_edge: u32,        // bricked: cells per brick edge
+    brick_count: vec3<u32>, // bricked: bricks per axis
+    brick_side: u32,        // bricked: voxels a brick stores per axis (edge + 3)
+    pool_slots: vec3<u32>,  // bricked: brick slots per axis of the pool
+    page_row: u32,          // bricked: page-table entries per texture row
 };
 
 const BLOCK: f32 = 8.0;
@@ -48,6 +54,9 @@ override LINEAR: bool = true;
 // Trilinear filtering by the texture unit (textureSampleLevel) instead of in
 // the shader; the same field up to the unit's weight precision.
 override HW_FILTER: bool = false;
+// `volume` is a pool of bricks (voxray_core::bricks) and `page_table` says
+// where each brick of the level sits in it.
+override BRICKED: bool = false;
 
 const FLAG_SHADE: u32 = 1u;
 const FLAG_CORRECTION: u32 = 2u;
@@ -70,6 +79,10 @@ fn block_info_at(b: u32) -> vec4<f32> {
 }
 // END storage bindings
 @group(0) @binding(5) var volume_sampler: sampler;
+// Bricked: per brick (page_row entries a row), its slot in the pool, or −1
+// when it is not there and every sample in it reads .y (a value of its own
+// range: it was left out because no such value can change a pixel).
+@group(0) @binding(6) var page_table: texture_2d<f32>;
 
 // ---------------------------------------------------------------- math
 
@@ -201,8 +214,32 @@ fn voxel(i: vec3<i32>) -> f32 {
     return textureLoad(volume, i, 0).r * P.value_scale;
 }
 
+// Where level voxel (or cell corner) `i` is stored: in the volume texture
+// itself, or (bricked) in the pool slot of the brick that holds it, whose
+// apron has the neighbours a cell and its gradient read (BrickedGrid::locate).
+struct Place {
+    at: vec3<i32>,
+    resident: bool,
+    fill: f32,
+};
+
+fn place(i: vec3<i32>) -> Place {
+    if (!BRICKED) {
+        return Place(i, true, 0.0);
+    }
+    let b = min(vec3<u32>(i) / P.brick_edge, P.brick_count - vec3<u32>(1u));
+    let id = b.x + P.brick_count.x * (b.y + P.brick_count.y * b.z);
+    let e = textureLoad(page_table, vec2<i32>(i32(id % P.page_row), i32(id / P.page_row)), 0);
+    if (e.x < 0.0) {
+        return Place(vec3<i32>(0), false, e.y);
+    }
+    let slot = u32(e.x);
+    let s = vec3<u32>(slot % P.pool_slots.x, (slot / P.pool_slots.x) % P.pool_slots.y, slot / (P.pool_slots.x * P.pool_slots.y));
+    return Place(vec3<i32>(s * P.brick_side) + i - vec3<i32>(b * P.brick_edge) + vec3<i32>(1), true, 0.0);
+}
+
 // Trilinear interpolation in the cell with lower corner `c` at fractions `f`
-// (Grid::cell: x first, then y, then z).
+// (Grid::cell: x first, then y, then z); `c` is where the corner is stored.
 fn cell(c: vec3<i32>, f: vec3<f32>) -> f32 {
     let c000 = voxel(c);
     let c100 = voxel(c + vec3<i32>(1, 0, 0));
@@ -228,6 +265,26 @@ fn max_coord() -> vec3<f32> {
 // Grid::sample_scalar
 fn sample(p: vec3<f32>) -> f32 {
     let c = clamp(p, vec3<f32>(0.0), max_coord());
+    if (BRICKED) {
+        if (LINEAR) {
+            let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
+            let pl = place(corner);
+            if (!pl.resident) {
+                return pl.fill;
+            }
+            let f = c - vec3<f32>(corner);
+            if (HW_FILTER) {
+                let uvw = (vec3<f32>(pl.at) + f + vec3<f32>(0.5)) / vec3<f32>(P.pool_slots * P.brick_side);
+                return textureSampleLevel(volume, volume_sampler, uvw, 0.0).r * P.value_scale;
+            }
+            return cell(pl.at, f);
+        }
+        let pl = place(vec3<i32>(min(vec3<u32>(c + vec3<f32>(0.5)), P.dims - vec3<u32>(1u))));
+        if (!pl.resident) {
+            return pl.fill;
+        }
+        return voxel(pl.at);
+    }
     if (LINEAR && HW_FILTER) {
         // Texel centres sit at (i + 0.5) / n.
         let uvw = (c + vec3<f32>(0.5)) / vec3<f32>(P.dims);
@@ -250,6 +307,12 @@ fn gradient(p: vec3<f32>) -> vec3<f32> {
         let f = c - vec3<f32>(corner);
         let max_cell = vec3<i32>(P.dims) - vec3<i32>(2);
         var g = vec3<f32>(0.0);
+        // The neighbour cells are read where the cell is stored (a brick's
+        // apron holds them); a brick left out has no gradient to give.
+        let pl = place(corner);
+        if (!pl.resident) {
+            return g;
+        }
         for (var a = 0; a < 3; a++) {
             var e = vec3<i32>(0);
             e[a] = 1;
@@ -258,8 +321,8 @@ fn gradient(p: vec3<f32>) -> vec3<f32> {
             if (down + up == 0) {
                 continue;
             }
-            let hi = cell(corner + e * up, f);
-            let lo = cell(corner - e * down, f);
+            let hi = cell(pl.at + e * up, f);
+            let lo = cell(pl.at - e * down, f);
             g[a] = (hi - lo) * P.inv_spacing[a] / f32(down + up);
         }
         return g;
@@ -680,7 +743,7 @@ fn render_pixel(x: u32, y: u32) -> vec4<f32> {
         offset = jitter_fraction(P.jitter_seed, x, y);
     }
     let s = segments(te.x, te.y, P.dt, offset);
-    let oi = o * P.inv_spacing;
+    let oi = (o - P.offset) * P.inv_spacing;
     let di = d * P.inv_spacing;
     let r = IndexRay(oi, di, oi + di * (s.t_entry + s.offset * s.dt), di * s.dt, oi + di * seg_t(s, s.count - 1u));
     if ((MODE == 1u || MODE == 2u) && P.skip != 0u && far_end_first(s, r)) {
