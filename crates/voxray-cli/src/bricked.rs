@@ -23,14 +23,8 @@ pub fn render(
     bricks: &BrickArgs,
     given: &Given,
 ) -> Result<()> {
-    crate::check_output(output)?;
+    let (settings, view, (w, h)) = crate::render_setup(volume_args, output, mode, args, given)?;
     let budget = bricks.budget()?;
-    let preset = volume_args.preset(given, mode)?;
-    let options = args.options(mode, given)?;
-    let (settings, view) = options.settings_over(preset);
-    options.check(&settings, &view)?;
-    let (w, h) = options.size;
-    args.install_threads()?;
     let zarr_input = volume_args
         .input
         .as_deref()

@@ -62,6 +62,18 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Write the benchmark scene's Marschner–Lobb field (uint8, SIZE³) to OUTPUT, by its extension (.nrrd,
+    /// .nii.gz, .npy, .ome.zarr with its pyramid): test volumes for the bricked renderers and the scale curve.
+    Synth {
+        /// The file (or .ome.zarr folder) to write.
+        output: PathBuf,
+        /// Voxels per edge (2 to 2048; the volume is built in memory).
+        #[arg(long, default_value_t = 256)]
+        size: usize,
+        /// Replace OUTPUT if it exists.
+        #[arg(long)]
+        force: bool,
+    },
     /// Describe a volume: dimensions, type, spacing, value range, histogram.
     Info {
         #[command(flatten)]
@@ -133,6 +145,11 @@ fn run(cli: Cli, given: &args::Given) -> Result<()> {
             })?;
             convert(&volume, &output, force)
         }
+        Command::Synth {
+            output,
+            size,
+            force,
+        } => synth(&output, size, force),
         Command::Tf { command } => tfcmd::run(command),
         Command::Bench(args) => bench::run(&args, given),
         Command::Study(args) => study::run(&args),
@@ -148,14 +165,7 @@ fn render_command(
     args: &RenderArgs,
     given: &args::Given,
 ) -> Result<()> {
-    // Check what can be checked before a slow load.
-    check_output(output)?;
-    let preset = volume_args.preset(given, mode)?;
-    let options = args.options(mode, given)?;
-    let (settings, view) = options.settings_over(preset);
-    options.check(&settings, &view)?;
-    let (w, h) = options.size;
-    args.install_threads()?;
+    let (settings, view, (w, h)) = render_setup(volume_args, output, mode, args, given)?;
     let volume = volume_args.load()?;
     let camera = args::camera(&volume, &view, w, h)?;
     let renderer = backend::choose(args.backend, args.quiet)?.renderer(volume.into())?;
@@ -165,6 +175,24 @@ fn render_command(
     })?;
     bar.finish();
     frame.image.save(output)
+}
+
+/// What `render` checks before a slow load (the output's type, every
+/// option), and the settings, view and image size the options give.
+fn render_setup(
+    volume_args: &VolumeArgs,
+    output: &std::path::Path,
+    mode: voxray_core::Mode,
+    args: &RenderArgs,
+    given: &args::Given,
+) -> Result<(voxray_core::RenderSettings, voxray_core::View, (u32, u32))> {
+    check_output(output)?;
+    let preset = volume_args.preset(given, mode)?;
+    let options = args.options(mode, given)?;
+    let (settings, view) = options.settings_over(preset);
+    options.check(&settings, &view)?;
+    args.install_threads()?;
+    Ok((settings, view, options.size))
 }
 
 /// `render`'s output is a .png or a .npy.
@@ -184,6 +212,20 @@ fn check_output(output: &std::path::Path) -> Result<()> {
 
 /// `voxray convert`: read with the reader flags, write by extension.
 fn convert(volume_args: &VolumeArgs, output: &std::path::Path, force: bool) -> Result<()> {
+    check_writable(output, force)?;
+    let volume = volume_args.load()?;
+    write_volume(&volume, output)
+}
+
+/// `voxray synth`: the Marschner–Lobb field at `size`³, written by extension.
+fn synth(output: &std::path::Path, size: usize, force: bool) -> Result<()> {
+    check_writable(output, force)?;
+    let volume = voxray_core::synth::marschner_lobb(size)?;
+    write_volume(&volume, output)
+}
+
+/// OUTPUT names a format voxray writes, and exists only with --force.
+fn check_writable(output: &std::path::Path, force: bool) -> Result<()> {
     voxray_core::formats::output_format(output)?;
     if output.exists() && !force {
         return Err(voxray_core::Error::file(
@@ -191,9 +233,13 @@ fn convert(volume_args: &VolumeArgs, output: &std::path::Path, force: bool) -> R
             "exists already (give --force to replace it)",
         ));
     }
-    let volume = volume_args.load()?;
+    Ok(())
+}
+
+/// Writes `volume` to `output` (by its extension) with a progress bar.
+fn write_volume(volume: &voxray_core::Volume, output: &std::path::Path) -> Result<()> {
     let bar = progress::Progress::new("writing", false);
-    let written = voxray_core::formats::write(output, &volume, &|done, total| {
+    let written = voxray_core::formats::write(output, volume, &|done, total| {
         bar.update(done as usize, total as usize)
     });
     bar.finish();

@@ -683,6 +683,13 @@ fn render_bricked_from_ome_zarr() {
     );
     fails(&["render", s(&zarr), "--bricked", "--brick", "12", "-o", s(&bricked)], &["brick size 12"]);
     fails(&["render", s(&zarr), "--memory-budget", "1G", "-o", s(&bricked)], &["--memory-budget acts only with --bricked"]);
+    // `voxray synth`: the benchmark field at N³, by extension; bad sizes and existing outputs refused.
+    let ml = dir.path("ml.nrrd");
+    ok(&["synth", "--size", "24", s(&ml)]);
+    let info = json_of(ok(&["info", s(&ml), "--json"]).trim());
+    assert_eq!(floats(&info["dims"]), vec![24.0, 24.0, 24.0]);
+    fails(&["synth", "--size", "24", s(&ml)], &["exists already"]);
+    fails(&["synth", "--size", "1", s(&dir.path("tiny.nrrd"))], &["2 to 2048"]);
     // The GPU's brick pool where there is an adapter, else the CPU.
     let auto = dir.path("auto.png");
     ok(&[&["render", s(&zarr), "--bricked", "--backend", "auto", "-o", s(&auto)][..], &common].concat());

@@ -78,12 +78,7 @@ impl Blocks {
         let per_slab: Vec<Vec<(f32, f32, bool)>> = (0..count[2])
             .into_par_iter()
             .map(|bz| {
-                let span = |b: usize, axis: usize| {
-                    (
-                        (b * BLOCK).saturating_sub(1),
-                        ((b + 1) * BLOCK + 1).min(dims[axis] - 1),
-                    )
-                };
+                let span = |b: usize, axis: usize| block_span(b, dims[axis]);
                 let mut out = Vec::with_capacity(count[0] * count[1]);
                 let (z0, z1) = span(bz, 2);
                 for by in 0..count[1] {
@@ -267,21 +262,24 @@ impl Dda {
 }
 
 /// Ranges of the blocks in one z-slab of blocks.
+/// The voxels (first and last, inclusive) block `b` of an axis of `n`
+/// voxels reads: its cells plus an apron of one voxel. Any sample within a
+/// voxel of the block reads only these, so a ray's samples can be assigned to
+/// blocks by distance along the ray, with no exact test per sample.
+fn block_span(b: usize, n: usize) -> (usize, usize) {
+    (
+        (b * BLOCK).saturating_sub(1),
+        ((b + 1) * BLOCK + 1).min(n - 1),
+    )
+}
+
 fn slab_ranges<T: Scalar>(
     v: &[T],
     dims: [usize; 3],
     count: [usize; 3],
     bz: usize,
 ) -> Vec<(f32, f32, bool)> {
-    // The block's cells plus an apron of one voxel: any sample within a voxel
-    // of the block reads only these, so a ray's samples can be assigned to
-    // blocks by distance along the ray, with no exact test per sample.
-    let span = |b: usize, axis: usize| {
-        (
-            (b * BLOCK).saturating_sub(1),
-            ((b + 1) * BLOCK + 1).min(dims[axis] - 1),
-        )
-    };
+    let span = |b: usize, axis: usize| block_span(b, dims[axis]);
     let mut out = Vec::with_capacity(count[0] * count[1]);
     let (z0, z1) = span(bz, 2);
     for by in 0..count[1] {

@@ -759,3 +759,52 @@ pub fn needed_bricks(
         })
         .collect()
 }
+
+/// Every brick of level `level` (laid out by `grid`), from `cache` or read
+/// from `source`, in parallel; `progress(done, total)` in bricks.
+pub fn level_bricks(
+    cache: &BrickCache,
+    source: &dyn BrickSource,
+    level: usize,
+    grid: &BrickGrid,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Vec<Arc<Brick>>> {
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let done = AtomicUsize::new(0);
+    let n = grid.len();
+    (0..n)
+        .into_par_iter()
+        .map(|id| {
+            let b = cache.get(source, grid, (level, id));
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, n);
+            b
+        })
+        .collect()
+}
+
+/// Each level's skipping blocks, made from its bricks the first time a
+/// level is drawn and kept (they are a small fraction of the bricks).
+#[derive(Default)]
+pub struct LevelBlocks(Mutex<HashMap<usize, Arc<crate::blocks::Blocks>>>);
+
+impl LevelBlocks {
+    /// Level `level`'s blocks, from `held` (its bricks) unless made before.
+    pub fn get(
+        &self,
+        level: usize,
+        grid: &BrickGrid,
+        scalar: ScalarType,
+        held: &[Arc<Brick>],
+    ) -> Result<Arc<crate::blocks::Blocks>> {
+        if let Some(b) = self.0.lock().unwrap_or_else(|e| e.into_inner()).get(&level) {
+            return Ok(b.clone());
+        }
+        let b = Arc::new(crate::blocks::Blocks::from_bricks(grid, scalar, held)?);
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(level, b.clone());
+        Ok(b)
+    }
+}

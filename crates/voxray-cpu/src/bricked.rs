@@ -8,11 +8,9 @@
 
 use crate::sampler::BrickedGrid;
 use crate::{render_frame, FrameParams, Geometry, Rendered};
-use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
-use voxray_core::blocks::Blocks;
+use std::sync::Arc;
 pub use voxray_core::bricks::LevelChoice;
-use voxray_core::bricks::{self, Brick, BrickCache, BrickGrid, BrickSource, Level};
+use voxray_core::bricks::{self, BrickCache, BrickGrid, BrickSource, Level};
 use voxray_core::{Camera, Error, RenderSettings, Result, Vec3, VolumeFacts, VoxelData};
 
 /// A frame and how it was made.
@@ -34,7 +32,7 @@ pub struct BrickedRenderer {
     cache: Arc<BrickCache>,
     edge: usize,
     facts: VolumeFacts,
-    blocks: Mutex<HashMap<usize, Arc<Blocks>>>,
+    blocks: bricks::LevelBlocks,
 }
 
 impl BrickedRenderer {
@@ -50,7 +48,7 @@ impl BrickedRenderer {
             cache,
             edge,
             facts,
-            blocks: Mutex::new(HashMap::new()),
+            blocks: bricks::LevelBlocks::default(),
         })
     }
 
@@ -120,8 +118,10 @@ impl BrickedRenderer {
             bricks::level_settings(settings, self.levels(), level).resolve_facts(&self.facts)?;
         let grid = BrickGrid::new(l.dims, self.edge)?;
         let before = self.cache.stats().loads;
-        let held = self.bricks_of(level, &grid, progress)?;
-        let blocks = self.blocks_of(level, &grid, &held)?;
+        let held = bricks::level_bricks(&self.cache, &*self.source, level, &grid, progress)?;
+        let blocks = self
+            .blocks
+            .get(level, &grid, self.source.scalar_type(), &held)?;
         let sp = l.spacing;
         let geometry = Geometry {
             inv_spacing: Vec3::new(
@@ -177,49 +177,5 @@ impl BrickedRenderer {
             bricks: held.len(),
             loaded: self.cache.stats().loads - before,
         })
-    }
-
-    /// Every brick of a level, from the cache or read (in parallel).
-    fn bricks_of(
-        &self,
-        level: usize,
-        grid: &BrickGrid,
-        progress: &(dyn Fn(usize, usize) + Sync),
-    ) -> Result<Vec<Arc<Brick>>> {
-        use rayon::prelude::*;
-        use std::sync::atomic::{AtomicUsize, Ordering};
-        let done = AtomicUsize::new(0);
-        let n = grid.len();
-        (0..n)
-            .into_par_iter()
-            .map(|id| {
-                let b = self.cache.get(&*self.source, grid, (level, id));
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, n);
-                b
-            })
-            .collect()
-    }
-
-    /// A level's skipping blocks, made from its bricks the first time.
-    fn blocks_of(
-        &self,
-        level: usize,
-        grid: &BrickGrid,
-        held: &[Arc<Brick>],
-    ) -> Result<Arc<Blocks>> {
-        if let Some(b) = self
-            .blocks
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .get(&level)
-        {
-            return Ok(b.clone());
-        }
-        let b = Arc::new(Blocks::from_bricks(grid, self.source.scalar_type(), held)?);
-        self.blocks
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .insert(level, b.clone());
-        Ok(b)
     }
 }

@@ -17,7 +17,6 @@
 //! needed changes, so a frame that only moves the camera uploads the uniforms.
 
 use crate::{Field, Frames, GpuContext, Pages, Stage, VolumeInfo};
-use std::collections::HashMap;
 use std::ops::Deref;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
@@ -75,7 +74,7 @@ pub struct BrickedGpuRenderer<C: Deref<Target = GpuContext> = Arc<GpuContext>> {
     edge: usize,
     facts: VolumeFacts,
     limits: PoolLimits,
-    blocks: Mutex<HashMap<usize, Arc<Blocks>>>,
+    blocks: bricks::LevelBlocks,
     pool: Mutex<Option<Pool>>,
 }
 
@@ -98,7 +97,7 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
             edge,
             facts,
             limits,
-            blocks: Mutex::new(HashMap::new()),
+            blocks: bricks::LevelBlocks::default(),
             pool: Mutex::new(None),
         })
     }
@@ -209,8 +208,11 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
                     let r = bricks::level_settings(settings, self.levels(), l)
                         .resolve_facts(&self.facts)?;
                     let grid = BrickGrid::new(self.levels()[l].dims, edge)?;
-                    let held = self.bricks_of(l, &grid)?;
-                    let blocks = self.blocks_of(l, &grid, &held)?;
+                    let held =
+                        bricks::level_bricks(&self.cache, &*self.source, l, &grid, &|_, _| {})?;
+                    let blocks = self
+                        .blocks
+                        .get(l, &grid, self.source.scalar_type(), &held)?;
                     let needed = bricks::needed_bricks(&grid, &blocks, &r);
                     Ok((r, held, blocks, needed, grid))
                 };
@@ -382,35 +384,5 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
             field,
             _textures: (pool, pages),
         })
-    }
-
-    /// Every brick of a level, from the cache or read.
-    fn bricks_of(&self, level: usize, grid: &BrickGrid) -> Result<Vec<Arc<Brick>>> {
-        (0..grid.len())
-            .map(|id| self.cache.get(&*self.source, grid, (level, id)))
-            .collect()
-    }
-
-    /// A level's skipping blocks, made from its bricks the first time.
-    fn blocks_of(
-        &self,
-        level: usize,
-        grid: &BrickGrid,
-        held: &[Arc<Brick>],
-    ) -> Result<Arc<Blocks>> {
-        if let Some(b) = self
-            .blocks
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .get(&level)
-        {
-            return Ok(b.clone());
-        }
-        let b = Arc::new(Blocks::from_bricks(grid, self.source.scalar_type(), held)?);
-        self.blocks
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .insert(level, b.clone());
-        Ok(b)
     }
 }

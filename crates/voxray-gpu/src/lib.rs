@@ -1338,31 +1338,21 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
     /// An `Rgba32Float` texture for the block table, `BLOCK_ROW` blocks a row
     /// (the last row padded); `GpuRenderer::new` checked that its rows fit.
     fn block_texture(&self, blocks: usize) -> wgpu::Texture {
-        let width = blocks.clamp(1, BLOCK_ROW);
-        let rows = blocks.div_ceil(width).max(1);
-        self.ctx.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("blocks"),
-            size: wgpu::Extent3d {
-                width: width as u32,
-                height: rows as u32,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba32Float,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        })
+        self.table_texture("blocks", blocks, BLOCK_ROW)
     }
 
     /// An `Rgba32Float` texture for a page table of `bricks` entries,
     /// `PAGE_ROW` a row (the last row padded).
     pub(crate) fn page_texture(&self, bricks: usize) -> wgpu::Texture {
-        let width = bricks.clamp(1, PAGE_ROW);
-        let rows = bricks.div_ceil(width).max(1);
+        self.table_texture("page table", bricks, PAGE_ROW)
+    }
+
+    /// An `Rgba32Float` 2-D texture of `entries` texels, `row` a row.
+    fn table_texture(&self, label: &str, entries: usize, row: usize) -> wgpu::Texture {
+        let width = entries.clamp(1, row);
+        let rows = entries.div_ceil(width).max(1);
         self.ctx.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("page table"),
+            label: Some(label),
             size: wgpu::Extent3d {
                 width: width as u32,
                 height: rows as u32,

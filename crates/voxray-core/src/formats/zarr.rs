@@ -1104,9 +1104,9 @@ fn array_meta_at(dir: &Path) -> Result<ArrayMeta> {
     parse_array_meta(&p, dir, &j)
 }
 
-/// Reads an OME-Zarr image folder (or a plain Zarr array of up to 3-D).
-pub fn read(path: &Path, options: &ReadOptions, progress: Progress) -> Result<Volume> {
-    // A metadata file names its folder.
+/// The image's folder (a metadata file names its folder) and its name (the
+/// folder's, without `.ome.zarr`).
+fn folder_and_name(path: &Path) -> (PathBuf, String) {
     let dir = if path.is_file()
         && matches!(
             path.file_name().and_then(|n| n.to_str()),
@@ -1120,6 +1120,12 @@ pub fn read(path: &Path, options: &ReadOptions, progress: Progress) -> Result<Vo
         let n = super::volume_name(&dir);
         n.strip_suffix(".ome").map(str::to_string).unwrap_or(n)
     };
+    (dir, name)
+}
+
+/// Reads an OME-Zarr image folder (or a plain Zarr array of up to 3-D).
+pub fn read(path: &Path, options: &ReadOptions, progress: Progress) -> Result<Volume> {
+    let (dir, name) = folder_and_name(path);
     let Some((attrs, _v3)) = group_attrs(&dir)? else {
         // A plain array: its last three axes are z, y, x.
         let meta = array_meta_at(&dir)?;
@@ -1249,15 +1255,7 @@ impl ZarrImage {
     /// Opens the image at `path` (its folder, or a metadata file in it):
     /// reads every level's metadata, no voxels.
     pub fn open(path: &Path, options: &ReadOptions) -> Result<ZarrImage> {
-        let dir = if path.is_file() {
-            path.parent().unwrap_or(Path::new(".")).to_path_buf()
-        } else {
-            path.to_path_buf()
-        };
-        let name = {
-            let n = super::volume_name(&dir);
-            n.strip_suffix(".ome").map(str::to_string).unwrap_or(n)
-        };
+        let (dir, name) = folder_and_name(path);
         let mut statistics = None;
         let (axes, listed): (Vec<Role>, Vec<(PathBuf, Vec<f64>, Vec<f64>)>) = match group_attrs(
             &dir,
