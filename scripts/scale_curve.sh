@@ -33,7 +33,7 @@ peers=${PEERS:-$HOME/.cache/voxray-peers}
 [ -x "$peers/venv/bin/python" ] || { echo "no peers at $peers (shared/bench/peers/setup.sh)" >&2; exit 2; }
 mkdir -p "$out" "$data"
 tf=scripts/scenes/ml.json
-common=(--mode composite --tf "$tf" --window 0:255 --size 512x512 --azimuth 40 --elevation 25 --quiet)
+common=(--mode composite --tf "$tf" --window 0:255 --size 512x512 --azimuth 40 --elevation 25)
 timed() { # seconds and peak KiB of a command, as "S KIB"
   /usr/bin/time -f "%e %M" -o "$out/time.txt" "$@" >/dev/null 2>"$out/err.txt" || { cat "$out/err.txt" >&2; return 1; }
   cat "$out/time.txt"
@@ -46,9 +46,9 @@ for n in $sizes; do
   [ -d "$zarr" ] || "$voxray" synth --size "$n" "$zarr" >/dev/null
   [ -f "$nrrd" ] || "$voxray" synth --size "$n" "$nrrd" >/dev/null
   sync
-  read -r b_s b_kb < <(timed "$voxray" render "$zarr" --bricked "${common[@]}" -o "$out/bricked_$n.png")
-  level=$("$voxray" render "$zarr" --bricked "${common[@]/--quiet/}" -o "$out/bricked_$n.png" 2>&1 | sed -n 's/^voxray: level \([0-9]*\) (\([^;]*\);.*/\1 (\2)/p' | head -1)
-  read -r d_s d_kb < <(timed "$voxray" render "$nrrd" "${common[@]}" -o "$out/dense_$n.png")
+  read -r b_s b_kb < <(timed "$voxray" render "$zarr" --bricked "${common[@]}" --quiet -o "$out/bricked_$n.png")
+  level=$("$voxray" render "$zarr" --bricked "${common[@]}" -o "$out/bricked_$n.png" 2>&1 | sed -n 's/^voxray: level \([0-9]*\) (\([^;]*\);.*/\1 (\2)/p' | head -1)
+  read -r d_s d_kb < <(timed "$voxray" render "$nrrd" "${common[@]}" --quiet -o "$out/dense_$n.png")
   vtk=$("$peers/venv/bin/python" scripts/peer_vtk_scene.py --mapper fixed --mode composite --volume "$nrrd" \
         --tf "$tf" --window 0:255 --image 512 --frames 4 --peers "$peers" 2>/dev/null | tail -1)
   [ $first = 1 ] || echo "," >> "$out/scale.json"

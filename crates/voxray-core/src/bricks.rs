@@ -5,7 +5,8 @@
 //! **Grid.** Level `l`'s cells (the cubes between eight voxel centres) are cut
 //! into bricks of `edge`³ cells (`BRICK`, 64, by default; any multiple of the
 //! skipping blocks' 8). A brick stores its cells' corners plus an apron of
-//! one voxel each way (`APRON_LO`, `APRON_HI`), `edge + 3` voxels a side.
+//! one voxel each way (`APRON_LO`, `APRON_HI`), `edge + 3` voxels a side (a
+//! brick at a low face of the volume starts at its first voxel instead).
 //! Trilinear sampling reads the cell's eight corners, and the gradient the
 //! neighbouring cells on each side, so a sample whose cell lies in a brick
 //! reads only that brick, and a bricked renderer gives the dense renderer's
@@ -158,9 +159,13 @@ impl BrickGrid {
             id / (self.count[0] * self.count[1]),
         ]
     }
-    /// The level voxel stored first by brick `b` (may lie one before the volume).
+    /// The level voxel stored first by brick `b`: one before its first cell,
+    /// except at the volume's low faces, where no cell before the first is
+    /// ever read (the gradient there is one-sided). Never negative, so that a
+    /// point less its brick's origin is exact in f32 (the wide samplers rely
+    /// on it).
     pub fn origin(&self, b: [usize; 3]) -> [i64; 3] {
-        b.map(|c| (c * self.edge) as i64 - APRON_LO as i64)
+        b.map(|c| ((c * self.edge) as i64 - APRON_LO as i64).max(0))
     }
 }
 

@@ -161,9 +161,9 @@ impl BrickedRenderer {
                             })
                             .collect::<Result<_>>()?;
                         if r.linear {
-                            render_frame(&geometry, &blocks, &BrickedGrid::<_, true>::new(&grid, slices)?, &frame, true)
+                            render_frame(&geometry, &blocks, &BrickedGrid::<_, true>::new(&grid, slices, true)?, &frame, true)
                         } else {
-                            render_frame(&geometry, &blocks, &BrickedGrid::<_, false>::new(&grid, slices)?, &frame, true)
+                            render_frame(&geometry, &blocks, &BrickedGrid::<_, false>::new(&grid, slices, false)?, &frame, true)
                         }
                     })*
                     None => return Err(Error::invalid("a level without bricks")),

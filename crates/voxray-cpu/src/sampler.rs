@@ -220,7 +220,7 @@ impl<T: CellLoad, const LINEAR: bool> Sampler for Grid<'_, T, LINEAR> {
         #[cfg(target_arch = "x86_64")]
         if LINEAR && self.wide {
             // SAFETY: `wide` is set only where the CPU has AVX2 (`with_wide`).
-            return unsafe { self.sample8_avx2(base.v, dp.v, k) };
+            return unsafe { self.sample8_avx2(base.v, dp.v, k, [0.0; 3]) };
         }
         let _ = (base, dp, k);
         None
@@ -230,7 +230,7 @@ impl<T: CellLoad, const LINEAR: bool> Sampler for Grid<'_, T, LINEAR> {
         #[cfg(target_arch = "x86_64")]
         if LINEAR && self.wide {
             // SAFETY: `wide` is set only where the CPU has AVX2 (`with_wide`).
-            return unsafe { self.gradient8_avx2(base.v, dp.v, k, inv_spacing) };
+            return unsafe { self.gradient8_avx2(base.v, dp.v, k, inv_spacing, [0.0; 3]) };
         }
         let _ = (base, dp, k, inv_spacing);
         None
@@ -409,8 +409,8 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
     /// The CPU must have AVX2.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn sample8_avx2(&self, base: __m128, dp: __m128, k: u32) -> Option<[f32; 8]> {
-        let c = self.points8(base, dp, k);
+    unsafe fn sample8_avx2(&self, base: __m128, dp: __m128, k: u32, origin: [f32; 3]) -> Option<[f32; 8]> {
+        let c = self.points8(base, dp, k, origin);
         let mut limit = [0.0f32; 4];
         _mm_storeu_ps(limit.as_mut_ptr(), self.limit_v);
         let (mut fr, mut idx) = ([_mm256_setzero_ps(); 3], [_mm256_setzero_si256(); 3]);
@@ -442,8 +442,9 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
         dp: __m128,
         k: u32,
         inv_spacing: Vec3,
+        origin: [f32; 3],
     ) -> Option<[Vec3; 8]> {
-        let c = self.points8(base, dp, k);
+        let c = self.points8(base, dp, k, origin);
         let zero = _mm256_setzero_si256();
         let (mut fr, mut idx) = ([_mm256_setzero_ps(); 3], [zero; 3]);
         for a in 0..3 {
@@ -488,7 +489,7 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
     /// samplers' clamp, lane by lane.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn points8(&self, base: __m128, dp: __m128, k: u32) -> [__m256; 3] {
+    unsafe fn points8(&self, base: __m128, dp: __m128, k: u32, origin: [f32; 3]) -> [__m256; 3] {
         let (mut b, mut d) = ([0.0f32; 4], [0.0f32; 4]);
         _mm_storeu_ps(b.as_mut_ptr(), base);
         _mm_storeu_ps(d.as_mut_ptr(), dp);
@@ -498,6 +499,10 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
         ));
         std::array::from_fn(|a| {
             let p = _mm256_add_ps(_mm256_set1_ps(b[a]), _mm256_mul_ps(_mm256_set1_ps(d[a]), ks));
+            // Less the origin of the grid's data (a brick's first stored
+            // voxel; 0 for a dense grid): exact, the point and the origin
+            // being within 2^24 and the origin an integer.
+            let p = _mm256_sub_ps(p, _mm256_set1_ps(origin[a]));
             _mm256_min_ps(_mm256_max_ps(p, _mm256_setzero_ps()), _mm256_set1_ps(self.max[a]))
         })
     }
@@ -722,7 +727,11 @@ impl<'a, T: CellLoad, const LINEAR: bool> BrickedGrid<'a, T, LINEAR> {
     /// The sampler of the level `grid` describes, from its bricks' voxels
     /// (`bricks[id]`, each `grid.stored()` long). Errors if any is missing
     /// or of the wrong size.
-    pub fn new(grid: &voxray_core::bricks::BrickGrid, bricks: Vec<&'a [T]>) -> voxray_core::Result<Self> {
+    pub fn new(
+        grid: &voxray_core::bricks::BrickGrid,
+        bricks: Vec<&'a [T]>,
+        wide: bool,
+    ) -> voxray_core::Result<Self> {
         if bricks.len() != grid.len() {
             return Err(voxray_core::Error::invalid(format!(
                 "{} bricks for a grid of {}",
@@ -733,7 +742,7 @@ impl<'a, T: CellLoad, const LINEAR: bool> BrickedGrid<'a, T, LINEAR> {
         let side = grid.side();
         let bricks = bricks
             .into_iter()
-            .map(|b| Grid::new(b, [side; 3]))
+            .map(|b| Grid::new(b, [side; 3]).map(|g| g.with_wide(wide)))
             .collect::<voxray_core::Result<Vec<_>>>()?;
         let dims = grid.dims;
         Ok(BrickedGrid {
@@ -751,7 +760,8 @@ impl<'a, T: CellLoad, const LINEAR: bool> BrickedGrid<'a, T, LINEAR> {
     #[inline(always)]
     fn locate(&self, i: [usize; 3]) -> (&Grid<'a, T, LINEAR>, usize) {
         let b = [0, 1, 2].map(|a| (i[a] / self.edge).min(self.count[a] - 1));
-        let l = [0, 1, 2].map(|a| i[a] + voxray_core::bricks::APRON_LO - b[a] * self.edge);
+        // Less the brick's first stored voxel (`BrickGrid::origin`).
+        let l = [0, 1, 2].map(|a| i[a] - (b[a] * self.edge).saturating_sub(voxray_core::bricks::APRON_LO));
         let id = b[0] + self.count[0] * (b[1] + self.count[1] * b[2]);
         (&self.bricks[id], l[0] + self.side * (l[1] + self.side * l[2]))
     }
@@ -770,7 +780,69 @@ impl<'a, T: CellLoad, const LINEAR: bool> BrickedGrid<'a, T, LINEAR> {
     }
 }
 
+impl<'a, T: CellLoad, const LINEAR: bool> BrickedGrid<'a, T, LINEAR> {
+    /// The brick whose cells hold all eight points `base + dp·(k + i)`, and
+    /// its data's origin in the level, where every point lies at least
+    /// `margin` voxels inside the level (so that neither the level's clamp
+    /// nor its border cells play a part): then the brick's own grid gives the
+    /// level's bits. None where the points straddle bricks or come near the
+    /// border (the caller takes them one at a time).
+    #[inline(always)]
+    fn brick_of8(&self, base: Point, dp: Point, k: u32, margin: f32) -> Option<(&Grid<'a, T, LINEAR>, [f32; 3])> {
+        let (a, b) = (
+            Point::along(base, dp, k as f32).vec3(),
+            Point::along(base, dp, (k + 7) as f32).vec3(),
+        );
+        let (a, b) = ([a.x, a.y, a.z], [b.x, b.y, b.z]);
+        let mut at = [0usize; 3];
+        let mut origin = [0.0f32; 3];
+        for ax in 0..3 {
+            let (lo, hi) = (a[ax].min(b[ax]), a[ax].max(b[ax]));
+            // Not NaN, inside [margin, n − 1 − margin), in one brick's cells.
+            if !(lo >= margin && hi < self.max[ax] - margin) {
+                return None;
+            }
+            let c = floor_index(lo) / self.edge;
+            if floor_index(hi) / self.edge != c {
+                return None;
+            }
+            at[ax] = c;
+            origin[ax] = (c * self.edge).saturating_sub(voxray_core::bricks::APRON_LO) as f32;
+        }
+        let id = at[0] + self.count[0] * (at[1] + self.count[1] * at[2]);
+        Some((&self.bricks[id], origin))
+    }
+}
+
 impl<T: CellLoad, const LINEAR: bool> Sampler for BrickedGrid<'_, T, LINEAR> {
+    #[inline(always)]
+    fn sample8(&self, base: Point, dp: Point, k: u32) -> Option<[f32; 8]> {
+        #[cfg(target_arch = "x86_64")]
+        if LINEAR {
+            let (g, origin) = self.brick_of8(base, dp, k, 0.0)?;
+            if g.wide {
+                // SAFETY: `wide` is set only where the CPU has AVX2 (`with_wide`).
+                return unsafe { g.sample8_avx2(base.v, dp.v, k, origin) };
+            }
+        }
+        let _ = (base, dp, k);
+        None
+    }
+    #[inline(always)]
+    fn gradient8(&self, base: Point, dp: Point, k: u32, inv_spacing: Vec3) -> Option<[Vec3; 8]> {
+        #[cfg(target_arch = "x86_64")]
+        if LINEAR {
+            // One voxel in from the border: every cell has both neighbours,
+            // as it has inside its brick.
+            let (g, origin) = self.brick_of8(base, dp, k, 1.0)?;
+            if g.wide {
+                // SAFETY: `wide` is set only where the CPU has AVX2 (`with_wide`).
+                return unsafe { g.gradient8_avx2(base.v, dp.v, k, inv_spacing, origin) };
+            }
+        }
+        let _ = (base, dp, k, inv_spacing);
+        None
+    }
     #[inline(always)]
     fn sample(&self, p: Vec3) -> f32 {
         if LINEAR {

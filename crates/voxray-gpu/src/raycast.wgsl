@@ -235,7 +235,10 @@ fn place(i: vec3<i32>) -> Place {
     }
     let slot = u32(e.x);
     let s = vec3<u32>(slot % P.pool_slots.x, (slot / P.pool_slots.x) % P.pool_slots.y, slot / (P.pool_slots.x * P.pool_slots.y));
-    return Place(vec3<i32>(s * P.brick_side) + i - vec3<i32>(b * P.brick_edge) + vec3<i32>(1), true, 0.0);
+    // Less the brick's first stored voxel (BrickGrid::origin: one before
+    // its first cell, 0 at the volume's low faces).
+    let origin = max(vec3<i32>(b * P.brick_edge) - vec3<i32>(1), vec3<i32>(0));
+    return Place(vec3<i32>(s * P.brick_side) + i - origin, true, 0.0);
 }
 
 // Trilinear interpolation in the cell with lower corner `c` at fractions `f`

@@ -34,6 +34,7 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 /// A chunk may decode to at most this many times its stored bytes (zstd's
 /// run-length blocks come close to 2^15; deflate's limit is about 1032).
@@ -1227,6 +1228,67 @@ pub fn read(path: &Path, options: &ReadOptions, progress: Progress) -> Result<Vo
     Ok(v)
 }
 
+/// The decoded chunks a `ZarrImage` keeps (a brick's apron reaches into up
+/// to 26 neighbouring chunks, which the neighbouring bricks read too).
+const CHUNK_CACHE_BYTES: usize = 256 << 20;
+
+/// Decoded chunks by file, the least recently used dropped past a byte budget.
+#[derive(Debug)]
+struct ChunkCache {
+    budget: usize,
+    inner: Mutex<ChunkLru>,
+}
+
+#[derive(Debug, Default)]
+struct ChunkLru {
+    chunks: std::collections::HashMap<PathBuf, (Arc<Vec<u8>>, u64)>,
+    order: std::collections::BTreeMap<u64, PathBuf>,
+    clock: u64,
+    bytes: usize,
+}
+
+impl ChunkCache {
+    fn new(budget: usize) -> ChunkCache {
+        ChunkCache {
+            budget,
+            inner: Mutex::new(ChunkLru::default()),
+        }
+    }
+    fn get(&self, path: &Path) -> Option<Arc<Vec<u8>>> {
+        let mut c = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        c.clock += 1;
+        let stamp = c.clock;
+        let (chunk, old) = {
+            let (chunk, s) = c.chunks.get_mut(path)?;
+            (chunk.clone(), std::mem::replace(s, stamp))
+        };
+        c.order.remove(&old);
+        c.order.insert(stamp, path.to_path_buf());
+        Some(chunk)
+    }
+    fn put(&self, path: PathBuf, chunk: Arc<Vec<u8>>) {
+        let mut c = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        if c.chunks.contains_key(&path) {
+            return;
+        }
+        c.clock += 1;
+        let stamp = c.clock;
+        c.bytes += chunk.len();
+        c.order.insert(stamp, path.clone());
+        c.chunks.insert(path, (chunk, stamp));
+        while c.bytes > self.budget && c.chunks.len() > 1 {
+            let Some((&oldest, _)) = c.order.iter().next() else {
+                break;
+            };
+            if let Some(p) = c.order.remove(&oldest) {
+                if let Some((old, _)) = c.chunks.remove(&p) {
+                    c.bytes -= old.len();
+                }
+            }
+        }
+    }
+}
+
 /// One resolution level of an opened image: its array, and its grid in x,
 /// y, z order.
 #[derive(Clone, Debug)]
@@ -1249,6 +1311,9 @@ pub struct ZarrImage {
     levels: Vec<ImageLevel>,
     options: ReadOptions,
     statistics: Option<((f64, f64), f64)>,
+    /// Chunks decoded lately: neighbouring bricks share the chunks their
+    /// aprons reach into.
+    chunks: Arc<ChunkCache>,
 }
 
 impl ZarrImage {
@@ -1336,6 +1401,7 @@ impl ZarrImage {
             levels,
             options: options.clone(),
             statistics,
+            chunks: Arc::new(ChunkCache::new(CHUNK_CACHE_BYTES)),
         };
         // The channel and time point exist (checked by a one-voxel read's bounds).
         for (r, pick, what) in [
@@ -1412,6 +1478,7 @@ impl ZarrImage {
             dims.map(|v| v as u64),
             &self.options,
             &|_, _| {},
+            Some(&self.chunks),
         )?;
         Ok(VoxelData::from_byte_vec(
             level.meta.dtype,
@@ -1459,7 +1526,7 @@ fn read_level(
     if let Some(p) = crate::volume::spacing_problem(spacing) {
         return Err(bad(dir, format!("its scale transform gives {p}")));
     }
-    let out = read_region(dir, meta, axes, [0; 3], dims, options, progress)?;
+    let out = read_region(dir, meta, axes, [0; 3], dims, options, progress, None)?;
     let data = VoxelData::from_byte_vec(meta.dtype, out, meta.big_endian);
     let [x, y, z] = dims.map(|d| d as usize);
     Volume::new(name, [x, y, z], spacing, data).map_err(|e| bad(dir, e.to_string()))
@@ -1468,6 +1535,7 @@ fn read_level(
 /// The bytes (the array's own order) of one channel and time point of an
 /// array over the box of voxels `origin .. origin + dims` (x, y, z), which
 /// must lie inside it: only the chunks that meet the box are read.
+#[allow(clippy::too_many_arguments)]
 fn read_region(
     dir: &Path,
     meta: &ArrayMeta,
@@ -1476,6 +1544,7 @@ fn read_region(
     dims: [u64; 3],
     options: &ReadOptions,
     progress: Progress,
+    cache: Option<&ChunkCache>,
 ) -> Result<Vec<u8>> {
     let n = axes.len();
     let pos = |r: Role| axes.iter().position(|&a| a == r);
@@ -1609,10 +1678,13 @@ fn read_region(
         })
     };
     for batch in chunk_list.chunks(64) {
-        let decoded: Vec<Result<DecodedChunks>> = batch
+        let decoded: Vec<Result<Vec<(Vec<u64>, Arc<Vec<u8>>)>>> = batch
             .par_iter()
-            .map(|idx| {
+            .map(|idx| -> Result<Vec<(Vec<u64>, Arc<Vec<u8>>)>> {
                 let p = meta.chunk_path(idx);
+                if let Some(hit) = cache.and_then(|c| c.get(&p)) {
+                    return Ok(vec![(idx.clone(), hit)]);
+                }
                 let Ok(m) = std::fs::metadata(&p) else {
                     return Ok(Vec::new()); // a missing chunk holds the fill value
                 };
@@ -1636,9 +1708,16 @@ fn read_region(
                     .read_to_end(&mut stored)
                     .map_err(|e| Error::io(&p, e))?;
                 if meta.shard.is_some() {
-                    decode_shard(&p, meta, idx, &stored, &wanted)
+                    Ok(decode_shard(&p, meta, idx, &stored, &wanted)?
+                        .into_iter()
+                        .map(|(i, c)| (i, Arc::new(c)))
+                        .collect())
                 } else {
-                    Ok(vec![(idx.clone(), decode_chunk(&p, meta, &stored)?)])
+                    let chunk = Arc::new(decode_chunk(&p, meta, &stored)?);
+                    if let Some(c) = cache {
+                        c.put(p, chunk.clone());
+                    }
+                    Ok(vec![(idx.clone(), chunk)])
                 }
             })
             .collect();
