@@ -106,8 +106,10 @@ def test_every_command_line_option_is_an_argument(voxray_bin):
     out = run_cli(voxray_bin, "render", "--help").stdout
     flags = set(re.findall(r"--([a-z][a-z-]+)", out))
     # What says where the volume comes from and where the picture goes is not a render option.
+    # Nor is how a file is read in bricks (--bricked and its budget: the Python package renders arrays in memory).
     not_options = {"output", "sample", "quiet", "help", "dims", "type", "spacing", "endian",
-                   "offset", "series", "level", "channel", "time"}
+                   "offset", "series", "level", "channel", "time",
+                   "bricked", "brick", "memory_budget", "level_quality"}
     wanted = {f.replace("-", "_") for f in flags} - not_options
     params = set(inspect.signature(voxray.render).parameters)
     assert wanted <= params, sorted(wanted - params)

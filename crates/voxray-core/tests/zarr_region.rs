@@ -1,0 +1,101 @@
+//! `ZarrImage::read_box`, what the bricked renderers read OME-Zarr through:
+//! any box of any level equals the same box cut from the whole level, for
+//! chunk sizes that do and do not divide the grid, every codec the writer
+//! has, and a box past the level's end is refused naming the folder.
+
+use voxray_core::formats::zarr::{self, Compression, WriteOptions, ZarrImage};
+use voxray_core::{Volume, VoxelData};
+
+fn cut(v: &Volume, o: [usize; 3], s: [usize; 3]) -> Vec<u16> {
+    let VoxelData::U16(d) = &v.data else {
+        panic!("u16")
+    };
+    let mut out = Vec::new();
+    for z in o[2]..o[2] + s[2] {
+        for y in o[1]..o[1] + s[1] {
+            let row = (z * v.dims[1] + y) * v.dims[0];
+            out.extend_from_slice(&d[row + o[0]..row + o[0] + s[0]]);
+        }
+    }
+    out
+}
+
+#[test]
+fn any_box_of_any_level_is_the_box_of_the_whole_level() {
+    let dims = [23, 17, 30];
+    let data: Vec<u16> = (0..dims[0] * dims[1] * dims[2])
+        .map(|i| (i * 7919 % 65521) as u16)
+        .collect();
+    let volume = Volume::new("boxes", dims, [1.0, 0.5, 2.0], VoxelData::U16(data.into())).unwrap();
+    let dir = std::env::temp_dir().join(format!("voxray-zarr-region-{}", std::process::id()));
+    for (chunk, compression) in [
+        (8, Compression::Zstd),
+        (5, Compression::Blosc),
+        (64, Compression::None),
+    ] {
+        let _ = std::fs::remove_dir_all(&dir);
+        zarr::write(
+            &dir,
+            &volume,
+            &WriteOptions {
+                chunk,
+                compression,
+                coarsest: 4,
+            },
+        )
+        .unwrap();
+        let image = ZarrImage::open(&dir, &Default::default()).unwrap();
+        assert!(image.level_count() >= 3);
+        assert_eq!(image.statistics().map(|s| s.0), Some(volume.value_range()));
+        let mut seed = 17u64;
+        let mut next = |n: usize| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) as usize % n
+        };
+        for l in 0..image.level_count() {
+            let whole = zarr::read(
+                &dir,
+                &voxray_core::formats::ReadOptions {
+                    level: Some(l),
+                    ..Default::default()
+                },
+                &|_, _| {},
+            )
+            .unwrap();
+            let d = image.dims(l);
+            assert_eq!(whole.dims, d);
+            for _ in 0..20 {
+                let o = [next(d[0]), next(d[1]), next(d[2])];
+                let s = [
+                    1 + next(d[0] - o[0]),
+                    1 + next(d[1] - o[1]),
+                    1 + next(d[2] - o[2]),
+                ];
+                let VoxelData::U16(got) = image.read_box(l, o, s).unwrap() else {
+                    panic!("u16")
+                };
+                assert_eq!(
+                    &got[..],
+                    &cut(&whole, o, s)[..],
+                    "level {l} box {o:?} {s:?} chunk {chunk}"
+                );
+            }
+            let e = image
+                .read_box(l, [d[0] - 1, 0, 0], [2, 1, 1])
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("does not lie inside") && e.contains("voxray-zarr-region"),
+                "{e}"
+            );
+            assert!(
+                image.read_box(l, [0, 0, 0], [0, 1, 1]).is_err(),
+                "an empty box"
+            );
+        }
+        assert!(image.read_box(image.level_count(), [0; 3], [1; 3]).is_err());
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
