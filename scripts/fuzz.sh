@@ -11,7 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 runs="${1:-1000000}"; shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(fuzz_nrrd fuzz_nifti fuzz_metaimage fuzz_npy fuzz_vtk fuzz_vti fuzz_pvm fuzz_dicom fuzz_tiff fuzz_zarr_meta)
+[ ${#targets[@]} -gt 0 ] || targets=(fuzz_nrrd fuzz_nifti fuzz_metaimage fuzz_npy fuzz_vtk fuzz_vti fuzz_pvm fuzz_dicom fuzz_tiff fuzz_zarr_meta fuzz_zarr_region)
 fx=crates/voxray-core/tests/fixtures
 seed() {
   local t=$1 d=fuzz/corpus/$1
@@ -27,6 +27,11 @@ seed() {
     fuzz_dicom) find $fx/b/dicom -type f -size -64k | head -40 | while read -r f; do cp "$f" "$d/$(echo "$f" | tr / _)"; done || true ;;
     fuzz_tiff) cp $fx/b/tiff/*.tif "$d"/ ;;
     fuzz_zarr_meta) find $fx/b/zarr -type f -size -16k | head -60 | while read -r f; do cp "$f" "$d/$(echo "$f" | tr / _)"; done || true ;;
+    # fuzz_region's input: u16 length, the .zarray, a box (origin 0 0 0, size 5 4 3), chunk 0.
+    fuzz_zarr_region) find $fx/b/zarr -name .zarray | while read -r m; do
+        c=$(find "$(dirname "$m")" -type f ! -name '.*' | head -1)
+        [ -n "$c" ] && python3 -c 'import struct,sys; m=open(sys.argv[1],"rb").read(); c=open(sys.argv[2],"rb").read(); sys.stdout.buffer.write(struct.pack("<H",len(m))+m+struct.pack("<6H",0,0,0,5,4,3)+c)' "$m" "$c" > "$d/$(echo "$m" | tr / _)"
+      done || true ;;
   esac
 }
 cd fuzz

@@ -99,3 +99,43 @@ fn any_box_of_any_level_is_the_box_of_the_whole_level() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The fuzzer's region entry point reads a box from a real array's metadata
+/// and chunk 0 (and inside chunk 0 it is that chunk's voxels), and refuses
+/// what does not fit, without panicking.
+#[test]
+fn the_region_fuzz_entry_point_reads_and_refuses() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/b/zarr/v2_none.zarr/0");
+    let meta = std::fs::read(dir.join(".zarray")).unwrap();
+    // Any chunk of this uncompressed array stands in for chunk 0 (chunk 0 itself is missing: all fill).
+    let chunk = std::fs::read(dir.join("0/0/1")).unwrap();
+    let input = |o: [u16; 3], s: [u16; 3], chunk: &[u8]| {
+        let mut v = (meta.len() as u16).to_le_bytes().to_vec();
+        v.extend_from_slice(&meta);
+        for x in o.iter().chain(&s) {
+            v.extend_from_slice(&x.to_le_bytes());
+        }
+        v.extend_from_slice(chunk);
+        v
+    };
+    // Shape z 6, y 10, x 12; chunks 4, 4, 5: a 5×4×3 box at the origin lies in chunk 0.
+    assert_eq!(
+        zarr::fuzz_region(&input([0, 0, 0], [5, 4, 3], &chunk)).unwrap(),
+        60
+    );
+    // Across chunks (the others are missing: the fill value).
+    assert_eq!(
+        zarr::fuzz_region(&input([3, 2, 1], [9, 8, 5], &chunk)).unwrap(),
+        360
+    );
+    assert!(
+        zarr::fuzz_region(&input([11, 0, 0], [2, 1, 1], &chunk)).is_err(),
+        "past the end"
+    );
+    assert!(
+        zarr::fuzz_region(&input([0, 0, 0], [5, 4, 3], &chunk[..7])).is_err(),
+        "a short chunk"
+    );
+    assert!(zarr::fuzz_region(&[1, 0, 9]).is_err());
+}

@@ -1820,6 +1820,46 @@ pub fn fuzz_meta_and_chunk(meta_json: &[u8], chunk: &[u8]) -> Result<usize> {
     Ok(decoded.len())
 }
 
+/// The fuzzer's entry point for reading a box of voxels (what the bricked
+/// renderers read through, `ZarrImage::read_box`): a little-endian u16
+/// length, that many bytes of `.zarray` JSON, six little-endian u16s (the
+/// box's origin and size, x, y, z), then the bytes of chunk 0. They are
+/// written into a folder of this process's own and read back as a plain
+/// array, so the metadata's shape and chunks, the box's bounds and the chunk's
+/// decoding all meet arbitrary input.
+pub fn fuzz_region(data: &[u8]) -> Result<usize> {
+    let path = Path::new("<fuzz>");
+    if data.len() < 14 {
+        return Err(bad(path, "too short"));
+    }
+    let n = (u16::from_le_bytes([data[0], data[1]]) as usize).min(data.len() - 14);
+    let (meta, rest) = data[2..].split_at(n);
+    let (region, chunk) = rest.split_at(12);
+    let v: Vec<usize> = region
+        .chunks_exact(2)
+        .map(|b| u16::from_le_bytes([b[0], b[1]]) as usize)
+        .collect();
+    let dir = std::env::temp_dir().join(format!("voxray-fuzz-region-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    std::fs::write(dir.join(".zarray"), meta).map_err(|e| Error::io(&dir, e))?;
+    let parsed = ZarrImage::open(&dir, &ReadOptions::default());
+    let out = parsed.and_then(|image| {
+        let first = image.levels[0]
+            .meta
+            .chunk_path(&vec![0; image.levels[0].meta.shape.len()]);
+        if let Some(parent) = first.parent() {
+            std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        }
+        std::fs::write(&first, chunk).map_err(|e| Error::io(&first, e))?;
+        // At most 32³ voxels a box (and so as many chunks): enough to cross chunks.
+        let size = [v[3], v[4], v[5]].map(|s| s.clamp(1, 32));
+        image.read_box(0, [v[0], v[1], v[2]], size).map(|d| d.len())
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+    out
+}
+
 // ------------------------------------------------------------------ writer
 
 /// How [`write`] compresses chunks.
