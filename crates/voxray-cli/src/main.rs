@@ -67,7 +67,7 @@ enum Command {
     Synth {
         /// The file (or .ome.zarr folder) to write.
         output: PathBuf,
-        /// Voxels per edge (2 to 2048; the volume is built in memory).
+        /// Voxels per edge (2 to 2048; written plane by plane as OME-Zarr, else built in memory).
         #[arg(long, default_value_t = 256)]
         size: usize,
         /// Replace OUTPUT if it exists.
@@ -217,9 +217,29 @@ fn convert(volume_args: &VolumeArgs, output: &std::path::Path, force: bool) -> R
     write_volume(&volume, output)
 }
 
-/// `voxray synth`: the Marschner–Lobb field at `size`³, written by extension.
+/// `voxray synth`: the Marschner–Lobb field at `size`³, written by
+/// extension; an OME-Zarr image plane by plane, never held whole (2048³ is
+/// 8 GiB).
 fn synth(output: &std::path::Path, size: usize, force: bool) -> Result<()> {
     check_writable(output, force)?;
+    if voxray_core::formats::output_format(output)? == voxray_core::formats::Format::OmeZarr {
+        let field = voxray_core::synth::MarschnerLobb::new(size)?;
+        let bar = progress::Progress::new("writing", false);
+        let written = voxray_core::formats::zarr::write_planes(
+            output,
+            &format!("marschner_lobb_{size}"),
+            [size; 3],
+            [1.0; 3],
+            &Default::default(),
+            &mut |z, out| {
+                field.plane(z, out);
+                Ok(())
+            },
+            &|done, total| bar.update(done as usize, total as usize),
+        );
+        bar.finish();
+        return written;
+    }
     let volume = voxray_core::synth::marschner_lobb(size)?;
     write_volume(&volume, output)
 }

@@ -38,37 +38,10 @@ pub fn ramp(dims: [usize; 3], axis: usize, slope: f32, offset: f32) -> Result<Vo
 /// `shared/bench/peers/volgen.py` (same linspace, same round-half-even).
 /// `n` is the edge in voxels: 2 to 2048 (an 8 GiB volume).
 pub fn marschner_lobb(n: usize) -> Result<Volume> {
-    if !(2..=2048).contains(&n) {
-        return Err(Error::invalid(format!(
-            "the Marschner–Lobb volume's edge must be 2 to 2048 voxels, got {n}"
-        )));
-    }
-    let (fm, alpha) = (6.0f64, 0.25f64);
-    let step = 2.0 / (n as f64 - 1.0);
-    let coord = |i: usize| {
-        if i + 1 == n {
-            1.0
-        } else {
-            i as f64 * step - 1.0
-        }
-    };
-    let pi = std::f64::consts::PI;
-    let mut radial = vec![0.0f64; n * n];
-    for j in 0..n {
-        for i in 0..n {
-            let (x, y) = (coord(i), coord(j));
-            let r = (x * x + y * y).sqrt();
-            radial[i + n * j] = (2.0 * pi * fm * (pi * r / 2.0).cos()).cos();
-        }
-    }
-    let mut v = Vec::with_capacity(n * n * n);
-    for k in 0..n {
-        let z = coord(k);
-        let sz = (pi * z / 2.0).sin();
-        for rr in &radial {
-            let rho = (1.0 - sz + alpha * (1.0 + rr)) / (2.0 * (1.0 + alpha));
-            v.push((rho * 255.0).round_ties_even().clamp(0.0, 255.0) as u8);
-        }
+    let planes = MarschnerLobb::new(n)?;
+    let mut v = vec![0u8; n * n * n];
+    for (k, plane) in v.chunks_exact_mut(n * n).enumerate() {
+        planes.plane(k, plane);
     }
     Volume::new(
         format!("marschner_lobb_{n}"),
@@ -76,4 +49,50 @@ pub fn marschner_lobb(n: usize) -> Result<Volume> {
         [1.0; 3],
         VoxelData::U8(v.into()),
     )
+}
+
+/// `marschner_lobb(n)` one z plane at a time, for volumes written without
+/// being held whole (`formats::zarr::write_planes`): the same bytes.
+pub struct MarschnerLobb {
+    n: usize,
+    /// cos(2π fM cos(π r / 2)) of each (x, y).
+    radial: Vec<f64>,
+}
+
+impl MarschnerLobb {
+    /// The field at `n`³ voxels (2 to 2048).
+    pub fn new(n: usize) -> Result<MarschnerLobb> {
+        if !(2..=2048).contains(&n) {
+            return Err(Error::invalid(format!(
+                "the Marschner–Lobb volume's edge must be 2 to 2048 voxels, got {n}"
+            )));
+        }
+        let pi = std::f64::consts::PI;
+        let mut radial = vec![0.0f64; n * n];
+        for j in 0..n {
+            for i in 0..n {
+                let (x, y) = (Self::coord(n, i), Self::coord(n, j));
+                let r = (x * x + y * y).sqrt();
+                radial[i + n * j] = (2.0 * pi * 6.0 * (pi * r / 2.0).cos()).cos();
+            }
+        }
+        Ok(MarschnerLobb { n, radial })
+    }
+    /// numpy's linspace(−1, 1, n) at i.
+    fn coord(n: usize, i: usize) -> f64 {
+        if i + 1 == n {
+            1.0
+        } else {
+            i as f64 * (2.0 / (n as f64 - 1.0)) - 1.0
+        }
+    }
+    /// Plane `k` (x fastest) into `out` (n² bytes).
+    pub fn plane(&self, k: usize, out: &mut [u8]) {
+        let alpha = 0.25f64;
+        let sz = (std::f64::consts::PI * Self::coord(self.n, k) / 2.0).sin();
+        for (o, rr) in out.iter_mut().zip(&self.radial) {
+            let rho = (1.0 - sz + alpha * (1.0 + rr)) / (2.0 * (1.0 + alpha));
+            *o = (rho * 255.0).round_ties_even().clamp(0.0, 255.0) as u8;
+        }
+    }
 }

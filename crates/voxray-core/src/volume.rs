@@ -531,7 +531,7 @@ impl Volume {
     /// renderers'): halves every axis longer than one voxel, averaging each 2×2×2 block (the
     /// voxels that exist at odd edges); integers are rounded to nearest.
     pub fn halved(&self) -> Result<Volume> {
-            let v = self;
+        let v = self;
         let [nx, ny, nz] = v.dims;
         let half = |n: usize| if n > 1 { n.div_ceil(2) } else { 1 };
         let (mx, my, mz) = (half(nx), half(ny), half(nz));
@@ -614,6 +614,25 @@ struct Stats {
 /// Voxels a parallel pass takes at a time.
 const CHUNK: usize = 1 << 20;
 
+/// The value range and Otsu threshold (`Volume::value_range`,
+/// `Volume::threshold`) of integer voxels given as counts: `counts[i]`
+/// voxels hold the value `i − offset`. What a writer that never holds the
+/// volume whole (`formats::zarr::write_planes`) finds them from.
+pub fn statistics_of_counts(counts: &[u64], offset: i64) -> ((f64, f64), f64) {
+    let lo = counts.iter().position(|&c| c > 0);
+    let hi = counts.iter().rposition(|&c| c > 0);
+    let range = match (lo, hi) {
+        (Some(lo), Some(hi)) => ((lo as i64 - offset) as f64, (hi as i64 - offset) as f64),
+        _ => (0.0, 0.0),
+    };
+    let mut h = vec![0u64; 256];
+    let scale = bin_scale(range, 256);
+    for (i, &c) in counts.iter().enumerate().filter(|(_, &c)| c > 0) {
+        h[bin((i as i64 - offset) as f64, range.0, scale, 256)] += c;
+    }
+    (range, otsu(&h, range))
+}
+
 impl Stats {
     fn of(data: &VoxelData) -> Stats {
         // 8- and 16-bit voxels: one pass counting every value, from which the
@@ -633,18 +652,8 @@ impl Stats {
                         h
                     })
                     .reduce(|| vec![0u64; n], add_counts);
-                let lo = counts.iter().position(|&c| c > 0);
-                let hi = counts.iter().rposition(|&c| c > 0);
-                let range = match (lo, hi) {
-                    (Some(lo), Some(hi)) => ((lo as i64 - offset) as f64, (hi as i64 - offset) as f64),
-                    _ => (0.0, 0.0),
-                };
-                let mut h = vec![0u64; 256];
-                let scale = bin_scale(range, 256);
-                for (i, &c) in counts.iter().enumerate().filter(|(_, &c)| c > 0) {
-                    h[bin(((i as i64 - offset) as f64), range.0, scale, 256)] += c;
-                }
-                Stats { range, threshold: otsu(&h, range) }
+                let (range, threshold) = statistics_of_counts(&counts, offset);
+                Stats { range, threshold }
             }};
         }
         match data {

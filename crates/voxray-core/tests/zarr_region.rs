@@ -139,3 +139,98 @@ fn the_region_fuzz_entry_point_reads_and_refuses() {
     );
     assert!(zarr::fuzz_region(&[1, 0, 9]).is_err());
 }
+
+/// Every file below `dir`, by relative path, with its bytes.
+fn files(dir: &std::path::Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let mut out = std::collections::BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+/// `write_planes` (plane by plane, never the volume whole) writes the files
+/// `write` writes for the same volume: every level, chunk and attribute,
+/// odd and even sizes, a single plane, and each codec.
+#[test]
+fn writing_plane_by_plane_gives_the_same_files() {
+    let root = std::env::temp_dir().join(format!("voxray-zarr-planes-{}", std::process::id()));
+    for (dims, chunk, compression) in [
+        ([23, 17, 30], 8, Compression::Zstd),
+        ([40, 33, 1], 16, Compression::None),
+        ([9, 64, 21], 5, Compression::Blosc),
+    ] {
+        let n = dims[0] * dims[1] * dims[2];
+        let data: Vec<u8> = (0..n)
+            .map(|i| ((i * 2654435761) >> 7) as u8 & 0xF7)
+            .collect();
+        let volume = Volume::new(
+            "planes",
+            dims,
+            [0.7, 1.0, 2.5],
+            VoxelData::U8(data.clone().into()),
+        )
+        .unwrap();
+        let options = WriteOptions {
+            chunk,
+            compression,
+            coarsest: 3,
+        };
+        let (a, b) = (root.join("whole"), root.join("planes"));
+        let _ = std::fs::remove_dir_all(&root);
+        zarr::write(&a, &volume, &options).unwrap();
+        let plane = dims[0] * dims[1];
+        zarr::write_planes(
+            &b,
+            "planes",
+            dims,
+            [0.7, 1.0, 2.5],
+            &options,
+            &mut |z, out| {
+                out.copy_from_slice(&data[z * plane..(z + 1) * plane]);
+                Ok(())
+            },
+            &|_, _| {},
+        )
+        .unwrap();
+        let (fa, fb) = (files(&a), files(&b));
+        assert_eq!(
+            fa.keys().collect::<Vec<_>>(),
+            fb.keys().collect::<Vec<_>>(),
+            "{dims:?}: the same files"
+        );
+        for (k, v) in &fa {
+            assert!(v == &fb[k], "{dims:?}: {k} differs");
+        }
+        assert!(fa.len() > 4);
+    }
+    // A plane that fails stops the writer with its error.
+    let e = zarr::write_planes(
+        root.join("failing"),
+        "x",
+        [4, 4, 4],
+        [1.0; 3],
+        &WriteOptions::default(),
+        &mut |z, _| {
+            if z == 2 {
+                Err(voxray_core::Error::invalid("plane 2 failed"))
+            } else {
+                Ok(())
+            }
+        },
+        &|_, _| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("plane 2 failed"), "{e}");
+    std::fs::remove_dir_all(&root).unwrap();
+}

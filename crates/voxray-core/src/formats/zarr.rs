@@ -1957,6 +1957,202 @@ fn write_json(path: &Path, v: &Value) -> Result<()> {
 /// (created; an existing folder must be empty or an earlier Zarr image).
 pub fn write(path: impl AsRef<Path>, volume: &Volume, options: &WriteOptions) -> Result<()> {
     let path = path.as_ref();
+    prepare_folder(path, options)?;
+    let mut levels = vec![volume.clone()];
+    while levels
+        .last()
+        .unwrap()
+        .dims
+        .iter()
+        .copied()
+        .max()
+        .unwrap_or(1)
+        > options.coarsest.max(1)
+    {
+        let next = levels.last().unwrap().halved()?;
+        if next.dims == levels.last().unwrap().dims {
+            break;
+        }
+        levels.push(next);
+    }
+    for (l, v) in levels.iter().enumerate() {
+        let dir = path.join(l.to_string());
+        let chunks = write_array_meta(&dir, v.dims, v.scalar_type(), options)?;
+        let bytes = v.data.to_le_bytes();
+        let cz = (0..v.dims[2].div_ceil(chunks[0])).collect::<Vec<_>>();
+        write_chunks(
+            &dir,
+            v.dims,
+            chunks,
+            v.scalar_type().size(),
+            options,
+            0,
+            &bytes,
+            &cz,
+        )?;
+    }
+    let spacings: Vec<[f64; 3]> = levels.iter().map(|v| v.spacing).collect();
+    write_group(
+        path,
+        &volume.name,
+        &spacings,
+        (volume.value_range(), volume.threshold()),
+        volume.orientation,
+    )
+}
+
+/// Writes an 8-bit volume of `dims` voxels that need not fit in memory as
+/// an OME-Zarr 0.4 image, the same files [`write`] writes for that volume:
+/// `plane(z, out)` fills plane z (x fastest, `dims[0] × dims[1]` bytes), asked
+/// for once each, in order. Each level holds one chunk-deep slab of planes
+/// at a time; the pyramid's planes are averaged as their pairs arrive (as
+/// `Volume::halved` averages), and level 0's statistics counted on the way.
+/// `progress(done, total)` in planes of level 0.
+pub fn write_planes(
+    path: impl AsRef<Path>,
+    name: &str,
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    options: &WriteOptions,
+    plane: &mut dyn FnMut(usize, &mut [u8]) -> Result<()>,
+    progress: Progress,
+) -> Result<()> {
+    let path = path.as_ref();
+    crate::volume::check_dims(&path.display().to_string(), dims)?;
+    if let Some(p) = crate::volume::spacing_problem(spacing) {
+        return Err(bad(path, p));
+    }
+    prepare_folder(path, options)?;
+    // The levels' grids, as `write` makes them.
+    let half = |n: usize| if n > 1 { n.div_ceil(2) } else { 1 };
+    let mut grids = vec![(dims, spacing)];
+    while grids.last().unwrap().0.iter().copied().max().unwrap_or(1) > options.coarsest.max(1) {
+        let (d, s) = *grids.last().unwrap();
+        let next = d.map(half);
+        if next == d {
+            break;
+        }
+        grids.push((
+            next,
+            [0, 1, 2].map(|a| if d[a] > 1 { s[a] * 2.0 } else { s[a] }),
+        ));
+    }
+    struct Level {
+        dir: PathBuf,
+        dims: [usize; 3],
+        chunks: [usize; 3],
+        /// The planes of the chunk row being filled, and how many there are.
+        slab: Vec<u8>,
+        held: usize,
+        /// A plane waiting for the next one, to average into the next level.
+        pending: Option<Vec<u8>>,
+    }
+    let mut levels = Vec::with_capacity(grids.len());
+    for (l, (d, _)) in grids.iter().enumerate() {
+        let dir = path.join(l.to_string());
+        let chunks = write_array_meta(&dir, *d, ScalarType::U8, options)?;
+        levels.push(Level {
+            dir,
+            dims: *d,
+            chunks,
+            slab: vec![0u8; chunks[0] * d[0] * d[1]],
+            held: 0,
+            pending: None,
+        });
+    }
+    // Plane `z` of level `l` arrives: into its slab (written when full), and
+    // averaged with its pair into level l + 1.
+    fn arrive(
+        levels: &mut [Level],
+        l: usize,
+        z: usize,
+        data: &[u8],
+        options: &WriteOptions,
+    ) -> Result<()> {
+        let lv = &mut levels[l];
+        let size = lv.dims[0] * lv.dims[1];
+        lv.slab[lv.held * size..(lv.held + 1) * size].copy_from_slice(data);
+        lv.held += 1;
+        if lv.held == lv.chunks[0] || z + 1 == lv.dims[2] {
+            let cz = z / lv.chunks[0];
+            write_chunks(
+                &lv.dir,
+                lv.dims,
+                lv.chunks,
+                1,
+                options,
+                cz * lv.chunks[0],
+                &lv.slab,
+                &[cz],
+            )?;
+            lv.held = 0;
+        }
+        if l + 1 == levels.len() {
+            return Ok(());
+        }
+        let (fine, nz) = (levels[l].dims, levels[l].dims[2]);
+        // Pairs of planes (one, at an odd end; every plane when z does not halve).
+        let pair = if nz == 1 {
+            Some((data.to_vec(), None))
+        } else if z % 2 == 0 && z + 1 < nz {
+            levels[l].pending = Some(data.to_vec());
+            None
+        } else if z % 2 == 0 {
+            Some((data.to_vec(), None))
+        } else {
+            Some((
+                levels[l].pending.take().expect("the even plane came first"),
+                Some(data.to_vec()),
+            ))
+        };
+        let Some((a, b)) = pair else { return Ok(()) };
+        let coarse = levels[l + 1].dims;
+        let (fx, fy) = (
+            if fine[0] > 1 { 2 } else { 1 },
+            if fine[1] > 1 { 2 } else { 1 },
+        );
+        let mut out = vec![0u8; coarse[0] * coarse[1]];
+        for j in 0..coarse[1] {
+            for i in 0..coarse[0] {
+                let (mut sum, mut count) = (0f64, 0u32);
+                for p in std::iter::once(&a).chain(b.as_ref()) {
+                    for y in j * fy..((j + 1) * fy).min(fine[1]) {
+                        for x in i * fx..((i + 1) * fx).min(fine[0]) {
+                            sum += p[x + fine[0] * y] as f64;
+                            count += 1;
+                        }
+                    }
+                }
+                out[i + coarse[0] * j] =
+                    (sum / count.max(1) as f64).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        let cz = if nz == 1 { z } else { z / 2 };
+        arrive(levels, l + 1, cz, &out, options)
+    }
+    let mut counts = vec![0u64; 256];
+    let mut buf = vec![0u8; dims[0] * dims[1]];
+    progress(0, dims[2] as u64);
+    for z in 0..dims[2] {
+        plane(z, &mut buf)?;
+        for &v in &buf {
+            counts[v as usize] += 1;
+        }
+        arrive(&mut levels, 0, z, &buf, options)?;
+        progress(z as u64 + 1, dims[2] as u64);
+    }
+    let spacings: Vec<[f64; 3]> = grids.iter().map(|g| g.1).collect();
+    write_group(
+        path,
+        name,
+        &spacings,
+        crate::volume::statistics_of_counts(&counts, 0),
+        None,
+    )
+}
+
+/// An empty folder at `path` for an image (an earlier Zarr image there is replaced).
+fn prepare_folder(path: &Path, options: &WriteOptions) -> Result<()> {
     if options.chunk == 0 {
         return Err(bad(path, "chunk size must be positive"));
     }
@@ -1975,114 +2171,130 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume, options: &WriteOptions) ->
             std::fs::remove_dir_all(path).map_err(|e| Error::io(path, e))?;
         }
     }
-    std::fs::create_dir_all(path).map_err(|e| Error::io(path, e))?;
-    let mut levels = vec![volume.clone()];
-    while levels
-        .last()
-        .unwrap()
-        .dims
-        .iter()
-        .copied()
-        .max()
-        .unwrap_or(1)
-        > options.coarsest.max(1)
-    {
-        let next = levels.last().unwrap().halved()?;
-        if next.dims == levels.last().unwrap().dims {
-            break;
+    std::fs::create_dir_all(path).map_err(|e| Error::io(path, e))
+}
+
+/// A level's folder and `.zarray`; its chunk shape (z, y, x).
+fn write_array_meta(
+    dir: &Path,
+    dims: [usize; 3],
+    ty: ScalarType,
+    options: &WriteOptions,
+) -> Result<[usize; 3]> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let [nx, ny, nz] = dims;
+    let c = options.chunk;
+    let chunks = [c.min(nz), c.min(ny), c.min(nx)];
+    let compressor = match options.compression {
+        Compression::Zstd => json!({"id": "zstd", "level": 1, "checksum": false}),
+        Compression::Blosc => {
+            json!({"id": "blosc", "cname": "zstd", "clevel": 1, "shuffle": 1, "blocksize": 0})
         }
-        levels.push(next);
-    }
-    let origin = volume.orientation.map(|o| o.origin).unwrap_or([0.0; 3]);
-    let mut datasets = Vec::new();
-    for (l, v) in levels.iter().enumerate() {
-        let dir = path.join(l.to_string());
-        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-        let [nx, ny, nz] = v.dims;
-        let c = options.chunk;
-        let chunks = [c.min(nz), c.min(ny), c.min(nx)];
-        let compressor = match options.compression {
-            Compression::Zstd => json!({"id": "zstd", "level": 1, "checksum": false}),
-            Compression::Blosc => {
-                json!({"id": "blosc", "cname": "zstd", "clevel": 1, "shuffle": 1, "blocksize": 0})
+        Compression::None => Value::Null,
+    };
+    write_json(
+        &dir.join(".zarray"),
+        &json!({
+            "zarr_format": 2,
+            "shape": [nz, ny, nx],
+            "chunks": chunks,
+            "dtype": dtype_name(ty),
+            "compressor": compressor,
+            "fill_value": 0,
+            "order": "C",
+            "filters": null,
+            "dimension_separator": "/",
+        }),
+    )?;
+    Ok(chunks)
+}
+
+/// The chunks of the chunk rows `rows` (along z) of a level of `dims`,
+/// from `bytes`: its planes from plane `z0` on, little-endian, x fastest.
+#[allow(clippy::too_many_arguments)]
+fn write_chunks(
+    dir: &Path,
+    dims: [usize; 3],
+    chunks: [usize; 3],
+    es: usize,
+    options: &WriteOptions,
+    z0: usize,
+    bytes: &[u8],
+    rows: &[usize],
+) -> Result<()> {
+    let [nx, ny, nz] = dims;
+    let grid = [ny.div_ceil(chunks[1]), nx.div_ceil(chunks[2])];
+    let mut jobs = Vec::new();
+    for &cz in rows {
+        for cy in 0..grid[0] {
+            for cx in 0..grid[1] {
+                jobs.push([cz, cy, cx]);
             }
-            Compression::None => Value::Null,
+        }
+    }
+    jobs.par_iter().try_for_each(|&[cz, cy, cx]| -> Result<()> {
+        // A full chunk, padded with the fill value (0) past the edges.
+        let mut chunk = vec![0u8; chunks[0] * chunks[1] * chunks[2] * es];
+        for z in 0..chunks[0] {
+            let gz = cz * chunks[0] + z;
+            if gz >= nz {
+                break;
+            }
+            for y in 0..chunks[1] {
+                let gy = cy * chunks[1] + y;
+                if gy >= ny {
+                    break;
+                }
+                let gx0 = cx * chunks[2];
+                let run = chunks[2].min(nx - gx0);
+                let src = (gx0 + nx * (gy + ny * (gz - z0))) * es;
+                let dst = (chunks[2] * (y + chunks[1] * z)) * es;
+                chunk[dst..dst + run * es].copy_from_slice(&bytes[src..src + run * es]);
+            }
+        }
+        let stored = match options.compression {
+            Compression::Zstd => zstd_compress(&chunk),
+            Compression::Blosc => blosc_compress(&chunk, es),
+            Compression::None => chunk,
         };
-        write_json(
-            &dir.join(".zarray"),
-            &json!({
-                "zarr_format": 2,
-                "shape": [nz, ny, nx],
-                "chunks": chunks,
-                "dtype": dtype_name(v.scalar_type()),
-                "compressor": compressor,
-                "fill_value": 0,
-                "order": "C",
-                "filters": null,
-                "dimension_separator": "/",
-            }),
-        )?;
-        let bytes = v.data.to_le_bytes();
-        let es = v.scalar_type().size();
-        let grid = [
-            nz.div_ceil(chunks[0]),
-            ny.div_ceil(chunks[1]),
-            nx.div_ceil(chunks[2]),
-        ];
-        let mut jobs = Vec::new();
-        for cz in 0..grid[0] {
-            for cy in 0..grid[1] {
-                for cx in 0..grid[2] {
-                    jobs.push([cz, cy, cx]);
-                }
-            }
-        }
-        jobs.par_iter()
-            .try_for_each(|&[cz, cy, cx]| -> Result<()> {
-                // A full chunk, padded with the fill value (0) past the edges.
-                let mut chunk = vec![0u8; chunks[0] * chunks[1] * chunks[2] * es];
-                for z in 0..chunks[0] {
-                    let gz = cz * chunks[0] + z;
-                    if gz >= nz {
-                        break;
-                    }
-                    for y in 0..chunks[1] {
-                        let gy = cy * chunks[1] + y;
-                        if gy >= ny {
-                            break;
-                        }
-                        let gx0 = cx * chunks[2];
-                        let run = chunks[2].min(nx - gx0);
-                        let src = (gx0 + nx * (gy + ny * gz)) * es;
-                        let dst = (chunks[2] * (y + chunks[1] * z)) * es;
-                        chunk[dst..dst + run * es].copy_from_slice(&bytes[src..src + run * es]);
-                    }
-                }
-                let stored = match options.compression {
-                    Compression::Zstd => zstd_compress(&chunk),
-                    Compression::Blosc => blosc_compress(&chunk, es),
-                    Compression::None => chunk,
-                };
-                let cdir = dir.join(cz.to_string()).join(cy.to_string());
-                std::fs::create_dir_all(&cdir).map_err(|e| Error::io(&cdir, e))?;
-                write_file(&cdir.join(cx.to_string()), &stored)
-            })?;
-        // Level l's voxel (0,0,0) sits at the centre of the level-0 voxels it averages.
-        let f = [0, 1, 2].map(|a| v.spacing[a] / volume.spacing[a]);
-        let t = [0, 1, 2].map(|a| origin[a] + (f[a] - 1.0) / 2.0 * volume.spacing[a]);
-        datasets.push(json!({
-            "path": l.to_string(),
-            "coordinateTransformations": [
-                {"type": "scale", "scale": [v.spacing[2], v.spacing[1], v.spacing[0]]},
-                {"type": "translation", "translation": [t[2], t[1], t[0]]},
-            ],
-        }));
-    }
+        let cdir = dir.join(cz.to_string()).join(cy.to_string());
+        std::fs::create_dir_all(&cdir).map_err(|e| Error::io(&cdir, e))?;
+        write_file(&cdir.join(cx.to_string()), &stored)
+    })
+}
+
+/// The group's `.zgroup` and `.zattrs`: the multiscales of the levels (their
+/// spacings, level 0's first), level 0's statistics, the orientation.
+fn write_group(
+    path: &Path,
+    name: &str,
+    spacings: &[[f64; 3]],
+    statistics: ((f64, f64), f64),
+    orientation: Option<Orientation>,
+) -> Result<()> {
+    let origin = orientation.map(|o| o.origin).unwrap_or([0.0; 3]);
+    let s0 = spacings[0];
+    let datasets: Vec<Value> = spacings
+        .iter()
+        .enumerate()
+        .map(|(l, sp)| {
+            // Level l's voxel (0,0,0) sits at the centre of the level-0 voxels it averages.
+            let f = [0, 1, 2].map(|a| sp[a] / s0[a]);
+            let t = [0, 1, 2].map(|a| origin[a] + (f[a] - 1.0) / 2.0 * s0[a]);
+            json!({
+                "path": l.to_string(),
+                "coordinateTransformations": [
+                    {"type": "scale", "scale": [sp[2], sp[1], sp[0]]},
+                    {"type": "translation", "translation": [t[2], t[1], t[0]]},
+                ],
+            })
+        })
+        .collect();
     write_json(&path.join(".zgroup"), &json!({"zarr_format": 2}))?;
     let mut attrs = json!({
         "multiscales": [{
             "version": "0.4",
-            "name": volume.name,
+            "name": name,
             "axes": [
                 {"name": "z", "type": "space"},
                 {"name": "y", "type": "space"},
@@ -2095,11 +2307,11 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume, options: &WriteOptions) ->
     });
     // Level 0's statistics, which the defaults (window, threshold) come
     // from: a bricked reader then need not read level 0 whole to find them.
-    let (lo, hi) = volume.value_range();
+    let ((lo, hi), threshold) = statistics;
     attrs["voxray"] = json!({
-        "statistics": {"value_range": [lo, hi], "threshold": volume.threshold()},
+        "statistics": {"value_range": [lo, hi], "threshold": threshold},
     });
-    if let Some(o) = volume.orientation {
+    if let Some(o) = orientation {
         attrs["voxray"]["orientation"] =
             json!({"origin": o.origin, "directions": o.directions, "space": "LPS"});
     }
