@@ -370,7 +370,11 @@ test('a fast drag leaves it spinning at reduced resolution (adaptive quality); S
     const fullWidth = Math.round(v.width * v.pixels_per_point);
     check(spinning.spinning && spinning.shown_size[0] < fullWidth, `spinning ${spinning.spinning}, frame ${spinning.shown_size} of ${fullWidth} wide`);
     const e0 = spinning.camera.eye;
-    await page.waitForTimeout(300);
+    // The spin turns the view within a few frames (given up to 5 s: frames are slow on a loaded machine).
+    await page.waitForFunction((e0) => {
+      const e = window.voxray_state().camera.eye;
+      return Math.hypot(e[0] - e0[0], e[1] - e0[1], e[2] - e0[2]) > 1;
+    }, e0, { timeout: 5000, polling: 20 }).catch(() => {});
     const e1 = (await p.state()).camera.eye;
     check(Math.hypot(e1[0] - e0[0], e1[1] - e0[1], e1[2] - e0[2]) > 1, 'the spin does not turn the view');
     await page.keyboard.press('Space');
