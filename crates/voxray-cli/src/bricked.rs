@@ -50,13 +50,7 @@ pub fn render(
                     source.name()
                 );
             }
-            let l0 = source.levels()[0];
-            let size = [0, 1, 2].map(|a| ((l0.dims[a] - 1) as f64 * l0.spacing[a]) as f32);
-            Camera::orbit(
-                voxray_core::Vec3::new(size[0], size[1], size[2]),
-                &view,
-                w as f32 / h as f32,
-            )?
+            Camera::orbit(source.levels()[0].box_size(), &view, w as f32 / h as f32)?
         }
     };
     let choice = match volume_args.level {

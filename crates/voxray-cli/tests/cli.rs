@@ -682,6 +682,7 @@ fn render_bricked_from_ome_zarr() {
         &["--memory-budget lots"],
     );
     fails(&["render", s(&zarr), "--bricked", "--brick", "12", "-o", s(&bricked)], &["brick size 12"]);
+    fails(&["render", s(&zarr), "--bricked", "--level-quality", "0", "-o", s(&bricked)], &["--level-quality 0"]);
     fails(&["render", s(&zarr), "--memory-budget", "1G", "-o", s(&bricked)], &["--memory-budget acts only with --bricked"]);
     // `voxray synth`: the benchmark field at N³, by extension; bad sizes and existing outputs refused.
     let ml = dir.path("ml.nrrd");

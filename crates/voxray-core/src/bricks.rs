@@ -74,6 +74,22 @@ impl Level {
     pub fn unit(&self) -> f64 {
         self.spacing.iter().copied().fold(f64::INFINITY, f64::min)
     }
+    /// The box from its first to its last voxel centre (`Volume::box_size`):
+    /// level 0's is the box every level's rays are cast through.
+    pub fn box_size(&self) -> crate::Vec3 {
+        let s = [0, 1, 2].map(|a| ((self.dims[a] - 1) as f64 * self.spacing[a]) as f32);
+        crate::Vec3::new(s[0], s[1], s[2])
+    }
+    /// `spacing` as a `Vec3` (f32).
+    pub fn spacing_vec(&self) -> crate::Vec3 {
+        let s = self.spacing.map(|v| v as f32);
+        crate::Vec3::new(s[0], s[1], s[2])
+    }
+    /// `offset` as a `Vec3` (f32).
+    pub fn offset_vec(&self) -> crate::Vec3 {
+        let o = self.offset.map(|v| v as f32);
+        crate::Vec3::new(o[0], o[1], o[2])
+    }
     /// Voxels in the level.
     pub fn voxels(&self) -> u64 {
         self.dims.iter().map(|&d| d as u64).product()
@@ -649,13 +665,7 @@ pub fn choose_level(
                     "--level-quality {quality}: it must be a positive number"
                 )));
             }
-            let l0 = levels[0];
-            let box_size = crate::Vec3::new(
-                ((l0.dims[0] - 1) as f64 * l0.spacing[0]) as f32,
-                ((l0.dims[1] - 1) as f64 * l0.spacing[1]) as f32,
-                ((l0.dims[2] - 1) as f64 * l0.spacing[2]) as f32,
-            );
-            let footprint = pixel_footprint(camera, box_size, height);
+            let footprint = pixel_footprint(camera, levels[0].box_size(), height);
             let first = level_for_footprint(levels, footprint, quality);
             let mut why = String::new();
             for l in first..levels.len() {
@@ -685,6 +695,25 @@ pub fn level_settings(
         step: settings.step * scale,
         ..settings.clone()
     }
+}
+
+/// Whether a level's bricks fit `budget` bytes (else why not): the budget
+/// part of both bricked renderers' `choose_level`.
+pub fn fits_budget(
+    level: &Level,
+    edge: usize,
+    scalar: ScalarType,
+    budget: u64,
+) -> std::result::Result<(), String> {
+    let need = level_bytes(level, edge, scalar);
+    if need > budget {
+        return Err(format!(
+            "its bricks take {} MiB, more than the memory budget of {} MiB",
+            need >> 20,
+            budget >> 20
+        ));
+    }
+    Ok(())
 }
 
 /// The bytes a level's bricks take.

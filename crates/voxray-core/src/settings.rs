@@ -287,16 +287,7 @@ impl RenderSettings {
     /// `resolve` from what it needs to know of a volume, for a renderer
     /// that does not hold the volume whole (a bricked one).
     pub fn resolve_facts(&self, volume: &VolumeFacts) -> Result<Resolved> {
-        crate::volume::check_dims(&volume.name, volume.dims)?;
-        if volume.dims.iter().any(|&n| n < 2) {
-            return Err(Error::invalid(format!(
-                "{}: cannot render a volume of {}×{}×{} voxels: it needs at least 2 along each axis",
-                volume.name, volume.dims[0], volume.dims[1], volume.dims[2]
-            )));
-        }
-        if let Some(p) = crate::volume::spacing_problem(volume.spacing) {
-            return Err(Error::invalid(format!("{}: {p}", volume.name)));
-        }
+        check_grid(&volume.name, volume.dims, volume.spacing)?;
         self.validate()?;
         // The longest ray crosses the box's diagonal: a cap on the samples of
         // every ray, which both renderers apply, so no input can make a walk
@@ -475,13 +466,7 @@ pub fn check_image_size(width: u32, height: u32) -> Result<()> {
 /// the dimensions say, and a finite, positive spacing.
 pub fn check_volume(volume: &Volume) -> Result<()> {
     let d = volume.dims;
-    if d.iter().any(|&n| n < 2) {
-        return Err(Error::invalid(format!(
-            "{}: cannot render a volume of {}×{}×{} voxels: it needs at least 2 along each axis",
-            volume.name, d[0], d[1], d[2]
-        )));
-    }
-    crate::volume::check_dims(&volume.name, d)?;
+    check_grid(&volume.name, d, volume.spacing)?;
     if d[0] * d[1] * d[2] != volume.data.len() {
         return Err(Error::invalid(format!(
             "{}: {}×{}×{} voxels, but the data holds {} values",
@@ -492,8 +477,21 @@ pub fn check_volume(volume: &Volume) -> Result<()> {
             volume.data.len()
         )));
     }
-    if let Some(p) = crate::volume::spacing_problem(volume.spacing) {
-        return Err(Error::invalid(format!("{}: {p}", volume.name)));
+    Ok(())
+}
+
+/// The grid half of `check_volume`, for what resolves without the voxels
+/// (`resolve_facts`): 2 to `MAX_AXIS` voxels per axis, a finite, positive spacing.
+fn check_grid(name: &str, d: [usize; 3], spacing: [f64; 3]) -> Result<()> {
+    if d.iter().any(|&n| n < 2) {
+        return Err(Error::invalid(format!(
+            "{name}: cannot render a volume of {}×{}×{} voxels: it needs at least 2 along each axis",
+            d[0], d[1], d[2]
+        )));
+    }
+    crate::volume::check_dims(name, d)?;
+    if let Some(p) = crate::volume::spacing_problem(spacing) {
+        return Err(Error::invalid(format!("{name}: {p}")));
     }
     Ok(())
 }

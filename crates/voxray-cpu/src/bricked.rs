@@ -11,7 +11,7 @@ use crate::{render_frame, FrameParams, Geometry, Rendered};
 use std::sync::Arc;
 pub use voxray_core::bricks::LevelChoice;
 use voxray_core::bricks::{self, BrickCache, BrickGrid, BrickSource, Level};
-use voxray_core::{Camera, Error, RenderSettings, Result, Vec3, VolumeFacts, VoxelData};
+use voxray_core::{Camera, Error, RenderSettings, Result, VolumeFacts, VoxelData};
 
 /// A frame and how it was made.
 pub struct BrickedFrame {
@@ -84,16 +84,12 @@ impl BrickedRenderer {
             camera,
             height,
             |l| {
-                let need = self.level_bytes(l);
-                if need > budget {
-                    Err(format!(
-                        "its bricks take {} MiB, more than the memory budget of {} MiB",
-                        need >> 20,
-                        budget >> 20
-                    ))
-                } else {
-                    Ok(())
-                }
+                bricks::fits_budget(
+                    &self.levels()[l],
+                    self.edge,
+                    self.source.scalar_type(),
+                    budget,
+                )
             },
         )
     }
@@ -122,23 +118,16 @@ impl BrickedRenderer {
         let blocks = self
             .blocks
             .get(level, &grid, self.source.scalar_type(), &held)?;
-        let sp = l.spacing;
-        let geometry = Geometry {
-            inv_spacing: Vec3::new(
-                (1.0 / sp[0]) as f32,
-                (1.0 / sp[1]) as f32,
-                (1.0 / sp[2]) as f32,
-            ),
-            offset: Vec3::new(l.offset[0] as f32, l.offset[1] as f32, l.offset[2] as f32),
-            box_size: Vec3::new(
-                ((self.facts.dims[0] - 1) as f64 * self.facts.spacing[0]) as f32,
-                ((self.facts.dims[1] - 1) as f64 * self.facts.spacing[1]) as f32,
-                ((self.facts.dims[2] - 1) as f64 * self.facts.spacing[2]) as f32,
-            ),
-            unit: self.levels()[0].unit() as f32,
-            scalar_type: self.source.scalar_type(),
-            value_range: self.facts.value_range,
-        };
+        // As the dense renderer's `Geometry::of` (the spacing's inverse in f32).
+        let l0 = self.levels()[0];
+        let geometry = Geometry::new(
+            l.spacing_vec(),
+            l.offset_vec(),
+            l0.box_size(),
+            l0.unit() as f32,
+            self.source.scalar_type(),
+            self.facts.value_range,
+        );
         let frame = FrameParams {
             r: &r,
             camera,

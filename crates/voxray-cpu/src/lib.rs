@@ -262,16 +262,34 @@ pub(crate) struct Geometry {
 }
 
 impl Geometry {
-    fn of(volume: &Volume) -> Geometry {
-        let sp = volume.spacing_vec();
+    /// A grid of spacing `sp` (f32, as the samplers take it) whose first
+    /// voxel lies at `offset`, rays cast through `box_size` in steps of `unit`.
+    pub(crate) fn new(
+        sp: Vec3,
+        offset: Vec3,
+        box_size: Vec3,
+        unit: f32,
+        scalar_type: ScalarType,
+        value_range: (f64, f64),
+    ) -> Geometry {
         Geometry {
             inv_spacing: Vec3::new(1.0 / sp.x, 1.0 / sp.y, 1.0 / sp.z),
-            offset: Vec3::ZERO,
-            box_size: volume.box_size(),
-            unit: volume.unit_step() as f32,
-            scalar_type: volume.scalar_type(),
-            value_range: volume.value_range(),
+            offset,
+            box_size,
+            unit,
+            scalar_type,
+            value_range,
         }
+    }
+    fn of(volume: &Volume) -> Geometry {
+        Geometry::new(
+            volume.spacing_vec(),
+            Vec3::ZERO,
+            volume.box_size(),
+            volume.unit_step() as f32,
+            volume.scalar_type(),
+            volume.value_range(),
+        )
     }
 }
 

@@ -17,13 +17,14 @@
 //! needed changes, so a frame that only moves the camera uploads the uniforms.
 
 use crate::{Field, Frames, GpuContext, Pages, Stage, VolumeInfo};
+use std::cell::RefCell;
 use std::ops::Deref;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use voxray_core::blocks::Blocks;
 use voxray_core::bricks::{self, Brick, BrickCache, BrickGrid, BrickSource, Level, LevelChoice};
 use voxray_core::{
-    with_voxels, Camera, Error, Image, RenderSettings, Result, Scalar, Vec3, VolumeFacts, VoxelData,
+    with_voxels, Camera, Error, Image, RenderSettings, Result, Scalar, VolumeFacts, VoxelData,
 };
 
 /// How big a pool may be.
@@ -179,16 +180,16 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
         let edge = self.edge;
         // A level fits when its bricks fit the cache's budget and the ones
         // this frame needs fit the pool.
-        let prepared: Mutex<
-            Option<(
-                usize,
-                voxray_core::Resolved,
-                Vec<Arc<Brick>>,
-                Arc<Blocks>,
-                Vec<bool>,
-            )>,
-        > = Mutex::new(None);
-        let error: Mutex<Option<Error>> = Mutex::new(None);
+        type Prepared = (
+            usize,
+            voxray_core::Resolved,
+            Vec<Arc<Brick>>,
+            Arc<Blocks>,
+            Vec<bool>,
+        );
+        let prepared: RefCell<Option<Prepared>> = RefCell::new(None);
+        // An error reading the bricks ends the frame (it is not a level that does not fit).
+        let error: RefCell<Option<Error>> = RefCell::new(None);
         let level = bricks::choose_level(
             &self.facts.name,
             self.levels(),
@@ -196,14 +197,7 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
             camera,
             height,
             |l| {
-                let need = bricks::level_bytes(&self.levels()[l], edge, scalar);
-                if need > budget {
-                    return Err(format!(
-                        "its bricks take {} MiB, more than the memory budget of {} MiB",
-                        need >> 20,
-                        budget >> 20
-                    ));
-                }
+                bricks::fits_budget(&self.levels()[l], edge, scalar, budget)?;
                 let attempt = || -> Result<_> {
                     let r = bricks::level_settings(settings, self.levels(), l)
                         .resolve_facts(&self.facts)?;
@@ -220,24 +214,23 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
                     Ok((r, held, blocks, needed, grid)) => {
                         let n = needed.iter().filter(|&&b| b).count();
                         self.slots(n, grid.side())?;
-                        *prepared.lock().unwrap() = Some((l, r, held, blocks, needed));
+                        *prepared.borrow_mut() = Some((l, r, held, blocks, needed));
                         Ok(())
                     }
                     Err(e) => {
                         let text = e.to_string();
-                        *error.lock().unwrap() = Some(e);
+                        *error.borrow_mut() = Some(e);
                         Err(text)
                     }
                 }
             },
         );
-        if let Some(e) = error.into_inner().unwrap() {
+        if let Some(e) = error.into_inner() {
             return Err(e);
         }
         let level = level?;
         let (l, r, held, blocks, needed) = prepared
             .into_inner()
-            .unwrap()
             .filter(|p| p.0 == level)
             .ok_or_else(|| Error::invalid("the chosen level was not prepared"))?;
         let grid = BrickGrid::new(self.levels()[l].dims, edge)?;
@@ -350,22 +343,10 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
         let field = Field::new(
             VolumeInfo {
                 dims: level.dims,
-                spacing: Vec3::new(
-                    level.spacing[0] as f32,
-                    level.spacing[1] as f32,
-                    level.spacing[2] as f32,
-                ),
+                spacing: level.spacing_vec(),
                 unit: l0.unit() as f32,
-                box_size: Vec3::new(
-                    ((l0.dims[0] - 1) as f64 * l0.spacing[0]) as f32,
-                    ((l0.dims[1] - 1) as f64 * l0.spacing[1]) as f32,
-                    ((l0.dims[2] - 1) as f64 * l0.spacing[2]) as f32,
-                ),
-                offset: Vec3::new(
-                    level.offset[0] as f32,
-                    level.offset[1] as f32,
-                    level.offset[2] as f32,
-                ),
+                box_size: l0.box_size(),
+                offset: level.offset_vec(),
             },
             pool.create_view(&Default::default()),
             value_scale,

@@ -1403,7 +1403,8 @@ impl ZarrImage {
             statistics,
             chunks: Arc::new(ChunkCache::new(CHUNK_CACHE_BYTES)),
         };
-        // The channel and time point exist (checked by a one-voxel read's bounds).
+        // The channel and time point exist: said when the image is opened,
+        // not at its first read.
         for (r, pick, what) in [
             (Role::C, options.channel.unwrap_or(0), "channel"),
             (Role::T, options.time.unwrap_or(0), "time point"),
