@@ -617,6 +617,169 @@ pub fn level_for_footprint(levels: &[Level], footprint: f64, quality: f64) -> us
         .unwrap_or(0)
 }
 
+/// Most bands one frame draws (the GPU's uniforms hold this many).
+pub const MAX_BANDS: usize = 4;
+
+/// The depth that stands for "no limit", in f32 as the ray code and the
+/// GPU's uniforms hold it (a band's near −NO_DEPTH, far NO_DEPTH).
+pub const NO_DEPTH: f32 = 3.0e38;
+
+/// A stretch of view depth (distance from the eye along the camera's
+/// forward axis) whose samples a frame takes from one level.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Band {
+    /// The level its samples come from.
+    pub level: usize,
+    /// Where it begins.
+    pub near: f32,
+    /// Where it ends (the next band's `near`).
+    pub far: f32,
+}
+
+/// The bands of a frame, near to far: the level rule (`level_for_footprint`)
+/// applied at each depth, since a pixel's footprint grows with its depth in
+/// a perspective view (at depth z it is z × 2 tan(fov/2) / height), so that
+/// each part of the volume is drawn from the coarsest level that still has
+/// about `quality` voxels a pixel there, and no level finer than `finest`.
+/// The bands meet end to end and cover every depth (the first from
+/// −NO_DEPTH, the last to NO_DEPTH); only those the box's depth range meets
+/// are kept, at most MAX_BANDS (the last then reaches the far end, finer
+/// than the rule asks there). An orthographic view has one footprint: one band.
+pub fn plan_bands(
+    levels: &[Level],
+    camera: &crate::Camera,
+    height: u32,
+    quality: f64,
+    finest: usize,
+) -> Vec<Band> {
+    let finest = finest.min(levels.len().saturating_sub(1));
+    let one = |level| {
+        vec![Band {
+            level,
+            near: -NO_DEPTH,
+            far: NO_DEPTH,
+        }]
+    };
+    let per_unit = 2.0 * camera.half_height as f64 / height.max(1) as f64;
+    if camera.projection == crate::camera::Projection::Orthographic {
+        return one(level_for_footprint(levels, per_unit, quality).max(finest));
+    }
+    let size = levels[0].box_size();
+    let (mut zmin, mut zmax) = (f64::INFINITY, f64::NEG_INFINITY);
+    for i in 0..8 {
+        let c = crate::Vec3::new(
+            if i & 1 != 0 { size.x } else { 0.0 },
+            if i & 2 != 0 { size.y } else { 0.0 },
+            if i & 4 != 0 { size.z } else { 0.0 },
+        );
+        let z = (c - camera.eye).dot(camera.forward) as f64;
+        zmin = zmin.min(z);
+        zmax = zmax.max(z);
+    }
+    // Level l is the rule's from the depth where its voxel is a pixel's
+    // footprint over the quality.
+    let start = |l: usize| levels[l].unit() * quality.max(1e-6) / per_unit.max(1e-30);
+    let mut bands: Vec<Band> = Vec::new();
+    for l in finest..levels.len() {
+        let near = if l == finest { f64::NEG_INFINITY } else { start(l) };
+        let far = if l + 1 < levels.len() {
+            start(l + 1)
+        } else {
+            f64::INFINITY
+        };
+        if far <= near || far <= zmin || near >= zmax {
+            continue;
+        }
+        bands.push(Band {
+            level: l,
+            near: near.clamp(-NO_DEPTH as f64, NO_DEPTH as f64) as f32,
+            far: far.clamp(-NO_DEPTH as f64, NO_DEPTH as f64) as f32,
+        });
+    }
+    if bands.is_empty() {
+        // The box lies behind the eye: no ray meets it.
+        return one(finest);
+    }
+    bands.truncate(MAX_BANDS);
+    bands[0].near = -NO_DEPTH;
+    bands.last_mut().expect("not empty").far = NO_DEPTH;
+    bands
+}
+
+/// The stretch `[ta, tb]` of a ray's `[t0, t1]` (inside the box) that lies in
+/// `band`, for a ray from the eye whose direction's component along the
+/// view axis is `cos` (perspective; an orthographic frame has one band and
+/// passes cos = 1 with it). Empty where `tb <= ta`. The GPU's `band_span`
+/// mirrors it.
+#[inline(always)]
+pub fn band_span(t0: f32, t1: f32, band: &Band, cos: f32) -> (f32, f32) {
+    let ta = if band.near <= -NO_DEPTH { t0 } else { t0.max(band.near / cos) };
+    let tb = if band.far >= NO_DEPTH { t1 } else { t1.min(band.far / cos) };
+    (ta, tb)
+}
+
+/// The distinct levels of `bands`, finest first.
+pub fn band_levels(bands: &[Band]) -> Vec<usize> {
+    let mut l: Vec<usize> = bands.iter().map(|b| b.level).collect();
+    l.sort_unstable();
+    l.dedup();
+    l
+}
+
+/// The bands a frame of `camera` at `height` pixels draws under `choice`:
+/// one band of the fixed level, or the rule's bands (`plan_bands`) with
+/// the finest level raised while `fits` says the plan does not fit (its
+/// `Err` says why, and is the error when no plan fits).
+pub fn choose_plan(
+    name: &str,
+    levels: &[Level],
+    choice: LevelChoice,
+    camera: &crate::Camera,
+    height: u32,
+    fits: impl Fn(&[Band]) -> std::result::Result<(), String>,
+) -> Result<Vec<Band>> {
+    match choice {
+        LevelChoice::Fixed(l) => {
+            if l >= levels.len() {
+                return Err(Error::invalid(format!(
+                    "--level {l}: {name} has levels 0 to {}",
+                    levels.len() - 1
+                )));
+            }
+            let plan = vec![Band {
+                level: l,
+                near: -NO_DEPTH,
+                far: NO_DEPTH,
+            }];
+            fits(&plan).map_err(|why| Error::invalid(format!("--level {l}: {why}")))?;
+            Ok(plan)
+        }
+        LevelChoice::Auto { quality } => {
+            if !(quality.is_finite() && quality > 0.0) {
+                return Err(Error::invalid(format!(
+                    "--level-quality {quality}: it must be a positive number"
+                )));
+            }
+            let mut why = String::new();
+            let mut tried: Option<Vec<Band>> = None;
+            for finest in 0..levels.len() {
+                let plan = plan_bands(levels, camera, height, quality, finest);
+                if tried.as_ref() == Some(&plan) {
+                    continue;
+                }
+                match fits(&plan) {
+                    Ok(()) => return Ok(plan),
+                    Err(w) => why = w,
+                }
+                tried = Some(plan);
+            }
+            Err(Error::invalid(format!(
+                "{name}: not even its coarsest level fits: {why}"
+            )))
+        }
+    }
+}
+
 /// Which level a frame draws.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum LevelChoice {
@@ -709,6 +872,33 @@ pub fn fits_budget(
     if need > budget {
         return Err(format!(
             "its bricks take {} MiB, more than the memory budget of {} MiB",
+            need >> 20,
+            budget >> 20
+        ));
+    }
+    Ok(())
+}
+
+/// Whether the bricks of the levels of `plan` fit `budget` bytes together
+/// (else why not).
+pub fn plan_fits_budget(
+    levels: &[Level],
+    plan: &[Band],
+    edge: usize,
+    scalar: ScalarType,
+    budget: u64,
+) -> std::result::Result<(), String> {
+    let used = band_levels(plan);
+    let need: u64 = used
+        .iter()
+        .map(|&l| level_bytes(&levels[l], edge, scalar))
+        .fold(0u64, |a, b| a.saturating_add(b));
+    if need > budget {
+        let names: Vec<String> = used.iter().map(|l| l.to_string()).collect();
+        return Err(format!(
+            "the bricks of level{} {} take {} MiB, more than the memory budget of {} MiB",
+            if used.len() > 1 { "s" } else { "" },
+            names.join(", "),
             need >> 20,
             budget >> 20
         ));

@@ -247,6 +247,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
 
 /// Where a volume (or one level of a bricked volume) lies: what a ray needs
 /// to go from world to index space and to cut its samples.
+#[derive(Clone)]
 pub(crate) struct Geometry {
     /// World → index space: subtract `offset`, divide by the spacing.
     pub inv_spacing: Vec3,
@@ -302,6 +303,79 @@ pub(crate) fn render_frame<S: Sampler>(
     frame: &FrameParams,
     finish: bool,
 ) -> Rendered {
+    let transparent = transparent_blocks(blocks, frame.r);
+    let ctx = RayContext::new(geometry, blocks, &transparent, frame.r, sampler);
+    render_tiles(frame, finish, |o, d, offset, stats| ctx.trace(o, d, offset, stats))
+}
+
+/// The blocks a composite frame's rays may jump over whatever they hold
+/// (none in other modes, or without skipping).
+fn transparent_blocks(blocks: &Blocks, r: &Resolved) -> Vec<bool> {
+    match (r.mode, r.window) {
+        (Mode::Composite, Some(w)) if r.empty_space_skipping => blocks.transparent_mask(&r.table, w),
+        _ => Vec::new(),
+    }
+}
+
+/// One level of a banded frame (`render_banded`): where it lies, its
+/// blocks, its sampler, and the settings resolved for its step.
+pub(crate) struct LevelPart<'a, S> {
+    pub geometry: Geometry,
+    pub blocks: &'a Blocks,
+    pub sampler: &'a S,
+    pub r: &'a Resolved,
+}
+
+/// One frame whose rays take their samples from several levels: each
+/// band's stretch of a ray (`bricks::band_span`) from `parts[i]` for band
+/// `(i, band)`, near to far, with what the ray gathered carried from one
+/// stretch to the next. `frame.r` gives what all levels share (mode,
+/// window, early termination, background).
+pub(crate) fn render_banded<S: Sampler>(
+    parts: &[LevelPart<S>],
+    bands: &[(usize, voxray_core::bricks::Band)],
+    frame: &FrameParams,
+    finish: bool,
+) -> Rendered {
+    let transparent: Vec<Vec<bool>> = parts
+        .iter()
+        .map(|p| transparent_blocks(p.blocks, p.r))
+        .collect();
+    let ctxs: Vec<RayContext<S>> = parts
+        .iter()
+        .zip(&transparent)
+        .map(|(p, t)| RayContext::new(&p.geometry, p.blocks, t, p.r, p.sampler))
+        .collect();
+    let camera = frame.camera;
+    let perspective = camera.projection == voxray_core::camera::Projection::Perspective;
+    let box_size = parts[0].geometry.box_size;
+    render_tiles(frame, finish, |o, d, offset, stats| {
+        let Some((t0, t1)) = ray_box(o, d, Vec3::ZERO, box_size) else {
+            return frame.r.background_pixel();
+        };
+        stats.rays += 1;
+        let cos = if perspective { d.dot(camera.forward) } else { 1.0 };
+        let mut st = RayState::new(frame.r);
+        for (i, band) in bands {
+            let (ta, tb) = voxray_core::bricks::band_span(t0, t1, band, cos);
+            if tb > ta {
+                ctxs[*i].span(o, d, ta, tb, offset, &mut st, stats);
+                if st.ended(frame.r) {
+                    break;
+                }
+            }
+        }
+        ctxs[0].finish(&st)
+    })
+}
+
+/// The tiles of one frame in parallel, each pixel's colour from `trace(o,
+/// d, offset, stats)` of its ray, assembled into the image.
+fn render_tiles(
+    frame: &FrameParams,
+    finish: bool,
+    trace: impl Fn(Vec3, Vec3, f32, &mut Stats) -> [f32; 4] + Sync,
+) -> Rendered {
     let FrameParams {
         r,
         camera,
@@ -311,11 +385,6 @@ pub(crate) fn render_frame<S: Sampler>(
         progress,
         cancel,
     } = *frame;
-    let transparent = match (r.mode, r.window) {
-        (Mode::Composite, Some(w)) if r.empty_space_skipping => blocks.transparent_mask(&r.table, w),
-        _ => Vec::new(),
-    };
-    let ctx = RayContext::new(geometry, blocks, &transparent, r, sampler);
     let (top, band) = (rows.start, rows.end - rows.start);
     let tiles_x = width.div_ceil(TILE);
     let tiles = (tiles_x * band.div_ceil(TILE)) as usize;
@@ -335,7 +404,7 @@ pub(crate) fn render_frame<S: Sampler>(
                 for x in x0..(x0 + TILE).min(width) {
                     let (o, d) = camera.ray(x, y, width, height);
                     let offset = r.jitter_seed.map_or(0.5, |s| jitter_fraction(s, x, y));
-                    out.push(ctx.trace(o, d, offset, &mut stats));
+                    out.push(trace(o, d, offset, &mut stats));
                 }
             }
             progress(done.fetch_add(1, Ordering::Relaxed) + 1, tiles);
@@ -496,8 +565,18 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         let Some((t0, t1)) = ray_box(o, d, Vec3::ZERO, self.box_size) else {
             return self.r.background_pixel();
         };
-        let seg = RaySegments::new(t0, t1, self.r.step * self.unit, offset, self.r.max_samples);
         stats.rays += 1;
+        let mut st = RayState::new(self.r);
+        self.span(o, d, t0, t1, offset, &mut st, stats);
+        self.finish(&st)
+    }
+
+    /// The samples of the ray's stretch `[t0, t1]` (segments of this
+    /// context's step from `t0`, as a ray from entry to exit has), added to
+    /// what the ray gathered before (`st`).
+    #[allow(clippy::too_many_arguments)]
+    fn span(&self, o: Vec3, d: Vec3, t0: f32, t1: f32, offset: f32, st: &mut RayState, stats: &mut Stats) {
+        let seg = RaySegments::new(t0, t1, self.r.step * self.unit, offset, self.r.max_samples);
         stats.samples += seg.count as u64;
         let ray = IndexRay::new(
             (o - self.offset).mul_elem(self.inv_spacing),
@@ -505,10 +584,38 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             &seg,
         );
         match self.r.mode {
-            Mode::Xray => self.xray(&seg, &ray, stats),
-            Mode::Mip | Mode::Minip => self.extremum(&seg, &ray, stats),
-            Mode::Composite => self.composite(&seg, &ray, d, stats),
-            Mode::Iso => self.iso(&seg, &ray, d, stats),
+            Mode::Xray => self.xray(&seg, &ray, st, stats),
+            Mode::Mip | Mode::Minip => self.extremum(&seg, &ray, st, stats),
+            Mode::Composite => self.composite(&seg, &ray, d, st, stats),
+            Mode::Iso => self.iso(&seg, &ray, d, st, stats),
+        }
+    }
+
+    /// The pixel of a ray that gathered `st`.
+    fn finish(&self, st: &RayState) -> [f32; 4] {
+        let r = self.r;
+        match r.mode {
+            Mode::Xray => [st.sum, 0.0, 0.0, 1.0],
+            Mode::Mip | Mode::Minip => {
+                // No sample in the clip range: the ray shows the bottom of the window.
+                let (wlo, whi) = r.window.unwrap_or((0.0, 1.0));
+                let t = if st.best.is_finite() {
+                    window_unit(st.best, wlo, whi)
+                } else {
+                    0.0
+                };
+                r.value_color(t)
+            }
+            Mode::Composite => {
+                let (bg, t) = (r.background, 1.0 - st.acc);
+                [
+                    (st.rgb[0] + t * bg[0]).clamp(0.0, 1.0),
+                    (st.rgb[1] + t * bg[1]).clamp(0.0, 1.0),
+                    (st.rgb[2] + t * bg[2]).clamp(0.0, 1.0),
+                    st.acc,
+                ]
+            }
+            Mode::Iso => st.hit.unwrap_or_else(|| r.background_pixel()),
         }
     }
 
@@ -682,7 +789,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         (k, (k - start) as u64)
     }
 
-    fn xray(&self, seg: &RaySegments, ray: &IndexRay, stats: &mut Stats) -> [f32; 4] {
+    fn xray(&self, seg: &RaySegments, ray: &IndexRay, st: &mut RayState, stats: &mut Stats) {
         let mut op = XrayOp {
             ctx: self,
             full: 0.0,
@@ -692,18 +799,13 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         stats.evaluated += self.march(seg, ray, self.r.empty_space_skipping, &mut op);
         // Riemann sum in data units × voxel units: full segments weigh one
         // step, the last its own length.
-        let sum = op.full * self.r.step + op.last * (seg.last / self.unit);
-        [sum, 0.0, 0.0, 1.0]
+        st.sum += op.full * self.r.step + op.last * (seg.last / self.unit);
     }
 
-    fn extremum(&self, seg: &RaySegments, ray: &IndexRay, stats: &mut Stats) -> [f32; 4] {
+    fn extremum(&self, seg: &RaySegments, ray: &IndexRay, st: &mut RayState, stats: &mut Stats) {
         let max_mode = self.r.mode == Mode::Mip;
         let (lo, hi) = self.r.clip_range;
-        let best = if max_mode {
-            f32::NEG_INFINITY
-        } else {
-            f32::INFINITY
-        };
+        let best = st.best;
         let (wlo, whi) = self.r.window.unwrap_or((0.0, 1.0));
         let mut op = ExtremumOp {
             ctx: self,
@@ -721,16 +823,17 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         } else {
             self.march(seg, ray, skip, &mut op)
         };
-        // No sample in the clip range: the ray shows the bottom of the window.
-        let t = if op.best.is_finite() {
-            window_unit(op.best, wlo, whi)
-        } else {
-            0.0
-        };
-        self.r.value_color(t)
+        st.best = op.best;
     }
 
-    fn composite(&self, seg: &RaySegments, ray: &IndexRay, d: Vec3, stats: &mut Stats) -> [f32; 4] {
+    fn composite(
+        &self,
+        seg: &RaySegments,
+        ray: &IndexRay,
+        d: Vec3,
+        st: &mut RayState,
+        stats: &mut Stats,
+    ) {
         let r = self.r;
         let (lo, hi) = r.window.unwrap_or((0.0, 1.0));
         let check_window = !self
@@ -741,32 +844,28 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             map: WindowMap::new(lo, hi),
             seg,
             d,
-            rgb: [0.0; 3],
-            acc: 0.0,
+            rgb: st.rgb,
+            acc: st.acc,
             check_window,
         };
         let skip = r.empty_space_skipping && !self.transparent.is_empty();
         stats.evaluated += self.march(seg, ray, skip, &mut op);
-        let (bg, t) = (r.background, 1.0 - op.acc);
-        [
-            (op.rgb[0] + t * bg[0]).clamp(0.0, 1.0),
-            (op.rgb[1] + t * bg[1]).clamp(0.0, 1.0),
-            (op.rgb[2] + t * bg[2]).clamp(0.0, 1.0),
-            op.acc,
-        ]
+        st.rgb = op.rgb;
+        st.acc = op.acc;
     }
 
-    fn iso(&self, seg: &RaySegments, ray: &IndexRay, d: Vec3, stats: &mut Stats) -> [f32; 4] {
+    fn iso(&self, seg: &RaySegments, ray: &IndexRay, d: Vec3, st: &mut RayState, stats: &mut Stats) {
         let mut op = IsoOp {
             ctx: self,
             seg,
             ray,
             d,
-            prev: None,
+            prev: st.prev,
             hit: None,
         };
         stats.evaluated += self.march(seg, ray, self.r.empty_space_skipping, &mut op);
-        op.hit.unwrap_or_else(|| self.r.background_pixel())
+        st.prev = op.prev;
+        st.hit = op.hit;
     }
 }
 
@@ -824,6 +923,48 @@ fn opaque_stretch(table: &[[f32; 4]; 256]) -> (f32, f32) {
     ) {
         (Some(first), Some(last)) => (first as f32 - 1.0, last as f32 + 1.0),
         _ => (f32::INFINITY, f32::NEG_INFINITY),
+    }
+}
+
+/// What a ray has gathered, carried from one band's stretch of it to the
+/// next (`render_banded`); a ray of one stretch starts from `new`.
+struct RayState {
+    /// X-ray: the line integral so far (−0.0, so that adding the first
+    /// stretch's sum gives its bits exactly).
+    sum: f32,
+    /// MIP, MinIP: the extremum so far (∓∞: none yet).
+    best: f32,
+    /// Composite: colour (premultiplied) and opacity.
+    rgb: [f32; 3],
+    acc: f32,
+    /// Iso: the previous sample's distance and side, and the hit.
+    prev: Option<(f32, bool)>,
+    hit: Option<[f32; 4]>,
+}
+
+impl RayState {
+    fn new(r: &Resolved) -> Self {
+        RayState {
+            sum: -0.0,
+            best: if r.mode == Mode::Mip {
+                f32::NEG_INFINITY
+            } else {
+                f32::INFINITY
+            },
+            rgb: [0.0; 3],
+            acc: 0.0,
+            prev: None,
+            hit: None,
+        }
+    }
+
+    /// Whether no later sample can change the pixel.
+    fn ended(&self, r: &Resolved) -> bool {
+        match r.mode {
+            Mode::Composite => self.acc >= r.early_termination,
+            Mode::Iso => self.hit.is_some(),
+            _ => false,
+        }
     }
 }
 

@@ -448,3 +448,154 @@ fn bricks_read_from_ome_zarr_give_the_dense_bytes() {
     assert!(bits(&a.image.pixels) == bits(&b.rendered.image.pixels));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A perspective camera on the z axis of `volume`'s box, `distance` in
+/// front of it, looking down +z.
+fn axis_camera(volume: &Volume, distance: f32) -> Camera {
+    let b = volume.box_size();
+    Camera {
+        eye: voxray_core::Vec3::new(b.x * 0.5, b.y * 0.5, -distance),
+        forward: voxray_core::Vec3::new(0.0, 0.0, 1.0),
+        right: voxray_core::Vec3::new(1.0, 0.0, 0.0),
+        up: voxray_core::Vec3::new(0.0, -1.0, 0.0),
+        projection: Projection::Perspective,
+        half_height: (15.0f32).to_radians().tan(),
+    }
+}
+
+/// A constant volume deep enough that the level rule's bands split every
+/// ray: levels 0, 1 and 2 along one ray, each stepping by its own voxel
+/// size, and still the opacity 1 − (1 − α)^(length / unit) and the X-ray
+/// integral value × length of every ray, whatever the step; the band
+/// boundaries cut each ray at a different distance.
+#[test]
+fn a_slab_across_level_boundaries_keeps_its_opacity_and_integral() {
+    let dims = [24, 24, 65];
+    let volume = Arc::new(
+        Volume::new(
+            "deep slab",
+            dims,
+            [1.0; 3],
+            VoxelData::U8(vec![200u8; 24 * 24 * 65].into()),
+        )
+        .unwrap(),
+    );
+    let source = Arc::new(VolumeSource::new(volume.clone(), 4));
+    let r = BrickedRenderer::new(source, Arc::new(BrickCache::new(1 << 30)), 16).unwrap();
+    let cam = axis_camera(&volume, 20.0);
+    let (w, h) = (9u32, 9u32);
+    let auto = LevelChoice::Auto { quality: 1.0 };
+    let plan = r.plan(auto, &cam, h).unwrap();
+    let levels: Vec<usize> = plan.iter().map(|b| b.level).collect();
+    assert_eq!(levels, vec![0, 1, 2], "bands {plan:?}");
+    // The boundaries lie inside the box's depth range [20, 84].
+    assert!(plan[0].far > 20.0 && plan[1].far < 84.0, "{plan:?}");
+    let alpha = 0.05f32;
+    let tf = TransferFunction {
+        name: "flat".into(),
+        colors: vec![
+            voxray_core::tf::ColorPoint {
+                x: 0.0,
+                rgb: [1.0, 1.0, 1.0],
+            },
+            voxray_core::tf::ColorPoint {
+                x: 1.0,
+                rgb: [1.0, 1.0, 1.0],
+            },
+        ],
+        opacity: vec![
+            voxray_core::tf::OpacityPoint::new(0.0, alpha),
+            voxray_core::tf::OpacityPoint::new(1.0, alpha),
+        ],
+    };
+    let box_size = volume.box_size();
+    for step in [0.5f32, 1.0, 0.7] {
+        let composite = RenderSettings {
+            mode: Mode::Composite,
+            transfer_function: Some(tf.clone()),
+            window: Some((0.0, 255.0)),
+            step,
+            early_termination: 1.0,
+            ..RenderSettings::default()
+        };
+        let f = r.render(&composite, &cam, w, h, auto, &|_, _| {}).unwrap();
+        assert_eq!(f.bands, plan);
+        let xray = RenderSettings {
+            mode: Mode::Xray,
+            step,
+            window: Some((0.0, 2.0 * 200.0 * 64.0)),
+            ..RenderSettings::default()
+        };
+        let x = r.render(&xray, &cam, w, h, auto, &|_, _| {}).unwrap();
+        for py in 0..h {
+            for px in 0..w {
+                let (o, d) = cam.ray(px, py, w, h);
+                let (t0, t1) =
+                    voxray_core::math::ray_box(o, d, voxray_core::Vec3::ZERO, box_size).unwrap();
+                let length = t1 - t0;
+                let i = (py * w + px) as usize;
+                let a = f.rendered.image.pixels[i][3];
+                let want = 1.0 - (1.0 - alpha).powf(length);
+                assert!(
+                    (a - want).abs() < 3e-4,
+                    "step {step}, pixel ({px}, {py}): opacity {a}, want {want}"
+                );
+                let g = x.rendered.image.pixels[i][0];
+                let want = length / (2.0 * 64.0);
+                assert!(
+                    (g - want).abs() < 2e-4,
+                    "step {step}, pixel ({px}, {py}): X-ray grey {g}, want {want}"
+                );
+            }
+        }
+    }
+}
+
+/// Bands of a real field: the picture of a deep view drawn from levels 0
+/// to 2 by depth stays close to level 0's everywhere, and takes fewer
+/// samples; the same inputs give the same bytes.
+#[test]
+fn a_banded_frame_looks_like_level_zero_with_fewer_samples() {
+    let volume = Arc::new(voxray_core::synth::marschner_lobb(64).unwrap());
+    let source = Arc::new(VolumeSource::new(volume.clone(), 8));
+    let r = BrickedRenderer::new(source, Arc::new(BrickCache::new(1 << 30)), 16).unwrap();
+    let cam = Camera::for_volume(&volume, &View::default(), 1.0).unwrap();
+    // 64 voxels over 40 pixels: the near part at level 0, the far part coarser.
+    let (w, h) = (40u32, 40u32);
+    let auto = LevelChoice::Auto { quality: 1.6 };
+    let plan = r.plan(auto, &cam, h).unwrap();
+    assert!(plan.len() >= 2 && plan[0].level == 0, "bands {plan:?}");
+    for mode in [Mode::Mip, Mode::Composite, Mode::Xray, Mode::Iso] {
+        for shade in [false, true] {
+            if shade && mode != Mode::Composite {
+                continue;
+            }
+            let s = RenderSettings {
+                mode,
+                shade,
+                ..RenderSettings::default()
+            };
+            let full = r
+                .render(&s, &cam, w, h, LevelChoice::Fixed(0), &|_, _| {})
+                .unwrap()
+                .rendered;
+            let banded = r.render(&s, &cam, w, h, auto, &|_, _| {}).unwrap().rendered;
+            let again = r.render(&s, &cam, w, h, auto, &|_, _| {}).unwrap().rendered;
+            assert_eq!(bits(&banded.image.pixels), bits(&again.image.pixels));
+            let d = voxray_testkit::images::mean_abs_u8(
+                &full.image.to_rgba8(),
+                &banded.image.to_rgba8(),
+            );
+            assert!(
+                d < 14.0,
+                "{mode:?} shade {shade}: the banded frame differs from level 0 by {d} on average"
+            );
+            assert!(
+                banded.stats.samples < full.stats.samples,
+                "{mode:?}: {} samples banded, {} at level 0",
+                banded.stats.samples,
+                full.stats.samples
+            );
+        }
+    }
+}
