@@ -61,7 +61,7 @@ pub fn render(
     };
     let cache = Arc::new(BrickCache::new(budget));
     let levels = source.levels().to_vec();
-    let (image, level, loaded) = match crate::backend::choose(args.backend, args.quiet)? {
+    let (image, bands, loaded) = match crate::backend::choose(args.backend, args.quiet)? {
         voxray::Chosen::Cpu => {
             let renderer = BrickedRenderer::new(source.clone(), cache.clone(), bricks.brick)?;
             let bar = crate::progress::Progress::new("rendering", args.quiet);
@@ -69,7 +69,7 @@ pub fn render(
                 bar.update(done, total)
             })?;
             bar.finish();
-            (frame.rendered.image, frame.level, frame.loaded)
+            (frame.rendered.image, frame.bands, frame.loaded)
         }
         voxray::Chosen::Gpu(ctx) => {
             let renderer = voxray_gpu::bricked::BrickedGpuRenderer::new(
@@ -82,22 +82,28 @@ pub fn render(
             let frame = renderer.render(&settings, &camera, w, h, choice)?;
             if !args.quiet {
                 eprintln!(
-                    "voxray: {} of the level's {} bricks in the GPU's pool",
+                    "voxray: {} of the levels' {} bricks in the GPU's pool",
                     frame.resident, frame.bricks
                 );
             }
-            (frame.image, frame.level, cache.stats().loads)
+            (frame.image, frame.bands, cache.stats().loads)
         }
     };
     if !args.quiet {
-        let l = levels[level];
+        let l = levels[bands[0].level];
         let st = cache.stats();
+        // Bands after the first: the depth where each coarser level takes over.
+        let further: Vec<String> = bands[1..]
+            .iter()
+            .map(|b| format!(", level {} from depth {:.4}", b.level, b.near))
+            .collect();
         eprintln!(
-            "voxray: level {} ({}×{}×{} voxels; levels 0 to {}), bricks of {}³ cells read: {}, held: {} MiB of a {} MiB budget",
-            level,
+            "voxray: level {} ({}×{}×{} voxels{}; levels 0 to {}), bricks of {}³ cells read: {}, held: {} MiB of a {} MiB budget",
+            bands[0].level,
             l.dims[0],
             l.dims[1],
             l.dims[2],
+            further.concat(),
             levels.len() - 1,
             bricks.brick,
             loaded,

@@ -718,6 +718,44 @@ pub fn band_span(t0: f32, t1: f32, band: &Band, cos: f32) -> (f32, f32) {
     (ta, tb)
 }
 
+/// Which bricks of level `l` (`level`, laid out by `grid`) lie, with one
+/// voxel of margin each way, at depths of `plan`'s bands of that level:
+/// those its stretches of rays can sample.
+pub fn bricks_in_bands(
+    level: &Level,
+    grid: &BrickGrid,
+    camera: &crate::Camera,
+    plan: &[Band],
+    l: usize,
+) -> Vec<bool> {
+    let ranges: Vec<(f32, f32)> = plan
+        .iter()
+        .filter(|b| b.level == l)
+        .map(|b| (b.near, b.far))
+        .collect();
+    let (sp, off) = (level.spacing_vec(), level.offset_vec());
+    (0..grid.len())
+        .map(|id| {
+            let c = grid.coords(id);
+            let lo = [0, 1, 2].map(|a| (c[a] * grid.edge) as f32 - 1.0);
+            let hi = [0, 1, 2].map(|a| ((c[a] + 1) * grid.edge) as f32 + 1.0);
+            let (mut zmin, mut zmax) = (f32::INFINITY, f32::NEG_INFINITY);
+            for i in 0..8 {
+                let pick = |a: usize| if i & (1 << a) != 0 { hi[a] } else { lo[a] };
+                let w = crate::Vec3::new(
+                    off.x + pick(0) * sp.x,
+                    off.y + pick(1) * sp.y,
+                    off.z + pick(2) * sp.z,
+                );
+                let z = (w - camera.eye).dot(camera.forward);
+                zmin = zmin.min(z);
+                zmax = zmax.max(z);
+            }
+            ranges.iter().any(|&(n, f)| zmax >= n && zmin <= f)
+        })
+        .collect()
+}
+
 /// The distinct levels of `bands`, finest first.
 pub fn band_levels(bands: &[Band]) -> Vec<usize> {
     let mut l: Vec<usize> = bands.iter().map(|b| b.level).collect();

@@ -846,6 +846,9 @@ pub(crate) struct Frames<C> {
 pub(crate) struct Field {
     /// Unique per field: a bind group made for another field is made again.
     id: u64,
+    /// Which blocks it holds: the block table is rewritten when this
+    /// changes (the field's id, unless several fields share the blocks).
+    pub(crate) blocks_id: u64,
     info: VolumeInfo,
     texture_view: wgpu::TextureView,
     /// Texel value × this = data value (255 for 8-bit unorm textures).
@@ -864,9 +867,10 @@ impl Field {
         blocks: Arc<voxray_core::blocks::Blocks>,
         pages: Option<Pages>,
     ) -> Field {
-        static NEXT: AtomicU64 = AtomicU64::new(1);
+        let id = next_id();
         Field {
-            id: NEXT.fetch_add(1, Ordering::Relaxed),
+            id,
+            blocks_id: id,
             info,
             texture_view,
             value_scale,
@@ -874,6 +878,12 @@ impl Field {
             pages,
         }
     }
+}
+
+/// A number no other field or block set has had.
+pub(crate) fn next_id() -> u64 {
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
 /// A bricked level's page table (per brick: its slot in the pool, or −1
@@ -888,6 +898,35 @@ pub(crate) struct Pages {
     pub(crate) side: u32,
     /// Brick slots per axis of the pool texture.
     pub(crate) slots: [u32; 3],
+}
+
+/// A bricked frame's bands (`bricks::Band`), as the shader reads them:
+/// per band its depths, step, pool level and sample bound, and its
+/// transfer-function row (the table corrected for its step).
+pub(crate) struct FrameBands {
+    pub(crate) near: [f32; 4],
+    pub(crate) far: [f32; 4],
+    pub(crate) dt: [f32; 4],
+    pub(crate) step: [f32; 4],
+    pub(crate) header: [u32; 4],
+    pub(crate) max: [u32; 4],
+    pub(crate) count: u32,
+    /// Levels in the pool.
+    pub(crate) levels: u32,
+    pub(crate) tables: Vec<[[f32; 4]; voxray_core::tf::TABLE_SIZE]>,
+}
+
+impl FrameBands {
+    fn fill(&self, p: &mut Params) {
+        p.band_near = self.near;
+        p.band_far = self.far;
+        p.band_dt = self.dt;
+        p.band_step = self.step;
+        p.band_header = self.header;
+        p.band_max = self.max;
+        p.band_count = self.count;
+        p.level_count = self.levels;
+    }
 }
 
 /// What frames keep between them, each part rebuilt only when what it
@@ -918,7 +957,7 @@ struct Cache {
 
 /// What the blocks' transparency verdicts depend on: the table and the
 /// window (composite), or nothing (other modes: no block is transparent).
-type BlockKey = Option<(Vec<[f32; 4]>, (f32, f32))>;
+type BlockKey = (u64, Option<(Vec<[f32; 4]>, (f32, f32))>);
 
 /// The output buffer a bind group binds.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -1148,7 +1187,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             )));
         }
         let r = settings.resolve_frame(&self.volume, camera, width, height)?;
-        self.frames.to_texture(&self.field, &r, camera, target)
+        self.frames.to_texture(&self.field, None, &r, camera, target)
     }
 
     /// Renders one frame with the default stage (fragment) and reads it back.
@@ -1173,7 +1212,8 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         height: u32,
     ) -> Result<Image> {
         let r = settings.resolve_frame(&self.volume, camera, width, height)?;
-        self.frames.render_resolved(&self.field, stage, &r, camera, width, height)
+        self.frames
+            .render_resolved(&self.field, None, stage, &r, camera, width, height)
     }
 }
 
@@ -1194,9 +1234,11 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
 
     /// Brings the cache up to date for this frame: writes the uniforms,
     /// and the transfer function and block verdicts where they changed.
+    #[allow(clippy::too_many_arguments)]
     fn prepare(
         &self,
         field: &Field,
+        bands: Option<&FrameBands>,
         cache: &mut Cache,
         r: &Resolved,
         camera: &Camera,
@@ -1223,6 +1265,9 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
             params.brick_side = p.side;
             params.pool_slots = p.slots;
         }
+        if let Some(b) = bands {
+            b.fill(&mut params);
+        }
         if self.ctx.take_fault(Fault::Frame) {
             // A uniform buffer that cannot be bound as one, bound afresh: the
             // frame fails, and the cache with it.
@@ -1248,11 +1293,24 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         // The transfer function: 256 RGBA texels, read with textureLoad (the
         // shader interpolates between entries exactly as the CPU does). 2-D,
         // 256×1, because GL backends have no 1-D textures.
+        // A banded frame has one row per band (each level's step corrects
+        // the opacity its own way).
+        let rows: Vec<[f32; 4]> = match bands {
+            Some(b) => b.tables.iter().flat_map(|t| t.iter().copied()).collect(),
+            None => r.table.to_vec(),
+        };
         let size = wgpu::Extent3d {
             width: voxray_core::tf::TABLE_SIZE as u32,
-            height: 1,
+            height: (rows.len() / voxray_core::tf::TABLE_SIZE) as u32,
             depth_or_array_layers: 1,
         };
+        if cache
+            .table
+            .as_ref()
+            .is_some_and(|(t, _, _)| t.height() != size.height)
+        {
+            cache.table = None;
+        }
         if cache.table.is_none() {
             let texture = device.create_texture(&wgpu::TextureDescriptor {
                 label: Some("transfer function"),
@@ -1269,9 +1327,9 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
             cache.bind = None;
         }
         let (texture, _, held) = cache.table.as_mut().expect("made above");
-        if held.as_slice() != r.table.as_slice() {
-            self.write_texture(texture, bytemuck::cast_slice(&r.table[..]));
-            *held = r.table.to_vec();
+        if *held != rows {
+            self.write_texture(texture, bytemuck::cast_slice(&rows));
+            *held = rows;
         }
 
         // Per block: range, all-zero, and transparent under this frame's
@@ -1280,14 +1338,17 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
             (Mode::Composite, Some(w)) => Some(w),
             _ => None,
         };
-        let current = |k: &BlockKey| match (k, window) {
-            (Some((t, kw)), Some(w)) => *kw == w && t.as_slice() == r.table.as_slice(),
-            (None, None) => true,
-            _ => false,
+        let current = |(id, k): &BlockKey| {
+            *id == field.blocks_id
+                && match (k, window) {
+                    (Some((t, kw)), Some(w)) => *kw == w && t.as_slice() == r.table.as_slice(),
+                    (None, None) => true,
+                    _ => false,
+                }
         };
         if cache.blocks.as_ref().is_none_or(|(_, k)| !current(k)) {
-            let key: BlockKey = window.map(|w| (r.table.to_vec(), w));
-            let transparent = match &key {
+            let key: BlockKey = (field.blocks_id, window.map(|w| (r.table.to_vec(), w)));
+            let transparent = match &key.1 {
                 Some((_, w)) => field.blocks.transparent_mask(&r.table, *w),
                 None => Vec::new(),
             };
@@ -1302,8 +1363,21 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
                     ]
                 })
                 .collect();
+            let fits = |t: &BlockTable| match t {
+                BlockTable::Buffer(b) => b.size() == ((info.len() * 16) as u64).max(16),
+                BlockTable::Texture(t, _) => {
+                    let width = info.len().clamp(1, BLOCK_ROW);
+                    t.width() as usize == width
+                        && t.height() as usize == info.len().div_ceil(width).max(1)
+                }
+            };
+            if cache.blocks.as_ref().is_some_and(|(t, _)| !fits(t)) {
+                // Another field's blocks, of another size.
+                cache.blocks = None;
+                cache.bind = None;
+            }
             match cache.blocks.take() {
-                // The same size every time: rewrite what is there.
+                // The same size: rewrite what is there.
                 Some((BlockTable::Buffer(b), _)) => {
                     self.write_buffer(&b, bytemuck::cast_slice(&info));
                     cache.blocks = Some((BlockTable::Buffer(b), key));
@@ -1493,9 +1567,10 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
     }
 
     /// `GpuRenderer::render_to_texture` of `field` with `r` resolved.
-    fn to_texture(
+    pub(crate) fn to_texture(
         &self,
         field: &Field,
+        bands: Option<&FrameBands>,
         r: &Resolved,
         camera: &Camera,
         target: &wgpu::Texture,
@@ -1509,7 +1584,7 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         self.with_cache(|cache| {
             self.ctx
                 .scoped("drawing a frame into the display texture", || {
-                    self.draw_to_texture(field, cache, r, camera, target)
+                    self.draw_to_texture(field, bands, cache, r, camera, target)
                 })
         })
     }
@@ -1517,13 +1592,14 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
     fn draw_to_texture(
         &self,
         field: &Field,
+        bands: Option<&FrameBands>,
         cache: &mut Cache,
         r: &Resolved,
         camera: &Camera,
         target: &wgpu::Texture,
     ) -> Result<()> {
         let (width, height) = (target.width(), target.height());
-        let params = self.prepare(field, cache, r, camera, width, height);
+        let params = self.prepare(field, bands, cache, r, camera, width, height);
         // The compute entry point's storage output is not used by this stage.
         let bind = self.bind_group(field, cache, BindFor::Unused);
         let view = target.create_view(&Default::default());
@@ -1538,9 +1614,10 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
     }
 
     /// `GpuRenderer::render_with` of `field` with `r` resolved.
-    fn render_resolved(
+    pub(crate) fn render_resolved(
         &self,
         field: &Field,
+        bands: Option<&FrameBands>,
         stage: Stage,
         r: &Resolved,
         camera: &Camera,
@@ -1575,15 +1652,17 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         self.ctx.poll(false)?;
         self.with_cache(|cache| {
             self.ctx.scoped("rendering a frame", || {
-                self.draw_and_read(field, cache, stage, r, camera, width, height)
+                self.draw_and_read(field, bands, cache, stage, r, camera, width, height)
             })
         })
     }
 
     /// The frame of `render_with`, drawn and read back (inside its error scopes).
+    #[allow(clippy::too_many_arguments)]
     fn draw_and_read(
         &self,
         field: &Field,
+        bands: Option<&FrameBands>,
         cache: &mut Cache,
         stage: Stage,
         r: &Resolved,
@@ -1592,7 +1671,7 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         height: u32,
     ) -> Result<Image> {
         let out_bytes = width as u64 * height as u64 * 16;
-        let params = self.prepare(field, cache, r, camera, width, height);
+        let params = self.prepare(field, bands, cache, r, camera, width, height);
         let device = &self.ctx.device;
         if cache.output.as_ref().is_none_or(|o| o.key != (width, height, stage)) {
             // Rows of a texture copy are padded to 256 bytes.

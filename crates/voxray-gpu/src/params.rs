@@ -86,6 +86,26 @@ pub struct Params {
     pub pool_slots: [u32; 3],
     /// Bricked: page-table entries per row of its texture.
     pub page_row: u32,
+    /// Bricked: the frame's bands (`bricks::Band`), near to far: the view
+    /// depth where each begins,
+    pub band_near: [f32; 4],
+    /// and ends,
+    pub band_far: [f32; 4],
+    /// its step in world units (its level's),
+    pub band_dt: [f32; 4],
+    /// and in unit steps,
+    pub band_step: [f32; 4],
+    /// the pool level it samples (its header in the page table),
+    pub band_header: [u32; 4],
+    /// and the most samples a ray takes in it.
+    pub band_max: [u32; 4],
+    /// Bricked: bands in use.
+    pub band_count: u32,
+    /// Bricked: levels in the pool (the last, coarsest, holds every brick a
+    /// frame needs: where a finer brick is still pending, samples come from it).
+    pub level_count: u32,
+    /// Padding to a multiple of 16 bytes.
+    pub _pad: [u32; 2],
 }
 
 /// Composite: gradient Phong shading.
@@ -166,6 +186,15 @@ impl Params {
             brick_side: 1,
             pool_slots: [1; 3],
             page_row: crate::PAGE_ROW as u32,
+            band_near: [0.0; 4],
+            band_far: [0.0; 4],
+            band_dt: [0.0; 4],
+            band_step: [0.0; 4],
+            band_header: [0; 4],
+            band_max: [0; 4],
+            band_count: 0,
+            level_count: 0,
+            _pad: [0; 2],
         }
     }
 }
@@ -228,6 +257,15 @@ mod tests {
             ("brick_side", offset_of!(Params, brick_side)),
             ("pool_slots", offset_of!(Params, pool_slots)),
             ("page_row", offset_of!(Params, page_row)),
+            ("band_near", offset_of!(Params, band_near)),
+            ("band_far", offset_of!(Params, band_far)),
+            ("band_dt", offset_of!(Params, band_dt)),
+            ("band_step", offset_of!(Params, band_step)),
+            ("band_header", offset_of!(Params, band_header)),
+            ("band_max", offset_of!(Params, band_max)),
+            ("band_count", offset_of!(Params, band_count)),
+            ("level_count", offset_of!(Params, level_count)),
+            ("_pad", offset_of!(Params, _pad)),
         ];
         assert_eq!(members.len(), rust.len(), "member count");
         for (m, (name, offset)) in members.iter().zip(rust) {
@@ -244,6 +282,15 @@ mod tests {
         assert!(src.contains(&format!(
             "const BLOCK: f32 = {}.0;",
             voxray_core::blocks::BLOCK
+        )));
+    }
+
+    #[test]
+    fn page_table_header_matches_the_shader() {
+        let src = include_str!("raycast.wgsl");
+        assert!(src.contains(&format!(
+            "const HEADER_TEXELS: u32 = {}u;",
+            crate::bricked::HEADER_TEXELS
         )));
     }
 

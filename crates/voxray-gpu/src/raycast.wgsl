@@ -40,6 +40,16 @@ struct Params {
     brick_side: u32,        // bricked: voxels a brick stores per axis (edge + 3)
     pool_slots: vec3<u32>,  // bricked: brick slots per axis of the pool
     page_row: u32,          // bricked: page-table entries per texture row
+    // Bricked: the frame's bands (voxray_core::bricks::Band), near to far.
+    band_near: vec4<f32>,   // view depth where each begins
+    band_far: vec4<f32>,    // and ends
+    band_dt: vec4<f32>,     // its step in world units
+    band_step: vec4<f32>,   // and in unit steps
+    band_header: vec4<u32>, // the pool level it samples
+    band_max: vec4<u32>,    // the most samples a ray takes in it
+    band_count: u32,
+    level_count: u32,       // levels in the pool (the last holds every brick needed)
+    _pad: vec2<u32>,
 };
 
 const BLOCK: f32 = 8.0;
@@ -83,6 +93,89 @@ fn block_info_at(b: u32) -> vec4<f32> {
 // when it is not there and every sample in it reads .y (a value of its own
 // range: it was left out because no such value can change a pixel).
 @group(0) @binding(6) var page_table: texture_2d<f32>;
+
+// ---------------------------------------------------------------- levels
+
+// Bricked: one level of the pool, as its header in the page table says
+// (HEADER_TEXELS texels per level, before the levels' page entries).
+struct Lv {
+    dims: vec3<u32>,
+    inv_spacing: vec3<f32>,
+    offset: vec3<f32>,
+    blocks: vec3<u32>,
+    block_base: u32,
+    brick_count: vec3<u32>,
+    page_base: u32,
+    index: u32,
+};
+
+const HEADER_TEXELS: u32 = 5u;
+
+// The level the current band samples, and the band (its table row).
+var<private> LV: Lv;
+var<private> BAND: u32;
+
+fn page_entry(id: u32) -> vec4<f32> {
+    return textureLoad(page_table, vec2<i32>(i32(id % P.page_row), i32(id / P.page_row)), 0);
+}
+
+fn header(j: u32) -> Lv {
+    let h0 = page_entry(j * HEADER_TEXELS);
+    let h1 = page_entry(j * HEADER_TEXELS + 1u);
+    let h2 = page_entry(j * HEADER_TEXELS + 2u);
+    let h3 = page_entry(j * HEADER_TEXELS + 3u);
+    let h4 = page_entry(j * HEADER_TEXELS + 4u);
+    return Lv(vec3<u32>(h0.xyz), h1.xyz, h2.xyz, vec3<u32>(h4.xyz), u32(h1.w), vec3<u32>(h3.xyz), u32(h0.w), j);
+}
+
+// What the sampling and the walk read: the current level's (bricked) or the volume's.
+fn lv_dims() -> vec3<u32> {
+    if (BRICKED) {
+        return LV.dims;
+    }
+    return P.dims;
+}
+
+fn lv_inv_spacing() -> vec3<f32> {
+    if (BRICKED) {
+        return LV.inv_spacing;
+    }
+    return P.inv_spacing;
+}
+
+fn lv_blocks() -> vec3<u32> {
+    if (BRICKED) {
+        return LV.blocks;
+    }
+    return P.blocks;
+}
+
+fn lv_block_base() -> u32 {
+    if (BRICKED) {
+        return LV.block_base;
+    }
+    return 0u;
+}
+
+fn lv_table_row() -> i32 {
+    if (BRICKED) {
+        return i32(BAND);
+    }
+    return 0;
+}
+
+// bricks::band_span: a band's stretch of the ray's [t0, t1].
+fn band_span(t0: f32, t1: f32, near: f32, far: f32, cos: f32) -> vec2<f32> {
+    var ta = t0;
+    if (near > -3.0e38) {
+        ta = max(t0, near / cos);
+    }
+    var tb = t1;
+    if (far < 3.0e38) {
+        tb = min(t1, far / cos);
+    }
+    return vec2<f32>(ta, tb);
+}
 
 // ---------------------------------------------------------------- math
 
@@ -133,11 +226,11 @@ struct Segments {
     offset: f32,
 };
 
-fn segments(t_entry: f32, t_exit: f32, dt: f32, offset: f32) -> Segments {
+fn segments(t_entry: f32, t_exit: f32, dt: f32, offset: f32, max_count: u32) -> Segments {
     let length = max(t_exit - t_entry, 0.0);
     // RaySegments::new: at most max_samples (the box diagonal over the step),
     // so every loop over a ray's samples is bounded whatever the camera.
-    let count = clamp(u32(ceil(length / dt)), 1u, max(P.max_samples, 1u));
+    let count = clamp(u32(ceil(length / dt)), 1u, max(max_count, 1u));
     let last = clamp(length - f32(count - 1u) * dt, 0.0, dt);
     return Segments(t_entry, dt, count, last, offset);
 }
@@ -171,8 +264,9 @@ fn table_lookup(x_in: f32) -> vec4<f32> {
     let x = clamp(x_in, 0.0, 255.0);
     let i = min(i32(x), 254);
     let f = x - f32(i);
-    let a = textureLoad(transfer_function, vec2<i32>(i, 0), 0);
-    let b = textureLoad(transfer_function, vec2<i32>(i + 1, 0), 0);
+    let row = lv_table_row();
+    let a = textureLoad(transfer_function, vec2<i32>(i, row), 0);
+    let b = textureLoad(transfer_function, vec2<i32>(i + 1, row), 0);
     return a + (b - a) * f;
 }
 
@@ -214,31 +308,67 @@ fn voxel(i: vec3<i32>) -> f32 {
     return textureLoad(volume, i, 0).r * P.value_scale;
 }
 
-// Where level voxel (or cell corner) `i` is stored: in the volume texture
-// itself, or (bricked) in the pool slot of the brick that holds it, whose
-// apron has the neighbours a cell and its gradient read (BrickedGrid::locate).
+// Where level voxel (or cell corner) `i` of level `h` is stored: in the pool
+// slot of the brick that holds it, whose apron has the neighbours a cell and
+// its gradient read (BrickedGrid::locate); or nowhere: left out (every
+// sample reads `fill`) or pending (not uploaded yet: a coarser level stands in).
 struct Place {
     at: vec3<i32>,
     resident: bool,
+    pending: bool,
     fill: f32,
 };
 
-fn place(i: vec3<i32>) -> Place {
-    if (!BRICKED) {
-        return Place(i, true, 0.0);
-    }
-    let b = min(vec3<u32>(i) / P.brick_edge, P.brick_count - vec3<u32>(1u));
-    let id = b.x + P.brick_count.x * (b.y + P.brick_count.y * b.z);
-    let e = textureLoad(page_table, vec2<i32>(i32(id % P.page_row), i32(id / P.page_row)), 0);
+fn place_in(h: Lv, i: vec3<i32>) -> Place {
+    let b = min(vec3<u32>(i) / P.brick_edge, h.brick_count - vec3<u32>(1u));
+    let id = h.page_base + b.x + h.brick_count.x * (b.y + h.brick_count.y * b.z);
+    let e = page_entry(id);
     if (e.x < 0.0) {
-        return Place(vec3<i32>(0), false, e.y);
+        return Place(vec3<i32>(0), false, e.x < -1.5, e.y);
     }
     let slot = u32(e.x);
     let s = vec3<u32>(slot % P.pool_slots.x, (slot / P.pool_slots.x) % P.pool_slots.y, slot / (P.pool_slots.x * P.pool_slots.y));
     // Less the brick's first stored voxel (BrickGrid::origin: one before
     // its first cell, 0 at the volume's low faces).
     let origin = max(vec3<i32>(b * P.brick_edge) - vec3<i32>(1), vec3<i32>(0));
-    return Place(vec3<i32>(s * P.brick_side) + i - origin, true, 0.0);
+    return Place(vec3<i32>(s * P.brick_side) + i - origin, true, false, 0.0);
+}
+
+// The corner of the cell (LINEAR) or the voxel nearest to `c` in a level of `dims`.
+fn corner_of(c: vec3<f32>, dims: vec3<u32>) -> vec3<i32> {
+    if (LINEAR) {
+        // floor(min(x, n − 1.5)) = min(floor(x), n − 2) on [0, n − 1]
+        return vec3<i32>(min(c, vec3<f32>(dims) - vec3<f32>(1.5)));
+    }
+    return vec3<i32>(min(vec3<u32>(c + vec3<f32>(0.5)), dims - vec3<u32>(1u)));
+}
+
+// Bricked: where the sample at `p` (index space of the current level) is
+// read: the current level's brick, or where it is pending the same point in
+// the next coarser level of the pool, and so on (the coarsest holds every
+// brick a frame needs, so no sample falls in a hole).
+struct Found {
+    h: Lv,
+    c: vec3<f32>,
+    corner: vec3<i32>,
+    pl: Place,
+};
+
+fn find(p: vec3<f32>) -> Found {
+    var h = LV;
+    var q = p;
+    loop {
+        let c = clamp(q, vec3<f32>(0.0), vec3<f32>(h.dims) - vec3<f32>(1.0));
+        let corner = corner_of(c, h.dims);
+        let pl = place_in(h, corner);
+        if (!pl.pending || h.index + 1u >= P.level_count) {
+            return Found(h, c, corner, pl);
+        }
+        let w = q / h.inv_spacing + h.offset;
+        h = header(h.index + 1u);
+        q = (w - h.offset) * h.inv_spacing;
+    }
+    return Found(h, q, vec3<i32>(0), Place(vec3<i32>(0), false, false, 0.0));
 }
 
 // Trilinear interpolation in the cell with lower corner `c` at fractions `f`
@@ -262,32 +392,28 @@ fn cell(c: vec3<i32>, f: vec3<f32>) -> f32 {
 }
 
 fn max_coord() -> vec3<f32> {
-    return vec3<f32>(P.dims) - vec3<f32>(1.0);
+    return vec3<f32>(lv_dims()) - vec3<f32>(1.0);
 }
 
 // Grid::sample_scalar
 fn sample(p: vec3<f32>) -> f32 {
-    let c = clamp(p, vec3<f32>(0.0), max_coord());
     if (BRICKED) {
+        let found = find(p);
+        let pl = found.pl;
+        if (!pl.resident) {
+            return pl.fill;
+        }
         if (LINEAR) {
-            let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
-            let pl = place(corner);
-            if (!pl.resident) {
-                return pl.fill;
-            }
-            let f = c - vec3<f32>(corner);
+            let f = found.c - vec3<f32>(found.corner);
             if (HW_FILTER) {
                 let uvw = (vec3<f32>(pl.at) + f + vec3<f32>(0.5)) / vec3<f32>(P.pool_slots * P.brick_side);
                 return textureSampleLevel(volume, volume_sampler, uvw, 0.0).r * P.value_scale;
             }
             return cell(pl.at, f);
         }
-        let pl = place(vec3<i32>(min(vec3<u32>(c + vec3<f32>(0.5)), P.dims - vec3<u32>(1u))));
-        if (!pl.resident) {
-            return pl.fill;
-        }
         return voxel(pl.at);
     }
+    let c = clamp(p, vec3<f32>(0.0), max_coord());
     if (LINEAR && HW_FILTER) {
         // Texel centres sit at (i + 0.5) / n.
         let uvw = (c + vec3<f32>(0.5)) / vec3<f32>(P.dims);
@@ -305,17 +431,28 @@ fn sample(p: vec3<f32>) -> f32 {
 // Sampler::gradient: data units per world unit.
 fn gradient(p: vec3<f32>) -> vec3<f32> {
     if (LINEAR && !HW_FILTER) {
-        let c = clamp(p, vec3<f32>(0.0), max_coord());
-        let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
-        let f = c - vec3<f32>(corner);
-        let max_cell = vec3<i32>(P.dims) - vec3<i32>(2);
-        var g = vec3<f32>(0.0);
-        // The neighbour cells are read where the cell is stored (a brick's
-        // apron holds them); a brick left out has no gradient to give.
-        let pl = place(corner);
-        if (!pl.resident) {
-            return g;
+        var c = clamp(p, vec3<f32>(0.0), max_coord());
+        var corner = vec3<i32>(min(c, vec3<f32>(lv_dims()) - vec3<f32>(1.5)));
+        var dims = lv_dims();
+        var inv_spacing = lv_inv_spacing();
+        var pl = Place(corner, true, false, 0.0);
+        if (BRICKED) {
+            // The neighbour cells are read where the cell is stored (a
+            // brick's apron holds them), in the level that holds it; a brick
+            // left out has no gradient to give.
+            let found = find(p);
+            c = found.c;
+            corner = found.corner;
+            dims = found.h.dims;
+            inv_spacing = found.h.inv_spacing;
+            pl = found.pl;
+            if (!pl.resident) {
+                return vec3<f32>(0.0);
+            }
         }
+        let f = c - vec3<f32>(corner);
+        let max_cell = vec3<i32>(dims) - vec3<i32>(2);
+        var g = vec3<f32>(0.0);
         for (var a = 0; a < 3; a++) {
             var e = vec3<i32>(0);
             e[a] = 1;
@@ -326,17 +463,18 @@ fn gradient(p: vec3<f32>) -> vec3<f32> {
             }
             let hi = cell(pl.at + e * up, f);
             let lo = cell(pl.at - e * down, f);
-            g[a] = (hi - lo) * P.inv_spacing[a] / f32(down + up);
+            g[a] = (hi - lo) * inv_spacing[a] / f32(down + up);
         }
         return g;
     }
     let dx = vec3<f32>(1.0, 0.0, 0.0);
     let dy = vec3<f32>(0.0, 1.0, 0.0);
     let dz = vec3<f32>(0.0, 0.0, 1.0);
+    let inv_spacing = lv_inv_spacing();
     return vec3<f32>(
-        (sample(p + dx) - sample(p - dx)) * (0.5 * P.inv_spacing.x),
-        (sample(p + dy) - sample(p - dy)) * (0.5 * P.inv_spacing.y),
-        (sample(p + dz) - sample(p - dz)) * (0.5 * P.inv_spacing.z),
+        (sample(p + dx) - sample(p - dx)) * (0.5 * inv_spacing.x),
+        (sample(p + dy) - sample(p - dy)) * (0.5 * inv_spacing.y),
+        (sample(p + dz) - sample(p - dz)) * (0.5 * inv_spacing.z),
     );
 }
 
@@ -401,7 +539,7 @@ struct Ray {
 
 // Whether nothing in block `b` can change this ray's pixel from here on.
 fn skippable(st: Ray, b: u32) -> bool {
-    let info = block_info_at(b);
+    let info = block_info_at(lv_block_base() + b);
     if (MODE == 0u) {
         return info.z != 0.0;
     }
@@ -489,8 +627,12 @@ fn run(st: ptr<function, Ray>, s: Segments, r: IndexRay, k0: u32, end: u32, d: v
 
 // RayContext::march: block by block along the ray (3-D DDA), jumping over
 // the blocks `skippable` allows. The same samples as a walk without skipping.
-fn march(s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
-    var st = Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 0.0, false, 0.0, false, 0.0, false);
+fn fresh_ray() -> Ray {
+    return Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 0.0, false, 0.0, false, 0.0, false);
+}
+
+fn march(st0: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
+    var st = st0;
     let n = s.count;
     if (P.skip == 0u) {
         run(&st, s, r, 0u, n, d);
@@ -499,7 +641,8 @@ fn march(s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
     let t_last = seg_t(s, n - 1u);
     // Dda::new
     let p0 = r.o + r.d * s.t_entry;
-    var b = vec3<i32>(vec3<u32>(block_of(p0.x, P.blocks.x), block_of(p0.y, P.blocks.y), block_of(p0.z, P.blocks.z)));
+    let blocks = lv_blocks();
+    var b = vec3<i32>(vec3<u32>(block_of(p0.x, blocks.x), block_of(p0.y, blocks.y), block_of(p0.z, blocks.z)));
     var step = vec3<i32>(0);
     var t_max = vec3<f32>(3.0e38);
     var t_delta = vec3<f32>(3.0e38);
@@ -514,7 +657,7 @@ fn march(s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
             t_delta[a] = -BLOCK / r.d[a];
         }
     }
-    let count = vec3<i32>(P.blocks);
+    let count = vec3<i32>(blocks);
     // One flat loop over the samples (software GPUs run nested divergent
     // loops lane by lane): when a sample passes the current block's end, the
     // DDA moves on to the block holding it and decides whether to jump.
@@ -578,8 +721,9 @@ fn march(s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
 }
 
 fn block_at(p: vec3<f32>) -> u32 {
-    let b = vec3<u32>(block_of(p.x, P.blocks.x), block_of(p.y, P.blocks.y), block_of(p.z, P.blocks.z));
-    return b.x + P.blocks.x * (b.y + P.blocks.y * b.z);
+    let blocks = lv_blocks();
+    let b = vec3<u32>(block_of(p.x, blocks.x), block_of(p.y, blocks.y), block_of(p.z, blocks.z));
+    return lv_block_base() + b.x + blocks.x * (b.y + blocks.y * b.z);
 }
 
 // RayContext::far_end_first: MIP (MinIP) walks from the end whose block holds
@@ -600,8 +744,8 @@ fn seg_exit(s: Segments) -> f32 {
 // RayContext::march_back: `march` from the exit point back to the entry, for
 // MIP and MinIP, whose result does not depend on the order of the samples.
 // Stretches come in decreasing order, the samples of each in increasing order.
-fn march_back(s: Segments, r: IndexRay) -> Ray {
-    var st = Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 0.0, false, 0.0, false, 0.0, false);
+fn march_back(st0: Ray, s: Segments, r: IndexRay) -> Ray {
+    var st = st0;
     let n = s.count;
     let t_last = seg_t(s, n - 1u);
     let t_exit = seg_exit(s);
@@ -610,7 +754,8 @@ fn march_back(s: Segments, r: IndexRay) -> Ray {
     // Dda::new on the reversed ray: distance u = t_exit - t.
     let o = r.o + r.d * t_exit;
     let rd = -r.d;
-    var b = vec3<i32>(vec3<u32>(block_of(o.x, P.blocks.x), block_of(o.y, P.blocks.y), block_of(o.z, P.blocks.z)));
+    let blocks = lv_blocks();
+    var b = vec3<i32>(vec3<u32>(block_of(o.x, blocks.x), block_of(o.y, blocks.y), block_of(o.z, blocks.z)));
     var step = vec3<i32>(0);
     var t_max = vec3<f32>(3.0e38);
     var t_delta = vec3<f32>(3.0e38);
@@ -625,7 +770,7 @@ fn march_back(s: Segments, r: IndexRay) -> Ray {
             t_delta[a] = -BLOCK / rd[a];
         }
     }
-    let count = vec3<i32>(P.blocks);
+    let count = vec3<i32>(blocks);
     // Samples k..k_end are the current stretch's still to take; begin..k_end the stretch.
     var k = n;
     var k_end = n;
@@ -745,14 +890,63 @@ fn render_pixel(x: u32, y: u32) -> vec4<f32> {
     if ((P.flags & FLAG_JITTER) != 0u) {
         offset = jitter_fraction(P.jitter_seed, x, y);
     }
-    let s = segments(te.x, te.y, P.dt, offset);
+    if (BRICKED) {
+        return render_banded(o, d, te, offset);
+    }
+    let s = segments(te.x, te.y, P.dt, offset, P.max_samples);
     let oi = (o - P.offset) * P.inv_spacing;
     let di = d * P.inv_spacing;
     let r = IndexRay(oi, di, oi + di * (s.t_entry + s.offset * s.dt), di * s.dt, oi + di * seg_t(s, s.count - 1u));
     if ((MODE == 1u || MODE == 2u) && P.skip != 0u && far_end_first(s, r)) {
-        return finish(march_back(s, r), s, r, d);
+        return finish(march_back(fresh_ray(), s, r), s, r, d);
     }
-    return finish(march(s, r, d), s, r, d);
+    return finish(march(fresh_ray(), s, r, d), s, r, d);
+}
+
+// Bricked (render_banded on the CPU): each band's stretch of the ray from
+// its level, near to far, the ray's state carried from one to the next.
+fn render_banded(o: vec3<f32>, d: vec3<f32>, te: vec2<f32>, offset: f32) -> vec4<f32> {
+    var st = fresh_ray();
+    // −0.0: adding the first stretch's sum gives its bits exactly.
+    var xsum = bitcast<f32>(0x80000000u);
+    var cos = 1.0;
+    if (P.projection == 0u) {
+        cos = dot(d, P.forward);
+    }
+    var s = segments(te.x, te.y, P.dt, offset, P.max_samples);
+    var r = IndexRay(o, d, o, d, o);
+    for (var i = 0u; i < P.band_count; i++) {
+        let span = band_span(te.x, te.y, P.band_near[i], P.band_far[i], cos);
+        if (!(span.y > span.x)) {
+            continue;
+        }
+        LV = header(P.band_header[i]);
+        BAND = i;
+        s = segments(span.x, span.y, P.band_dt[i], offset, P.band_max[i]);
+        let oi = (o - LV.offset) * LV.inv_spacing;
+        let di = d * LV.inv_spacing;
+        r = IndexRay(oi, di, oi + di * (s.t_entry + s.offset * s.dt), di * s.dt, oi + di * seg_t(s, s.count - 1u));
+        if ((MODE == 1u || MODE == 2u) && P.skip != 0u && far_end_first(s, r)) {
+            st = march_back(st, s, r);
+        } else {
+            st = march(st, s, r, d);
+        }
+        if (MODE == 0u) {
+            xsum += st.full * P.band_step[i] + st.last * (s.last / P.unit);
+            st.full = 0.0;
+            st.last = 0.0;
+        }
+        if (MODE == 3u && st.acc >= P.early_termination) {
+            break;
+        }
+        if (MODE == 4u && st.hit) {
+            break;
+        }
+    }
+    if (MODE == 0u) {
+        return vec4<f32>(xsum, 0.0, 0.0, 1.0);
+    }
+    return finish(st, s, r, d);
 }
 
 // BEGIN compute entry point (left out where there are no storage buffers)
