@@ -25,22 +25,7 @@ pub fn render(
 ) -> Result<()> {
     let (settings, view, (w, h)) = crate::render_setup(volume_args, output, mode, args, given)?;
     let budget = bricks.budget()?;
-    let zarr_input = volume_args
-        .input
-        .as_deref()
-        .filter(|_| !volume_args.sample)
-        .map(voxray_core::formats::detect)
-        .transpose()?
-        == Some(Format::OmeZarr);
-    let source: Arc<dyn BrickSource> = if zarr_input {
-        let path = volume_args.input.as_deref().expect("checked above");
-        let mut read = volume_args.read_options(path)?;
-        read.level = None; // every level is the source's; --level picks the one drawn
-        Arc::new(ZarrSource::open(path, &read)?)
-    } else {
-        let volume = volume_args.load()?;
-        Arc::new(VolumeSource::new(Arc::new(volume), COARSEST))
-    };
+    let source = open_source(volume_args)?;
     let camera = match source.dense() {
         Some(v) => args::camera(v, &view, w, h)?,
         None => {
@@ -112,4 +97,25 @@ pub fn render(
         );
     }
     image.save(output)
+}
+
+/// The brick source of the input: an OME-Zarr folder read a brick at a
+/// time, or any other volume read whole with its levels built in memory.
+pub fn open_source(volume_args: &VolumeArgs) -> Result<Arc<dyn BrickSource>> {
+    let zarr_input = volume_args
+        .input
+        .as_deref()
+        .filter(|_| !volume_args.sample)
+        .map(voxray_core::formats::detect)
+        .transpose()?
+        == Some(Format::OmeZarr);
+    Ok(if zarr_input {
+        let path = volume_args.input.as_deref().expect("checked above");
+        let mut read = volume_args.read_options(path)?;
+        read.level = None; // every level is the source's; --level picks the one drawn
+        Arc::new(ZarrSource::open(path, &read)?)
+    } else {
+        let volume = volume_args.load()?;
+        Arc::new(VolumeSource::new(Arc::new(volume), COARSEST))
+    })
 }

@@ -1,6 +1,6 @@
 //! `voxray view`: the interactive viewer (crates/voxray-viewer).
 
-use crate::args::{self, RenderArgs, VolumeArgs};
+use crate::args::{self, BrickArgs, RenderArgs, VolumeArgs};
 use std::path::PathBuf;
 use voxray_core::Result;
 use voxray_viewer::{Options, RendererKind, Source};
@@ -13,6 +13,8 @@ pub struct ViewArgs {
     pub mode: args::ModeOpt,
     #[command(flatten)]
     pub render: RenderArgs,
+    #[command(flatten)]
+    pub bricks: BrickArgs,
     /// Which raycaster draws the view (CPU: in the background, same picture).
     #[arg(long, value_enum, default_value = "gpu")]
     pub renderer: RendererArg,
@@ -44,6 +46,9 @@ pub fn run(a: &ViewArgs, given: &args::Given) -> Result<()> {
     // --size is the view's size; the window adds the panels around it.
     let (w, h) = args::parse_size(&a.render.size)?;
     a.render.install_threads()?;
+    if !a.bricks.bricked {
+        a.bricks.check_unused(given)?;
+    }
     if let Some(p) = &a.screenshot {
         if p.extension()
             .and_then(|e| e.to_str())
@@ -55,7 +60,23 @@ pub fn run(a: &ViewArgs, given: &args::Given) -> Result<()> {
         }
     }
     let v = &a.volume;
-    let source = if v.sample && v.input.is_none() {
+    let source = if a.bricks.bricked {
+        // Levels by depth on the GPU, bricks uploaded a few per frame.
+        let choice = match v.level {
+            Some(l) => voxray_core::bricks::LevelChoice::Fixed(l),
+            None => voxray_core::bricks::LevelChoice::Auto {
+                quality: a.bricks.level_quality,
+            },
+        };
+        voxray_core::bricks::BrickGrid::new([a.bricks.brick + 1; 3], a.bricks.brick)
+            .map_err(|e| voxray_core::Error::invalid(format!("--brick {}: {e}", a.bricks.brick)))?;
+        Source::Bricked(voxray_viewer::Bricked {
+            source: crate::bricked::open_source(v)?,
+            edge: a.bricks.brick,
+            budget: a.bricks.budget()?,
+            choice,
+        })
+    } else if v.sample && v.input.is_none() {
         Source::Sample
     } else if v.dims.is_some()
         || v.scalar_type.is_some()

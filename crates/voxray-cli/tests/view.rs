@@ -96,3 +96,43 @@ fn screenshot_of_a_bad_file_fails_with_its_name() {
     assert!(err.contains("truncated.nrrd"), "{err}");
     assert!(!dir.path("x.png").exists());
 }
+
+#[test]
+fn a_bricked_view_saves_its_converged_frame() {
+    if !xvfb() {
+        return;
+    }
+    let dir = TempDir::new("view-bricked");
+    let shot = dir.path("bricked.png");
+    let out = view(
+        &dir,
+        &[
+            "--sample",
+            "--bricked",
+            "--brick",
+            "16",
+            "--screenshot",
+            shot.to_str().unwrap(),
+            "--size",
+            "300x200",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "view --bricked --screenshot failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (w, h, rgb) = voxray_core::image::read_png_rgb8(&shot).expect("a PNG");
+    assert_eq!((w, h), (600, 264), "window size");
+    let bright = rgb.chunks(3).filter(|p| p.iter().any(|&c| c > 120)).count();
+    assert!(bright > 500, "the volume is drawn: {bright} bright pixels");
+    // Options of bricks without --bricked, and a brick size that cannot be, are refused.
+    let out = view(&dir, &["--sample", "--memory-budget", "1G"]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("--memory-budget acts only with --bricked")
+    );
+    let out = view(&dir, &["--sample", "--bricked", "--brick", "12"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--brick 12"));
+}

@@ -582,6 +582,14 @@ impl Volume {
         ];
         Volume::new(v.name.clone(), [mx, my, mz], spacing, data)
     }
+    /// The same voxels with another volume's statistics (value range and
+    /// threshold): for a coarse level standing in for the whole volume,
+    /// whose defaults and sliders must be the whole volume's.
+    pub fn with_statistics(self, range: (f64, f64), threshold: f64) -> Volume {
+        let stats = std::sync::OnceLock::new();
+        let _ = stats.set(Stats { range, threshold });
+        Volume { stats, ..self }
+    }
     /// Drops the statistics made from `data`, for after it was changed.
     pub fn forget_statistics(&mut self) {
         self.stats = std::sync::OnceLock::new();

@@ -15,10 +15,11 @@
 //! fully transparent) is left out: its samples read a value of its own
 //! range, which changes nothing. A brick of a finer level outside its
 //! band's depths, or not uploaded yet, is pending: its samples come from the
-//! next coarser level of the pool that holds the point, down to the
-//! coarsest band's level, which holds every brick it needs before a frame
-//! is drawn. So uploads per frame can be bounded (`set_upload_limit`):
-//! a frame never shows a hole, and the next frames refine it.
+//! next coarser level of the pool that holds the point, down to the pool's
+//! coarsest level, which holds every brick it needs before a frame is
+//! drawn (the coarsest band's; with bounded uploads, `set_upload_limit`, a
+//! stand-in two levels below it). So a frame never shows a hole, and the
+//! next frames refine it.
 //!
 //! The bricks come through the same `BrickCache` as the CPU's. The pool is
 //! kept between frames, its slots reused least recently used first; the
@@ -39,6 +40,10 @@ use voxray_core::{
     with_voxels, Camera, Error, Image, RenderSettings, Resolved, Result, Scalar, VolumeFacts,
     VoxelData,
 };
+
+/// With an upload limit, the pool's coarsest level (filled before a frame
+/// is drawn) is this many levels below the coarsest band's.
+const STAND_IN: usize = 2;
 
 /// Texels of a level's header in the page table (the shader's `HEADER_TEXELS`).
 pub(crate) const HEADER_TEXELS: usize = 5;
@@ -73,6 +78,23 @@ pub struct BrickedGpuFrame {
     pub resident: usize,
     /// Bricks the frame would read that are not uploaded yet (their samples
     /// came from a coarser level): the next frames upload them.
+    pub pending: usize,
+    /// Bricks uploaded for this frame.
+    pub uploaded: usize,
+    /// Bricks of the levels drawn.
+    pub bricks: usize,
+}
+
+/// How a frame drawn into a texture was made (`BrickedGpuFrame` less the image).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BrickedGpuStats {
+    /// The finest level drawn.
+    pub level: usize,
+    /// The bands drawn, near to far.
+    pub bands: Vec<Band>,
+    /// Bricks the frame reads that are in the pool.
+    pub resident: usize,
+    /// Bricks not uploaded yet (drawn from a coarser level).
     pub pending: usize,
     /// Bricks uploaded for this frame.
     pub uploaded: usize,
@@ -166,9 +188,10 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
         })
     }
 
-    /// At most `limit` bricks uploaded per frame beyond those of the
-    /// coarsest band's level (None: every brick a frame wants). The rest
-    /// are pending and drawn from a coarser level until later frames upload them.
+    /// At most `limit` bricks uploaded per frame (None: every brick a frame
+    /// wants). The rest are pending and drawn from a coarser level until
+    /// later frames upload them; the pool then also holds a stand-in level
+    /// two below the coarsest band's, filled whole before the first frame.
     pub fn set_upload_limit(&mut self, limit: Option<usize>) {
         self.upload_limit = limit;
     }
@@ -239,7 +262,17 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
         camera: &Camera,
         plan: &[Band],
     ) -> Result<Vec<Part>> {
-        let levels = bricks::band_levels(plan);
+        let mut levels = bricks::band_levels(plan);
+        if self.upload_limit.is_some() {
+            // With bounded uploads the stand-in is a level two below the
+            // coarsest band's (1/64 of its bricks), so that even a frame of
+            // one band refines from something cheap to fill at once.
+            let last = *levels.last().expect("a plan has a band");
+            let stand_in = (last + STAND_IN).min(self.levels().len() - 1);
+            if stand_in > last {
+                levels.push(stand_in);
+            }
+        }
         let coarsest = *levels.last().expect("a plan has a band");
         let mut parts = Vec::with_capacity(levels.len());
         for &l in &levels {
@@ -282,6 +315,49 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
         height: u32,
         choice: LevelChoice,
     ) -> Result<BrickedGpuFrame> {
+        let (image, s) = self.frame(settings, camera, width, height, choice, |f, b, r| {
+            self.frames
+                .render_resolved(f, Some(b), Stage::default(), r, camera, width, height)
+        })?;
+        Ok(BrickedGpuFrame {
+            image,
+            level: s.level,
+            bands: s.bands,
+            resident: s.resident,
+            pending: s.pending,
+            uploaded: s.uploaded,
+            bricks: s.bricks,
+        })
+    }
+
+    /// `render` drawn into `target` (a `DISPLAY_FORMAT` texture of the
+    /// context's device, as `GpuRenderer::render_to_texture`), not read back:
+    /// the viewer's frames. X-ray needs an explicit window.
+    pub fn render_to_texture(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        target: &wgpu::Texture,
+        choice: LevelChoice,
+    ) -> Result<BrickedGpuStats> {
+        let (w, h) = (target.width(), target.height());
+        let ((), s) = self.frame(settings, camera, w, h, choice, |f, b, r| {
+            self.frames.to_texture(f, Some(b), r, camera, target)
+        })?;
+        Ok(s)
+    }
+
+    /// The frame's plan prepared, the pool brought up to date, then `draw`
+    /// of the field, the bands and the finest level's settings.
+    fn frame<T>(
+        &self,
+        settings: &RenderSettings,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        choice: LevelChoice,
+        draw: impl FnOnce(&Field, &FrameBands, &Resolved) -> Result<T>,
+    ) -> Result<(T, BrickedGpuStats)> {
         voxray_core::settings::check_image_size(width, height)?;
         camera.validate()?;
         let budget = self.cache.budget() as u64;
@@ -360,24 +436,18 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
             bands.tables.push(r.table);
         }
         let field = &state.pages.as_ref().expect("update_pool wrote it").field;
-        let image = self.frames.render_resolved(
-            field,
-            Some(&bands),
-            Stage::default(),
-            &parts[0].r,
-            camera,
-            width,
-            height,
-        )?;
-        Ok(BrickedGpuFrame {
-            image,
-            level: plan[0].level,
-            bands: plan,
-            resident,
-            pending,
-            uploaded,
-            bricks: parts.iter().map(|p| p.grid.len()).sum(),
-        })
+        let out = draw(field, &bands, &parts[0].r)?;
+        Ok((
+            out,
+            BrickedGpuStats {
+                level: plan[0].level,
+                bands: plan,
+                resident,
+                pending,
+                uploaded,
+                bricks: parts.iter().map(|p| p.grid.len()).sum(),
+            },
+        ))
     }
 
     /// Brings the pool and the page table up to date for a frame of

@@ -1,7 +1,7 @@
 //! The viewer's state and its egui user interface.
 
 use crate::files::{FileDialog, Purpose};
-use crate::frames::{CpuWorker, FrameKey, GpuView};
+use crate::frames::{CpuWorker, FrameKey, GpuView, ViewRenderer, UPLOADS_PER_FRAME};
 use crate::tfedit::{self, EditorState, Histogram};
 use crate::trackball::{self, Spin, ViewCamera, SPIN_THRESHOLD};
 use egui::{Key, PointerButton, Sense};
@@ -35,6 +35,22 @@ pub enum Source {
     File(PathBuf),
     /// A volume already in memory (raw files read with the CLI's flags).
     Volume(Volume),
+    /// A volume read in bricks from its resolution pyramid (`voxray view
+    /// --bricked`): drawn on the GPU from levels by depth, refined over frames.
+    Bricked(Bricked),
+}
+
+/// A bricked volume to view: its levels, the bricks' edge, the memory the
+/// bricks may take, and the level rule's quality (or a fixed level).
+pub struct Bricked {
+    /// Where the bricks come from (an OME-Zarr folder, a volume in memory).
+    pub source: Arc<dyn voxray_core::bricks::BrickSource>,
+    /// Cells per brick edge.
+    pub edge: usize,
+    /// The most bytes the bricks may take in memory.
+    pub budget: usize,
+    /// The level rule and its quality, or a fixed level.
+    pub choice: voxray_core::bricks::LevelChoice,
 }
 
 /// How the viewer starts: the volume, the settings and view, the renderer,
@@ -90,7 +106,9 @@ pub(crate) struct Prepared {
     volume: Arc<Volume>,
     hist: Histogram,
     xray_max: f32,
-    gpu: Option<voxray_core::Result<voxray_gpu::GpuRenderer>>,
+    gpu: Option<voxray_core::Result<ViewRenderer>>,
+    /// A bricked volume's level 0 (the volume above is its coarsest level).
+    bricked: Option<[usize; 3]>,
 }
 
 impl Prepared {
@@ -104,10 +122,63 @@ impl Prepared {
         let volume = Arc::new(volume);
         Prepared {
             hist: Histogram::of(&volume),
-            gpu: gpu.map(|ctx| voxray_gpu::GpuRenderer::new(ctx, volume.clone())),
+            gpu: gpu.map(|ctx| {
+                voxray_gpu::GpuRenderer::new(ctx, volume.clone()).map(ViewRenderer::Dense)
+            }),
             volume,
             xray_max,
+            bricked: None,
         }
+    }
+
+    /// A bricked volume: its coarsest level in memory stands in for it
+    /// where the viewer needs voxels at hand (the histogram, the value
+    /// range, the X-ray integral's reach, the CPU renderer), stretched to
+    /// level 0's box so that the camera frames the volume; the GPU draws
+    /// the levels by depth.
+    fn bricked(
+        b: Bricked,
+        view: &View,
+        gpu: Option<Arc<voxray_gpu::GpuContext>>,
+    ) -> voxray_core::Result<Self> {
+        use voxray_core::bricks::BrickCache;
+        let levels = b.source.levels().to_vec();
+        let l0 = levels[0];
+        let coarse = b.source.read_level(levels.len() - 1)?;
+        let size = l0.box_size();
+        let spacing = [0, 1, 2].map(|a| {
+            let n = coarse.dims[a];
+            if n > 1 {
+                size.get(a) as f64 / (n - 1) as f64
+            } else {
+                coarse.spacing[a]
+            }
+        });
+        let facts = voxray_core::bricks::facts_of(&*b.source)?;
+        let proxy = Volume::new(b.source.name(), coarse.dims, spacing, coarse.data)?
+            .with_statistics(facts.value_range, facts.threshold);
+        let mut p = Prepared::new(proxy, view, None);
+        p.bricked = Some(l0.dims);
+        p.gpu = gpu.map(|ctx| {
+            voxray_gpu::bricked::BrickedGpuRenderer::new(
+                ctx,
+                b.source.clone(),
+                Arc::new(BrickCache::new(b.budget)),
+                b.edge,
+                Default::default(),
+            )
+            .map(|mut r| {
+                r.set_upload_limit(Some(UPLOADS_PER_FRAME));
+                ViewRenderer::Bricked(r, b.choice)
+            })
+        });
+        if p.gpu.is_none() {
+            return Err(voxray_core::Error::invalid(format!(
+                "{}: a bricked view needs the GPU renderer (no wgpu device here)",
+                b.source.name()
+            )));
+        }
+        Ok(p)
     }
 }
 
@@ -192,6 +263,8 @@ pub struct ViewerApp {
     shot: Option<Shot>,
     /// Frames of the UI painted since the last full-quality frame arrived.
     painted_since_full: u32,
+    /// A bricked volume's level 0 (`self.volume` is its coarsest level).
+    bricked: Option<[usize; 3]>,
     window_size: [f32; 2],
     /// Share of the view's pixels per axis while it moves, adapted so that a
     /// moving frame takes about `MOVING_FRAME_MS`.
@@ -238,11 +311,6 @@ impl ViewerApp {
             // The editor must be inside the main window to be in its screenshot.
             ctx.set_embed_viewports(true);
         }
-        let (volume, loading) = match options.source {
-            Source::Sample => (voxray_core::sample::lobster(), None),
-            Source::Volume(v) => (v, None),
-            Source::File(p) => (voxray_core::sample::lobster(), Some(p)),
-        };
         let (gpu, gpu_error) = match render_state {
             Some(rs) => (Some(GpuView::new(rs)), None),
             None => (
@@ -250,7 +318,29 @@ impl ViewerApp {
                 Some("no wgpu device: the GPU renderer is unavailable".to_string()),
             ),
         };
-        let first = Prepared::new(volume, &options.view, gpu.as_ref().map(|g| g.context()));
+        let gpu_ctx = gpu.as_ref().map(|g| g.context());
+        let mut start_error = None;
+        let (first, loading) = match options.source {
+            Source::Sample => (
+                Prepared::new(voxray_core::sample::lobster(), &options.view, gpu_ctx),
+                None,
+            ),
+            Source::Volume(v) => (Prepared::new(v, &options.view, gpu_ctx), None),
+            Source::File(p) => (
+                Prepared::new(voxray_core::sample::lobster(), &options.view, gpu_ctx),
+                Some(p),
+            ),
+            Source::Bricked(b) => match Prepared::bricked(b, &options.view, gpu_ctx.clone()) {
+                Ok(p) => (p, None),
+                Err(e) => {
+                    start_error = Some(e.to_string());
+                    (
+                        Prepared::new(voxray_core::sample::lobster(), &options.view, gpu_ctx),
+                        None,
+                    )
+                }
+            },
+        };
         let volume = first.volume.clone();
         let mut app = ViewerApp {
             cpu: CpuWorker::new(volume.clone(), ctx.clone()),
@@ -303,12 +393,16 @@ impl ViewerApp {
                 result: Arc::new(Mutex::new(None)),
             }),
             painted_since_full: 0,
+            bricked: None,
             window_size: options.window_size,
             interactive_scale: 0.5,
             settings: options.settings.clone(),
         };
         app.adopt_volume(first);
         app.apply_start_settings(&options.settings);
+        if start_error.is_some() {
+            app.error = start_error;
+        }
         if let Some(p) = loading {
             #[cfg(not(target_arch = "wasm32"))]
             app.open(&p, ctx);
@@ -334,6 +428,7 @@ impl ViewerApp {
     /// the other settings stay as the user left them.
     fn adopt_volume(&mut self, p: Prepared) {
         self.generation += 1;
+        self.bricked = p.bricked;
         let volume = p.volume;
         self.volume = volume.clone();
         self.hist = p.hist;
@@ -460,6 +555,14 @@ impl ViewerApp {
     /// Whether a volume is being read in the background.
     pub fn is_loading(&self) -> bool {
         self.loading.is_some()
+    }
+    /// A bricked view's last frame: the levels drawn (near to far) and the
+    /// bricks still pending (None for a dense volume).
+    pub fn bricks(&self) -> Option<(Vec<usize>, usize)> {
+        self.gpu
+            .as_ref()
+            .and_then(|g| g.bricked())
+            .map(|b| (b.bands.iter().map(|b| b.level).collect(), b.pending))
     }
     /// Milliseconds the last frame took to render.
     pub fn frame_ms(&self) -> f32 {
@@ -909,9 +1012,16 @@ impl ViewerApp {
     fn status(&self, ui: &mut egui::Ui) {
         ui.horizontal_wrapped(|ui| {
             let v = &self.volume;
-            let [x, y, z] = v.dims;
-            let [sx, sy, sz] = v.spacing;
-            ui.label(format!("{} · {x}×{y}×{z} · spacing {sx}×{sy}×{sz}", v.name));
+            match self.bricked {
+                Some([x, y, z]) => {
+                    ui.label(format!("{} · {x}×{y}×{z} · bricked", v.name));
+                }
+                None => {
+                    let [x, y, z] = v.dims;
+                    let [sx, sy, sz] = v.spacing;
+                    ui.label(format!("{} · {x}×{y}×{z} · spacing {sx}×{sy}×{sz}", v.name));
+                }
+            }
             ui.separator();
             let who = match (self.renderer, &self.gpu) {
                 (RendererKind::Gpu, Some(g)) => format!("GPU: {}", g.describe()),
@@ -924,6 +1034,20 @@ impl ViewerApp {
             ui.label(who);
             ui.separator();
             ui.label(format!("{:.1} ms per frame", self.frame_ms));
+            if let Some(st) = self.gpu.as_ref().and_then(|g| g.bricked()) {
+                if self.renderer == RendererKind::Gpu {
+                    ui.separator();
+                    let levels: Vec<String> =
+                        st.bands.iter().map(|b| b.level.to_string()).collect();
+                    ui.label(format!("level {}", levels.join("/")));
+                    if st.pending > 0 {
+                        ui.spinner();
+                        ui.label(format!("{} bricks pending", st.pending));
+                    } else {
+                        ui.label(format!("{} bricks", st.resident));
+                    }
+                }
+            }
             if let Some(l) = &self.loading {
                 ui.separator();
                 let (done, total) = (
@@ -1096,13 +1220,19 @@ impl ViewerApp {
                     if let Some(g) = &mut self.gpu {
                         match g.render(&settings, &camera, size, key.full) {
                             Ok(ms) => {
+                                // A bricked view with bricks still pending is
+                                // drawn again; only the converged frame counts
+                                // as the full-quality one.
+                                let converged = g.bricked().is_none_or(|b| b.pending == 0);
                                 // Natively the time is known now; in the
                                 // browser it comes with the frame's completion.
                                 match ms {
                                     Some(ms) => {
                                         self.frame_ms = ms;
                                         if key.full {
-                                            self.count_full();
+                                            if converged {
+                                                self.count_full();
+                                            }
                                         } else {
                                             self.adapt_scale(ms);
                                         }
@@ -1113,10 +1243,16 @@ impl ViewerApp {
                                     }
                                 }
                                 self.frames += 1;
-                                if key.full {
-                                    self.painted_since_full = 0;
+                                if !converged {
+                                    // Bricks are still coming: the same view is drawn
+                                    // again next frame, with more of them.
+                                    ui.ctx().request_repaint();
+                                } else {
+                                    if key.full {
+                                        self.painted_since_full = 0;
+                                    }
+                                    self.shown = Some(key);
                                 }
-                                self.shown = Some(key);
                             }
                             Err(e) => {
                                 self.error = Some(e.to_string());
@@ -1252,6 +1388,7 @@ impl ViewerApp {
             "first_full_s": self.first_full_s,
             "frame_ms": self.frame_ms,
             "moving": self.moving(),
+            "bricks_pending": self.bricks().map(|b| b.1),
             "spinning": self.spin.is_some(),
             "loading": self.loading.as_ref().map(|l| l.label.clone()),
             "error": self.error,

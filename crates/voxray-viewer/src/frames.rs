@@ -15,7 +15,9 @@ use std::{
     cell::{Cell, RefCell},
     rc::Rc,
 };
+use voxray_core::bricks::LevelChoice;
 use voxray_core::{Camera, Image, RenderSettings, Result, Volume};
+use voxray_gpu::bricked::{BrickedGpuRenderer, BrickedGpuStats};
 use voxray_gpu::{wgpu, GpuContext, GpuRenderer};
 use web_time::Instant;
 
@@ -31,11 +33,26 @@ pub struct FrameKey {
     pub full: bool,
 }
 
+/// What draws the GPU view: a dense volume's renderer, or a bricked one's
+/// (levels by depth, bricks uploaded a few per frame and the view refined
+/// over the next frames).
+pub enum ViewRenderer {
+    Dense(GpuRenderer),
+    Bricked(BrickedGpuRenderer, LevelChoice),
+}
+
+/// Bricks uploaded per frame of a bricked view (beyond the coarsest
+/// band's): about 10 MB of 64³ bricks, which lavapipe copies in a few
+/// milliseconds, so a turn stays interactive while the view refines.
+pub const UPLOADS_PER_FRAME: usize = 32;
+
 pub struct GpuView {
     state: egui_wgpu::RenderState,
     /// Made once per viewer on eframe's device, shared with the renderers.
     ctx: Arc<GpuContext>,
-    renderer: Option<GpuRenderer>,
+    renderer: Option<ViewRenderer>,
+    /// A bricked view's last frame: the bricks still pending, the levels drawn.
+    bricked: Option<BrickedGpuStats>,
     texture: Option<wgpu::Texture>,
     texture_id: Option<egui::TextureId>,
     /// Frames submitted whose completion has not been seen yet (the web's
@@ -71,6 +88,7 @@ impl GpuView {
             state,
             ctx,
             renderer: None,
+            bricked: None,
             texture: None,
             texture_id: None,
             #[cfg(target_arch = "wasm32")]
@@ -84,12 +102,19 @@ impl GpuView {
     }
 
     /// The renderer of a volume uploaded with `context()`.
-    pub fn set_renderer(&mut self, r: GpuRenderer) {
+    pub fn set_renderer(&mut self, r: ViewRenderer) {
         self.renderer = Some(r);
+        self.bricked = None;
     }
 
     pub fn clear_renderer(&mut self) {
         self.renderer = None;
+        self.bricked = None;
+    }
+
+    /// A bricked view's last frame (None for a dense volume).
+    pub fn bricked(&self) -> Option<&BrickedGpuStats> {
+        self.bricked.as_ref()
     }
 
     pub fn ready(&self) -> bool {
@@ -142,7 +167,12 @@ impl GpuView {
         }
         let texture = self.texture.as_ref().expect("made above");
         let start = Instant::now();
-        r.render_to_texture(s, cam, texture)?;
+        match r {
+            ViewRenderer::Dense(r) => r.render_to_texture(s, cam, texture)?,
+            ViewRenderer::Bricked(r, choice) => {
+                self.bricked = Some(r.render_to_texture(s, cam, texture, *choice)?);
+            }
+        }
         #[cfg(not(target_arch = "wasm32"))]
         let ms = {
             let _ = full;
@@ -214,7 +244,16 @@ impl GpuView {
     #[cfg(not(target_arch = "wasm32"))]
     pub fn render_image(&self, s: &RenderSettings, cam: &Camera, w: u32, h: u32) -> Result<Image> {
         match &self.renderer {
-            Some(r) => r.render(s, cam, w, h),
+            Some(ViewRenderer::Dense(r)) => r.render(s, cam, w, h),
+            Some(ViewRenderer::Bricked(r, choice)) => {
+                // Until every brick is up: a saved frame is the converged one.
+                loop {
+                    let f = r.render(s, cam, w, h, *choice)?;
+                    if f.pending == 0 {
+                        return Ok(f.image);
+                    }
+                }
+            }
             None => Err(voxray_core::Error::invalid("the volume is not on the GPU")),
         }
     }

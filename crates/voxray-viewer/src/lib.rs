@@ -19,7 +19,7 @@ pub mod web;
 #[cfg(target_arch = "wasm32")]
 pub mod workers;
 
-pub use app::{Options, RendererKind, Source, ViewerApp, MODES};
+pub use app::{Bricked, Options, RendererKind, Source, ViewerApp, MODES};
 
 use std::sync::Arc;
 #[cfg(not(target_arch = "wasm32"))]

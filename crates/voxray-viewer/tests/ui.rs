@@ -504,3 +504,95 @@ fn an_opened_file_replaces_the_volume_and_resets_the_sliders() {
         "the new volume is drawn"
     );
 }
+
+/// A bricked view (`voxray view --bricked`): the first full-quality frames
+/// come while bricks are still pending (drawn from a coarser level, never a
+/// hole), the status line says how many, and the view converges to level
+/// 0's picture, the dense view's within the texture unit's rounding.
+#[test]
+fn a_bricked_view_refines_to_the_dense_picture() {
+    let volume = std::sync::Arc::new(voxray_core::synth::marschner_lobb(64).unwrap());
+    let settings = RenderSettings {
+        transfer_function: Some(voxray_core::TransferFunction::resolve("ct-bone").unwrap()),
+        window: Some((40.0, 255.0)),
+        ..Default::default()
+    };
+    let bricked = Options {
+        source: voxray_viewer::Source::Bricked(voxray_viewer::Bricked {
+            source: std::sync::Arc::new(voxray_core::bricks::VolumeSource::new(volume.clone(), 8)),
+            edge: 8,
+            budget: 1 << 30,
+            choice: voxray_core::bricks::LevelChoice::Fixed(0),
+        }),
+        settings: settings.clone(),
+        window_size: SIZE,
+        ..Options::default()
+    };
+    if !gpu_available() {
+        return;
+    }
+    let mut h = Harness::builder()
+        .with_size(SIZE)
+        .with_step_dt(1.0 / 60.0)
+        // One frame at the start, so that the refinement is seen from its first.
+        .with_max_steps(1)
+        .wgpu_setup(voxray_viewer::wgpu_setup())
+        .build_eframe(move |cc| ViewerApp::new(cc, bricked));
+    // Frame by frame from the start: bricks pending, then none.
+    let (mut saw_pending, mut said_pending) = (false, false);
+    for _ in 0..120 {
+        h.step();
+        let (levels, pending) = h.state().bricks().expect("a bricked view");
+        assert_eq!(levels, vec![0]);
+        if pending > 0 {
+            saw_pending = true;
+            // The status line says how many (as of the frame it painted).
+            said_pending |= h.query_by_label_contains("bricks pending").is_some();
+        } else if saw_pending && !h.state().state_json()["moving"].as_bool().unwrap() {
+            break;
+        }
+    }
+    assert!(saw_pending, "no frame had bricks pending");
+    assert!(
+        said_pending,
+        "the status line never said bricks were pending"
+    );
+    settle(&mut h);
+    assert_eq!(
+        h.state().bricks().unwrap().1,
+        0,
+        "the view did not converge"
+    );
+    assert!(h.query_by_label_contains("64×64×64 · bricked").is_some());
+    let camera = h.state().camera();
+    let got = view_pixels(&mut h);
+    // The same volume dense, at the same camera.
+    let Some(mut d) = harness_with(Options {
+        source: voxray_viewer::Source::Volume((*volume).clone()),
+        settings,
+        window_size: SIZE,
+        ..Options::default()
+    }) else {
+        return;
+    };
+    settle(&mut d);
+    assert_eq!(d.state().camera(), camera);
+    let want = view_pixels(&mut d);
+    let diff = mean_difference(&got, &want);
+    assert!(
+        diff < 0.5,
+        "the converged bricked view differs from the dense one by {diff}"
+    );
+    // A turn uploads nothing more (every brick of level 0 is up).
+    let c = view_rect(&h).center();
+    drag(
+        &mut h,
+        c,
+        c + egui::vec2(60.0, 10.0),
+        PointerButton::Primary,
+        4,
+    );
+    settle(&mut h);
+    assert_eq!(h.state().bricks().unwrap().1, 0);
+    assert_ne!(h.state().camera(), camera);
+}
