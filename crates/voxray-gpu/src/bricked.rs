@@ -15,7 +15,8 @@
 //! fully transparent) is left out: its samples read a value of its own
 //! range, which changes nothing. A brick of a finer level outside its
 //! band's depths, or not uploaded yet, is pending: its samples come from the
-//! next coarser level of the pool that holds the point, down to the pool's
+//! first coarser level of the pool that holds all of the brick's extent
+//! (named in its entry: one jump in the shader), at worst the pool's
 //! coarsest level, which holds every brick it needs before a frame is
 //! drawn (the coarsest band's; with bounded uploads, `set_upload_limit`, a
 //! stand-in two levels below it). So a frame never shows a hole, and the
@@ -608,7 +609,15 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
                 entries.push(match pool.map.get(&(p.level, id)) {
                     Some(&slot) => [slot as f32, 0.0, 0.0, 0.0],
                     None if !p.needed[id] => [-1.0, brick.range.0 as f32, 0.0, 0.0],
-                    None => [-2.0, brick.range.0 as f32, 0.0, 0.0],
+                    // Pending: the first coarser level of the pool that holds
+                    // all of the brick's extent, where its samples are read
+                    // (one jump, no loop in the shader).
+                    None => [
+                        -2.0,
+                        brick.range.0 as f32,
+                        self.stand_in_for(parts, pool, j, id) as f32,
+                        0.0,
+                    ],
                 });
             }
         }
@@ -667,6 +676,44 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
             });
         }
         Ok((uploaded, resident_now, pending))
+    }
+
+    /// The first level of `parts` coarser than `parts[j]` whose bricks over
+    /// brick `id` of `parts[j]` (its cells and a voxel of margin) are all
+    /// in the pool or left out; the coarsest (which holds every brick a
+    /// frame needs) when none before it does.
+    fn stand_in_for(&self, parts: &[Part], pool: &Pool, j: usize, id: usize) -> usize {
+        let fine = &parts[j];
+        let lf = self.levels()[fine.level];
+        let (sp, off) = (lf.spacing_vec(), lf.offset_vec());
+        let c = fine.grid.coords(id);
+        let e = fine.grid.edge as f32;
+        // The brick's extent in world units.
+        let lo = [0, 1, 2].map(|a| off.get(a) + (c[a] as f32 * e - 1.0) * sp.get(a));
+        let hi = [0, 1, 2].map(|a| off.get(a) + ((c[a] + 1) as f32 * e + 1.0) * sp.get(a));
+        for (k, coarse) in parts.iter().enumerate().skip(j + 1) {
+            let lc = self.levels()[coarse.level];
+            let (csp, coff) = (lc.spacing_vec(), lc.offset_vec());
+            let g = &coarse.grid;
+            let range = |a: usize| {
+                let to = |w: f32| ((w - coff.get(a)) / csp.get(a)).max(0.0) / g.edge as f32;
+                let b0 = (to(lo[a]) as usize).min(g.count[a] - 1);
+                let b1 = (to(hi[a]).floor() as usize).min(g.count[a] - 1);
+                b0..=b1
+            };
+            let held = range(2).all(|z| {
+                range(1).all(|y| {
+                    range(0).all(|x| {
+                        let b = g.id([x, y, z]);
+                        !coarse.needed[b] || pool.map.contains_key(&(coarse.level, b))
+                    })
+                })
+            });
+            if held || k + 1 == parts.len() {
+                return k;
+            }
+        }
+        parts.len() - 1
     }
 
     /// Writes `brick` into pool slot `slot`.

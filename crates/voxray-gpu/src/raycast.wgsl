@@ -317,21 +317,23 @@ struct Place {
     resident: bool,
     pending: bool,
     fill: f32,
+    // Pending: the pool level that holds the brick's extent.
+    to: u32,
 };
 
-fn place_in(h: Lv, i: vec3<i32>) -> Place {
-    let b = min(vec3<u32>(i) / P.brick_edge, h.brick_count - vec3<u32>(1u));
-    let id = h.page_base + b.x + h.brick_count.x * (b.y + h.brick_count.y * b.z);
+fn place_in(count: vec3<u32>, page_base: u32, i: vec3<i32>) -> Place {
+    let b = min(vec3<u32>(i) / P.brick_edge, count - vec3<u32>(1u));
+    let id = page_base + b.x + count.x * (b.y + count.y * b.z);
     let e = page_entry(id);
     if (e.x < 0.0) {
-        return Place(vec3<i32>(0), false, e.x < -1.5, e.y);
+        return Place(vec3<i32>(0), false, e.x < -1.5, e.y, u32(e.z));
     }
     let slot = u32(e.x);
     let s = vec3<u32>(slot % P.pool_slots.x, (slot / P.pool_slots.x) % P.pool_slots.y, slot / (P.pool_slots.x * P.pool_slots.y));
     // Less the brick's first stored voxel (BrickGrid::origin: one before
     // its first cell, 0 at the volume's low faces).
     let origin = max(vec3<i32>(b * P.brick_edge) - vec3<i32>(1), vec3<i32>(0));
-    return Place(vec3<i32>(s * P.brick_side) + i - origin, true, false, 0.0);
+    return Place(vec3<i32>(s * P.brick_side) + i - origin, true, false, 0.0, 0u);
 }
 
 // The corner of the cell (LINEAR) or the voxel nearest to `c` in a level of `dims`.
@@ -345,8 +347,9 @@ fn corner_of(c: vec3<f32>, dims: vec3<u32>) -> vec3<i32> {
 
 // Bricked: where the sample at `p` (index space of the current level) is
 // read: the current level's brick, or where it is pending the same point in
-// the next coarser level of the pool, and so on (the coarsest holds every
-// brick a frame needs, so no sample falls in a hole).
+// the pool level its entry names, which holds all of the brick's extent (or
+// leaves parts of it out, reading their fill): one jump, straight-line code,
+// since software GPUs run a loop inside the sample loop lane by lane.
 struct Found {
     h: Lv,
     c: vec3<f32>,
@@ -355,20 +358,22 @@ struct Found {
 };
 
 fn find(p: vec3<f32>) -> Found {
-    var h = LV;
-    var q = p;
-    loop {
-        let c = clamp(q, vec3<f32>(0.0), vec3<f32>(h.dims) - vec3<f32>(1.0));
-        let corner = corner_of(c, h.dims);
-        let pl = place_in(h, corner);
-        if (!pl.pending || h.index + 1u >= P.level_count) {
-            return Found(h, c, corner, pl);
-        }
-        let w = q / h.inv_spacing + h.offset;
-        h = header(h.index + 1u);
-        q = (w - h.offset) * h.inv_spacing;
+    let c0 = clamp(p, vec3<f32>(0.0), vec3<f32>(LV.dims) - vec3<f32>(1.0));
+    let corner0 = corner_of(c0, LV.dims);
+    let pl0 = place_in(LV.brick_count, LV.page_base, corner0);
+    if (!pl0.pending) {
+        return Found(LV, c0, corner0, pl0);
     }
-    return Found(h, q, vec3<i32>(0), Place(vec3<i32>(0), false, false, 0.0));
+    let h = header(pl0.to);
+    let q = (p / LV.inv_spacing + LV.offset - h.offset) * h.inv_spacing;
+    let c = clamp(q, vec3<f32>(0.0), vec3<f32>(h.dims) - vec3<f32>(1.0));
+    let corner = corner_of(c, h.dims);
+    var pl = place_in(h.brick_count, h.page_base, corner);
+    if (pl.pending) {
+        // Rounding at the extent's edge: the brick's fill, not a hole.
+        pl = Place(vec3<i32>(0), false, false, pl0.fill, 0u);
+    }
+    return Found(h, c, corner, pl);
 }
 
 // Trilinear interpolation in the cell with lower corner `c` at fractions `f`
@@ -435,7 +440,7 @@ fn gradient(p: vec3<f32>) -> vec3<f32> {
         var corner = vec3<i32>(min(c, vec3<f32>(lv_dims()) - vec3<f32>(1.5)));
         var dims = lv_dims();
         var inv_spacing = lv_inv_spacing();
-        var pl = Place(corner, true, false, 0.0);
+        var pl = Place(corner, true, false, 0.0, 0u);
         if (BRICKED) {
             // The neighbour cells are read where the cell is stored (a
             // brick's apron holds them), in the level that holds it; a brick
@@ -903,50 +908,69 @@ fn render_pixel(x: u32, y: u32) -> vec4<f32> {
     return finish(march(fresh_ray(), s, r, d), s, r, d);
 }
 
+// What a ray carries from one band to the next.
+struct Banded {
+    st: Ray,
+    xsum: f32,
+    s: Segments,
+    r: IndexRay,
+    going: bool,
+};
+
+// Band i's stretch of the ray, from its level.
+fn band(i: u32, b: Banded, o: vec3<f32>, d: vec3<f32>, te: vec2<f32>, offset: f32, cos: f32) -> Banded {
+    var out = b;
+    let span = band_span(te.x, te.y, P.band_near[i], P.band_far[i], cos);
+    if (!(span.y > span.x)) {
+        return out;
+    }
+    LV = header(P.band_header[i]);
+    BAND = i;
+    let s = segments(span.x, span.y, P.band_dt[i], offset, P.band_max[i]);
+    let oi = (o - LV.offset) * LV.inv_spacing;
+    let di = d * LV.inv_spacing;
+    let r = IndexRay(oi, di, oi + di * (s.t_entry + s.offset * s.dt), di * s.dt, oi + di * seg_t(s, s.count - 1u));
+    if ((MODE == 1u || MODE == 2u) && P.skip != 0u && far_end_first(s, r)) {
+        out.st = march_back(out.st, s, r);
+    } else {
+        out.st = march(out.st, s, r, d);
+    }
+    if (MODE == 0u) {
+        out.xsum += out.st.full * P.band_step[i] + out.st.last * (s.last / P.unit);
+        out.st.full = 0.0;
+        out.st.last = 0.0;
+    }
+    out.s = s;
+    out.r = r;
+    out.going = !((MODE == 3u && out.st.acc >= P.early_termination) || (MODE == 4u && out.st.hit));
+    return out;
+}
+
 // Bricked (render_banded on the CPU): each band's stretch of the ray from
-// its level, near to far, the ray's state carried from one to the next.
+// its level, near to far, the ray's state carried from one to the next. The
+// bands are written out one after another, not looped over: a loop around
+// the sample loop runs lane by lane on software GPUs.
 fn render_banded(o: vec3<f32>, d: vec3<f32>, te: vec2<f32>, offset: f32) -> vec4<f32> {
-    var st = fresh_ray();
-    // −0.0: adding the first stretch's sum gives its bits exactly.
-    var xsum = bitcast<f32>(0x80000000u);
     var cos = 1.0;
     if (P.projection == 0u) {
         cos = dot(d, P.forward);
     }
-    var s = segments(te.x, te.y, P.dt, offset, P.max_samples);
-    var r = IndexRay(o, d, o, d, o);
-    for (var i = 0u; i < P.band_count; i++) {
-        let span = band_span(te.x, te.y, P.band_near[i], P.band_far[i], cos);
-        if (!(span.y > span.x)) {
-            continue;
-        }
-        LV = header(P.band_header[i]);
-        BAND = i;
-        s = segments(span.x, span.y, P.band_dt[i], offset, P.band_max[i]);
-        let oi = (o - LV.offset) * LV.inv_spacing;
-        let di = d * LV.inv_spacing;
-        r = IndexRay(oi, di, oi + di * (s.t_entry + s.offset * s.dt), di * s.dt, oi + di * seg_t(s, s.count - 1u));
-        if ((MODE == 1u || MODE == 2u) && P.skip != 0u && far_end_first(s, r)) {
-            st = march_back(st, s, r);
-        } else {
-            st = march(st, s, r, d);
-        }
-        if (MODE == 0u) {
-            xsum += st.full * P.band_step[i] + st.last * (s.last / P.unit);
-            st.full = 0.0;
-            st.last = 0.0;
-        }
-        if (MODE == 3u && st.acc >= P.early_termination) {
-            break;
-        }
-        if (MODE == 4u && st.hit) {
-            break;
-        }
+    // −0.0: adding the first stretch's sum gives its bits exactly.
+    var b = Banded(fresh_ray(), bitcast<f32>(0x80000000u), segments(te.x, te.y, P.dt, offset, P.max_samples), IndexRay(o, d, o, d, o), true);
+    b = band(0u, b, o, d, te, offset, cos);
+    if (b.going && P.band_count > 1u) {
+        b = band(1u, b, o, d, te, offset, cos);
+    }
+    if (b.going && P.band_count > 2u) {
+        b = band(2u, b, o, d, te, offset, cos);
+    }
+    if (b.going && P.band_count > 3u) {
+        b = band(3u, b, o, d, te, offset, cos);
     }
     if (MODE == 0u) {
-        return vec4<f32>(xsum, 0.0, 0.0, 1.0);
+        return vec4<f32>(b.xsum, 0.0, 0.0, 1.0);
     }
-    return finish(st, s, r, d);
+    return finish(b.st, b.s, b.r, d);
 }
 
 // BEGIN compute entry point (left out where there are no storage buffers)
