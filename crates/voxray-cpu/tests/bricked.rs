@@ -7,8 +7,7 @@
 use std::sync::Arc;
 use voxray_core::bricks::{self, BrickCache, BrickGrid, BrickSource, VolumeSource};
 use voxray_core::{
-    Camera, Interpolation, Mode, Projection, RenderSettings, TransferFunction, View, Volume,
-    VoxelData,
+    Camera, Interpolation, Mode, Projection, RenderSettings, View, Volume, VoxelData,
 };
 use voxray_cpu::bricked::{BrickedRenderer, LevelChoice};
 use voxray_cpu::CpuRenderer;
@@ -213,23 +212,7 @@ fn a_slab_keeps_its_opacity_and_integral_at_every_level() {
     )
     .unwrap();
     let alpha = 0.05f32;
-    let tf = TransferFunction {
-        name: "flat".into(),
-        colors: vec![
-            voxray_core::tf::ColorPoint {
-                x: 0.0,
-                rgb: [1.0, 1.0, 1.0],
-            },
-            voxray_core::tf::ColorPoint {
-                x: 1.0,
-                rgb: [1.0, 1.0, 1.0],
-            },
-        ],
-        opacity: vec![
-            voxray_core::tf::OpacityPoint::new(0.0, alpha),
-            voxray_core::tf::OpacityPoint::new(1.0, alpha),
-        ],
-    };
+    let tf = voxray_testkit::scenes::flat_tf(alpha);
     let thickness = (dims[2] - 1) as f32;
     for level in 0..3 {
         for step in [0.5f32, 1.0, 0.7] {
@@ -449,20 +432,6 @@ fn bricks_read_from_ome_zarr_give_the_dense_bytes() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// A perspective camera on the z axis of `volume`'s box, `distance` in
-/// front of it, looking down +z.
-fn axis_camera(volume: &Volume, distance: f32) -> Camera {
-    let b = volume.box_size();
-    Camera {
-        eye: voxray_core::Vec3::new(b.x * 0.5, b.y * 0.5, -distance),
-        forward: voxray_core::Vec3::new(0.0, 0.0, 1.0),
-        right: voxray_core::Vec3::new(1.0, 0.0, 0.0),
-        up: voxray_core::Vec3::new(0.0, -1.0, 0.0),
-        projection: Projection::Perspective,
-        half_height: (15.0f32).to_radians().tan(),
-    }
-}
-
 /// A constant volume deep enough that the level rule's bands split every
 /// ray: levels 0, 1 and 2 along one ray, each stepping by its own voxel
 /// size, and still the opacity 1 − (1 − α)^(length / unit) and the X-ray
@@ -470,19 +439,14 @@ fn axis_camera(volume: &Volume, distance: f32) -> Camera {
 /// boundaries cut each ray at a different distance.
 #[test]
 fn a_slab_across_level_boundaries_keeps_its_opacity_and_integral() {
-    let dims = [24, 24, 65];
-    let volume = Arc::new(
-        Volume::new(
-            "deep slab",
-            dims,
-            [1.0; 3],
-            VoxelData::U8(vec![200u8; 24 * 24 * 65].into()),
-        )
-        .unwrap(),
-    );
+    let volume = Arc::new(voxray_testkit::scenes::constant(
+        "deep slab",
+        [24, 24, 65],
+        200,
+    ));
     let source = Arc::new(VolumeSource::new(volume.clone(), 4));
     let r = BrickedRenderer::new(source, Arc::new(BrickCache::new(1 << 30)), 16).unwrap();
-    let cam = axis_camera(&volume, 20.0);
+    let cam = voxray_testkit::scenes::axis_camera(&volume, 20.0);
     let (w, h) = (9u32, 9u32);
     let auto = LevelChoice::Auto { quality: 1.0 };
     let plan = r.plan(auto, &cam, h).unwrap();
@@ -491,23 +455,7 @@ fn a_slab_across_level_boundaries_keeps_its_opacity_and_integral() {
     // The boundaries lie inside the box's depth range [20, 84].
     assert!(plan[0].far > 20.0 && plan[1].far < 84.0, "{plan:?}");
     let alpha = 0.05f32;
-    let tf = TransferFunction {
-        name: "flat".into(),
-        colors: vec![
-            voxray_core::tf::ColorPoint {
-                x: 0.0,
-                rgb: [1.0, 1.0, 1.0],
-            },
-            voxray_core::tf::ColorPoint {
-                x: 1.0,
-                rgb: [1.0, 1.0, 1.0],
-            },
-        ],
-        opacity: vec![
-            voxray_core::tf::OpacityPoint::new(0.0, alpha),
-            voxray_core::tf::OpacityPoint::new(1.0, alpha),
-        ],
-    };
+    let tf = voxray_testkit::scenes::flat_tf(alpha);
     let box_size = volume.box_size();
     for step in [0.5f32, 1.0, 0.7] {
         let composite = RenderSettings {

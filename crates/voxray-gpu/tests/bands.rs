@@ -7,9 +7,7 @@
 
 use std::sync::{Arc, OnceLock};
 use voxray_core::bricks::{BrickCache, LevelChoice, VolumeSource};
-use voxray_core::{
-    Camera, Image, Interpolation, Mode, Projection, RenderSettings, View, Volume, VoxelData,
-};
+use voxray_core::{Camera, Image, Interpolation, Mode, RenderSettings, View, Volume};
 use voxray_cpu::bricked::BrickedRenderer;
 use voxray_gpu::bricked::{BrickedGpuRenderer, PoolLimits};
 use voxray_gpu::{GpuContext, GpuOptions};
@@ -141,46 +139,18 @@ fn a_banded_frame_stays_within_parity_with_the_cpu() {
 #[test]
 fn a_slab_across_level_boundaries_keeps_its_opacity_and_integral() {
     let Some(ctx) = shader_context() else { return };
-    let dims = [24, 24, 65];
-    let volume = Arc::new(
-        Volume::new(
-            "deep slab",
-            dims,
-            [1.0; 3],
-            VoxelData::U8(vec![200u8; 24 * 24 * 65].into()),
-        )
-        .unwrap(),
-    );
+    let volume = Arc::new(voxray_testkit::scenes::constant(
+        "deep slab",
+        [24, 24, 65],
+        200,
+    ));
     let (gpu, _) = renderers(ctx, &volume, 16);
     let b = volume.box_size();
-    let cam = Camera {
-        eye: voxray_core::Vec3::new(b.x * 0.5, b.y * 0.5, -20.0),
-        forward: voxray_core::Vec3::new(0.0, 0.0, 1.0),
-        right: voxray_core::Vec3::new(1.0, 0.0, 0.0),
-        up: voxray_core::Vec3::new(0.0, -1.0, 0.0),
-        projection: Projection::Perspective,
-        half_height: (15.0f32).to_radians().tan(),
-    };
+    let cam = voxray_testkit::scenes::axis_camera(&volume, 20.0);
     let (w, h) = (9u32, 9u32);
     let auto = LevelChoice::Auto { quality: 1.0 };
     let alpha = 0.05f32;
-    let tf = voxray_core::TransferFunction {
-        name: "flat".into(),
-        colors: vec![
-            voxray_core::tf::ColorPoint {
-                x: 0.0,
-                rgb: [1.0; 3],
-            },
-            voxray_core::tf::ColorPoint {
-                x: 1.0,
-                rgb: [1.0; 3],
-            },
-        ],
-        opacity: vec![
-            voxray_core::tf::OpacityPoint::new(0.0, alpha),
-            voxray_core::tf::OpacityPoint::new(1.0, alpha),
-        ],
-    };
+    let tf = voxray_testkit::scenes::flat_tf(alpha);
     for step in [0.5f32, 0.7] {
         let composite = RenderSettings {
             mode: Mode::Composite,

@@ -22,6 +22,7 @@ pub mod arbitrary;
 pub mod golden;
 pub mod images;
 pub mod robustness;
+pub mod scenes;
 pub mod skip;
 pub mod timeout;
 
