@@ -576,35 +576,6 @@ pub fn parse_bytes(text: &str) -> Result<usize> {
     }
 }
 
-/// The world size of one pixel where the view first meets the box
-/// `[0, box_size]` (at the eye, if it is inside): the finest detail a frame
-/// can show. Orthographic views have one size everywhere.
-pub fn pixel_footprint(camera: &crate::Camera, box_size: crate::Vec3, height: u32) -> f64 {
-    let per_unit = 2.0 * camera.half_height as f64 / height.max(1) as f64;
-    match camera.projection {
-        crate::camera::Projection::Orthographic => per_unit,
-        crate::camera::Projection::Perspective => {
-            // Distance from the eye to the nearest point of the box.
-            let e = camera.eye;
-            let gap = |v: f32, hi: f32| {
-                (if v < 0.0 {
-                    -v
-                } else if v > hi {
-                    v - hi
-                } else {
-                    0.0
-                }) as f64
-            };
-            let (dx, dy, dz) = (
-                gap(e.x, box_size.x),
-                gap(e.y, box_size.y),
-                gap(e.z, box_size.z),
-            );
-            (dx * dx + dy * dy + dz * dz).sqrt() * per_unit
-        }
-    }
-}
-
 /// The level rule both renderers follow: the coarsest level whose voxels
 /// (its smallest spacing) are at most `footprint / quality`, so that one
 /// voxel covers about one pixel at quality 1 (2: two voxels a pixel, finer);
@@ -837,51 +808,6 @@ impl Default for LevelChoice {
     }
 }
 
-/// The level a frame of `camera` at `height` pixels draws under `choice`:
-/// the first (from the rule's, or the fixed one) for which `fits` says
-/// `Ok(())`; its `Err` says why a level does not fit, and is the error for a
-/// fixed level or when no level fits.
-pub fn choose_level(
-    name: &str,
-    levels: &[Level],
-    choice: LevelChoice,
-    camera: &crate::Camera,
-    height: u32,
-    fits: impl Fn(usize) -> std::result::Result<(), String>,
-) -> Result<usize> {
-    match choice {
-        LevelChoice::Fixed(l) => {
-            if l >= levels.len() {
-                return Err(Error::invalid(format!(
-                    "--level {l}: {name} has levels 0 to {}",
-                    levels.len() - 1
-                )));
-            }
-            fits(l).map_err(|why| Error::invalid(format!("--level {l}: {why}")))?;
-            Ok(l)
-        }
-        LevelChoice::Auto { quality } => {
-            if !(quality.is_finite() && quality > 0.0) {
-                return Err(Error::invalid(format!(
-                    "--level-quality {quality}: it must be a positive number"
-                )));
-            }
-            let footprint = pixel_footprint(camera, levels[0].box_size(), height);
-            let first = level_for_footprint(levels, footprint, quality);
-            let mut why = String::new();
-            for l in first..levels.len() {
-                match fits(l) {
-                    Ok(()) => return Ok(l),
-                    Err(w) => why = w,
-                }
-            }
-            Err(Error::invalid(format!(
-                "{name}: not even its coarsest level fits: {why}"
-            )))
-        }
-    }
-}
-
 /// The settings a frame of level `level` renders with: the step scaled by
 /// the level's voxel size over level 0's, so that the level samples at its
 /// own resolution while the opacity correction and the X-ray sum count the
@@ -896,25 +822,6 @@ pub fn level_settings(
         step: settings.step * scale,
         ..settings.clone()
     }
-}
-
-/// Whether a level's bricks fit `budget` bytes (else why not): the budget
-/// part of both bricked renderers' `choose_level`.
-pub fn fits_budget(
-    level: &Level,
-    edge: usize,
-    scalar: ScalarType,
-    budget: u64,
-) -> std::result::Result<(), String> {
-    let need = level_bytes(level, edge, scalar);
-    if need > budget {
-        return Err(format!(
-            "its bricks take {} MiB, more than the memory budget of {} MiB",
-            need >> 20,
-            budget >> 20
-        ));
-    }
-    Ok(())
 }
 
 /// Whether the bricks of the levels of `plan` fit `budget` bytes together
