@@ -1295,10 +1295,9 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         // 256×1, because GL backends have no 1-D textures.
         // A banded frame has one row per band (each level's step corrects
         // the opacity its own way).
-        let rows: Vec<[f32; 4]> = match bands {
-            Some(b) => b.tables.iter().flat_map(|t| t.iter().copied()).collect(),
-            None => r.table.to_vec(),
-        };
+        let banded: Option<Vec<[f32; 4]>> =
+            bands.map(|b| b.tables.iter().flat_map(|t| t.iter().copied()).collect());
+        let rows: &[[f32; 4]] = banded.as_deref().unwrap_or(&r.table[..]);
         let size = wgpu::Extent3d {
             width: voxray_core::tf::TABLE_SIZE as u32,
             height: (rows.len() / voxray_core::tf::TABLE_SIZE) as u32,
@@ -1327,9 +1326,9 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
             cache.bind = None;
         }
         let (texture, _, held) = cache.table.as_mut().expect("made above");
-        if *held != rows {
-            self.write_texture(texture, bytemuck::cast_slice(&rows));
-            *held = rows;
+        if held.as_slice() != rows {
+            self.write_texture(texture, bytemuck::cast_slice(rows));
+            *held = rows.to_vec();
         }
 
         // Per block: range, all-zero, and transparent under this frame's
