@@ -71,7 +71,7 @@ pub fn render(
                     frame.resident, frame.bricks
                 );
             }
-            (frame.image, frame.bands, cache.stats().loads)
+            (frame.image, frame.stats.bands, cache.stats().loads)
         }
     };
     if !args.quiet {

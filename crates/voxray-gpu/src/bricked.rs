@@ -68,25 +68,22 @@ impl Default for PoolLimits {
 }
 
 /// A frame and how it was made.
+/// (Its stats read as its own fields: `frame.pending`.)
 pub struct BrickedGpuFrame {
     /// The pixels.
     pub image: Image,
-    /// The finest level drawn.
-    pub level: usize,
-    /// The bands drawn, near to far.
-    pub bands: Vec<Band>,
-    /// Bricks the frame reads that are in the pool.
-    pub resident: usize,
-    /// Bricks the frame would read that are not uploaded yet (their samples
-    /// came from a coarser level): the next frames upload them.
-    pub pending: usize,
-    /// Bricks uploaded for this frame.
-    pub uploaded: usize,
-    /// Bricks of the levels drawn.
-    pub bricks: usize,
+    /// How it was made.
+    pub stats: BrickedGpuStats,
 }
 
-/// How a frame drawn into a texture was made (`BrickedGpuFrame` less the image).
+impl Deref for BrickedGpuFrame {
+    type Target = BrickedGpuStats;
+    fn deref(&self) -> &BrickedGpuStats {
+        &self.stats
+    }
+}
+
+/// How a frame was made.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BrickedGpuStats {
     /// The finest level drawn.
@@ -95,7 +92,8 @@ pub struct BrickedGpuStats {
     pub bands: Vec<Band>,
     /// Bricks the frame reads that are in the pool.
     pub resident: usize,
-    /// Bricks not uploaded yet (drawn from a coarser level).
+    /// Bricks the frame would read that are not uploaded yet (their samples
+    /// came from a coarser level): the next frames upload them.
     pub pending: usize,
     /// Bricks uploaded for this frame.
     pub uploaded: usize,
@@ -316,19 +314,11 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
         height: u32,
         choice: LevelChoice,
     ) -> Result<BrickedGpuFrame> {
-        let (image, s) = self.frame(settings, camera, width, height, choice, |f, b, r| {
+        let (image, stats) = self.frame(settings, camera, width, height, choice, |f, b, r| {
             self.frames
                 .render_resolved(f, Some(b), Stage::default(), r, camera, width, height)
         })?;
-        Ok(BrickedGpuFrame {
-            image,
-            level: s.level,
-            bands: s.bands,
-            resident: s.resident,
-            pending: s.pending,
-            uploaded: s.uploaded,
-            bricks: s.bricks,
-        })
+        Ok(BrickedGpuFrame { image, stats })
     }
 
     /// `render` drawn into `target` (a `DISPLAY_FORMAT` texture of the
