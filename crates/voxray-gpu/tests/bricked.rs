@@ -9,42 +9,15 @@
 //! Needs a GPU adapter (lavapipe in CI). Without one the tests print why and
 //! pass, unless VOXRAY_REQUIRE_GPU=1 (set by .ci/run) makes that a failure.
 
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 use voxray_core::bricks::{BrickCache, LevelChoice, VolumeSource};
 use voxray_core::{
-    Camera, Image, Interpolation, Mode, Projection, RenderSettings, View, Volume, VoxelData,
+    Camera, Mode, Projection, RenderSettings, View, Volume, VoxelData,
 };
+mod common;
+use common::{bits, context, diff, settings, shader_context};
 use voxray_gpu::bricked::{BrickedGpuRenderer, PoolLimits};
-use voxray_gpu::{GpuContext, GpuOptions, GpuRenderer};
-
-fn open(options: GpuOptions) -> Option<GpuContext> {
-    match GpuContext::with_options(options) {
-        Ok(c) => Some(c),
-        Err(e) => {
-            if std::env::var("VOXRAY_REQUIRE_GPU").as_deref() == Ok("1") {
-                panic!("VOXRAY_REQUIRE_GPU=1 but {e}");
-            }
-            eprintln!("skipping GPU tests: {e}");
-            None
-        }
-    }
-}
-
-fn shader_context() -> Option<&'static GpuContext> {
-    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
-    CTX.get_or_init(|| {
-        open(GpuOptions {
-            shader_filtering: true,
-            ..Default::default()
-        })
-    })
-    .as_ref()
-}
-
-fn context() -> Option<&'static GpuContext> {
-    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
-    CTX.get_or_init(|| open(GpuOptions::default())).as_ref()
-}
+use voxray_gpu::{GpuContext, GpuRenderer};
 
 /// A non-cubic field with empty corners (so that some bricks are left out).
 fn field(dims: [usize; 3], spacing: [f64; 3]) -> Volume {
@@ -64,31 +37,6 @@ fn field(dims: [usize; 3], spacing: [f64; 3]) -> Volume {
     Volume::new("field", dims, spacing, VoxelData::U8(v.into())).unwrap()
 }
 
-fn settings() -> Vec<RenderSettings> {
-    let mut out = Vec::new();
-    for mode in Mode::ALL {
-        for (shade, interp) in [
-            (false, Interpolation::Linear),
-            (true, Interpolation::Linear),
-            (false, Interpolation::Nearest),
-        ] {
-            if shade && mode != Mode::Composite {
-                continue;
-            }
-            out.push(RenderSettings {
-                mode,
-                shade,
-                interpolation: interp,
-                transfer_function: (mode == Mode::Composite)
-                    .then(|| voxray_core::tf::preset("ct-bone").unwrap()),
-                window: (mode != Mode::Xray).then_some((20.0, 255.0)),
-                ..RenderSettings::default()
-            });
-        }
-    }
-    out
-}
-
 fn camera(volume: &Volume, w: u32, h: u32, azimuth: f32) -> Camera {
     Camera::for_volume(
         volume,
@@ -101,30 +49,6 @@ fn camera(volume: &Volume, w: u32, h: u32, azimuth: f32) -> Camera {
         w as f32 / h as f32,
     )
     .unwrap()
-}
-
-fn bits(img: &Image) -> Vec<u32> {
-    img.pixels
-        .iter()
-        .flat_map(|p| p.map(f32::to_bits))
-        .collect()
-}
-
-/// Mean and largest channel difference over the pixels either ray met.
-fn diff(a: &Image, b: &Image) -> (f64, f32) {
-    let (mut sum, mut n, mut max) = (0.0f64, 0usize, 0.0f32);
-    for (p, q) in a.pixels.iter().zip(&b.pixels) {
-        if p[3] <= 0.0 && q[3] <= 0.0 {
-            continue;
-        }
-        for c in 0..4 {
-            let d = (p[c].clamp(0.0, 1.0) - q[c].clamp(0.0, 1.0)).abs();
-            sum += d as f64;
-            max = max.max(d);
-        }
-        n += 4;
-    }
-    (sum / n.max(1) as f64, max)
 }
 
 fn bricked(
