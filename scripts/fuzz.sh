@@ -11,7 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 runs="${1:-1000000}"; shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(fuzz_nrrd fuzz_nifti fuzz_metaimage fuzz_npy fuzz_vtk fuzz_vti fuzz_pvm fuzz_dicom fuzz_tiff fuzz_zarr_meta fuzz_zarr_region)
+[ ${#targets[@]} -gt 0 ] || targets=(fuzz_nrrd fuzz_nifti fuzz_metaimage fuzz_npy fuzz_vtk fuzz_vti fuzz_pvm fuzz_dicom fuzz_tiff fuzz_zarr_meta fuzz_zarr_region fuzz_ranges)
 fx=crates/voxray-core/tests/fixtures
 seed() {
   local t=$1 d=fuzz/corpus/$1
@@ -32,6 +32,7 @@ seed() {
         c=$(find "$(dirname "$m")" -type f ! -name '.*' | head -1)
         [ -n "$c" ] && python3 -c 'import struct,sys; m=open(sys.argv[1],"rb").read(); c=open(sys.argv[2],"rb").read(); sys.stdout.buffer.write(struct.pack("<H",len(m))+m+struct.pack("<6H",0,0,0,5,4,3)+c)' "$m" "$c" > "$d/$(echo "$m" | tr / _)"
       done || true ;;
+    fuzz_ranges) cp crates/voxray-core/tests/fixtures/ranges/*.ranges "$d"/ ;;
   esac
 }
 cd fuzz

@@ -27,6 +27,11 @@ fn block_of(v: f32, count: usize) -> usize {
 /// Cells per block edge.
 pub const BLOCK: usize = 8;
 
+/// Blocks per axis of a grid of `dims` voxels.
+pub fn block_count(dims: [usize; 3]) -> [usize; 3] {
+    dims.map(|d| (d.max(2) - 1).div_ceil(BLOCK))
+}
+
 /// The volume's blocks, `BLOCK` cells a side, with each block's value range
 /// (x fastest, then y, then z); see the module docs.
 #[derive(Debug)]
@@ -47,7 +52,7 @@ impl Blocks {
     pub fn new(volume: &Volume) -> crate::Result<Blocks> {
         crate::settings::check_volume(volume)?;
         let dims = volume.dims;
-        let count = dims.map(|d| (d.max(2) - 1).div_ceil(BLOCK));
+        let count = block_count(dims);
         let per_slab: Vec<Vec<(f32, f32, bool)>> = with_voxels!(&volume.data, v => {
             (0..count[2]).into_par_iter().map(|bz| slab_ranges(v, dims, count, bz)).collect()
         });
@@ -62,18 +67,39 @@ impl Blocks {
         scalar_type: ScalarType,
         bricks: &[std::sync::Arc<crate::bricks::Brick>],
     ) -> crate::Result<Blocks> {
+        let some: Vec<_> = bricks.iter().cloned().map(Some).collect();
+        Blocks::from_some_bricks(grid, scalar_type, &some, None)
+    }
+
+    /// `from_bricks` where only some bricks were read: a block of a brick
+    /// not read takes its group's range from `ranges` (a superset of its
+    /// own, so it is skipped less often but never wrongly).
+    pub fn from_some_bricks(
+        grid: &crate::bricks::BrickGrid,
+        scalar_type: ScalarType,
+        bricks: &[Option<std::sync::Arc<crate::bricks::Brick>>],
+        ranges: Option<&Ranges>,
+    ) -> crate::Result<Blocks> {
         let dims = grid.dims;
         crate::volume::check_dims("bricked volume", dims)?;
-        if bricks.len() != grid.len() || bricks.iter().any(|b| b.data.len() != grid.stored()) {
+        if bricks.len() != grid.len()
+            || bricks.iter().flatten().any(|b| b.data.len() != grid.stored())
+        {
             return Err(crate::Error::invalid(format!(
-                "{} bricks of {} voxels for a grid of {} bricks of {}",
+                "{} bricks for a grid of {} bricks of {} voxels",
                 bricks.len(),
-                bricks.first().map_or(0, |b| b.data.len()),
                 grid.len(),
                 grid.stored()
             )));
         }
-        let count = dims.map(|d| (d.max(2) - 1).div_ceil(BLOCK));
+        let count = block_count(dims);
+        if let Some(r) = ranges {
+            r.check(dims)?;
+        } else if bricks.iter().any(|b| b.is_none()) {
+            return Err(crate::Error::invalid(
+                "a brick was not read and no stored ranges stand in for it",
+            ));
+        }
         let side = grid.side();
         let per_slab: Vec<Vec<(f32, f32, bool)>> = (0..count[2])
             .into_par_iter()
@@ -89,7 +115,12 @@ impl Blocks {
                         // first voxel in its storage.
                         let b = [bx, by, bz].map(|c| c * BLOCK / grid.edge);
                         let o = grid.origin(b);
-                        let brick = &bricks[grid.id(b)];
+                        let Some(brick) = &bricks[grid.id(b)] else {
+                            let r = ranges.expect("checked above");
+                            let g = r.index([bx, by, bz].map(|c| c / GROUP));
+                            out.push((r.min[g], r.max[g], r.zero[g]));
+                            continue;
+                        };
                         let local = |v: usize, a: usize| (v as i64 - o[a]) as usize;
                         let (mut lo, mut hi, mut zero) = (f32::INFINITY, f32::NEG_INFINITY, true);
                         with_voxels!(&brick.data, v => {
@@ -106,6 +137,25 @@ impl Blocks {
                             }
                         });
                         out.push((lo, hi, zero));
+                    }
+                }
+                out
+            })
+            .collect();
+        Ok(Blocks::assemble(count, scalar_type, per_slab))
+    }
+
+    /// Blocks known only from stored ranges: each block takes its group's.
+    /// What a frame decides which bricks to read with, before reading any.
+    pub fn from_ranges(scalar_type: ScalarType, ranges: &Ranges) -> crate::Result<Blocks> {
+        let count = block_count(ranges.dims);
+        let per_slab = (0..count[2])
+            .map(|bz| {
+                let mut out = Vec::with_capacity(count[0] * count[1]);
+                for by in 0..count[1] {
+                    for bx in 0..count[0] {
+                        let g = ranges.index([bx, by, bz].map(|c| c / GROUP));
+                        out.push((ranges.min[g], ranges.max[g], ranges.zero[g]));
                     }
                 }
                 out
@@ -302,4 +352,280 @@ fn slab_ranges<T: Scalar>(
         }
     }
     out
+}
+
+/// Blocks per edge of a range group (32 cells): the unit of the value
+/// ranges stored with a file, the skipping hierarchy's top.
+pub const GROUP: usize = 4;
+
+/// A level's value ranges by group of `GROUP`³ blocks: each group's cells
+/// and a one-voxel apron (the union of its blocks' ranges), as f32. Stored
+/// beside a volume (`to_bytes`), they tell a bricked renderer which bricks
+/// any frame can skip without reading them; the bricks it does read give
+/// their blocks' exact ranges.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ranges {
+    /// The level's voxels per axis.
+    pub dims: [usize; 3],
+    /// Groups per axis.
+    pub count: [usize; 3],
+    /// Smallest value of each group (x fastest).
+    pub min: Vec<f32>,
+    /// Largest value of each group.
+    pub max: Vec<f32>,
+    /// Every voxel of the group is exactly 0.
+    pub zero: Vec<bool>,
+}
+
+const RANGES_MAGIC: &[u8; 16] = b"voxray-ranges-1\n";
+
+impl Ranges {
+    /// Groups per axis of a level of `dims` voxels.
+    pub fn count_for(dims: [usize; 3]) -> [usize; 3] {
+        block_count(dims).map(|c| c.div_ceil(GROUP))
+    }
+
+    /// The linear index of group `g`.
+    #[inline]
+    pub fn index(&self, g: [usize; 3]) -> usize {
+        g[0] + self.count[0] * (g[1] + self.count[1] * g[2])
+    }
+
+    /// Errors unless these are ranges of a level of `dims`.
+    pub fn check(&self, dims: [usize; 3]) -> crate::Result<()> {
+        let n = self.count.iter().product::<usize>();
+        if self.dims != dims
+            || self.count != Ranges::count_for(dims)
+            || [self.min.len(), self.max.len(), self.zero.len()] != [n; 3]
+        {
+            return Err(crate::Error::invalid(format!(
+                "value ranges of a {:?} grid for a level of {dims:?}",
+                self.dims
+            )));
+        }
+        Ok(())
+    }
+
+    /// The groups' ranges of a volume in memory (any grid, even one no
+    /// renderer takes), plane by plane as `RangeBuilder` finds them.
+    pub fn of_volume(v: &Volume) -> crate::Result<Ranges> {
+        let mut b = RangeBuilder::new(v.dims);
+        let plane = v.dims[0] * v.dims[1];
+        with_voxels!(&v.data, d => {
+            for z in 0..v.dims[2] {
+                b.plane(&d[z * plane..(z + 1) * plane])?;
+            }
+        });
+        b.finish()
+    }
+
+    /// The groups' ranges from a level's blocks (the union of each group's).
+    pub fn from_blocks(dims: [usize; 3], blocks: &Blocks) -> crate::Result<Ranges> {
+        if blocks.count != block_count(dims) {
+            return Err(crate::Error::invalid(format!(
+                "blocks of {:?} for a level of {dims:?}",
+                blocks.count
+            )));
+        }
+        let count = Ranges::count_for(dims);
+        let n = count.iter().product::<usize>();
+        let mut r = Ranges {
+            dims,
+            count,
+            min: vec![f32::INFINITY; n],
+            max: vec![f32::NEG_INFINITY; n],
+            zero: vec![true; n],
+        };
+        let c = blocks.count;
+        for bz in 0..c[2] {
+            for by in 0..c[1] {
+                for bx in 0..c[0] {
+                    let b = bx + c[0] * (by + c[1] * bz);
+                    let g = r.index([bx, by, bz].map(|v| v / GROUP));
+                    r.min[g] = r.min[g].min(blocks.min[b]);
+                    r.max[g] = r.max[g].max(blocks.max[b]);
+                    r.zero[g] &= blocks.zero[b];
+                }
+            }
+        }
+        Ok(r)
+    }
+
+    /// The stored form: a magic line, the dims (3 × u64), then per group
+    /// min and max (f32) and the zero flag (u8), little-endian.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let n = self.min.len();
+        let mut out = Vec::with_capacity(RANGES_MAGIC.len() + 24 + 9 * n);
+        out.extend_from_slice(RANGES_MAGIC);
+        for d in self.dims {
+            out.extend_from_slice(&(d as u64).to_le_bytes());
+        }
+        for i in 0..n {
+            out.extend_from_slice(&self.min[i].to_le_bytes());
+            out.extend_from_slice(&self.max[i].to_le_bytes());
+            out.push(self.zero[i] as u8);
+        }
+        out
+    }
+
+    /// Reads `to_bytes`'s form for a level of `dims`; `path` names the file
+    /// in errors. The length is checked before anything is allocated.
+    pub fn from_bytes(path: &std::path::Path, bytes: &[u8], dims: [usize; 3]) -> crate::Result<Ranges> {
+        let bad = |m: &str| crate::Error::file(path, m.to_string());
+        let rest = bytes
+            .strip_prefix(RANGES_MAGIC)
+            .ok_or_else(|| bad("not a voxray value-range file"))?;
+        if rest.len() < 24 {
+            return Err(bad("its header is cut short"));
+        }
+        let mut stored = [0usize; 3];
+        for (a, d) in stored.iter_mut().enumerate() {
+            let v = u64::from_le_bytes(rest[8 * a..8 * a + 8].try_into().expect("8 bytes"));
+            *d = usize::try_from(v).map_err(|_| bad("a size does not fit"))?;
+        }
+        if stored != dims {
+            return Err(bad(&format!(
+                "holds the ranges of a {stored:?} grid, not of this level's {dims:?}"
+            )));
+        }
+        let count = Ranges::count_for(dims);
+        let n = count
+            .iter()
+            .try_fold(1usize, |a, &c| a.checked_mul(c))
+            .filter(|n| n.checked_mul(9).is_some())
+            .ok_or_else(|| bad("its sizes are too large"))?;
+        let body = &rest[24..];
+        if body.len() != 9 * n {
+            return Err(bad(&format!(
+                "holds {} bytes of ranges where {n} groups need {}",
+                body.len(),
+                9 * n
+            )));
+        }
+        let f = |b: &[u8]| f32::from_le_bytes(b.try_into().expect("4 bytes"));
+        let (mut min, mut max, mut zero) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        for g in body.chunks_exact(9) {
+            let (lo, hi) = (f(&g[0..4]), f(&g[4..8]));
+            if lo.is_nan() || hi.is_nan() || lo > hi || g[8] > 1 {
+                return Err(bad("holds a range that is not one"));
+            }
+            min.push(lo);
+            max.push(hi);
+            zero.push(g[8] == 1);
+        }
+        Ok(Ranges {
+            dims,
+            count,
+            min,
+            max,
+            zero,
+        })
+    }
+}
+
+/// Builds a level's `Ranges` from its planes in order, holding only the
+/// groups' running ranges: how a streaming writer stores them.
+pub struct RangeBuilder {
+    ranges: Ranges,
+    next: usize,
+}
+
+impl RangeBuilder {
+    /// For a level of `dims` voxels.
+    pub fn new(dims: [usize; 3]) -> RangeBuilder {
+        let count = Ranges::count_for(dims);
+        let n = count.iter().product::<usize>();
+        RangeBuilder {
+            ranges: Ranges {
+                dims,
+                count,
+                min: vec![f32::INFINITY; n],
+                max: vec![f32::NEG_INFINITY; n],
+                zero: vec![true; n],
+            },
+            next: 0,
+        }
+    }
+
+    /// The groups (first, last) of an axis of `n` voxels whose voxels
+    /// (cells plus apron: `32g − 1 ..= 32g + 33`) include voxel `v`.
+    fn groups_of(v: usize, count: usize) -> (usize, usize) {
+        let e = BLOCK * GROUP;
+        let first = (v.saturating_sub(e + 1)).div_ceil(e);
+        let last = ((v + 1) / e).min(count - 1);
+        (first.min(last), last)
+    }
+
+    /// The next plane (z fastest-last: plane `z` of the level, x fastest).
+    pub fn plane<T: Scalar>(&mut self, plane: &[T]) -> crate::Result<()> {
+        let r = &mut self.ranges;
+        let [nx, ny, nz] = r.dims;
+        let z = self.next;
+        if z >= nz || plane.len() != nx * ny {
+            return Err(crate::Error::invalid(format!(
+                "plane {z} of {} voxels for a level of {:?}",
+                plane.len(),
+                r.dims
+            )));
+        }
+        self.next += 1;
+        let c = r.count;
+        // Per row: the range of each x group; then into the row's y groups.
+        let mut row = vec![(f32::INFINITY, f32::NEG_INFINITY, true); c[0]];
+        let mut acc = vec![(f32::INFINITY, f32::NEG_INFINITY, true); c[0] * c[1]];
+        for y in 0..ny {
+            row.fill((f32::INFINITY, f32::NEG_INFINITY, true));
+            for (x, v) in plane[y * nx..(y + 1) * nx].iter().enumerate() {
+                let v = v.to_f32();
+                let (g0, g1) = Self::groups_of(x, c[0]);
+                for e in &mut row[g0..=g1] {
+                    e.0 = e.0.min(v);
+                    e.1 = e.1.max(v);
+                    e.2 &= v == 0.0;
+                }
+            }
+            let (h0, h1) = Self::groups_of(y, c[1]);
+            for gy in h0..=h1 {
+                for (gx, e) in row.iter().enumerate() {
+                    let a = &mut acc[gx + c[0] * gy];
+                    a.0 = a.0.min(e.0);
+                    a.1 = a.1.max(e.1);
+                    a.2 &= e.2;
+                }
+            }
+        }
+        let (k0, k1) = Self::groups_of(z, c[2]);
+        for gz in k0..=k1 {
+            for (i, a) in acc.iter().enumerate() {
+                let g = i + c[0] * c[1] * gz;
+                r.min[g] = r.min[g].min(a.0);
+                r.max[g] = r.max[g].max(a.1);
+                r.zero[g] &= a.2;
+            }
+        }
+        Ok(())
+    }
+
+    /// The ranges, once every plane has come.
+    pub fn finish(self) -> crate::Result<Ranges> {
+        if self.next != self.ranges.dims[2] {
+            return Err(crate::Error::invalid(format!(
+                "{} planes of a level of {:?}",
+                self.next, self.ranges.dims
+            )));
+        }
+        Ok(self.ranges)
+    }
+}
+
+/// The fuzz target's entry: `data` as a stored ranges file for the level
+/// its own header names (each size clamped to 4096, so that the body's
+/// length check, not the sizes, decides). The number of groups read.
+pub fn fuzz_ranges(data: &[u8]) -> crate::Result<usize> {
+    let dims = [0, 1, 2].map(|a| {
+        let at = RANGES_MAGIC.len() + 8 * a;
+        data.get(at..at + 8)
+            .map_or(1, |b| u64::from_le_bytes(b.try_into().expect("8 bytes")).clamp(1, 4096) as usize)
+    });
+    Ranges::from_bytes(std::path::Path::new("fuzz.ranges"), data, dims).map(|r| r.min.len())
 }

@@ -26,6 +26,7 @@
 //! chunks a brick meets). `BrickCache` keeps the bricks last used within a
 //! byte budget and drops the least recently used past it.
 
+use crate::blocks::{Blocks, Ranges};
 use crate::error::{Error, Result};
 use crate::volume::{Scalar, ScalarType, Volume, VoxelData};
 use std::collections::{BTreeMap, HashMap};
@@ -227,6 +228,77 @@ pub trait BrickSource: Send + Sync {
     fn statistics(&self) -> Option<((f64, f64), f64)> {
         self.dense().map(|v| (v.value_range(), v.threshold()))
     }
+    /// Level `level`'s value ranges by group of blocks where known without
+    /// reading its bricks: stored with the file, or kept from an earlier
+    /// frame or run (`keep_ranges`). With them a frame reads only the bricks
+    /// its settings can need.
+    fn ranges(&self, level: usize) -> Option<Arc<Ranges>> {
+        let _ = level;
+        None
+    }
+    /// Keeps the ranges a frame found by reading level `level` whole (in
+    /// memory, and in the cache folder where the source has one).
+    fn keep_ranges(&self, level: usize, ranges: Arc<Ranges>) {
+        let _ = (level, ranges);
+    }
+}
+
+/// Where a source finds its levels' value ranges: in memory once known,
+/// else `<level>.ranges` in the file's own folder of them (written with the
+/// file, `formats::zarr::RANGES_DIR`), else in its cache folder entry. A
+/// file there that does not parse is passed over (ranges are derived data:
+/// the level is then read whole and its ranges written again).
+pub struct RangeStore {
+    dims: Vec<[usize; 3]>,
+    held: Vec<OnceLock<Arc<Ranges>>>,
+    stored: Option<std::path::PathBuf>,
+    cache: Option<std::path::PathBuf>,
+}
+
+impl RangeStore {
+    /// For `levels`, with the file's folder of ranges and the cache entry (either may be absent).
+    pub fn new(
+        levels: &[Level],
+        stored: Option<std::path::PathBuf>,
+        cache: Option<std::path::PathBuf>,
+    ) -> RangeStore {
+        RangeStore {
+            dims: levels.iter().map(|l| l.dims).collect(),
+            held: levels.iter().map(|_| OnceLock::new()).collect(),
+            stored,
+            cache,
+        }
+    }
+    /// Level `level`'s ranges, if known.
+    pub fn get(&self, level: usize) -> Option<Arc<Ranges>> {
+        let slot = self.held.get(level)?;
+        if let Some(r) = slot.get() {
+            return Some(r.clone());
+        }
+        let name = format!("{level}.ranges");
+        let found = [&self.stored, &self.cache]
+            .into_iter()
+            .flatten()
+            .find_map(|dir| {
+                let path = dir.join(&name);
+                let bytes = std::fs::read(&path).ok()?;
+                Ranges::from_bytes(&path, &bytes, self.dims[level]).ok()
+            })?;
+        Some(slot.get_or_init(|| Arc::new(found)).clone())
+    }
+    /// Keeps `ranges` for level `level`, writing them to the cache entry
+    /// (best effort: a cache that cannot be written only costs a later run
+    /// the reading).
+    pub fn keep(&self, level: usize, ranges: Arc<Ranges>) {
+        let Some(slot) = self.held.get(level) else { return };
+        if ranges.check(self.dims[level]).is_err() || slot.get().is_some() {
+            return;
+        }
+        if let Some(dir) = &self.cache {
+            let _ = crate::cache::write_atomic(&dir.join(format!("{level}.ranges")), &ranges.to_bytes());
+        }
+        let _ = slot.set(ranges);
+    }
 }
 
 /// Reads brick `id` of `grid` (level `level` of `source`).
@@ -301,6 +373,7 @@ pub fn load_brick(
 pub struct VolumeSource {
     levels: Vec<Level>,
     volumes: Vec<OnceLock<Arc<Volume>>>,
+    ranges: RangeStore,
 }
 
 impl VolumeSource {
@@ -310,7 +383,12 @@ impl VolumeSource {
         let levels = pyramid(Level::of(&volume), coarsest);
         let volumes: Vec<OnceLock<Arc<Volume>>> = levels.iter().map(|_| OnceLock::new()).collect();
         let _ = volumes[0].set(volume);
-        VolumeSource { levels, volumes }
+        let ranges = RangeStore::new(&levels, None, None);
+        VolumeSource {
+            levels,
+            volumes,
+            ranges,
+        }
     }
     /// Level `l` as a volume (built from level `l − 1` when first asked).
     pub fn level(&self, l: usize) -> Result<Arc<Volume>> {
@@ -352,6 +430,12 @@ impl BrickSource for VolumeSource {
     fn dense(&self) -> Option<&Volume> {
         self.volumes[0].get().map(|v| &**v)
     }
+    fn ranges(&self, level: usize) -> Option<Arc<Ranges>> {
+        self.ranges.get(level)
+    }
+    fn keep_ranges(&self, level: usize, ranges: Arc<Ranges>) {
+        self.ranges.keep(level, ranges)
+    }
 }
 
 /// The box `origin .. origin + size` of a dense grid of `dims`.
@@ -382,6 +466,7 @@ fn copy_box(data: &VoxelData, dims: [usize; 3], origin: [usize; 3], size: [usize
 pub struct ZarrSource {
     image: crate::formats::zarr::ZarrImage,
     levels: Vec<Level>,
+    ranges: RangeStore,
 }
 
 #[cfg(feature = "zarr")]
@@ -404,8 +489,22 @@ impl ZarrSource {
                 }
             })
             .take_while(|l| l.dims.iter().all(|&d| d >= 2))
-            .collect();
-        Ok(ZarrSource { image, levels })
+            .collect::<Vec<_>>();
+        let stamp = ["zarr.json", ".zattrs"]
+            .map(|f| path.join(f))
+            .into_iter()
+            .find(|p| p.is_file())
+            .unwrap_or_else(|| path.to_path_buf());
+        let ranges = RangeStore::new(
+            &levels,
+            Some(path.join(crate::formats::zarr::RANGES_DIR)),
+            crate::cache::entry("ranges", path, &stamp),
+        );
+        Ok(ZarrSource {
+            image,
+            levels,
+            ranges,
+        })
     }
 }
 
@@ -425,6 +524,12 @@ impl BrickSource for ZarrSource {
     }
     fn statistics(&self) -> Option<((f64, f64), f64)> {
         self.image.statistics()
+    }
+    fn ranges(&self, level: usize) -> Option<Arc<Ranges>> {
+        self.ranges.get(level)
+    }
+    fn keep_ranges(&self, level: usize, ranges: Arc<Ranges>) {
+        self.ranges.keep(level, ranges)
     }
 }
 
@@ -929,51 +1034,196 @@ pub fn needed_bricks(
         .collect()
 }
 
-/// Every brick of level `level` (laid out by `grid`), from `cache` or read
-/// from `source`, in parallel; `progress(done, total)` in bricks.
-pub fn level_bricks(
+/// What a frame reads of one level (`frame_level`).
+pub struct LevelFrame {
+    /// Each brick, or None where the frame's settings skip it whatever it
+    /// holds (known from the level's stored ranges, so it was not read).
+    pub held: Vec<Option<Arc<Brick>>>,
+    /// The level's skipping blocks: exact in the bricks read, their group's
+    /// stored range elsewhere.
+    pub blocks: Arc<Blocks>,
+    /// Per brick, the value a sample in it reads when the brick is left out
+    /// (the smallest of its range: any value of it gives the same picture).
+    pub fill: Vec<f32>,
+}
+
+/// Each level's skipping blocks and the bricks they were made from, kept
+/// between frames (they are a small fraction of the bricks): made again
+/// only when a frame needs a brick they took from the stored ranges.
+#[derive(Default)]
+pub struct LevelBlocks(Mutex<HashMap<usize, LevelEntry>>);
+
+#[derive(Clone)]
+struct LevelEntry {
+    /// From the stored ranges alone.
+    coarse: Option<Arc<Blocks>>,
+    /// The bricks read for `blocks` (exact there), and the fills.
+    made: Option<(Vec<bool>, Arc<Blocks>, Arc<Vec<f32>>)>,
+}
+
+impl LevelBlocks {
+    fn entry(&self, level: usize) -> LevelEntry {
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&level)
+            .cloned()
+            .unwrap_or(LevelEntry {
+                coarse: None,
+                made: None,
+            })
+    }
+    fn store(&self, level: usize, e: LevelEntry) {
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(level, e);
+    }
+}
+
+/// The bricks of level `level` (laid out by `grid`) that a frame with
+/// settings `r` can read a sample of that matters, from `cache` or read
+/// from `source` in parallel (`progress(done, total)` in bricks), with the
+/// level's blocks. Where the source knows the level's ranges
+/// (`BrickSource::ranges`) the bricks its settings skip are not read;
+/// otherwise every brick is read and the ranges found are kept
+/// (`keep_ranges`), so that later frames and runs read only what they need.
+pub fn frame_level(
     cache: &BrickCache,
     source: &dyn BrickSource,
     level: usize,
     grid: &BrickGrid,
+    r: &crate::Resolved,
+    made: &LevelBlocks,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<Vec<Arc<Brick>>> {
+) -> Result<LevelFrame> {
     use rayon::prelude::*;
     use std::sync::atomic::{AtomicUsize, Ordering};
+    let scalar = source.scalar_type();
+    let mut entry = made.entry(level);
+    let ranges = source.ranges(level);
+    let wanted = match &ranges {
+        Some(ranges) => {
+            let coarse = match &entry.coarse {
+                Some(c) => c.clone(),
+                None => {
+                    ranges.check(grid.dims)?;
+                    let c = Arc::new(Blocks::from_ranges(scalar, ranges)?);
+                    entry.coarse = Some(c.clone());
+                    c
+                }
+            };
+            needed_bricks(grid, &coarse, r)
+        }
+        None => vec![true; grid.len()],
+    };
+    let total = wanted.iter().filter(|&&w| w).count();
     let done = AtomicUsize::new(0);
-    let n = grid.len();
-    (0..n)
+    let held = (0..grid.len())
         .into_par_iter()
         .map(|id| {
-            let b = cache.get(source, grid, (level, id));
-            progress(done.fetch_add(1, Ordering::Relaxed) + 1, n);
-            b
+            if !wanted[id] {
+                return Ok(None);
+            }
+            let b = cache.get(source, grid, (level, id))?;
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+            Ok(Some(b))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let reuse = entry.made.as_ref().filter(|(mask, _, _)| {
+        mask.len() == wanted.len() && wanted.iter().zip(mask).all(|(&w, &m)| !w || m)
+    });
+    let (blocks, fills) = match reuse {
+        Some((_, b, f)) => (b.clone(), f.clone()),
+        None => {
+            let blocks = Arc::new(Blocks::from_some_bricks(
+                grid,
+                scalar,
+                &held,
+                ranges.as_deref(),
+            )?);
+            if ranges.is_none() {
+                source.keep_ranges(level, Arc::new(Ranges::from_blocks(grid.dims, &blocks)?));
+            }
+            let fills = Arc::new(brick_minima(grid, &blocks));
+            entry.made = Some((wanted.clone(), blocks.clone(), fills.clone()));
+            (blocks, fills)
+        }
+    };
+    made.store(level, entry);
+    let fill = held
+        .iter()
+        .zip(fills.iter())
+        .map(|(b, &f)| b.as_ref().map_or(f, |b| b.range.0 as f32))
+        .collect();
+    Ok(LevelFrame { held, blocks, fill })
+}
+
+/// Per brick of `grid`, the smallest of its blocks' minima.
+fn brick_minima(grid: &BrickGrid, blocks: &Blocks) -> Vec<f32> {
+    let per = grid.edge / crate::blocks::BLOCK;
+    let c = blocks.count;
+    (0..grid.len())
+        .map(|id| {
+            let b = grid.coords(id);
+            let range = |a: usize| b[a] * per..((b[a] + 1) * per).min(c[a]);
+            let mut lo = f32::INFINITY;
+            for z in range(2) {
+                for y in range(1) {
+                    for x in range(0) {
+                        lo = lo.min(blocks.min[x + c[0] * (y + c[1] * z)]);
+                    }
+                }
+            }
+            lo
         })
         .collect()
 }
 
-/// Each level's skipping blocks, made from its bricks the first time a
-/// level is drawn and kept (they are a small fraction of the bricks).
-#[derive(Default)]
-pub struct LevelBlocks(Mutex<HashMap<usize, Arc<crate::blocks::Blocks>>>);
+impl LevelFrame {
+    /// Every brick, a constant stand-in (its fill value; one shared per
+    /// value) where one was left out: for a sampler that wants them all.
+    /// A sample there reads a value the frame's settings skip, as the
+    /// brick's own would be, so the picture is the same.
+    pub fn with_stand_ins(&self, grid: &BrickGrid, scalar: ScalarType) -> Vec<Arc<Brick>> {
+        let mut shared: HashMap<u32, Arc<Brick>> = HashMap::new();
+        self.held
+            .iter()
+            .zip(&self.fill)
+            .map(|(b, &f)| match b {
+                Some(b) => b.clone(),
+                None => shared
+                    .entry(f.to_bits())
+                    .or_insert_with(|| Arc::new(constant_brick(grid.stored(), scalar, f)))
+                    .clone(),
+            })
+            .collect()
+    }
+}
 
-impl LevelBlocks {
-    /// Level `level`'s blocks, from `held` (its bricks) unless made before.
-    pub fn get(
-        &self,
-        level: usize,
-        grid: &BrickGrid,
-        scalar: ScalarType,
-        held: &[Arc<Brick>],
-    ) -> Result<Arc<crate::blocks::Blocks>> {
-        if let Some(b) = self.0.lock().unwrap_or_else(|e| e.into_inner()).get(&level) {
-            return Ok(b.clone());
-        }
-        let b = Arc::new(crate::blocks::Blocks::from_bricks(grid, scalar, held)?);
-        self.0
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .insert(level, b.clone());
-        Ok(b)
+/// `n` voxels of the stored type nearest `value` within its range, rounded
+/// up for integers (the fill is a range's bottom, widened down for types
+/// whose f32 view rounds: rounding up stays inside the range).
+fn constant_brick(n: usize, scalar: ScalarType, value: f32) -> Brick {
+    let v = value as f64;
+    macro_rules! ints {
+        ($t:ty, $variant:ident) => {{
+            let x = v.ceil().clamp(<$t>::MIN as f64, <$t>::MAX as f64) as $t;
+            (VoxelData::$variant(vec![x; n].into()), x as f64)
+        }};
+    }
+    let (data, x) = match scalar {
+        ScalarType::I8 => ints!(i8, I8),
+        ScalarType::U8 => ints!(u8, U8),
+        ScalarType::I16 => ints!(i16, I16),
+        ScalarType::U16 => ints!(u16, U16),
+        ScalarType::I32 => ints!(i32, I32),
+        ScalarType::U32 => ints!(u32, U32),
+        ScalarType::F32 => (VoxelData::F32(vec![value; n].into()), v),
+        ScalarType::F64 => (VoxelData::F64(vec![v; n].into()), v),
+    };
+    Brick {
+        data,
+        range: (x, x),
     }
 }

@@ -5,6 +5,7 @@
 #![warn(missing_docs)]
 
 pub mod blocks;
+pub mod cache;
 pub mod bricks;
 pub mod camera;
 pub mod error;

@@ -129,10 +129,17 @@ impl BrickedRenderer {
             let r = bricks::level_settings(settings, self.levels(), level)
                 .resolve_facts(&self.facts)?;
             let grid = BrickGrid::new(l.dims, self.edge)?;
-            let held = bricks::level_bricks(&self.cache, &*self.source, level, &grid, progress)?;
-            let blocks = self
-                .blocks
-                .get(level, &grid, self.source.scalar_type(), &held)?;
+            let read = bricks::frame_level(
+                &self.cache,
+                &*self.source,
+                level,
+                &grid,
+                &r,
+                &self.blocks,
+                progress,
+            )?;
+            let held = read.with_stand_ins(&grid, self.source.scalar_type());
+            let blocks = read.blocks;
             // As the dense renderer's `Geometry::of` (the spacing's inverse in f32).
             let geometry = Geometry::new(
                 l.spacing_vec(),

@@ -107,7 +107,10 @@ struct Part {
     level: usize,
     r: Resolved,
     grid: BrickGrid,
-    held: Vec<Arc<Brick>>,
+    /// Read (None: its settings skip it, known from the stored ranges).
+    held: Vec<Option<Arc<Brick>>>,
+    /// The value a left-out brick's samples read (`LevelFrame::fill`).
+    fill: Vec<f32>,
     blocks: Arc<Blocks>,
     /// Can change a pixel (`bricks::needed_bricks`).
     needed: Vec<bool>,
@@ -144,7 +147,7 @@ struct PageTable {
 struct State {
     pool: Option<Pool>,
     /// The pool's levels' blocks end to end, and their id.
-    blocks: Option<(Vec<usize>, Arc<Blocks>, u64, Vec<usize>)>,
+    blocks: Option<(Vec<(usize, Arc<Blocks>)>, Arc<Blocks>, u64, Vec<usize>)>,
     pages: Option<PageTable>,
     frame: u64,
 }
@@ -278,10 +281,16 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
             let r =
                 bricks::level_settings(settings, self.levels(), l).resolve_facts(&self.facts)?;
             let grid = BrickGrid::new(self.levels()[l].dims, self.edge)?;
-            let held = bricks::level_bricks(&self.cache, &*self.source, l, &grid, &|_, _| {})?;
-            let blocks = self
-                .blocks
-                .get(l, &grid, self.source.scalar_type(), &held)?;
+            let read = bricks::frame_level(
+                &self.cache,
+                &*self.source,
+                l,
+                &grid,
+                &r,
+                &self.blocks,
+                &|_, _| {},
+            )?;
+            let (held, fill, blocks) = (read.held, read.fill, read.blocks);
             let needed = bricks::needed_bricks(&grid, &blocks, &r);
             let wanted = if l == coarsest {
                 needed.clone()
@@ -294,6 +303,7 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
                 r,
                 grid,
                 held,
+                fill,
                 blocks,
                 needed,
                 wanted,
@@ -533,20 +543,27 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
             pool.owner[slot] = Some((p.level, id));
             pool.used[slot] = frame;
             pool.map.insert((p.level, id), slot as u32);
-            self.upload(
-                &pool.texture,
-                pool.slots,
-                slot as u32,
-                &p.held[id],
-                format_bytes,
-            )?;
+            let brick = p.held[id]
+                .as_ref()
+                .expect("a wanted brick is needed, so it was read");
+            self.upload(&pool.texture, pool.slots, slot as u32, brick, format_bytes)?;
         }
         let resident_now = resident + take;
         let pending = wanted - resident_now;
 
-        // The pool's levels' blocks end to end (made again when the levels change).
-        let levels: Vec<usize> = parts.iter().map(|p| p.level).collect();
-        if state.blocks.as_ref().is_none_or(|b| b.0 != levels) {
+        // The pool's levels' blocks end to end (made again when the levels
+        // or their blocks change; the key holds the blocks, so that
+        // comparing by address is sound).
+        let levels: Vec<(usize, Arc<Blocks>)> =
+            parts.iter().map(|p| (p.level, p.blocks.clone())).collect();
+        let same = |b: &(Vec<(usize, Arc<Blocks>)>, Arc<Blocks>, u64, Vec<usize>)| {
+            b.0.len() == levels.len()
+                && b.0
+                    .iter()
+                    .zip(&levels)
+                    .all(|(x, y)| x.0 == y.0 && Arc::ptr_eq(&x.1, &y.1))
+        };
+        if state.blocks.as_ref().is_none_or(|b| !same(b)) {
             let mut all = Blocks {
                 count: [0, 1, 1],
                 min: Vec::new(),
@@ -595,16 +612,16 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
                 f(p.blocks.count[2]),
                 0.0,
             ];
-            for (id, brick) in p.held.iter().enumerate() {
+            for (id, &fill) in p.fill.iter().enumerate() {
                 entries.push(match pool.map.get(&(p.level, id)) {
                     Some(&slot) => [slot as f32, 0.0, 0.0, 0.0],
-                    None if !p.needed[id] => [-1.0, brick.range.0 as f32, 0.0, 0.0],
+                    None if !p.needed[id] => [-1.0, fill, 0.0, 0.0],
                     // Pending: the first coarser level of the pool that holds
                     // all of the brick's extent, where its samples are read
                     // (one jump, no loop in the shader).
                     None => [
                         -2.0,
-                        brick.range.0 as f32,
+                        fill,
                         self.stand_in_for(parts, pool, j, id) as f32,
                         0.0,
                     ],

@@ -291,3 +291,38 @@ fn moving_the_camera_uploads_no_bricks() {
     .unwrap();
     assert!(b.bytes_uploaded() - before - moved > 512);
 }
+
+/// With the value ranges stored in the file (voxray's OME-Zarr writer) a
+/// frame reads only the bricks its settings can need, and still gives the
+/// dense GPU bytes: the bricks left out unread are filled from the ranges.
+#[test]
+fn stored_ranges_leave_empty_bricks_unread() {
+    use voxray_core::formats::zarr;
+    let Some(ctx) = shader_context() else { return };
+    let (w, h) = (48, 40);
+    let volume = Arc::new(field([48, 40, 44], [1.0; 3]));
+    let dir = std::env::temp_dir().join(format!("voxray-gpu-ranges-{}.ome.zarr", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    zarr::write(&dir, &volume, &zarr::WriteOptions { chunk: 16, coarsest: 8, ..Default::default() }).unwrap();
+    let dense = GpuRenderer::new(ctx, &*volume).unwrap();
+    let s = RenderSettings {
+        mode: Mode::Composite,
+        transfer_function: voxray_core::tf::preset("ct-bone"),
+        window: Some((60.0, 255.0)),
+        ..RenderSettings::default()
+    };
+    let cache = Arc::new(BrickCache::new(1 << 30));
+    let source = Arc::new(voxray_core::bricks::ZarrSource::open(&dir, &Default::default()).unwrap());
+    let b = BrickedGpuRenderer::new(ctx, source, cache.clone(), 8, PoolLimits::default()).unwrap();
+    let cam = camera(&volume, w, h, 35.0);
+    let a = dense.render(&s, &cam, w, h).unwrap();
+    let f = b.render(&s, &cam, w, h, LevelChoice::Fixed(0)).unwrap();
+    assert!(bits(&a) == bits(&f.image), "differs from the dense GPU image");
+    assert!(a.pixels.iter().any(|p| p[3] > 0.0));
+    // 6 × 5 × 6 bricks of 8³; the ball's values past 60 are within some of
+    // them (the ranges are by 32³ group, so more are read than hold them).
+    let total = 6 * 5 * 6;
+    let loads = cache.stats().loads as usize;
+    assert!(loads * 3 < total * 2, "{loads} of {total} bricks read");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -39,6 +39,19 @@ use std::sync::{Arc, Mutex};
 /// A chunk may decode to at most this many times its stored bytes (zstd's
 /// run-length blocks come close to 2^15; deflate's limit is about 1032).
 pub const MAX_RATIO: u64 = 1 << 16;
+
+/// The folder inside an image that voxray writes holding each level's
+/// value ranges by group of blocks (`<level>.ranges`, `blocks::Ranges`):
+/// what lets a bricked renderer skip empty space without reading it. Other
+/// readers ignore it; without it the ranges are found on first use and kept
+/// in the cache folder.
+pub const RANGES_DIR: &str = "voxray-ranges";
+
+fn write_ranges(path: &Path, level: usize, ranges: &crate::blocks::Ranges) -> Result<()> {
+    let dir = path.join(RANGES_DIR);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    write_file(&dir.join(format!("{level}.ranges")), &ranges.to_bytes())
+}
 /// A metadata file longer than this is not metadata.
 const MAX_META_BYTES: u64 = 16 << 20;
 /// At most this many chunks are visited for one read.
@@ -1977,6 +1990,7 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume, options: &WriteOptions) ->
         levels.push(next);
     }
     for (l, v) in levels.iter().enumerate() {
+        write_ranges(path, l, &crate::blocks::Ranges::of_volume(v)?)?;
         let dir = path.join(l.to_string());
         let chunks = write_array_meta(&dir, v.dims, v.scalar_type(), options)?;
         let bytes = v.data.to_le_bytes();
@@ -2047,6 +2061,7 @@ pub fn write_planes(
         held: usize,
         /// A plane waiting for the next one, to average into the next level.
         pending: Option<Vec<u8>>,
+        ranges: crate::blocks::RangeBuilder,
     }
     let mut levels = Vec::with_capacity(grids.len());
     for (l, (d, _)) in grids.iter().enumerate() {
@@ -2059,6 +2074,7 @@ pub fn write_planes(
             slab: vec![0u8; chunks[0] * d[0] * d[1]],
             held: 0,
             pending: None,
+            ranges: crate::blocks::RangeBuilder::new(*d),
         });
     }
     // Plane `z` of level `l` arrives: into its slab (written when full), and
@@ -2072,6 +2088,7 @@ pub fn write_planes(
     ) -> Result<()> {
         let lv = &mut levels[l];
         let size = lv.dims[0] * lv.dims[1];
+        lv.ranges.plane(data)?;
         lv.slab[lv.held * size..(lv.held + 1) * size].copy_from_slice(data);
         lv.held += 1;
         if lv.held == lv.chunks[0] || z + 1 == lv.dims[2] {
@@ -2141,6 +2158,9 @@ pub fn write_planes(
         }
         arrive(&mut levels, 0, z, &buf, options)?;
         progress(z as u64 + 1, dims[2] as u64);
+    }
+    for (l, lv) in levels.into_iter().enumerate() {
+        write_ranges(path, l, &lv.ranges.finish()?)?;
     }
     let spacings: Vec<[f64; 3]> = grids.iter().map(|g| g.1).collect();
     write_group(
