@@ -11,7 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 runs="${1:-1000000}"; shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(fuzz_nrrd fuzz_nifti fuzz_metaimage fuzz_npy fuzz_vtk fuzz_vti fuzz_pvm fuzz_dicom fuzz_tiff fuzz_zarr_meta fuzz_zarr_region fuzz_ranges)
+[ ${#targets[@]} -gt 0 ] || targets=(fuzz_nrrd fuzz_nifti fuzz_metaimage fuzz_npy fuzz_vtk fuzz_vti fuzz_pvm fuzz_dicom fuzz_tiff fuzz_zarr_meta fuzz_zarr_region fuzz_ranges fuzz_mapped)
 fx=crates/voxray-core/tests/fixtures
 seed() {
   local t=$1 d=fuzz/corpus/$1
@@ -33,6 +33,11 @@ seed() {
         [ -n "$c" ] && python3 -c 'import struct,sys; m=open(sys.argv[1],"rb").read(); c=open(sys.argv[2],"rb").read(); sys.stdout.buffer.write(struct.pack("<H",len(m))+m+struct.pack("<6H",0,0,0,5,4,3)+c)' "$m" "$c" > "$d/$(echo "$m" | tr / _)"
       done || true ;;
     fuzz_ranges) cp crates/voxray-core/tests/fixtures/ranges/*.ranges "$d"/ ;;
+    # The first byte picks the name: 0 .nrrd, 1 .nii, 2 .mha.
+    fuzz_mapped) for f in $fx/a/r_*.nrrd $fx/a/n1_*.nii $fx/a/m_*.mha; do
+        case $f in *.nrrd) p=0 ;; *.nii) p=1 ;; *) p=2 ;; esac
+        { printf "\\$(printf '%03o' $p)"; cat "$f"; } > "$d/$(basename "$f")"
+      done ;;
   esac
 }
 cd fuzz

@@ -94,11 +94,19 @@ VTK_TYPES = {"u1": vtk.VTK_UNSIGNED_CHAR, "i1": vtk.VTK_SIGNED_CHAR, "i2": vtk.V
 
 def read_nrrd(path):
     """(array shaped (nz, ny, nx), x fastest; spacing (sx, sy, sz)) of a 3-D NRRD
-    with its data attached (raw or gzip)."""
+    with its data attached (raw or gzip). Raw data is read straight into one
+    array (np.fromfile): a 2048³ volume costs its 8 GiB once, not three times."""
     with open(path, "rb") as f:
-        blob = f.read()
-    head, sep, data = blob.partition(b"\n\n")
-    if not sep or not head.startswith(b"NRRD"):
+        head = b""
+        while not head.endswith(b"\n\n"):
+            line = f.readline()
+            if not line:
+                raise SystemExit(f"{path}: not an attached-data NRRD file")
+            head += line
+            if len(head) > 1 << 20:
+                raise SystemExit(f"{path}: no end to the NRRD header in its first MiB")
+        offset = len(head)
+    if not head.startswith(b"NRRD"):
         raise SystemExit(f"{path}: not an attached-data NRRD file")
     fields = {}
     for line in head.decode("latin-1").splitlines()[1:]:
@@ -113,13 +121,18 @@ def read_nrrd(path):
     if code is None:
         raise SystemExit(f"{path}: scalar type {fields['type']} not handled")
     enc = fields.get("encoding", "raw").lower()
-    if enc in ("gzip", "gz"):
-        data = gzip.decompress(data)
-    elif enc != "raw":
-        raise SystemExit(f"{path}: encoding {enc} not handled")
     order = "<" if fields.get("endian", "little") == "little" else ">"
     n = sizes[0] * sizes[1] * sizes[2]
-    arr = np.frombuffer(data, np.dtype(order + code), count=n).astype(code)
+    if enc in ("gzip", "gz"):
+        with open(path, "rb") as f:
+            f.seek(offset)
+            data = gzip.decompress(f.read())
+        arr = np.frombuffer(data, np.dtype(order + code), count=n)
+    elif enc == "raw":
+        arr = np.fromfile(path, np.dtype(order + code), count=n, offset=offset)
+    else:
+        raise SystemExit(f"{path}: encoding {enc} not handled")
+    arr = arr.astype(code, copy=False)
     spacing = [1.0, 1.0, 1.0]
     if "spacings" in fields:
         spacing = [float(s) for s in fields["spacings"].split()]
@@ -161,7 +174,9 @@ img = vtk.vtkImageData()
 img.SetDimensions(nx, ny, nz)
 img.SetSpacing(*spacing)
 img.SetOrigin(0.0, 0.0, 0.0)
-arr = numpy_to_vtk(vol.ravel(), deep=1, array_type=VTK_TYPES[vol.dtype.str[1:]])
+# deep=0: VTK reads the array in place (kept alive by `vol`), so the voxels are held once.
+vol = np.ascontiguousarray(vol)
+arr = numpy_to_vtk(vol.ravel(), deep=0, array_type=VTK_TYPES[vol.dtype.str[1:]])
 arr.SetName("density")
 img.GetPointData().SetScalars(arr)
 

@@ -1,13 +1,16 @@
 //! `voxray render --bricked`: one level of a resolution pyramid, read in
 //! bricks through a cache within a memory budget, on the CPU raycaster or
 //! the GPU's brick pool. An OME-Zarr folder is read a brick at a time (only
-//! the chunks the level's bricks meet); any other file is read whole and its
+//! the chunks the level's bricks meet); a raw NRRD, NIfTI, MetaImage or
+//! headerless file is read in place through a memory map, its coarser levels
+//! built once into the cache folder; any other file is read whole and its
 //! levels built in memory.
 
-use crate::args::{self, BrickArgs, Given, RenderArgs, VolumeArgs};
+use crate::args::{BrickArgs, Given, RenderArgs, VolumeArgs};
 use std::path::Path;
 use std::sync::Arc;
 use voxray_core::bricks::{BrickCache, BrickSource, VolumeSource, ZarrSource};
+use voxray_core::mapped::MappedSource;
 use voxray_core::formats::Format;
 use voxray_core::{Camera, Mode, Result};
 use voxray_cpu::bricked::{BrickedRenderer, LevelChoice};
@@ -26,18 +29,18 @@ pub fn render(
     let (settings, view, (w, h)) = crate::render_setup(volume_args, output, mode, args, given)?;
     let budget = bricks.budget()?;
     let source = open_source(volume_args)?;
-    let camera = match source.dense() {
-        Some(v) => args::camera(v, &view, w, h)?,
-        None => {
-            if view.anatomical.is_some() {
-                eprintln!(
-                    "voxray: --bricked reads no orientation from {}: --view takes its axes as LPS (x left, y posterior, z superior)",
-                    source.name()
-                );
-            }
-            Camera::orbit(source.levels()[0].box_size(), &view, w as f32 / h as f32)?
-        }
-    };
+    if view.anatomical.is_some() && source.orientation().is_none() {
+        eprintln!(
+            "voxray: {} has no orientation in its file: --view takes its axes as LPS (x left, y posterior, z superior)",
+            source.name()
+        );
+    }
+    let camera = Camera::oriented(
+        source.levels()[0].box_size(),
+        source.orientation().as_ref(),
+        &view,
+        w as f32 / h as f32,
+    )?;
     let choice = match volume_args.level {
         Some(l) => LevelChoice::Fixed(l),
         None => LevelChoice::Auto {
@@ -100,22 +103,31 @@ pub fn render(
 }
 
 /// The brick source of the input: an OME-Zarr folder read a brick at a
-/// time, or any other volume read whole with its levels built in memory.
+/// time, a raw file read in place (`MappedSource`: its pyramid built on the
+/// first open, with a progress bar, and kept in the cache folder), or any
+/// other volume read whole with its levels built in memory.
 pub fn open_source(volume_args: &VolumeArgs) -> Result<Arc<dyn BrickSource>> {
-    let zarr_input = volume_args
-        .input
-        .as_deref()
-        .filter(|_| !volume_args.sample)
-        .map(voxray_core::formats::detect)
-        .transpose()?
-        == Some(Format::OmeZarr);
-    Ok(if zarr_input {
-        let path = volume_args.input.as_deref().expect("checked above");
+    let input = volume_args.input.as_deref().filter(|_| !volume_args.sample);
+    let Some(path) = input else {
+        let volume = volume_args.load()?;
+        return Ok(Arc::new(VolumeSource::new(Arc::new(volume), COARSEST)));
+    };
+    let raw = volume_args.dims.is_some();
+    if !raw && voxray_core::formats::detect(path)? == Format::OmeZarr {
         let mut read = volume_args.read_options(path)?;
         read.level = None; // every level is the source's; --level picks the one drawn
-        Arc::new(ZarrSource::open(path, &read)?)
-    } else {
-        let volume = volume_args.load()?;
-        Arc::new(VolumeSource::new(Arc::new(volume), COARSEST))
-    })
+        return Ok(Arc::new(ZarrSource::open(path, &read)?));
+    }
+    let mut read = volume_args.read_options(path)?;
+    read.level = None; // --level picks the level drawn, not part of the file
+    let bar = crate::progress::Progress::new("building the pyramid (once)", false);
+    let mapped = MappedSource::open(path, &read, COARSEST, &|done, total| {
+        bar.update(done as usize, total as usize)
+    });
+    bar.finish();
+    if let Some(m) = mapped? {
+        return Ok(Arc::new(m));
+    }
+    let volume = volume_args.load()?;
+    Ok(Arc::new(VolumeSource::new(Arc::new(volume), COARSEST)))
 }

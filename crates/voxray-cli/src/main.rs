@@ -213,6 +213,24 @@ fn check_output(output: &std::path::Path) -> Result<()> {
 /// `voxray convert`: read with the reader flags, write by extension.
 fn convert(volume_args: &VolumeArgs, output: &std::path::Path, force: bool) -> Result<()> {
     check_writable(output, force)?;
+    // A raw file into OME-Zarr streams plane by plane (never held whole).
+    if let (false, Some(input)) = (volume_args.sample, &volume_args.input) {
+        if voxray_core::formats::output_format(output)? == voxray_core::formats::Format::OmeZarr {
+            let read = volume_args.read_options(input)?;
+            let bar = progress::Progress::new("writing", false);
+            let streamed = voxray_core::mapped::convert_to_zarr(
+                input,
+                &read,
+                output,
+                &Default::default(),
+                &|done, total| bar.update(done as usize, total as usize),
+            );
+            bar.finish();
+            if streamed? {
+                return Ok(());
+            }
+        }
+    }
     let volume = volume_args.load()?;
     write_volume(&volume, output)
 }

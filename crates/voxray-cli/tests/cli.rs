@@ -647,6 +647,75 @@ fn gpu_backend_renders_like_the_cpu() {
 
 // ---------------------------------------------------------------- bricked
 
+/// A raw file (here an uncompressed NIfTI) is read in place: `render
+/// --bricked` draws the dense render's PNG at level 0, builds its pyramid
+/// once into the cache folder and reuses it, and `convert` to OME-Zarr
+/// streams its planes into the same chunks as converting the volume whole.
+#[test]
+fn render_bricked_and_convert_read_a_raw_file_in_place() {
+    let dir = TempDir::new("render-mapped");
+    let cache = dir.path("cache");
+    let nii = dir.path("lobster.nii");
+    ok(&["convert", "--sample", s(&nii)]);
+    let common = ["--mode", "composite", "--tf", "ct-bone", "--size", "96x80", "--quiet"];
+    let run = |args: &[&str]| {
+        let out = VOXRAY.command(args).env("VOXRAY_CACHE_DIR", &cache).output().unwrap();
+        assert!(out.status.success(), "{args:?}: {}", text(&out.stderr));
+    };
+    let dense = dir.path("dense.png");
+    let bricked = dir.path("bricked.png");
+    run(&[&["render", s(&nii), "-o", s(&dense)][..], &common].concat());
+    run(&[&["render", s(&nii), "--bricked", "--level", "0", "--brick", "16", "-o", s(&bricked)][..], &common].concat());
+    assert_eq!(std::fs::read(&dense).unwrap(), std::fs::read(&bricked).unwrap(), "bricked level 0 is the dense image");
+    let entries: Vec<_> = std::fs::read_dir(cache.join("pyramid")).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(entries.len(), 1, "one pyramid entry: {entries:?}");
+    let done = entries[0].join("done");
+    let stamp = std::fs::metadata(&done).unwrap().modified().unwrap();
+    // A coarser level, from the pyramid built on the first run, not built again.
+    let coarse = dir.path("coarse.png");
+    run(&[&["render", s(&nii), "--bricked", "--level", "1", "-o", s(&coarse)][..], &common].concat());
+    assert_eq!(std::fs::metadata(&done).unwrap().modified().unwrap(), stamp, "the pyramid is reused");
+    assert_ne!(std::fs::read(&coarse).unwrap(), std::fs::read(&dense).unwrap());
+    let zarr_level1 = dir.path("zarr1.png");
+    let whole = dir.path("whole.ome.zarr");
+    run(&["convert", s(&nii), s(&whole)]);
+    run(&[&["render", s(&whole), "--bricked", "--level", "1", "-o", s(&zarr_level1)][..], &common].concat());
+    assert_eq!(std::fs::read(&coarse).unwrap(), std::fs::read(&zarr_level1).unwrap(), "level 1 of the pyramid and of the OME-Zarr");
+    // Streamed (the raw NIfTI) against read whole (a gzip NIfTI of the same voxels): the same chunks.
+    let gz = dir.path("lobster.nii.gz");
+    ok(&["convert", "--sample", s(&gz)]);
+    let from_gz = dir.path("gz.ome.zarr");
+    ok(&["convert", s(&gz), s(&from_gz)]);
+    let files = |root: &Path| {
+        let mut out = Vec::new();
+        let mut stack = vec![root.to_path_buf()];
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).unwrap() {
+                let p = e.unwrap().path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else {
+                    out.push(p.strip_prefix(root).unwrap().to_path_buf());
+                }
+            }
+        }
+        out.sort();
+        out
+    };
+    assert_eq!(files(&whole), files(&from_gz));
+    for f in files(&whole) {
+        let (a, b) = (std::fs::read(whole.join(&f)).unwrap(), std::fs::read(from_gz.join(&f)).unwrap());
+        assert!(a == b, "{} differs between the streamed and the whole conversion", f.display());
+    }
+    // A raw file cut short: an error naming it, nothing written.
+    let short = dir.path("short.nii");
+    let bytes = std::fs::read(&nii).unwrap();
+    std::fs::write(&short, &bytes[..bytes.len() - 1000]).unwrap();
+    fails(&["convert", s(&short), s(&dir.path("short.ome.zarr"))], &["short.nii"]);
+    assert!(!dir.path("short.ome.zarr").exists());
+    fails(&["render", s(&short), "--bricked", "-o", s(&bricked)], &["short.nii"]);
+}
+
 /// `render --bricked` of an OME-Zarr folder (read a brick at a time) gives
 /// the dense render's PNG at level 0, a coarser level with a smaller budget,
 /// and clear errors for what cannot work.

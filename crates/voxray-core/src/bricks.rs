@@ -223,6 +223,10 @@ pub trait BrickSource: Send + Sync {
     fn dense(&self) -> Option<&Volume> {
         None
     }
+    /// Level 0's placement in patient space, where the file gives it.
+    fn orientation(&self) -> Option<crate::volume::Orientation> {
+        self.dense().and_then(|v| v.orientation)
+    }
     /// Level 0's value range and Otsu threshold (`Volume::value_range`,
     /// `Volume::threshold`) where known without reading it whole.
     fn statistics(&self) -> Option<((f64, f64), f64)> {
@@ -524,6 +528,9 @@ impl BrickSource for ZarrSource {
     }
     fn statistics(&self) -> Option<((f64, f64), f64)> {
         self.image.statistics()
+    }
+    fn orientation(&self) -> Option<crate::volume::Orientation> {
+        self.image.orientation()
     }
     fn ranges(&self, level: usize) -> Option<Arc<Ranges>> {
         self.ranges.get(level)

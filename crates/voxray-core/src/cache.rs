@@ -1,7 +1,7 @@
 //! The cache folder: what voxray derives from a file once and keeps for the
 //! next run (its pyramid, its bricks' value ranges), under
 //! `$VOXRAY_CACHE_DIR`, else `$XDG_CACHE_HOME/voxray`, else
-//! `~/.cache/voxray`. Each file gets a folder named by a hash of its
+//! `~/.cache/voxray`, else the temporary folder's `voxray-cache`. Each file gets a folder named by a hash of its
 //! canonical path, length and modification time, so an edited file is
 //! derived again. Deleting the folder is always safe.
 
@@ -13,6 +13,7 @@ pub fn dir() -> Option<PathBuf> {
     env("VOXRAY_CACHE_DIR")
         .or_else(|| env("XDG_CACHE_HOME").map(|p| p.join("voxray")))
         .or_else(|| env("HOME").map(|p| p.join(".cache").join("voxray")))
+        .or_else(|| Some(std::env::temp_dir().join("voxray-cache")))
 }
 
 /// FNV-1a, 64 bits: a stable name for a key (no dependency, same on every run).

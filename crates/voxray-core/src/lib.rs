@@ -12,6 +12,8 @@ pub mod error;
 pub mod formats;
 pub mod image;
 pub mod math;
+#[cfg(all(feature = "zarr", not(target_arch = "wasm32")))]
+pub mod mapped;
 pub mod render;
 pub mod sample;
 pub mod settings;

@@ -278,6 +278,19 @@ impl VoxelData {
         with_voxels!(self, v => v.iter().for_each(|x| x.write_le(&mut out)));
         out
     }
+    /// Writes the voxels' little-endian bytes to `w` a few MiB at a time (a
+    /// writer never holds a second copy of the volume).
+    pub fn write_le_to(&self, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+        let mut buf = Vec::new();
+        with_voxels!(self, v => {
+            for chunk in v.chunks(1 << 20) {
+                buf.clear();
+                chunk.iter().for_each(|x| x.write_le(&mut buf));
+                w.write_all(&buf)?;
+            }
+        });
+        Ok(())
+    }
     /// Builds typed voxels from raw bytes of the given type and endianness.
     /// `bytes.len()` must be `count × size` (checked by the callers against the header).
     pub fn from_bytes(ty: ScalarType, bytes: &[u8], big_endian: bool) -> VoxelData {
@@ -339,6 +352,32 @@ pub struct Orientation {
     pub origin: [f64; 3],
     /// Unit vector of each index axis (i, j, k) in LPS.
     pub directions: [[f64; 3]; 3],
+}
+
+impl Orientation {
+    /// Finite, with unit direction cosines (what `Volume::with_orientation`
+    /// requires); the error names `name`.
+    pub fn check(&self, name: &str) -> Result<()> {
+        let o = self;
+        if !o
+            .origin
+            .iter()
+            .chain(o.directions.iter().flatten())
+            .all(|v| v.is_finite())
+        {
+            return Err(Error::invalid(format!(
+                "{name}: the orientation has a non-finite origin or direction: {o:?}"
+            )));
+        }
+        let len = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        if o.directions.iter().any(|d| (len(*d) - 1.0).abs() > 1e-3) {
+            return Err(Error::invalid(format!(
+                "{name}: direction cosines must be unit vectors, got {:?}",
+                o.directions
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// The patient direction a unit vector points to most: "L", "P", "S" and
@@ -434,26 +473,8 @@ impl Volume {
     }
     /// The same volume placed in patient space.
     pub fn with_orientation(mut self, orientation: Orientation) -> Result<Volume> {
-        let o = orientation;
-        if !o
-            .origin
-            .iter()
-            .chain(o.directions.iter().flatten())
-            .all(|v| v.is_finite())
-        {
-            return Err(Error::invalid(format!(
-                "{}: the orientation has a non-finite origin or direction: {o:?}",
-                self.name
-            )));
-        }
-        let len = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        if o.directions.iter().any(|d| (len(*d) - 1.0).abs() > 1e-3) {
-            return Err(Error::invalid(format!(
-                "{}: direction cosines must be unit vectors, got {:?}",
-                self.name, o.directions
-            )));
-        }
-        self.orientation = Some(o);
+        orientation.check(&self.name)?;
+        self.orientation = Some(orientation);
         Ok(self)
     }
     /// A volume of f32 voxels with voxel (i, j, k) = `f(i, j, k)`, checked as `new` checks.
@@ -804,4 +825,146 @@ pub fn otsu(h: &[u64], range: (f64, f64)) -> f64 {
         }
     }
     lo + (hi - lo) * best_k as f64 / n as f64
+}
+
+/// `Volume::value_range` and `Volume::threshold` found plane by plane, for
+/// a volume never held whole (a memory-mapped file's pyramid, a streaming
+/// conversion): the same numbers. 8- and 16-bit voxels need one pass
+/// (every value counted); wider types two (`second_pass`: the range first,
+/// then the 256-bin histogram over it).
+pub struct StatsBuilder {
+    offset: i64,
+    /// 8/16-bit: counts by value; wide types: the histogram (second pass).
+    counts: Vec<u64>,
+    range: (f64, f64),
+    second: bool,
+    wide: bool,
+}
+
+impl StatsBuilder {
+    /// For voxels of type `ty`.
+    pub fn new(ty: ScalarType) -> StatsBuilder {
+        let exact = |min: i64, max: i64| (-min, (max - min + 1) as usize);
+        let (offset, n, wide) = match ty {
+            ScalarType::U8 => (0, 256, false),
+            ScalarType::I8 => (128, 256, false),
+            ScalarType::U16 => (0, 65536, false),
+            ScalarType::I16 => {
+                let (o, n) = exact(i16::MIN as i64, i16::MAX as i64);
+                (o, n, false)
+            }
+            _ => (0, 0, true),
+        };
+        StatsBuilder {
+            offset,
+            counts: vec![0; n],
+            range: (f64::INFINITY, f64::NEG_INFINITY),
+            second: false,
+            wide,
+        }
+    }
+    /// Whether the planes must be given again after `first_pass_done`.
+    pub fn needs_second_pass(&self) -> bool {
+        self.wide
+    }
+    /// Ends the first pass (wide types: the histogram's range is now known).
+    pub fn first_pass_done(&mut self) {
+        if self.wide {
+            if self.range.0 > self.range.1 {
+                self.range = (0.0, 0.0);
+            }
+            self.counts = vec![0; 256];
+            self.second = true;
+        }
+    }
+    /// Some voxels, in either pass.
+    pub fn add<T: Scalar>(&mut self, voxels: &[T]) {
+        if !self.wide {
+            for &x in voxels {
+                self.counts[(x.to_f64() as i64 + self.offset) as usize] += 1;
+            }
+        } else if !self.second {
+            for &x in voxels {
+                let x = x.to_f64();
+                if x.is_finite() {
+                    self.range.0 = self.range.0.min(x);
+                    self.range.1 = self.range.1.max(x);
+                }
+            }
+        } else {
+            let scale = bin_scale(self.range, 256);
+            for &x in voxels {
+                let x = x.to_f64();
+                if x.is_finite() {
+                    self.counts[bin(x, self.range.0, scale, 256)] += 1;
+                }
+            }
+        }
+    }
+    /// The value range and threshold.
+    pub fn finish(self) -> ((f64, f64), f64) {
+        if self.wide {
+            (self.range, otsu(&self.counts, self.range))
+        } else {
+            statistics_of_counts(&self.counts, self.offset)
+        }
+    }
+}
+
+/// A stored voxel type in generic code over planes: its type, and the value
+/// a 2×2×2 average rounds to (`Volume::halved`'s rule: integers to nearest,
+/// clamped to the type; floats as computed).
+pub trait Pixel: Scalar + PartialEq {
+    /// The type.
+    const TYPE: ScalarType;
+    /// The voxel an average `m` gives.
+    fn from_mean(m: f64) -> Self;
+    /// A vector of them as voxel data.
+    fn into_data(v: Vec<Self>) -> VoxelData;
+    /// A value from little-endian bytes (`size()` of them).
+    fn from_le(b: &[u8]) -> Self;
+}
+
+macro_rules! pixel_int {
+    ($($t:ty => $variant:ident),*) => {$(
+        impl Pixel for $t {
+            const TYPE: ScalarType = ScalarType::$variant;
+            fn from_mean(m: f64) -> Self {
+                m.round().clamp(<$t>::MIN as f64, <$t>::MAX as f64) as $t
+            }
+            fn into_data(v: Vec<Self>) -> VoxelData {
+                VoxelData::$variant(v.into())
+            }
+            fn from_le(b: &[u8]) -> Self {
+                <$t>::from_le_bytes(b.try_into().expect("the type's size"))
+            }
+        }
+    )*};
+}
+pixel_int!(i8 => I8, u8 => U8, i16 => I16, u16 => U16, i32 => I32, u32 => U32);
+
+impl Pixel for f32 {
+    const TYPE: ScalarType = ScalarType::F32;
+    fn from_mean(m: f64) -> Self {
+        m as f32
+    }
+    fn into_data(v: Vec<Self>) -> VoxelData {
+        VoxelData::F32(v.into())
+    }
+    fn from_le(b: &[u8]) -> Self {
+        f32::from_le_bytes(b.try_into().expect("4 bytes"))
+    }
+}
+
+impl Pixel for f64 {
+    const TYPE: ScalarType = ScalarType::F64;
+    fn from_mean(m: f64) -> Self {
+        m
+    }
+    fn into_data(v: Vec<Self>) -> VoxelData {
+        VoxelData::F64(v.into())
+    }
+    fn from_le(b: &[u8]) -> Self {
+        f64::from_le_bytes(b.try_into().expect("8 bytes"))
+    }
 }

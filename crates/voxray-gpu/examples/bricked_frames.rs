@@ -2,7 +2,9 @@
 //! volume, drawn into a display texture as the viewer draws them:
 //!   cargo run --release -p voxray-gpu --example bricked_frames -- VOLUME.ome.zarr [SIZE] [FRAMES] [UPLOADS]
 //! Per frame: the milliseconds (to the GPU's completion), the bands' levels
-//! and the bricks uploaded and pending.
+//! and the bricks uploaded and pending. Composite through ct-bone over
+//! 40–255 unless `VOXRAY_TF` (a name or file) and `VOXRAY_WINDOW` (LO:HI)
+//! say otherwise (scripts/scale_curve.sh gives the bench scene's).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -47,8 +49,16 @@ fn main() -> voxray_core::Result<()> {
     });
     let s = RenderSettings {
         mode: Mode::Composite,
-        transfer_function: Some(voxray_core::TransferFunction::resolve("ct-bone")?),
-        window: Some((40.0, 255.0)),
+        transfer_function: Some(voxray_core::TransferFunction::resolve(
+            &std::env::var("VOXRAY_TF").unwrap_or_else(|_| "ct-bone".into()),
+        )?),
+        window: Some(match std::env::var("VOXRAY_WINDOW") {
+            Ok(w) => {
+                let (lo, hi) = w.split_once(':').expect("VOXRAY_WINDOW is LO:HI");
+                (lo.parse().expect("a number"), hi.parse().expect("a number"))
+            }
+            Err(_) => (40.0, 255.0),
+        }),
         shade: std::env::var("VOXRAY_SHADE").as_deref() == Ok("1"),
         ..RenderSettings::default()
     };

@@ -26,10 +26,16 @@ impl Bin {
     }
 
     /// A command for the program with `args` and no standard input, to add
-    /// environment variables to before running it.
+    /// environment variables to before running it. What it derives and
+    /// keeps (pyramids of raw files) goes to a cache folder under the
+    /// temporary folder unless `VOXRAY_CACHE_DIR` names one, never into the
+    /// user's own.
     pub fn command(&self, args: &[&str]) -> Command {
         let mut c = Command::new(self.0);
         c.args(args).stdin(Stdio::null());
+        if std::env::var_os("VOXRAY_CACHE_DIR").is_none() {
+            c.env("VOXRAY_CACHE_DIR", std::env::temp_dir().join("voxray-test-cache"));
+        }
         c
     }
 

@@ -726,6 +726,54 @@ fn read_with<R: Read + Seek>(
     finish(path, h, bytes)
 }
 
+/// The raw layout of a MetaImage (`formats::raw_layout`): binary,
+/// uncompressed voxels in the header's file or one data file; None otherwise.
+pub fn raw_layout(path: &Path) -> Result<Option<super::RawLayout>> {
+    let (mut file, len) = super::open_regular(path)?;
+    let head = common::read_prefix(path, &mut file, MAX_HEADER_BYTES)?;
+    let h = parse_header(path, &head, head.len() as u64 == len)?;
+    drop(head);
+    if !h.binary || h.compressed {
+        return Ok(None);
+    }
+    let (data, base, len) = match &h.data {
+        DataFile::Local => (path.to_path_buf(), h.data_offset, len.saturating_sub(h.data_offset)),
+        DataFile::One(p) => {
+            let (_, len) = super::open_regular(p)
+                .map_err(|e| Error::file(path, format!("its data file: {e}")))?;
+            (p.clone(), 0, len)
+        }
+        DataFile::Many(_) => return Ok(None),
+    };
+    let (_, bytes) = super::checked_sizes(path, h.dims, h.ty.size())?;
+    let skip = if h.header_size == -1 {
+        len.saturating_sub(bytes as u64)
+    } else {
+        h.header_size.max(0) as u64
+    };
+    if len.saturating_sub(skip) < bytes as u64 {
+        let [x, y, z] = h.dims;
+        return Err(Error::file(
+            &data,
+            format!(
+                "data is truncated: {x}×{y}×{z} {} voxels need {bytes} bytes, the file holds {}",
+                h.ty,
+                len.saturating_sub(skip)
+            ),
+        ));
+    }
+    Ok(Some(super::RawLayout {
+        data,
+        offset: base + skip,
+        scalar_type: h.ty,
+        big_endian: h.big_endian,
+        dims: common::dims_usize(h.dims),
+        spacing: h.spacing,
+        orientation: h.orientation,
+        name: common::stem_without(path, &[".mha", ".mhd"]),
+    }))
+}
+
 /// Reads a `.mha` or `.mhd` file.
 pub fn read(path: impl AsRef<Path>, _options: &ReadOptions, progress: Progress) -> Result<Volume> {
     let path = path.as_ref();

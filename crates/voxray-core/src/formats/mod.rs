@@ -257,6 +257,51 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume, progress: Progress) -> Res
     }
 }
 
+/// Writes `header` then the voxels' little-endian bytes to `path`, the
+/// voxels gzip-compressed at `gzip`'s level where given (the header too when
+/// `whole_file_gzip`, as `.nii.gz` is; NRRD's stays text), streaming: the file is made beside
+/// `path` and renamed onto it when complete, so a failed write leaves no
+/// half file and the volume is never copied whole.
+pub(crate) fn write_voxels(
+    path: &Path,
+    header: &[u8],
+    data: &crate::volume::VoxelData,
+    gzip: Option<flate2::Compression>,
+    whole_file_gzip: bool,
+) -> Result<()> {
+    use std::io::Write;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let part = path.with_file_name(format!(".{name}.part{}", std::process::id()));
+    let written = (|| -> std::io::Result<()> {
+        let file = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&part)?);
+        match gzip {
+            Some(level) => {
+                let mut file = file;
+                if !whole_file_gzip {
+                    file.write_all(header)?;
+                }
+                let mut enc = flate2::write::GzEncoder::new(file, level);
+                if whole_file_gzip {
+                    enc.write_all(header)?;
+                }
+                data.write_le_to(&mut enc)?;
+                enc.finish()?.into_inner().map_err(|e| e.into_error())?.sync_all()
+            }
+            None => {
+                let mut file = file;
+                file.write_all(header)?;
+                data.write_le_to(&mut file)?;
+                file.into_inner().map_err(|e| e.into_error())?.sync_all()
+            }
+        }
+    })()
+    .and_then(|()| std::fs::rename(&part, path));
+    written.map_err(|e| {
+        let _ = std::fs::remove_file(&part);
+        Error::io(path, e)
+    })
+}
+
 /// The format a path's extension asks to write.
 pub fn output_format(path: &Path) -> Result<Format> {
     let name = path
@@ -387,4 +432,70 @@ pub(crate) fn open_regular(path: &Path) -> Result<(std::fs::File, u64)> {
     }
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     Ok((file, meta.len()))
+}
+
+/// Where a file's voxels lie uncompressed, one contiguous block (x fastest),
+/// so that a box of them can be read in place (`bricks::MappedSource`)
+/// instead of the whole file: what the header says, checked against the
+/// file's length, and the grid and placement the reader would give.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawLayout {
+    /// The file holding the voxels (the header's own, or its data file).
+    pub data: std::path::PathBuf,
+    /// Where the first voxel starts in it.
+    pub offset: u64,
+    /// The stored type.
+    pub scalar_type: crate::ScalarType,
+    /// The voxels' byte order.
+    pub big_endian: bool,
+    /// Voxels per axis.
+    pub dims: [usize; 3],
+    /// Voxel spacing per axis.
+    pub spacing: [f64; 3],
+    /// The placement in patient space, as the reader gives it.
+    pub orientation: Option<crate::volume::Orientation>,
+    /// The volume's name, as the reader gives it.
+    pub name: String,
+}
+
+/// The uncompressed layout of an NRRD (raw encoding), NIfTI (`.nii`,
+/// `.hdr`/`.img`, unscaled) or MetaImage (binary, uncompressed, one data
+/// file) volume, or of a headerless raw file whose layout the options give;
+/// None for any other file, or one whose voxels are
+/// compressed, scaled, ASCII, split over files or one of several channels
+/// or time points, or when the options pick a series, level, channel or
+/// time point (those are read whole). A bad header is an error, as the
+/// reader's.
+pub fn raw_layout(path: &Path, options: &ReadOptions) -> Result<Option<RawLayout>> {
+    if let Some(spec) = &options.raw {
+        return raw::layout(path, spec).map(Some);
+    }
+    // Choices that pick part of a file are the readers' (with their errors).
+    let picks = options.series.is_some() || options.level.is_some() || options.channel.is_some() || options.time.is_some();
+    if picks || std::fs::metadata(path).map_err(|e| Error::io(path, e))?.is_dir() {
+        return Ok(None);
+    }
+    let layout = match detect(path)? {
+        Format::Nrrd => nrrd::raw_layout(path, options)?,
+        Format::Nifti => nifti::raw_layout(path, options)?,
+        Format::MetaImage => metaimage::raw_layout(path)?,
+        _ => None,
+    };
+    if let Some(l) = &layout {
+        let bytes = l.dims.iter().try_fold(l.scalar_type.size() as u64, |a, &d| a.checked_mul(d as u64));
+        let len = std::fs::metadata(&l.data).map_err(|e| Error::io(&l.data, e))?.len();
+        match bytes.and_then(|b| b.checked_add(l.offset)) {
+            Some(end) if end <= len => {}
+            _ => {
+                return Err(Error::file(
+                    &l.data,
+                    format!(
+                        "data is truncated: {}×{}×{} {} voxels from byte {} need more than its {len} bytes",
+                        l.dims[0], l.dims[1], l.dims[2], l.scalar_type, l.offset
+                    ),
+                ))
+            }
+        }
+    }
+    Ok(layout)
 }

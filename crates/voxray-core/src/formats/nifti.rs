@@ -581,11 +581,7 @@ fn finish(
     extensions: &[u8],
     how: String,
 ) -> Result<Volume> {
-    let (mut spacing, mut orientation, mut from) = geometry(path, h, lay.dims)?;
-    if let Some((s, o)) = exact_geometry(extensions, h.version, spacing, orientation) {
-        (spacing, orientation) = (s, o);
-        from += ", exact values from voxray's extension";
-    }
+    let ((spacing, orientation), from) = placement(path, h, lay.dims, extensions)?;
     let data = VoxelData::from_byte_vec(lay.ty, bytes, h.big_endian);
     let mut notes = vec![(
         "format".to_string(),
@@ -711,6 +707,92 @@ fn pair_kind(path: &Path) -> Option<&'static str> {
     } else {
         None
     }
+}
+
+/// The raw layout of a NIfTI file (`formats::raw_layout`): an uncompressed
+/// `.nii` or `.hdr`/`.img` pair whose values are not scaled; None otherwise.
+pub fn raw_layout(path: &Path, options: &ReadOptions) -> Result<Option<super::RawLayout>> {
+    let (hdr_path, img_path) = match pair_kind(path) {
+        Some(".img") => match partner(path, ".hdr") {
+            Some(hdr) => (hdr, Some(path.to_path_buf())),
+            None => return Ok(None),
+        },
+        _ => (path.to_path_buf(), None),
+    };
+    let (mut s, len, comp) = open_stream(&hdr_path)?;
+    if comp.is_some() {
+        return Ok(None);
+    }
+    let h = header_from(&hdr_path, &mut s)?;
+    drop(s);
+    let slope = h.scl_slope;
+    let inter = if h.scl_inter.is_finite() { h.scl_inter } else { 0.0 };
+    if slope.is_finite() && slope != 0.0 && !(slope == 1.0 && inter == 0.0) {
+        return Ok(None);
+    }
+    let lay = layout(&hdr_path, &h, options)?;
+    let (data, extensions) = if !h.pair && img_path.is_none() {
+        if len < lay.end {
+            return Err(Error::file(
+                &hdr_path,
+                format!("file is truncated: the voxels end at byte {}, it holds {len}", lay.end),
+            ));
+        }
+        // The extensions between the header and the voxels, as the reader keeps them.
+        let size = if h.version == 1 { NIFTI1_SIZE } else { NIFTI2_SIZE } as u64;
+        let mut ext = Vec::new();
+        let (mut f, _) = super::open_regular(&hdr_path)?;
+        use std::io::{Seek, SeekFrom};
+        f.seek(SeekFrom::Start(size)).map_err(|e| Error::io(&hdr_path, e))?;
+        f.take(lay.start.saturating_sub(size).min(64 << 10))
+            .read_to_end(&mut ext)
+            .map_err(|e| Error::io(&hdr_path, e))?;
+        (hdr_path.clone(), ext)
+    } else {
+        let img = match img_path {
+            Some(p) => p,
+            None => match partner(&hdr_path, ".img") {
+                Some(p) => p,
+                None => return Ok(None),
+            },
+        };
+        let (_, _, comp) = open_stream(&img)?;
+        if comp.is_some() {
+            return Ok(None);
+        }
+        (img, Vec::new())
+    };
+    let (spacing, orientation) = placement(&hdr_path, &h, lay.dims, &extensions)?.0;
+    Ok(Some(super::RawLayout {
+        data,
+        offset: lay.start,
+        scalar_type: lay.ty,
+        big_endian: h.big_endian,
+        dims: common::dims_usize(lay.dims),
+        spacing,
+        orientation,
+        name: common::stem_without(
+            &hdr_path,
+            &[".nii.gz", ".nii", ".hdr.gz", ".img.gz", ".hdr", ".img"],
+        ),
+    }))
+}
+
+/// The spacing and orientation a volume gets (the header's, or voxray's
+/// exact extension's), and where they came from.
+#[allow(clippy::type_complexity)]
+fn placement(
+    path: &Path,
+    h: &Header,
+    dims: [u64; 3],
+    extensions: &[u8],
+) -> Result<(([f64; 3], Option<Orientation>), String)> {
+    let (mut spacing, mut orientation, mut from) = geometry(path, h, dims)?;
+    if let Some((s, o)) = exact_geometry(extensions, h.version, spacing, orientation) {
+        (spacing, orientation) = (s, o);
+        from += ", exact values from voxray's extension";
+    }
+    Ok(((spacing, orientation), from))
 }
 
 /// Reads a NIfTI file (`.nii`, `.nii.gz`, or either file of a `.hdr`/`.img` pair).
@@ -845,7 +927,6 @@ fn quaternion(mut r: [[f64; 3]; 3]) -> ([f64; 3], f64) {
 /// comment extension that voxray reads back, so a round trip keeps them to
 /// the bit although NIfTI-1's fields are f32.
 pub fn write(path: impl AsRef<Path>, volume: &Volume) -> Result<()> {
-    use std::io::Write;
     let path = path.as_ref();
     let gz = path
         .file_name()
@@ -981,16 +1062,7 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume) -> Result<()> {
     } else {
         h[344..348].copy_from_slice(b"n+1\0");
     }
-    let mut out = h;
-    out.extend_from_slice(&volume.data.to_le_bytes());
-    let bytes = if gz {
-        let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
-        enc.write_all(&out).map_err(|e| Error::io(path, e))?;
-        enc.finish().map_err(|e| Error::io(path, e))?
-    } else {
-        out
-    };
-    std::fs::write(path, bytes).map_err(|e| Error::io(path, e))
+    super::write_voxels(path, &h, &volume.data, gz.then(flate2::Compression::fast), true)
 }
 
 const GEOMETRY_TAG: &str = "voxray-geometry";

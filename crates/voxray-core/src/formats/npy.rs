@@ -332,12 +332,10 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume) -> Result<()> {
     let total = 10 + dict.len() + 1;
     dict.push_str(&" ".repeat((64 - total % 64) % 64));
     dict.push('\n');
-    let mut out =
-        Vec::with_capacity(10 + dict.len() + volume.voxel_count() * volume.scalar_type().size());
+    let mut out = Vec::with_capacity(10 + dict.len());
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&[1, 0]);
     out.extend_from_slice(&(dict.len() as u16).to_le_bytes());
     out.extend_from_slice(dict.as_bytes());
-    out.extend_from_slice(&volume.data.to_le_bytes());
-    std::fs::write(path, out).map_err(|e| Error::io(path, e))
+    super::write_voxels(path, &out, &volume.data, None, false)
 }

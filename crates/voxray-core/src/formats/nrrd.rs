@@ -102,6 +102,62 @@ pub fn read_with(
     }
 }
 
+/// The raw layout of a NRRD file (`formats::raw_layout`): raw encoding,
+/// no line skip, a 3-D volume; None otherwise.
+pub fn raw_layout(path: &Path, options: &ReadOptions) -> Result<Option<super::RawLayout>> {
+    let (mut file, len) = super::open_regular(path)?;
+    let mut head = Vec::new();
+    (&mut file)
+        .take(MAX_HEADER_BYTES as u64 + 2)
+        .read_to_end(&mut head)
+        .map_err(|e| Error::io(path, e))?;
+    if !head.starts_with(b"NRRD") {
+        return Err(Error::file(
+            path,
+            "not a NRRD file (it does not start with the NRRD000x magic)",
+        ));
+    }
+    let h = parse_header_prefix(path, &head, head.len() as u64 == len, options)?;
+    if h.encoding != Encoding::Raw || h.extra.is_some() || h.line_skip > 0 {
+        return Ok(None);
+    }
+    let (data, start, len) = match &h.data_file {
+        None => (path.to_path_buf(), h.data_offset as u64, len.saturating_sub(h.data_offset as u64)),
+        Some(p) => {
+            let (_, len) = super::open_regular(p)
+                .map_err(|e| Error::file(path, format!("its data file: {e}")))?;
+            (p.clone(), 0, len)
+        }
+    };
+    let (_, bytes) = super::checked_sizes(path, h.dims, h.scalar_type.size())?;
+    let skip = if h.byte_skip == -1 {
+        len.saturating_sub(bytes as u64)
+    } else {
+        h.byte_skip as u64
+    };
+    if len.saturating_sub(skip) < bytes as u64 {
+        let [x, y, z] = h.dims;
+        return Err(Error::file(
+            &data,
+            format!(
+                "file is truncated: {x}×{y}×{z} {} voxels need {bytes} bytes, it holds {}",
+                h.scalar_type,
+                len.saturating_sub(skip)
+            ),
+        ));
+    }
+    Ok(Some(super::RawLayout {
+        data,
+        offset: start + skip,
+        scalar_type: h.scalar_type,
+        big_endian: h.big_endian,
+        dims: common::dims_usize(h.dims),
+        spacing: h.spacing,
+        orientation: h.orientation,
+        name: h.name,
+    }))
+}
+
 /// Reads a NRRD whose header file's bytes are already in memory; `path`
 /// names it in errors and locates a detached data file.
 pub fn from_bytes(path: &Path, bytes: Vec<u8>) -> Result<Volume> {
@@ -941,7 +997,6 @@ fn decode_ascii(path: &Path, ty: ScalarType, data: &[u8], count: usize) -> Resul
 /// Writes a volume as an attached NRRD (gzip when `gzip`), for tests and for
 /// users who want a portable copy of a raw file.
 pub fn write(path: impl AsRef<Path>, volume: &Volume, gzip: bool) -> Result<()> {
-    use std::io::Write;
     let path = path.as_ref();
     let [x, y, z] = volume.dims;
     let [sx, sy, sz] = volume.spacing;
@@ -970,14 +1025,5 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume, gzip: bool) -> Result<()> 
         if gzip { "gzip" } else { "raw" },
         volume.name
     );
-    let mut out = header.into_bytes();
-    let voxels = volume.data.to_le_bytes();
-    if gzip {
-        let mut enc = flate2::write::GzEncoder::new(out, flate2::Compression::default());
-        enc.write_all(&voxels).map_err(|e| Error::io(path, e))?;
-        out = enc.finish().map_err(|e| Error::io(path, e))?;
-    } else {
-        out.extend_from_slice(&voxels);
-    }
-    std::fs::write(path, out).map_err(|e| Error::io(path, e))
+    super::write_voxels(path, header.as_bytes(), &volume.data, gzip.then(flate2::Compression::default), false)
 }

@@ -33,10 +33,9 @@ impl RawSpec {
     }
 }
 
-/// Reads a raw file. The file must hold exactly `offset + X·Y·Z·size` bytes:
-/// fewer means it is truncated, more means the flags are wrong.
-pub fn read(path: impl AsRef<Path>, spec: &RawSpec) -> Result<Volume> {
-    let path = path.as_ref();
+/// The checks `read` makes before reading: positive spacing, sizes that
+/// fit, and a file of exactly the offset and the voxels. The voxels' bytes.
+fn check(path: &Path, spec: &RawSpec) -> Result<usize> {
     if let Some(s) = spec.spacing.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
         return Err(Error::file(
             path,
@@ -44,7 +43,7 @@ pub fn read(path: impl AsRef<Path>, spec: &RawSpec) -> Result<Volume> {
         ));
     }
     let (_, bytes) = super::checked_sizes(path, spec.dims, spec.scalar_type.size())?;
-    let (mut file, len) = super::open_regular(path)?;
+    let (_, len) = super::open_regular(path)?;
     let needed = spec.offset.checked_add(bytes as u64).unwrap_or(u64::MAX);
     let [x, y, z] = spec.dims;
     if len != needed {
@@ -62,6 +61,32 @@ pub fn read(path: impl AsRef<Path>, spec: &RawSpec) -> Result<Volume> {
             ),
         ));
     }
+    Ok(bytes)
+}
+
+/// Where `read` would find the voxels, for reading them in place.
+pub fn layout(path: &Path, spec: &RawSpec) -> Result<super::RawLayout> {
+    check(path, spec)?;
+    let [x, y, z] = spec.dims;
+    Ok(super::RawLayout {
+        data: path.to_path_buf(),
+        offset: spec.offset,
+        scalar_type: spec.scalar_type,
+        big_endian: spec.big_endian,
+        dims: [x as usize, y as usize, z as usize],
+        spacing: spec.spacing,
+        orientation: None,
+        name: super::volume_name(path),
+    })
+}
+
+/// Reads a raw file. The file must hold exactly `offset + X·Y·Z·size` bytes:
+/// fewer means it is truncated, more means the flags are wrong.
+pub fn read(path: impl AsRef<Path>, spec: &RawSpec) -> Result<Volume> {
+    let path = path.as_ref();
+    let bytes = check(path, spec)?;
+    let (mut file, _) = super::open_regular(path)?;
+    let [x, y, z] = spec.dims;
     file.seek(SeekFrom::Start(spec.offset))
         .map_err(|e| Error::io(path, e))?;
     let mut buf = vec![0u8; bytes];

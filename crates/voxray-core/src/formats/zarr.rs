@@ -1324,6 +1324,8 @@ pub struct ZarrImage {
     levels: Vec<ImageLevel>,
     options: ReadOptions,
     statistics: Option<((f64, f64), f64)>,
+    /// Level 0's placement in patient space (voxray's attribute), where stored.
+    orientation: Option<Orientation>,
     /// Chunks decoded lately: neighbouring bricks share the chunks their
     /// aprons reach into.
     chunks: Arc<ChunkCache>,
@@ -1335,6 +1337,7 @@ impl ZarrImage {
     pub fn open(path: &Path, options: &ReadOptions) -> Result<ZarrImage> {
         let (dir, name) = folder_and_name(path);
         let mut statistics = None;
+        let mut orientation = None;
         let (axes, listed): (Vec<Role>, Vec<(PathBuf, Vec<f64>, Vec<f64>)>) = match group_attrs(
             &dir,
         )? {
@@ -1355,6 +1358,10 @@ impl ZarrImage {
             Some((attrs, _)) => {
                 let ms = parse_multiscales(&dir, &attrs)?;
                 statistics = ms.voxray_statistics;
+                orientation = ms.voxray_orientation;
+                if let Some(o) = &orientation {
+                    o.check(&dir.display().to_string())?;
+                }
                 let levels = ms
                     .levels
                     .iter()
@@ -1414,6 +1421,7 @@ impl ZarrImage {
             levels,
             options: options.clone(),
             statistics,
+            orientation,
             chunks: Arc::new(ChunkCache::new(CHUNK_CACHE_BYTES)),
         };
         // The channel and time point exist: said when the image is opened,
@@ -1447,6 +1455,11 @@ impl ZarrImage {
     /// The image's name (its folder's, without `.ome.zarr`).
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// Level 0's placement in patient space, where voxray stored it.
+    pub fn orientation(&self) -> Option<Orientation> {
+        self.orientation
     }
     /// The voxel type.
     pub fn scalar_type(&self) -> ScalarType {
@@ -2032,7 +2045,24 @@ pub fn write_planes(
     plane: &mut dyn FnMut(usize, &mut [u8]) -> Result<()>,
     progress: Progress,
 ) -> Result<()> {
-    let path = path.as_ref();
+    write_planes_of::<u8>(path.as_ref(), name, dims, spacing, None, options, plane, progress)
+}
+
+/// [`write_planes`] for voxels of any type `T`, with an orientation. For
+/// 32-bit and float types every plane is asked for twice, in order (the
+/// statistics' second pass: the histogram over the value range found in the
+/// first); 8- and 16-bit types once.
+#[allow(clippy::too_many_arguments)]
+pub fn write_planes_of<T: crate::volume::Pixel>(
+    path: &Path,
+    name: &str,
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    orientation: Option<Orientation>,
+    options: &WriteOptions,
+    plane: &mut dyn FnMut(usize, &mut [T]) -> Result<()>,
+    progress: Progress,
+) -> Result<()> {
     crate::volume::check_dims(&path.display().to_string(), dims)?;
     if let Some(p) = crate::volume::spacing_problem(spacing) {
         return Err(bad(path, p));
@@ -2052,26 +2082,27 @@ pub fn write_planes(
             [0, 1, 2].map(|a| if d[a] > 1 { s[a] * 2.0 } else { s[a] }),
         ));
     }
-    struct Level {
+    struct Level<T> {
         dir: PathBuf,
         dims: [usize; 3],
         chunks: [usize; 3],
-        /// The planes of the chunk row being filled, and how many there are.
+        /// The planes of the chunk row being filled (little-endian bytes), and how many there are.
         slab: Vec<u8>,
         held: usize,
         /// A plane waiting for the next one, to average into the next level.
-        pending: Option<Vec<u8>>,
+        pending: Option<Vec<T>>,
         ranges: crate::blocks::RangeBuilder,
     }
+    let es = T::TYPE.size();
     let mut levels = Vec::with_capacity(grids.len());
     for (l, (d, _)) in grids.iter().enumerate() {
         let dir = path.join(l.to_string());
-        let chunks = write_array_meta(&dir, *d, ScalarType::U8, options)?;
-        levels.push(Level {
+        let chunks = write_array_meta(&dir, *d, T::TYPE, options)?;
+        levels.push(Level::<T> {
             dir,
             dims: *d,
             chunks,
-            slab: vec![0u8; chunks[0] * d[0] * d[1]],
+            slab: Vec::with_capacity(chunks[0] * d[0] * d[1] * es),
             held: 0,
             pending: None,
             ranges: crate::blocks::RangeBuilder::new(*d),
@@ -2079,17 +2110,18 @@ pub fn write_planes(
     }
     // Plane `z` of level `l` arrives: into its slab (written when full), and
     // averaged with its pair into level l + 1.
-    fn arrive(
-        levels: &mut [Level],
+    fn arrive<T: crate::volume::Pixel>(
+        levels: &mut [Level<T>],
         l: usize,
         z: usize,
-        data: &[u8],
+        data: &[T],
         options: &WriteOptions,
     ) -> Result<()> {
         let lv = &mut levels[l];
-        let size = lv.dims[0] * lv.dims[1];
         lv.ranges.plane(data)?;
-        lv.slab[lv.held * size..(lv.held + 1) * size].copy_from_slice(data);
+        for &v in data {
+            v.write_le(&mut lv.slab);
+        }
         lv.held += 1;
         if lv.held == lv.chunks[0] || z + 1 == lv.dims[2] {
             let cz = z / lv.chunks[0];
@@ -2097,13 +2129,14 @@ pub fn write_planes(
                 &lv.dir,
                 lv.dims,
                 lv.chunks,
-                1,
+                T::TYPE.size(),
                 options,
                 cz * lv.chunks[0],
                 &lv.slab,
                 &[cz],
             )?;
             lv.held = 0;
+            lv.slab.clear();
         }
         if l + 1 == levels.len() {
             return Ok(());
@@ -2124,52 +2157,60 @@ pub fn write_planes(
             ))
         };
         let Some((a, b)) = pair else { return Ok(()) };
-        let coarse = levels[l + 1].dims;
-        let (fx, fy) = (
-            if fine[0] > 1 { 2 } else { 1 },
-            if fine[1] > 1 { 2 } else { 1 },
-        );
-        let mut out = vec![0u8; coarse[0] * coarse[1]];
-        for j in 0..coarse[1] {
-            for i in 0..coarse[0] {
-                let (mut sum, mut count) = (0f64, 0u32);
-                for p in std::iter::once(&a).chain(b.as_ref()) {
-                    for y in j * fy..((j + 1) * fy).min(fine[1]) {
-                        for x in i * fx..((i + 1) * fx).min(fine[0]) {
-                            sum += p[x + fine[0] * y] as f64;
-                            count += 1;
-                        }
-                    }
-                }
-                out[i + coarse[0] * j] =
-                    (sum / count.max(1) as f64).round().clamp(0.0, 255.0) as u8;
-            }
-        }
+        let out = halve_planes(&a, b.as_deref(), [fine[0], fine[1]]);
         let cz = if nz == 1 { z } else { z / 2 };
         arrive(levels, l + 1, cz, &out, options)
     }
-    let mut counts = vec![0u64; 256];
-    let mut buf = vec![0u8; dims[0] * dims[1]];
+    let mut stats = crate::volume::StatsBuilder::new(T::TYPE);
+    let mut buf = vec![T::from_mean(0.0); dims[0] * dims[1]];
     progress(0, dims[2] as u64);
     for z in 0..dims[2] {
         plane(z, &mut buf)?;
-        for &v in &buf {
-            counts[v as usize] += 1;
-        }
+        stats.add(&buf);
         arrive(&mut levels, 0, z, &buf, options)?;
         progress(z as u64 + 1, dims[2] as u64);
+    }
+    if stats.needs_second_pass() {
+        stats.first_pass_done();
+        for z in 0..dims[2] {
+            plane(z, &mut buf)?;
+            stats.add(&buf);
+        }
     }
     for (l, lv) in levels.into_iter().enumerate() {
         write_ranges(path, l, &lv.ranges.finish()?)?;
     }
     let spacings: Vec<[f64; 3]> = grids.iter().map(|g| g.1).collect();
-    write_group(
-        path,
-        name,
-        &spacings,
-        crate::volume::statistics_of_counts(&counts, 0),
-        None,
-    )
+    write_group(path, name, &spacings, stats.finish(), orientation)
+}
+
+/// The plane of the next level made from planes `a` and `b` (b absent at an
+/// odd end, or where z does not halve) of a level whose planes are
+/// `fine[0] × fine[1]`: 2×2×2 averages, as `Volume::halved` makes them (the
+/// same sums in the same order, so the same bytes).
+pub fn halve_planes<T: crate::volume::Pixel>(a: &[T], b: Option<&[T]>, fine: [usize; 2]) -> Vec<T> {
+    let half = |n: usize| if n > 1 { n.div_ceil(2) } else { 1 };
+    let coarse = [half(fine[0]), half(fine[1])];
+    let (fx, fy) = (
+        if fine[0] > 1 { 2 } else { 1 },
+        if fine[1] > 1 { 2 } else { 1 },
+    );
+    let mut out = Vec::with_capacity(coarse[0] * coarse[1]);
+    for j in 0..coarse[1] {
+        for i in 0..coarse[0] {
+            let (mut sum, mut count) = (0f64, 0u32);
+            for p in std::iter::once(a).chain(b) {
+                for y in j * fy..((j + 1) * fy).min(fine[1]) {
+                    for x in i * fx..((i + 1) * fx).min(fine[0]) {
+                        sum += p[x + fine[0] * y].to_f64();
+                        count += 1;
+                    }
+                }
+            }
+            out.push(T::from_mean(sum / count.max(1) as f64));
+        }
+    }
+    out
 }
 
 /// An empty folder at `path` for an image (an earlier Zarr image there is replaced).
