@@ -12,7 +12,8 @@
 #   - VTK FixedPoint (scripts/peer_vtk_scene.py, the peers' venv): reading the NRRD, the first frame, the median
 #     of the next frames (limited to --vtk-memory of address space, so that a size it cannot hold fails alone);
 #   - at the largest size, `voxray convert` of the raw NRRD into OME-Zarr (streamed): time and peak memory.
-# Prints one table (markdown) and writes it to OUT/scale.md with the raw figures in OUT/scale.json.
+# Prints one table (markdown) and writes it to OUT/scale.md, the raw figures to OUT/scale.json and the curve to
+# OUT/scale-curve.png (scripts/plot_scale.py; README's docs/scale-curve.png).
 #
 #   scripts/scale_curve.sh [--sizes "256 512 1024 2048"] [--out DIR] [--data DIR] [--vtk-memory 21G]
 #
@@ -141,3 +142,7 @@ text = "\n".join(lines)
 open(f"{out}/scale.md", "w").write(text + "\n")
 print(text)
 EOF
+# The curve as a picture (README's docs/scale-curve.png), where a Python with matplotlib is at hand.
+plot_py=${PLOT_PYTHON:-$target/py-venv/bin/python}
+[ -x "$plot_py" ] || plot_py=python3
+"$plot_py" scripts/plot_scale.py "$out/scale.json" "$out/scale-curve.png" || echo "no plot: $plot_py lacks matplotlib" >&2

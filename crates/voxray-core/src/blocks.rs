@@ -570,19 +570,31 @@ impl RangeBuilder {
         }
         self.next += 1;
         let c = r.count;
-        // Per row: the range of each x group; then into the row's y groups.
+        // Per row: the range of each x group (its voxels 32g − 1 ..= 32g + 33,
+        // as `groups_of` says, in one tight loop each); then into the row's y groups.
+        let e = BLOCK * GROUP;
+        let spans: Vec<(usize, usize)> = (0..c[0])
+            .map(|g| {
+                // The last group also takes the voxels past its span (`groups_of` clamps to it).
+                let hi = if g + 1 == c[0] { nx - 1 } else { (e * g + e + 1).min(nx - 1) };
+                ((e * g).saturating_sub(1).min(hi), hi)
+            })
+            .collect();
         let mut row = vec![(f32::INFINITY, f32::NEG_INFINITY, true); c[0]];
         let mut acc = vec![(f32::INFINITY, f32::NEG_INFINITY, true); c[0] * c[1]];
         for y in 0..ny {
-            row.fill((f32::INFINITY, f32::NEG_INFINITY, true));
-            for (x, v) in plane[y * nx..(y + 1) * nx].iter().enumerate() {
-                let v = v.to_f32();
-                let (g0, g1) = Self::groups_of(x, c[0]);
-                for e in &mut row[g0..=g1] {
-                    e.0 = e.0.min(v);
-                    e.1 = e.1.max(v);
-                    e.2 &= v == 0.0;
+            let voxels = &plane[y * nx..(y + 1) * nx];
+            for (r, &(lo, hi)) in row.iter_mut().zip(&spans) {
+                let (mut min, mut max, mut nan) = (f32::INFINITY, f32::NEG_INFINITY, false);
+                for v in &voxels[lo..=hi] {
+                    let v = v.to_f32();
+                    // NaN takes no part in the range (as f32::min), but is not zero.
+                    min = if v < min { v } else { min };
+                    max = if v > max { v } else { max };
+                    nan |= v.is_nan();
                 }
+                // All zero: the range is 0..0 (-0.0 counts as zero, as `v == 0.0` does).
+                *r = (min, max, !nan && min == 0.0 && max == 0.0);
             }
             let (h0, h1) = Self::groups_of(y, c[1]);
             for gy in h0..=h1 {

@@ -137,7 +137,7 @@ pub fn convert_to_zarr(
     let _ = map.advise(memmap2::Advice::Sequential);
     fn stream<T: Pixel>(
         layout: &RawLayout,
-        map: &[u8],
+        map: &memmap2::Mmap,
         out: &Path,
         write: &zarr::WriteOptions,
         progress: Progress,
@@ -151,6 +151,7 @@ pub fn convert_to_zarr(
             write,
             &mut |z, plane| {
                 plane.copy_from_slice(&plane_of::<T>(layout, map, z));
+                release_before(layout, map, z);
                 Ok(())
             },
             progress,
@@ -211,6 +212,23 @@ fn parse_statistics(text: &str) -> Option<((f64, f64), f64)> {
     ))
 }
 
+/// Lets the kernel drop the map's pages of level 0's planes before `z` (a
+/// pass over the file reads each plane once): the process then holds a few
+/// planes of the file, not all of it, and its memory is what it computes.
+fn release_before(layout: &RawLayout, map: &memmap2::Mmap, z: usize) {
+    // 64 KiB: a multiple of every page size voxray runs on.
+    const ALIGN: usize = 1 << 16;
+    let [nx, ny, _] = layout.dims;
+    let end = layout.offset as usize + z * nx * ny * layout.scalar_type.size();
+    let end = end / ALIGN * ALIGN;
+    if end > 0 {
+        // SAFETY: the map is a read-only mapping of a file; dropping its pages
+        // makes the next read of them fetch the same bytes from the file again
+        // (no reference sees other contents). Errors only mean the pages stay.
+        let _ = unsafe { map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, 0, end) };
+    }
+}
+
 /// Plane `z` of level 0, typed (the file's byte order undone).
 fn plane_of<T: Pixel>(layout: &RawLayout, map: &[u8], z: usize) -> Vec<T> {
     let [nx, ny, _] = layout.dims;
@@ -242,12 +260,13 @@ fn convert<T: Pixel>(bytes: &[u8], es: usize, big_endian: bool) -> Vec<T> {
 /// entry and renamed into place when complete.
 fn build<T: Pixel>(
     layout: &RawLayout,
-    map: &[u8],
+    mmap: &memmap2::Mmap,
     levels: &[Level],
     coarsest: usize,
     entry: &Path,
     progress: Progress,
 ) -> Result<()> {
+    let map: &[u8] = mmap;
     let part = entry.with_extension(format!("part{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&part);
     std::fs::create_dir_all(&part).map_err(|e| Error::io(&part, e))?;
@@ -261,8 +280,9 @@ fn build<T: Pixel>(
     impl Feed {
         fn plane<T: Pixel>(&mut self, z: usize, p: &[T], nz: usize, progress: Progress) -> Result<()> {
             if z == self.fed {
-                self.ranges.plane(p)?;
-                self.stats.add(p);
+                let (ranges, stats) = (&mut self.ranges, &mut self.stats);
+                let (r, ()) = rayon::join(|| ranges.plane(p), || stats.add(p));
+                r?;
                 self.fed += 1;
                 progress(self.fed as u64, nz as u64);
             }
@@ -295,11 +315,20 @@ fn build<T: Pixel>(
                 };
                 let pa = plane_of::<T>(layout, map, a);
                 let pb = b.map(|b| plane_of::<T>(layout, map, b));
-                feed.plane(a, &pa, nz, progress)?;
-                if let (Some(b), Some(p)) = (b, &pb) {
-                    feed.plane(b, p, nz, progress)?;
-                }
-                out.copy_from_slice(&zarr::halve_planes(&pa, pb.as_deref(), [nx, ny]));
+                // Level 0's ranges and statistics beside the halving (two cores or more).
+                let (fed, half) = rayon::join(
+                    || -> Result<()> {
+                        feed.plane(a, &pa, nz, progress)?;
+                        if let (Some(b), Some(p)) = (b, &pb) {
+                            feed.plane(b, p, nz, progress)?;
+                        }
+                        Ok(())
+                    },
+                    || zarr::halve_planes(&pa, pb.as_deref(), [nx, ny]),
+                );
+                fed?;
+                out.copy_from_slice(&half);
+                release_before(layout, mmap, a);
                 Ok(())
             },
             &|_, _| {},
@@ -308,12 +337,14 @@ fn build<T: Pixel>(
     for z in feed.fed..nz {
         let p = plane_of::<T>(layout, map, z);
         feed.plane(z, &p, nz, progress)?;
+        release_before(layout, mmap, z);
     }
     let Feed { ranges, mut stats, .. } = feed;
     if stats.needs_second_pass() {
         stats.first_pass_done();
         for z in 0..nz {
             stats.add(&plane_of::<T>(layout, map, z));
+            release_before(layout, mmap, z);
         }
     }
     let write = |name: &str, bytes: &[u8]| {

@@ -834,7 +834,8 @@ pub fn otsu(h: &[u64], range: (f64, f64)) -> f64 {
 /// then the 256-bin histogram over it).
 pub struct StatsBuilder {
     offset: i64,
-    /// 8/16-bit: counts by value; wide types: the histogram (second pass).
+    /// 8/16-bit: counts by value, four lanes of them one after another; wide
+    /// types: the histogram (second pass).
     counts: Vec<u64>,
     range: (f64, f64),
     second: bool,
@@ -857,7 +858,7 @@ impl StatsBuilder {
         };
         StatsBuilder {
             offset,
-            counts: vec![0; n],
+            counts: vec![0; 4 * n],
             range: (f64::INFINITY, f64::NEG_INFINITY),
             second: false,
             wide,
@@ -880,8 +881,22 @@ impl StatsBuilder {
     /// Some voxels, in either pass.
     pub fn add<T: Scalar>(&mut self, voxels: &[T]) {
         if !self.wide {
-            for &x in voxels {
-                self.counts[(x.to_f64() as i64 + self.offset) as usize] += 1;
+            // Four histograms, one per lane: runs of equal values (most
+            // volumes) would otherwise wait on one counter's last increment.
+            let n = self.counts.len() / 4;
+            let (c0, rest) = self.counts.split_at_mut(n);
+            let (c1, rest) = rest.split_at_mut(n);
+            let (c2, c3) = rest.split_at_mut(n);
+            let at = |x: T| (x.to_f64() as i64 + self.offset) as usize;
+            let mut quads = voxels.chunks_exact(4);
+            for q in &mut quads {
+                c0[at(q[0])] += 1;
+                c1[at(q[1])] += 1;
+                c2[at(q[2])] += 1;
+                c3[at(q[3])] += 1;
+            }
+            for &x in quads.remainder() {
+                c0[at(x)] += 1;
             }
         } else if !self.second {
             for &x in voxels {
@@ -906,7 +921,9 @@ impl StatsBuilder {
         if self.wide {
             (self.range, otsu(&self.counts, self.range))
         } else {
-            statistics_of_counts(&self.counts, self.offset)
+            let n = self.counts.len() / 4;
+            let counts: Vec<u64> = (0..n).map(|i| (0..4).map(|l| self.counts[l * n + i]).sum()).collect();
+            statistics_of_counts(&counts, self.offset)
         }
     }
 }

@@ -788,6 +788,7 @@ impl<'a, T: CellLoad, const LINEAR: bool> BrickedGrid<'a, T, LINEAR> {
     /// level's bits. None where the points straddle bricks or come near the
     /// border (the caller takes them one at a time).
     #[inline(always)]
+    #[cfg(target_arch = "x86_64")] // only the eight-wide samplers use it
     fn brick_of8(&self, base: Point, dp: Point, k: u32, margin: f32) -> Option<(&Grid<'a, T, LINEAR>, [f32; 3])> {
         let (a, b) = (
             Point::along(base, dp, k as f32).vec3(),

@@ -2196,17 +2196,46 @@ pub fn halve_planes<T: crate::volume::Pixel>(a: &[T], b: Option<&[T]>, fine: [us
         if fine[1] > 1 { 2 } else { 1 },
     );
     let mut out = Vec::with_capacity(coarse[0] * coarse[1]);
+    let nx = fine[0];
     for j in 0..coarse[1] {
-        for i in 0..coarse[0] {
-            let (mut sum, mut count) = (0f64, 0u32);
-            for p in std::iter::once(a).chain(b) {
-                for y in j * fy..((j + 1) * fy).min(fine[1]) {
-                    for x in i * fx..((i + 1) * fx).min(fine[0]) {
-                        sum += p[x + fine[0] * y].to_f64();
-                        count += 1;
-                    }
+        // The fine rows averaged into row j (one at an odd edge or a 1-voxel axis).
+        let y0 = j * fy;
+        let y1 = (y0 + fy).min(fine[1]);
+        let rows: Vec<&[T]> = std::iter::once(a)
+            .chain(b)
+            .flat_map(|p| (y0..y1).map(move |y| &p[nx * y..nx * (y + 1)]))
+            .collect();
+        let mut start = 0;
+        if fx == 2 && rows.len() >= 2 {
+            // Whole 2×2(×2) blocks in one pass, summed in the general loop's order.
+            let four = |r: &[&[T]], x: usize| {
+                r[0][x].to_f64() + r[0][x + 1].to_f64() + r[1][x].to_f64() + r[1][x + 1].to_f64()
+            };
+            if rows.len() == 4 {
+                for i in 0..nx / 2 {
+                    let x = 2 * i;
+                    let sum = four(&rows[..2], x) + rows[2][x].to_f64() + rows[2][x + 1].to_f64() + rows[3][x].to_f64() + rows[3][x + 1].to_f64();
+                    out.push(T::from_mean(sum / 8.0));
+                }
+                start = nx / 2;
+            } else if rows.len() == 2 {
+                for i in 0..nx / 2 {
+                    out.push(T::from_mean(four(&rows, 2 * i) / 4.0));
+                }
+                start = nx / 2;
+            }
+        }
+        for i in start..coarse[0] {
+            let x0 = i * fx;
+            let x1 = (x0 + fx).min(nx);
+            // Plane by plane, row by row, x fastest: `Volume::halved`'s order of the sum.
+            let mut sum = 0f64;
+            for r in &rows {
+                for v in &r[x0..x1] {
+                    sum += v.to_f64();
                 }
             }
+            let count = rows.len() * (x1 - x0);
             out.push(T::from_mean(sum / count.max(1) as f64));
         }
     }
