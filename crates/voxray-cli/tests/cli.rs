@@ -686,27 +686,7 @@ fn render_bricked_and_convert_read_a_raw_file_in_place() {
     ok(&["convert", "--sample", s(&gz)]);
     let from_gz = dir.path("gz.ome.zarr");
     ok(&["convert", s(&gz), s(&from_gz)]);
-    let files = |root: &Path| {
-        let mut out = Vec::new();
-        let mut stack = vec![root.to_path_buf()];
-        while let Some(d) = stack.pop() {
-            for e in std::fs::read_dir(&d).unwrap() {
-                let p = e.unwrap().path();
-                if p.is_dir() {
-                    stack.push(p);
-                } else {
-                    out.push(p.strip_prefix(root).unwrap().to_path_buf());
-                }
-            }
-        }
-        out.sort();
-        out
-    };
-    assert_eq!(files(&whole), files(&from_gz));
-    for f in files(&whole) {
-        let (a, b) = (std::fs::read(whole.join(&f)).unwrap(), std::fs::read(from_gz.join(&f)).unwrap());
-        assert!(a == b, "{} differs between the streamed and the whole conversion", f.display());
-    }
+    voxray_testkit::files::same_files(&whole, &from_gz).unwrap_or_else(|e| panic!("streamed and whole conversions: {e}"));
     // A raw file cut short: an error naming it, nothing written.
     let short = dir.path("short.nii");
     let bytes = std::fs::read(&nii).unwrap();

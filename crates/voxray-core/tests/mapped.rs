@@ -176,24 +176,6 @@ fn a_file_cut_short_is_refused_naming_it() {
     assert!(err.contains("short.nrrd"), "{err}");
 }
 
-/// Every file under `root`, relative, sorted.
-fn files(root: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.push(p.strip_prefix(root).unwrap().to_path_buf());
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
 /// `convert_to_zarr` streams a headerless raw file of each voxel type (big-
 /// and little-endian) into the files `zarr::write` writes for the volume read
 /// whole: the chunks, the metadata, the statistics and the stored ranges.
@@ -242,13 +224,9 @@ fn streamed_conversion_writes_the_whole_conversions_files_for_every_type() {
         let streamed = dir.join(format!("streamed_{}.ome.zarr", ty.short_name()));
         zarr::write(&whole, &volume, &options).unwrap();
         assert!(voxray_core::mapped::convert_to_zarr(&raw, &read, &streamed, &options, &|_, _| {}).unwrap());
-        let listed = files(&whole);
-        assert_eq!(files(&streamed), listed, "{ty:?}");
-        assert!(listed.iter().any(|f| f.starts_with(zarr::RANGES_DIR)), "{listed:?}");
-        for f in listed {
-            let (a, b) = (std::fs::read(whole.join(&f)).unwrap(), std::fs::read(streamed.join(&f)).unwrap());
-            assert!(a == b, "{ty:?}: {} differs between the streamed and the whole conversion", f.display());
-        }
+        let listed = voxray_testkit::files::files_under(&whole);
+        assert!(listed.keys().any(|f| f.starts_with(zarr::RANGES_DIR)), "{:?}", listed.keys());
+        voxray_testkit::files::same_files(&whole, &streamed).unwrap_or_else(|e| panic!("{ty:?}: {e}"));
     }
     // Not raw: nothing written, false.
     let gz = fixtures().join("n1_scaled_u8.nii.gz");

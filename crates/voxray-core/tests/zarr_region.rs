@@ -140,23 +140,7 @@ fn the_region_fuzz_entry_point_reads_and_refuses() {
     assert!(zarr::fuzz_region(&[1, 0, 9]).is_err());
 }
 
-/// Every file below `dir`, by relative path, with its bytes.
-fn files(dir: &std::path::Path) -> std::collections::BTreeMap<String, Vec<u8>> {
-    let mut out = std::collections::BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
-                out.insert(rel, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    out
-}
+use voxray_testkit::files::files_under as files;
 
 /// `write_planes` (plane by plane, never the volume whole) writes the files
 /// `write` writes for the same volume: every level, chunk and attribute,

@@ -8,6 +8,7 @@
 //!   data, a tool): a test prints why it skips, or fails where the environment
 //!   says the prerequisite is required (`VOXRAY_REQUIRE_GPU=1`, ...);
 //! - [`images`]: hit pixels, small comparisons, PNG sizes;
+//! - [`files`]: the files below a folder, and whether two folders hold the same;
 //! - [`golden`]: a set of golden images checked together;
 //! - [`timeout`]: a call run on its own thread with a time limit, telling a
 //!   result from a panic and a hang;
@@ -27,6 +28,7 @@ pub mod skip;
 pub mod timeout;
 
 pub mod bin;
+pub mod files;
 mod temp;
 
 pub use bin::{text, Bin};

@@ -71,22 +71,7 @@ pub fn read_with(
     progress: Progress,
 ) -> Result<Volume> {
     let path = path.as_ref();
-    let (mut file, len) = super::open_regular(path)?;
-    // Only the header is read here (at most 1 MiB): the data is read once its
-    // size has been checked against the header.
-    let mut head = Vec::new();
-    (&mut file)
-        .take(MAX_HEADER_BYTES as u64 + 2)
-        .read_to_end(&mut head)
-        .map_err(|e| Error::io(path, e))?;
-    if !head.starts_with(b"NRRD") {
-        return Err(Error::file(
-            path,
-            "not a NRRD file (it does not start with the NRRD000x magic)",
-        ));
-    }
-    let header = parse_header_prefix(path, &head, head.len() as u64 == len, options)?;
-    drop(head);
+    let (mut file, len, header) = open_header(path, options)?;
     match &header.data_file {
         None => {
             file.seek(SeekFrom::Start(header.data_offset as u64))
@@ -102,9 +87,9 @@ pub fn read_with(
     }
 }
 
-/// The raw layout of a NRRD file (`formats::raw_layout`): raw encoding,
-/// no line skip, a 3-D volume; None otherwise.
-pub fn raw_layout(path: &Path, options: &ReadOptions) -> Result<Option<super::RawLayout>> {
+/// The file opened and its header parsed: only the header is read (at most
+/// 1 MiB), so the data can be read once its size has been checked against it.
+fn open_header(path: &Path, options: &ReadOptions) -> Result<(std::fs::File, u64, Header)> {
     let (mut file, len) = super::open_regular(path)?;
     let mut head = Vec::new();
     (&mut file)
@@ -117,7 +102,14 @@ pub fn raw_layout(path: &Path, options: &ReadOptions) -> Result<Option<super::Ra
             "not a NRRD file (it does not start with the NRRD000x magic)",
         ));
     }
-    let h = parse_header_prefix(path, &head, head.len() as u64 == len, options)?;
+    let header = parse_header_prefix(path, &head, head.len() as u64 == len, options)?;
+    Ok((file, len, header))
+}
+
+/// The raw layout of a NRRD file (`formats::raw_layout`): raw encoding,
+/// no line skip, a 3-D volume; None otherwise.
+pub fn raw_layout(path: &Path, options: &ReadOptions) -> Result<Option<super::RawLayout>> {
+    let (_, len, h) = open_header(path, options)?;
     if h.encoding != Encoding::Raw || h.extra.is_some() || h.line_skip > 0 {
         return Ok(None);
     }
