@@ -15,6 +15,22 @@ use crate::volume::{Pixel, ScalarType, StatsBuilder, VoxelData};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+/// `$body` with the type alias `$T` naming the voxel type of `$scalar`.
+macro_rules! for_type {
+    ($scalar:expr, $T:ident => $body:expr) => {
+        match $scalar {
+            ScalarType::I8 => { type $T = i8; $body }
+            ScalarType::U8 => { type $T = u8; $body }
+            ScalarType::I16 => { type $T = i16; $body }
+            ScalarType::U16 => { type $T = u16; $body }
+            ScalarType::I32 => { type $T = i32; $body }
+            ScalarType::U32 => { type $T = u32; $body }
+            ScalarType::F32 => { type $T = f32; $body }
+            ScalarType::F64 => { type $T = f64; $body }
+        }
+    };
+}
+
 /// See the module docs.
 pub struct MappedSource {
     layout: RawLayout,
@@ -61,14 +77,7 @@ impl MappedSource {
         let loaded = match complete.then(|| load_entry(&entry, &levels, layout.scalar_type)) {
             Some(Ok(l)) => l,
             _ => {
-                macro_rules! build {
-                    ($($variant:ident => $t:ty),*) => {
-                        match layout.scalar_type {
-                            $(ScalarType::$variant => build::<$t>(&layout, &map, &levels, coarsest, &entry, progress)?,)*
-                        }
-                    };
-                }
-                build!(I8 => i8, U8 => u8, I16 => i16, U16 => u16, I32 => i32, U32 => u32, F32 => f32, F64 => f64);
+                for_type!(layout.scalar_type, T => build::<T>(&layout, &map, &levels, coarsest, &entry, progress)?);
                 load_entry(&entry, &levels, layout.scalar_type)?
             }
         };
@@ -157,16 +166,7 @@ pub fn convert_to_zarr(
             progress,
         )
     }
-    match layout.scalar_type {
-        ScalarType::I8 => stream::<i8>(&layout, &map, out, write, progress)?,
-        ScalarType::U8 => stream::<u8>(&layout, &map, out, write, progress)?,
-        ScalarType::I16 => stream::<i16>(&layout, &map, out, write, progress)?,
-        ScalarType::U16 => stream::<u16>(&layout, &map, out, write, progress)?,
-        ScalarType::I32 => stream::<i32>(&layout, &map, out, write, progress)?,
-        ScalarType::U32 => stream::<u32>(&layout, &map, out, write, progress)?,
-        ScalarType::F32 => stream::<f32>(&layout, &map, out, write, progress)?,
-        ScalarType::F64 => stream::<f64>(&layout, &map, out, write, progress)?,
-    }
+    for_type!(layout.scalar_type, T => stream::<T>(&layout, &map, out, write, progress)?);
     Ok(true)
 }
 
@@ -411,16 +411,7 @@ impl BrickSource for MappedSource {
             }
             T::into_data(out)
         }
-        Ok(match self.layout.scalar_type {
-            ScalarType::I8 => rows::<i8>(self, origin, dims),
-            ScalarType::U8 => rows::<u8>(self, origin, dims),
-            ScalarType::I16 => rows::<i16>(self, origin, dims),
-            ScalarType::U16 => rows::<u16>(self, origin, dims),
-            ScalarType::I32 => rows::<i32>(self, origin, dims),
-            ScalarType::U32 => rows::<u32>(self, origin, dims),
-            ScalarType::F32 => rows::<f32>(self, origin, dims),
-            ScalarType::F64 => rows::<f64>(self, origin, dims),
-        })
+        Ok(for_type!(self.layout.scalar_type, T => rows::<T>(self, origin, dims)))
     }
     fn statistics(&self) -> Option<((f64, f64), f64)> {
         Some(self.statistics)
@@ -456,14 +447,5 @@ pub fn fuzz_mapped(data: &[u8]) -> Result<usize> {
     fn planes<T: Pixel>(layout: &RawLayout, map: &[u8]) -> usize {
         (0..layout.dims[2]).map(|z| plane_of::<T>(layout, map, z).len()).sum()
     }
-    Ok(match layout.scalar_type {
-        ScalarType::I8 => planes::<i8>(&layout, &map),
-        ScalarType::U8 => planes::<u8>(&layout, &map),
-        ScalarType::I16 => planes::<i16>(&layout, &map),
-        ScalarType::U16 => planes::<u16>(&layout, &map),
-        ScalarType::I32 => planes::<i32>(&layout, &map),
-        ScalarType::U32 => planes::<u32>(&layout, &map),
-        ScalarType::F32 => planes::<f32>(&layout, &map),
-        ScalarType::F64 => planes::<f64>(&layout, &map),
-    })
+    Ok(for_type!(layout.scalar_type, T => planes::<T>(&layout, &map)))
 }
