@@ -694,6 +694,16 @@ fn render_bricked_and_convert_read_a_raw_file_in_place() {
     fails(&["convert", s(&short), s(&dir.path("short.ome.zarr"))], &["short.nii"]);
     assert!(!dir.path("short.ome.zarr").exists());
     fails(&["render", s(&short), "--bricked", "-o", s(&bricked)], &["short.nii"]);
+    // A cache folder that cannot be made (a file stands there): an error naming it, not a panic.
+    let blocked = dir.path("not-a-folder");
+    std::fs::write(&blocked, b"x").unwrap();
+    let out = VOXRAY
+        .command(&["render", s(&nii), "--bricked", "-o", s(&bricked)])
+        .env("VOXRAY_CACHE_DIR", &blocked)
+        .output()
+        .unwrap();
+    let err = text(&out.stderr);
+    assert!(!out.status.success() && err.contains("not-a-folder") && err.contains("VOXRAY_CACHE_DIR") && !err.contains("panicked"), "{err}");
 }
 
 /// `render --bricked` of an OME-Zarr folder (read a brick at a time) gives

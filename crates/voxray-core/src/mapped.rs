@@ -269,7 +269,9 @@ fn build<T: Pixel>(
     let map: &[u8] = mmap;
     let part = entry.with_extension(format!("part{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&part);
-    std::fs::create_dir_all(&part).map_err(|e| Error::io(&part, e))?;
+    std::fs::create_dir_all(&part).map_err(|e| {
+        Error::file(&part, format!("cannot be made in the cache folder ({e}): set VOXRAY_CACHE_DIR to a writable folder"))
+    })?;
     let [nx, ny, nz] = layout.dims;
     // Level 0's ranges and statistics, from each plane the first time it is read.
     struct Feed {
