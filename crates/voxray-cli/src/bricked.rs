@@ -10,8 +10,8 @@ use crate::args::{BrickArgs, Given, RenderArgs, VolumeArgs};
 use std::path::Path;
 use std::sync::Arc;
 use voxray_core::bricks::{BrickCache, BrickSource, VolumeSource, ZarrSource};
-use voxray_core::mapped::MappedSource;
 use voxray_core::formats::Format;
+use voxray_core::mapped::MappedSource;
 use voxray_core::{Camera, Mode, Result};
 use voxray_cpu::bricked::{BrickedRenderer, LevelChoice};
 

@@ -657,43 +657,118 @@ fn render_bricked_and_convert_read_a_raw_file_in_place() {
     let cache = dir.path("cache");
     let nii = dir.path("lobster.nii");
     ok(&["convert", "--sample", s(&nii)]);
-    let common = ["--mode", "composite", "--tf", "ct-bone", "--size", "96x80", "--quiet"];
+    let common = [
+        "--mode",
+        "composite",
+        "--tf",
+        "ct-bone",
+        "--size",
+        "96x80",
+        "--quiet",
+    ];
     let run = |args: &[&str]| {
-        let out = VOXRAY.command(args).env("VOXRAY_CACHE_DIR", &cache).output().unwrap();
+        let out = VOXRAY
+            .command(args)
+            .env("VOXRAY_CACHE_DIR", &cache)
+            .output()
+            .unwrap();
         assert!(out.status.success(), "{args:?}: {}", text(&out.stderr));
     };
     let dense = dir.path("dense.png");
     let bricked = dir.path("bricked.png");
     run(&[&["render", s(&nii), "-o", s(&dense)][..], &common].concat());
-    run(&[&["render", s(&nii), "--bricked", "--level", "0", "--brick", "16", "-o", s(&bricked)][..], &common].concat());
-    assert_eq!(std::fs::read(&dense).unwrap(), std::fs::read(&bricked).unwrap(), "bricked level 0 is the dense image");
-    let entries: Vec<_> = std::fs::read_dir(cache.join("pyramid")).unwrap().map(|e| e.unwrap().path()).collect();
+    run(&[
+        &[
+            "render",
+            s(&nii),
+            "--bricked",
+            "--level",
+            "0",
+            "--brick",
+            "16",
+            "-o",
+            s(&bricked),
+        ][..],
+        &common,
+    ]
+    .concat());
+    assert_eq!(
+        std::fs::read(&dense).unwrap(),
+        std::fs::read(&bricked).unwrap(),
+        "bricked level 0 is the dense image"
+    );
+    let entries: Vec<_> = std::fs::read_dir(cache.join("pyramid"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     assert_eq!(entries.len(), 1, "one pyramid entry: {entries:?}");
     let done = entries[0].join("done");
     let stamp = std::fs::metadata(&done).unwrap().modified().unwrap();
     // A coarser level, from the pyramid built on the first run, not built again.
     let coarse = dir.path("coarse.png");
-    run(&[&["render", s(&nii), "--bricked", "--level", "1", "-o", s(&coarse)][..], &common].concat());
-    assert_eq!(std::fs::metadata(&done).unwrap().modified().unwrap(), stamp, "the pyramid is reused");
-    assert_ne!(std::fs::read(&coarse).unwrap(), std::fs::read(&dense).unwrap());
+    run(&[
+        &[
+            "render",
+            s(&nii),
+            "--bricked",
+            "--level",
+            "1",
+            "-o",
+            s(&coarse),
+        ][..],
+        &common,
+    ]
+    .concat());
+    assert_eq!(
+        std::fs::metadata(&done).unwrap().modified().unwrap(),
+        stamp,
+        "the pyramid is reused"
+    );
+    assert_ne!(
+        std::fs::read(&coarse).unwrap(),
+        std::fs::read(&dense).unwrap()
+    );
     let zarr_level1 = dir.path("zarr1.png");
     let whole = dir.path("whole.ome.zarr");
     run(&["convert", s(&nii), s(&whole)]);
-    run(&[&["render", s(&whole), "--bricked", "--level", "1", "-o", s(&zarr_level1)][..], &common].concat());
-    assert_eq!(std::fs::read(&coarse).unwrap(), std::fs::read(&zarr_level1).unwrap(), "level 1 of the pyramid and of the OME-Zarr");
+    run(&[
+        &[
+            "render",
+            s(&whole),
+            "--bricked",
+            "--level",
+            "1",
+            "-o",
+            s(&zarr_level1),
+        ][..],
+        &common,
+    ]
+    .concat());
+    assert_eq!(
+        std::fs::read(&coarse).unwrap(),
+        std::fs::read(&zarr_level1).unwrap(),
+        "level 1 of the pyramid and of the OME-Zarr"
+    );
     // Streamed (the raw NIfTI) against read whole (a gzip NIfTI of the same voxels): the same chunks.
     let gz = dir.path("lobster.nii.gz");
     ok(&["convert", "--sample", s(&gz)]);
     let from_gz = dir.path("gz.ome.zarr");
     ok(&["convert", s(&gz), s(&from_gz)]);
-    voxray_testkit::files::same_files(&whole, &from_gz).unwrap_or_else(|e| panic!("streamed and whole conversions: {e}"));
+    voxray_testkit::files::same_files(&whole, &from_gz)
+        .unwrap_or_else(|e| panic!("streamed and whole conversions: {e}"));
     // A raw file cut short: an error naming it, nothing written.
     let short = dir.path("short.nii");
     let bytes = std::fs::read(&nii).unwrap();
     std::fs::write(&short, &bytes[..bytes.len() - 1000]).unwrap();
-    fails(&["convert", s(&short), s(&dir.path("short.ome.zarr"))], &["short.nii"]);
+    fails(
+        &["convert", s(&short), s(&dir.path("short.ome.zarr"))],
+        &["short.nii"],
+    );
     assert!(!dir.path("short.ome.zarr").exists());
-    fails(&["render", s(&short), "--bricked", "-o", s(&bricked)], &["short.nii"]);
+    fails(
+        &["render", s(&short), "--bricked", "-o", s(&bricked)],
+        &["short.nii"],
+    );
     // A cache folder that cannot be made (a file stands there): an error naming it, not a panic.
     let blocked = dir.path("not-a-folder");
     std::fs::write(&blocked, b"x").unwrap();
@@ -703,7 +778,13 @@ fn render_bricked_and_convert_read_a_raw_file_in_place() {
         .output()
         .unwrap();
     let err = text(&out.stderr);
-    assert!(!out.status.success() && err.contains("not-a-folder") && err.contains("VOXRAY_CACHE_DIR") && !err.contains("panicked"), "{err}");
+    assert!(
+        !out.status.success()
+            && err.contains("not-a-folder")
+            && err.contains("VOXRAY_CACHE_DIR")
+            && !err.contains("panicked"),
+        "{err}"
+    );
 }
 
 /// `render --bricked` of an OME-Zarr folder (read a brick at a time) gives
@@ -714,18 +795,52 @@ fn render_bricked_from_ome_zarr() {
     let dir = TempDir::new("render-bricked");
     let zarr = dir.path("lobster.ome.zarr");
     ok(&["convert", "--sample", s(&zarr)]);
-    let common = ["--mode", "composite", "--tf", "ct-bone", "--size", "96x80", "--quiet"];
+    let common = [
+        "--mode",
+        "composite",
+        "--tf",
+        "ct-bone",
+        "--size",
+        "96x80",
+        "--quiet",
+    ];
     let dense = dir.path("dense.png");
     let bricked = dir.path("bricked.png");
-    ok(&[&["render", s(&zarr), "--level", "0", "-o", s(&dense)][..], &common].concat());
-    ok(&[&["render", s(&zarr), "--bricked", "--level", "0", "--brick", "16", "-o", s(&bricked)][..], &common].concat());
+    ok(&[
+        &["render", s(&zarr), "--level", "0", "-o", s(&dense)][..],
+        &common,
+    ]
+    .concat());
+    ok(&[
+        &[
+            "render",
+            s(&zarr),
+            "--bricked",
+            "--level",
+            "0",
+            "--brick",
+            "16",
+            "-o",
+            s(&bricked),
+        ][..],
+        &common,
+    ]
+    .concat());
     assert_eq!(
         std::fs::read(&dense).unwrap(),
         std::fs::read(&bricked).unwrap(),
         "bricked level 0 is the dense image"
     );
     // The level rule, and its report.
-    let out = VOXRAY.run(&["render", s(&zarr), "--bricked", "--size", "24x24", "-o", s(&bricked)]);
+    let out = VOXRAY.run(&[
+        "render",
+        s(&zarr),
+        "--bricked",
+        "--size",
+        "24x24",
+        "-o",
+        s(&bricked),
+    ]);
     let err = text(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(
@@ -733,25 +848,90 @@ fn render_bricked_from_ome_zarr() {
         "24 pixels take a coarse level: {err}"
     );
     fails(
-        &["render", s(&zarr), "--bricked", "--level", "0", "--memory-budget", "64k", "-o", s(&bricked)],
+        &[
+            "render",
+            s(&zarr),
+            "--bricked",
+            "--level",
+            "0",
+            "--memory-budget",
+            "64k",
+            "-o",
+            s(&bricked),
+        ],
         &["--level 0", "memory budget"],
     );
     fails(
-        &["render", s(&zarr), "--bricked", "--memory-budget", "lots", "-o", s(&bricked)],
+        &[
+            "render",
+            s(&zarr),
+            "--bricked",
+            "--memory-budget",
+            "lots",
+            "-o",
+            s(&bricked),
+        ],
         &["--memory-budget lots"],
     );
-    fails(&["render", s(&zarr), "--bricked", "--brick", "12", "-o", s(&bricked)], &["brick size 12"]);
-    fails(&["render", s(&zarr), "--bricked", "--level-quality", "0", "-o", s(&bricked)], &["--level-quality 0"]);
-    fails(&["render", s(&zarr), "--memory-budget", "1G", "-o", s(&bricked)], &["--memory-budget acts only with --bricked"]);
+    fails(
+        &[
+            "render",
+            s(&zarr),
+            "--bricked",
+            "--brick",
+            "12",
+            "-o",
+            s(&bricked),
+        ],
+        &["brick size 12"],
+    );
+    fails(
+        &[
+            "render",
+            s(&zarr),
+            "--bricked",
+            "--level-quality",
+            "0",
+            "-o",
+            s(&bricked),
+        ],
+        &["--level-quality 0"],
+    );
+    fails(
+        &[
+            "render",
+            s(&zarr),
+            "--memory-budget",
+            "1G",
+            "-o",
+            s(&bricked),
+        ],
+        &["--memory-budget acts only with --bricked"],
+    );
     // `voxray synth`: the benchmark field at N³, by extension; bad sizes and existing outputs refused.
     let ml = dir.path("ml.nrrd");
     ok(&["synth", "--size", "24", s(&ml)]);
     let info = json_of(ok(&["info", s(&ml), "--json"]).trim());
     assert_eq!(floats(&info["dims"]), vec![24.0, 24.0, 24.0]);
     fails(&["synth", "--size", "24", s(&ml)], &["exists already"]);
-    fails(&["synth", "--size", "1", s(&dir.path("tiny.nrrd"))], &["2 to 2048"]);
+    fails(
+        &["synth", "--size", "1", s(&dir.path("tiny.nrrd"))],
+        &["2 to 2048"],
+    );
     // The GPU's brick pool where there is an adapter, else the CPU.
     let auto = dir.path("auto.png");
-    ok(&[&["render", s(&zarr), "--bricked", "--backend", "auto", "-o", s(&auto)][..], &common].concat());
+    ok(&[
+        &[
+            "render",
+            s(&zarr),
+            "--bricked",
+            "--backend",
+            "auto",
+            "-o",
+            s(&auto),
+        ][..],
+        &common,
+    ]
+    .concat());
     assert_eq!(png_size(&auto), (96, 80));
 }

@@ -83,7 +83,10 @@ impl Blocks {
         let dims = grid.dims;
         crate::volume::check_dims("bricked volume", dims)?;
         if bricks.len() != grid.len()
-            || bricks.iter().flatten().any(|b| b.data.len() != grid.stored())
+            || bricks
+                .iter()
+                .flatten()
+                .any(|b| b.data.len() != grid.stored())
         {
             return Err(crate::Error::invalid(format!(
                 "{} bricks for a grid of {} bricks of {} voxels",
@@ -470,7 +473,11 @@ impl Ranges {
 
     /// Reads `to_bytes`'s form for a level of `dims`; `path` names the file
     /// in errors. The length is checked before anything is allocated.
-    pub fn from_bytes(path: &std::path::Path, bytes: &[u8], dims: [usize; 3]) -> crate::Result<Ranges> {
+    pub fn from_bytes(
+        path: &std::path::Path,
+        bytes: &[u8],
+        dims: [usize; 3],
+    ) -> crate::Result<Ranges> {
         let bad = |m: &str| crate::Error::file(path, m.to_string());
         let rest = bytes
             .strip_prefix(RANGES_MAGIC)
@@ -503,7 +510,11 @@ impl Ranges {
             )));
         }
         let f = |b: &[u8]| f32::from_le_bytes(b.try_into().expect("4 bytes"));
-        let (mut min, mut max, mut zero) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        let (mut min, mut max, mut zero) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
         for g in body.chunks_exact(9) {
             let (lo, hi) = (f(&g[0..4]), f(&g[4..8]));
             if lo.is_nan() || hi.is_nan() || lo > hi || g[8] > 1 {
@@ -576,7 +587,11 @@ impl RangeBuilder {
         let spans: Vec<(usize, usize)> = (0..c[0])
             .map(|g| {
                 // The last group also takes the voxels past its span (`groups_of` clamps to it).
-                let hi = if g + 1 == c[0] { nx - 1 } else { (e * g + e + 1).min(nx - 1) };
+                let hi = if g + 1 == c[0] {
+                    nx - 1
+                } else {
+                    (e * g + e + 1).min(nx - 1)
+                };
                 ((e * g).saturating_sub(1).min(hi), hi)
             })
             .collect();
@@ -636,8 +651,9 @@ impl RangeBuilder {
 pub fn fuzz_ranges(data: &[u8]) -> crate::Result<usize> {
     let dims = [0, 1, 2].map(|a| {
         let at = RANGES_MAGIC.len() + 8 * a;
-        data.get(at..at + 8)
-            .map_or(1, |b| u64::from_le_bytes(b.try_into().expect("8 bytes")).clamp(1, 4096) as usize)
+        data.get(at..at + 8).map_or(1, |b| {
+            u64::from_le_bytes(b.try_into().expect("8 bytes")).clamp(1, 4096) as usize
+        })
     });
     Ranges::from_bytes(std::path::Path::new("fuzz.ranges"), data, dims).map(|r| r.min.len())
 }

@@ -294,12 +294,17 @@ impl RangeStore {
     /// (best effort: a cache that cannot be written only costs a later run
     /// the reading).
     pub fn keep(&self, level: usize, ranges: Arc<Ranges>) {
-        let Some(slot) = self.held.get(level) else { return };
+        let Some(slot) = self.held.get(level) else {
+            return;
+        };
         if ranges.check(self.dims[level]).is_err() || slot.get().is_some() {
             return;
         }
         if let Some(dir) = &self.cache {
-            let _ = crate::cache::write_atomic(&dir.join(format!("{level}.ranges")), &ranges.to_bytes());
+            let _ = crate::cache::write_atomic(
+                &dir.join(format!("{level}.ranges")),
+                &ranges.to_bytes(),
+            );
         }
         let _ = slot.set(ranges);
     }
@@ -764,7 +769,11 @@ pub fn plan_bands(
     let start = |l: usize| levels[l].unit() * quality.max(1e-6) / per_unit.max(1e-30);
     let mut bands: Vec<Band> = Vec::new();
     for l in finest..levels.len() {
-        let near = if l == finest { f64::NEG_INFINITY } else { start(l) };
+        let near = if l == finest {
+            f64::NEG_INFINITY
+        } else {
+            start(l)
+        };
         let far = if l + 1 < levels.len() {
             start(l + 1)
         } else {
@@ -796,8 +805,16 @@ pub fn plan_bands(
 /// mirrors it.
 #[inline(always)]
 pub fn band_span(t0: f32, t1: f32, band: &Band, cos: f32) -> (f32, f32) {
-    let ta = if band.near <= -NO_DEPTH { t0 } else { t0.max(band.near / cos) };
-    let tb = if band.far >= NO_DEPTH { t1 } else { t1.min(band.far / cos) };
+    let ta = if band.near <= -NO_DEPTH {
+        t0
+    } else {
+        t0.max(band.near / cos)
+    };
+    let tb = if band.far >= NO_DEPTH {
+        t1
+    } else {
+        t1.min(band.far / cos)
+    };
     (ta, tb)
 }
 

@@ -9,7 +9,11 @@ use std::path::{Path, PathBuf};
 
 /// The cache folder, if one can be named (it is made when first written).
 pub fn dir() -> Option<PathBuf> {
-    let env = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+    let env = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
     env("VOXRAY_CACHE_DIR")
         .or_else(|| env("XDG_CACHE_HOME").map(|p| p.join("voxray")))
         .or_else(|| env("HOME").map(|p| p.join(".cache").join("voxray")))
@@ -40,9 +44,17 @@ pub fn entry(kind: &str, path: &Path, stamp: &Path) -> Option<PathBuf> {
     let key = format!("{}\n{}\n{}", canon.display(), meta.len(), mtime);
     let stem = path
         .file_name()
-        .map(|n| n.to_string_lossy().replace(|c: char| !c.is_ascii_alphanumeric() && c != '.' && c != '-' && c != '_', "_"))
+        .map(|n| {
+            n.to_string_lossy().replace(
+                |c: char| !c.is_ascii_alphanumeric() && c != '.' && c != '-' && c != '_',
+                "_",
+            )
+        })
         .unwrap_or_default();
-    Some(base.join(kind).join(format!("{stem}-{:016x}", fnv64(key.as_bytes()))))
+    Some(
+        base.join(kind)
+            .join(format!("{stem}-{:016x}", fnv64(key.as_bytes()))),
+    )
 }
 
 /// Writes `bytes` to `path` through a temporary file renamed into place, so

@@ -5,15 +5,16 @@
 #![warn(missing_docs)]
 
 pub mod blocks;
-pub mod cache;
 pub mod bricks;
+pub mod cache;
 pub mod camera;
 pub mod error;
 pub mod formats;
 pub mod image;
-pub mod math;
 #[cfg(all(feature = "zarr", not(target_arch = "wasm32")))]
 pub mod mapped;
+pub mod math;
+mod mem;
 pub mod render;
 pub mod sample;
 pub mod settings;
@@ -21,7 +22,6 @@ pub mod synth;
 pub mod tf;
 pub mod trackball;
 pub mod volume;
-mod mem;
 
 pub use camera::{Camera, PatientView, Projection, View};
 pub use error::{Error, Result};

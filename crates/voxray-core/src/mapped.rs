@@ -19,14 +19,38 @@ use std::sync::Arc;
 macro_rules! for_type {
     ($scalar:expr, $T:ident => $body:expr) => {
         match $scalar {
-            ScalarType::I8 => { type $T = i8; $body }
-            ScalarType::U8 => { type $T = u8; $body }
-            ScalarType::I16 => { type $T = i16; $body }
-            ScalarType::U16 => { type $T = u16; $body }
-            ScalarType::I32 => { type $T = i32; $body }
-            ScalarType::U32 => { type $T = u32; $body }
-            ScalarType::F32 => { type $T = f32; $body }
-            ScalarType::F64 => { type $T = f64; $body }
+            ScalarType::I8 => {
+                type $T = i8;
+                $body
+            }
+            ScalarType::U8 => {
+                type $T = u8;
+                $body
+            }
+            ScalarType::I16 => {
+                type $T = i16;
+                $body
+            }
+            ScalarType::U16 => {
+                type $T = u16;
+                $body
+            }
+            ScalarType::I32 => {
+                type $T = i32;
+                $body
+            }
+            ScalarType::U32 => {
+                type $T = u32;
+                $body
+            }
+            ScalarType::F32 => {
+                type $T = f32;
+                $body
+            }
+            ScalarType::F64 => {
+                type $T = f64;
+                $body
+            }
         }
     };
 }
@@ -68,8 +92,12 @@ impl MappedSource {
             },
             coarsest,
         );
-        let entry = crate::cache::entry("pyramid", path, &layout.data)
-            .ok_or_else(|| Error::file(path, "has no cache folder for its pyramid (set VOXRAY_CACHE_DIR)"))?;
+        let entry = crate::cache::entry("pyramid", path, &layout.data).ok_or_else(|| {
+            Error::file(
+                path,
+                "has no cache folder for its pyramid (set VOXRAY_CACHE_DIR)",
+            )
+        })?;
         let key = levels_key(&layout, &levels);
         let complete = std::fs::read(entry.join(DONE)).ok().as_deref() == Some(&key[..]);
         // A complete entry that does not load (a file in it deleted or
@@ -122,7 +150,10 @@ fn map_raw(path: &Path, options: &ReadOptions) -> Result<Option<(RawLayout, memm
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(&layout.data, e))?;
     let bytes = layout.dims.iter().product::<usize>() * layout.scalar_type.size();
     if (map.len() as u64) < layout.offset + bytes as u64 {
-        return Err(Error::file(&layout.data, "is shorter than its voxels (it changed while open?)"));
+        return Err(Error::file(
+            &layout.data,
+            "is shorter than its voxels (it changed while open?)",
+        ));
     }
     Ok(Some((layout, map)))
 }
@@ -173,18 +204,27 @@ pub fn convert_to_zarr(
 /// A complete entry's statistics and pyramid, and how many of `levels`
 /// past level 0 the pyramid holds (all of them, unless it was built with
 /// other levels).
-fn load_entry(entry: &Path, levels: &[Level], scalar: ScalarType) -> Result<(((f64, f64), f64), Option<zarr::ZarrImage>, usize)> {
+fn load_entry(
+    entry: &Path,
+    levels: &[Level],
+    scalar: ScalarType,
+) -> Result<(((f64, f64), f64), Option<zarr::ZarrImage>, usize)> {
     let stats_path = entry.join("statistics.json");
     let text = std::fs::read_to_string(&stats_path).map_err(|e| Error::io(&stats_path, e))?;
-    let statistics = parse_statistics(&text)
-        .ok_or_else(|| Error::file(&stats_path, "is not voxray's statistics (delete the folder to build it again)"))?;
+    let statistics = parse_statistics(&text).ok_or_else(|| {
+        Error::file(
+            &stats_path,
+            "is not voxray's statistics (delete the folder to build it again)",
+        )
+    })?;
     if levels.len() < 2 {
         return Ok((statistics, None, 0));
     }
     let z = zarr::ZarrImage::open(&entry.join("pyramid.ome.zarr"), &ReadOptions::default())?;
     let matching = (1..levels.len())
-        .take_while(|&k| k - 1 < z.level_count() && z.dims(k - 1) == levels[k].dims
-            && z.scalar_type() == scalar)
+        .take_while(|&k| {
+            k - 1 < z.level_count() && z.dims(k - 1) == levels[k].dims && z.scalar_type() == scalar
+        })
         .count();
     Ok((statistics, Some(z), matching))
 }
@@ -197,7 +237,11 @@ fn levels_key(layout: &RawLayout, levels: &[Level]) -> Vec<u8> {
         "{:?} at {} {}\n{:?}\n",
         layout.scalar_type,
         layout.offset,
-        if layout.big_endian { "big-endian" } else { "little-endian" },
+        if layout.big_endian {
+            "big-endian"
+        } else {
+            "little-endian"
+        },
         levels.iter().map(|l| l.dims).collect::<Vec<_>>()
     )
     .into_bytes()
@@ -280,7 +324,13 @@ fn build<T: Pixel>(
         stats: StatsBuilder,
     }
     impl Feed {
-        fn plane<T: Pixel>(&mut self, z: usize, p: &[T], nz: usize, progress: Progress) -> Result<()> {
+        fn plane<T: Pixel>(
+            &mut self,
+            z: usize,
+            p: &[T],
+            nz: usize,
+            progress: Progress,
+        ) -> Result<()> {
             if z == self.fed {
                 let (ranges, stats) = (&mut self.ranges, &mut self.stats);
                 let (r, ()) = rayon::join(|| ranges.plane(p), || stats.add(p));
@@ -341,7 +391,9 @@ fn build<T: Pixel>(
         feed.plane(z, &p, nz, progress)?;
         release_before(layout, mmap, z);
     }
-    let Feed { ranges, mut stats, .. } = feed;
+    let Feed {
+        ranges, mut stats, ..
+    } = feed;
     if stats.needs_second_pass() {
         stats.first_pass_done();
         for z in 0..nz {
@@ -355,7 +407,10 @@ fn build<T: Pixel>(
     };
     write("0.ranges", &ranges.finish()?.to_bytes())?;
     for k in 1..levels.len() {
-        let from = part.join("pyramid.ome.zarr").join(zarr::RANGES_DIR).join(format!("{}.ranges", k - 1));
+        let from = part
+            .join("pyramid.ome.zarr")
+            .join(zarr::RANGES_DIR)
+            .join(format!("{}.ranges", k - 1));
         if let Ok(b) = std::fs::read(&from) {
             write(&format!("{k}.ranges"), &b)?;
         }
@@ -363,7 +418,9 @@ fn build<T: Pixel>(
     let ((lo, hi), t) = stats.finish();
     write(
         "statistics.json",
-        serde_json::json!({"value_range": [lo, hi], "threshold": t}).to_string().as_bytes(),
+        serde_json::json!({"value_range": [lo, hi], "threshold": t})
+            .to_string()
+            .as_bytes(),
     )?;
     write(DONE, &levels_key(layout, levels))?;
     // Into place; a run that finished first has put an equal one there.
@@ -388,9 +445,10 @@ impl BrickSource for MappedSource {
         &self.levels
     }
     fn read_box(&self, level: usize, origin: [usize; 3], dims: [usize; 3]) -> Result<VoxelData> {
-        let l = self.levels.get(level).ok_or_else(|| {
-            Error::invalid(format!("{}: no level {level}", self.layout.name))
-        })?;
+        let l = self
+            .levels
+            .get(level)
+            .ok_or_else(|| Error::invalid(format!("{}: no level {level}", self.layout.name)))?;
         if (0..3).any(|a| origin[a] + dims[a] > l.dims[a]) {
             return Err(Error::invalid(format!(
                 "{}: a box of {dims:?} voxels at {origin:?} does not lie inside level {level} ({:?})",
@@ -398,7 +456,10 @@ impl BrickSource for MappedSource {
             )));
         }
         if level > 0 {
-            let z = self.pyramid.as_ref().expect("levels past 0 come from the pyramid");
+            let z = self
+                .pyramid
+                .as_ref()
+                .expect("levels past 0 come from the pyramid");
             return z.read_box(level - 1, origin, dims);
         }
         fn rows<T: Pixel>(s: &MappedSource, o: [usize; 3], d: [usize; 3]) -> VoxelData {
@@ -408,7 +469,11 @@ impl BrickSource for MappedSource {
             for z in o[2]..o[2] + d[2] {
                 for y in o[1]..o[1] + d[1] {
                     let start = s.layout.offset as usize + ((z * ny + y) * nx + o[0]) * es;
-                    out.extend(convert::<T>(&s.map[start..start + d[0] * es], es, s.layout.big_endian));
+                    out.extend(convert::<T>(
+                        &s.map[start..start + d[0] * es],
+                        es,
+                        s.layout.big_endian,
+                    ));
                 }
             }
             T::into_data(out)
@@ -447,7 +512,9 @@ pub fn fuzz_mapped(data: &[u8]) -> Result<usize> {
         return Ok(0);
     };
     fn planes<T: Pixel>(layout: &RawLayout, map: &[u8]) -> usize {
-        (0..layout.dims[2]).map(|z| plane_of::<T>(layout, map, z).len()).sum()
+        (0..layout.dims[2])
+            .map(|z| plane_of::<T>(layout, map, z).len())
+            .sum()
     }
     Ok(for_type!(layout.scalar_type, T => planes::<T>(&layout, &map)))
 }

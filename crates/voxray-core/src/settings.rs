@@ -597,12 +597,20 @@ mod serde_tests {
         assert_eq!(tf.colors[0].x, 0.0);
         assert_eq!(tf.opacity[0], crate::tf::OpacityPoint::new(0.0, 0.0));
         // A preset by name; an unknown name and a misspelt field say what is wrong.
-        let s: RenderSettings = serde_json::from_str(r#"{"transfer_function": "ct-bone"}"#).unwrap();
+        let s: RenderSettings =
+            serde_json::from_str(r#"{"transfer_function": "ct-bone"}"#).unwrap();
         assert_eq!(s.transfer_function, crate::tf::preset("ct-bone"));
-        let e = serde_json::from_str::<RenderSettings>(r#"{"transfer_function": "ct-bones"}"#).unwrap_err();
-        assert!(e.to_string().contains("unknown transfer function preset 'ct-bones'"), "{e}");
-        let e = serde_json::from_str::<TransferFunction>(r#"{"name": "t", "colour": [], "opacity": []}"#)
+        let e = serde_json::from_str::<RenderSettings>(r#"{"transfer_function": "ct-bones"}"#)
             .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("unknown transfer function preset 'ct-bones'"),
+            "{e}"
+        );
+        let e = serde_json::from_str::<TransferFunction>(
+            r#"{"name": "t", "colour": [], "opacity": []}"#,
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("colour"), "{e}");
     }
 }

@@ -88,7 +88,10 @@ impl<'de> serde::Deserialize<'de> for TransferFunction {
             fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
                 f.write_str("a preset's name or {name, colors, opacity}")
             }
-            fn visit_str<E: serde::de::Error>(self, name: &str) -> std::result::Result<Self::Value, E> {
+            fn visit_str<E: serde::de::Error>(
+                self,
+                name: &str,
+            ) -> std::result::Result<Self::Value, E> {
                 preset(name).ok_or_else(|| {
                     E::custom(format!(
                         "unknown transfer function preset '{name}' (presets: {})",
@@ -96,9 +99,13 @@ impl<'de> serde::Deserialize<'de> for TransferFunction {
                     ))
                 })
             }
-            fn visit_map<M: serde::de::MapAccess<'de>>(self, m: M) -> std::result::Result<Self::Value, M::Error> {
+            fn visit_map<M: serde::de::MapAccess<'de>>(
+                self,
+                m: M,
+            ) -> std::result::Result<Self::Value, M::Error> {
                 use serde::Deserialize as _;
-                TfFields::deserialize(serde::de::value::MapAccessDeserializer::new(m)).map(Into::into)
+                TfFields::deserialize(serde::de::value::MapAccessDeserializer::new(m))
+                    .map(Into::into)
             }
         }
         d.deserialize_any(Either)

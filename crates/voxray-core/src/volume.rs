@@ -1,8 +1,8 @@
 //! The volume: a regular grid of scalar samples in data units.
 
 use crate::error::{Error, Result};
-use rayon::prelude::*;
 use crate::math::Vec3;
+use rayon::prelude::*;
 
 /// The scalar types voxray reads, named as NRRD names them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -299,10 +299,12 @@ impl VoxelData {
         fn typed<T: bytemuck::Pod + Send>(bytes: &[u8], swap: bool, f: fn(&mut T)) -> Vec<T> {
             let n = bytes.len() / std::mem::size_of::<T>();
             let mut out: Vec<T> = crate::mem::zeroed_vec(n);
-            bytemuck::cast_slice_mut::<T, u8>(&mut out).copy_from_slice(&bytes[..n * std::mem::size_of::<T>()]);
+            bytemuck::cast_slice_mut::<T, u8>(&mut out)
+                .copy_from_slice(&bytes[..n * std::mem::size_of::<T>()]);
             if swap {
                 use rayon::prelude::*;
-                out.par_chunks_mut(1 << 16).for_each(|c| c.iter_mut().for_each(f));
+                out.par_chunks_mut(1 << 16)
+                    .for_each(|c| c.iter_mut().for_each(f));
             }
             out
         }
@@ -310,15 +312,29 @@ impl VoxelData {
         match ty {
             ScalarType::I8 => VoxelData::I8(bytemuck::cast_slice::<u8, i8>(bytes).to_vec().into()),
             ScalarType::U8 => VoxelData::U8(bytes.to_vec().into()),
-            ScalarType::I16 => VoxelData::I16(typed(bytes, swap, |v: &mut i16| *v = v.swap_bytes()).into()),
-            ScalarType::U16 => VoxelData::U16(typed(bytes, swap, |v: &mut u16| *v = v.swap_bytes()).into()),
-            ScalarType::I32 => VoxelData::I32(typed(bytes, swap, |v: &mut i32| *v = v.swap_bytes()).into()),
-            ScalarType::U32 => VoxelData::U32(typed(bytes, swap, |v: &mut u32| *v = v.swap_bytes()).into()),
+            ScalarType::I16 => {
+                VoxelData::I16(typed(bytes, swap, |v: &mut i16| *v = v.swap_bytes()).into())
+            }
+            ScalarType::U16 => {
+                VoxelData::U16(typed(bytes, swap, |v: &mut u16| *v = v.swap_bytes()).into())
+            }
+            ScalarType::I32 => {
+                VoxelData::I32(typed(bytes, swap, |v: &mut i32| *v = v.swap_bytes()).into())
+            }
+            ScalarType::U32 => {
+                VoxelData::U32(typed(bytes, swap, |v: &mut u32| *v = v.swap_bytes()).into())
+            }
             ScalarType::F32 => VoxelData::F32(
-                typed(bytes, swap, |v: &mut f32| *v = f32::from_bits(v.to_bits().swap_bytes())).into(),
+                typed(bytes, swap, |v: &mut f32| {
+                    *v = f32::from_bits(v.to_bits().swap_bytes())
+                })
+                .into(),
             ),
             ScalarType::F64 => VoxelData::F64(
-                typed(bytes, swap, |v: &mut f64| *v = f64::from_bits(v.to_bits().swap_bytes())).into(),
+                typed(bytes, swap, |v: &mut f64| {
+                    *v = f64::from_bits(v.to_bits().swap_bytes())
+                })
+                .into(),
             ),
         }
     }
@@ -922,7 +938,9 @@ impl StatsBuilder {
             (self.range, otsu(&self.counts, self.range))
         } else {
             let n = self.counts.len() / 4;
-            let counts: Vec<u64> = (0..n).map(|i| (0..4).map(|l| self.counts[l * n + i]).sum()).collect();
+            let counts: Vec<u64> = (0..n)
+                .map(|i| (0..4).map(|l| self.counts[l * n + i]).sum())
+                .collect();
             statistics_of_counts(&counts, self.offset)
         }
     }

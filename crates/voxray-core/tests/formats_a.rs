@@ -1335,6 +1335,12 @@ fn vtk_color_scalars_out_of_range_are_refused() {
     let t = TempDir::new("vtk-color");
     let text = "# vtk DataFile Version 3.0\nx\nASCII\nDATASET STRUCTURED_POINTS\nDIMENSIONS 2 1 1\nSPACING 1 1 1\nORIGIN 0 0 0\nPOINT_DATA 2\nCOLOR_SCALARS c 1\n0.5 1\n";
     let ok = t.write("ok.vtk", text.as_bytes());
-    assert_eq!(formats::load(&ok).unwrap().data, VoxelData::U8(vec![128, 255].into()));
-    fails_plain(&t.write("bad.vtk", text.replace("0.5 1", "0.5 2").as_bytes()), "outside [0, 1]");
+    assert_eq!(
+        formats::load(&ok).unwrap().data,
+        VoxelData::U8(vec![128, 255].into())
+    );
+    fails_plain(
+        &t.write("bad.vtk", text.replace("0.5 1", "0.5 2").as_bytes()),
+        "outside [0, 1]",
+    );
 }

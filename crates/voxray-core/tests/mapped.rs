@@ -49,7 +49,11 @@ fn check_against_reader(path: &Path, m: &MappedSource) {
     assert_eq!(m.scalar_type(), v.scalar_type(), "{name}");
     assert_eq!(m.levels()[0].dims, v.dims, "{name}");
     assert_eq!(m.levels()[0].spacing, v.spacing, "{name}");
-    assert_eq!(m.read_box(0, [0; 3], v.dims).unwrap(), v.data, "{name}: level 0");
+    assert_eq!(
+        m.read_box(0, [0; 3], v.dims).unwrap(),
+        v.data,
+        "{name}: level 0"
+    );
     let s = m.statistics().unwrap();
     assert_eq!(s.0, v.value_range(), "{name}: value range");
     assert_eq!(s.1, v.threshold(), "{name}: threshold");
@@ -58,8 +62,14 @@ fn check_against_reader(path: &Path, m: &MappedSource) {
     assert_eq!(m.levels(), dense.levels(), "{name}: levels");
     for l in 0..dense.levels().len() {
         let want = dense.read_level(l).unwrap();
-        assert_eq!(m.read_level(l).unwrap().data, want.data, "{name}: level {l}");
-        let r = m.ranges(l).unwrap_or_else(|| panic!("{name}: level {l} has no stored ranges"));
+        assert_eq!(
+            m.read_level(l).unwrap().data,
+            want.data,
+            "{name}: level {l}"
+        );
+        let r = m
+            .ranges(l)
+            .unwrap_or_else(|| panic!("{name}: level {l} has no stored ranges"));
         assert_eq!(
             r.to_bytes(),
             Ranges::of_volume(&want).unwrap().to_bytes(),
@@ -70,15 +80,25 @@ fn check_against_reader(path: &Path, m: &MappedSource) {
         let o = [d[0] / 3, d[1] / 2, d[2] / 4];
         let size = [d[0] - o[0], (d[1] - o[1]).min(3), d[2] - o[2]];
         let whole = dense.read_box(l, o, size).unwrap();
-        assert_eq!(m.read_box(l, o, size).unwrap(), whole, "{name}: a box of level {l}");
+        assert_eq!(
+            m.read_box(l, o, size).unwrap(),
+            whole,
+            "{name}: a box of level {l}"
+        );
     }
-    assert!(m.read_box(0, [1, 0, 0], m.levels()[0].dims).is_err(), "{name}: a box past the end");
+    assert!(
+        m.read_box(0, [1, 0, 0], m.levels()[0].dims).is_err(),
+        "{name}: a box past the end"
+    );
 }
 
 #[test]
 fn raw_files_read_in_place_equal_the_readers_volumes_at_every_level() {
     let mut mapped = Vec::new();
-    let mut entries: Vec<_> = std::fs::read_dir(fixtures()).unwrap().map(|e| e.unwrap().path()).collect();
+    let mut entries: Vec<_> = std::fs::read_dir(fixtures())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     entries.sort();
     for path in entries {
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
@@ -96,10 +116,19 @@ fn raw_files_read_in_place_equal_the_readers_volumes_at_every_level() {
     }
     // Each family's raw files are mapped, and the compressed ones are not.
     for want in ["r_", "n1_", "m_"] {
-        assert!(mapped.iter().any(|m| m.starts_with(want)), "no {want} fixture mapped: {mapped:?}");
+        assert!(
+            mapped.iter().any(|m| m.starts_with(want)),
+            "no {want} fixture mapped: {mapped:?}"
+        );
     }
-    assert!(mapped.iter().any(|m| m.ends_with(".hdr")), "the .hdr/.img pair: {mapped:?}");
-    assert!(mapped.iter().any(|m| m.ends_with(".mhd")), "a MetaImage with a data file: {mapped:?}");
+    assert!(
+        mapped.iter().any(|m| m.ends_with(".hdr")),
+        "the .hdr/.img pair: {mapped:?}"
+    );
+    assert!(
+        mapped.iter().any(|m| m.ends_with(".mhd")),
+        "a MetaImage with a data file: {mapped:?}"
+    );
     assert!(!mapped.iter().any(|m| m.ends_with(".gz")), "{mapped:?}");
     assert!(!mapped.iter().any(|m| m == "r_bzip2.nrrd"), "{mapped:?}");
 }
@@ -116,8 +145,16 @@ fn write_nrrd(path: &Path, dims: [usize; 3], seed: u16, big_endian: bool) {
     .into_bytes();
     for i in 0..dims.iter().product::<usize>() {
         // Mostly zero, with a bright corner: stored ranges that can skip.
-        let v = if i % dims[0] < dims[0] / 3 { (i as u16).wrapping_mul(31).wrapping_add(seed) } else { 0 };
-        bytes.extend(if big_endian { v.to_be_bytes() } else { v.to_le_bytes() });
+        let v = if i % dims[0] < dims[0] / 3 {
+            (i as u16).wrapping_mul(31).wrapping_add(seed)
+        } else {
+            0
+        };
+        bytes.extend(if big_endian {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        });
     }
     std::fs::write(path, bytes).unwrap();
 }
@@ -131,8 +168,15 @@ fn the_pyramid_is_built_once_reused_and_built_again_when_the_file_changes() {
     write_nrrd(&path, dims, 5, true);
     let (m, built) = open(&path);
     let m = m.unwrap();
-    assert!(built >= dims[2] as u64, "the first open reads every plane ({built} progress calls)");
-    assert!(m.pyramid_folder().starts_with(cache()), "{}", m.pyramid_folder().display());
+    assert!(
+        built >= dims[2] as u64,
+        "the first open reads every plane ({built} progress calls)"
+    );
+    assert!(
+        m.pyramid_folder().starts_with(cache()),
+        "{}",
+        m.pyramid_folder().display()
+    );
     assert!(m.levels().len() >= 4);
     check_against_reader(&path, &m);
     drop(m);
@@ -191,14 +235,73 @@ fn streamed_conversion_writes_the_whole_conversions_files_for_every_type() {
     let n = dims.iter().product::<usize>();
     let wave = |i: usize| ((i * 37 % 101) as f64 - 40.0) * if i % 7 == 0 { 0.0 } else { 1.5 };
     let cases: Vec<(VoxelData, bool)> = vec![
-        (VoxelData::U8((0..n).map(|i| (wave(i).abs() as u8).wrapping_mul(3)).collect::<Vec<_>>().into()), false),
-        (VoxelData::I8((0..n).map(|i| (wave(i) as i8) / 2).collect::<Vec<_>>().into()), false),
-        (VoxelData::U16((0..n).map(|i| (wave(i).abs() * 400.0) as u16).collect::<Vec<_>>().into()), true),
-        (VoxelData::I16((0..n).map(|i| (wave(i) * 300.0) as i16).collect::<Vec<_>>().into()), false),
-        (VoxelData::I32((0..n).map(|i| (wave(i) * 1e5) as i32).collect::<Vec<_>>().into()), true),
-        (VoxelData::U32((0..n).map(|i| (wave(i).abs() * 1e6) as u32).collect::<Vec<_>>().into()), false),
-        (VoxelData::F32((0..n).map(|i| wave(i) as f32 * 0.37).collect::<Vec<_>>().into()), true),
-        (VoxelData::F64((0..n).map(|i| wave(i) * 1.1e-3).collect::<Vec<_>>().into()), false),
+        (
+            VoxelData::U8(
+                (0..n)
+                    .map(|i| (wave(i).abs() as u8).wrapping_mul(3))
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            false,
+        ),
+        (
+            VoxelData::I8(
+                (0..n)
+                    .map(|i| (wave(i) as i8) / 2)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            false,
+        ),
+        (
+            VoxelData::U16(
+                (0..n)
+                    .map(|i| (wave(i).abs() * 400.0) as u16)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            true,
+        ),
+        (
+            VoxelData::I16(
+                (0..n)
+                    .map(|i| (wave(i) * 300.0) as i16)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            false,
+        ),
+        (
+            VoxelData::I32(
+                (0..n)
+                    .map(|i| (wave(i) * 1e5) as i32)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            true,
+        ),
+        (
+            VoxelData::U32(
+                (0..n)
+                    .map(|i| (wave(i).abs() * 1e6) as u32)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            false,
+        ),
+        (
+            VoxelData::F32(
+                (0..n)
+                    .map(|i| wave(i) as f32 * 0.37)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            true,
+        ),
+        (
+            VoxelData::F64((0..n).map(|i| wave(i) * 1.1e-3).collect::<Vec<_>>().into()),
+            false,
+        ),
     ];
     let options = WriteOptions {
         chunk: 8,
@@ -223,15 +326,30 @@ fn streamed_conversion_writes_the_whole_conversions_files_for_every_type() {
         let whole = dir.join(format!("whole_{}.ome.zarr", ty.short_name()));
         let streamed = dir.join(format!("streamed_{}.ome.zarr", ty.short_name()));
         zarr::write(&whole, &volume, &options).unwrap();
-        assert!(voxray_core::mapped::convert_to_zarr(&raw, &read, &streamed, &options, &|_, _| {}).unwrap());
+        assert!(
+            voxray_core::mapped::convert_to_zarr(&raw, &read, &streamed, &options, &|_, _| {})
+                .unwrap()
+        );
         let listed = voxray_testkit::files::files_under(&whole);
-        assert!(listed.keys().any(|f| f.starts_with(zarr::RANGES_DIR)), "{:?}", listed.keys());
-        voxray_testkit::files::same_files(&whole, &streamed).unwrap_or_else(|e| panic!("{ty:?}: {e}"));
+        assert!(
+            listed.keys().any(|f| f.starts_with(zarr::RANGES_DIR)),
+            "{:?}",
+            listed.keys()
+        );
+        voxray_testkit::files::same_files(&whole, &streamed)
+            .unwrap_or_else(|e| panic!("{ty:?}: {e}"));
     }
     // Not raw: nothing written, false.
     let gz = fixtures().join("n1_scaled_u8.nii.gz");
     let out = dir.join("gz.ome.zarr");
-    assert!(!voxray_core::mapped::convert_to_zarr(&gz, &ReadOptions::default(), &out, &options, &|_, _| {}).unwrap());
+    assert!(!voxray_core::mapped::convert_to_zarr(
+        &gz,
+        &ReadOptions::default(),
+        &out,
+        &options,
+        &|_, _| {}
+    )
+    .unwrap());
     assert!(!out.exists());
 }
 
@@ -256,7 +374,11 @@ fn bytes_of(data: &voxray_core::VoxelData, big_endian: bool) -> Vec<u8> {
 #[test]
 fn the_fuzz_entry_point_survives_cut_fixtures() {
     let mut read = 0;
-    for (name, pick) in [("r_las.nrrd", 0u8), ("n1_rot_i16.nii", 1), ("m_short.mha", 2)] {
+    for (name, pick) in [
+        ("r_las.nrrd", 0u8),
+        ("n1_rot_i16.nii", 1),
+        ("m_short.mha", 2),
+    ] {
         let bytes = std::fs::read(fixtures().join(name)).unwrap();
         let mut input = vec![pick];
         input.extend_from_slice(&bytes);

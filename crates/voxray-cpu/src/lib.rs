@@ -241,7 +241,13 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
     }
 
     fn run<S: Sampler>(&self, sampler: &S, frame: &FrameParams, finish: bool) -> Rendered {
-        render_frame(&Geometry::of(&self.volume), &self.blocks, sampler, frame, finish)
+        render_frame(
+            &Geometry::of(&self.volume),
+            &self.blocks,
+            sampler,
+            frame,
+            finish,
+        )
     }
 }
 
@@ -305,14 +311,19 @@ pub(crate) fn render_frame<S: Sampler>(
 ) -> Rendered {
     let transparent = transparent_blocks(blocks, frame.r);
     let ctx = RayContext::new(geometry, blocks, &transparent, frame.r, sampler);
-    render_tiles(frame, finish, |o, d, offset, stats| ctx.trace(o, d, offset, stats))
+    let wide = avx2();
+    render_tiles(frame, finish, |o, d, offset, stats| {
+        ctx.trace_any(wide, o, d, offset, stats)
+    })
 }
 
 /// The blocks a composite frame's rays may jump over whatever they hold
 /// (none in other modes, or without skipping).
 fn transparent_blocks(blocks: &Blocks, r: &Resolved) -> Vec<bool> {
     match (r.mode, r.window) {
-        (Mode::Composite, Some(w)) if r.empty_space_skipping => blocks.transparent_mask(&r.table, w),
+        (Mode::Composite, Some(w)) if r.empty_space_skipping => {
+            blocks.transparent_mask(&r.table, w)
+        }
         _ => Vec::new(),
     }
 }
@@ -349,17 +360,22 @@ pub(crate) fn render_banded<S: Sampler>(
     let camera = frame.camera;
     let perspective = camera.projection == voxray_core::camera::Projection::Perspective;
     let box_size = parts[0].geometry.box_size;
+    let wide = avx2();
     render_tiles(frame, finish, |o, d, offset, stats| {
         let Some((t0, t1)) = ray_box(o, d, Vec3::ZERO, box_size) else {
             return frame.r.background_pixel();
         };
         stats.rays += 1;
-        let cos = if perspective { d.dot(camera.forward) } else { 1.0 };
+        let cos = if perspective {
+            d.dot(camera.forward)
+        } else {
+            1.0
+        };
         let mut st = RayState::new(frame.r);
         for (i, band) in bands {
             let (ta, tb) = voxray_core::bricks::band_span(t0, t1, band, cos);
             if tb > ta {
-                ctxs[*i].span(o, d, ta, tb, offset, &mut st, stats);
+                ctxs[*i].span_any(wide, o, d, ta, tb, offset, &mut st, stats);
                 if st.ended(frame.r) {
                     break;
                 }
@@ -528,6 +544,8 @@ struct RayContext<'a, S> {
     /// The volume's value range, where interpolated samples provably stay
     /// inside it (integers up to 16 bits are exact in f32); None otherwise.
     value_range: Option<(f32, f32)>,
+    /// The CPU has AVX2 (`avx2`).
+    wide: bool,
 }
 
 impl<'a, S: Sampler> RayContext<'a, S> {
@@ -557,10 +575,72 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 let (lo, hi) = g.value_range;
                 (lo as f32, hi as f32)
             }),
+            wide: avx2(),
         }
     }
 
+    /// `trace`, compiled for AVX2 where `wide` (the CPU has it): the whole
+    /// ray loop then uses its instructions and the samplers' eight-wide
+    /// paths are inlined into it. The same operations either way, so the
+    /// same bits.
+    #[inline(always)]
+    fn trace_any(&self, wide: bool, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> [f32; 4] {
+        #[cfg(target_arch = "x86_64")]
+        if wide {
+            // SAFETY: `wide` comes from `avx2()`, which detects the feature.
+            return unsafe { self.trace_avx2(o, d, offset, stats) };
+        }
+        let _ = wide;
+        self.trace(o, d, offset, stats)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn trace_avx2(&self, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> [f32; 4] {
+        self.trace(o, d, offset, stats)
+    }
+
+    /// `span` as `trace_any` runs `trace`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn span_any(
+        &self,
+        wide: bool,
+        o: Vec3,
+        d: Vec3,
+        t0: f32,
+        t1: f32,
+        offset: f32,
+        st: &mut RayState,
+        stats: &mut Stats,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if wide {
+            // SAFETY: `wide` comes from `avx2()`, which detects the feature.
+            return unsafe { self.span_avx2(o, d, t0, t1, offset, st, stats) };
+        }
+        let _ = wide;
+        self.span(o, d, t0, t1, offset, st, stats)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2")]
+    unsafe fn span_avx2(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t0: f32,
+        t1: f32,
+        offset: f32,
+        st: &mut RayState,
+        stats: &mut Stats,
+    ) {
+        self.span(o, d, t0, t1, offset, st, stats)
+    }
+
     /// One ray: world origin `o`, unit direction `d`, sample offset in its segment.
+    #[inline(always)]
     fn trace(&self, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> [f32; 4] {
         let Some((t0, t1)) = ray_box(o, d, Vec3::ZERO, self.box_size) else {
             return self.r.background_pixel();
@@ -575,7 +655,17 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     /// context's step from `t0`, as a ray from entry to exit has), added to
     /// what the ray gathered before (`st`).
     #[allow(clippy::too_many_arguments)]
-    fn span(&self, o: Vec3, d: Vec3, t0: f32, t1: f32, offset: f32, st: &mut RayState, stats: &mut Stats) {
+    #[inline(always)]
+    fn span(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t0: f32,
+        t1: f32,
+        offset: f32,
+        st: &mut RayState,
+        stats: &mut Stats,
+    ) {
         let seg = RaySegments::new(t0, t1, self.r.step * self.unit, offset, self.r.max_samples);
         stats.samples += seg.count as u64;
         let ray = IndexRay::new(
@@ -607,12 +697,12 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 r.value_color(t)
             }
             Mode::Composite => {
-                let (bg, t) = (r.background, 1.0 - st.acc);
+                let (bg, t) = (r.background, st.trans);
                 [
                     (st.rgb[0] + t * bg[0]).clamp(0.0, 1.0),
                     (st.rgb[1] + t * bg[1]).clamp(0.0, 1.0),
                     (st.rgb[2] + t * bg[2]).clamp(0.0, 1.0),
-                    st.acc,
+                    1.0 - t,
                 ]
             }
             Mode::Iso => st.hit.unwrap_or_else(|| r.background_pixel()),
@@ -789,6 +879,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         (k, (k - start) as u64)
     }
 
+    #[inline(always)]
     fn xray(&self, seg: &RaySegments, ray: &IndexRay, st: &mut RayState, stats: &mut Stats) {
         let mut op = XrayOp {
             ctx: self,
@@ -802,6 +893,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         st.sum += op.full * self.r.step + op.last * (seg.last / self.unit);
     }
 
+    #[inline(always)]
     fn extremum(&self, seg: &RaySegments, ray: &IndexRay, st: &mut RayState, stats: &mut Stats) {
         let max_mode = self.r.mode == Mode::Mip;
         let (lo, hi) = self.r.clip_range;
@@ -810,7 +902,11 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         let mut op = ExtremumOp {
             ctx: self,
             max_mode,
-            dim: if max_mode { self.mip_dim } else { f32::NEG_INFINITY },
+            dim: if max_mode {
+                self.mip_dim
+            } else {
+                f32::NEG_INFINITY
+            },
             wlo,
             whi,
             lo,
@@ -826,6 +922,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         st.best = op.best;
     }
 
+    #[inline(always)]
     fn composite(
         &self,
         seg: &RaySegments,
@@ -845,16 +942,25 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             seg,
             d,
             rgb: st.rgb,
-            acc: st.acc,
+            trans: st.trans,
+            keep: 1.0 - r.early_termination,
             check_window,
         };
         let skip = r.empty_space_skipping && !self.transparent.is_empty();
         stats.evaluated += self.march(seg, ray, skip, &mut op);
         st.rgb = op.rgb;
-        st.acc = op.acc;
+        st.trans = op.trans;
     }
 
-    fn iso(&self, seg: &RaySegments, ray: &IndexRay, d: Vec3, st: &mut RayState, stats: &mut Stats) {
+    #[inline(always)]
+    fn iso(
+        &self,
+        seg: &RaySegments,
+        ray: &IndexRay,
+        d: Vec3,
+        st: &mut RayState,
+        stats: &mut Stats,
+    ) {
         let mut op = IsoOp {
             ctx: self,
             seg,
@@ -867,6 +973,14 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         st.prev = op.prev;
         st.hit = op.hit;
     }
+}
+
+/// Whether the CPU has AVX2 (the ray loop's wide build, `trace_any`).
+fn avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
 }
 
 /// `table_lookup` for a coordinate already in [0, 255], with one vector
@@ -934,9 +1048,9 @@ struct RayState {
     sum: f32,
     /// MIP, MinIP: the extremum so far (∓∞: none yet).
     best: f32,
-    /// Composite: colour (premultiplied) and opacity.
+    /// Composite: colour (premultiplied) and transmittance (1 − opacity).
     rgb: [f32; 3],
-    acc: f32,
+    trans: f32,
     /// Iso: the previous sample's distance and side, and the hit.
     prev: Option<(f32, bool)>,
     hit: Option<[f32; 4]>,
@@ -952,7 +1066,7 @@ impl RayState {
                 f32::INFINITY
             },
             rgb: [0.0; 3],
-            acc: 0.0,
+            trans: 1.0,
             prev: None,
             hit: None,
         }
@@ -961,7 +1075,7 @@ impl RayState {
     /// Whether no later sample can change the pixel.
     fn ended(&self, r: &Resolved) -> bool {
         match r.mode {
-            Mode::Composite => self.acc >= r.early_termination,
+            Mode::Composite => self.trans <= 1.0 - r.early_termination,
             Mode::Iso => self.hit.is_some(),
             _ => false,
         }
@@ -1113,9 +1227,13 @@ struct CompositeOp<'c, 'a, S> {
     seg: &'c RaySegments,
     /// World ray direction, for shading.
     d: Vec3,
-    /// Accumulated colour (premultiplied) and opacity, front to back.
+    /// Accumulated colour (premultiplied) and transmittance, front to back:
+    /// one multiply a sample carries the ray on (`take`), so the chain from
+    /// one sample to the next is short.
     rgb: [f32; 3],
-    acc: f32,
+    trans: f32,
+    /// The ray ends when the transmittance falls to this (1 − early termination).
+    keep: f32,
     /// False when the window holds every value the volume has: no sample can fall outside it.
     check_window: bool,
 }
@@ -1136,29 +1254,113 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
         let ctx = self.ctx;
         self.take(k, v, || ctx.sampler.gradient(p.vec3(), ctx.inv_spacing))
     }
+    /// `take` of eight samples, with the same bits: the window, table
+    /// coordinates and opaque stretch of all eight at once, then `take`'s
+    /// other steps for those that can have opacity, in order.
     #[inline(always)]
     fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8]) -> Option<u32> {
         let ctx = self.ctx;
+        let r = ctx.r;
+        let (x, mut live) = coords8(&self.map, values, ctx.opaque, self.check_window, ctx.wide);
         // The eight gradients in one go, the first time a sample needs one
         // (most runs of samples that shade need several).
         let mut gradients: Option<Option<[Vec3; 8]>> = None;
-        for (i, v) in values.into_iter().enumerate() {
-            let kk = k + i as u32;
-            let p = Point::along(ray.base, ray.dp, kk as f32);
-            let more = self.take(kk, v, || {
-                match gradients.get_or_insert_with(|| {
+        while live != 0 {
+            let i = live.trailing_zeros() as usize;
+            live &= live - 1;
+            let e = lookup(&r.table, x[i]);
+            let a = e[3];
+            if a <= 0.0 {
+                continue;
+            }
+            let c = if r.shade {
+                let g = match gradients.get_or_insert_with(|| {
                     ctx.sampler.gradient8(ray.base, ray.dp, k, ctx.inv_spacing)
                 }) {
                     Some(g) => g[i],
-                    None => ctx.sampler.gradient(p.vec3(), ctx.inv_spacing),
-                }
-            });
-            if !more {
-                return Some(kk);
+                    None => {
+                        let p = Point::along(ray.base, ray.dp, (k + i as u32) as f32);
+                        ctx.sampler.gradient(p.vec3(), ctx.inv_spacing)
+                    }
+                };
+                r.phong.shade([e[0], e[1], e[2]], g, self.d)
+            } else {
+                [e[0], e[1], e[2]]
+            };
+            let w = self.trans * a;
+            self.rgb[0] += w * c[0];
+            self.rgb[1] += w * c[1];
+            self.rgb[2] += w * c[2];
+            self.trans *= 1.0 - a;
+            if !(self.trans > self.keep) {
+                return Some(k + i as u32);
             }
         }
         None
     }
+}
+
+/// The table coordinates of eight samples and, as bits, which of them
+/// `CompositeOp::take` would look up: in the window (when `check_window`)
+/// and strictly inside the opaque stretch `opaque`. The same comparisons as
+/// `WindowMap` lane by lane, eight at once where `wide` (AVX2).
+#[inline(always)]
+fn coords8(
+    map: &WindowMap,
+    v: [f32; 8],
+    opaque: (f32, f32),
+    check_window: bool,
+    wide: bool,
+) -> ([f32; 8], u32) {
+    #[cfg(target_arch = "x86_64")]
+    if wide && map.scale > 0.0 {
+        // SAFETY: `wide` is set only where the CPU has AVX2.
+        return unsafe { coords8_avx2(map, v, opaque, check_window) };
+    }
+    let _ = wide;
+    let mut x = [0.0f32; 8];
+    let mut live = 0u32;
+    for i in 0..8 {
+        x[i] = map.coord(v[i]);
+        if (!check_window || map.contains(v[i])) && x[i] > opaque.0 && x[i] < opaque.1 {
+            live |= 1 << i;
+        }
+    }
+    (x, live)
+}
+
+/// `coords8` for a window of positive width: `WindowMap::coord`'s clamp is
+/// max then min, which maxps and minps give exactly (NaN → 0, −0 → 0).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn coords8_avx2(
+    map: &WindowMap,
+    v: [f32; 8],
+    opaque: (f32, f32),
+    check_window: bool,
+) -> ([f32; 8], u32) {
+    use std::arch::x86_64::*;
+    let v = _mm256_loadu_ps(v.as_ptr());
+    let x = _mm256_mul_ps(
+        _mm256_sub_ps(v, _mm256_set1_ps(map.lo)),
+        _mm256_set1_ps(map.scale),
+    );
+    let x = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(255.0));
+    let mut live = _mm256_and_ps(
+        _mm256_cmp_ps::<_CMP_GT_OQ>(x, _mm256_set1_ps(opaque.0)),
+        _mm256_cmp_ps::<_CMP_LT_OQ>(x, _mm256_set1_ps(opaque.1)),
+    );
+    if check_window {
+        let inside = _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_GE_OQ>(v, _mm256_set1_ps(map.lo)),
+            _mm256_cmp_ps::<_CMP_LE_OQ>(v, _mm256_set1_ps(map.hi)),
+        );
+        live = _mm256_and_ps(live, inside);
+    }
+    let mut out = [0.0f32; 8];
+    _mm256_storeu_ps(out.as_mut_ptr(), x);
+    (out, _mm256_movemask_ps(live) as u32)
 }
 
 impl<S: Sampler> CompositeOp<'_, '_, S> {
@@ -1191,12 +1393,12 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
         } else {
             [e[0], e[1], e[2]]
         };
-        let w = (1.0 - self.acc) * a;
+        let w = self.trans * a;
         self.rgb[0] += w * c[0];
         self.rgb[1] += w * c[1];
         self.rgb[2] += w * c[2];
-        self.acc += w;
-        self.acc < r.early_termination
+        self.trans *= 1.0 - a;
+        self.trans > self.keep
     }
 }
 

@@ -34,7 +34,13 @@ pub trait Sampler: Sync {
     /// `gradient(Point::along(base, dp, k + i).vec3(), inv_spacing)` gives;
     /// None where there is no wide path (or not for these points).
     #[inline(always)]
-    fn gradient8(&self, _base: Point, _dp: Point, _k: u32, _inv_spacing: Vec3) -> Option<[Vec3; 8]> {
+    fn gradient8(
+        &self,
+        _base: Point,
+        _dp: Point,
+        _k: u32,
+        _inv_spacing: Vec3,
+    ) -> Option<[Vec3; 8]> {
         None
     }
 }
@@ -172,16 +178,17 @@ impl<'a, T: CellLoad, const LINEAR: bool> Grid<'a, T, LINEAR> {
     /// Turns the eight-wide path (`Sampler::sample8`) on where this CPU and
     /// voxel type have it; off gives the same bits, one sample at a time.
     pub fn with_wide(mut self, on: bool) -> Self {
-        self.wide = on && T::GATHER != Gather::None && self.data.len() < (i32::MAX as usize) / 2 && {
-            #[cfg(target_arch = "x86_64")]
-            {
-                std::arch::is_x86_feature_detected!("avx2")
-            }
-            #[cfg(not(target_arch = "x86_64"))]
-            {
-                false
-            }
-        };
+        self.wide =
+            on && T::GATHER != Gather::None && self.data.len() < (i32::MAX as usize) / 2 && {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    std::arch::is_x86_feature_detected!("avx2")
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    false
+                }
+            };
         self
     }
 
@@ -409,7 +416,14 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
     /// The CPU must have AVX2.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn sample8_avx2(&self, base: __m128, dp: __m128, k: u32, origin: [f32; 3]) -> Option<[f32; 8]> {
+    #[inline]
+    unsafe fn sample8_avx2(
+        &self,
+        base: __m128,
+        dp: __m128,
+        k: u32,
+        origin: [f32; 3],
+    ) -> Option<[f32; 8]> {
         let c = self.points8(base, dp, k, origin);
         let mut limit = [0.0f32; 4];
         _mm_storeu_ps(limit.as_mut_ptr(), self.limit_v);
@@ -436,6 +450,7 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
     /// The CPU must have AVX2.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
+    #[inline]
     unsafe fn gradient8_avx2(
         &self,
         base: __m128,
@@ -449,7 +464,10 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
         let (mut fr, mut idx) = ([_mm256_setzero_ps(); 3], [zero; 3]);
         for a in 0..3 {
             // The corner min(floor(c), n − 2), as `gradient_linear` takes it.
-            let i = _mm256_min_epi32(_mm256_cvttps_epi32(c[a]), _mm256_set1_epi32(self.max_cell[a]));
+            let i = _mm256_min_epi32(
+                _mm256_cvttps_epi32(c[a]),
+                _mm256_set1_epi32(self.max_cell[a]),
+            );
             fr[a] = _mm256_sub_ps(c[a], _mm256_cvtepi32_ps(i));
             idx[a] = i;
         }
@@ -473,7 +491,10 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
             }
             let (hi, lo) = (self.cell8(hi_b, fr), self.cell8(lo_b, fr));
             let n = _mm256_cvtepi32_ps(_mm256_add_epi32(down, up));
-            let d = _mm256_div_ps(_mm256_mul_ps(_mm256_sub_ps(hi, lo), _mm256_set1_ps(inv[a])), n);
+            let d = _mm256_div_ps(
+                _mm256_mul_ps(_mm256_sub_ps(hi, lo), _mm256_set1_ps(inv[a])),
+                n,
+            );
             // Two voxels along this axis (no neighbour either way): 0.
             g[a] = _mm256_and_ps(d, _mm256_cmp_ps::<_CMP_GT_OQ>(n, _mm256_setzero_ps()));
         }
@@ -481,7 +502,9 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
         for a in 0..3 {
             _mm256_storeu_ps(xyz[a].as_mut_ptr(), g[a]);
         }
-        Some(std::array::from_fn(|i| Vec3::new(xyz[0][i], xyz[1][i], xyz[2][i])))
+        Some(std::array::from_fn(|i| {
+            Vec3::new(xyz[0][i], xyz[1][i], xyz[2][i])
+        }))
     }
 
     /// The eight points `base + dp·(k + i)` per axis, clamped to [0, n − 1]
@@ -489,6 +512,7 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
     /// samplers' clamp, lane by lane.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
+    #[inline]
     unsafe fn points8(&self, base: __m128, dp: __m128, k: u32, origin: [f32; 3]) -> [__m256; 3] {
         let (mut b, mut d) = ([0.0f32; 4], [0.0f32; 4]);
         _mm_storeu_ps(b.as_mut_ptr(), base);
@@ -498,12 +522,18 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
             _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
         ));
         std::array::from_fn(|a| {
-            let p = _mm256_add_ps(_mm256_set1_ps(b[a]), _mm256_mul_ps(_mm256_set1_ps(d[a]), ks));
+            let p = _mm256_add_ps(
+                _mm256_set1_ps(b[a]),
+                _mm256_mul_ps(_mm256_set1_ps(d[a]), ks),
+            );
             // Less the origin of the grid's data (a brick's first stored
             // voxel; 0 for a dense grid): exact, the point and the origin
             // being within 2^24 and the origin an integer.
             let p = _mm256_sub_ps(p, _mm256_set1_ps(origin[a]));
-            _mm256_min_ps(_mm256_max_ps(p, _mm256_setzero_ps()), _mm256_set1_ps(self.max[a]))
+            _mm256_min_ps(
+                _mm256_max_ps(p, _mm256_setzero_ps()),
+                _mm256_set1_ps(self.max[a]),
+            )
         })
     }
 
@@ -511,6 +541,7 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
     /// every index fits).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
+    #[inline]
     unsafe fn linear8(&self, idx: [__m256i; 3]) -> __m256i {
         _mm256_add_epi32(
             idx[0],
@@ -526,6 +557,7 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
     /// the volume would be past the data's end.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
+    #[inline]
     unsafe fn gatherable8(&self, b: __m256i) -> bool {
         if T::OVERREAD == 0 {
             return true;
@@ -533,12 +565,14 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
         // The last pair read is at b + sz + sy; its gather reads OVERREAD more.
         let last =
             self.data.len() as i64 - 2 - T::OVERREAD as i64 - self.sy as i64 - self.sz as i64;
-        last >= 0 && _mm256_movemask_epi8(_mm256_cmpgt_epi32(b, _mm256_set1_epi32(last as i32))) == 0
+        last >= 0
+            && _mm256_movemask_epi8(_mm256_cmpgt_epi32(b, _mm256_set1_epi32(last as i32))) == 0
     }
 
     /// `cell_sse` for eight cells (lower corners `b`) at fractions `fr`.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
+    #[inline]
     unsafe fn cell8(&self, b: __m256i, fr: [__m256; 3]) -> __m256 {
         let ptr = self.data.as_ptr();
         let (sy, sz) = (self.sy as i32, self.sz as i32);
@@ -578,12 +612,18 @@ pub enum Gather {
 /// bytes after them too.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
+#[inline]
 unsafe fn pairs8<T: CellLoad>(data: *const T, idx: __m256i) -> (__m256, __m256) {
+    // Eight loads rather than a gather instruction: on the processors
+    // measured here (Sapphire Rapids, gathers microcoded) they take half the
+    // time, and they read the same words.
+    let mut at = [0i32; 8];
+    _mm256_storeu_si256(at.as_mut_ptr() as *mut __m256i, idx);
     let word = |scale_bytes: i32| -> __m256i {
-        match scale_bytes {
-            1 => _mm256_i32gather_epi32::<1>(data as *const i32, idx),
-            _ => _mm256_i32gather_epi32::<2>(data as *const i32, idx),
-        }
+        let p = data as *const u8;
+        let w =
+            |i: usize| (p.offset((at[i] * scale_bytes) as isize) as *const i32).read_unaligned();
+        _mm256_setr_epi32(w(0), w(1), w(2), w(3), w(4), w(5), w(6), w(7))
     };
     let cvt = _mm256_cvtepi32_ps;
     match T::GATHER {
@@ -616,10 +656,23 @@ unsafe fn pairs8<T: CellLoad>(data: *const T, idx: __m256i) -> (__m256, __m256) 
                 cvt(_mm256_srai_epi32::<16>(g)),
             )
         }
-        Gather::F32 => (
-            _mm256_i32gather_ps::<4>(data as *const f32, idx),
-            _mm256_i32gather_ps::<4>(data as *const f32, _mm256_add_epi32(idx, _mm256_set1_epi32(1))),
-        ),
+        Gather::F32 => {
+            let p = data as *const f32;
+            let v = |i: usize, o: isize| p.offset(at[i] as isize + o).read_unaligned();
+            let pair = |o| {
+                _mm256_setr_ps(
+                    v(0, o),
+                    v(1, o),
+                    v(2, o),
+                    v(3, o),
+                    v(4, o),
+                    v(5, o),
+                    v(6, o),
+                    v(7, o),
+                )
+            };
+            (pair(0), pair(1))
+        }
         Gather::None => (_mm256_setzero_ps(), _mm256_setzero_ps()),
     }
 }
@@ -761,9 +814,13 @@ impl<'a, T: CellLoad, const LINEAR: bool> BrickedGrid<'a, T, LINEAR> {
     fn locate(&self, i: [usize; 3]) -> (&Grid<'a, T, LINEAR>, usize) {
         let b = [0, 1, 2].map(|a| (i[a] / self.edge).min(self.count[a] - 1));
         // Less the brick's first stored voxel (`BrickGrid::origin`).
-        let l = [0, 1, 2].map(|a| i[a] - (b[a] * self.edge).saturating_sub(voxray_core::bricks::APRON_LO));
+        let l = [0, 1, 2]
+            .map(|a| i[a] - (b[a] * self.edge).saturating_sub(voxray_core::bricks::APRON_LO));
         let id = b[0] + self.count[0] * (b[1] + self.count[1] * b[2]);
-        (&self.bricks[id], l[0] + self.side * (l[1] + self.side * l[2]))
+        (
+            &self.bricks[id],
+            l[0] + self.side * (l[1] + self.side * l[2]),
+        )
     }
 
     /// The clamped point, its cell's lower corner (as `Grid::sample_scalar`
@@ -789,7 +846,13 @@ impl<'a, T: CellLoad, const LINEAR: bool> BrickedGrid<'a, T, LINEAR> {
     /// border (the caller takes them one at a time).
     #[inline(always)]
     #[cfg(target_arch = "x86_64")] // only the eight-wide samplers use it
-    fn brick_of8(&self, base: Point, dp: Point, k: u32, margin: f32) -> Option<(&Grid<'a, T, LINEAR>, [f32; 3])> {
+    fn brick_of8(
+        &self,
+        base: Point,
+        dp: Point,
+        k: u32,
+        margin: f32,
+    ) -> Option<(&Grid<'a, T, LINEAR>, [f32; 3])> {
         let (a, b) = (
             Point::along(base, dp, k as f32).vec3(),
             Point::along(base, dp, (k + 7) as f32).vec3(),
@@ -1027,7 +1090,11 @@ mod tests {
                         let p = Point::along(b, d, (k + j as u32) as f32).vec3();
                         let want = g.gradient(p, inv);
                         for (u, w) in [(x.x, want.x), (x.y, want.y), (x.z, want.z)] {
-                            assert_eq!(u.to_bits(), w.to_bits(), "gradient at {p:?}: {x:?} vs {want:?}");
+                            assert_eq!(
+                                u.to_bits(),
+                                w.to_bits(),
+                                "gradient at {p:?}: {x:?} vs {want:?}"
+                            );
                         }
                     }
                 }
@@ -1035,7 +1102,10 @@ mod tests {
             (taken, declined)
         }
         let (t, d) = check(|i| (i * 37 % 256) as u8);
-        assert!(t > 1000 && d > 0, "u8: {t} taken, {d} declined near the end");
+        assert!(
+            t > 1000 && d > 0,
+            "u8: {t} taken, {d} declined near the end"
+        );
         check(|i| ((i * 37 % 256) as i8).wrapping_sub(100));
         let (t, d) = check(|i| (i * 4099 % 65536) as u16);
         assert_eq!((t, d), (4000, 0), "u16 never reads past its pairs");
@@ -1043,9 +1113,15 @@ mod tests {
         check(|i| (i as f32 * 0.37).sin() * 1000.0);
         // Types without a gather, and the switch turned off, take none.
         let v: Vec<f64> = (0..8).map(|i| i as f64).collect();
-        assert!(!Grid::<f64, true>::new(&v, [2, 2, 2]).unwrap().with_wide(true).wide());
+        assert!(!Grid::<f64, true>::new(&v, [2, 2, 2])
+            .unwrap()
+            .with_wide(true)
+            .wide());
         let v: Vec<u16> = (0..8).collect();
-        assert!(!Grid::<u16, true>::new(&v, [2, 2, 2]).unwrap().with_wide(false).wide());
+        assert!(!Grid::<u16, true>::new(&v, [2, 2, 2])
+            .unwrap()
+            .with_wide(false)
+            .wide());
     }
 
     #[test]

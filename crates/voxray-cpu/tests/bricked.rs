@@ -561,7 +561,10 @@ fn stored_ranges_skip_empty_bricks_without_reading_them() {
     for k in 0..64 {
         for j in 0..64 {
             for i in 0..64 {
-                let d = ((i as f32 - 15.0).powi(2) + (j as f32 - 18.0).powi(2) + (k as f32 - 14.0).powi(2)).sqrt();
+                let d = ((i as f32 - 15.0).powi(2)
+                    + (j as f32 - 18.0).powi(2)
+                    + (k as f32 - 14.0).powi(2))
+                .sqrt();
                 v[i + 64 * (j + 64 * k)] = ((10.0 - d).clamp(0.0, 1.0) * 200.0) as u8;
             }
         }
@@ -569,13 +572,26 @@ fn stored_ranges_skip_empty_bricks_without_reading_them() {
     let volume = Arc::new(Volume::new("ball", dims, [1.0; 3], VoxelData::U8(v.into())).unwrap());
     let dir = std::env::temp_dir().join(format!("voxray-ranges-{}.ome.zarr", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    zarr::write(&dir, &volume, &zarr::WriteOptions { chunk: 16, coarsest: 16, ..Default::default() }).unwrap();
+    zarr::write(
+        &dir,
+        &volume,
+        &zarr::WriteOptions {
+            chunk: 16,
+            coarsest: 16,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert!(dir.join(zarr::RANGES_DIR).join("0.ranges").is_file());
     let dense = CpuRenderer::new(volume.clone()).unwrap();
     let (w, h) = (48, 40);
     let cam = &cameras(&volume, w, h)[0];
     let modes = [
-        RenderSettings { mode: Mode::Xray, window: Some((0.0, 40.0)), ..RenderSettings::default() },
+        RenderSettings {
+            mode: Mode::Xray,
+            window: Some((0.0, 40.0)),
+            ..RenderSettings::default()
+        },
         RenderSettings {
             mode: Mode::Composite,
             shade: true,
@@ -583,40 +599,71 @@ fn stored_ranges_skip_empty_bricks_without_reading_them() {
             transfer_function: voxray_core::tf::preset("ct-bone"),
             ..RenderSettings::default()
         },
-        RenderSettings { mode: Mode::Mip, clip_range: Some((50.0, 255.0)), ..RenderSettings::default() },
+        RenderSettings {
+            mode: Mode::Mip,
+            clip_range: Some((50.0, 255.0)),
+            ..RenderSettings::default()
+        },
     ];
     let loads = |source: Arc<dyn BrickSource>, s: &RenderSettings, frames: usize| {
         let cache = Arc::new(BrickCache::new(1 << 30));
         let r = BrickedRenderer::new(source, cache.clone(), 16).unwrap();
         let mut last = None;
         for _ in 0..frames {
-            last = Some(r.render(s, cam, w, h, LevelChoice::Fixed(0), &|_, _| {}).unwrap());
+            last = Some(
+                r.render(s, cam, w, h, LevelChoice::Fixed(0), &|_, _| {})
+                    .unwrap(),
+            );
         }
         (cache.stats().loads, last.unwrap())
     };
     for s in &modes {
         let a = dense.render(s, cam, w, h).unwrap();
-        assert!(a.image.pixels.iter().any(|p| p[3] > 0.0), "{:?}: an empty picture", s.mode);
+        assert!(
+            a.image.pixels.iter().any(|p| p[3] > 0.0),
+            "{:?}: an empty picture",
+            s.mode
+        );
         let zarr_source = Arc::new(bricks::ZarrSource::open(&dir, &Default::default()).unwrap());
         let (n, b) = loads(zarr_source, s, 1);
         // 64 bricks of 16³; the ball (and the bricks whose apron meets it) is 8 of them.
         assert!(n <= 8, "{:?}: {n} of 64 bricks read", s.mode);
-        assert!(bits(&a.image.pixels) == bits(&b.rendered.image.pixels), "{:?}: differs", s.mode);
-        assert_eq!(a.stats.evaluated, b.rendered.stats.evaluated, "{:?}", s.mode);
+        assert!(
+            bits(&a.image.pixels) == bits(&b.rendered.image.pixels),
+            "{:?}: differs",
+            s.mode
+        );
+        assert_eq!(
+            a.stats.evaluated, b.rendered.stats.evaluated,
+            "{:?}",
+            s.mode
+        );
         // In memory the first frame reads every brick and keeps the ranges;
         // a renderer on the same source then reads only what it needs.
         let mem: Arc<dyn BrickSource> = Arc::new(VolumeSource::new(volume.clone(), 16));
         assert_eq!(loads(mem.clone(), s, 1).0, 64);
         let (n, b) = loads(mem, s, 1);
         assert!(n <= 8, "{:?}: {n} bricks read with the kept ranges", s.mode);
-        assert!(bits(&a.image.pixels) == bits(&b.rendered.image.pixels), "{:?}: differs", s.mode);
+        assert!(
+            bits(&a.image.pixels) == bits(&b.rendered.image.pixels),
+            "{:?}: differs",
+            s.mode
+        );
     }
     // Iso needs every brick (its verdicts depend on the ray).
-    let iso = RenderSettings { mode: Mode::Iso, iso_value: Some(100.0), ..RenderSettings::default() };
+    let iso = RenderSettings {
+        mode: Mode::Iso,
+        iso_value: Some(100.0),
+        ..RenderSettings::default()
+    };
     let zarr_source = Arc::new(bricks::ZarrSource::open(&dir, &Default::default()).unwrap());
     assert_eq!(loads(zarr_source, &iso, 1).0, 64);
     // A damaged ranges file is passed over: every brick is read, the picture holds.
-    std::fs::write(dir.join(zarr::RANGES_DIR).join("0.ranges"), b"voxray-ranges-1\nshort").unwrap();
+    std::fs::write(
+        dir.join(zarr::RANGES_DIR).join("0.ranges"),
+        b"voxray-ranges-1\nshort",
+    )
+    .unwrap();
     let damaged = Arc::new(bricks::ZarrSource::open(&dir, &Default::default()).unwrap());
     let (n, b) = loads(damaged, &modes[0], 1);
     assert_eq!(n, 64);

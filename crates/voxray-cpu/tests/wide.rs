@@ -20,10 +20,19 @@ fn volumes() -> Vec<Volume> {
     };
     vec![
         with("u8", VoxelData::U8(v.clone().into()), [1.0, 1.0, 1.0]),
-        with("u8 anisotropic", VoxelData::U8(v.clone().into()), [1.0, 0.7, 2.0]),
+        with(
+            "u8 anisotropic",
+            VoxelData::U8(v.clone().into()),
+            [1.0, 0.7, 2.0],
+        ),
         with(
             "i8",
-            VoxelData::I8(v.iter().map(|&x| (x as i16 - 128) as i8).collect::<Vec<_>>().into()),
+            VoxelData::I8(
+                v.iter()
+                    .map(|&x| (x as i16 - 128) as i8)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
             [1.0; 3],
         ),
         with(
@@ -33,12 +42,22 @@ fn volumes() -> Vec<Volume> {
         ),
         with(
             "i16",
-            VoxelData::I16(v.iter().map(|&x| x as i16 * 100 - 12000).collect::<Vec<_>>().into()),
+            VoxelData::I16(
+                v.iter()
+                    .map(|&x| x as i16 * 100 - 12000)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
             [1.0; 3],
         ),
         with(
             "f32",
-            VoxelData::F32(v.iter().map(|&x| x as f32 * 0.37 - 9.0).collect::<Vec<_>>().into()),
+            VoxelData::F32(
+                v.iter()
+                    .map(|&x| x as f32 * 0.37 - 9.0)
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
             [1.0; 3],
         ),
     ]
@@ -63,7 +82,11 @@ fn eight_samples_at_a_time_give_the_same_bytes() {
                 w as f32 / h as f32,
             )
             .unwrap();
-            for (shade, jitter, skipping) in [(false, None, true), (true, Some(5), true), (false, None, false)] {
+            for (shade, jitter, skipping) in [
+                (false, None, true),
+                (true, Some(5), true),
+                (false, None, false),
+            ] {
                 let s = RenderSettings {
                     mode,
                     shade: shade && mode == Mode::Composite,
@@ -74,13 +97,21 @@ fn eight_samples_at_a_time_give_the_same_bytes() {
                 };
                 let a = wide.render(&s, &cam, w, h).unwrap();
                 let b = narrow.render(&s, &cam, w, h).unwrap();
-                let bits = |p: &[[f32; 4]]| p.iter().flat_map(|c| c.map(f32::to_bits)).collect::<Vec<_>>();
+                let bits = |p: &[[f32; 4]]| {
+                    p.iter()
+                        .flat_map(|c| c.map(f32::to_bits))
+                        .collect::<Vec<_>>()
+                };
                 assert!(
                     bits(&a.image.pixels) == bits(&b.image.pixels),
                     "{} {mode:?} shade {shade} jitter {jitter:?} skipping {skipping}: the wide path differs",
                     volume.name
                 );
-                assert!(a.image.pixels.iter().any(|p| p[3] > 0.0), "{} {mode:?}: an empty picture", volume.name);
+                assert!(
+                    a.image.pixels.iter().any(|p| p[3] > 0.0),
+                    "{} {mode:?}: an empty picture",
+                    volume.name
+                );
             }
         }
     }

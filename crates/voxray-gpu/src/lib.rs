@@ -640,7 +640,13 @@ impl GpuContext {
     }
 
     /// The shader's override constants for one pipeline.
-    fn constants(&self, mode: u32, shade: bool, linear: bool, bricked: bool) -> [(&'static str, f64); 5] {
+    fn constants(
+        &self,
+        mode: u32,
+        shade: bool,
+        linear: bool,
+        bricked: bool,
+    ) -> [(&'static str, f64); 5] {
         [
             ("MODE", mode as f64),
             ("SHADE", shade as u32 as f64),
@@ -661,7 +667,13 @@ impl GpuContext {
 
     /// The pipeline specialised for one mode, shading and interpolation.
     /// A pipeline that fails is not kept, so a later frame tries again.
-    fn pipeline(&self, mode: u32, shade: bool, linear: bool, bricked: bool) -> Result<wgpu::ComputePipeline> {
+    fn pipeline(
+        &self,
+        mode: u32,
+        shade: bool,
+        linear: bool,
+        bricked: bool,
+    ) -> Result<wgpu::ComputePipeline> {
         let mut cache = self.pipelines.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(p) = cache.get(&(mode, shade, linear, bricked)) {
             return Ok(p.clone());
@@ -1187,7 +1199,8 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             )));
         }
         let r = settings.resolve_frame(&self.volume, camera, width, height)?;
-        self.frames.to_texture(&self.field, None, &r, camera, target)
+        self.frames
+            .to_texture(&self.field, None, &r, camera, target)
     }
 
     /// Renders one frame with the default stage (fragment) and reads it back.
@@ -1228,7 +1241,8 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
 
     /// A queue write, counted.
     fn write_buffer(&self, buffer: &wgpu::Buffer, data: &[u8]) {
-        self.uploaded.fetch_add(data.len() as u64, Ordering::Relaxed);
+        self.uploaded
+            .fetch_add(data.len() as u64, Ordering::Relaxed);
         self.ctx.queue.write_buffer(buffer, 0, data);
     }
 
@@ -1450,7 +1464,8 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
 
     /// A queue write of a whole `Rgba32Float` 2-D texture, counted.
     fn write_texture(&self, texture: &wgpu::Texture, bytes: &[u8]) {
-        self.uploaded.fetch_add(bytes.len() as u64, Ordering::Relaxed);
+        self.uploaded
+            .fetch_add(bytes.len() as u64, Ordering::Relaxed);
         self.ctx.queue.write_texture(
             texture.as_image_copy(),
             bytes,
@@ -1604,9 +1619,9 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         let view = target.create_view(&Default::default());
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         let shade = r.shade && r.mode == Mode::Composite;
-        let pipeline = self
-            .ctx
-            .render_pipeline(params.mode, shade, r.linear, true, field.pages.is_some())?;
+        let pipeline =
+            self.ctx
+                .render_pipeline(params.mode, shade, r.linear, true, field.pages.is_some())?;
         draw(&mut encoder, &view, &pipeline, &bind, wgpu::Color::BLACK);
         self.ctx.queue.submit([encoder.finish()]);
         Ok(())
@@ -1672,7 +1687,11 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         let out_bytes = width as u64 * height as u64 * 16;
         let params = self.prepare(field, bands, cache, r, camera, width, height);
         let device = &self.ctx.device;
-        if cache.output.as_ref().is_none_or(|o| o.key != (width, height, stage)) {
+        if cache
+            .output
+            .as_ref()
+            .is_none_or(|o| o.key != (width, height, stage))
+        {
             // Rows of a texture copy are padded to 256 bytes.
             let row_bytes = match stage {
                 Stage::Compute => width as u64 * 16,
@@ -1734,7 +1753,12 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         match stage {
             Stage::Compute => {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.ctx.pipeline(params.mode, shade, r.linear, field.pages.is_some())?);
+                pass.set_pipeline(&self.ctx.pipeline(
+                    params.mode,
+                    shade,
+                    r.linear,
+                    field.pages.is_some(),
+                )?);
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
                 drop(pass);
@@ -1747,9 +1771,13 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
             Stage::Fragment => {
                 let target = output.target.as_ref().expect("made for the fragment stage");
                 let view = target.create_view(&Default::default());
-                let pipeline = self
-                    .ctx
-                    .render_pipeline(params.mode, shade, r.linear, false, field.pages.is_some())?;
+                let pipeline = self.ctx.render_pipeline(
+                    params.mode,
+                    shade,
+                    r.linear,
+                    false,
+                    field.pages.is_some(),
+                )?;
                 draw(
                     &mut encoder,
                     &view,

@@ -533,7 +533,9 @@ struct Ray {
     best: f32,
     // composite
     rgb: vec3<f32>,
-    acc: f32,
+    // Transmittance: what is left of the light behind the samples so far
+    // (1 − opacity); one multiply a sample, so the loop's chain is short.
+    trans: f32,
     // iso
     has_prev: bool,
     prev_t: f32,
@@ -601,10 +603,10 @@ fn visit(st: ptr<function, Ray>, s: Segments, k: u32, p: vec3<f32>, d: vec3<f32>
         if (SHADE) {
             c = shade(c, gradient(p), d);
         }
-        let w = (1.0 - (*st).acc) * a;
+        let w = (*st).trans * a;
         (*st).rgb += w * c;
-        (*st).acc += w;
-        return (*st).acc < P.early_termination;
+        (*st).trans *= 1.0 - a;
+        return (*st).trans > 1.0 - P.early_termination;
     }
     let above = v >= P.iso_value;
     let t = seg_t(s, k);
@@ -633,7 +635,7 @@ fn run(st: ptr<function, Ray>, s: Segments, r: IndexRay, k0: u32, end: u32, d: v
 // RayContext::march: block by block along the ray (3-D DDA), jumping over
 // the blocks `skippable` allows. The same samples as a walk without skipping.
 fn fresh_ray() -> Ray {
-    return Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 0.0, false, 0.0, false, 0.0, false);
+    return Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 1.0, false, 0.0, false, 0.0, false);
 }
 
 fn march(st0: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
@@ -845,8 +847,7 @@ fn finish(st: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
         return value_color(t);
     }
     if (MODE == 3u) {
-        let t = 1.0 - st.acc;
-        return vec4<f32>(clamp(st.rgb + t * P.background, vec3<f32>(0.0), vec3<f32>(1.0)), st.acc);
+        return vec4<f32>(clamp(st.rgb + st.trans * P.background, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0 - st.trans);
     }
     if (!st.hit) {
         return background_pixel();
@@ -942,7 +943,7 @@ fn band(i: u32, b: Banded, o: vec3<f32>, d: vec3<f32>, te: vec2<f32>, offset: f3
     }
     out.s = s;
     out.r = r;
-    out.going = !((MODE == 3u && out.st.acc >= P.early_termination) || (MODE == 4u && out.st.hit));
+    out.going = !((MODE == 3u && out.st.trans <= 1.0 - P.early_termination) || (MODE == 4u && out.st.hit));
     return out;
 }
 

@@ -11,9 +11,7 @@
 
 use std::sync::Arc;
 use voxray_core::bricks::{BrickCache, LevelChoice, VolumeSource};
-use voxray_core::{
-    Camera, Mode, Projection, RenderSettings, View, Volume, VoxelData,
-};
+use voxray_core::{Camera, Mode, Projection, RenderSettings, View, Volume, VoxelData};
 mod common;
 use common::{bits, context, diff, settings, shader_context};
 use voxray_gpu::bricked::{BrickedGpuRenderer, PoolLimits};
@@ -301,9 +299,19 @@ fn stored_ranges_leave_empty_bricks_unread() {
     let Some(ctx) = shader_context() else { return };
     let (w, h) = (48, 40);
     let volume = Arc::new(field([48, 40, 44], [1.0; 3]));
-    let dir = std::env::temp_dir().join(format!("voxray-gpu-ranges-{}.ome.zarr", std::process::id()));
+    let dir =
+        std::env::temp_dir().join(format!("voxray-gpu-ranges-{}.ome.zarr", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    zarr::write(&dir, &volume, &zarr::WriteOptions { chunk: 16, coarsest: 8, ..Default::default() }).unwrap();
+    zarr::write(
+        &dir,
+        &volume,
+        &zarr::WriteOptions {
+            chunk: 16,
+            coarsest: 8,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let dense = GpuRenderer::new(ctx, &*volume).unwrap();
     let s = RenderSettings {
         mode: Mode::Composite,
@@ -312,12 +320,16 @@ fn stored_ranges_leave_empty_bricks_unread() {
         ..RenderSettings::default()
     };
     let cache = Arc::new(BrickCache::new(1 << 30));
-    let source = Arc::new(voxray_core::bricks::ZarrSource::open(&dir, &Default::default()).unwrap());
+    let source =
+        Arc::new(voxray_core::bricks::ZarrSource::open(&dir, &Default::default()).unwrap());
     let b = BrickedGpuRenderer::new(ctx, source, cache.clone(), 8, PoolLimits::default()).unwrap();
     let cam = camera(&volume, w, h, 35.0);
     let a = dense.render(&s, &cam, w, h).unwrap();
     let f = b.render(&s, &cam, w, h, LevelChoice::Fixed(0)).unwrap();
-    assert!(bits(&a) == bits(&f.image), "differs from the dense GPU image");
+    assert!(
+        bits(&a) == bits(&f.image),
+        "differs from the dense GPU image"
+    );
     assert!(a.pixels.iter().any(|p| p[3] > 0.0));
     // 6 × 5 × 6 bricks of 8³; the ball's values past 60 are within some of
     // them (the ranges are by 32³ group, so more are read than hold them).

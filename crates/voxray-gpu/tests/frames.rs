@@ -99,7 +99,10 @@ fn a_frame_that_only_moves_the_camera_uploads_only_its_uniforms() {
     let c = camera(&v, 75.0);
     let image = gpu.render(&composite, &c, 40, 40).unwrap();
     assert_eq!(delta(), uniforms, "resized");
-    assert_eq!(image.pixels, fresh(&ctx, &v, Stage::Fragment, &composite, &c, 40, 40));
+    assert_eq!(
+        image.pixels,
+        fresh(&ctx, &v, Stage::Fragment, &composite, &c, 40, 40)
+    );
     // Another transfer function: the table (4 kB) and the block verdicts again.
     let other = RenderSettings {
         transfer_function: Some(TransferFunction::resolve("hot-metal").unwrap()),
@@ -108,7 +111,10 @@ fn a_frame_that_only_moves_the_camera_uploads_only_its_uniforms() {
     let image = gpu.render(&other, &c, 40, 40).unwrap();
     let d = delta();
     assert!(d > 4096 + uniforms, "new transfer function: {d} bytes");
-    assert_eq!(image.pixels, fresh(&ctx, &v, Stage::Fragment, &other, &c, 40, 40));
+    assert_eq!(
+        image.pixels,
+        fresh(&ctx, &v, Stage::Fragment, &other, &c, 40, 40)
+    );
     // A new window: the verdicts (not the table, which the window does not change).
     let windowed = RenderSettings {
         window: Some((60.0, 255.0)),
@@ -116,17 +122,29 @@ fn a_frame_that_only_moves_the_camera_uploads_only_its_uniforms() {
     };
     let image = gpu.render(&windowed, &c, 40, 40).unwrap();
     let d = delta();
-    assert!(d > uniforms && d != uniforms + 4096, "new window: {d} bytes");
-    assert_eq!(image.pixels, fresh(&ctx, &v, Stage::Fragment, &windowed, &c, 40, 40));
+    assert!(
+        d > uniforms && d != uniforms + 4096,
+        "new window: {d} bytes"
+    );
+    assert_eq!(
+        image.pixels,
+        fresh(&ctx, &v, Stage::Fragment, &windowed, &c, 40, 40)
+    );
     // Another mode and back: each frame right, and a repeat uploads nothing more.
     let mip = RenderSettings::new(Mode::Mip);
     let image = gpu.render(&mip, &c, 40, 40).unwrap();
     delta();
-    assert_eq!(image.pixels, fresh(&ctx, &v, Stage::Fragment, &mip, &c, 40, 40));
+    assert_eq!(
+        image.pixels,
+        fresh(&ctx, &v, Stage::Fragment, &mip, &c, 40, 40)
+    );
     gpu.render(&mip, &camera(&v, 10.0), 40, 40).unwrap();
     assert_eq!(delta(), uniforms, "MIP again");
     let image = gpu.render(&windowed, &c, 40, 40).unwrap();
-    assert_eq!(image.pixels, fresh(&ctx, &v, Stage::Fragment, &windowed, &c, 40, 40));
+    assert_eq!(
+        image.pixels,
+        fresh(&ctx, &v, Stage::Fragment, &windowed, &c, 40, 40)
+    );
 }
 
 #[test]
@@ -139,7 +157,17 @@ fn renderers_on_several_threads_take_turns_and_each_frame_is_right() {
         ..RenderSettings::default()
     };
     let want: Vec<Vec<[f32; 4]>> = (0..4)
-        .map(|i| fresh(&ctx, &v, Stage::Fragment, &s, &camera(&v, 30.0 * i as f32), 32 + i, 24))
+        .map(|i| {
+            fresh(
+                &ctx,
+                &v,
+                Stage::Fragment,
+                &s,
+                &camera(&v, 30.0 * i as f32),
+                32 + i,
+                24,
+            )
+        })
         .collect();
     std::thread::scope(|scope| {
         for (i, want) in want.iter().enumerate() {

@@ -230,9 +230,11 @@ impl PyTransferFunction {
                     midpoint: m.clamp(0.0, 1.0),
                     sharpness: s.clamp(0.0, 1.0),
                 },
-                _ => return Err(value_error(format!(
+                _ => {
+                    return Err(value_error(format!(
                     "an opacity point is (x, alpha) or (x, alpha, midpoint, sharpness), got {o:?}"
-                ))),
+                )))
+                }
             };
             os.push(p);
         }

@@ -3,7 +3,9 @@
 //! HTML contact sheet that shows them.
 
 use serde::Deserialize;
-use voxray_core::{Error, Mode, Projection, RenderSettings, Result, TransferFunction, View, Volume};
+use voxray_core::{
+    Error, Mode, Projection, RenderSettings, Result, TransferFunction, View, Volume,
+};
 
 const PRESETS_JSON: &str = include_str!("../presets/gallery.json");
 
@@ -251,7 +253,11 @@ fn range_arg((lo, hi): (f32, f32)) -> String {
 fn command(input: &str, p: &RenderPreset, tf_arg: Option<&str>, size: u32) -> String {
     let (s, v) = (&p.settings, &p.view);
     let (ds, dv) = (RenderSettings::default(), View::default());
-    let mut c = format!("voxray render {input} -o {}.png --mode {}", p.label, s.mode.name());
+    let mut c = format!(
+        "voxray render {input} -o {}.png --mode {}",
+        p.label,
+        s.mode.name()
+    );
     if let Some(t) = tf_arg {
         c += &format!(" --tf {t}");
     }

@@ -34,7 +34,10 @@ impl Bin {
         let mut c = Command::new(self.0);
         c.args(args).stdin(Stdio::null());
         if std::env::var_os("VOXRAY_CACHE_DIR").is_none() {
-            c.env("VOXRAY_CACHE_DIR", std::env::temp_dir().join("voxray-test-cache"));
+            c.env(
+                "VOXRAY_CACHE_DIR",
+                std::env::temp_dir().join("voxray-test-cache"),
+            );
         }
         c
     }

@@ -17,7 +17,11 @@ pub fn files_under(dir: &Path) -> BTreeMap<String, Vec<u8>> {
                 stack.push(p);
             } else {
                 let rel = p.strip_prefix(dir).expect("below dir");
-                let rel = rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/");
+                let rel = rel
+                    .components()
+                    .map(|c| c.as_os_str().to_string_lossy())
+                    .collect::<Vec<_>>()
+                    .join("/");
                 let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
                 out.insert(rel, bytes);
             }
@@ -33,7 +37,13 @@ pub fn same_files(a: &Path, b: &Path) -> Result<usize, String> {
     for k in fa.keys().chain(fb.keys()) {
         match (fa.get(k), fb.get(k)) {
             (Some(x), Some(y)) if x == y => {}
-            (Some(_), Some(_)) => return Err(format!("{k} differs between {} and {}", a.display(), b.display())),
+            (Some(_), Some(_)) => {
+                return Err(format!(
+                    "{k} differs between {} and {}",
+                    a.display(),
+                    b.display()
+                ))
+            }
             (Some(_), None) => return Err(format!("{k} is in {} only", a.display())),
             _ => return Err(format!("{k} is in {} only", b.display())),
         }

@@ -128,7 +128,8 @@ pub(crate) fn inflate_exact(kind: Compression, data: &[u8], wanted: usize) -> Op
                 // accept only when the last member's size field (ISIZE, the
                 // last 4 bytes before any trailing whitespace) is this one's.
                 let end = data.iter().rposition(|b| !b.is_ascii_whitespace())? + 1;
-                let isize = u32::from_le_bytes(data.get(end.checked_sub(4)?..end)?.try_into().ok()?);
+                let isize =
+                    u32::from_le_bytes(data.get(end.checked_sub(4)?..end)?.try_into().ok()?);
                 if isize != wanted as u32 {
                     return None;
                 }
@@ -154,7 +155,10 @@ pub(crate) fn inflate_exact(kind: Compression, data: &[u8], wanted: usize) -> Op
 /// 64 KiB, so a stream for `wanted` bytes is never much longer; a longer
 /// file (a data file far larger than its header says) is streamed instead.
 pub(crate) fn fits_in_memory(compressed: u64, wanted: usize) -> bool {
-    compressed <= (wanted as u64).saturating_add(wanted as u64 / 100).saturating_add(1 << 20)
+    compressed
+        <= (wanted as u64)
+            .saturating_add(wanted as u64 / 100)
+            .saturating_add(1 << 20)
 }
 
 /// Inflates one zlib stream straight into `dst`, true when it fills `dst`

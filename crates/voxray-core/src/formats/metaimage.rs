@@ -564,10 +564,13 @@ fn read_one<R: Read + Seek>(
         // The compressed bytes (no more than the file holds) in memory, then
         // one libdeflate pass; the streaming decoder names any problem.
         let out = if common::fits_in_memory(clen, bytes) {
-            let packed = common::read_exact_progress(path, &mut source.take(clen), clen as usize, progress)?;
+            let packed =
+                common::read_exact_progress(path, &mut source.take(clen), clen as usize, progress)?;
             match common::inflate_exact(Compression::Zlib, &packed, bytes) {
                 Some(out) => out,
-                None => common::decompress(path, Compression::Zlib, &packed[..], bytes, &|_, _| {})?,
+                None => {
+                    common::decompress(path, Compression::Zlib, &packed[..], bytes, &|_, _| {})?
+                }
             }
         } else {
             let reader = std::io::BufReader::new(source.take(clen));
@@ -737,7 +740,11 @@ pub fn raw_layout(path: &Path) -> Result<Option<super::RawLayout>> {
         return Ok(None);
     }
     let (data, base, len) = match &h.data {
-        DataFile::Local => (path.to_path_buf(), h.data_offset, len.saturating_sub(h.data_offset)),
+        DataFile::Local => (
+            path.to_path_buf(),
+            h.data_offset,
+            len.saturating_sub(h.data_offset),
+        ),
         DataFile::One(p) => {
             let (_, len) = super::open_regular(p)
                 .map_err(|e| Error::file(path, format!("its data file: {e}")))?;

@@ -270,7 +270,10 @@ pub(crate) fn write_voxels(
     whole_file_gzip: bool,
 ) -> Result<()> {
     use std::io::Write;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let part = path.with_file_name(format!(".{name}.part{}", std::process::id()));
     let written = (|| -> std::io::Result<()> {
         let file = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&part)?);
@@ -285,7 +288,10 @@ pub(crate) fn write_voxels(
                     enc.write_all(header)?;
                 }
                 data.write_le_to(&mut enc)?;
-                enc.finish()?.into_inner().map_err(|e| e.into_error())?.sync_all()
+                enc.finish()?
+                    .into_inner()
+                    .map_err(|e| e.into_error())?
+                    .sync_all()
             }
             None => {
                 let mut file = file;
@@ -471,8 +477,15 @@ pub fn raw_layout(path: &Path, options: &ReadOptions) -> Result<Option<RawLayout
         return raw::layout(path, spec).map(Some);
     }
     // Choices that pick part of a file are the readers' (with their errors).
-    let picks = options.series.is_some() || options.level.is_some() || options.channel.is_some() || options.time.is_some();
-    if picks || std::fs::metadata(path).map_err(|e| Error::io(path, e))?.is_dir() {
+    let picks = options.series.is_some()
+        || options.level.is_some()
+        || options.channel.is_some()
+        || options.time.is_some();
+    if picks
+        || std::fs::metadata(path)
+            .map_err(|e| Error::io(path, e))?
+            .is_dir()
+    {
         return Ok(None);
     }
     let layout = match detect(path)? {
@@ -482,8 +495,13 @@ pub fn raw_layout(path: &Path, options: &ReadOptions) -> Result<Option<RawLayout
         _ => None,
     };
     if let Some(l) = &layout {
-        let bytes = l.dims.iter().try_fold(l.scalar_type.size() as u64, |a, &d| a.checked_mul(d as u64));
-        let len = std::fs::metadata(&l.data).map_err(|e| Error::io(&l.data, e))?.len();
+        let bytes = l
+            .dims
+            .iter()
+            .try_fold(l.scalar_type.size() as u64, |a, &d| a.checked_mul(d as u64));
+        let len = std::fs::metadata(&l.data)
+            .map_err(|e| Error::io(&l.data, e))?
+            .len();
         match bytes.and_then(|b| b.checked_add(l.offset)) {
             Some(end) if end <= len => {}
             _ => {

@@ -726,7 +726,11 @@ pub fn raw_layout(path: &Path, options: &ReadOptions) -> Result<Option<super::Ra
     let h = header_from(&hdr_path, &mut s)?;
     drop(s);
     let slope = h.scl_slope;
-    let inter = if h.scl_inter.is_finite() { h.scl_inter } else { 0.0 };
+    let inter = if h.scl_inter.is_finite() {
+        h.scl_inter
+    } else {
+        0.0
+    };
     if slope.is_finite() && slope != 0.0 && !(slope == 1.0 && inter == 0.0) {
         return Ok(None);
     }
@@ -735,15 +739,23 @@ pub fn raw_layout(path: &Path, options: &ReadOptions) -> Result<Option<super::Ra
         if len < lay.end {
             return Err(Error::file(
                 &hdr_path,
-                format!("file is truncated: the voxels end at byte {}, it holds {len}", lay.end),
+                format!(
+                    "file is truncated: the voxels end at byte {}, it holds {len}",
+                    lay.end
+                ),
             ));
         }
         // The extensions between the header and the voxels, as the reader keeps them.
-        let size = if h.version == 1 { NIFTI1_SIZE } else { NIFTI2_SIZE } as u64;
+        let size = if h.version == 1 {
+            NIFTI1_SIZE
+        } else {
+            NIFTI2_SIZE
+        } as u64;
         let mut ext = Vec::new();
         let (mut f, _) = super::open_regular(&hdr_path)?;
         use std::io::{Seek, SeekFrom};
-        f.seek(SeekFrom::Start(size)).map_err(|e| Error::io(&hdr_path, e))?;
+        f.seek(SeekFrom::Start(size))
+            .map_err(|e| Error::io(&hdr_path, e))?;
         f.take(lay.start.saturating_sub(size).min(64 << 10))
             .read_to_end(&mut ext)
             .map_err(|e| Error::io(&hdr_path, e))?;
@@ -1062,7 +1074,13 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume) -> Result<()> {
     } else {
         h[344..348].copy_from_slice(b"n+1\0");
     }
-    super::write_voxels(path, &h, &volume.data, gz.then(flate2::Compression::fast), true)
+    super::write_voxels(
+        path,
+        &h,
+        &volume.data,
+        gz.then(flate2::Compression::fast),
+        true,
+    )
 }
 
 const GEOMETRY_TAG: &str = "voxray-geometry";

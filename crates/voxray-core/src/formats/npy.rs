@@ -299,7 +299,9 @@ pub fn read(path: impl AsRef<Path>, _options: &ReadOptions, progress: Progress) 
         (Some(2 | 3), Some(l)) => 12 + u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as u64,
         _ => 12,
     };
-    let more = declared.min(MAX_HEADER as u64 + 12).saturating_sub(head.len() as u64);
+    let more = declared
+        .min(MAX_HEADER as u64 + 12)
+        .saturating_sub(head.len() as u64);
     (&mut file)
         .take(more)
         .read_to_end(&mut head)

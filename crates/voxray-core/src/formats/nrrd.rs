@@ -114,7 +114,11 @@ pub fn raw_layout(path: &Path, options: &ReadOptions) -> Result<Option<super::Ra
         return Ok(None);
     }
     let (data, start, len) = match &h.data_file {
-        None => (path.to_path_buf(), h.data_offset as u64, len.saturating_sub(h.data_offset as u64)),
+        None => (
+            path.to_path_buf(),
+            h.data_offset as u64,
+            len.saturating_sub(h.data_offset as u64),
+        ),
         Some(p) => {
             let (_, len) = super::open_regular(p)
                 .map_err(|e| Error::file(path, format!("its data file: {e}")))?;
@@ -1017,5 +1021,11 @@ pub fn write(path: impl AsRef<Path>, volume: &Volume, gzip: bool) -> Result<()> 
         if gzip { "gzip" } else { "raw" },
         volume.name
     );
-    super::write_voxels(path, header.as_bytes(), &volume.data, gzip.then(flate2::Compression::default), false)
+    super::write_voxels(
+        path,
+        header.as_bytes(),
+        &volume.data,
+        gzip.then(flate2::Compression::default),
+        false,
+    )
 }

@@ -115,7 +115,14 @@ struct SeekBuf<R> {
 
 impl<R: Read + Seek> SeekBuf<R> {
     fn new(inner: R) -> Self {
-        SeekBuf { inner, buf: vec![0; 4096].into_boxed_slice(), start: 0, filled: 0, pos: 0, inner_at: Some(0) }
+        SeekBuf {
+            inner,
+            buf: vec![0; 4096].into_boxed_slice(),
+            start: 0,
+            filled: 0,
+            pos: 0,
+            inner_at: Some(0),
+        }
     }
     fn place_inner(&mut self) -> std::io::Result<()> {
         if self.inner_at != Some(self.pos) {
@@ -338,11 +345,12 @@ fn read_stack<R: Read + Seek + Send>(
     // while the decoder is at it (so the IFDs are walked once): its kind, that
     // its data lies in the file, and where its plain bytes are. Only the
     // pages the layout selects must pass.
-    let check_here = |d: &mut Decoder<SeekBuf<R>>, p: usize| -> Result<(PageKind, Option<(u64, u64)>)> {
-        let kind = page_kind(path, d, p)?;
-        check_page_data(path, d, p, &kind, len)?;
-        Ok((kind, plain_strips(d, &kind)))
-    };
+    let check_here =
+        |d: &mut Decoder<SeekBuf<R>>, p: usize| -> Result<(PageKind, Option<(u64, u64)>)> {
+            let kind = page_kind(path, d, p)?;
+            check_page_data(path, d, p, &kind, len)?;
+            Ok((kind, plain_strips(d, &kind)))
+        };
     let mut checks = vec![Some(check_here(&mut d, 0))];
     let mut pages = 1usize;
     while d.more_images() {
@@ -393,7 +401,10 @@ fn read_stack<R: Read + Seek + Send>(
     let mut run = Some((u64::MAX, u64::MAX));
     for &p in &selected {
         let (kind, plain) = checks.get_mut(p).and_then(Option::take).ok_or_else(|| {
-            Error::file(path, format!("the layout names page {}, the file has {pages}", p + 1))
+            Error::file(
+                path,
+                format!("the layout names page {}, the file has {pages}", p + 1),
+            )
         })??;
         if kind != first {
             return Err(Error::file(
@@ -426,7 +437,8 @@ fn read_stack<R: Read + Seek + Send>(
         // most microscopes write them): one read, no decoding.
         (Some((start, end)), Some(ty)) if end - start == total_bytes as u64 => {
             let mut r = open()?;
-            r.seek(std::io::SeekFrom::Start(start)).map_err(|e| Error::io(path, e))?;
+            r.seek(std::io::SeekFrom::Start(start))
+                .map_err(|e| Error::io(path, e))?;
             let bytes = common::read_exact_progress(path, &mut r, total_bytes, progress)?;
             VoxelData::from_byte_vec(ty, bytes, big_endian)
         }

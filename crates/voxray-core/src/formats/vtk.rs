@@ -205,12 +205,7 @@ pub fn parse_legacy(path: &Path, b: &[u8]) -> Result<LegacyHeader> {
                 break;
             }
             "LOOKUP_TABLE" if scalars.is_some() => break,
-            "VECTORS"
-            | "NORMALS"
-            | "TENSORS"
-            | "TEXTURE_COORDINATES"
-            | "FIELD"
-            | "CELL_DATA"
+            "VECTORS" | "NORMALS" | "TENSORS" | "TEXTURE_COORDINATES" | "FIELD" | "CELL_DATA"
                 if points.is_some() =>
             {
                 return Err(err(format!(
@@ -293,7 +288,9 @@ fn legacy_volume(
     } else if h.color {
         // ASCII colour scalars are floats in [0, 1]: back to their bytes.
         let all = common::parse_ascii(path, ScalarType::F32, &data, values, true)?;
-        let VoxelData::F32(f) = all else { unreachable!("parsed as f32") };
+        let VoxelData::F32(f) = all else {
+            unreachable!("parsed as f32")
+        };
         let mut bytes = Vec::with_capacity(values);
         for &v in f.iter() {
             if !(0.0..=1.0).contains(&v) {
@@ -1013,7 +1010,11 @@ fn vti_volume(path: &Path, b: &[u8], options: &ReadOptions, progress: Progress) 
             )))
         }
     };
-    let bytes = if nc == 1 { bytes } else { common::component(&bytes, ty.size(), nc as usize, c) };
+    let bytes = if nc == 1 {
+        bytes
+    } else {
+        common::component(&bytes, ty.size(), nc as usize, c)
+    };
     let data = VoxelData::from_byte_vec(ty, bytes, false);
     let spacing = v.spacing.map(f64::abs);
     if let Some(p) = crate::volume::spacing_problem(spacing) {
@@ -1160,9 +1161,19 @@ mod tests {
             let spaced: String = e
                 .chars()
                 .enumerate()
-                .flat_map(|(i, c)| if i % 7 == 3 { vec!['\n', ' ', c] } else { vec![c] })
+                .flat_map(|(i, c)| {
+                    if i % 7 == 3 {
+                        vec!['\n', ' ', c]
+                    } else {
+                        vec![c]
+                    }
+                })
                 .collect();
-            assert_eq!(base64(p, spaced.as_bytes(), usize::MAX).unwrap().0, d, "{len}");
+            assert_eq!(
+                base64(p, spaced.as_bytes(), usize::MAX).unwrap().0,
+                d,
+                "{len}"
+            );
             let cut = len / 2;
             assert_eq!(base64(p, e.as_bytes(), cut).unwrap().0, &d[..cut], "{len}");
         }

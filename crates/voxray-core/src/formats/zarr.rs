@@ -2045,7 +2045,16 @@ pub fn write_planes(
     plane: &mut dyn FnMut(usize, &mut [u8]) -> Result<()>,
     progress: Progress,
 ) -> Result<()> {
-    write_planes_of::<u8>(path.as_ref(), name, dims, spacing, None, options, plane, progress)
+    write_planes_of::<u8>(
+        path.as_ref(),
+        name,
+        dims,
+        spacing,
+        None,
+        options,
+        plane,
+        progress,
+    )
 }
 
 /// [`write_planes`] for voxels of any type `T`, with an orientation. For
@@ -2214,7 +2223,11 @@ pub fn halve_planes<T: crate::volume::Pixel>(a: &[T], b: Option<&[T]>, fine: [us
             if rows.len() == 4 {
                 for i in 0..nx / 2 {
                     let x = 2 * i;
-                    let sum = four(&rows[..2], x) + rows[2][x].to_f64() + rows[2][x + 1].to_f64() + rows[3][x].to_f64() + rows[3][x + 1].to_f64();
+                    let sum = four(&rows[..2], x)
+                        + rows[2][x].to_f64()
+                        + rows[2][x + 1].to_f64()
+                        + rows[3][x].to_f64()
+                        + rows[3][x + 1].to_f64();
                     out.push(T::from_mean(sum / 8.0));
                 }
                 start = nx / 2;
