@@ -374,16 +374,94 @@ impl Phong {
         let s = self.specular * specular;
         [color[0] * k + s, color[1] * k + s, color[2] * k + s]
     }
+
+    /// `shade` of eight samples, each with the bits `shade` gives, written
+    /// lane by lane without branches so that it compiles to vector code.
+    /// None for a shininess that is not a whole number (`specular_power`'s
+    /// powf path), which the caller shades one sample at a time.
+    #[inline(always)]
+    pub fn shade8(
+        &self,
+        color: &[[f32; 3]; 8],
+        gradient: &[Vec3; 8],
+        dir: Vec3,
+    ) -> Option<[[f32; 3]; 8]> {
+        let n = whole_exponent(self.shininess)?;
+        let (mut cos, mut lit) = ([0.0f32; 8], [false; 8]);
+        for i in 0..8 {
+            let g = gradient[i];
+            let g2 = g.dot(g);
+            lit[i] = g2 > 1e-12;
+            cos[i] = (g.dot(dir) / g2.sqrt()).abs().min(1.0);
+        }
+        // powi_by_squaring, the eight lanes in step (one exponent for all).
+        let (mut a, mut e, mut spec) = (cos, n, [1.0f32; 8]);
+        loop {
+            if e & 1 != 0 {
+                for i in 0..8 {
+                    spec[i] *= a[i];
+                }
+            }
+            e >>= 1;
+            if e == 0 {
+                break;
+            }
+            for x in &mut a {
+                *x *= *x;
+            }
+        }
+        let mut out = [[0.0f32; 3]; 8];
+        for i in 0..8 {
+            let diffuse = if lit[i] { cos[i] } else { 1.0 };
+            let specular = if lit[i] && self.specular > 0.0 {
+                spec[i]
+            } else {
+                0.0
+            };
+            let k = self.ambient + self.diffuse * diffuse;
+            let s = self.specular * specular;
+            out[i] = [
+                color[i][0] * k + s,
+                color[i][1] * k + s,
+                color[i][2] * k + s,
+            ];
+        }
+        Some(out)
+    }
+}
+
+/// The shininess as a whole exponent, where it is one `specular_power`
+/// raises to by multiplication.
+#[inline(always)]
+fn whole_exponent(shininess: f32) -> Option<u32> {
+    (shininess.fract() == 0.0 && (0.0..=65536.0).contains(&shininess)).then_some(shininess as u32)
+}
+
+/// x^n by repeated squaring: the multiplications of `f32::powi` (compiler
+/// builtins' `__powisf2`) in the same order, written out so that the
+/// eight-wide shading runs it in vector lanes with the same bits.
+#[inline(always)]
+pub fn powi_by_squaring(x: f32, n: u32) -> f32 {
+    let (mut a, mut n, mut r) = (x, n, 1.0f32);
+    loop {
+        if n & 1 != 0 {
+            r *= a;
+        }
+        n >>= 1;
+        if n == 0 {
+            return r;
+        }
+        a *= a;
+    }
 }
 
 /// cos^shininess: by repeated multiplication for whole exponents (the usual
 /// case, and several times faster than powf), by powf otherwise.
 #[inline]
 pub fn specular_power(cos: f32, shininess: f32) -> f32 {
-    if shininess.fract() == 0.0 && (0.0..=65536.0).contains(&shininess) {
-        cos.powi(shininess as i32)
-    } else {
-        cos.powf(shininess)
+    match whole_exponent(shininess) {
+        Some(n) => powi_by_squaring(cos, n),
+        None => cos.powf(shininess),
     }
 }
 
@@ -405,6 +483,77 @@ pub fn jitter_fraction(seed: u32, x: u32, y: u32) -> f32 {
 /// Folds a 64-bit user seed into the 32 bits the shaders use.
 pub fn fold_seed(seed: u64) -> u32 {
     (seed as u32) ^ ((seed >> 32) as u32) ^ 0x2545_F491
+}
+
+#[cfg(test)]
+mod shade8_tests {
+    use super::*;
+
+    #[test]
+    fn powi_by_squaring_is_powi() {
+        let mut x = 0.0f32;
+        while x <= 1.0 {
+            for n in [0u32, 1, 2, 3, 7, 20, 64, 255, 10000] {
+                assert_eq!(
+                    powi_by_squaring(x, n).to_bits(),
+                    x.powi(n as i32).to_bits(),
+                    "{x}^{n}"
+                );
+            }
+            x += 1.0 / 4096.0 + 1e-7;
+        }
+    }
+
+    #[test]
+    fn shade8_is_shade_lane_by_lane() {
+        let mut h = 12345u32;
+        let mut r = move || {
+            h ^= h << 13;
+            h ^= h >> 17;
+            h ^= h << 5;
+            h as f32 / u32::MAX as f32 * 2.0 - 1.0
+        };
+        let dir = Vec3::new(0.3, -0.5, 0.81).normalize();
+        for shininess in [0.0, 1.0, 20.0, 128.0] {
+            for specular in [0.0, 0.3] {
+                let p = Phong {
+                    ambient: 0.2,
+                    diffuse: 0.7,
+                    specular,
+                    shininess,
+                };
+                for round in 0..200 {
+                    let color: [[f32; 3]; 8] =
+                        std::array::from_fn(|_| [r().abs(), r().abs(), r().abs()]);
+                    // Some vanishing gradients among them.
+                    let g: [Vec3; 8] = std::array::from_fn(|i| {
+                        if (i + round) % 5 == 0 {
+                            Vec3::ZERO
+                        } else {
+                            Vec3::new(r(), r(), r()) * (10.0 * r())
+                        }
+                    });
+                    let wide = p.shade8(&color, &g, dir).unwrap();
+                    for i in 0..8 {
+                        let one = p.shade(color[i], g[i], dir);
+                        assert_eq!(
+                            wide[i].map(f32::to_bits),
+                            one.map(f32::to_bits),
+                            "{p:?} {:?}",
+                            g[i]
+                        );
+                    }
+                }
+            }
+        }
+        let odd = Phong {
+            shininess: 2.5,
+            ..Phong::default()
+        };
+        assert!(odd
+            .shade8(&[[0.5; 3]; 8], &[Vec3::new(1.0, 0.0, 0.0); 8], dir)
+            .is_none());
+    }
 }
 
 #[cfg(test)]

@@ -509,6 +509,25 @@ impl Resolved {
         }
     }
 
+    /// MIP: how far up the table a pixel looks the same as the bottom of
+    /// the window, which is also what a ray with no sample shows: the last of
+    /// the leading entries whose colour is entry 0's (with a transfer
+    /// function), else 0 (grey: black only at the bottom). A value whose
+    /// table coordinate is at or below it gives exactly entry 0's colour (the
+    /// lookup blends two equal entries, or takes one with a weight of 0), so a
+    /// MIP ray may skip the blocks whose largest value maps there: if the
+    /// maximum is elsewhere it is larger, and if not the pixel is the same.
+    /// Both renderers skip by it.
+    pub fn mip_dim(&self) -> f32 {
+        if !self.colorize {
+            return 0.0;
+        }
+        let rgb = |e: &[f32; 4]| [e[0], e[1], e[2]];
+        let first = rgb(&self.table[0]);
+        let same = self.table.iter().take_while(|e| rgb(e) == first).count();
+        (same.max(1) - 1) as f32
+    }
+
     /// A ray that misses: the background, transparent.
     pub fn background_pixel(&self) -> [f32; 4] {
         let b = self.background;

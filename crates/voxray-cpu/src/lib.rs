@@ -539,7 +539,7 @@ struct RayContext<'a, S> {
     /// Table coordinates at or below `.0` and at or above `.1` have opacity 0.
     opaque: (f32, f32),
     /// MIP: the table coordinate up to which every value shows as the
-    /// bottom of the window does (`dim_stretch`).
+    /// bottom of the window does (`Resolved::mip_dim`).
     mip_dim: f32,
     /// The volume's value range, where interpolated samples provably stay
     /// inside it (integers up to 16 bits are exact in f32); None otherwise.
@@ -566,7 +566,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             box_size: g.box_size,
             unit: g.unit,
             opaque: opaque_stretch(&r.table),
-            mip_dim: dim_stretch(r),
+            mip_dim: r.mip_dim(),
             value_range: matches!(
                 g.scalar_type,
                 ScalarType::U8 | ScalarType::I8 | ScalarType::U16 | ScalarType::I16
@@ -1010,24 +1010,6 @@ fn lookup(table: &[[f32; 4]; 256], x: f32) -> [f32; 4] {
     voxray_core::math::table_lookup(table, x)
 }
 
-/// How far up the table a MIP pixel looks the same as the bottom of the
-/// window, which is also what a ray with no sample shows: the last of the
-/// leading entries whose colour is entry 0's (with a transfer function),
-/// else 0 (grey: black only at the bottom). A value whose table coordinate
-/// is at or below it gives exactly entry 0's colour (the lookup blends two
-/// equal entries, or takes one with a weight of 0), so a MIP ray may skip
-/// the blocks whose largest value maps there: if the maximum is elsewhere
-/// it is larger, and if not the pixel is the same.
-fn dim_stretch(r: &Resolved) -> f32 {
-    if !r.colorize {
-        return 0.0;
-    }
-    let rgb = |e: &[f32; 4]| [e[0], e[1], e[2]];
-    let first = rgb(&r.table[0]);
-    let same = r.table.iter().take_while(|e| rgb(e) == first).count();
-    (same.max(1) - 1) as f32
-}
-
 /// Where a linearly interpolated table can have opacity: strictly between
 /// the entry before the first opaque one and the entry after the last.
 fn opaque_stretch(table: &[[f32; 4]; 256]) -> (f32, f32) {
@@ -1262,31 +1244,29 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
         let ctx = self.ctx;
         let r = ctx.r;
         let (x, mut live) = coords8(&self.map, values, ctx.opaque, self.check_window, ctx.wide);
-        // The eight gradients in one go, the first time a sample needs one
-        // (most runs of samples that shade need several).
-        let mut gradients: Option<Option<[Vec3; 8]>> = None;
+        // Colour and opacity of those inside the opaque stretch; those whose
+        // opacity is 0 drop out, as `take` passes over them.
+        let mut e = [[0.0f32; 4]; 8];
+        let mut m = live;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            e[i] = lookup(&r.table, x[i]);
+            if e[i][3] <= 0.0 {
+                live &= !(1 << i);
+            }
+        }
+        if live == 0 {
+            return None;
+        }
+        let mut c: [[f32; 3]; 8] = std::array::from_fn(|i| [e[i][0], e[i][1], e[i][2]]);
+        if r.shade {
+            c = self.shade8(k, ray, live, &c);
+        }
         while live != 0 {
             let i = live.trailing_zeros() as usize;
             live &= live - 1;
-            let e = lookup(&r.table, x[i]);
-            let a = e[3];
-            if a <= 0.0 {
-                continue;
-            }
-            let c = if r.shade {
-                let g = match gradients.get_or_insert_with(|| {
-                    ctx.sampler.gradient8(ray.base, ray.dp, k, ctx.inv_spacing)
-                }) {
-                    Some(g) => g[i],
-                    None => {
-                        let p = Point::along(ray.base, ray.dp, (k + i as u32) as f32);
-                        ctx.sampler.gradient(p.vec3(), ctx.inv_spacing)
-                    }
-                };
-                r.phong.shade([e[0], e[1], e[2]], g, self.d)
-            } else {
-                [e[0], e[1], e[2]]
-            };
+            let (a, c) = (e[i][3], c[i]);
             let w = self.trans * a;
             self.rgb[0] += w * c[0];
             self.rgb[1] += w * c[1];
@@ -1297,6 +1277,44 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
             }
         }
         None
+    }
+}
+
+impl<S: Sampler> CompositeOp<'_, '_, S> {
+    /// The shaded colours of samples `k..k + 8` whose bits are set in
+    /// `live` (the others are left as they are): the eight gradients and
+    /// the Phong terms in one go where the sampler and the shininess allow,
+    /// else one at a time; the bits of `take`'s either way.
+    #[inline(always)]
+    fn shade8(&self, k: u32, ray: &IndexRay, live: u32, c: &[[f32; 3]; 8]) -> [[f32; 3]; 8] {
+        let ctx = self.ctx;
+        let phong = &ctx.r.phong;
+        let g8 = ctx.sampler.gradient8(ray.base, ray.dp, k, ctx.inv_spacing);
+        if let Some(g) = &g8 {
+            if let Some(shaded) = phong.shade8(c, g, self.d) {
+                let mut out = *c;
+                for i in 0..8 {
+                    if live & (1 << i) != 0 {
+                        out[i] = shaded[i];
+                    }
+                }
+                return out;
+            }
+        }
+        let mut out = *c;
+        for (i, o) in out.iter_mut().enumerate() {
+            if live & (1 << i) != 0 {
+                let g = match &g8 {
+                    Some(g) => g[i],
+                    None => {
+                        let p = Point::along(ray.base, ray.dp, (k + i as u32) as f32);
+                        ctx.sampler.gradient(p.vec3(), ctx.inv_spacing)
+                    }
+                };
+                *o = phong.shade(c[i], g, self.d);
+            }
+        }
+        out
     }
 }
 

@@ -472,31 +472,121 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
             idx[a] = i;
         }
         let b = self.linear8(idx);
-        let strides = [1, self.sy as i32, self.sz as i32];
+        let (sy, sz) = (self.sy as i32, self.sz as i32);
+        let strides = [1, sy, sz];
         let inv = [inv_spacing.x, inv_spacing.y, inv_spacing.z];
         let one = _mm256_set1_epi32(1);
-        let mut g = [_mm256_setzero_ps(); 3];
-        for a in 0..3 {
-            // 1 where there is a cell below (above) along the axis, else 0.
-            let down = _mm256_and_si256(_mm256_cmpgt_epi32(idx[a], zero), one);
-            let up = _mm256_and_si256(
+        // 1 where there is a cell below (above) along each axis, else 0.
+        let down: [__m256i; 3] =
+            std::array::from_fn(|a| _mm256_and_si256(_mm256_cmpgt_epi32(idx[a], zero), one));
+        let up: [__m256i; 3] = std::array::from_fn(|a| {
+            _mm256_and_si256(
                 _mm256_cmpgt_epi32(_mm256_set1_epi32(self.max_cell[a]), idx[a]),
                 one,
-            );
-            let stride = _mm256_set1_epi32(strides[a]);
-            let hi_b = _mm256_add_epi32(b, _mm256_mullo_epi32(up, stride));
-            let lo_b = _mm256_sub_epi32(b, _mm256_mullo_epi32(down, stride));
-            if !self.gatherable8(hi_b) {
+            )
+        });
+        for a in 0..3 {
+            if !self.gatherable8(_mm256_add_epi32(
+                b,
+                _mm256_mullo_epi32(up[a], _mm256_set1_epi32(strides[a])),
+            )) {
                 return None;
             }
-            let (hi, lo) = (self.cell8(hi_b, fr), self.cell8(lo_b, fr));
-            let n = _mm256_cvtepi32_ps(_mm256_add_epi32(down, up));
-            let d = _mm256_div_ps(
+        }
+        // The neighbouring cells along y and z share two of their four rows
+        // with the sample's own cell (or, at the border, are that cell): those
+        // rows are interpolated once and picked per lane. Each cell is then
+        // `cell8`'s arithmetic on the same row values, so the same bits.
+        let ptr = self.data.as_ptr();
+        let row = |at: __m256i| {
+            let (lo, hi) = pairs8(ptr, at);
+            _mm256_add_ps(lo, _mm256_mul_ps(_mm256_sub_ps(hi, lo), fr[0]))
+        };
+        let off = |at: __m256i, o: i32| _mm256_add_epi32(at, _mm256_set1_epi32(o));
+        let cell = |c00: __m256, c10: __m256, c01: __m256, c11: __m256| {
+            let c0 = _mm256_add_ps(c00, _mm256_mul_ps(_mm256_sub_ps(c10, c00), fr[1]));
+            let c1 = _mm256_add_ps(c01, _mm256_mul_ps(_mm256_sub_ps(c11, c01), fr[1]));
+            _mm256_add_ps(c0, _mm256_mul_ps(_mm256_sub_ps(c1, c0), fr[2]))
+        };
+        // pick(m, if_set, if_clear) per lane, m being 0 or 1.
+        let pick = |m: __m256i, set: __m256, clear: __m256| {
+            _mm256_blendv_ps(clear, set, _mm256_castsi256_ps(_mm256_cmpgt_epi32(m, zero)))
+        };
+        let (r00, r10, r01, r11) = (
+            row(b),
+            row(off(b, sy)),
+            row(off(b, sz)),
+            row(off(b, sz + sy)),
+        );
+        let step = |m: __m256i, s: i32| _mm256_mullo_epi32(m, _mm256_set1_epi32(s));
+        let cells_along = |a: usize| -> (__m256, __m256) {
+            match a {
+                0 => {
+                    let (h, l) = (_mm256_add_epi32(b, up[0]), _mm256_sub_epi32(b, down[0]));
+                    (
+                        cell(
+                            row(h),
+                            row(off(h, sy)),
+                            row(off(h, sz)),
+                            row(off(h, sz + sy)),
+                        ),
+                        cell(
+                            row(l),
+                            row(off(l, sy)),
+                            row(off(l, sz)),
+                            row(off(l, sz + sy)),
+                        ),
+                    )
+                }
+                1 => {
+                    let (u, d) = (step(up[1], sy), step(down[1], sy));
+                    let hi = cell(
+                        pick(up[1], r10, r00),
+                        row(_mm256_add_epi32(off(b, sy), u)),
+                        pick(up[1], r11, r01),
+                        row(_mm256_add_epi32(off(b, sz + sy), u)),
+                    );
+                    let lo = cell(
+                        row(_mm256_sub_epi32(b, d)),
+                        pick(down[1], r00, r10),
+                        row(_mm256_sub_epi32(off(b, sz), d)),
+                        pick(down[1], r01, r11),
+                    );
+                    (hi, lo)
+                }
+                _ => {
+                    let (u, d) = (step(up[2], sz), step(down[2], sz));
+                    let hi = cell(
+                        pick(up[2], r01, r00),
+                        pick(up[2], r11, r10),
+                        row(_mm256_add_epi32(off(b, sz), u)),
+                        row(_mm256_add_epi32(off(b, sz + sy), u)),
+                    );
+                    let lo = cell(
+                        row(_mm256_sub_epi32(b, d)),
+                        row(_mm256_sub_epi32(off(b, sy), d)),
+                        pick(down[2], r00, r01),
+                        pick(down[2], r10, r11),
+                    );
+                    (hi, lo)
+                }
+            }
+        };
+        let mut g = [_mm256_setzero_ps(); 3];
+        for a in 0..3 {
+            let (hi, lo) = cells_along(a);
+            let n = _mm256_add_epi32(down[a], up[a]);
+            // Divided by the n = 1 or 2 steps the difference spans, as
+            // `gradient_linear` does, by multiplying with 1 or 0.5 (a power
+            // of two: the same bits as the division, without its latency).
+            let halve = _mm256_castsi256_ps(_mm256_cmpgt_epi32(n, one));
+            let by = _mm256_blendv_ps(_mm256_set1_ps(1.0), _mm256_set1_ps(0.5), halve);
+            let d = _mm256_mul_ps(
                 _mm256_mul_ps(_mm256_sub_ps(hi, lo), _mm256_set1_ps(inv[a])),
-                n,
+                by,
             );
             // Two voxels along this axis (no neighbour either way): 0.
-            g[a] = _mm256_and_ps(d, _mm256_cmp_ps::<_CMP_GT_OQ>(n, _mm256_setzero_ps()));
+            g[a] = _mm256_and_ps(d, _mm256_castsi256_ps(_mm256_cmpgt_epi32(n, zero)));
         }
         let mut xyz = [[0.0f32; 8]; 3];
         for a in 0..3 {

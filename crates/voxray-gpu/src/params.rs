@@ -104,8 +104,11 @@ pub struct Params {
     /// Bricked: levels in the pool (the last, coarsest, holds every brick a
     /// frame needs: where a finer brick is still pending, samples come from it).
     pub level_count: u32,
+    /// MIP: blocks whose largest value maps at or below this table
+    /// coordinate cannot change the pixel (`Resolved::mip_dim`).
+    pub mip_dim: f32,
     /// Padding to a multiple of 16 bytes.
-    pub _pad: [u32; 2],
+    pub _pad: u32,
 }
 
 /// Composite: gradient Phong shading.
@@ -194,7 +197,8 @@ impl Params {
             band_max: [0; 4],
             band_count: 0,
             level_count: 0,
-            _pad: [0; 2],
+            mip_dim: r.mip_dim(),
+            _pad: 0,
         }
     }
 }
@@ -265,6 +269,7 @@ mod tests {
             ("band_max", offset_of!(Params, band_max)),
             ("band_count", offset_of!(Params, band_count)),
             ("level_count", offset_of!(Params, level_count)),
+            ("mip_dim", offset_of!(Params, mip_dim)),
             ("_pad", offset_of!(Params, _pad)),
         ];
         assert_eq!(members.len(), rust.len(), "member count");

@@ -49,7 +49,8 @@ struct Params {
     band_max: vec4<u32>,    // the most samples a ray takes in it
     band_count: u32,
     level_count: u32,       // levels in the pool (the last holds every brick needed)
-    _pad: vec2<u32>,
+    mip_dim: f32,           // Resolved::mip_dim
+    _pad: u32,
 };
 
 const BLOCK: f32 = 8.0;
@@ -553,7 +554,12 @@ fn skippable(st: Ray, b: u32) -> bool {
     if (MODE == 1u || MODE == 2u) {
         let bmin = max(info.x, P.clip.x);
         let bmax = min(info.y, P.clip.y);
-        return bmin > bmax || (MODE == 1u && st.found && bmax <= st.best) || (MODE == 2u && st.found && bmin >= st.best);
+        // As ExtremumOp::skippable: nothing in the block takes part, or
+        // nothing can beat the best so far, or (MIP) all of it shows as the
+        // colour of no sample.
+        return bmin > bmax
+            || (MODE == 1u && ((st.found && bmax <= st.best) || window_unit(bmax, P.window.x, P.window.y) * 255.0 <= P.mip_dim))
+            || (MODE == 2u && st.found && bmin >= st.best);
     }
     if (MODE == 3u) {
         return info.w != 0.0;
