@@ -855,10 +855,22 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 let Some(values) = self.sampler.sample8(ray.base, ray.dp, k) else {
                     break;
                 };
-                if let Some(kk) = op.visit8(k, ray, values) {
+                if let Some(kk) = op.visit8(k, ray, values, 8) {
                     return (kk, (kk - start + 1) as u64);
                 }
                 k += 8;
+            }
+            // The run's last four to seven full segments: eight samples, of which
+            // those past the run are dropped (a skipped block or the last
+            // segment follows). Their points lie on the ray, clamped to the grid.
+            if k + 4 <= full_end {
+                if let Some(values) = self.sampler.sample8(ray.base, ray.dp, k) {
+                    let n = full_end - k;
+                    if let Some(kk) = op.visit8(k, ray, values, n) {
+                        return (kk, (kk - start + 1) as u64);
+                    }
+                    k = full_end;
+                }
             }
         }
         while k < full_end {
@@ -1107,11 +1119,11 @@ trait RayOp {
     fn visit_sampled(&mut self, k: u32, p: Point, _v: f32) -> bool {
         self.visit(k, p)
     }
-    /// Samples `k..k + 8` of `ray`, whose values are `values`, in order;
-    /// Some(the sample that ended the ray).
+    /// Samples `k..k + n` (n ≤ 8) of `ray`, whose values are the first
+    /// `n` of `values`, in order; Some(the sample that ended the ray).
     #[inline(always)]
-    fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8]) -> Option<u32> {
-        for (i, v) in values.into_iter().enumerate() {
+    fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8], n: u32) -> Option<u32> {
+        for (i, v) in values.into_iter().take(n as usize).enumerate() {
             let kk = k + i as u32;
             if !self.visit_sampled(kk, Point::along(ray.base, ray.dp, kk as f32), v) {
                 return Some(kk);
@@ -1240,10 +1252,11 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
     /// coordinates and opaque stretch of all eight at once, then `take`'s
     /// other steps for those that can have opacity, in order.
     #[inline(always)]
-    fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8]) -> Option<u32> {
+    fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8], n: u32) -> Option<u32> {
         let ctx = self.ctx;
         let r = ctx.r;
         let (x, mut live) = coords8(&self.map, values, ctx.opaque, self.check_window, ctx.wide);
+        live &= (1u32 << n) - 1;
         // Colour and opacity of those inside the opaque stretch; those whose
         // opacity is 0 drop out, as `take` passes over them.
         let mut e = [[0.0f32; 4]; 8];
