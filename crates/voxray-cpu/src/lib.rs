@@ -311,9 +311,8 @@ pub(crate) fn render_frame<S: Sampler>(
 ) -> Rendered {
     let transparent = transparent_blocks(blocks, frame.r);
     let ctx = RayContext::new(geometry, blocks, &transparent, frame.r, sampler);
-    let wide = avx2();
     render_tiles(frame, finish, |o, d, offset, stats| {
-        ctx.trace_any(wide, o, d, offset, stats)
+        ctx.trace(o, d, offset, stats)
     })
 }
 
@@ -360,7 +359,6 @@ pub(crate) fn render_banded<S: Sampler>(
     let camera = frame.camera;
     let perspective = camera.projection == voxray_core::camera::Projection::Perspective;
     let box_size = parts[0].geometry.box_size;
-    let wide = avx2();
     render_tiles(frame, finish, |o, d, offset, stats| {
         let Some((t0, t1)) = ray_box(o, d, Vec3::ZERO, box_size) else {
             return frame.r.background_pixel();
@@ -375,7 +373,7 @@ pub(crate) fn render_banded<S: Sampler>(
         for (i, band) in bands {
             let (ta, tb) = voxray_core::bricks::band_span(t0, t1, band, cos);
             if tb > ta {
-                ctxs[*i].span_any(wide, o, d, ta, tb, offset, &mut st, stats);
+                ctxs[*i].span_any(o, d, ta, tb, offset, &mut st, stats);
                 if st.ended(frame.r) {
                     break;
                 }
@@ -579,33 +577,25 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         }
     }
 
-    /// `trace`, compiled for AVX2 where `wide` (the CPU has it): the whole
-    /// ray loop then uses its instructions and the samplers' eight-wide
-    /// paths are inlined into it. The same operations either way, so the
-    /// same bits.
+    /// One ray: world origin `o`, unit direction `d`, sample offset in its segment.
     #[inline(always)]
-    fn trace_any(&self, wide: bool, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> [f32; 4] {
-        #[cfg(target_arch = "x86_64")]
-        if wide {
-            // SAFETY: `wide` comes from `avx2()`, which detects the feature.
-            return unsafe { self.trace_avx2(o, d, offset, stats) };
-        }
-        let _ = wide;
-        self.trace(o, d, offset, stats)
+    fn trace(&self, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> [f32; 4] {
+        let Some((t0, t1)) = ray_box(o, d, Vec3::ZERO, self.box_size) else {
+            return self.r.background_pixel();
+        };
+        stats.rays += 1;
+        let mut st = RayState::new(self.r);
+        self.span_any(o, d, t0, t1, offset, &mut st, stats);
+        self.finish(&st)
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn trace_avx2(&self, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> [f32; 4] {
-        self.trace(o, d, offset, stats)
-    }
-
-    /// `span` as `trace_any` runs `trace`.
+    /// `span`, compiled for AVX2 where the CPU has it (`wide`): the whole
+    /// march then uses its instructions and the samplers' eight-wide paths
+    /// are inlined into it. The same operations either way, so the same bits.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn span_any(
         &self,
-        wide: bool,
         o: Vec3,
         d: Vec3,
         t0: f32,
@@ -615,11 +605,10 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         stats: &mut Stats,
     ) {
         #[cfg(target_arch = "x86_64")]
-        if wide {
+        if self.wide {
             // SAFETY: `wide` comes from `avx2()`, which detects the feature.
             return unsafe { self.span_avx2(o, d, t0, t1, offset, st, stats) };
         }
-        let _ = wide;
         self.span(o, d, t0, t1, offset, st, stats)
     }
 
@@ -637,18 +626,6 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         stats: &mut Stats,
     ) {
         self.span(o, d, t0, t1, offset, st, stats)
-    }
-
-    /// One ray: world origin `o`, unit direction `d`, sample offset in its segment.
-    #[inline(always)]
-    fn trace(&self, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> [f32; 4] {
-        let Some((t0, t1)) = ray_box(o, d, Vec3::ZERO, self.box_size) else {
-            return self.r.background_pixel();
-        };
-        stats.rays += 1;
-        let mut st = RayState::new(self.r);
-        self.span(o, d, t0, t1, offset, &mut st, stats);
-        self.finish(&st)
     }
 
     /// The samples of the ray's stretch `[t0, t1]` (segments of this
@@ -987,7 +964,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     }
 }
 
-/// Whether the CPU has AVX2 (the ray loop's wide build, `trace_any`).
+/// Whether the CPU has AVX2 (the ray loop's wide build, `RayContext::span_any`).
 fn avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     return std::arch::is_x86_feature_detected!("avx2");
