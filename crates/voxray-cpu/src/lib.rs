@@ -1232,6 +1232,11 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
     fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8], n: u32) -> Option<u32> {
         let ctx = self.ctx;
         let r = ctx.r;
+        #[cfg(target_arch = "x86_64")]
+        if ctx.wide && self.map.scale > 0.0 {
+            // SAFETY: `wide` is set only where the CPU has AVX2.
+            return unsafe { self.visit8_avx2(k, ray, values, n) };
+        }
         let (x, mut live) = coords8(&self.map, values, ctx.opaque, self.check_window, ctx.wide);
         live &= (1u32 << n) - 1;
         // Colour and opacity of those inside the opaque stretch; those whose
@@ -1271,6 +1276,80 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
 }
 
 impl<S: Sampler> CompositeOp<'_, '_, S> {
+    /// `visit8` where the CPU has AVX2, without a branch on each sample:
+    /// every lane's table entry is looked up (a lane outside the window or
+    /// the opaque stretch reads a valid entry, its coordinate is clamped)
+    /// and every lane composited, those that `take` passes over with an
+    /// opacity of exactly 0, which leaves the colour and the transmittance
+    /// with their bits (trans · 0 = +0, rgb + 0 = rgb, trans · 1 = trans).
+    /// The accumulators are locals, so they stay in registers.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn visit8_avx2(&mut self, k: u32, ray: &IndexRay, values: [f32; 8], n: u32) -> Option<u32> {
+        use std::arch::x86_64::*;
+        let ctx = self.ctx;
+        let r = ctx.r;
+        let (x, mut live) = coords8_avx2(&self.map, values, ctx.opaque, self.check_window);
+        live &= (1u32 << n) - 1;
+        if live == 0 {
+            return None;
+        }
+        // `lookup`'s index and fraction, eight at once (x is in [0, 255]).
+        let xv = _mm256_loadu_ps(x.as_ptr());
+        let iv = _mm256_min_epi32(_mm256_cvttps_epi32(xv), _mm256_set1_epi32(254));
+        let fv = _mm256_sub_ps(xv, _mm256_cvtepi32_ps(iv));
+        let (mut idx, mut frac) = ([0i32; 8], [0.0f32; 8]);
+        _mm256_storeu_si256(idx.as_mut_ptr() as *mut __m256i, iv);
+        _mm256_storeu_ps(frac.as_mut_ptr(), fv);
+        let table = r.table.as_ptr() as *const f32;
+        let mut e = [_mm_setzero_ps(); 8];
+        let mut a = [0.0f32; 8];
+        for i in 0..8 {
+            // SAFETY: idx[i] ≤ 254, so entries idx[i] and idx[i] + 1 are in the table.
+            let p = table.add(idx[i] as usize * 4);
+            let (lo, hi) = (_mm_loadu_ps(p), _mm_loadu_ps(p.add(4)));
+            e[i] = _mm_add_ps(lo, _mm_mul_ps(_mm_sub_ps(hi, lo), _mm_set1_ps(frac[i])));
+            let alpha = _mm_cvtss_f32(_mm_shuffle_ps::<0xff>(e[i], e[i]));
+            if !(alpha > 0.0) {
+                live &= !(1 << i);
+            }
+            a[i] = if live & (1 << i) != 0 { alpha } else { 0.0 };
+        }
+        if live == 0 {
+            return None;
+        }
+        if r.shade {
+            let mut c = [[0.0f32; 3]; 8];
+            for i in 0..8 {
+                let mut t = [0.0f32; 4];
+                _mm_storeu_ps(t.as_mut_ptr(), e[i]);
+                c[i] = [t[0], t[1], t[2]];
+            }
+            let c = self.shade8(k, ray, live, &c);
+            for i in 0..8 {
+                e[i] = _mm_set_ps(0.0, c[i][2], c[i][1], c[i][0]);
+            }
+        }
+        let mut rgb = _mm_set_ps(0.0, self.rgb[2], self.rgb[1], self.rgb[0]);
+        let mut trans = self.trans;
+        let mut ended = None;
+        for i in 0..8 {
+            let w = trans * a[i];
+            rgb = _mm_add_ps(rgb, _mm_mul_ps(_mm_set1_ps(w), e[i]));
+            trans *= 1.0 - a[i];
+            if live & (1 << i) != 0 && !(trans > self.keep) {
+                ended = Some(k + i as u32);
+                break;
+            }
+        }
+        let mut out = [0.0f32; 4];
+        _mm_storeu_ps(out.as_mut_ptr(), rgb);
+        self.rgb = [out[0], out[1], out[2]];
+        self.trans = trans;
+        ended
+    }
+
     /// The shaded colours of samples `k..k + 8` whose bits are set in
     /// `live` (the others are left as they are): the eight gradients and
     /// the Phong terms in one go where the sampler and the shininess allow,

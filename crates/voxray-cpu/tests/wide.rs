@@ -82,10 +82,18 @@ fn eight_samples_at_a_time_give_the_same_bytes() {
                 w as f32 / h as f32,
             )
             .unwrap();
-            for (shade, jitter, skipping) in [
-                (false, None, true),
-                (true, Some(5), true),
-                (false, None, false),
+            // A window inside the data's range, so that samples fall outside it.
+            let (lo, hi) = volume.value_range();
+            let window = Some((
+                (lo + 0.3 * (hi - lo)) as f32,
+                (lo + 0.8 * (hi - lo)) as f32,
+            ));
+            for (shade, jitter, skipping, window) in [
+                (false, None, true, None),
+                (true, Some(5), true, None),
+                (false, None, false, None),
+                (false, None, true, window),
+                (true, None, true, window),
             ] {
                 let s = RenderSettings {
                     mode,
@@ -93,6 +101,7 @@ fn eight_samples_at_a_time_give_the_same_bytes() {
                     jitter,
                     empty_space_skipping: skipping,
                     step: if jitter.is_some() { 0.37 } else { 0.5 },
+                    window,
                     ..RenderSettings::default()
                 };
                 let a = wide.render(&s, &cam, w, h).unwrap();
@@ -104,7 +113,7 @@ fn eight_samples_at_a_time_give_the_same_bytes() {
                 };
                 assert!(
                     bits(&a.image.pixels) == bits(&b.image.pixels),
-                    "{} {mode:?} shade {shade} jitter {jitter:?} skipping {skipping}: the wide path differs",
+                    "{} {mode:?} shade {shade} jitter {jitter:?} skipping {skipping} window {window:?}: the wide path differs",
                     volume.name
                 );
                 assert!(
