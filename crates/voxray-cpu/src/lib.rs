@@ -1100,17 +1100,29 @@ trait RayOp {
     /// `n` of `values`, in order; Some(the sample that ended the ray).
     #[inline(always)]
     fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8], n: u32) -> Option<u32> {
-        for (i, v) in values.into_iter().take(n as usize).enumerate() {
-            let kk = k + i as u32;
-            if !self.visit_sampled(kk, Point::along(ray.base, ray.dp, kk as f32), v) {
-                return Some(kk);
-            }
-        }
-        None
+        visit_each(self, k, ray, values, n)
     }
     /// Samples up to `last` were jumped over.
     #[inline(always)]
     fn skipped(&mut self, _seg: &RaySegments, _last: u32) {}
+}
+
+/// `RayOp::visit8` one sample at a time: `visit_sampled` of each, in order.
+#[inline(always)]
+fn visit_each<O: RayOp + ?Sized>(
+    op: &mut O,
+    k: u32,
+    ray: &IndexRay,
+    values: [f32; 8],
+    n: u32,
+) -> Option<u32> {
+    for (i, v) in values.into_iter().take(n as usize).enumerate() {
+        let kk = k + i as u32;
+        if !op.visit_sampled(kk, Point::along(ray.base, ray.dp, kk as f32), v) {
+            return Some(kk);
+        }
+    }
+    None
 }
 
 struct XrayOp<'c, 'a, S> {
@@ -1225,59 +1237,24 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
         let ctx = self.ctx;
         self.take(k, v, || ctx.sampler.gradient(p.vec3(), ctx.inv_spacing))
     }
-    /// `take` of eight samples, with the same bits: the window, table
-    /// coordinates and opaque stretch of all eight at once, then `take`'s
-    /// other steps for those that can have opacity, in order.
+    /// `take` of eight samples, with the same bits: `visit8_avx2` where the
+    /// CPU has AVX2 (the only CPUs whose samplers take eight at a time),
+    /// else one at a time.
     #[inline(always)]
     fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8], n: u32) -> Option<u32> {
-        let ctx = self.ctx;
-        let r = ctx.r;
         #[cfg(target_arch = "x86_64")]
-        if ctx.wide && self.map.scale > 0.0 {
+        if self.ctx.wide {
             // SAFETY: `wide` is set only where the CPU has AVX2.
             return unsafe { self.visit8_avx2(k, ray, values, n) };
         }
-        let (x, mut live) = coords8(&self.map, values, ctx.opaque, self.check_window, ctx.wide);
-        live &= (1u32 << n) - 1;
-        // Colour and opacity of those inside the opaque stretch; those whose
-        // opacity is 0 drop out, as `take` passes over them.
-        let mut e = [[0.0f32; 4]; 8];
-        let mut m = live;
-        while m != 0 {
-            let i = m.trailing_zeros() as usize;
-            m &= m - 1;
-            e[i] = lookup(&r.table, x[i]);
-            if e[i][3] <= 0.0 {
-                live &= !(1 << i);
-            }
-        }
-        if live == 0 {
-            return None;
-        }
-        let mut c: [[f32; 3]; 8] = std::array::from_fn(|i| [e[i][0], e[i][1], e[i][2]]);
-        if r.shade {
-            c = self.shade8(k, ray, live, &c);
-        }
-        while live != 0 {
-            let i = live.trailing_zeros() as usize;
-            live &= live - 1;
-            let (a, c) = (e[i][3], c[i]);
-            let w = self.trans * a;
-            self.rgb[0] += w * c[0];
-            self.rgb[1] += w * c[1];
-            self.rgb[2] += w * c[2];
-            self.trans *= 1.0 - a;
-            if !(self.trans > self.keep) {
-                return Some(k + i as u32);
-            }
-        }
-        None
+        visit_each(self, k, ray, values, n)
     }
 }
 
 impl<S: Sampler> CompositeOp<'_, '_, S> {
-    /// `visit8` where the CPU has AVX2, without a branch on each sample:
-    /// every lane's table entry is looked up (a lane outside the window or
+    /// `visit8` where the CPU has AVX2: the window, table coordinates and
+    /// opaque stretch of all eight at once (`coords8`), then without a
+    /// branch on each sample: every lane's table entry is looked up (a lane outside the window or
     /// the opaque stretch reads a valid entry, its coordinate is clamped)
     /// and every lane composited, those that `take` passes over with an
     /// opacity of exactly 0, which leaves the colour and the transmittance
@@ -1290,7 +1267,11 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
         use std::arch::x86_64::*;
         let ctx = self.ctx;
         let r = ctx.r;
-        let (x, mut live) = coords8_avx2(&self.map, values, ctx.opaque, self.check_window);
+        let (x, mut live) = if self.map.scale > 0.0 {
+            coords8_avx2(&self.map, values, ctx.opaque, self.check_window)
+        } else {
+            coords8(&self.map, values, ctx.opaque, self.check_window)
+        };
         live &= (1u32 << n) - 1;
         if live == 0 {
             return None;
@@ -1311,7 +1292,8 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
             let (lo, hi) = (_mm_loadu_ps(p), _mm_loadu_ps(p.add(4)));
             e[i] = _mm_add_ps(lo, _mm_mul_ps(_mm_sub_ps(hi, lo), _mm_set1_ps(frac[i])));
             let alpha = _mm_cvtss_f32(_mm_shuffle_ps::<0xff>(e[i], e[i]));
-            if !(alpha > 0.0) {
+            // As `take`: an opacity at or below 0 passes the sample over.
+            if alpha <= 0.0 {
                 live &= !(1 << i);
             }
             a[i] = if live & (1 << i) != 0 { alpha } else { 0.0 };
@@ -1354,6 +1336,7 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
     /// `live` (the others are left as they are): the eight gradients and
     /// the Phong terms in one go where the sampler and the shininess allow,
     /// else one at a time; the bits of `take`'s either way.
+    #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     fn shade8(&self, k: u32, ray: &IndexRay, live: u32, c: &[[f32; 3]; 8]) -> [[f32; 3]; 8] {
         let ctx = self.ctx;
@@ -1389,22 +1372,12 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
 
 /// The table coordinates of eight samples and, as bits, which of them
 /// `CompositeOp::take` would look up: in the window (when `check_window`)
-/// and strictly inside the opaque stretch `opaque`. The same comparisons as
-/// `WindowMap` lane by lane, eight at once where `wide` (AVX2).
+/// and strictly inside the opaque stretch `opaque`: `WindowMap`'s
+/// comparisons lane by lane (`coords8_avx2` runs them eight at once for a
+/// window of positive width).
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn coords8(
-    map: &WindowMap,
-    v: [f32; 8],
-    opaque: (f32, f32),
-    check_window: bool,
-    wide: bool,
-) -> ([f32; 8], u32) {
-    #[cfg(target_arch = "x86_64")]
-    if wide && map.scale > 0.0 {
-        // SAFETY: `wide` is set only where the CPU has AVX2.
-        return unsafe { coords8_avx2(map, v, opaque, check_window) };
-    }
-    let _ = wide;
+fn coords8(map: &WindowMap, v: [f32; 8], opaque: (f32, f32), check_window: bool) -> ([f32; 8], u32) {
     let mut x = [0.0f32; 8];
     let mut live = 0u32;
     for i in 0..8 {

@@ -1,9 +1,9 @@
-//! Rays that take their samples eight at a time (AVX2 gathers, where the CPU
-//! has them) give the bytes of rays that take them one at a time, in every
-//! mode, for every voxel type the wide path reads, with and without
-//! skipping, jitter and shading, and on a volume with anisotropic spacing
-//! whose rays end in its last cells (where the 8-bit gathers decline).
-
+//! Rays that take their samples eight at a time (AVX2, where the CPU has
+//! it) give the bytes of rays that take them one at a time, in every mode,
+//! for every voxel type the wide path reads, with and without skipping,
+//! jitter, shading and a window (of some width and of none), and on a volume
+//! with anisotropic spacing whose rays end in its last cells (where the
+//! 8-bit loads decline).
 use std::sync::Arc;
 use voxray_core::{Camera, Mode, RenderSettings, View, Volume, VoxelData};
 use voxray_cpu::CpuRenderer;
@@ -94,6 +94,8 @@ fn eight_samples_at_a_time_give_the_same_bytes() {
                 (false, None, false, None),
                 (false, None, true, window),
                 (true, None, true, window),
+                // A window of no width: every value is below or above it.
+                (false, None, true, window.map(|(lo, _)| (lo, lo))),
             ] {
                 let s = RenderSettings {
                     mode,
@@ -116,8 +118,12 @@ fn eight_samples_at_a_time_give_the_same_bytes() {
                     "{} {mode:?} shade {shade} jitter {jitter:?} skipping {skipping} window {window:?}: the wide path differs",
                     volume.name
                 );
+                // Compositing through a window of no width keeps only the
+                // samples equal to it: a picture that may well be empty.
+                let no_width = matches!(window, Some((lo, hi)) if lo == hi);
                 assert!(
-                    a.image.pixels.iter().any(|p| p[3] > 0.0),
+                    (no_width && mode == Mode::Composite)
+                        || a.image.pixels.iter().any(|p| p[3] > 0.0),
                     "{} {mode:?}: an empty picture",
                     volume.name
                 );
