@@ -239,6 +239,13 @@ pub struct RenderArgs {
     /// mip/minip: only samples in MIN:MAX take part.
     #[arg(long, allow_hyphen_values = true, value_name = "MIN:MAX")]
     pub clip_range: Option<String>,
+    /// Clip plane NX,NY,NZ,D: keep the half-space n·x < D (world coordinates: voxel (i,j,k) at
+    /// (i·sx, j·sy, k·sz)). Repeat for up to six planes.
+    #[arg(long, allow_hyphen_values = true, value_name = "NX,NY,NZ,D")]
+    pub clip_plane: Vec<String>,
+    /// Crop box in voxel indices X0:X1,Y0:Y1,Z0:Z1.
+    #[arg(long, value_name = "X0:X1,Y0:Y1,Z0:Z1")]
+    pub crop: Option<String>,
     /// Transfer function: a preset name (see `voxray tf list`) or a ParaView JSON file[:PresetName].
     #[arg(long)]
     pub tf: Option<String>,
@@ -338,6 +345,16 @@ impl RenderArgs {
                 .clip_range
                 .as_deref()
                 .map(|w| parse_range(w, "--clip-range"))
+                .transpose()?,
+            clip_planes: self
+                .clip_plane
+                .iter()
+                .map(|p| voxray::options::parse_clip_plane(p))
+                .collect::<Result<_>>()?,
+            crop: self
+                .crop
+                .as_deref()
+                .map(voxray::options::parse_crop)
                 .transpose()?,
             tf: self
                 .tf

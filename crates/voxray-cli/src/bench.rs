@@ -94,6 +94,8 @@ const SCENE_FIXES: &[&str] = &[
     "step",
     "window",
     "clip_range",
+    "clip_plane",
+    "crop",
     "tf",
     "iso",
     "iso_color",

@@ -38,13 +38,20 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Render a volume to a PNG, or to a float32 H×W×4 RGBA .npy.
+    /// Render a volume to a PNG, or to a float32 H×W×4 RGBA .npy (or a turntable of frames).
     Render {
         #[command(flatten)]
         volume: VolumeArgs,
-        /// Output image (.png or .npy).
+        /// Output image (.png or .npy); with --turntable .gif, .png (OUTPUT-000.png, …) or .mp4.
         #[arg(short, long)]
         output: PathBuf,
+        /// Render N frames turning a full circle about the vertical axis (from --azimuth) into OUTPUT: an
+        /// animated .gif, a numbered .png sequence, or an .mp4 (through ffmpeg, where installed).
+        #[arg(long, value_name = "N")]
+        turntable: Option<usize>,
+        /// Frames per second of a --turntable (GIF, MP4).
+        #[arg(long, default_value_t = 24.0)]
+        fps: f32,
         #[command(flatten)]
         mode: args::ModeOpt,
         #[command(flatten)]
@@ -105,10 +112,26 @@ fn run(cli: Cli, given: &args::Given) -> Result<()> {
         Command::Render {
             volume,
             output,
+            turntable,
+            fps,
             mode,
             render,
             bricks,
         } => {
+            if given.has("fps") && turntable.is_none() {
+                return Err(voxray_core::Error::invalid(
+                    "--fps is the frame rate of a --turntable; it does nothing without one",
+                ));
+            }
+            if let Some(frames) = turntable {
+                if bricks.bricked {
+                    return Err(voxray_core::Error::invalid(
+                        "--turntable renders a volume in memory; it does not take --bricked",
+                    ));
+                }
+                bricks.check_unused(given)?;
+                return turntable_command(&volume, &output, mode.mode.into(), &render, given, frames, fps);
+            }
             if bricks.bricked {
                 bricked::render(&volume, &output, mode.mode.into(), &render, &bricks, given)
             } else {
@@ -177,6 +200,57 @@ fn render_command(
     frame.image.save(output)
 }
 
+/// `render --turntable N`: N frames a full turn about the vertical axis
+/// (the orbit's azimuth from the view's own), each written as it is
+/// rendered (`animation::Writer`), with a progress bar over the frames.
+#[allow(clippy::too_many_arguments)]
+fn turntable_command(
+    volume_args: &VolumeArgs,
+    output: &std::path::Path,
+    mode: voxray_core::Mode,
+    args: &RenderArgs,
+    given: &args::Given,
+    frames: usize,
+    fps: f32,
+) -> Result<()> {
+    use voxray_core::animation;
+    animation::check(frames, fps)?;
+    animation::Format::of(output)?;
+    let (settings, view, (w, h)) = settings_for(volume_args, mode, args, given)?;
+    let volume = volume_args.load()?;
+    let cameras = animation::azimuths(view.azimuth, frames)
+        .into_iter()
+        .enumerate()
+        .map(|(i, azimuth)| {
+            let v = voxray_core::View { azimuth, ..view };
+            // The first says what --view took its axes as; the rest need not.
+            if i == 0 {
+                args::camera(&volume, &v, w, h)
+            } else {
+                voxray_core::Camera::for_volume(&volume, &v, w as f32 / h as f32)
+            }
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let renderer = backend::choose(args.backend, args.quiet)?.renderer(volume.into())?;
+    let mut writer = animation::Writer::create(output, w, h, frames, fps)?;
+    let bar = progress::Progress::new("turntable", args.quiet);
+    for (i, camera) in cameras.iter().enumerate() {
+        let frame = renderer.render(&settings, camera, w, h)?;
+        writer.push(&frame.image)?;
+        bar.update(i + 1, frames);
+    }
+    bar.finish();
+    let files = writer.finish()?;
+    if !args.quiet {
+        eprintln!(
+            "voxray: {frames} frames to {}{}",
+            files[0].display(),
+            if files.len() > 1 { format!(" … {}", files[files.len() - 1].display()) } else { String::new() }
+        );
+    }
+    Ok(())
+}
+
 /// What `render` checks before a slow load (the output's type, every
 /// option), and the settings, view and image size the options give.
 fn render_setup(
@@ -187,6 +261,16 @@ fn render_setup(
     given: &args::Given,
 ) -> Result<(voxray_core::RenderSettings, voxray_core::View, (u32, u32))> {
     check_output(output)?;
+    settings_for(volume_args, mode, args, given)
+}
+
+/// Every option checked, and the settings, view and image size they give.
+fn settings_for(
+    volume_args: &VolumeArgs,
+    mode: voxray_core::Mode,
+    args: &RenderArgs,
+    given: &args::Given,
+) -> Result<(voxray_core::RenderSettings, voxray_core::View, (u32, u32))> {
     let preset = volume_args.preset(given, mode)?;
     let options = args.options(mode, given)?;
     let (settings, view) = options.settings_over(preset);
@@ -202,9 +286,14 @@ fn check_output(output: &std::path::Path) -> Result<()> {
         .and_then(|e| e.to_str())
         .map(|e| e.to_ascii_lowercase());
     if !matches!(ext.as_deref(), Some("png") | Some("npy")) {
+        let also = if matches!(ext.as_deref(), Some("gif") | Some("mp4")) {
+            " (.gif and .mp4 are for --turntable N)"
+        } else {
+            ""
+        };
         return Err(voxray_core::Error::file(
             output,
-            "output must end in .png or .npy",
+            format!("output must end in .png or .npy{also}"),
         ));
     }
     Ok(())

@@ -179,6 +179,78 @@ fn render_every_mode() {
     }
 }
 
+#[test]
+fn render_with_clip_planes_and_a_crop_box() {
+    // The sample is 301 × 324 × 56 voxels: repeated planes and a crop cut it.
+    let dir = TempDir::new("render-clip");
+    let (whole, cut) = (dir.path("whole.npy"), dir.path("cut.npy"));
+    let base = ["render", "--sample", "--mode", "xray", "--size", "24x24", "--quiet"];
+    ok(&[&base[..], &["-o", s(&whole)]].concat());
+    ok(&[
+        &base[..],
+        &["-o", s(&cut), "--clip-plane", "1,0,0,150", "--clip-plane", "0,-1,0,-40", "--crop", "0:300,0:323,10:50"],
+    ]
+    .concat());
+    assert_ne!(std::fs::read(&whole).unwrap(), std::fs::read(&cut).unwrap());
+    fails(
+        &[&base[..], &["-o", s(&cut), "--clip-plane", "0,0,0,3"]].concat(),
+        &["--clip-plane", "0,0,0,3", "not zero"],
+    );
+    fails(
+        &[&base[..], &["-o", s(&cut), "--crop", "0:400,0:10,0:10"]].concat(),
+        &["crop", "x range", "last voxel, 300"],
+    );
+    fails(&[&base[..], &["-o", s(&cut), "--crop", "0:10,0:10"]].concat(), &["--crop", "X0:X1,Y0:Y1,Z0:Z1"]);
+}
+
+#[test]
+fn render_turntables_as_gif_png_sequence_and_mp4() {
+    let dir = TempDir::new("turntable");
+    let base = ["render", "--sample", "--mode", "mip", "--size", "32x24", "--quiet"];
+    // An animated GIF: four frames of the view turning, 10 frames per second.
+    let gif_path = dir.path("spin.gif");
+    ok(&[&base[..], &["--turntable", "4", "--fps", "10", "-o", s(&gif_path)]].concat());
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::RGBA);
+    let mut decoder = options.read_info(std::fs::File::open(&gif_path).unwrap()).unwrap();
+    let mut frames = Vec::new();
+    while let Some(f) = decoder.read_next_frame().unwrap() {
+        assert_eq!((f.width, f.height, f.delay), (32, 24, 10));
+        frames.push(f.buffer.to_vec());
+    }
+    assert_eq!(frames.len(), 4);
+    assert_ne!(frames[0], frames[1], "the view turns");
+    // A PNG sequence: frame i is, byte for byte, the render at its azimuth.
+    let seq = dir.path("spin.png");
+    ok(&[&base[..], &["--turntable", "3", "--azimuth", "10", "-o", s(&seq)]].concat());
+    for (i, az) in [(0, "10"), (1, "130"), (2, "250")] {
+        let one = dir.path(&format!("one-{i}.png"));
+        ok(&[&base[..], &["--azimuth", az, "-o", s(&one)]].concat());
+        let frame = dir.path(&format!("spin-00{i}.png"));
+        assert_eq!(std::fs::read(&frame).unwrap(), std::fs::read(&one).unwrap(), "frame {i}");
+    }
+    assert!(!dir.path("spin-003.png").exists());
+    // MP4 through ffmpeg where it is installed, else an error saying so.
+    let mp4 = dir.path("spin.mp4");
+    let args = [&base[..], &["--turntable", "2", "-o", s(&mp4)]].concat();
+    let have_ffmpeg = std::process::Command::new("ffmpeg")
+        .arg("-version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|st| st.success());
+    if have_ffmpeg {
+        ok(&args);
+        assert!(std::fs::metadata(&mp4).unwrap().len() > 0);
+    } else {
+        fails(&args, &["spin.mp4", "needs ffmpeg"]);
+    }
+    fails(&[&base[..], &["--turntable", "0", "-o", s(&gif_path)]].concat(), &["--turntable must be 1 to 3600"]);
+    fails(&[&base[..], &["--turntable", "3", "-o", s(&dir.path("spin.avi"))]].concat(), &["spin.avi", ".gif"]);
+    fails(&[&base[..], &["--fps", "10", "-o", s(&seq)]].concat(), &["--fps", "--turntable"]);
+    fails(&[&base[..], &["-o", s(&gif_path)]].concat(), &[".gif and .mp4 are for --turntable"]);
+}
+
 // ----------------------------------------------------------------- errors
 
 #[test]

@@ -376,6 +376,27 @@ impl Camera {
             Projection::Orthographic => (self.eye + self.right * u + self.up * v, self.forward),
         }
     }
+
+    /// Where the world point `p` lands in a `width`×`height` image, in
+    /// pixels from the top left (the inverse of `ray`: pixel (x, y)'s centre
+    /// is (x + 0.5, y + 0.5); any unit, points too); None behind a perspective eye. What the
+    /// viewer draws its clipping handles with.
+    pub fn project(&self, p: Vec3, width: f32, height: f32) -> Option<(f32, f32)> {
+        let aspect = width / height;
+        let q = p - self.eye;
+        let (mut u, mut v) = (q.dot(self.right), q.dot(self.up));
+        if self.projection == Projection::Perspective {
+            let depth = q.dot(self.forward);
+            if depth <= 1e-6 {
+                return None;
+            }
+            u /= depth;
+            v /= depth;
+        }
+        let x = (u / (aspect * self.half_height) + 1.0) * 0.5 * width;
+        let y = (1.0 - v / self.half_height) * 0.5 * height;
+        Some((x, y))
+    }
 }
 
 /// How many samples the rays of a `width`×`height` image span through a box
@@ -400,6 +421,23 @@ mod tests {
 
     fn close(a: Vec3, b: Vec3) -> bool {
         (a - b).length() < 1e-5
+    }
+
+    #[test]
+    fn project_undoes_ray() {
+        let size = Vec3::new(10.0, 20.0, 30.0);
+        for projection in [Projection::Perspective, Projection::Orthographic] {
+            let view = View { azimuth: 30.0, elevation: 20.0, projection, ..View::default() };
+            let cam = Camera::orbit(size, &view, 1.5).unwrap();
+            for (x, y) in [(0, 0), (17, 40), (89, 59)] {
+                let (o, d) = cam.ray(x, y, 90, 60);
+                let (px, py) = cam.project(o + d * 25.0, 90.0, 60.0).unwrap();
+                assert!((px - (x as f32 + 0.5)).abs() < 1e-3 && (py - (y as f32 + 0.5)).abs() < 1e-3, "{projection:?} {x},{y}: {px},{py}");
+            }
+            if projection == Projection::Perspective {
+                assert!(cam.project(cam.eye - cam.forward, 90.0, 60.0).is_none());
+            }
+        }
     }
 
     #[test]

@@ -4,6 +4,7 @@
 
 #![warn(missing_docs)]
 
+pub mod animation;
 pub mod blocks;
 pub mod bricks;
 pub mod cache;

@@ -148,6 +148,62 @@ pub fn ray_box(origin: Vec3, dir: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32)
     (t_exit > t_entry).then_some((t_entry, t_exit))
 }
 
+/// Where rays take samples: a box (the volume's, or its crop box) cut by up
+/// to six half-spaces n·x < d (`RenderSettings::clip_planes`), in world
+/// coordinates. A ray's entry and exit are where it crosses these exactly,
+/// and its samples are counted from that entry; raycast.wgsl's `clip_ray`
+/// mirrors `Clip::ray`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Clip {
+    /// The box's low corner.
+    pub lo: Vec3,
+    /// The box's high corner.
+    pub hi: Vec3,
+    /// `[nx, ny, nz, d]`: n·x < d is kept.
+    pub planes: Vec<[f32; 4]>,
+}
+
+impl Clip {
+    /// The whole box `[0, size]`, no planes.
+    pub fn whole(size: Vec3) -> Self {
+        Clip {
+            lo: Vec3::ZERO,
+            hi: size,
+            planes: Vec::new(),
+        }
+    }
+
+    /// Entry and exit distances of the ray `origin + t·dir` (t ≥ 0) through
+    /// the box and every plane's half-space; None when nothing is left.
+    pub fn ray(&self, origin: Vec3, dir: Vec3) -> Option<(f32, f32)> {
+        let (mut t_entry, mut t_exit) = ray_box(origin, dir, self.lo, self.hi)?;
+        for p in &self.planes {
+            // Written out (not `dot`) in the order the shader uses.
+            let facing = p[0] * dir.x + p[1] * dir.y + p[2] * dir.z;
+            let room = p[3] - (p[0] * origin.x + p[1] * origin.y + p[2] * origin.z);
+            if facing == 0.0 {
+                // Parallel to the plane: wholly kept or wholly cut.
+                if !(room > 0.0) {
+                    return None;
+                }
+                continue;
+            }
+            let t = room / facing;
+            if facing > 0.0 {
+                t_exit = t_exit.min(t);
+            } else {
+                t_entry = t_entry.max(t);
+            }
+        }
+        (t_exit > t_entry).then_some((t_entry, t_exit))
+    }
+
+    /// Whether this cuts anything off a box of `size` (false: the whole box).
+    pub fn cuts(&self, size: Vec3) -> bool {
+        !self.planes.is_empty() || self.lo != Vec3::ZERO || self.hi != size
+    }
+}
+
 /// The samples of one ray. The stretch from entry to exit is cut into segments
 /// of one step each, the last one shorter; each segment is represented by one
 /// sample at `offset` (0.5 = its middle; a random fraction with jitter) of its
@@ -578,6 +634,46 @@ mod tests {
         assert_eq!((a, b), (0.0, 5.0));
         // Box behind the eye.
         assert!(ray_box(Vec3::new(5.0, 5.0, 50.0), Vec3::new(0.0, 0.0, 1.0), lo, hi).is_none());
+    }
+
+    #[test]
+    fn clip_cuts_the_ray_exactly_where_planes_and_crop_box_cross_it() {
+        let size = Vec3::new(10.0, 20.0, 30.0);
+        let o = Vec3::new(4.0, 5.0, -10.0);
+        let d = Vec3::new(0.0, 0.0, 1.0);
+        let whole = Clip::whole(size);
+        assert_eq!(whole.ray(o, d), ray_box(o, d, Vec3::ZERO, size));
+        assert!(!whole.cuts(size));
+        // z < 12 keeps the first 12 units of the box: exit at t = 22.
+        let mut c = Clip::whole(size);
+        c.planes.push([0.0, 0.0, 1.0, 12.0]);
+        assert_eq!(c.ray(o, d), Some((10.0, 22.0)));
+        assert!(c.cuts(size));
+        // −z < −5 (z > 5) as well: entry at t = 15.
+        c.planes.push([0.0, 0.0, -1.0, -5.0]);
+        assert_eq!(c.ray(o, d), Some((15.0, 22.0)));
+        // A plane the ray runs parallel to: kept (x < 6 holds at x = 4), or cut away.
+        c.planes.push([1.0, 0.0, 0.0, 6.0]);
+        assert_eq!(c.ray(o, d), Some((15.0, 22.0)));
+        c.planes.push([1.0, 0.0, 0.0, 3.0]);
+        assert_eq!(c.ray(o, d), None);
+        // Planes that leave nothing of the ray: z < 12 and z > 13 then z > 20.
+        let mut c = Clip::whole(size);
+        c.planes.push([0.0, 0.0, 1.0, 12.0]);
+        c.planes.push([0.0, 0.0, -1.0, -20.0]);
+        assert_eq!(c.ray(o, d), None);
+        // A crop box: z from 3 to 9.
+        let c = Clip {
+            lo: Vec3::new(0.0, 0.0, 3.0),
+            hi: Vec3::new(10.0, 20.0, 9.0),
+            planes: Vec::new(),
+        };
+        assert_eq!(c.ray(o, d), Some((13.0, 19.0)));
+        assert!(c.cuts(size));
+        // An oblique plane x + z < 20 along a ray at x = 4: z < 16.
+        let mut c = Clip::whole(size);
+        c.planes.push([1.0, 0.0, 1.0, 20.0]);
+        assert_eq!(c.ray(o, d), Some((10.0, 26.0)));
     }
 
     #[test]

@@ -126,6 +126,14 @@ pub struct RenderSettings {
     /// Jump over space that cannot change the picture. The image is the same
     /// either way; off exists to test that.
     pub empty_space_skipping: bool,
+    /// Clip planes, at most `MAX_CLIP_PLANES`: each `[nx, ny, nz, d]` keeps
+    /// the half-space n·x < d, x in world coordinates (voxel (i, j, k) at
+    /// (i·sx, j·sy, k·sz)). Rays enter and leave where the planes cut them,
+    /// so the cut is exact (no staircase).
+    pub clip_planes: Vec<[f32; 4]>,
+    /// The crop box in voxel indices, `[[x0, x1], [y0, y1], [z0, z1]]`
+    /// (fractions allowed, within 0..=n−1 per axis); None: the whole volume.
+    pub crop: Option<[[f32; 2]; 3]>,
 }
 
 impl Default for RenderSettings {
@@ -147,9 +155,14 @@ impl Default for RenderSettings {
             background: [0.0; 3],
             jitter: None,
             empty_space_skipping: true,
+            clip_planes: Vec::new(),
+            crop: None,
         }
     }
 }
+
+/// The most clip planes a frame may have (`RenderSettings::clip_planes`).
+pub const MAX_CLIP_PLANES: usize = 6;
 
 /// Settings resolved against a volume: what a renderer reads.
 #[derive(Clone, Debug)]
@@ -192,6 +205,9 @@ pub struct Resolved {
     pub empty_space_skipping: bool,
     /// No ray takes more samples than this: the box diagonal over the step, plus 2.
     pub max_samples: u32,
+    /// Where rays take samples: the crop box (the volume's box without one)
+    /// and the clip planes, in world coordinates.
+    pub clip: crate::math::Clip,
 }
 
 impl RenderSettings {
@@ -261,6 +277,29 @@ impl RenderSettings {
             unit_color("iso colour", c)?;
         }
         unit_color("background", self.background)?;
+        if self.clip_planes.len() > MAX_CLIP_PLANES {
+            return Err(Error::invalid(format!(
+                "clip planes: at most {MAX_CLIP_PLANES}, got {}",
+                self.clip_planes.len()
+            )));
+        }
+        for p in &self.clip_planes {
+            if !p.iter().all(|v| v.is_finite()) || p[..3].iter().all(|v| *v == 0.0) {
+                return Err(Error::invalid(format!(
+                    "clip plane {},{},{},{}: needs a normal that is not zero and finite numbers (nx,ny,nz,d keeps n·x < d)",
+                    p[0], p[1], p[2], p[3]
+                )));
+            }
+        }
+        if let Some(c) = self.crop {
+            for (axis, [lo, hi]) in ["x", "y", "z"].iter().zip(c) {
+                if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo < hi) {
+                    return Err(Error::invalid(format!(
+                        "crop: the {axis} range must be LO:HI with 0 ≤ LO < HI (voxel indices), got {lo}:{hi}"
+                    )));
+                }
+            }
+        }
         let p = self.phong;
         for (what, v, max) in [
             ("ambient", p.ambient, 10.0),
@@ -303,6 +342,7 @@ impl RenderSettings {
             )));
         }
         let max_samples = max_samples as u32;
+        let clip = self.clip_for(volume)?;
         // In f32, as the renderers sample: a float64 volume's range may lie past
         // f32's, which would make the default window infinite.
         let f32_of = |v: f64| v.clamp(f32::MIN as f64, f32::MAX as f64) as f32;
@@ -392,6 +432,37 @@ impl RenderSettings {
             jitter_seed: self.jitter.map(crate::math::fold_seed),
             empty_space_skipping: self.empty_space_skipping,
             max_samples,
+            clip,
+        })
+    }
+
+    /// The crop box in world coordinates and the clip planes, checked
+    /// against the volume's grid (a crop reaches at most voxel n − 1).
+    fn clip_for(&self, volume: &VolumeFacts) -> Result<crate::math::Clip> {
+        // The box exactly as `Volume::box_size` computes it, so that an
+        // uncropped volume's rays enter and leave where they always did.
+        let size = [0, 1, 2].map(|a| (volume.dims[a].saturating_sub(1)) as f64 * volume.spacing[a]);
+        let mut lo = [0.0f32; 3];
+        let mut hi = size.map(|v| v as f32);
+        if let Some(c) = self.crop {
+            for a in 0..3 {
+                let last = volume.dims[a] as f32 - 1.0;
+                let [l, h] = c[a];
+                if h > last {
+                    return Err(Error::invalid(format!(
+                        "crop: the {} range {l}:{h} reaches past {}'s last voxel, {last}",
+                        ["x", "y", "z"][a],
+                        volume.name
+                    )));
+                }
+                lo[a] = (l as f64 * volume.spacing[a]) as f32;
+                hi[a] = (h as f64 * volume.spacing[a]) as f32;
+            }
+        }
+        Ok(crate::math::Clip {
+            lo: crate::math::Vec3::from_array(lo),
+            hi: crate::math::Vec3::from_array(hi),
+            planes: self.clip_planes.clone(),
         })
     }
 

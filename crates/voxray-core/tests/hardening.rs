@@ -228,6 +228,49 @@ fn every_setting_is_checked_and_named() {
             },
             "shininess",
         ),
+        (
+            RenderSettings {
+                clip_planes: vec![[0.0, 0.0, 1.0, 1.0]; 7],
+                ..ok.clone()
+            },
+            "clip planes: at most 6",
+        ),
+        (
+            RenderSettings {
+                clip_planes: vec![[0.0, 0.0, 0.0, 1.0]],
+                ..ok.clone()
+            },
+            "clip plane 0,0,0,1",
+        ),
+        (
+            RenderSettings {
+                clip_planes: vec![[0.0, f32::NAN, 1.0, 1.0]],
+                ..ok.clone()
+            },
+            "clip plane",
+        ),
+        (
+            RenderSettings {
+                crop: Some([[0.0, 2.0], [1.0, 1.0], [0.0, 3.0]]),
+                ..ok.clone()
+            },
+            "crop: the y range",
+        ),
+        (
+            RenderSettings {
+                crop: Some([[-1.0, 2.0], [0.0, 1.0], [0.0, 3.0]]),
+                ..ok.clone()
+            },
+            "crop: the x range",
+        ),
+        (
+            // The volume is 4 × 3 × 5: z reaches voxel 4 at most.
+            RenderSettings {
+                crop: Some([[0.0, 2.0], [0.0, 1.0], [0.0, 4.5]]),
+                ..ok.clone()
+            },
+            "crop: the z range 0:4.5 reaches past",
+        ),
     ];
     for (s, needle) in cases {
         let e = err_of(s.resolve(&v));

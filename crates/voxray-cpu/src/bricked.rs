@@ -144,7 +144,6 @@ impl BrickedRenderer {
             let geometry = Geometry::new(
                 l.spacing_vec(),
                 l.offset_vec(),
-                l0.box_size(),
                 l0.unit() as f32,
                 self.source.scalar_type(),
                 self.facts.value_range,

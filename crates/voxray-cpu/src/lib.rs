@@ -13,7 +13,7 @@ use rayon::prelude::*;
 use sampler::{Grid, Point, Sampler};
 use std::ops::{Deref, Range};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use voxray_core::math::{jitter_fraction, ray_box, window_unit, RaySegments, WindowMap};
+use voxray_core::math::{jitter_fraction, window_unit, RaySegments, WindowMap};
 use voxray_core::{
     with_voxels, Camera, Image, Mode, RenderSettings, Resolved, Result, ScalarType, Vec3, Volume,
 };
@@ -259,8 +259,6 @@ pub(crate) struct Geometry {
     pub inv_spacing: Vec3,
     /// Where voxel (0, 0, 0) lies (0, except for a coarser level).
     pub offset: Vec3,
-    /// The box rays are cast through (level 0's).
-    pub box_size: Vec3,
     /// One unit step in world units (level 0's smallest spacing).
     pub unit: f32,
     /// The voxel type, and the value range (for the exactness of the window test).
@@ -270,11 +268,11 @@ pub(crate) struct Geometry {
 
 impl Geometry {
     /// A grid of spacing `sp` (f32, as the samplers take it) whose first
-    /// voxel lies at `offset`, rays cast through `box_size` in steps of `unit`.
+    /// voxel lies at `offset`, rays cast in steps of `unit` (through the box
+    /// `Resolved::clip` gives).
     pub(crate) fn new(
         sp: Vec3,
         offset: Vec3,
-        box_size: Vec3,
         unit: f32,
         scalar_type: ScalarType,
         value_range: (f64, f64),
@@ -282,7 +280,6 @@ impl Geometry {
         Geometry {
             inv_spacing: Vec3::new(1.0 / sp.x, 1.0 / sp.y, 1.0 / sp.z),
             offset,
-            box_size,
             unit,
             scalar_type,
             value_range,
@@ -292,7 +289,6 @@ impl Geometry {
         Geometry::new(
             volume.spacing_vec(),
             Vec3::ZERO,
-            volume.box_size(),
             volume.unit_step() as f32,
             volume.scalar_type(),
             volume.value_range(),
@@ -358,9 +354,9 @@ pub(crate) fn render_banded<S: Sampler>(
         .collect();
     let camera = frame.camera;
     let perspective = camera.projection == voxray_core::camera::Projection::Perspective;
-    let box_size = parts[0].geometry.box_size;
     render_tiles(frame, finish, |o, d, offset, stats| {
-        let Some((t0, t1)) = ray_box(o, d, Vec3::ZERO, box_size) else {
+        // Level 0's box, cropped and cut by the clip planes (`Clip::ray`).
+        let Some((t0, t1)) = frame.r.clip.ray(o, d) else {
             return frame.r.background_pixel();
         };
         stats.rays += 1;
@@ -531,7 +527,6 @@ struct RayContext<'a, S> {
     /// World → index space: subtract `offset`, divide by the spacing.
     inv_spacing: Vec3,
     offset: Vec3,
-    box_size: Vec3,
     /// One unit step in world units (the smallest spacing).
     unit: f32,
     /// Table coordinates at or below `.0` and at or above `.1` have opacity 0.
@@ -561,7 +556,6 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             r,
             inv_spacing: g.inv_spacing,
             offset: g.offset,
-            box_size: g.box_size,
             unit: g.unit,
             opaque: opaque_stretch(&r.table),
             mip_dim: r.mip_dim(),
@@ -580,7 +574,8 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     /// One ray: world origin `o`, unit direction `d`, sample offset in its segment.
     #[inline(always)]
     fn trace(&self, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> [f32; 4] {
-        let Some((t0, t1)) = ray_box(o, d, Vec3::ZERO, self.box_size) else {
+        // The box, cropped and cut by the clip planes (`Clip::ray`).
+        let Some((t0, t1)) = self.r.clip.ray(o, d) else {
             return self.r.background_pixel();
         };
         stats.rays += 1;

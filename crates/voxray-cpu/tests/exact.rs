@@ -91,6 +91,113 @@ fn xray_of_a_constant_box_is_its_length() {
 }
 
 #[test]
+fn xray_of_a_clipped_constant_box_is_its_clipped_length() {
+    // Box 10 × 20 × 30, value 2, seen along z: the plane x + z < 20 keeps
+    // z < 20 − x of each ray, so its line integral is 2·clamp(20 − x, 0, 30);
+    // the crop box x 2..8 (voxel indices, spacing 1) leaves only rays with
+    // 2 ≤ x ≤ 8; a second plane z > 3 shortens them by 3 more.
+    let v = synth::constant([11, 21, 31], [1.0; 3], 2.0).unwrap();
+    let cam = ortho(&v, 0.0, 0.0);
+    let (w, h) = (48, 48);
+    for step in STEPS {
+        let mut s = RenderSettings {
+            mode: Mode::Xray,
+            step,
+            window: Some((0.0, 100.0)),
+            clip_planes: vec![[1.0, 0.0, 1.0, 20.0]],
+            ..Default::default()
+        };
+        let check = |s: &RenderSettings, expect: &dyn Fn(Vec3) -> Option<f32>, what: &str| {
+            let img = render(&v, s, &cam, w, h).unwrap().image;
+            let mut hit = 0;
+            for y in 0..h {
+                for x in 0..w {
+                    let (o, _) = cam.ray(x, y, w, h);
+                    let p = img.pixels[(y * w + x) as usize];
+                    // Rays inside the box's footprint (not on its rim, where either answer is right).
+                    let inside = o.x > 1e-3 && o.x < 10.0 - 1e-3 && o.y > 1e-3 && o.y < 20.0 - 1e-3;
+                    match expect(o) {
+                        Some(len) if inside => {
+                            hit += 1;
+                            assert!(
+                                (p[0] - 2.0 * len / 100.0).abs() < 2e-5 && p[3] > 0.0,
+                                "{what} step {step} pixel {x},{y} (x = {}): {} against {}",
+                                o.x,
+                                p[0] * 100.0,
+                                2.0 * len
+                            );
+                        }
+                        None if inside => assert_eq!(p[3], 0.0, "{what} step {step} pixel {x},{y}: not clipped away"),
+                        _ => {}
+                    }
+                }
+            }
+            assert!(hit > 100, "{what}: {hit} pixels checked");
+        };
+        let plane = |o: Vec3| {
+            let len = (20.0 - o.x).clamp(0.0, 30.0);
+            (len > 1e-3).then_some(len)
+        };
+        check(&s, &plane, "plane");
+        s.crop = Some([[2.0, 8.0], [0.0, 20.0], [0.0, 30.0]]);
+        let cropped = |o: Vec3| if (2.0..=8.0).contains(&o.x) { plane(o) } else { None };
+        check(&s, &cropped, "plane and crop");
+        s.clip_planes.push([0.0, 0.0, -1.0, -3.0]);
+        let two = |o: Vec3| cropped(o).map(|l| l - 3.0);
+        check(&s, &two, "two planes and crop");
+    }
+}
+
+#[test]
+fn clipping_keeps_skipping_exact_and_cuts_every_mode() {
+    // A sphere cut in half by x < c and cropped in z: skipping on or off gives
+    // the same bytes in every mode, and nothing is drawn where everything is cut.
+    let v = synth::sphere_distance([40, 40, 40], [1.0; 3], 15.0).unwrap();
+    let size = v.box_size();
+    let cam = Camera::orbit(size, &View { azimuth: 35.0, elevation: 20.0, ..View::default() }, 1.0).unwrap();
+    for mode in Mode::ALL {
+        for shade in [false, true] {
+            if shade && mode != Mode::Composite {
+                continue;
+            }
+            let base = RenderSettings {
+                mode,
+                shade,
+                window: if mode == Mode::Xray { Some((-200.0, 200.0)) } else { None },
+                iso_value: (mode == Mode::Iso).then_some(0.0),
+                clip_planes: vec![[1.0, 0.0, 0.0, 0.5 * size.x]],
+                crop: Some([[0.0, 39.0], [0.0, 39.0], [5.0, 30.0]]),
+                ..Default::default()
+            };
+            let on = render(&v, &base, &cam, 64, 64).unwrap().image;
+            let off = render(
+                &v,
+                &RenderSettings { empty_space_skipping: false, ..base.clone() },
+                &cam,
+                64,
+                64,
+            )
+            .unwrap()
+            .image;
+            assert_eq!(on.to_rgba8(), off.to_rgba8(), "{mode:?} shade {shade}: skipping changed the clipped image");
+            let whole = render(
+                &v,
+                &RenderSettings { clip_planes: Vec::new(), crop: None, ..base.clone() },
+                &cam,
+                64,
+                64,
+            )
+            .unwrap()
+            .image;
+            assert_ne!(on.to_rgba8(), whole.to_rgba8(), "{mode:?}: clipping changed nothing");
+            let gone = RenderSettings { clip_planes: vec![[1.0, 0.0, 0.0, -1.0]], ..base.clone() };
+            let img = render(&v, &gone, &cam, 64, 64).unwrap().image;
+            assert!(img.pixels.iter().all(|p| p[3] == 0.0), "{mode:?}: a plane cutting all away left pixels");
+        }
+    }
+}
+
+#[test]
 fn xray_step_is_in_units_of_the_smallest_spacing() {
     // Spacing 1,1,3: the box is 30 long in z, i.e. 30 unit steps of 1.
     let v = synth::constant([11, 11, 11], [1.0, 1.0, 3.0], 2.0).unwrap();

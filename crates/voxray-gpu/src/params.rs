@@ -107,8 +107,18 @@ pub struct Params {
     /// MIP: blocks whose largest value maps at or below this table
     /// coordinate cannot change the pixel (`Resolved::mip_dim`).
     pub mip_dim: f32,
-    /// Padding to a multiple of 16 bytes.
-    pub _pad: u32,
+    /// Clip planes in use (`Resolved::clip`), at most `MAX_CLIP_PLANES`.
+    pub clip_count: u32,
+    /// The crop box's low corner (world; the volume's box without a crop),
+    pub clip_lo: [f32; 3],
+    /// (padding)
+    pub _pad0: u32,
+    /// and its high corner.
+    pub clip_hi: [f32; 3],
+    /// (padding)
+    pub _pad1: u32,
+    /// The clip planes `[nx, ny, nz, d]`, n·x < d kept; unused ones zero.
+    pub planes: [[f32; 4]; voxray_core::settings::MAX_CLIP_PLANES],
 }
 
 /// Composite: gradient Phong shading.
@@ -198,7 +208,12 @@ impl Params {
             band_count: 0,
             level_count: 0,
             mip_dim: r.mip_dim(),
-            _pad: 0,
+            clip_count: r.clip.planes.len() as u32,
+            clip_lo: r.clip.lo.to_array(),
+            _pad0: 0,
+            clip_hi: r.clip.hi.to_array(),
+            _pad1: 0,
+            planes: std::array::from_fn(|i| r.clip.planes.get(i).copied().unwrap_or([0.0; 4])),
         }
     }
 }
@@ -270,7 +285,12 @@ mod tests {
             ("band_count", offset_of!(Params, band_count)),
             ("level_count", offset_of!(Params, level_count)),
             ("mip_dim", offset_of!(Params, mip_dim)),
-            ("_pad", offset_of!(Params, _pad)),
+            ("clip_count", offset_of!(Params, clip_count)),
+            ("clip_lo", offset_of!(Params, clip_lo)),
+            ("_pad0", offset_of!(Params, _pad0)),
+            ("clip_hi", offset_of!(Params, clip_hi)),
+            ("_pad1", offset_of!(Params, _pad1)),
+            ("planes", offset_of!(Params, planes)),
         ];
         assert_eq!(members.len(), rust.len(), "member count");
         for (m, (name, offset)) in members.iter().zip(rust) {
@@ -279,6 +299,15 @@ mod tests {
         }
         assert_eq!(*span as usize, size_of::<Params>(), "size");
         assert_eq!(layouter[handle].size as usize, size_of::<Params>());
+    }
+
+    #[test]
+    fn clip_plane_count_matches_the_shader() {
+        let src = include_str!("raycast.wgsl");
+        assert!(src.contains(&format!(
+            "planes: array<vec4<f32>, {}>,",
+            voxray_core::settings::MAX_CLIP_PLANES
+        )));
     }
 
     #[test]

@@ -50,7 +50,12 @@ struct Params {
     band_count: u32,
     level_count: u32,       // levels in the pool (the last holds every brick needed)
     mip_dim: f32,           // Resolved::mip_dim
-    _pad: u32,
+    clip_count: u32,        // clip planes in use (Resolved::clip)
+    clip_lo: vec3<f32>,     // the crop box (the volume's box without one), world
+    _pad0: u32,
+    clip_hi: vec3<f32>,
+    _pad1: u32,
+    planes: array<vec4<f32>, 6>, // n·x < d kept: (nx, ny, nz, d)
 };
 
 const BLOCK: f32 = 8.0;
@@ -192,18 +197,18 @@ fn jitter_fraction(seed: u32, x: u32, y: u32) -> f32 {
     return f32(h >> 8u) / 16777216.0;
 }
 
-// Entry and exit distances; x > y means a miss.
-fn ray_box(o: vec3<f32>, d: vec3<f32>, hi: vec3<f32>) -> vec2<f32> {
+// Entry and exit distances through the box [lo, hi] (math::ray_box); x > y means a miss.
+fn ray_box(o: vec3<f32>, d: vec3<f32>, lo: vec3<f32>, hi: vec3<f32>) -> vec2<f32> {
     var t_entry = 0.0;
     var t_exit = 3.0e38;
     for (var a = 0; a < 3; a++) {
         if (d[a] == 0.0) {
-            if (o[a] < 0.0 || o[a] > hi[a]) {
+            if (o[a] < lo[a] || o[a] > hi[a]) {
                 return vec2<f32>(1.0, 0.0);
             }
             continue;
         }
-        var t1 = (0.0 - o[a]) / d[a];
+        var t1 = (lo[a] - o[a]) / d[a];
         var t2 = (hi[a] - o[a]) / d[a];
         if (t1 > t2) {
             let s = t1;
@@ -215,6 +220,37 @@ fn ray_box(o: vec3<f32>, d: vec3<f32>, hi: vec3<f32>) -> vec2<f32> {
     }
     if (t_exit > t_entry) {
         return vec2<f32>(t_entry, t_exit);
+    }
+    return vec2<f32>(1.0, 0.0);
+}
+
+// The crop box cut by the clip planes (math::Clip::ray, the same operations
+// in the same order); x > y means a miss.
+fn clip_ray(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
+    var te = ray_box(o, d, P.clip_lo, P.clip_hi);
+    if (!(te.y > te.x)) {
+        return vec2<f32>(1.0, 0.0);
+    }
+    for (var i = 0u; i < P.clip_count; i++) {
+        let p = P.planes[i];
+        let facing = p.x * d.x + p.y * d.y + p.z * d.z;
+        let room = p.w - (p.x * o.x + p.y * o.y + p.z * o.z);
+        if (facing == 0.0) {
+            // Parallel to the plane: wholly kept or wholly cut.
+            if (!(room > 0.0)) {
+                return vec2<f32>(1.0, 0.0);
+            }
+            continue;
+        }
+        let t = room / facing;
+        if (facing > 0.0) {
+            te.y = min(te.y, t);
+        } else {
+            te.x = max(te.x, t);
+        }
+    }
+    if (te.y > te.x) {
+        return te;
     }
     return vec2<f32>(1.0, 0.0);
 }
@@ -894,7 +930,7 @@ fn render_pixel(x: u32, y: u32) -> vec4<f32> {
     } else {
         o = P.eye + P.right * u + P.up * v;
     }
-    let te = ray_box(o, d, P.box_size);
+    let te = clip_ray(o, d);
     if (!(te.y > te.x)) {
         return background_pixel();
     }

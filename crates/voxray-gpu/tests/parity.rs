@@ -490,6 +490,37 @@ fn exact_scenes(ctx: &GpuContext) {
             assert!((p[0] - 0.6).abs() < 1e-4, "step {step}: {}", p[0] * 100.0);
         }
     }
+    // Clipped by the plane x + z < 20 and cropped to x 2..8: the integral
+    // along z is 2·(20 − x), as on the CPU (voxray-cpu's exact test).
+    for step in [0.1, 0.5, 2.0] {
+        let s = RenderSettings {
+            mode: Mode::Xray,
+            step,
+            window: Some((0.0, 100.0)),
+            clip_planes: vec![[1.0, 0.0, 1.0, 20.0]],
+            crop: Some([[2.0, 8.0], [0.0, 20.0], [0.0, 30.0]]),
+            ..Default::default()
+        };
+        let img = gpu.render(&s, &cam, 32, 32).unwrap();
+        let mut checked = 0;
+        for y in 0..32 {
+            for x in 0..32 {
+                let (o, _) = cam.ray(x, y, 32, 32);
+                let p = img.get(x, y);
+                if o.y < 1e-3 || o.y > 20.0 - 1e-3 {
+                    continue;
+                }
+                if o.x > 2.0 + 1e-3 && o.x < 8.0 - 1e-3 {
+                    let want = 2.0 * (20.0 - o.x) / 100.0;
+                    assert!((p[0] - want).abs() < 1e-4, "clipped, step {step} ({x},{y}): {} against {}", p[0] * 100.0, want * 100.0);
+                    checked += 1;
+                } else if o.x < 2.0 - 1e-3 || o.x > 8.0 + 1e-3 {
+                    assert_eq!(p[3], 0.0, "cropped away, step {step} ({x},{y})");
+                }
+            }
+        }
+        assert!(checked > 50, "{checked}");
+    }
     // The opacity of a constant slab does not depend on the step.
     let v = synth::constant([11, 11, 31], [1.0; 3], 0.5).unwrap();
     let gpu = GpuRenderer::new(ctx, &v).unwrap();
@@ -547,6 +578,58 @@ fn exact_scenes(ctx: &GpuContext) {
                 }
             }
         }
+    }
+}
+
+/// Clip planes and a crop box: every mode on both filtering paths gives the
+/// CPU's picture within the usual tolerance.
+#[test]
+fn clipped_renders_match_the_cpu() {
+    for ctx in [context(), shader_context()].into_iter().flatten() {
+        let p = path_of(ctx);
+        let v = voxray_core::sample::lobster();
+        let gpu = GpuRenderer::new(ctx, &v).unwrap();
+        let cpu = voxray_cpu::CpuRenderer::new(&v).unwrap();
+        let size = v.box_size();
+        let (lo, hi) = (v.value_range().0 as f32, v.value_range().1 as f32);
+        let mut worst = Worst::default();
+        for (az, el) in [(30.0, 25.0), (-120.0, -15.0)] {
+            let cam = Camera::orbit(size, &View { azimuth: az, elevation: el, ..View::default() }, 1.0).unwrap();
+            for mode in Mode::ALL {
+                for shade in [false, true] {
+                    if shade && mode != Mode::Composite {
+                        continue;
+                    }
+                    let dims = v.dims;
+                    let mut s = RenderSettings {
+                        mode,
+                        shade,
+                        window: Some((lo + 0.15 * (hi - lo), hi)),
+                        transfer_function: Some(TransferFunction::resolve("viridis").unwrap()),
+                        iso_value: Some(lo + 0.3 * (hi - lo)),
+                        step: 0.7,
+                        // An oblique plane through the middle, one along z, and a crop in y.
+                        clip_planes: vec![
+                            [0.6, 0.0, 0.8, 0.6 * 0.65 * size.x + 0.8 * 0.65 * size.z],
+                            [0.0, 0.0, -1.0, -0.1 * size.z],
+                        ],
+                        crop: Some([
+                            [0.0, (dims[0] - 1) as f32],
+                            [3.5, (dims[1] - 1) as f32 - 4.0],
+                            [0.0, (dims[2] - 1) as f32],
+                        ]),
+                        ..Default::default()
+                    };
+                    if mode == Mode::Xray {
+                        s.window = Some(xray_window(&cpu, &v, &s, &cam, 160, 128));
+                    }
+                    let a = cpu.render(&s, &cam, 160, 128).unwrap().image;
+                    let b = gpu.render(&s, &cam, 160, 128).unwrap();
+                    worst.add(&a, &b, tolerance(p, mode, shade), format!("clipped {mode:?} shade {shade} az {az}"));
+                }
+            }
+        }
+        worst.report(&format!("clipped, {p:?}"));
     }
 }
 

@@ -93,6 +93,48 @@ fn range(v: &Bound<'_, PyAny>, id: &str) -> PyResult<(f32, f32)> {
     .or_py()
 }
 
+/// One plane ("NX,NY,NZ,D" or four numbers) or a list of them.
+fn clip_planes(v: &Bound<'_, PyAny>) -> PyResult<Vec<[f32; 4]>> {
+    let one = |p: &Bound<'_, PyAny>| -> PyResult<[f32; 4]> {
+        if let Ok(s) = p.extract::<String>() {
+            return opt::parse_clip_plane(&s).or_py();
+        }
+        let n = numbers(p, "clip_plane", 4)?;
+        let q = [n[0] as f32, n[1] as f32, n[2] as f32, n[3] as f32];
+        opt::check_clip_plane(q, &format!("{},{},{},{}", n[0], n[1], n[2], n[3])).or_py()
+    };
+    if v.extract::<String>().is_ok() || v.extract::<Vec<f64>>().is_ok() {
+        return Ok(vec![one(v)?]);
+    }
+    let items: Vec<Bound<'_, PyAny>> = v.extract().map_err(|_| {
+        type_error(format!(
+            "--clip-plane must be (nx, ny, nz, d), \"NX,NY,NZ,D\" or a list of them, got {}",
+            repr(v)
+        ))
+    })?;
+    items.iter().map(one).collect()
+}
+
+/// "X0:X1,Y0:Y1,Z0:Z1" or ((x0, x1), (y0, y1), (z0, z1)), voxel indices.
+fn crop(v: &Bound<'_, PyAny>) -> PyResult<[[f32; 2]; 3]> {
+    if let Ok(s) = v.extract::<String>() {
+        return opt::parse_crop(&s).or_py();
+    }
+    let bad = || {
+        type_error(format!(
+            "--crop must be ((x0, x1), (y0, y1), (z0, z1)) or \"X0:X1,Y0:Y1,Z0:Z1\", got {}",
+            repr(v)
+        ))
+    };
+    let r: Vec<Vec<f64>> = v.extract().map_err(|_| bad())?;
+    if r.len() != 3 || r.iter().any(|a| a.len() != 2) {
+        return Err(bad());
+    }
+    let c = [0, 1, 2].map(|a| [r[a][0] as f32, r[a][1] as f32]);
+    let text = format!("{}:{},{}:{},{}:{}", r[0][0], r[0][1], r[1][0], r[1][1], r[2][0], r[2][1]);
+    opt::check_crop(c, &text).or_py()
+}
+
 fn color(v: &Bound<'_, PyAny>, id: &str) -> PyResult<[f32; 3]> {
     let what = opt::flag(id);
     if let Ok(s) = v.extract::<String>() {
@@ -236,6 +278,8 @@ pub fn parse(
             "step" => o.step = number(&v, id)?,
             "window" => o.window = Some(range(&v, id)?),
             "clip_range" => o.clip_range = Some(range(&v, id)?),
+            "clip_plane" => o.clip_planes = clip_planes(&v)?,
+            "crop" => o.crop = Some(crop(&v)?),
             "tf" => o.tf = Some(crate::tf::tf_of(py, &v)?),
             "iso" => o.iso = Some(number(&v, id)?),
             "iso_color" => o.iso_color = Some(color(&v, id)?),

@@ -53,6 +53,12 @@ BAD = [
     (dict(view="sideways"), ValueError, "--view"),
     (dict(background="2,0,0"), ValueError, "--background"),
     (dict(jitter=-1), ValueError, "--jitter"),
+    (dict(clip_plane="0,0,0,1"), ValueError, "--clip-plane"),
+    (dict(clip_plane=(1, 0, 0)), ValueError, "--clip-plane"),
+    (dict(clip_plane=[(1, 0, 0, 1)] * 7), ValueError, "clip planes: at most 6"),
+    (dict(crop="0:10,5:2,0:3"), ValueError, "--crop"),
+    (dict(crop=((0, 10), (0, 5))), TypeError, "--crop"),
+    (dict(crop="0:10,0:5,0:999"), ValueError, "crop: the z range"),
     # Python types the command line cannot be given.
     (dict(step="fast"), ValueError, "--step"),
     (dict(step=[1]), TypeError, "--step"),

@@ -18,7 +18,8 @@ MODE_CASES = {
     "mip": ["--mode", "mip", "--clip-range", "5:90", "--tf", "hot-metal", "--azimuth", "30"],
     "minip": ["--mode", "minip", "--elevation", "20", "--projection", "ortho"],
     "composite": ["--mode", "composite", "--tf", "viridis", "--shade", "--specular", "0.6",
-                  "--step", "0.7", "--background", "0.1,0.2,0.3", "--jitter", "7"],
+                  "--step", "0.7", "--background", "0.1,0.2,0.3", "--jitter", "7",
+                  "--clip-plane", "1,0,0.5,20", "--crop", "2:25,0:25,1:18"],
     "iso": ["--mode", "iso", "--iso", "40", "--iso-color", "0.9,0.6,0.3", "--zoom", "1.3",
             "--fov", "40", "--interp", "nearest"],
 }
@@ -109,7 +110,9 @@ def test_every_command_line_option_is_an_argument(voxray_bin):
     # Nor is how a file is read in bricks (--bricked and its budget: the Python package renders arrays in memory).
     not_options = {"output", "sample", "quiet", "help", "dims", "type", "spacing", "endian",
                    "offset", "series", "level", "channel", "time",
-                   "bricked", "brick", "memory_budget", "level_quality"}
+                   "bricked", "brick", "memory_budget", "level_quality",
+                   # A turntable is a sequence of renders (the CLI's), not a render option.
+                   "turntable", "fps"}
     wanted = {f.replace("-", "_") for f in flags} - not_options
     params = set(inspect.signature(voxray.render).parameters)
     assert wanted <= params, sorted(wanted - params)
@@ -191,3 +194,18 @@ def test_the_gpu_renders_or_says_why(ball_volume, request):
     gpu = r.render("mip", size=(40, 40), dtype="float32")
     cpu = voxray.render(ball_volume, "mip", size=(40, 40), backend="cpu", dtype="float32")
     assert np.abs(np.asarray(gpu) - np.asarray(cpu)).max() < 0.02
+
+
+def test_clip_planes_and_crop_in_python_values(ball_volume):
+    """A plane as four numbers or text, a list of planes, a crop as ranges or
+    text: the same picture; a plane that keeps nothing leaves nothing."""
+    base = dict(mode="xray", window=(0, 3000), size=(40, 32), backend="cpu", dtype="float32")
+    a = voxray.render(ball_volume, clip_plane=(1, 0, 0, 14), crop=((2, 25), (0, 25), (1, 18)), **base)
+    b = voxray.render(ball_volume, clip_plane=["1,0,0,14"], crop="2:25,0:25,1:18", **base)
+    assert np.array_equal(np.asarray(a), np.asarray(b))
+    whole = voxray.render(ball_volume, **base)
+    assert not np.array_equal(np.asarray(a), np.asarray(whole))
+    two = voxray.render(ball_volume, clip_plane=[(1, 0, 0, 14), (0, 1, 0, 10)], **base)
+    assert np.asarray(two)[..., 3].sum() < np.asarray(a)[..., 3].sum()
+    gone = voxray.render(ball_volume, clip_plane=(1, 0, 0, -1), **base)
+    assert not np.asarray(gone)[..., 3].any()

@@ -198,7 +198,26 @@ pub fn settings(nasty: u32) -> impl Strategy<Value = RenderSettings> {
         prop::option::of(any::<u64>()),
         any::<bool>(),
     );
-    (modes, rest).prop_map(
+    // Mostly none or a few clip planes, sometimes more than the 6 allowed,
+    // zero normals among them; mostly no crop box, else one inside any
+    // volume (every axis has 2 voxels at least) or one past its edges.
+    let coordinate = || or_nasty(prop_oneof![4 => -1.0f32..1.0, 1 => prop::sample::select(vec![0.0f32])], nasty);
+    let plane = (coordinate(), coordinate(), coordinate(), or_nasty(-100.0f32..100.0, nasty))
+        .prop_map(|(x, y, z, d)| [x, y, z, d]);
+    let planes = prop_oneof![
+        6 => Just(Vec::new()),
+        3 => prop::collection::vec(plane.clone(), 1..=2),
+        1 => prop::collection::vec(plane, 6..=8),
+    ];
+    let inside = (0.0f32..0.5, 0.2f32..0.5).prop_map(|(lo, w)| (lo, lo + w));
+    let index = || or_nasty(prop_oneof![4 => 0.0f32..40.0, 1 => -5.0f32..300.0], nasty);
+    let crop = prop_oneof![
+        6 => Just(None),
+        2 => [inside.clone(), inside.clone(), inside].prop_map(Some),
+        1 => [(index(), index()), (index(), index()), (index(), index())].prop_map(Some),
+    ];
+    let clip = (planes, crop);
+    (modes, rest, clip).prop_map(
         |(
             (
                 mode,
@@ -212,6 +231,7 @@ pub fn settings(nasty: u32) -> impl Strategy<Value = RenderSettings> {
                 early_termination,
             ),
             (shade, phong, iso_value, iso_color, background, jitter, empty_space_skipping),
+            (clip_planes, crop),
         )| RenderSettings {
             mode,
             interpolation,
@@ -229,6 +249,8 @@ pub fn settings(nasty: u32) -> impl Strategy<Value = RenderSettings> {
             background,
             jitter,
             empty_space_skipping,
+            clip_planes,
+            crop: crop.map(|c| c.map(|(a, b)| [a, b])),
         },
     )
 }

@@ -12,6 +12,8 @@ pub enum Purpose {
     SaveImage,
     LoadTransferFunction,
     SaveTransferFunction,
+    /// A turntable: frames turning about the view's vertical axis (GIF, PNG sequence, MP4).
+    SaveTurntable,
 }
 
 impl Purpose {
@@ -21,10 +23,14 @@ impl Purpose {
             Purpose::SaveImage => "Save image",
             Purpose::LoadTransferFunction => "Load transfer function",
             Purpose::SaveTransferFunction => "Save transfer function",
+            Purpose::SaveTurntable => "Export turntable (.gif, .png frames or .mp4)",
         }
     }
     fn saves(self) -> bool {
-        matches!(self, Purpose::SaveImage | Purpose::SaveTransferFunction)
+        matches!(
+            self,
+            Purpose::SaveImage | Purpose::SaveTransferFunction | Purpose::SaveTurntable
+        )
     }
     fn action(self) -> &'static str {
         if self.saves() {
@@ -91,7 +97,8 @@ impl FileDialog {
             .show(ctx, |ui| {
                 ui.label(self.dir.display().to_string());
                 ui.horizontal(|ui| {
-                    if ui.button("⬆ Up").clicked() {
+                    // Plain text: the default fonts have no arrow or folder glyphs.
+                    if ui.button("Up").clicked() {
                         if let Some(p) = self.dir.parent() {
                             self.dir = p.to_path_buf();
                             self.list();
@@ -109,7 +116,7 @@ impl FileDialog {
                         let mut go = None;
                         for (name, is_dir) in &self.entries {
                             let label = if *is_dir {
-                                format!("📁 {name}")
+                                format!("{name}/")
                             } else {
                                 name.clone()
                             };

@@ -6,7 +6,7 @@
 //! frame time is taken from the queue's completion callback, since a page
 //! cannot wait for the GPU.
 
-use crate::app::RendererKind;
+use crate::model::RendererKind;
 #[cfg(not(target_arch = "wasm32"))]
 use std::sync::mpsc;
 use std::sync::Arc;

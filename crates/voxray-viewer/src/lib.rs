@@ -10,8 +10,12 @@
 
 pub mod app;
 pub mod bytes;
+pub mod cut;
 mod files;
 mod frames;
+mod loading;
+pub mod model;
+mod motion;
 pub mod tfedit;
 pub mod trackball;
 #[cfg(target_arch = "wasm32")]
@@ -20,6 +24,7 @@ pub mod web;
 pub mod workers;
 
 pub use app::{Bricked, Options, RendererKind, Source, ViewerApp, MODES};
+pub use model::{Cut, ViewModel};
 
 use std::sync::Arc;
 #[cfg(not(target_arch = "wasm32"))]

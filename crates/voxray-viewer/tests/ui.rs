@@ -596,3 +596,109 @@ fn a_bricked_view_refines_to_the_dense_picture() {
     assert_eq!(h.state().bricks().unwrap().1, 0);
     assert_ne!(h.state().camera(), camera);
 }
+
+fn handle_at(h: &Harness<'static, ViewerApp>, name: &str) -> Pos2 {
+    let handles = h.state().cut_handles();
+    handles
+        .iter()
+        .find(|(n, _)| *n == name)
+        .unwrap_or_else(|| panic!("no handle {name} in {handles:?}"))
+        .1
+}
+
+#[test]
+fn clip_plane_and_crop_box_cut_the_view_and_their_handles_drag() {
+    let Some(mut h) = harness() else { return };
+    let whole = view_pixels(&mut h);
+    assert!(h.state().cut_handles().is_empty(), "no handles while nothing is cut");
+    h.get_by_label("Clip plane").click();
+    h.run_steps(2);
+    settle(&mut h);
+    let s = h.state().settings();
+    assert_eq!(s.clip_planes.len(), 1, "the plane reaches the settings");
+    let cut = view_pixels(&mut h);
+    let d = mean_difference(&whole, &cut);
+    assert!(d > 0.5, "the plane halves the lobster: the picture changed by {d}");
+    // The plane's handle drags it along its normal; the view does not turn.
+    let cam = h.state().camera();
+    let plane = handle_at(&h, "clip plane");
+    let d0 = h.state().settings().clip_planes[0][3];
+    drag(&mut h, plane, plane + egui::vec2(40.0, 0.0), PointerButton::Primary, 6);
+    settle(&mut h);
+    let d1 = h.state().settings().clip_planes[0][3];
+    assert!((d1 - d0).abs() > 1.0, "the plane moved: {d0} → {d1}");
+    assert_eq!(h.state().camera(), cam, "a handle drag leaves the view");
+    let moved = view_pixels(&mut h);
+    assert!(mean_difference(&cut, &moved) > 0.1, "the cut moved on screen");
+    // The knob turns its normal.
+    let n0 = h.state().model().cut().normal;
+    let knob = handle_at(&h, "clip plane normal");
+    drag(&mut h, knob, knob + egui::vec2(0.0, 80.0), PointerButton::Primary, 8);
+    settle(&mut h);
+    let n1 = h.state().model().cut().normal;
+    assert!(n0.dot(n1) < 0.99 && (n1.length() - 1.0).abs() < 1e-4, "{n0:?} → {n1:?}");
+    // The crop box: a face handle dragged toward the other side crops it.
+    h.get_by_label("Clip plane").click();
+    h.run_steps(2);
+    h.get_by_label("Crop box").click();
+    h.run_steps(2);
+    settle(&mut h);
+    let full = h.state().settings().crop.expect("the crop box reaches the settings");
+    assert!(h.state().settings().clip_planes.is_empty());
+    let (hi, lo) = (handle_at(&h, "crop x max"), handle_at(&h, "crop x min"));
+    let before = view_pixels(&mut h);
+    drag(&mut h, hi, hi + (lo - hi) * 0.4, PointerButton::Primary, 8);
+    settle(&mut h);
+    let cropped = h.state().settings().crop.unwrap();
+    assert!(
+        cropped[0][1] < full[0][1] - 10.0 && cropped[0][0] == full[0][0],
+        "x max moved in: {:?} → {:?}",
+        full[0],
+        cropped[0]
+    );
+    assert_eq!(h.state().camera(), cam);
+    let after = view_pixels(&mut h);
+    assert!(mean_difference(&before, &after) > 0.3, "the crop shows");
+}
+
+#[test]
+fn file_menu_exports_a_turntable_with_progress() {
+    let Some(mut h) = harness() else { return };
+    let dir = TempDir::new("viewer-turntable");
+    let out = dir.path("spin.gif");
+    h.get_by_label("File").click();
+    h.run_steps(2);
+    h.get_by_label("Export turntable…").click();
+    h.run_steps(3);
+    // The chooser's name field: replace the suggested name with a path in the test's folder.
+    let field = h.get_by_role(egui::Role::TextInput);
+    field.focus();
+    h.run_steps(1);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::A);
+    h.get_by_role(egui::Role::TextInput).type_text(out.to_str().unwrap());
+    h.run_steps(2);
+    h.get_by_label("Save").click();
+    h.run_steps(2);
+    let mut saw_progress = false;
+    for _ in 0..2000 {
+        h.step();
+        match h.state().turntable_progress() {
+            Some((done, total)) => {
+                assert_eq!(total, 72);
+                saw_progress |= done > 0 && done < total;
+            }
+            None => break,
+        }
+    }
+    assert!(h.state().turntable_progress().is_none(), "the export finished");
+    assert!(saw_progress, "the status line had a progress to show");
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let mut decoder = gif::DecodeOptions::new()
+        .read_info(std::fs::File::open(&out).expect("the GIF was written"))
+        .unwrap();
+    let mut frames = 0;
+    while decoder.read_next_frame().unwrap().is_some() {
+        frames += 1;
+    }
+    assert_eq!(frames, 72);
+}

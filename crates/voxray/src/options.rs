@@ -170,6 +170,52 @@ pub fn check_range(r: (f32, f32), what: &str, text: &str) -> Result<(f32, f32)> 
     Ok((a, b))
 }
 
+/// `NX,NY,NZ,D` (`--clip-plane`): the half-space n·x < D is kept, x in
+/// world coordinates (voxel (i, j, k) at (i·sx, j·sy, k·sz)).
+pub fn parse_clip_plane(s: &str) -> Result<[f32; 4]> {
+    let v = parse_list::<f32>(s, 4, "--clip-plane")?;
+    let p = [v[0], v[1], v[2], v[3]];
+    check_clip_plane(p, s)
+}
+
+/// A clip plane given as four numbers: finite, with a normal that is not zero.
+pub fn check_clip_plane(p: [f32; 4], text: &str) -> Result<[f32; 4]> {
+    if !p.iter().all(|v| v.is_finite()) || p[..3].iter().all(|v| *v == 0.0) {
+        return Err(Error::invalid(format!(
+            "--clip-plane must be NX,NY,NZ,D with a normal that is not zero (n·x < D is kept), got '{text}'"
+        )));
+    }
+    Ok(p)
+}
+
+/// `X0:X1,Y0:Y1,Z0:Z1` in voxel indices (`--crop`), each LO < HI, LO ≥ 0
+/// (whether HI is within the volume is checked against it when rendering).
+pub fn parse_crop(s: &str) -> Result<[[f32; 2]; 3]> {
+    let bad = || Error::invalid(format!("--crop must be X0:X1,Y0:Y1,Z0:Z1 (voxel indices), got '{s}'"));
+    let parts: Vec<&str> = s.split(',').collect();
+    if parts.len() != 3 {
+        return Err(bad());
+    }
+    let mut c = [[0.0f32; 2]; 3];
+    for (a, p) in parts.iter().enumerate() {
+        let (lo, hi) = p.split_once(':').ok_or_else(bad)?;
+        c[a] = [lo.trim().parse().map_err(|_| bad())?, hi.trim().parse().map_err(|_| bad())?];
+    }
+    check_crop(c, s)
+}
+
+/// A crop box given as three index ranges: finite, 0 ≤ LO < HI on each axis.
+pub fn check_crop(c: [[f32; 2]; 3], text: &str) -> Result<[[f32; 2]; 3]> {
+    for (axis, [lo, hi]) in ["x", "y", "z"].iter().zip(c) {
+        if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo < hi) {
+            return Err(Error::invalid(format!(
+                "--crop: the {axis} range must be LO:HI with 0 ≤ LO < HI (voxel indices), got '{text}'"
+            )));
+        }
+    }
+    Ok(c)
+}
+
 /// `R,G,B` with each component in [0, 1] (`--background`, `--iso-color`).
 pub fn parse_color(s: &str, what: &str) -> Result<[f32; 3]> {
     let v = parse_list::<f32>(s, 3, what)?;
@@ -274,6 +320,8 @@ pub const RENDER_OPTIONS: &[&str] = &[
     "step",
     "window",
     "clip_range",
+    "clip_plane",
+    "crop",
     "tf",
     "iso",
     "iso_color",
@@ -313,6 +361,10 @@ pub struct RenderOptions {
     pub window: Option<(f32, f32)>,
     /// `--clip-range MIN:MAX`, in data units (mip/minip).
     pub clip_range: Option<(f32, f32)>,
+    /// `--clip-plane NX,NY,NZ,D` (repeatable): keep n·x < D, world coordinates.
+    pub clip_planes: Vec<[f32; 4]>,
+    /// `--crop X0:X1,Y0:Y1,Z0:Z1`, in voxel indices.
+    pub crop: Option<[[f32; 2]; 3]>,
     /// `--tf`: the transfer function (a preset, or one the front end read from a file).
     pub tf: Option<TransferFunction>,
     /// `--iso`: the isovalue in data units (None: the volume's Otsu threshold).
@@ -365,6 +417,8 @@ impl Default for RenderOptions {
             step: s.step,
             window: None,
             clip_range: None,
+            clip_planes: Vec::new(),
+            crop: None,
             tf: None,
             iso: None,
             iso_color: None,
@@ -410,6 +464,8 @@ impl RenderOptions {
             background: self.background,
             jitter: self.jitter,
             empty_space_skipping: true,
+            clip_planes: self.clip_planes.clone(),
+            crop: self.crop,
         }
     }
 
@@ -446,6 +502,8 @@ impl RenderOptions {
             "step" => s.step, mine.step;
             "window" => s.window, mine.window;
             "clip_range" => s.clip_range, mine.clip_range;
+            "clip_plane" => s.clip_planes, mine.clip_planes.clone();
+            "crop" => s.crop, mine.crop;
             "tf" => s.transfer_function, mine.transfer_function.clone();
             "iso" => s.iso_value, mine.iso_value;
             "iso_color" => s.iso_color, mine.iso_color;

@@ -83,6 +83,8 @@ def render(
     tf: Any = None,
     window: Any = None,
     clip_range: Any = None,
+    clip_plane: Any = None,
+    crop: Any = None,
     step: Optional[float] = None,
     interp: Optional[str] = None,
     interpolation: Optional[str] = None,
@@ -124,6 +126,10 @@ def render(
       (``"file.json"`` or ``"file.json:Name"``), a matplotlib colormap name, a
       TransferFunction or a ParaView preset dict.
     - window, clip_range: (min, max) or "MIN:MAX", in data units.
+    - clip_plane: (nx, ny, nz, d) or "NX,NY,NZ,D", or a list of up to six: the
+      half-space n·x < d is kept (world coordinates: voxel (i, j, k) at
+      (i·sx, j·sy, k·sz)); crop: ((x0, x1), (y0, y1), (z0, z1)) or
+      "X0:X1,Y0:Y1,Z0:Z1" in voxel indices.
     - step (voxels, default 0.5), interp ("linear" or "nearest"; interpolation
       is the same), shade (composite), ambient, diffuse, specular, shininess.
     - iso, iso_color ((r, g, b) or "R,G,B" in [0, 1]): mode="iso".
@@ -184,6 +190,8 @@ class Renderer:
         tf: Any = None,
         window: Any = None,
         clip_range: Any = None,
+        clip_plane: Any = None,
+        crop: Any = None,
         step: Optional[float] = None,
         interp: Optional[str] = None,
         interpolation: Optional[str] = None,
