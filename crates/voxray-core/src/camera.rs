@@ -365,9 +365,17 @@ impl Camera {
     /// row 0 at the top: (origin, unit direction).
     #[inline]
     pub fn ray(&self, x: u32, y: u32, width: u32, height: u32) -> (Vec3, Vec3) {
-        let aspect = width as f32 / height as f32;
-        let u = ((x as f32 + 0.5) / width as f32 * 2.0 - 1.0) * aspect * self.half_height;
-        let v = (1.0 - (y as f32 + 0.5) / height as f32 * 2.0) * self.half_height;
+        self.ray_at(x as f32 + 0.5, y as f32 + 0.5, width as f32, height as f32)
+    }
+
+    /// The ray through the point (`px`, `py`) of a `width`×`height` image
+    /// (pixels from the top left, fractions allowed: `ray`'s pixel centres
+    /// are (x + 0.5, y + 0.5), with the same operations, so the same bits).
+    #[inline]
+    pub fn ray_at(&self, px: f32, py: f32, width: f32, height: f32) -> (Vec3, Vec3) {
+        let aspect = width / height;
+        let u = (px / width * 2.0 - 1.0) * aspect * self.half_height;
+        let v = (1.0 - py / height * 2.0) * self.half_height;
         match self.projection {
             Projection::Perspective => (
                 self.eye,

@@ -6,6 +6,7 @@
 
 pub use voxray_core::blocks;
 pub mod bricked;
+pub mod pick;
 pub mod sampler;
 
 use blocks::{Blocks, Dda};

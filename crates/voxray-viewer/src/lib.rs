@@ -16,6 +16,7 @@ mod frames;
 mod loading;
 pub mod model;
 mod motion;
+pub mod picking;
 pub mod tfedit;
 pub mod trackball;
 #[cfg(target_arch = "wasm32")]

@@ -702,3 +702,48 @@ fn file_menu_exports_a_turntable_with_progress() {
     }
     assert_eq!(frames, 72);
 }
+
+#[test]
+fn hovering_picks_the_surface_and_a_click_pins_a_marker() {
+    let Some(mut h) = harness() else { return };
+    h.key_press(Key::Num4);
+    h.run_steps(2);
+    settle(&mut h);
+    let r = view_rect(&h);
+    // Over the background nothing is picked.
+    pointer(&h, r.left_top() + egui::vec2(4.0, 4.0));
+    h.run_steps(2);
+    assert!(h.state().hover_pick().is_none());
+    let mut at = None;
+    'scan: for fy in [0.5, 0.45, 0.55, 0.4, 0.6] {
+        for fx in [0.5, 0.45, 0.55, 0.4, 0.6] {
+            let p = r.left_top() + egui::vec2(r.width() * fx, r.height() * fy);
+            pointer(&h, p);
+            h.run_steps(2);
+            if h.state().hover_pick().is_some() {
+                at = Some(p);
+                break 'scan;
+            }
+        }
+    }
+    let at = at.expect("the pointer over the lobster picks something");
+    let pick = *h.state().hover_pick().unwrap();
+    let iso = h.state().settings().iso_value.unwrap();
+    assert!((pick.value - iso).abs() < 1.0, "the surface lies at the isovalue {iso}: {pick:?}");
+    let dims = h.state().volume().dims;
+    assert!((0..3).all(|a| pick.voxel[a] < dims[a]), "{pick:?}");
+    let shown = &h.state().state_json()["pick"];
+    assert_eq!(shown["voxel"][0].as_u64(), Some(pick.voxel[0] as u64), "{shown}");
+    // A click (no drag) pins a marker there; the view does not turn.
+    let cam = h.state().camera();
+    press(&h, at, PointerButton::Primary, true);
+    h.step();
+    press(&h, at, PointerButton::Primary, false);
+    h.run_steps(2);
+    assert_eq!(h.state().markers().len(), 1);
+    assert!((h.state().markers()[0].position - pick.position).length() < 1e-3);
+    assert_eq!(h.state().camera(), cam);
+    h.get_by_label("Clear markers").click();
+    h.run_steps(2);
+    assert!(h.state().markers().is_empty());
+}

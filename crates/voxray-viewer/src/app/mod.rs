@@ -10,6 +10,7 @@ mod state;
 mod view;
 
 use crate::cut::CutHandles;
+use crate::picking::Picker;
 use crate::files::{FileDialog, Purpose};
 use crate::frames::{CpuWorker, FrameKey, GpuView};
 pub use crate::loading::{Bricked, Source};
@@ -69,6 +70,8 @@ pub struct ViewerApp {
     motion: Motion,
     /// The clip plane's and crop box's handles over the view.
     cut_handles: CutHandles,
+    /// The pick under the pointer and the pinned markers.
+    picker: Picker,
     gpu: Option<GpuView>,
     gpu_error: Option<String>,
     cpu: CpuWorker,
@@ -171,6 +174,7 @@ impl ViewerApp {
             model: ViewModel::new(volume, options.view, options.settings.clone(), renderer),
             motion: Motion::default(),
             cut_handles: CutHandles::default(),
+            picker: Picker::default(),
             gpu,
             gpu_error,
             cpu_texture: None,
@@ -231,6 +235,7 @@ impl ViewerApp {
         self.cpu_texture = None;
         self.shown = None;
         self.model.adopt(volume, p.hist, p.xray_max, p.bricked);
+        self.picker = Picker::default();
         match (&mut self.gpu, p.gpu) {
             (Some(g), Some(Ok(r))) => {
                 g.set_renderer(r);
@@ -312,6 +317,14 @@ impl ViewerApp {
     /// Frames rendered and shown so far.
     pub fn frames(&self) -> u64 {
         self.frames
+    }
+    /// What lies under the pointer (`voxray_cpu::pick`), while it hovers the view.
+    pub fn hover_pick(&self) -> Option<&voxray_cpu::pick::Pick> {
+        self.picker.hover()
+    }
+    /// The markers pinned by clicks, oldest first.
+    pub fn markers(&self) -> &[voxray_cpu::pick::Pick] {
+        self.picker.markers()
     }
     /// Where the cut's handles were drawn at the last frame (points), by
     /// name ("clip plane", "clip plane normal", "crop x min", ...).

@@ -195,6 +195,15 @@ impl ViewerApp {
         }
         ui.separator();
         self.clipping(ui);
+        if !self.picker.markers().is_empty() {
+            ui.separator();
+            ui.horizontal(|ui| {
+                ui.label(format!("{} markers", self.picker.markers().len()));
+                if ui.button("Clear markers").clicked() {
+                    self.picker.clear();
+                }
+            });
+        }
         if self.model.settings() != before {
             self.model.touch();
         }

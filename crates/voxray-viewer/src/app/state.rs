@@ -76,6 +76,16 @@ impl ViewerApp {
         state["clip_planes"] = serde_json::json!(s.clip_planes);
         state["crop"] = serde_json::json!(s.crop);
         state["cut_handles"] = serde_json::Value::Object(handles);
+        let pick = |p: &voxray_cpu::pick::Pick| {
+            serde_json::json!({
+                "voxel": p.voxel,
+                "position": [p.position.x, p.position.y, p.position.z],
+                "value": p.value,
+                "patient": p.patient,
+            })
+        };
+        state["pick"] = self.picker.hover().map(pick).into();
+        state["markers"] = self.picker.markers().iter().map(pick).collect();
         state
     }
 

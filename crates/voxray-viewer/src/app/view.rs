@@ -19,6 +19,7 @@ impl ViewerApp {
         // A press on a handle drags the cut; anywhere else it turns the view.
         if !self.cut_handles.interact(&mut self.model, ui, &resp) {
             self.motion.interact(&mut self.model, ui, &resp);
+            self.picker.interact(&self.model, ui, &resp);
         }
         let rect = resp.rect;
         let ppp = ui.ctx().pixels_per_point();
@@ -150,6 +151,7 @@ impl ViewerApp {
             }
         }
         self.cut_handles.paint(&self.model, &painter, rect);
+        self.picker.paint(&self.model, &painter, rect);
         if moving {
             ui.ctx().request_repaint_after(Duration::from_millis(30));
         }
