@@ -63,6 +63,15 @@ fn crop_world(model: &ViewModel) -> (Vec3, Vec3) {
     )
 }
 
+/// Corner `i` (bits: x, y, z high) of the box [lo, hi].
+fn corner(lo: Vec3, hi: Vec3, i: usize) -> Vec3 {
+    Vec3::new(
+        if i & 1 == 0 { lo.x } else { hi.x },
+        if i & 2 == 0 { lo.y } else { hi.y },
+        if i & 4 == 0 { lo.z } else { hi.z },
+    )
+}
+
 /// A point on the plane nearest the box centre, and the knob's place.
 fn plane_points(model: &ViewModel) -> (Vec3, Vec3) {
     let c = model.centre();
@@ -75,13 +84,7 @@ fn plane_points(model: &ViewModel) -> (Vec3, Vec3) {
 fn plane_outline(model: &ViewModel, lo: Vec3, hi: Vec3) -> Vec<Vec3> {
     let n = model.cut.normal;
     let d = model.cut.plane_of(model.centre())[3];
-    let corner = |i: usize| {
-        Vec3::new(
-            if i & 1 == 0 { lo.x } else { hi.x },
-            if i & 2 == 0 { lo.y } else { hi.y },
-            if i & 4 == 0 { lo.z } else { hi.z },
-        )
-    };
+    let corner = |i: usize| corner(lo, hi, i);
     let mut pts = Vec::new();
     for a in 0..8usize {
         for bit in [1usize, 2, 4] {
@@ -237,13 +240,7 @@ impl CutHandles {
         let crop_colour = Color32::from_rgb(90, 200, 255);
         let plane_colour = Color32::from_rgb(255, 210, 80);
         if model.cut.crop {
-            let corner = |i: usize| {
-                Vec3::new(
-                    if i & 1 == 0 { lo.x } else { hi.x },
-                    if i & 2 == 0 { lo.y } else { hi.y },
-                    if i & 4 == 0 { lo.z } else { hi.z },
-                )
-            };
+            let corner = |i: usize| corner(lo, hi, i);
             for a in 0..8usize {
                 for bit in [1usize, 2, 4] {
                     if a & bit == 0 {

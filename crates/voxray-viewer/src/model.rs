@@ -262,6 +262,12 @@ impl ViewModel {
 
     /// The settings a full-quality frame is rendered with now.
     pub fn settings(&self) -> RenderSettings {
+        self.settings_for(self.renderer)
+    }
+
+    /// The settings as `renderer` takes them (they differ only in a bricked
+    /// view's crop box: its CPU renderer holds the coarsest level).
+    pub fn settings_for(&self, renderer: RendererKind) -> RenderSettings {
         let mode = self.settings.mode;
         let (a, b) = self.window();
         let mut s = self.settings.clone();
@@ -282,7 +288,7 @@ impl ViewModel {
             s.clip_planes.insert(0, self.cut.plane_of(self.centre()));
         }
         if self.cut.crop {
-            s.crop = Some(self.crop_in_level0());
+            s.crop = Some(self.crop_for(renderer));
         }
         s
     }
@@ -290,8 +296,8 @@ impl ViewModel {
     /// The crop box in the indices of the volume the renderer holds: the
     /// cut is in level 0's voxels; a bricked view's CPU renderer draws its
     /// coarsest level, stretched over the same box.
-    fn crop_in_level0(&self) -> [[f32; 2]; 3] {
-        match (self.bricked, self.renderer) {
+    fn crop_for(&self, renderer: RendererKind) -> [[f32; 2]; 3] {
+        match (self.bricked, renderer) {
             (Some(l0), RendererKind::Cpu) => std::array::from_fn(|a| {
                 let k = (self.volume.dims[a] - 1) as f32 / (l0[a] - 1) as f32;
                 self.cut.crop_box[a].map(|v| (v * k).min((self.volume.dims[a] - 1) as f32))
@@ -428,6 +434,22 @@ mod tests {
         c.normal = Vec3::ZERO;
         m.set_cut(c);
         assert_eq!(m.cut().normal, Vec3::new(0.0, 0.0, 1.0));
+    }
+
+    #[test]
+    fn a_bricked_views_crop_is_in_level_0_for_the_gpu_and_scaled_for_the_cpu() {
+        let mut m = model();
+        // Level 0 twice the proxy's resolution (301 × 324 × 56 voxels).
+        m.bricked = Some([601, 647, 111]);
+        let mut c = *m.cut();
+        c.crop = true;
+        c.crop_box = [[100.0, 500.0], [0.0, 646.0], [10.0, 110.0]];
+        m.set_cut(c);
+        assert_eq!(m.settings_for(RendererKind::Gpu).crop, Some(c.crop_box));
+        let cpu = m.settings_for(RendererKind::Cpu).crop.unwrap();
+        assert_eq!(cpu, [[50.0, 250.0], [0.0, 323.0], [5.0, 55.0]]);
+        // The CPU's settings resolve against the proxy it holds.
+        m.settings_for(RendererKind::Cpu).resolve(&m.volume).unwrap();
     }
 
     #[test]

@@ -47,7 +47,9 @@ impl Picker {
         // The view in points: a pick does not depend on the pixel count.
         let (w, h) = (rect.width().round().max(1.0), rect.height().round().max(1.0));
         let p = pos - rect.min;
-        r.pick(&model.settings(), &model.camera(), p.x, p.y, w as u32, h as u32)
+        // The settings as the CPU, which holds a bricked view's coarsest level, takes them.
+        let settings = model.settings_for(crate::model::RendererKind::Cpu);
+        r.pick(&settings, &model.camera(), p.x, p.y, w as u32, h as u32)
             .ok()
             .flatten()
     }
