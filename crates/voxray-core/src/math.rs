@@ -197,11 +197,6 @@ impl Clip {
         }
         (t_exit > t_entry).then_some((t_entry, t_exit))
     }
-
-    /// Whether this cuts anything off a box of `size` (false: the whole box).
-    pub fn cuts(&self, size: Vec3) -> bool {
-        !self.planes.is_empty() || self.lo != Vec3::ZERO || self.hi != size
-    }
 }
 
 /// The samples of one ray. The stretch from entry to exit is cut into segments
@@ -643,12 +638,10 @@ mod tests {
         let d = Vec3::new(0.0, 0.0, 1.0);
         let whole = Clip::whole(size);
         assert_eq!(whole.ray(o, d), ray_box(o, d, Vec3::ZERO, size));
-        assert!(!whole.cuts(size));
         // z < 12 keeps the first 12 units of the box: exit at t = 22.
         let mut c = Clip::whole(size);
         c.planes.push([0.0, 0.0, 1.0, 12.0]);
         assert_eq!(c.ray(o, d), Some((10.0, 22.0)));
-        assert!(c.cuts(size));
         // −z < −5 (z > 5) as well: entry at t = 15.
         c.planes.push([0.0, 0.0, -1.0, -5.0]);
         assert_eq!(c.ray(o, d), Some((15.0, 22.0)));
@@ -669,7 +662,6 @@ mod tests {
             planes: Vec::new(),
         };
         assert_eq!(c.ray(o, d), Some((13.0, 19.0)));
-        assert!(c.cuts(size));
         // An oblique plane x + z < 20 along a ray at x = 4: z < 16.
         let mut c = Clip::whole(size);
         c.planes.push([1.0, 0.0, 1.0, 20.0]);

@@ -164,6 +164,29 @@ impl Default for RenderSettings {
 /// The most clip planes a frame may have (`RenderSettings::clip_planes`).
 pub const MAX_CLIP_PLANES: usize = 6;
 
+/// What is wrong with a clip plane `[nx, ny, nz, d]`, if anything: the one
+/// rule `validate` and the front ends' parsers (`--clip-plane`) apply.
+pub fn clip_plane_problem(p: &[f32; 4]) -> Option<&'static str> {
+    if !p.iter().all(|v| v.is_finite()) {
+        Some("needs finite numbers")
+    } else if p[..3].iter().all(|v| *v == 0.0) {
+        Some("needs a normal that is not zero")
+    } else {
+        None
+    }
+}
+
+/// The first axis ("x", "y" or "z") of a crop box whose range is not
+/// 0 ≤ LO < HI (finite), with that range: the rule `validate` and the front
+/// ends' parsers (`--crop`) apply. Whether HI lies within the volume is
+/// `resolve`'s to check.
+pub fn crop_problem(c: &[[f32; 2]; 3]) -> Option<(&'static str, [f32; 2])> {
+    ["x", "y", "z"]
+        .into_iter()
+        .zip(*c)
+        .find(|(_, [lo, hi])| !(lo.is_finite() && hi.is_finite() && *lo >= 0.0 && lo < hi))
+}
+
 /// Settings resolved against a volume: what a renderer reads.
 #[derive(Clone, Debug)]
 pub struct Resolved {
@@ -284,20 +307,18 @@ impl RenderSettings {
             )));
         }
         for p in &self.clip_planes {
-            if !p.iter().all(|v| v.is_finite()) || p[..3].iter().all(|v| *v == 0.0) {
+            if let Some(why) = clip_plane_problem(p) {
                 return Err(Error::invalid(format!(
-                    "clip plane {},{},{},{}: needs a normal that is not zero and finite numbers (nx,ny,nz,d keeps n·x < d)",
+                    "clip plane {},{},{},{}: {why} (nx,ny,nz,d keeps n·x < d)",
                     p[0], p[1], p[2], p[3]
                 )));
             }
         }
-        if let Some(c) = self.crop {
-            for (axis, [lo, hi]) in ["x", "y", "z"].iter().zip(c) {
-                if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo < hi) {
-                    return Err(Error::invalid(format!(
-                        "crop: the {axis} range must be LO:HI with 0 ≤ LO < HI (voxel indices), got {lo}:{hi}"
-                    )));
-                }
+        if let Some(c) = &self.crop {
+            if let Some((axis, [lo, hi])) = crop_problem(c) {
+                return Err(Error::invalid(format!(
+                    "crop: the {axis} range must be LO:HI with 0 ≤ LO < HI (voxel indices), got {lo}:{hi}"
+                )));
             }
         }
         let p = self.phong;

@@ -240,14 +240,14 @@ fn every_setting_is_checked_and_named() {
                 clip_planes: vec![[0.0, 0.0, 0.0, 1.0]],
                 ..ok.clone()
             },
-            "clip plane 0,0,0,1",
+            "clip plane 0,0,0,1: needs a normal that is not zero",
         ),
         (
             RenderSettings {
                 clip_planes: vec![[0.0, f32::NAN, 1.0, 1.0]],
                 ..ok.clone()
             },
-            "clip plane",
+            "clip plane 0,NaN,1,1: needs finite numbers",
         ),
         (
             RenderSettings {

@@ -178,14 +178,14 @@ pub fn parse_clip_plane(s: &str) -> Result<[f32; 4]> {
     check_clip_plane(p, s)
 }
 
-/// A clip plane given as four numbers: finite, with a normal that is not zero.
+/// A clip plane given as four numbers (`settings::clip_plane_problem`'s rule).
 pub fn check_clip_plane(p: [f32; 4], text: &str) -> Result<[f32; 4]> {
-    if !p.iter().all(|v| v.is_finite()) || p[..3].iter().all(|v| *v == 0.0) {
-        return Err(Error::invalid(format!(
-            "--clip-plane must be NX,NY,NZ,D with a normal that is not zero (n·x < D is kept), got '{text}'"
-        )));
+    match voxray_core::settings::clip_plane_problem(&p) {
+        Some(why) => Err(Error::invalid(format!(
+            "--clip-plane must be NX,NY,NZ,D (n·x < D is kept): it {why}, got '{text}'"
+        ))),
+        None => Ok(p),
     }
-    Ok(p)
 }
 
 /// `X0:X1,Y0:Y1,Z0:Z1` in voxel indices (`--crop`), each LO < HI, LO ≥ 0
@@ -204,16 +204,14 @@ pub fn parse_crop(s: &str) -> Result<[[f32; 2]; 3]> {
     check_crop(c, s)
 }
 
-/// A crop box given as three index ranges: finite, 0 ≤ LO < HI on each axis.
+/// A crop box given as three index ranges (`settings::crop_problem`'s rule).
 pub fn check_crop(c: [[f32; 2]; 3], text: &str) -> Result<[[f32; 2]; 3]> {
-    for (axis, [lo, hi]) in ["x", "y", "z"].iter().zip(c) {
-        if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo < hi) {
-            return Err(Error::invalid(format!(
-                "--crop: the {axis} range must be LO:HI with 0 ≤ LO < HI (voxel indices), got '{text}'"
-            )));
-        }
+    match voxray_core::settings::crop_problem(&c) {
+        Some((axis, _)) => Err(Error::invalid(format!(
+            "--crop: the {axis} range must be LO:HI with 0 ≤ LO < HI (voxel indices), got '{text}'"
+        ))),
+        None => Ok(c),
     }
-    Ok(c)
 }
 
 /// `R,G,B` with each component in [0, 1] (`--background`, `--iso-color`).
