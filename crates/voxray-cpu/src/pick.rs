@@ -55,24 +55,18 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         let dims = v.dims;
         let unit = v.unit_step() as f32;
         let seg = RaySegments::new(t0, t1, r.step * unit, 0.5, r.max_samples);
-        let t = with_voxels!(&v.data, vox => {
+        // One sampler for the walk and the value at the point found.
+        let found = with_voxels!(&v.data, vox => {
             if r.linear {
                 choose(&Grid::<_, true>::new(vox, dims)?, &r, v, &seg, o, d)
             } else {
                 choose(&Grid::<_, false>::new(vox, dims)?, &r, v, &seg, o, d)
             }
         });
-        let Some(t) = t else { return Ok(None) };
+        let Some((t, value)) = found else { return Ok(None) };
         let position = o + d * t;
         let index = at_index(v, position);
         let voxel = [0, 1, 2].map(|a| (index[a].round().max(0.0) as usize).min(dims[a] - 1));
-        let value = with_voxels!(&v.data, vox => {
-            if r.linear {
-                Grid::<_, true>::new(vox, dims)?.sample(Vec3::from_array(index))
-            } else {
-                Grid::<_, false>::new(vox, dims)?.sample(Vec3::from_array(index))
-            }
-        });
         let patient = v.orientation.as_ref().map(|or| {
             let mut p = or.origin;
             for (a, dir) in or.directions.iter().enumerate() {
@@ -99,7 +93,7 @@ fn at_index(v: &Volume, p: Vec3) -> [f32; 3] {
     [p.x / s.x, p.y / s.y, p.z / s.z]
 }
 
-/// The distance of the sample that stands for the ray.
+/// The distance of the sample that stands for the ray, and the value there.
 fn choose<S: Sampler>(
     sampler: &S,
     r: &Resolved,
@@ -107,8 +101,13 @@ fn choose<S: Sampler>(
     seg: &RaySegments,
     o: Vec3,
     d: Vec3,
-) -> Option<f32> {
+) -> Option<(f32, f32)> {
     let sample = |t: f32| sampler.sample(Vec3::from_array(at_index(v, o + d * t)));
+    distance(r, seg, &sample).map(|t| (t, sample(t)))
+}
+
+/// The distance of the sample that stands for the ray, by the mode's rule.
+fn distance(r: &Resolved, seg: &RaySegments, sample: &dyn Fn(f32) -> f32) -> Option<f32> {
     let ts = (0..seg.count).map(|k| seg.t(k));
     match r.mode {
         Mode::Composite => {

@@ -66,10 +66,9 @@ impl Picker {
             Some(_) => self.hover,
             None => None,
         };
+        // The pick just made under the click (a click is a frame without a press held).
         if resp.clicked() {
-            if let Some(p) = resp.interact_pointer_pos().and_then(|p| self.pick_at(model, rect, p)) {
-                self.markers.push(p);
-            }
+            self.markers.extend(self.hover);
         }
     }
 
