@@ -282,6 +282,10 @@ pub struct RenderArgs {
     /// Composite: gradient Phong shading.
     #[arg(long)]
     pub shade: bool,
+    /// Composite: look up each segment between two samples in a pre-integrated table
+    /// (thin features of the transfer function show at coarse steps).
+    #[arg(long)]
+    pub preintegrated: bool,
     #[arg(long, default_value_t = Phong::default().ambient)]
     pub ambient: f32,
     #[arg(long, default_value_t = Phong::default().diffuse)]
@@ -379,6 +383,7 @@ impl RenderArgs {
             view: self.view.map(Into::into),
             background: parse_color(&self.background, "--background")?,
             shade: self.shade,
+            preintegrated: self.preintegrated,
             phong: Phong {
                 ambient: self.ambient,
                 diffuse: self.diffuse,

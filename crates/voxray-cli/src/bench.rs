@@ -91,6 +91,7 @@ pub fn scene_settings(mode: BenchMode) -> RenderSettings {
 /// The render options the benchmark scene fixes itself (SCENE.md).
 const SCENE_FIXES: &[&str] = &[
     "interp",
+    "preintegrated",
     "step",
     "window",
     "clip_range",

@@ -180,6 +180,26 @@ fn render_every_mode() {
 }
 
 #[test]
+fn render_pre_integrated() {
+    // At step 2 the segments' table changes the picture; outside composite,
+    // and on a bricked volume (whose bands each have a step), it is refused.
+    let dir = TempDir::new("render-preint");
+    let (plain, pre) = (dir.path("plain.npy"), dir.path("pre.npy"));
+    let base = ["render", "--sample", "--step", "2", "--size", "24x24", "--quiet"];
+    ok(&[&base[..], &["-o", s(&plain)]].concat());
+    ok(&[&base[..], &["-o", s(&pre), "--preintegrated"]].concat());
+    assert_ne!(std::fs::read(&plain).unwrap(), std::fs::read(&pre).unwrap());
+    fails(
+        &[&base[..], &["-o", s(&pre), "--preintegrated", "--mode", "mip"]].concat(),
+        &["--preintegrated", "composite", "--mode mip"],
+    );
+    fails(
+        &[&base[..], &["-o", s(&pre), "--preintegrated", "--bricked"]].concat(),
+        &["pre-integration", "bricked"],
+    );
+}
+
+#[test]
 fn render_with_clip_planes_and_a_crop_box() {
     // The sample is 301 × 324 × 56 voxels: repeated planes and a crop cut it.
     let dir = TempDir::new("render-clip");

@@ -26,6 +26,13 @@ fn study_quick_on_the_sample_writes_the_report() {
     let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     // Every setting of the CSV is in the report, with its image.
+    let image = csv
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "image")
+        .expect("an image column");
     for line in csv.lines().skip(1) {
         let cols: Vec<&str> = line.split(',').collect();
         assert!(
@@ -33,7 +40,7 @@ fn study_quick_on_the_sample_writes_the_report() {
             "report lacks {}",
             cols[0]
         );
-        assert!(out.join(cols[18]).is_file(), "missing {}", cols[18]);
+        assert!(out.join(cols[image]).is_file(), "missing {}", cols[image]);
     }
     // The sample uses the lobster's gallery preset.
     let json: serde_json::Value =

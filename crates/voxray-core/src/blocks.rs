@@ -217,6 +217,38 @@ impl Blocks {
         (b, b[0] + self.count[0] * (b[1] + self.count[1] * b[2]))
     }
 
+    /// `transparent_mask` for pre-integrated segments (`preint`) of `step`
+    /// voxels: a block whose samples end only transparent segments. A
+    /// segment's front sample lies within `step` voxels of its back one, so
+    /// in a block at most ⌈step / BLOCK⌉ blocks away; when that block and
+    /// all within that reach are transparent, the segment runs through
+    /// values of their ranges only, which overlap (neighbours share their
+    /// apron voxels) and so leave no gap an opaque value could sit in.
+    pub fn segment_mask(
+        &self,
+        base: &[[f32; 4]; 256],
+        window: (f32, f32),
+        step: f32,
+    ) -> Vec<bool> {
+        let mut mask = self.transparent_mask(base, window);
+        let reach = (step / BLOCK as f32).ceil().max(1.0) as usize;
+        let [nx, ny, nz] = self.count;
+        // Erosion, one axis at a time: a block stays transparent when every
+        // block within `reach` along the axis is.
+        for (n, stride) in [(nx, 1), (ny, nx), (nz, nx * ny)] {
+            let before = mask.clone();
+            for (i, m) in mask.iter_mut().enumerate() {
+                if !*m {
+                    continue;
+                }
+                let c = (i / stride) % n;
+                let (lo, hi) = (c.saturating_sub(reach), (c + reach).min(n - 1));
+                *m = (lo..=hi).all(|cc| before[i - c * stride + cc * stride]);
+            }
+        }
+        mask
+    }
+
     /// Per block: true when every value it can hold is fully transparent, that
     /// is outside the window or mapped to zero opacity by the table.
     pub fn transparent_mask(&self, table: &[[f32; 4]; 256], window: (f32, f32)) -> Vec<bool> {

@@ -937,6 +937,18 @@ impl Default for LevelChoice {
     }
 }
 
+/// What the bricked renderers cannot do yet, refused before a frame:
+/// pre-integration (its table is built for one step, and a bricked frame's
+/// bands each have their own).
+pub fn check_settings(settings: &crate::RenderSettings) -> crate::Result<()> {
+    if settings.preintegrated && settings.mode == crate::Mode::Composite {
+        return Err(crate::Error::invalid(
+            "pre-integration (--preintegrated) is not available for bricked volumes yet: render without it, or the volume whole",
+        ));
+    }
+    Ok(())
+}
+
 /// The settings a frame of level `level` renders with: the step scaled by
 /// the level's voxel size over level 0's, so that the level samples at its
 /// own resolution while the opacity correction and the X-ray sum count the

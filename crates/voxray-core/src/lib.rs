@@ -16,6 +16,7 @@ pub mod image;
 pub mod mapped;
 pub mod math;
 mod mem;
+pub mod preint;
 pub mod render;
 pub mod sample;
 pub mod settings;

@@ -407,6 +407,15 @@ impl Phong {
     /// (ambient + diffuse) with no highlight, so homogeneous regions do not go dark.
     #[inline]
     pub fn shade(&self, color: [f32; 3], gradient: Vec3, dir: Vec3) -> [f32; 3] {
+        let (k, s) = self.terms(gradient, dir);
+        [color[0] * k + s, color[1] * k + s, color[2] * k + s]
+    }
+
+    /// `shade`'s two terms: the colour's factor (ambient + diffuse) and the
+    /// specular light added, so that a premultiplied colour C of opacity α
+    /// (a pre-integrated segment) shades as C·k + α·s.
+    #[inline(always)]
+    pub fn terms(&self, gradient: Vec3, dir: Vec3) -> (f32, f32) {
         let g2 = gradient.dot(gradient);
         let (diffuse, specular) = if g2 > 1e-12 {
             let cos = (gradient.dot(dir) / g2.sqrt()).abs().min(1.0);
@@ -421,9 +430,10 @@ impl Phong {
         } else {
             (1.0, 0.0)
         };
-        let k = self.ambient + self.diffuse * diffuse;
-        let s = self.specular * specular;
-        [color[0] * k + s, color[1] * k + s, color[2] * k + s]
+        (
+            self.ambient + self.diffuse * diffuse,
+            self.specular * specular,
+        )
     }
 
     /// `shade` of eight samples, each with the bits `shade` gives, written

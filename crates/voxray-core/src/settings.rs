@@ -112,6 +112,11 @@ pub struct RenderSettings {
     pub early_termination: f32,
     /// Composite: gradient Phong shading.
     pub shade: bool,
+    /// Composite: look each segment between two samples up in a
+    /// pre-integrated table (`preint`) instead of taking each sample alone,
+    /// so thin features of the transfer function show at coarse steps.
+    /// Other modes ignore it.
+    pub preintegrated: bool,
     /// The Phong terms for shaded composite and for iso.
     pub phong: Phong,
     /// Iso: the isovalue in data units (default the volume's Otsu threshold).
@@ -149,6 +154,7 @@ impl Default for RenderSettings {
             alpha_exponent: 1.0,
             early_termination: 0.99,
             shade: false,
+            preintegrated: false,
             phong: Phong::default(),
             iso_value: None,
             iso_color: None,
@@ -214,6 +220,10 @@ pub struct Resolved {
     pub early_termination: f32,
     /// Composite: gradient Phong shading.
     pub shade: bool,
+    /// Composite with `RenderSettings::preintegrated`: the segment table
+    /// for this transfer function and step (the renderers then look up each
+    /// segment's two ends rather than `table` at each sample).
+    pub preintegrated: Option<std::sync::Arc<crate::preint::Preintegrated>>,
     /// The Phong terms for shaded composite and for iso.
     pub phong: Phong,
     /// Iso: the isovalue in data units.
@@ -401,14 +411,21 @@ impl RenderSettings {
                 tf_used.name
             )));
         }
+        let mut preintegrated = None;
         if self.mode == Mode::Composite {
             for e in table.iter_mut() {
-                let a = e[3].powf(self.alpha_exponent);
-                e[3] = if self.opacity_correction {
-                    crate::math::correct_opacity(a, self.step)
-                } else {
-                    a
-                };
+                e[3] = e[3].powf(self.alpha_exponent);
+            }
+            if self.preintegrated {
+                // Without opacity correction the table's α is a step's, as
+                // it is for a sample: a segment is one unit long.
+                let length = if self.opacity_correction { self.step } else { 1.0 };
+                preintegrated = Some(crate::preint::Preintegrated::cached(&table, length));
+            }
+            if self.opacity_correction {
+                for e in table.iter_mut() {
+                    e[3] = crate::math::correct_opacity(e[3], self.step);
+                }
             }
         }
         let iso_value = self.iso_value.unwrap_or(threshold);
@@ -446,6 +463,7 @@ impl RenderSettings {
             opacity_correction: self.opacity_correction,
             early_termination: self.early_termination,
             shade: self.shade,
+            preintegrated,
             phong: self.phong,
             iso_value,
             iso_color,

@@ -110,6 +110,7 @@ impl BrickedRenderer {
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<BrickedFrame> {
         voxray_core::settings::check_image_size(width, height)?;
+        bricks::check_settings(settings)?;
         camera.validate()?;
         let plan = self.plan(choice, camera, height)?;
         let before = self.cache.stats().loads;

@@ -316,8 +316,11 @@ pub(crate) fn render_frame<S: Sampler>(
 /// The blocks a composite frame's rays may jump over whatever they hold
 /// (none in other modes, or without skipping).
 fn transparent_blocks(blocks: &Blocks, r: &Resolved) -> Vec<bool> {
-    match (r.mode, r.window) {
-        (Mode::Composite, Some(w)) if r.empty_space_skipping => {
+    match (r.mode, r.window, &r.preintegrated) {
+        (Mode::Composite, Some(w), Some(p)) if r.empty_space_skipping => {
+            blocks.segment_mask(&p.base, w, r.step)
+        }
+        (Mode::Composite, Some(w), None) if r.empty_space_skipping => {
             blocks.transparent_mask(&r.table, w)
         }
         _ => Vec::new(),
@@ -932,6 +935,20 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             check_window,
         };
         let skip = r.empty_space_skipping && !self.transparent.is_empty();
+        if let Some(table) = &r.preintegrated {
+            let mut op = PreintOp {
+                opaque: table.opaque_stretch(),
+                table,
+                ray,
+                prev: st.prev_coord,
+                base: op,
+            };
+            stats.evaluated += self.march(seg, ray, skip, &mut op);
+            st.rgb = op.base.rgb;
+            st.trans = op.base.trans;
+            st.prev_coord = op.prev;
+            return;
+        }
         stats.evaluated += self.march(seg, ray, skip, &mut op);
         st.rgb = op.rgb;
         st.trans = op.trans;
@@ -1018,6 +1035,8 @@ struct RayState {
     /// Composite: colour (premultiplied) and transmittance (1 − opacity).
     rgb: [f32; 3],
     trans: f32,
+    /// Pre-integrated composite: the previous sample's table coordinate.
+    prev_coord: Option<f32>,
     /// Iso: the previous sample's distance and side, and the hit.
     prev: Option<(f32, bool)>,
     hit: Option<[f32; 4]>,
@@ -1034,6 +1053,7 @@ impl RayState {
             },
             rgb: [0.0; 3],
             trans: 1.0,
+            prev_coord: None,
             prev: None,
             hit: None,
         }
@@ -1455,6 +1475,81 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
         self.rgb[2] += w * c[2];
         self.trans *= 1.0 - a;
         self.trans > self.keep
+    }
+}
+
+/// Pre-integrated composite: each sample ends a segment whose front is the
+/// sample before it, looked up in the segment table (`preint`) by the two
+/// ends' table coordinates. The ray's first sample is a segment of its own
+/// value. Skipping uses `Blocks::segment_mask`; after a skipped stretch the
+/// sample before the next one taken is read again, from its own index, so
+/// the segments are those of a walk without skipping.
+struct PreintOp<'c, 'a, S> {
+    base: CompositeOp<'c, 'a, S>,
+    table: &'c voxray_core::preint::Preintegrated,
+    ray: &'c IndexRay,
+    /// `Preintegrated::opaque_stretch`.
+    opaque: (f32, f32),
+    /// The previous sample's table coordinate; None at the ray's start and
+    /// after a skipped stretch.
+    prev: Option<f32>,
+}
+
+impl<S: Sampler> RayOp for PreintOp<'_, '_, S> {
+    const STATIC: bool = true;
+    #[inline(always)]
+    fn skippable(&self, b: usize) -> bool {
+        self.base.ctx.transparent[b]
+    }
+    #[inline(always)]
+    fn skipped(&mut self, _seg: &RaySegments, _last: u32) {
+        self.prev = None;
+    }
+    #[inline(always)]
+    fn visit(&mut self, k: u32, p: Point) -> bool {
+        self.visit_sampled(k, p, self.base.ctx.sampler.sample_at(p))
+    }
+    const BATCH: bool = true;
+    #[inline(always)]
+    fn visit_sampled(&mut self, k: u32, p: Point, v: f32) -> bool {
+        let op = &mut self.base;
+        let ctx = op.ctx;
+        let r = ctx.r;
+        let x = op.map.coord(v);
+        let front = match self.prev {
+            Some(f) => f,
+            None if k == 0 => x,
+            None => {
+                let q = Point::along(self.ray.base, self.ray.dp, (k - 1) as f32);
+                op.map.coord(ctx.sampler.sample_at(q))
+            }
+        };
+        self.prev = Some(x);
+        // As a sample: a segment whose back end is outside the window adds nothing.
+        if op.check_window && !op.map.contains(v) {
+            return true;
+        }
+        if front.max(x) <= self.opaque.0 || front.min(x) >= self.opaque.1 {
+            return true;
+        }
+        let mut e = self.table.lookup(front, x);
+        if e[3] <= 0.0 {
+            return true;
+        }
+        if k + 1 == op.seg.count && r.opacity_correction {
+            e = voxray_core::preint::shorten(e, op.seg.last / op.seg.dt);
+        }
+        let (a, mut c) = (e[3], [e[0], e[1], e[2]]);
+        if r.shade {
+            let (kd, sp) = r.phong.terms(ctx.sampler.gradient(p.vec3(), ctx.inv_spacing), op.d);
+            c = [c[0] * kd + a * sp, c[1] * kd + a * sp, c[2] * kd + a * sp];
+        }
+        let t = op.trans;
+        op.rgb[0] += t * c[0];
+        op.rgb[1] += t * c[1];
+        op.rgb[2] += t * c[2];
+        op.trans *= 1.0 - a;
+        op.trans > op.keep
     }
 }
 

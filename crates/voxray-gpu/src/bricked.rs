@@ -360,6 +360,7 @@ impl<C: Deref<Target = GpuContext>> BrickedGpuRenderer<C> {
         draw: impl FnOnce(&Field, &FrameBands, &Resolved) -> Result<T>,
     ) -> Result<(T, BrickedGpuStats)> {
         voxray_core::settings::check_image_size(width, height)?;
+        voxray_core::bricks::check_settings(settings)?;
         camera.validate()?;
         let budget = self.cache.budget() as u64;
         let scalar = self.source.scalar_type();

@@ -82,11 +82,11 @@ pub struct GpuContext {
     module: wgpu::ShaderModule,
     pipeline_layout: wgpu::PipelineLayout,
     layout: wgpu::BindGroupLayout,
-    /// One pipeline per (mode, shading, linear), made on first use.
-    pipelines: Mutex<HashMap<(u32, bool, bool, bool), wgpu::ComputePipeline>>,
+    /// One pipeline per variant of the shader, made on first use.
+    pipelines: Mutex<HashMap<Variant, wgpu::ComputePipeline>>,
     /// The same for the fragment-shader path.
     /// Keyed also by the target: Rgba32Float (read back) or Rgba8Unorm (display).
-    render_pipelines: Mutex<HashMap<(u32, bool, bool, bool, bool), wgpu::RenderPipeline>>,
+    render_pipelines: Mutex<HashMap<(Variant, bool), wgpu::RenderPipeline>>,
     sampler: wgpu::Sampler,
     /// Trilinear sampling by the texture unit (else in the shader).
     pub hw_filter: bool,
@@ -640,19 +640,14 @@ impl GpuContext {
     }
 
     /// The shader's override constants for one pipeline.
-    fn constants(
-        &self,
-        mode: u32,
-        shade: bool,
-        linear: bool,
-        bricked: bool,
-    ) -> [(&'static str, f64); 5] {
+    fn constants(&self, v: Variant) -> [(&'static str, f64); 6] {
         [
-            ("MODE", mode as f64),
-            ("SHADE", shade as u32 as f64),
-            ("LINEAR", linear as u32 as f64),
+            ("MODE", v.mode as f64),
+            ("SHADE", v.shade as u32 as f64),
+            ("LINEAR", v.linear as u32 as f64),
             ("HW_FILTER", self.hw_filter as u32 as f64),
-            ("BRICKED", bricked as u32 as f64),
+            ("BRICKED", v.bricked as u32 as f64),
+            ("PREINT", v.preint as u32 as f64),
         ]
     }
 
@@ -667,21 +662,15 @@ impl GpuContext {
 
     /// The pipeline specialised for one mode, shading and interpolation.
     /// A pipeline that fails is not kept, so a later frame tries again.
-    fn pipeline(
-        &self,
-        mode: u32,
-        shade: bool,
-        linear: bool,
-        bricked: bool,
-    ) -> Result<wgpu::ComputePipeline> {
+    fn pipeline(&self, v: Variant) -> Result<wgpu::ComputePipeline> {
         let mut cache = self.pipelines.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(p) = cache.get(&(mode, shade, linear, bricked)) {
+        if let Some(p) = cache.get(&v) {
             return Ok(p.clone());
         }
-        let constants = self.constants(mode, shade, linear, bricked);
+        let constants = self.constants(v);
         let pipeline = capture(
             &self.device,
-            &format!("making the compute pipeline (mode {mode}, shade {shade}, linear {linear})"),
+            &format!("making the compute pipeline ({v})"),
             || {
                 self.device
                     .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -697,38 +686,29 @@ impl GpuContext {
                     })
             },
         )?;
-        cache.insert((mode, shade, linear, bricked), pipeline.clone());
+        cache.insert(v, pipeline.clone());
         Ok(pipeline)
     }
 
     /// The fragment-shader pipeline for one mode, shading and interpolation,
     /// drawing into `Rgba32Float`, or into `DISPLAY_FORMAT` with `display`.
-    fn render_pipeline(
-        &self,
-        mode: u32,
-        shade: bool,
-        linear: bool,
-        display: bool,
-        bricked: bool,
-    ) -> Result<wgpu::RenderPipeline> {
+    fn render_pipeline(&self, v: Variant, display: bool) -> Result<wgpu::RenderPipeline> {
         let mut cache = self
             .render_pipelines
             .lock()
             .unwrap_or_else(|e| e.into_inner());
-        let key = (mode, shade, linear, display, bricked);
+        let key = (v, display);
         if let Some(p) = cache.get(&key) {
             return Ok(p.clone());
         }
-        let constants = self.constants(mode, shade, linear, bricked);
+        let constants = self.constants(v);
         let options = || wgpu::PipelineCompilationOptions {
             constants: &constants,
             ..Default::default()
         };
         let pipeline = capture(
             &self.device,
-            &format!(
-                "making the fragment pipeline (mode {mode}, shade {shade}, linear {linear}, display {display})"
-            ),
+            &format!("making the fragment pipeline ({v}, display {display})"),
             || {
                 self.device
                     .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
@@ -780,6 +760,44 @@ impl GpuContext {
             (n, _) => n,
         };
         format!("{name} ({:?})", info.backend)
+    }
+}
+
+/// Which specialisation of the shader a frame runs (its override constants).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+struct Variant {
+    /// `Params::mode`'s number.
+    mode: u32,
+    /// Shaded composite.
+    shade: bool,
+    /// Trilinear sampling.
+    linear: bool,
+    /// The volume is a pool of bricks.
+    bricked: bool,
+    /// Pre-integrated composite.
+    preint: bool,
+}
+
+impl Variant {
+    fn of(r: &Resolved, bricked: bool) -> Variant {
+        let composite = r.mode == Mode::Composite;
+        Variant {
+            mode: params::mode_number(r.mode),
+            shade: r.shade && composite,
+            linear: r.linear,
+            bricked,
+            preint: r.preintegrated.is_some() && composite,
+        }
+    }
+}
+
+impl std::fmt::Display for Variant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "mode {}, shade {}, linear {}, bricked {}, pre-integrated {}",
+            self.mode, self.shade, self.linear, self.bricked, self.preint
+        )
     }
 }
 
@@ -969,7 +987,8 @@ struct Cache {
 
 /// What the blocks' transparency verdicts depend on: the table and the
 /// window (composite), or nothing (other modes: no block is transparent).
-type BlockKey = (u64, Option<(Vec<[f32; 4]>, (f32, f32))>);
+/// Pre-integrated frames key also by their step's bits (the reach of a segment).
+type BlockKey = (u64, Option<(Vec<[f32; 4]>, (f32, f32), Option<u32>)>);
 
 /// The output buffer a bind group binds.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -1309,8 +1328,13 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         // 256×1, because GL backends have no 1-D textures.
         // A banded frame has one row per band (each level's step corrects
         // the opacity its own way).
-        let banded: Option<Vec<[f32; 4]>> =
-            bands.map(|b| b.tables.iter().flat_map(|t| t.iter().copied()).collect());
+        // A pre-integrated frame's segment table follows as rows
+        // PREINT_ROW.. (256×256; bricked frames have none, `bricks::check_settings`).
+        let banded: Option<Vec<[f32; 4]>> = match (bands, &r.preintegrated) {
+            (Some(b), _) => Some(b.tables.iter().flat_map(|t| t.iter().copied()).collect()),
+            (None, Some(p)) => Some(r.table.iter().chain(&p.entries).copied().collect()),
+            (None, None) => None,
+        };
         let rows: &[[f32; 4]] = banded.as_deref().unwrap_or(&r.table[..]);
         let size = wgpu::Extent3d {
             width: voxray_core::tf::TABLE_SIZE as u32,
@@ -1351,19 +1375,32 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
             (Mode::Composite, Some(w)) => Some(w),
             _ => None,
         };
+        // Pre-integrated: the verdicts of its segments (`Blocks::segment_mask`), from its base table.
+        let (verdict_table, reach) = match &r.preintegrated {
+            Some(p) => (&p.base, Some(r.step.to_bits())),
+            None => (&r.table, None),
+        };
         let current = |(id, k): &BlockKey| {
             *id == field.blocks_id
                 && match (k, window) {
-                    (Some((t, kw)), Some(w)) => *kw == w && t.as_slice() == r.table.as_slice(),
+                    (Some((t, kw, kr)), Some(w)) => {
+                        *kw == w && *kr == reach && t.as_slice() == verdict_table.as_slice()
+                    }
                     (None, None) => true,
                     _ => false,
                 }
         };
         if cache.blocks.as_ref().is_none_or(|(_, k)| !current(k)) {
-            let key: BlockKey = (field.blocks_id, window.map(|w| (r.table.to_vec(), w)));
-            let transparent = match &key.1 {
-                Some((_, w)) => field.blocks.transparent_mask(&r.table, *w),
-                None => Vec::new(),
+            let key: BlockKey = (
+                field.blocks_id,
+                window.map(|w| (verdict_table.to_vec(), w, reach)),
+            );
+            let transparent = match (&key.1, &r.preintegrated) {
+                (Some((_, w, _)), Some(_)) => {
+                    field.blocks.segment_mask(verdict_table, *w, r.step)
+                }
+                (Some((_, w, _)), None) => field.blocks.transparent_mask(verdict_table, *w),
+                (None, _) => Vec::new(),
             };
             let info: Vec<[f32; 4]> = (0..field.blocks.min.len())
                 .map(|i| {
@@ -1613,15 +1650,14 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         target: &wgpu::Texture,
     ) -> Result<()> {
         let (width, height) = (target.width(), target.height());
-        let params = self.prepare(field, bands, cache, r, camera, width, height);
+        self.prepare(field, bands, cache, r, camera, width, height);
         // The compute entry point's storage output is not used by this stage.
         let bind = self.bind_group(field, cache, BindFor::Unused);
         let view = target.create_view(&Default::default());
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-        let shade = r.shade && r.mode == Mode::Composite;
-        let pipeline =
-            self.ctx
-                .render_pipeline(params.mode, shade, r.linear, true, field.pages.is_some())?;
+        let pipeline = self
+            .ctx
+            .render_pipeline(Variant::of(r, field.pages.is_some()), true)?;
         draw(&mut encoder, &view, &pipeline, &bind, wgpu::Color::BLACK);
         self.ctx.queue.submit([encoder.finish()]);
         Ok(())
@@ -1685,7 +1721,7 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         height: u32,
     ) -> Result<Image> {
         let out_bytes = width as u64 * height as u64 * 16;
-        let params = self.prepare(field, bands, cache, r, camera, width, height);
+        self.prepare(field, bands, cache, r, camera, width, height);
         let device = &self.ctx.device;
         if cache
             .output
@@ -1749,16 +1785,11 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         let output = cache.output.as_ref().expect("made above");
         let (staging, row_bytes) = (&output.staging, output.row_bytes);
         let mut encoder = device.create_command_encoder(&Default::default());
-        let shade = r.shade && r.mode == Mode::Composite;
+        let variant = Variant::of(r, field.pages.is_some());
         match stage {
             Stage::Compute => {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.ctx.pipeline(
-                    params.mode,
-                    shade,
-                    r.linear,
-                    field.pages.is_some(),
-                )?);
+                pass.set_pipeline(&self.ctx.pipeline(variant)?);
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
                 drop(pass);
@@ -1771,13 +1802,7 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
             Stage::Fragment => {
                 let target = output.target.as_ref().expect("made for the fragment stage");
                 let view = target.create_view(&Default::default());
-                let pipeline = self.ctx.render_pipeline(
-                    params.mode,
-                    shade,
-                    r.linear,
-                    false,
-                    field.pages.is_some(),
-                )?;
+                let pipeline = self.ctx.render_pipeline(variant, false)?;
                 draw(
                     &mut encoder,
                     &view,

@@ -162,13 +162,7 @@ impl Params {
             box_size: box_size.to_array(),
             dt: r.step * unit,
             inv_spacing: [1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z],
-            mode: match r.mode {
-                Mode::Xray => 0,
-                Mode::Mip => 1,
-                Mode::Minip => 2,
-                Mode::Composite => 3,
-                Mode::Iso => 4,
-            },
+            mode: mode_number(r.mode),
             dims: dims.map(|d| d as u32),
             linear: r.linear as u32,
             window: [lo, hi],
@@ -342,5 +336,16 @@ mod tests {
                 "{name}"
             );
         }
+    }
+}
+
+/// The shader's number for a mode (`MODE`, `Params::mode`).
+pub(crate) fn mode_number(mode: Mode) -> u32 {
+    match mode {
+        Mode::Xray => 0,
+        Mode::Mip => 1,
+        Mode::Minip => 2,
+        Mode::Composite => 3,
+        Mode::Iso => 4,
     }
 }

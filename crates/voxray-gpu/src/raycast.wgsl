@@ -73,6 +73,10 @@ override HW_FILTER: bool = false;
 // `volume` is a pool of bricks (voxray_core::bricks) and `page_table` says
 // where each brick of the level sits in it.
 override BRICKED: bool = false;
+// Composite through the pre-integrated segment table (voxray_core::preint),
+// rows PREINT_ROW.. of `transfer_function`.
+override PREINT: bool = false;
+const PREINT_ROW: i32 = 1;
 
 const FLAG_SHADE: u32 = 1u;
 const FLAG_CORRECTION: u32 = 2u;
@@ -305,6 +309,23 @@ fn table_lookup(x_in: f32) -> vec4<f32> {
     let a = textureLoad(transfer_function, vec2<i32>(i, row), 0);
     let b = textureLoad(transfer_function, vec2<i32>(i + 1, row), 0);
     return a + (b - a) * f;
+}
+
+// Preintegrated::lookup: bilinear in (front, back), back first.
+fn preint_lookup(front_in: f32, back_in: f32) -> vec4<f32> {
+    let xf = clamp(front_in, 0.0, 255.0);
+    let i = min(i32(xf), 254);
+    let fi = xf - f32(i);
+    let xb = clamp(back_in, 0.0, 255.0);
+    let j = min(i32(xb), 254);
+    let fj = xb - f32(j);
+    let a = textureLoad(transfer_function, vec2<i32>(j, PREINT_ROW + i), 0);
+    let b = textureLoad(transfer_function, vec2<i32>(j + 1, PREINT_ROW + i), 0);
+    let c = textureLoad(transfer_function, vec2<i32>(j, PREINT_ROW + i + 1), 0);
+    let e = textureLoad(transfer_function, vec2<i32>(j + 1, PREINT_ROW + i + 1), 0);
+    let near = a + (b - a) * fj;
+    let far = c + (e - c) * fj;
+    return near + (far - near) * fi;
 }
 
 fn value_color(t: f32) -> vec4<f32> {
@@ -573,6 +594,10 @@ struct Ray {
     // Transmittance: what is left of the light behind the samples so far
     // (1 − opacity); one multiply a sample, so the loop's chain is short.
     trans: f32,
+    // pre-integrated: the previous sample's table coordinate (none at the
+    // start and after a skipped stretch: then it is read again)
+    has_prev_x: bool,
+    prev_x: f32,
     // iso
     has_prev: bool,
     prev_t: f32,
@@ -609,9 +634,56 @@ fn skippable(st: Ray, b: u32) -> bool {
     return info.y < P.iso_value;
 }
 
+// PreintOp::visit_sampled: the segment from the sample before to sample k.
+fn visit_preint(st: ptr<function, Ray>, s: Segments, r: IndexRay, k: u32, p: vec3<f32>, v: f32, d: vec3<f32>) -> bool {
+    let x = window_coord(v);
+    var front = x;
+    if ((*st).has_prev_x) {
+        front = (*st).prev_x;
+    } else if (k > 0u) {
+        front = window_coord(sample(r.base + r.dp * f32(k - 1u)));
+    }
+    (*st).has_prev_x = true;
+    (*st).prev_x = x;
+    if (!(v >= P.window.x && v <= P.window.y)) {
+        return true;
+    }
+    var e = preint_lookup(front, x);
+    if (e.a <= 0.0) {
+        return true;
+    }
+    if (k + 1u == s.count && (P.flags & FLAG_CORRECTION) != 0u) {
+        // preint::shorten
+        let short = 1.0 - pow(1.0 - e.a, s.last / s.dt);
+        e = vec4<f32>(e.rgb * (short / e.a), short);
+    }
+    var c = e.rgb;
+    if (SHADE) {
+        // Phong::terms on a premultiplied colour: C·k + α·s.
+        let g = gradient(p);
+        let g2 = dot(g, g);
+        var diffuse = 1.0;
+        var specular = 0.0;
+        if (g2 > 1e-12) {
+            let cs = min(abs(dot(g, d) / sqrt(g2)), 1.0);
+            diffuse = cs;
+            if (P.phong.z > 0.0) {
+                specular = specular_power(cs, P.phong.w);
+            }
+        }
+        c = c * (P.phong.x + P.phong.y * diffuse) + vec3<f32>(e.a * (P.phong.z * specular));
+    }
+    (*st).rgb += (*st).trans * c;
+    (*st).trans *= 1.0 - e.a;
+    return (*st).trans > 1.0 - P.early_termination;
+}
+
 // Takes sample k; false ends the ray.
-fn visit(st: ptr<function, Ray>, s: Segments, k: u32, p: vec3<f32>, d: vec3<f32>) -> bool {
+fn visit(st: ptr<function, Ray>, s: Segments, r: IndexRay, k: u32, p: vec3<f32>, d: vec3<f32>) -> bool {
     let v = sample(p);
+    if (MODE == 3u && PREINT) {
+        return visit_preint(st, s, r, k, p, v, d);
+    }
     if (MODE == 0u) {
         if (k + 1u < s.count) {
             (*st).full += v;
@@ -667,7 +739,7 @@ fn visit(st: ptr<function, Ray>, s: Segments, k: u32, p: vec3<f32>, d: vec3<f32>
 fn run(st: ptr<function, Ray>, s: Segments, r: IndexRay, k0: u32, end: u32, d: vec3<f32>) -> u32 {
     var k = k0;
     for (; k < end; k++) {
-        if (!visit(st, s, k, point(r, s, k), d)) {
+        if (!visit(st, s, r, k, point(r, s, k), d)) {
             return k;
         }
     }
@@ -677,7 +749,7 @@ fn run(st: ptr<function, Ray>, s: Segments, r: IndexRay, k0: u32, end: u32, d: v
 // RayContext::march: block by block along the ray (3-D DDA), jumping over
 // the blocks `skippable` allows. The same samples as a walk without skipping.
 fn fresh_ray() -> Ray {
-    return Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 1.0, false, 0.0, false, 0.0, false);
+    return Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 1.0, false, 0.0, false, 0.0, false, 0.0, false);
 }
 
 fn march(st0: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
@@ -755,13 +827,14 @@ fn march(st0: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
                         if (MODE == 4u) {
                             st.prev_t = seg_t(s, end - 1u);
                         }
+                        st.has_prev_x = false;
                         k = end;
                         continue;
                     }
                 }
             }
         }
-        if (!visit(&st, s, k, point(r, s, k), d)) {
+        if (!visit(&st, s, r, k, point(r, s, k), d)) {
             break;
         }
         k++;
@@ -871,7 +944,7 @@ fn march_back(st0: Ray, s: Segments, r: IndexRay) -> Ray {
             k = select(begin, k_end, skip);
             continue;
         }
-        visit(&st, s, k, point(r, s, k), vec3<f32>(0.0));
+        visit(&st, s, r, k, point(r, s, k), vec3<f32>(0.0));
         k++;
     }
     return st;

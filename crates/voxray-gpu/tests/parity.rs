@@ -15,6 +15,7 @@ use voxray_core::{
     Volume,
 };
 use voxray_gpu::{wgpu, GpuContext, GpuOptions, GpuRenderer};
+use voxray_testkit::images::hits_at_least;
 
 fn required() -> bool {
     std::env::var("VOXRAY_REQUIRE_GPU").as_deref() == Ok("1")
@@ -630,6 +631,88 @@ fn clipped_renders_match_the_cpu() {
             }
         }
         worst.report(&format!("clipped, {p:?}"));
+    }
+}
+
+/// Pre-integrated compositing (`preintegrated`), shaded or not, at fine and
+/// coarse steps, on both filtering paths and with the block table in a
+/// texture: the lobster with its default table, a thin spike of the table
+/// on Marschner–Lobb and on a ramp (where sampling alone would miss it).
+/// The spikes are a few data units wide, so the texture unit's 8-bit
+/// weights move their opacity by far more than any tolerance would mean:
+/// there the texture path is held on the lobster only, the shader paths
+/// (the CPU's operations) on all three.
+#[test]
+fn preintegrated_renders_match_the_cpu() {
+    let spike = |w: f32| TransferFunction {
+        name: "spike".into(),
+        colors: TransferFunction::resolve("viridis").unwrap().colors,
+        opacity: vec![
+            voxray_core::tf::OpacityPoint::new(0.0, 0.0),
+            voxray_core::tf::OpacityPoint::new(0.5 - w, 0.0),
+            voxray_core::tf::OpacityPoint::new(0.5, 0.9),
+            voxray_core::tf::OpacityPoint::new(0.5 + w, 0.0),
+            voxray_core::tf::OpacityPoint::new(1.0, 0.0),
+        ],
+    };
+    let lobster = voxray_core::sample::lobster();
+    let ml = synth::marschner_lobb(40).unwrap();
+    let ramp = synth::ramp([24, 24, 60], 2, 1.0, 0.0).unwrap();
+    let scenes: [(&Volume, Option<(f32, f32)>, Option<TransferFunction>); 3] = [
+        (&lobster, None, None),
+        (&ml, Some((0.0, 255.0)), Some(spike(0.01))),
+        (&ramp, Some((0.0, 59.0)), Some(spike(0.004))),
+    ];
+    for ctx in [context(), shader_context(), texture_blocks_context()]
+        .into_iter()
+        .flatten()
+    {
+        let p = path_of(ctx);
+        let mut worst = Worst::default();
+        let scenes = if p == Path::Texture { &scenes[..1] } else { &scenes[..] };
+        for (v, window, tf) in scenes {
+            let gpu = GpuRenderer::new(ctx, *v).unwrap();
+            let cpu = voxray_cpu::CpuRenderer::new(*v).unwrap();
+            let cam = Camera::orbit(v.box_size(), &View { azimuth: 30.0, elevation: 25.0, ..View::default() }, 1.0).unwrap();
+            for shade in [false, true] {
+                for step in [0.7, 3.0] {
+                    for interpolation in [Interpolation::Linear, Interpolation::Nearest] {
+                        let s = RenderSettings {
+                            mode: Mode::Composite,
+                            interpolation,
+                            shade,
+                            step,
+                            window: *window,
+                            transfer_function: tf.clone(),
+                            preintegrated: true,
+                            ..Default::default()
+                        };
+                        let a = cpu.render(&s, &cam, 96, 80).unwrap().image;
+                        let b = gpu.render(&s, &cam, 96, 80).unwrap();
+                        hits_at_least(&a, 200, &v.name);
+                        // The texture path's weights through a segment's two
+                        // ends at once, opacity-corrected for step 3: worst
+                        // mean 1.1e-3, max 30/255, 3.4 % past 2/255 (lobster, unshaded).
+                        let t = match (p, shade) {
+                            (Path::Texture, false) => Tolerance {
+                                mean: 2e-3,
+                                max: 40.0 / 255.0,
+                                far: 2.0 / 255.0,
+                                share: 0.05,
+                            },
+                            _ => tolerance(p, Mode::Composite, shade),
+                        };
+                        worst.add(
+                            &a,
+                            &b,
+                            t,
+                            format!("{} pre-integrated shade {shade} step {step} {interpolation:?}", v.name),
+                        );
+                    }
+                }
+            }
+        }
+        worst.report(&format!("pre-integrated, {p:?} ({})", ctx.describe()));
     }
 }
 

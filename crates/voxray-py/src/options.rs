@@ -300,6 +300,18 @@ pub fn parse(
                     continue;
                 }
             }
+            "preintegrated" => {
+                o.preintegrated = v.extract::<bool>().map_err(|_| {
+                    type_error(format!(
+                        "--preintegrated must be True or False, got {}",
+                        repr(&v)
+                    ))
+                })?;
+                // A switch, as `--shade`.
+                if !o.preintegrated {
+                    continue;
+                }
+            }
             "ambient" => o.phong.ambient = number(&v, id)?,
             "diffuse" => o.phong.diffuse = number(&v, id)?,
             "specular" => o.phong.specular = number(&v, id)?,

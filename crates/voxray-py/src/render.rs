@@ -563,6 +563,7 @@ pub fn sample_preset<'py>(
     d.set_item("iso_color", s.iso_color)?;
     d.set_item("background", s.background)?;
     d.set_item("shade", s.shade)?;
+    d.set_item("preintegrated", s.preintegrated)?;
     d.set_item("ambient", s.phong.ambient)?;
     d.set_item("diffuse", s.phong.diffuse)?;
     d.set_item("specular", s.phong.specular)?;

@@ -209,3 +209,18 @@ def test_clip_planes_and_crop_in_python_values(ball_volume):
     assert np.asarray(two)[..., 3].sum() < np.asarray(a)[..., 3].sum()
     gone = voxray.render(ball_volume, clip_plane=(1, 0, 0, -1), **base)
     assert not np.asarray(gone)[..., 3].any()
+
+
+def test_preintegrated_is_a_composite_switch(ball_volume):
+    """preintegrated=True changes a coarse composite, False is the default,
+    and outside composite it is refused as the command line refuses it."""
+    base = dict(step=2.0, size=(32, 32), backend="cpu", dtype="float32")
+    plain = voxray.render(ball_volume, **base)
+    off = voxray.render(ball_volume, preintegrated=False, **base)
+    pre = voxray.render(ball_volume, preintegrated=True, **base)
+    assert np.array_equal(np.asarray(plain), np.asarray(off))
+    assert not np.array_equal(np.asarray(plain), np.asarray(pre))
+    with pytest.raises(ValueError, match="--preintegrated"):
+        voxray.render(ball_volume, "mip", preintegrated=True, **base)
+    with pytest.raises(TypeError, match="--preintegrated must be True or False"):
+        voxray.render(ball_volume, preintegrated="yes", **base)

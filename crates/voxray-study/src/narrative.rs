@@ -45,6 +45,7 @@ fn step_series<'a>(study: &'a Study, backend: Backend, linear: bool) -> Vec<&'a 
                 && s.linear == linear
                 && s.size == study.native
                 && s.opacity_correction
+                && s.preintegrated == study.measurements[study.base].setting.preintegrated
         })
         .collect();
     v.sort_by(|a, b| a.setting.step.total_cmp(&b.setting.step));
@@ -327,6 +328,48 @@ pub fn narrative(study: &Study) -> Vec<String> {
                 parts.join("; ")
             ));
         }
+    }
+
+    // Pre-integration against sampling, step by step.
+    let pairs: Vec<(&Measurement, &Measurement)> = study
+        .measurements
+        .iter()
+        .filter(|m| {
+            m.setting.preintegrated
+                && m.setting.opacity_correction
+                && m.setting.size == study.native
+                && m.setting.backend == Backend::Cpu
+        })
+        .filter_map(|p| {
+            let s = find(
+                study,
+                Setting {
+                    preintegrated: false,
+                    ..p.setting
+                },
+            )?;
+            Some((p, s))
+        })
+        .collect();
+    if !pairs.is_empty() {
+        let mut pairs = pairs;
+        pairs.sort_by(|a, b| a.0.setting.step.total_cmp(&b.0.setting.step));
+        let parts: Vec<String> = pairs
+            .iter()
+            .map(|(p, s)| {
+                format!(
+                    "step {}: {} pre-integrated against {} sampled ({} the time)",
+                    fmt_step(p.setting.step),
+                    db(p.psnr_db),
+                    db(s.psnr_db),
+                    ratio(p.median_ms, s.median_ms)
+                )
+            })
+            .collect();
+        out.push(format!(
+            "Pre-integration (a table of each segment's integral between two samples, so features thinner than a step still count): {}.",
+            parts.join("; ")
+        ));
     }
 
     // GPU against CPU.

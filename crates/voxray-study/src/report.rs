@@ -30,19 +30,20 @@ fn round(x: f64, d: i32) -> f64 {
 pub fn csv(study: &Study) -> String {
     let front = crate::plots::pareto_front(&study.measurements);
     let mut s = String::from(
-        "id,backend,interp,step,size,opacity_correction,median_ms,min_ms,max_ms,frames,samples_per_frame,samples_per_s,psnr_db,ssim,mean_alpha,alpha_bias,psnr_vs_native_db,pareto,image,diff\n",
+        "id,backend,interp,step,size,opacity_correction,preintegrated,median_ms,min_ms,max_ms,frames,samples_per_frame,samples_per_s,psnr_db,ssim,mean_alpha,alpha_bias,psnr_vs_native_db,pareto,image,diff\n",
     );
     for (i, m) in study.measurements.iter().enumerate() {
         let st = m.setting;
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{:.3},{:.3},{:.3},{},{},{:.0},{},{:.5},{:.5},{:.5},{},{},{},{}",
+            "{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{},{},{:.0},{},{:.5},{:.5},{:.5},{},{},{},{}",
             m.id,
             st.backend.name(),
             st.interp(),
             fmt_step(st.step),
             st.size,
             if st.opacity_correction { "on" } else { "off" },
+            if st.preintegrated { "on" } else { "off" },
             m.median_ms,
             m.min_ms,
             m.max_ms,
@@ -85,6 +86,7 @@ pub fn json(study: &Study, narrative: &[String]) -> String {
                 "step": m.setting.step,
                 "size": m.setting.size,
                 "opacity_correction": m.setting.opacity_correction,
+                "preintegrated": m.setting.preintegrated,
                 "median_ms": round(m.median_ms, 3),
                 "min_ms": round(m.min_ms, 3),
                 "max_ms": round(m.max_ms, 3),
@@ -324,7 +326,7 @@ pub fn html(study: &Study, narrative: &[String], credit: Option<&str>) -> String
     // The table.
     let front = crate::plots::pareto_front(&study.measurements);
     h += "<h2>All settings</h2>\n<p class=\"small\">★ on the Pareto front of time and PSNR; the blue row is the base setting. Time: median (min–max) in ms. PSNR and SSIM against the reference; images of another size are resized to the native size first (bilinear up, box average down). Mean α: average opacity (difference from the reference's).</p>\n";
-    h += "<table class=\"results\"><tr><th class=\"l\">setting</th><th>backend</th><th>interp</th><th>step</th><th>size</th><th>opacity corr.</th><th>ms/frame</th><th>min–max</th><th>Msamples/s</th><th>PSNR dB</th><th>SSIM</th><th>mean α (bias)</th><th>PSNR vs native</th><th class=\"l\">images</th></tr>\n";
+    h += "<table class=\"results\"><tr><th class=\"l\">setting</th><th>backend</th><th>interp</th><th>step</th><th>size</th><th>opacity corr.</th><th>pre-int.</th><th>ms/frame</th><th>min–max</th><th>Msamples/s</th><th>PSNR dB</th><th>SSIM</th><th>mean α (bias)</th><th>PSNR vs native</th><th class=\"l\">images</th></tr>\n";
     for (i, m) in study.measurements.iter().enumerate() {
         let s = m.setting;
         let mut class = Vec::new();
@@ -336,7 +338,7 @@ pub fn html(study: &Study, narrative: &[String], credit: Option<&str>) -> String
         }
         let _ = writeln!(
             h,
-            "<tr class=\"{}\" id=\"{}\"><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}²</td><td>{}</td><td>{}</td><td>{}–{}</td><td>{:.1}</td><td>{}</td><td>{:.4}</td><td>{:.3} ({:+.3})</td><td>{}</td><td class=\"l\"><a href=\"{}\">image</a> · <a href=\"{}\">diff</a></td></tr>",
+            "<tr class=\"{}\" id=\"{}\"><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}²</td><td>{}</td><td>{}</td><td>{}</td><td>{}–{}</td><td>{:.1}</td><td>{}</td><td>{:.4}</td><td>{:.3} ({:+.3})</td><td>{}</td><td class=\"l\"><a href=\"{}\">image</a> · <a href=\"{}\">diff</a></td></tr>",
             class.join(" "),
             esc(&m.id),
             esc(&m.label),
@@ -345,6 +347,7 @@ pub fn html(study: &Study, narrative: &[String], credit: Option<&str>) -> String
             fmt_step(s.step),
             s.size,
             if s.opacity_correction { "on" } else { "off" },
+            if s.preintegrated { "on" } else { "off" },
             fmt_ms(m.median_ms),
             fmt_ms(m.min_ms),
             fmt_ms(m.max_ms),

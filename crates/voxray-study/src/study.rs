@@ -47,6 +47,9 @@ pub struct Setting {
     pub size: u32,
     /// Opacity correction for the step (off only in the uncorrected series).
     pub opacity_correction: bool,
+    /// Pre-integrated transfer function (composite only; on only in the
+    /// pre-integrated series, or when the base settings ask for it).
+    pub preintegrated: bool,
 }
 
 impl Setting {
@@ -71,7 +74,7 @@ impl Setting {
             } else {
                 "-uncorrected"
             }
-        )
+        ) + if self.preintegrated { "-preint" } else { "" }
     }
     /// The setting in words, for tables and captions.
     pub fn label(&self) -> String {
@@ -86,7 +89,11 @@ impl Setting {
             } else {
                 " no opacity correction"
             }
-        )
+        ) + if self.preintegrated {
+            " pre-integrated"
+        } else {
+            ""
+        }
     }
 }
 
@@ -195,6 +202,7 @@ impl Config {
             step: self.base.step,
             size: self.native,
             opacity_correction: true,
+            preintegrated: self.base.preintegrated && self.base.mode == voxray_core::Mode::Composite,
         }
     }
 
@@ -206,6 +214,7 @@ impl Config {
             step: REFERENCE_STEP,
             size: self.native,
             opacity_correction: true,
+            preintegrated: false,
         }
     }
 
@@ -288,7 +297,32 @@ impl Config {
                 });
             }
         }
-        // Opacity correction off, where it matters.
+        // Pre-integration against sampling (whichever the base is not), and
+        // opacity correction off: composite only, where they matter.
+        if self.base.mode == voxray_core::Mode::Composite {
+            let preintegrated = !base.preintegrated;
+            let members = self
+                .steps
+                .iter()
+                .map(|&step| {
+                    let s = Setting {
+                        step,
+                        preintegrated,
+                        ..base
+                    };
+                    add(s, &mut settings)
+                })
+                .collect();
+            series.push(Series {
+                name: format!(
+                    "CPU {}{}",
+                    base.interp(),
+                    if preintegrated { " pre-integrated" } else { " sampled" }
+                ),
+                sweep: Sweep::Step,
+                members,
+            });
+        }
         if self.base.mode == voxray_core::Mode::Composite {
             let members = self
                 .steps
@@ -339,6 +373,7 @@ impl Config {
                 Interpolation::Nearest
             },
             opacity_correction: s.opacity_correction,
+            preintegrated: s.preintegrated,
             ..self.base.clone()
         }
     }

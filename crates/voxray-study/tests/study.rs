@@ -168,16 +168,38 @@ fn the_grid_holds_each_setting_once() {
     let (settings, series) = c.grid(true);
     let ids: std::collections::BTreeSet<String> = settings.iter().map(|s| s.id()).collect();
     assert_eq!(ids.len(), settings.len());
-    // Steps 0.1..5 for CPU and GPU, linear and nearest; uncorrected; 4 sizes each.
+    // Steps 0.1..5 for CPU and GPU, linear and nearest; pre-integrated;
+    // uncorrected; 4 sizes each.
     assert_eq!(c.steps, vec![0.1, 0.25, 0.5, 1.0, 2.0, 5.0]);
-    assert_eq!(series.len(), 4 + 1 + 2);
-    let sizes: Vec<u32> = series[5]
+    assert_eq!(series.len(), 4 + 1 + 1 + 2);
+    assert_eq!(series[4].name, "CPU linear pre-integrated");
+    let pre: Vec<(f32, bool)> = series[4]
+        .members
+        .iter()
+        .map(|&i| (settings[i].step, settings[i].preintegrated))
+        .collect();
+    assert_eq!(pre, c.steps.iter().map(|&s| (s, true)).collect::<Vec<_>>());
+    assert!(settings.iter().filter(|s| s.preintegrated).count() == c.steps.len());
+    // Pre-integrated as the base: the comparison series samples instead.
+    let pre_base = Config::full(
+        RenderSettings {
+            preintegrated: true,
+            ..RenderSettings::default()
+        },
+        View::default(),
+        100,
+    );
+    let (ps, pseries) = pre_base.grid(false);
+    assert_eq!(pseries[2].name, "CPU linear sampled");
+    assert!(pseries[0].members.iter().all(|&i| ps[i].preintegrated));
+    assert!(pseries[2].members.iter().all(|&i| !ps[i].preintegrated));
+    let sizes: Vec<u32> = series[6]
         .members
         .iter()
         .map(|&i| settings[i].size)
         .collect();
     assert_eq!(sizes, vec![25, 50, 100, 200]);
-    assert_eq!(c.grid(false).1.len(), 2 + 1 + 1);
+    assert_eq!(c.grid(false).1.len(), 2 + 1 + 1 + 1);
 }
 
 #[test]

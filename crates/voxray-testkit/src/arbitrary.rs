@@ -216,7 +216,8 @@ pub fn settings(nasty: u32) -> impl Strategy<Value = RenderSettings> {
         2 => [inside.clone(), inside.clone(), inside].prop_map(Some),
         1 => [(index(), index()), (index(), index()), (index(), index())].prop_map(Some),
     ];
-    let clip = (planes, crop);
+    // Pre-integration builds a table per step (tens of milliseconds): now and then.
+    let clip = (planes, crop, prop::bool::weighted(0.1));
     (modes, rest, clip).prop_map(
         |(
             (
@@ -231,7 +232,7 @@ pub fn settings(nasty: u32) -> impl Strategy<Value = RenderSettings> {
                 early_termination,
             ),
             (shade, phong, iso_value, iso_color, background, jitter, empty_space_skipping),
-            (clip_planes, crop),
+            (clip_planes, crop, preintegrated),
         )| RenderSettings {
             mode,
             interpolation,
@@ -243,6 +244,7 @@ pub fn settings(nasty: u32) -> impl Strategy<Value = RenderSettings> {
             alpha_exponent,
             early_termination,
             shade,
+            preintegrated,
             phong,
             iso_value,
             iso_color,

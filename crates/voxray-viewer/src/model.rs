@@ -290,6 +290,11 @@ impl ViewModel {
         if self.cut.crop {
             s.crop = Some(self.crop_for(renderer));
         }
+        // The checkbox is disabled there; a setting carried over from a
+        // whole volume must not fail the bricked frame.
+        if self.bricked.is_some() {
+            s.preintegrated = false;
+        }
         s
     }
 

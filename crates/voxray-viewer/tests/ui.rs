@@ -747,3 +747,35 @@ fn hovering_picks_the_surface_and_a_click_pins_a_marker() {
     h.run_steps(2);
     assert!(h.state().markers().is_empty());
 }
+
+#[test]
+fn pre_integration_checkbox_reaches_the_settings_and_the_picture() {
+    // At step 3 the ct-bone table's thin edge shows as rings without it.
+    let Some(mut h) = harness_with(Options {
+        settings: RenderSettings {
+            transfer_function: Some(voxray_core::TransferFunction::resolve("ct-bone").unwrap()),
+            window: Some((40.0, 255.0)),
+            step: 3.0,
+            ..Default::default()
+        },
+        view: View { azimuth: 30.0, elevation: 30.0, zoom: 1.3, ..View::default() },
+        window_size: SIZE,
+        ..Options::default()
+    }) else {
+        return;
+    };
+    assert!(!h.state().settings().preintegrated);
+    let sampled = view_pixels(&mut h);
+    h.get_by_label("Pre-integrated").click();
+    h.run_steps(2);
+    settle(&mut h);
+    assert!(h.state().settings().preintegrated, "the checkbox reaches the settings");
+    assert_eq!(h.state().state_json()["preintegrated"], serde_json::json!(true));
+    let pre = view_pixels(&mut h);
+    let d = mean_difference(&sampled, &pre);
+    assert!(d > 0.2, "pre-integration changed the picture by {d}");
+    h.get_by_label("Pre-integrated").click();
+    h.run_steps(2);
+    settle(&mut h);
+    assert!(mean_difference(&sampled, &view_pixels(&mut h)) < 0.05, "off again: the sampled picture");
+}

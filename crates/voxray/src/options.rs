@@ -68,6 +68,11 @@ const MODE_RULES: &[(&str, &[Mode], &str)] = &[
         "corrects composite opacity",
     ),
     (
+        "preintegrated",
+        &[Mode::Composite],
+        "pre-integrates composite segments",
+    ),
+    (
         "alpha_exponent",
         &[Mode::Composite],
         "shapes composite opacity",
@@ -336,6 +341,7 @@ pub const RENDER_OPTIONS: &[&str] = &[
     "diffuse",
     "specular",
     "shininess",
+    "preintegrated",
     "opacity_correction",
     "alpha_exponent",
     "early_termination",
@@ -389,6 +395,8 @@ pub struct RenderOptions {
     pub shade: bool,
     /// `--ambient`, `--diffuse`, `--specular`, `--shininess`.
     pub phong: Phong,
+    /// `--preintegrated`: composite through the pre-integrated segment table.
+    pub preintegrated: bool,
     /// `--opacity-correction on|off`: correct the table's opacity for the step.
     pub opacity_correction: bool,
     /// `--alpha-exponent`: α^X before opacity correction.
@@ -430,6 +438,7 @@ impl Default for RenderOptions {
             background: s.background,
             shade: s.shade,
             phong: s.phong,
+            preintegrated: s.preintegrated,
             opacity_correction: s.opacity_correction,
             alpha_exponent: s.alpha_exponent,
             early_termination: s.early_termination,
@@ -456,6 +465,7 @@ impl RenderOptions {
             alpha_exponent: self.alpha_exponent,
             early_termination: self.early_termination,
             shade: self.shade,
+            preintegrated: self.preintegrated,
             phong: self.phong,
             iso_value: self.iso,
             iso_color: self.iso_color,
@@ -507,6 +517,7 @@ impl RenderOptions {
             "iso_color" => s.iso_color, mine.iso_color;
             "background" => s.background, mine.background;
             "shade" => s.shade, mine.shade;
+            "preintegrated" => s.preintegrated, mine.preintegrated;
             "ambient" => s.phong.ambient, mine.phong.ambient;
             "diffuse" => s.phong.diffuse, mine.phong.diffuse;
             "specular" => s.phong.specular, mine.phong.specular;

@@ -93,6 +93,7 @@ def render(
     diffuse: Optional[float] = None,
     specular: Optional[float] = None,
     shininess: Optional[float] = None,
+    preintegrated: Optional[bool] = None,
     iso: Optional[float] = None,
     iso_color: Any = None,
     azimuth: Optional[float] = None,
@@ -131,7 +132,9 @@ def render(
       (i·sx, j·sy, k·sz)); crop: ((x0, x1), (y0, y1), (z0, z1)) or
       "X0:X1,Y0:Y1,Z0:Z1" in voxel indices.
     - step (voxels, default 0.5), interp ("linear" or "nearest"; interpolation
-      is the same), shade (composite), ambient, diffuse, specular, shininess.
+      is the same), shade (composite), ambient, diffuse, specular, shininess;
+      preintegrated (composite: each segment between two samples looked up in
+      a pre-integrated table, so thin features show at coarse steps).
     - iso, iso_color ((r, g, b) or "R,G,B" in [0, 1]): mode="iso".
     - azimuth, elevation (degrees), zoom, fov, projection ("perspective" or
       "ortho"), view ("anterior", "posterior", "left", "right", "superior",
@@ -200,6 +203,7 @@ class Renderer:
         diffuse: Optional[float] = None,
         specular: Optional[float] = None,
         shininess: Optional[float] = None,
+        preintegrated: Optional[bool] = None,
         iso: Optional[float] = None,
         iso_color: Any = None,
         azimuth: Optional[float] = None,

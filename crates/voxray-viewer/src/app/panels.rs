@@ -168,6 +168,13 @@ impl ViewerApp {
             );
             ui.checkbox(&mut self.model.settings.opacity_correction, "Opacity correction");
             ui.checkbox(&mut self.model.settings.shade, "Shading");
+            // A bricked view's bands each have their own step, and the
+            // segment table is built for one (`bricks::check_settings`).
+            ui.add_enabled_ui(self.model.bricked.is_none(), |ui| {
+                ui.checkbox(&mut self.model.settings.preintegrated, "Pre-integrated")
+                    .on_hover_text("Look up each segment between two samples in a pre-integrated table: thin features of the transfer function show at coarse steps")
+                    .on_disabled_hover_text("Not available for bricked volumes yet");
+            });
         }
         if matches!(mode, Mode::Xray | Mode::Mip | Mode::Minip) {
             ui.checkbox(&mut self.model.colorize, "Colour by transfer function");

@@ -25,6 +25,7 @@ impl ViewerApp {
             "window": s.window.map(|(a, b)| [a, b]),
             "iso_value": s.iso_value,
             "shade": s.shade,
+            "preintegrated": s.preintegrated,
             "transfer_function": self.model.tf.name,
             "renderer": match self.model.renderer { RendererKind::Gpu => "gpu", RendererKind::Cpu => "cpu" },
             "gpu": self.gpu.as_ref().map(|g| g.describe()),
