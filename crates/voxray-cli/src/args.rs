@@ -170,6 +170,7 @@ impl From<ModeArg> for Mode {
 pub enum InterpArg {
     Nearest,
     Linear,
+    Cubic,
 }
 
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
@@ -338,6 +339,7 @@ impl RenderArgs {
             interp: match self.interp {
                 InterpArg::Nearest => Interpolation::Nearest,
                 InterpArg::Linear => Interpolation::Linear,
+                InterpArg::Cubic => Interpolation::Cubic,
             },
             step: self.step,
             window: self

@@ -31,6 +31,10 @@ pub struct StudyArgs {
     /// CPU only, even where a GPU adapter exists.
     #[arg(long)]
     pub no_gpu: bool,
+    /// Render the reference from this volume: the same field sampled finer on the same box
+    /// (for example `voxray synth ml161.nrrd --size 161` against the 41³ Marschner–Lobb field).
+    #[arg(long, value_name = "FILE")]
+    pub reference: Option<PathBuf>,
     /// Region shown enlarged, X,Y,W,H in native-image pixels (default: where the reference has the finest detail).
     #[arg(long, value_name = "X,Y,W,H")]
     pub detail: Option<String>,
@@ -135,6 +139,11 @@ pub fn run(args: &StudyArgs) -> Result<()> {
     config.detail = detail.or_else(|| preset_detail.and_then(|p| p.detail_rect(native)));
     config.camera = preset_camera;
     config.gpu = !args.no_gpu;
+    if let Some(path) = &args.reference {
+        let options = voxray_core::formats::ReadOptions::default();
+        let v = voxray_core::formats::load_with(path, &options, &|_, _| {})?;
+        config.reference_volume = Some(std::sync::Arc::new(v));
+    }
     config.validate()?;
 
     let gpu = if args.no_gpu {

@@ -200,6 +200,33 @@ fn render_pre_integrated() {
 }
 
 #[test]
+fn render_cubic() {
+    // The B-spline changes the picture, on both renderers alike; a bricked
+    // volume (whose bricks' apron is one voxel) refuses it.
+    let dir = TempDir::new("render-cubic");
+    let (lin, cpu, gpu) = (dir.path("linear.png"), dir.path("cpu.png"), dir.path("gpu.png"));
+    let base = ["render", "--sample", "--mode", "mip", "--size", "40x40", "--quiet"];
+    ok(&[&base[..], &["-o", s(&lin), "--backend", "cpu"]].concat());
+    ok(&[&base[..], &["-o", s(&cpu), "--interp", "cubic", "--backend", "cpu"]].concat());
+    let (_, _, pl) = voxray_core::image::read_png_rgb8(&lin).unwrap();
+    let (_, _, pc) = voxray_core::image::read_png_rgb8(&cpu).unwrap();
+    assert_ne!(pl, pc);
+    let out = VOXRAY.run(&[&base[..], &["-o", s(&gpu), "--interp", "cubic", "--backend", "gpu"]].concat());
+    if out.status.success() {
+        let (_, _, pg) = voxray_core::image::read_png_rgb8(&gpu).unwrap();
+        let c = voxray_core::image::compare_rgb8(&pc, &pg, 8);
+        assert!(c.mean_abs <= 1.0 && c.share_over <= 0.02, "{c:?}");
+    } else {
+        voxray_testkit::skip::missing(voxray_testkit::skip::REQUIRE_GPU, text(&out.stderr));
+    }
+    fails(
+        &[&base[..], &["-o", s(&cpu), "--interp", "cubic", "--bricked"]].concat(),
+        &["cubic", "bricked"],
+    );
+    fails(&[&base[..], &["-o", s(&cpu), "--interp", "quadratic"]].concat(), &["--interp", "quadratic"]);
+}
+
+#[test]
 fn render_with_clip_planes_and_a_crop_box() {
     // The sample is 301 × 324 × 56 voxels: repeated planes and a crop cut it.
     let dir = TempDir::new("render-clip");

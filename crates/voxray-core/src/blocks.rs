@@ -204,6 +204,41 @@ impl Blocks {
         }
     }
 
+    /// The blocks for the cubic B-spline (`bspline`), whose samples read
+    /// voxels up to two away, past a block's one-voxel apron: each block
+    /// takes the union of its own range and its 26 neighbours' (which hold
+    /// every voxel within eight of it), widened by a rounding margin for the
+    /// spline's float weights (a convex combination may round past its
+    /// inputs, whatever the voxel type). Zero only where all of them are.
+    pub fn dilated(&self) -> Blocks {
+        let [nx, ny, nz] = self.count;
+        let (mut min, mut max, mut zero) = (self.min.clone(), self.max.clone(), self.zero.clone());
+        // The 3×3×3 union is three unions of three along one axis each.
+        for (n, stride) in [(nx, 1), (ny, nx), (nz, nx * ny)] {
+            let (lo0, hi0, z0) = (min.clone(), max.clone(), zero.clone());
+            for i in 0..min.len() {
+                let c = (i / stride) % n;
+                for cc in c.saturating_sub(1)..=(c + 1).min(n - 1) {
+                    let j = i - c * stride + cc * stride;
+                    min[i] = min[i].min(lo0[j]);
+                    max[i] = max[i].max(hi0[j]);
+                    zero[i] &= z0[j];
+                }
+            }
+        }
+        for (lo, hi) in min.iter_mut().zip(max.iter_mut()) {
+            let m = 1e-5 * lo.abs().max(hi.abs()) + f32::MIN_POSITIVE;
+            *lo -= m;
+            *hi += m;
+        }
+        Blocks {
+            count: self.count,
+            min,
+            max,
+            zero,
+        }
+    }
+
     /// The block holding index-space point `p`: its coordinates and linear index.
     #[inline(always)]
     pub fn locate(&self, p: Vec3) -> ([usize; 3], usize) {

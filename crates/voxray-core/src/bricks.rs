@@ -939,11 +939,17 @@ impl Default for LevelChoice {
 
 /// What the bricked renderers cannot do yet, refused before a frame:
 /// pre-integration (its table is built for one step, and a bricked frame's
-/// bands each have their own).
+/// bands each have their own) and cubic interpolation (its fetches reach
+/// two voxels, past a brick's one-voxel apron).
 pub fn check_settings(settings: &crate::RenderSettings) -> crate::Result<()> {
     if settings.preintegrated && settings.mode == crate::Mode::Composite {
         return Err(crate::Error::invalid(
             "pre-integration (--preintegrated) is not available for bricked volumes yet: render without it, or the volume whole",
+        ));
+    }
+    if settings.interpolation == crate::Interpolation::Cubic {
+        return Err(crate::Error::invalid(
+            "cubic interpolation (--interp cubic) is not available for bricked volumes yet: use --interp linear, or render the volume whole",
         ));
     }
     Ok(())

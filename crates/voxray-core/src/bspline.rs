@@ -18,8 +18,10 @@
 //! pair share a sign, so they fold into one fetch as well (24 fetches for the
 //! three components).
 //!
-//! The filter reads voxels up to two away from the sample (a one-voxel
-//! apron is not enough): empty-space skipping uses `Blocks::dilated`.
+//! A sample in cell i reads voxels i − 1 to i + 2: the blocks' one-voxel
+//! apron holds them for samples inside a block, but not for one up to a
+//! voxel past it (float rounding; what the apron is there for with linear
+//! sampling), so empty-space skipping uses `Blocks::dilated`.
 
 use crate::Vec3;
 
@@ -33,49 +35,63 @@ pub struct Axis {
     pub g: [f32; 2],
 }
 
+/// The cell holding `x` (clamped to [0, max]) and the fraction across it.
+#[inline(always)]
+fn cell_of(x: f32, max: f32) -> (f32, f32) {
+    let c = x.clamp(0.0, max);
+    let i = c.floor();
+    (i, c - i)
+}
+
+/// Four tap weights over voxels i − 1 .. i + 2 as two fetches: each pair's
+/// weights share a sign, so each pair is one linear fetch between its voxels.
+#[inline(always)]
+fn fold(i: f32, w: [f32; 4]) -> Axis {
+    let g0 = w[0] + w[1];
+    let g1 = w[2] + w[3];
+    Axis {
+        h: [i - 1.0 + w[1] / g0, i + 1.0 + w[3] / g1],
+        g: [g0, g1],
+    }
+}
+
 /// The fetches of the B-spline along an axis of `max + 1` voxels, at index
 /// coordinate `x` (clamped to [0, max]).
 #[inline(always)]
 pub fn value_axis(x: f32, max: f32) -> Axis {
-    let c = x.clamp(0.0, max);
-    let i = c.floor();
-    let a = c - i;
+    let (i, a) = cell_of(x, max);
     let b = 1.0 - a;
     let a2 = a * a;
-    // w0 = (1 − a)³/6, w1 = (3a³ − 6a² + 4)/6, w2 = (−3a³ + 3a² + 3a + 1)/6, w3 = a³/6.
-    let w0 = b * b * b * (1.0 / 6.0);
-    let w1 = ((3.0 * a - 6.0) * a2 + 4.0) * (1.0 / 6.0);
-    let w2 = (((-3.0 * a + 3.0) * a + 3.0) * a + 1.0) * (1.0 / 6.0);
-    let w3 = a2 * a * (1.0 / 6.0);
-    // g0 ≥ 1/6 and g1 ≥ 1/6 for every a in [0, 1]: no division by zero.
-    let g0 = w0 + w1;
-    let g1 = w2 + w3;
-    Axis {
-        h: [i - 1.0 + w1 / g0, i + 1.0 + w3 / g1],
-        g: [g0, g1],
-    }
+    // w0 = (1 − a)³/6, w1 = (3a³ − 6a² + 4)/6, w2 = (−3a³ + 3a² + 3a + 1)/6,
+    // w3 = a³/6; w0 + w1 ≥ 1/6 and w2 + w3 ≥ 1/6 on [0, 1]: no division by zero.
+    fold(
+        i,
+        [
+            b * b * b * (1.0 / 6.0),
+            ((3.0 * a - 6.0) * a2 + 4.0) * (1.0 / 6.0),
+            (((-3.0 * a + 3.0) * a + 3.0) * a + 1.0) * (1.0 / 6.0),
+            a2 * a * (1.0 / 6.0),
+        ],
+    )
 }
 
 /// The fetches of the B-spline's derivative (per voxel) along an axis, as
 /// `value_axis`: the first weight is negative, the second its opposite.
 #[inline(always)]
 pub fn derivative_axis(x: f32, max: f32) -> Axis {
-    let c = x.clamp(0.0, max);
-    let i = c.floor();
-    let a = c - i;
+    let (i, a) = cell_of(x, max);
     let b = 1.0 - a;
-    // The weights' derivatives: −(1 − a)²/2, 3a²/2 − 2a, −3a²/2 + a + 1/2, a²/2.
-    let d0 = -0.5 * b * b;
-    let d1 = (1.5 * a - 2.0) * a;
-    let d2 = (-1.5 * a + 1.0) * a + 0.5;
-    let d3 = 0.5 * a * a;
-    // g0 = a² − a − 1/2 lies in [−3/4, −1/2]; g1 in [1/2, 3/4].
-    let g0 = d0 + d1;
-    let g1 = d2 + d3;
-    Axis {
-        h: [i - 1.0 + d1 / g0, i + 1.0 + d3 / g1],
-        g: [g0, g1],
-    }
+    // The weights' derivatives: −(1 − a)²/2, 3a²/2 − 2a, −3a²/2 + a + 1/2,
+    // a²/2; the first pair sums to a² − a − 1/2 in [−3/4, −1/2].
+    fold(
+        i,
+        [
+            -0.5 * b * b,
+            (1.5 * a - 2.0) * a,
+            (-1.5 * a + 1.0) * a + 0.5,
+            0.5 * a * a,
+        ],
+    )
 }
 
 /// The eight fetches weighted and summed, x innermost, then y, then z (the
@@ -182,7 +198,8 @@ mod tests {
 
     #[test]
     fn the_fetches_stay_in_their_pairs() {
-        for n in 0..=100 {
+        // a in [0, 1): at 1 the sample is in the next cell.
+        for n in 0..100 {
             let a = n as f32 / 100.0;
             for ax in [value_axis(5.0 + a, 10.0), derivative_axis(5.0 + a, 10.0)] {
                 assert!((4.0..=5.0).contains(&ax.h[0]), "{a}: {ax:?}");

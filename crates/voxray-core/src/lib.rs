@@ -7,6 +7,7 @@
 pub mod animation;
 pub mod blocks;
 pub mod bricks;
+pub mod bspline;
 pub mod cache;
 pub mod camera;
 pub mod error;

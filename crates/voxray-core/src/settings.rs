@@ -66,6 +66,10 @@ pub enum Interpolation {
     Nearest,
     /// Trilinear interpolation of the cell's eight voxels.
     Linear,
+    /// The cubic B-spline of the 4×4×4 voxels around the sample, as eight
+    /// trilinear fetches (`bspline`): smooth (it does not pass through the
+    /// voxel values), for samples and shading gradients.
+    Cubic,
 }
 
 impl Interpolation {
@@ -74,6 +78,7 @@ impl Interpolation {
         match self {
             Interpolation::Nearest => "nearest",
             Interpolation::Linear => "linear",
+            Interpolation::Cubic => "cubic",
         }
     }
 }
@@ -198,8 +203,11 @@ pub fn crop_problem(c: &[[f32; 2]; 3]) -> Option<(&'static str, [f32; 2])> {
 pub struct Resolved {
     /// What each ray computes.
     pub mode: Mode,
-    /// Trilinear interpolation; false reads the nearest voxel.
+    /// Trilinear interpolation (also true for cubic, whose fetches are
+    /// trilinear); false reads the nearest voxel.
     pub linear: bool,
+    /// The cubic B-spline (`bspline`) over trilinear fetches.
+    pub cubic: bool,
     /// Step along the ray in voxel units (times `Volume::unit_step` in world units).
     pub step: f32,
     /// The window; for xray None means "0 to the image's maximum", found by the renderer.
@@ -454,7 +462,8 @@ impl RenderSettings {
         };
         Ok(Resolved {
             mode: self.mode,
-            linear: self.interpolation == Interpolation::Linear,
+            linear: self.interpolation != Interpolation::Nearest,
+            cubic: self.interpolation == Interpolation::Cubic,
             step: self.step,
             window,
             clip_range,

@@ -6,6 +6,7 @@
 
 pub use voxray_core::blocks;
 pub mod bricked;
+pub mod cubic;
 pub mod pick;
 pub mod sampler;
 
@@ -39,6 +40,8 @@ pub struct Rendered {
 pub struct CpuRenderer<V: Deref<Target = Volume> = std::sync::Arc<Volume>> {
     volume: V,
     blocks: Blocks,
+    /// `blocks` for the cubic B-spline's wider reach, made on its first frame.
+    cubic_blocks: std::sync::OnceLock<Blocks>,
     /// Whether rays take their samples eight at a time where the CPU can
     /// (AVX2); the same bytes either way.
     wide: bool,
@@ -52,6 +55,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         Ok(CpuRenderer {
             volume,
             blocks,
+            cubic_blocks: std::sync::OnceLock::new(),
             wide: true,
         })
     }
@@ -229,10 +233,14 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             cancel,
         };
         let out = with_voxels!(&self.volume.data, v => {
-            if r.linear {
-                self.run(&Grid::<_, true>::new(v, dims)?.with_wide(self.wide), &frame, finish)
+            if r.cubic {
+                let cubic = cubic::Cubic::new(Grid::<_, true>::new(v, dims)?, dims);
+                let blocks = self.cubic_blocks.get_or_init(|| self.blocks.dilated());
+                self.run(&cubic, blocks, &frame, finish)
+            } else if r.linear {
+                self.run(&Grid::<_, true>::new(v, dims)?.with_wide(self.wide), &self.blocks, &frame, finish)
             } else {
-                self.run(&Grid::<_, false>::new(v, dims)?, &frame, finish)
+                self.run(&Grid::<_, false>::new(v, dims)?, &self.blocks, &frame, finish)
             }
         });
         match cancel {
@@ -241,10 +249,16 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         }
     }
 
-    fn run<S: Sampler>(&self, sampler: &S, frame: &FrameParams, finish: bool) -> Rendered {
+    fn run<S: Sampler>(
+        &self,
+        sampler: &S,
+        blocks: &Blocks,
+        frame: &FrameParams,
+        finish: bool,
+    ) -> Rendered {
         render_frame(
             &Geometry::of(&self.volume),
-            &self.blocks,
+            blocks,
             sampler,
             frame,
             finish,

@@ -7,6 +7,7 @@
 //! between the samples on either side, by bisection), in X-ray the
 //! point where the line integral reaches half its total.
 
+use crate::cubic::Cubic;
 use crate::sampler::{Grid, Sampler};
 use crate::CpuRenderer;
 use std::ops::Deref;
@@ -57,7 +58,10 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         let seg = RaySegments::new(t0, t1, r.step * unit, 0.5, r.max_samples);
         // One sampler for the walk and the value at the point found.
         let found = with_voxels!(&v.data, vox => {
-            if r.linear {
+            if r.cubic {
+                let cubic = Cubic::new(Grid::<_, true>::new(vox, dims)?, dims);
+                choose(&cubic, &r, v, &seg, o, d)
+            } else if r.linear {
                 choose(&Grid::<_, true>::new(vox, dims)?, &r, v, &seg, o, d)
             } else {
                 choose(&Grid::<_, false>::new(vox, dims)?, &r, v, &seg, o, d)

@@ -8,6 +8,8 @@ use voxray_core::{
 use voxray_cpu::render;
 use voxray_testkit::images::{hits, hits_at_least};
 
+mod common;
+
 const STEPS: [f32; 7] = [0.1, 0.25, 0.5, 0.7, 1.0, 2.0, 5.0];
 
 fn ortho(volume: &Volume, azimuth: f32, elevation: f32) -> Camera {
@@ -726,22 +728,8 @@ fn empty_space_skipping_does_not_change_the_image() {
                         step: 0.7,
                         ..Default::default()
                     };
-                    let on = render(v, &s, &cam, 48, 48).unwrap();
-                    let off = render(
-                        v,
-                        &RenderSettings {
-                            empty_space_skipping: false,
-                            ..s.clone()
-                        },
-                        &cam,
-                        48,
-                        48,
-                    )
-                    .unwrap();
                     let what = format!("{} {mode:?} {interpolation:?} az {az}", v.name);
-                    hits_at_least(&off.image, 100, &what);
-                    assert_eq!(on.image, off.image, "{what}");
-                    assert!(on.stats.evaluated <= off.stats.evaluated);
+                    common::skipping_is_exact(v, &s, &cam, 48, 100, &what);
                 }
             }
         }

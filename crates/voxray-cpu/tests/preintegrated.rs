@@ -7,7 +7,8 @@ use voxray_core::math::table_lookup;
 use voxray_core::tf::{ColorPoint, OpacityPoint, TransferFunction};
 use voxray_core::{synth, Camera, Mode, Projection, RenderSettings, View, Volume};
 use voxray_cpu::render;
-use voxray_testkit::images::hits_at_least;
+
+mod common;
 
 fn ortho(volume: &Volume) -> Camera {
     let view = View {
@@ -176,22 +177,8 @@ fn skipping_leaves_pre_integrated_images_unchanged() {
                         preintegrated: true,
                         ..Default::default()
                     };
-                    let on = render(v, &s, &cam, 40, 40).unwrap();
-                    let off = render(
-                        v,
-                        &RenderSettings {
-                            empty_space_skipping: false,
-                            ..s.clone()
-                        },
-                        &cam,
-                        40,
-                        40,
-                    )
-                    .unwrap();
                     let what = format!("{} az {az} shade {shade} step {step}", v.name);
-                    hits_at_least(&off.image, 50, &what);
-                    assert_eq!(on.image, off.image, "{what}");
-                    assert!(on.stats.evaluated <= off.stats.evaluated, "{what}");
+                    common::skipping_is_exact(v, &s, &cam, 40, 50, &what);
                 }
             }
         }

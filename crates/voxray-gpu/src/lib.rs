@@ -640,7 +640,7 @@ impl GpuContext {
     }
 
     /// The shader's override constants for one pipeline.
-    fn constants(&self, v: Variant) -> [(&'static str, f64); 6] {
+    fn constants(&self, v: Variant) -> [(&'static str, f64); 7] {
         [
             ("MODE", v.mode as f64),
             ("SHADE", v.shade as u32 as f64),
@@ -648,6 +648,7 @@ impl GpuContext {
             ("HW_FILTER", self.hw_filter as u32 as f64),
             ("BRICKED", v.bricked as u32 as f64),
             ("PREINT", v.preint as u32 as f64),
+            ("CUBIC", v.cubic as u32 as f64),
         ]
     }
 
@@ -776,6 +777,8 @@ struct Variant {
     bricked: bool,
     /// Pre-integrated composite.
     preint: bool,
+    /// The cubic B-spline (over trilinear fetches: `linear` is true too).
+    cubic: bool,
 }
 
 impl Variant {
@@ -787,6 +790,7 @@ impl Variant {
             linear: r.linear,
             bricked,
             preint: r.preintegrated.is_some() && composite,
+            cubic: r.cubic && !bricked,
         }
     }
 }
@@ -795,8 +799,8 @@ impl std::fmt::Display for Variant {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "mode {}, shade {}, linear {}, bricked {}, pre-integrated {}",
-            self.mode, self.shade, self.linear, self.bricked, self.preint
+            "mode {}, shade {}, linear {}, bricked {}, pre-integrated {}, cubic {}",
+            self.mode, self.shade, self.linear, self.bricked, self.preint, self.cubic
         )
     }
 }
@@ -858,6 +862,9 @@ where
     /// The volume uploaded, which settings resolve against.
     volume: V,
     field: Field,
+    /// `field` with the blocks dilated for the cubic B-spline's reach
+    /// (`Blocks::dilated`): the same texture, made on the first cubic frame.
+    cubic_field: std::sync::OnceLock<Field>,
 }
 
 /// What draws frames on a context: the cache frames reuse, and the count of
@@ -1069,6 +1076,25 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             frames: Frames::new(ctx, bytes_uploaded),
             volume,
             field,
+            cubic_field: std::sync::OnceLock::new(),
+        })
+    }
+
+    /// The field a frame of `r` samples: the cubic B-spline reads two voxels
+    /// away, so its skipping needs the dilated blocks.
+    fn field_for(&self, r: &Resolved) -> &Field {
+        if !r.cubic {
+            return &self.field;
+        }
+        self.cubic_field.get_or_init(|| {
+            let f = &self.field;
+            Field::new(
+                VolumeInfo { ..f.info },
+                f.texture_view.clone(),
+                f.value_scale,
+                Arc::new(f.blocks.dilated()),
+                None,
+            )
         })
     }
 
@@ -1219,7 +1245,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         }
         let r = settings.resolve_frame(&self.volume, camera, width, height)?;
         self.frames
-            .to_texture(&self.field, None, &r, camera, target)
+            .to_texture(self.field_for(&r), None, &r, camera, target)
     }
 
     /// Renders one frame with the default stage (fragment) and reads it back.
@@ -1245,7 +1271,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
     ) -> Result<Image> {
         let r = settings.resolve_frame(&self.volume, camera, width, height)?;
         self.frames
-            .render_resolved(&self.field, None, stage, &r, camera, width, height)
+            .render_resolved(self.field_for(&r), None, stage, &r, camera, width, height)
     }
 }
 

@@ -76,6 +76,8 @@ override BRICKED: bool = false;
 // Composite through the pre-integrated segment table (voxray_core::preint),
 // rows PREINT_ROW.. of `transfer_function`.
 override PREINT: bool = false;
+// The cubic B-spline over trilinear fetches (dense volumes; LINEAR is true too).
+override CUBIC: bool = false;
 const PREINT_ROW: i32 = 1;
 
 const FLAG_SHADE: u32 = 1u;
@@ -460,6 +462,9 @@ fn max_coord() -> vec3<f32> {
 
 // Grid::sample_scalar
 fn sample(p: vec3<f32>) -> f32 {
+    if (CUBIC) {
+        return cubic_sample(p);
+    }
     if (BRICKED) {
         let found = find(p);
         let pl = found.pl;
@@ -493,6 +498,9 @@ fn sample(p: vec3<f32>) -> f32 {
 
 // Sampler::gradient: data units per world unit.
 fn gradient(p: vec3<f32>) -> vec3<f32> {
+    if (CUBIC) {
+        return cubic_gradient(p);
+    }
     if (LINEAR && !HW_FILTER) {
         var c = clamp(p, vec3<f32>(0.0), max_coord());
         var corner = vec3<i32>(min(c, vec3<f32>(lv_dims()) - vec3<f32>(1.5)));
@@ -538,6 +546,94 @@ fn gradient(p: vec3<f32>) -> vec3<f32> {
         (sample(p + dx) - sample(p - dx)) * (0.5 * inv_spacing.x),
         (sample(p + dy) - sample(p - dy)) * (0.5 * inv_spacing.y),
         (sample(p + dz) - sample(p - dz)) * (0.5 * inv_spacing.z),
+    );
+}
+
+// ---------------------------------------------------------------- cubic B-spline
+
+// voxray_core::bspline: along each axis two linear fetches (positions h,
+// weights g) stand for the spline's four taps (Sigg and Hadwiger).
+struct Bspline {
+    h0: vec3<f32>,
+    h1: vec3<f32>,
+    g0: vec3<f32>,
+    g1: vec3<f32>,
+};
+
+// bspline::value_axis, the three axes at once.
+fn bspline_value(p: vec3<f32>) -> Bspline {
+    let c = clamp(p, vec3<f32>(0.0), max_coord());
+    let i = floor(c);
+    let a = c - i;
+    let b = vec3<f32>(1.0) - a;
+    let a2 = a * a;
+    let w0 = b * b * b * (1.0 / 6.0);
+    let w1 = ((3.0 * a - vec3<f32>(6.0)) * a2 + vec3<f32>(4.0)) * (1.0 / 6.0);
+    let w2 = (((-3.0 * a + vec3<f32>(3.0)) * a + vec3<f32>(3.0)) * a + vec3<f32>(1.0)) * (1.0 / 6.0);
+    let w3 = a2 * a * (1.0 / 6.0);
+    let g0 = w0 + w1;
+    let g1 = w2 + w3;
+    return Bspline(i - vec3<f32>(1.0) + w1 / g0, i + vec3<f32>(1.0) + w3 / g1, g0, g1);
+}
+
+// bspline::derivative_axis, the three axes at once.
+fn bspline_derivative(p: vec3<f32>) -> Bspline {
+    let c = clamp(p, vec3<f32>(0.0), max_coord());
+    let i = floor(c);
+    let a = c - i;
+    let b = vec3<f32>(1.0) - a;
+    let d0 = -0.5 * b * b;
+    let d1 = (1.5 * a - vec3<f32>(2.0)) * a;
+    let d2 = (-1.5 * a + vec3<f32>(1.0)) * a + vec3<f32>(0.5);
+    let d3 = 0.5 * a * a;
+    let g0 = d0 + d1;
+    let g1 = d2 + d3;
+    return Bspline(i - vec3<f32>(1.0) + d1 / g0, i + vec3<f32>(1.0) + d3 / g1, g0, g1);
+}
+
+// One trilinear fetch of the spline (the linear sample() of a dense volume).
+fn linear_fetch(q: vec3<f32>) -> f32 {
+    let c = clamp(q, vec3<f32>(0.0), max_coord());
+    if (HW_FILTER) {
+        let uvw = (c + vec3<f32>(0.5)) / vec3<f32>(P.dims);
+        return textureSampleLevel(volume, volume_sampler, uvw, 0.0).r * P.value_scale;
+    }
+    let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
+    return cell(corner, c - vec3<f32>(corner));
+}
+
+// bspline::combine: x innermost, then y, then z; axis a's fetches and
+// weights from `s[a]`'s spline (value or derivative).
+fn bspline_combine(x: Bspline, y: Bspline, z: Bspline) -> f32 {
+    var zs = vec2<f32>(0.0);
+    for (var k = 0; k < 2; k++) {
+        let hz = select(z.h0.z, z.h1.z, k == 1);
+        var ys = vec2<f32>(0.0);
+        for (var j = 0; j < 2; j++) {
+            let hy = select(y.h0.y, y.h1.y, j == 1);
+            let f0 = linear_fetch(vec3<f32>(x.h0.x, hy, hz));
+            let f1 = linear_fetch(vec3<f32>(x.h1.x, hy, hz));
+            ys[j] = x.g0.x * f0 + x.g1.x * f1;
+        }
+        zs[k] = y.g0.y * ys[0] + y.g1.y * ys[1];
+    }
+    return z.g0.z * zs[0] + z.g1.z * zs[1];
+}
+
+fn cubic_sample(p: vec3<f32>) -> f32 {
+    let v = bspline_value(p);
+    return bspline_combine(v, v, v);
+}
+
+// bspline::gradient: data units per world unit.
+fn cubic_gradient(p: vec3<f32>) -> vec3<f32> {
+    let v = bspline_value(p);
+    let d = bspline_derivative(p);
+    let inv_spacing = lv_inv_spacing();
+    return vec3<f32>(
+        bspline_combine(d, v, v) * inv_spacing.x,
+        bspline_combine(v, d, v) * inv_spacing.y,
+        bspline_combine(v, v, d) * inv_spacing.z,
     );
 }
 

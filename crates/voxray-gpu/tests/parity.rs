@@ -997,3 +997,69 @@ fn display_texture_holds_the_bytes_of_the_read_back_frame() {
     };
     assert!(gpu.render_to_texture(&s, &cam, &texture).is_err());
 }
+
+/// Cubic B-spline sampling (`--interp cubic`) in every mode, shaded and
+/// not: the shader's eight fetches (the texture unit's, or its own trilinear
+/// ones) against the CPU's, with the dilated blocks on both sides.
+#[test]
+fn cubic_renders_match_the_cpu() {
+    let lobster = voxray_core::sample::lobster();
+    let ml = synth::marschner_lobb(40).unwrap();
+    let scenes: [(&Volume, Option<(f32, f32)>); 2] = [(&lobster, None), (&ml, Some((0.0, 255.0)))];
+    for ctx in [context(), shader_context(), texture_blocks_context()]
+        .into_iter()
+        .flatten()
+    {
+        let p = path_of(ctx);
+        let mut worst = Worst::default();
+        for (v, window) in &scenes {
+            let gpu = GpuRenderer::new(ctx, *v).unwrap();
+            let cpu = voxray_cpu::CpuRenderer::new(*v).unwrap();
+            let cam = Camera::orbit(v.box_size(), &View { azimuth: 30.0, elevation: 25.0, ..View::default() }, 1.0).unwrap();
+            for (mode, shade) in [
+                (Mode::Xray, false),
+                (Mode::Mip, false),
+                (Mode::Minip, false),
+                (Mode::Composite, false),
+                (Mode::Composite, true),
+                (Mode::Iso, false),
+            ] {
+                let s = RenderSettings {
+                    mode,
+                    interpolation: Interpolation::Cubic,
+                    shade,
+                    window: if mode == Mode::Xray { None } else { *window },
+                    ..Default::default()
+                };
+                let a = cpu.render(&s, &cam, 96, 80).unwrap().image;
+                let b = gpu.render(&s, &cam, 96, 80).unwrap();
+                hits_at_least(&a, 200, &v.name);
+                // The texture unit's weights (8-bit fractions on lavapipe, as
+                // on most GPUs) at the eight fetches' sub-voxel positions:
+                // measured worst X-ray mean 8.7e-5; MinIP 1.8 % of pixels past
+                // 2/255, up to 128/255 where a sample crosses the clip
+                // range's end; iso 7.4 % past 8/255 (mean 1.1e-2) where the
+                // Marschner–Lobb field's surface grazes the rays.
+                let t = match (p, mode) {
+                    (Path::Texture, Mode::Xray) => Tolerance { mean: 2e-4, ..tolerance(p, mode, shade) },
+                    (Path::Texture, Mode::Mip | Mode::Minip) => Tolerance {
+                        max: 0.6,
+                        share: 0.03,
+                        ..tolerance(p, mode, shade)
+                    },
+                    (Path::Texture, Mode::Iso) => Tolerance {
+                        mean: 2e-2,
+                        share: 0.12,
+                        ..tolerance(p, mode, shade)
+                    },
+                    // The shader's own fetches: the CPU's operations, a
+                    // bisection step's rounding apart (worst 3.3e-5).
+                    (_, Mode::Iso) => Tolerance { max: 1e-4, ..tolerance(p, mode, shade) },
+                    _ => tolerance(p, mode, shade),
+                };
+                worst.add(&a, &b, t, format!("{} cubic {mode:?} shade {shade}", v.name));
+            }
+        }
+        worst.report(&format!("cubic, {p:?} ({})", ctx.describe()));
+    }
+}

@@ -22,6 +22,8 @@ MODE_CASES = {
                   "--clip-plane", "1,0,0.5,20", "--crop", "2:25,0:25,1:18"],
     "iso": ["--mode", "iso", "--iso", "40", "--iso-color", "0.9,0.6,0.3", "--zoom", "1.3",
             "--fov", "40", "--interp", "nearest"],
+    "cubic": ["--mode", "composite", "--tf", "viridis", "--shade", "--interp", "cubic", "--step", "0.8",
+              "--preintegrated"],
 }
 
 

@@ -2,6 +2,7 @@
 
 use crate::metrics::capped;
 use crate::study::{fmt_step, Backend, Measurement, Setting, Study, Sweep};
+use voxray_core::Interpolation;
 
 /// A quality threshold readers know: above about 40 dB PSNR differences are
 /// hard to see.
@@ -35,14 +36,18 @@ fn ratio(a: f64, b: f64) -> String {
 }
 
 /// The step series of one backend and interpolation, corrected.
-fn step_series<'a>(study: &'a Study, backend: Backend, linear: bool) -> Vec<&'a Measurement> {
+fn step_series<'a>(
+    study: &'a Study,
+    backend: Backend,
+    interpolation: Interpolation,
+) -> Vec<&'a Measurement> {
     let mut v: Vec<&Measurement> = study
         .measurements
         .iter()
         .filter(|m| {
             let s = m.setting;
             s.backend == backend
-                && s.linear == linear
+                && s.interpolation == interpolation
                 && s.size == study.native
                 && s.opacity_correction
                 && s.preintegrated == study.measurements[study.base].setting.preintegrated
@@ -104,8 +109,8 @@ pub fn knee(series: &[&Measurement]) -> Option<usize> {
 pub fn narrative(study: &Study) -> Vec<String> {
     let mut out = Vec::new();
     let base = &study.measurements[study.base];
-    let linear = step_series(study, Backend::Cpu, true);
-    let nearest = step_series(study, Backend::Cpu, false);
+    let linear = step_series(study, Backend::Cpu, Interpolation::Linear);
+    let nearest = step_series(study, Backend::Cpu, Interpolation::Nearest);
 
     // The knee.
     if let Some(k) = knee(&linear) {
@@ -325,6 +330,39 @@ pub fn narrative(study: &Study) -> Vec<String> {
         if !parts.is_empty() {
             out.push(format!(
                 "Opacity correction: the transfer function's opacity is per unit step, so without correction steps below 1 pile up too much opacity and steps above 1 too little; {}.",
+                parts.join("; ")
+            ));
+        }
+    }
+
+    // Cubic against linear, step by step.
+    let cubic = step_series(study, Backend::Cpu, Interpolation::Cubic);
+    if !cubic.is_empty() {
+        let parts: Vec<String> = cubic
+            .iter()
+            .filter_map(|c| {
+                let l = linear.iter().find(|l| l.setting.step == c.setting.step)?;
+                Some(format!(
+                    "step {}: {} / SSIM {:.3} cubic against {} / {:.3} linear ({} the time)",
+                    fmt_step(c.setting.step),
+                    db(c.psnr_db),
+                    c.ssim,
+                    db(l.psnr_db),
+                    l.ssim,
+                    ratio(c.median_ms, l.median_ms)
+                ))
+            })
+            .collect();
+        if !parts.is_empty() {
+            let against = match &study.reference.volume {
+                Some((name, d)) => format!(
+                    "against a reference rendered from {name} ({}×{}×{}), the field sampled finer",
+                    d[0], d[1], d[2]
+                ),
+                None => "the reference is linear and the B-spline smooths, so part of its difference is the filter's, not an error; `--reference` renders it from a finer sampling of the field instead".to_string(),
+            };
+            out.push(format!(
+                "Cubic B-spline against linear ({against}): {}.",
                 parts.join("; ")
             ));
         }

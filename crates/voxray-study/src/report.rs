@@ -128,6 +128,7 @@ pub fn json(study: &Study, narrative: &[String]) -> String {
             "mean_alpha": round(study.reference.mean_alpha, 5),
             "image": study.reference.image,
             "detail": study.reference.detail,
+            "volume": study.reference.volume.as_ref().map(|(name, dims)| json!({"name": name, "dims": dims})),
         },
         "detail": {"rect": study.detail, "zoom": study.detail_zoom},
         "base": study.measurements[study.base].id,
@@ -246,9 +247,13 @@ pub fn html(study: &Study, narrative: &[String], credit: Option<&str>) -> String
         (
             "reference",
             format!(
-                "step {}, linear, {n}×{n}, opacity correction on, CPU ({} ms)",
+                "step {}, linear, {n}×{n}, opacity correction on, CPU ({} ms){}",
                 fmt_step(study.reference.setting.step),
                 fmt_ms(study.reference.ms),
+                match &study.reference.volume {
+                    Some((name, d)) => format!(", rendered from {name} ({}×{}×{})", d[0], d[1], d[2]),
+                    None => String::new(),
+                },
                 n = study.native
             ),
         ),

@@ -39,8 +39,8 @@ impl Backend {
 pub struct Setting {
     /// The renderer.
     pub backend: Backend,
-    /// Trilinear sampling; false reads the nearest voxel.
-    pub linear: bool,
+    /// How samples are read (nearest, trilinear or cubic B-spline).
+    pub interpolation: Interpolation,
     /// Ray step in voxel units.
     pub step: f32,
     /// Edge of the square image rendered, in pixels.
@@ -53,13 +53,9 @@ pub struct Setting {
 }
 
 impl Setting {
-    /// `linear` or `nearest`.
+    /// `nearest`, `linear` or `cubic`.
     pub fn interp(&self) -> &'static str {
-        if self.linear {
-            "linear"
-        } else {
-            "nearest"
-        }
+        self.interpolation.name()
     }
     /// A file-name-safe identifier, unique within a grid.
     pub fn id(&self) -> String {
@@ -150,6 +146,12 @@ pub struct Config {
     pub detail: Option<Rect>,
     /// Made by `quick`: the GPU's step series then sample linearly only.
     pub quick: bool,
+    /// A volume to render the reference from instead of the one studied:
+    /// the same field sampled finer (the same box), so that the reference
+    /// stands for the field itself rather than for linear interpolation of
+    /// the studied voxels (what a smoothing filter such as the cubic
+    /// B-spline is judged against).
+    pub reference_volume: Option<Arc<Volume>>,
 }
 
 impl Config {
@@ -173,6 +175,7 @@ impl Config {
             gpu: true,
             detail: None,
             quick: false,
+            reference_volume: None,
         }
     }
 
@@ -198,7 +201,7 @@ impl Config {
     pub fn base_setting(&self) -> Setting {
         Setting {
             backend: Backend::Cpu,
-            linear: self.base.interpolation == Interpolation::Linear,
+            interpolation: self.base.interpolation,
             step: self.base.step,
             size: self.native,
             opacity_correction: true,
@@ -210,7 +213,7 @@ impl Config {
     pub fn reference(&self) -> Setting {
         Setting {
             backend: Backend::Cpu,
-            linear: true,
+            interpolation: Interpolation::Linear,
             step: REFERENCE_STEP,
             size: self.native,
             opacity_correction: true,
@@ -268,9 +271,13 @@ impl Config {
             backends.push(Backend::Gpu);
         }
         for &backend in &backends {
-            for linear in [true, false] {
+            for interpolation in [
+                Interpolation::Linear,
+                Interpolation::Nearest,
+                Interpolation::Cubic,
+            ] {
                 // The quick grid times the GPU with linear sampling only.
-                if backend == Backend::Gpu && !linear && self.quick {
+                if backend == Backend::Gpu && interpolation != Interpolation::Linear && self.quick {
                     continue;
                 }
                 let members = self
@@ -279,7 +286,7 @@ impl Config {
                     .map(|&step| {
                         let s = Setting {
                             backend,
-                            linear,
+                            interpolation,
                             step,
                             ..base
                         };
@@ -290,7 +297,7 @@ impl Config {
                     name: format!(
                         "{} {}",
                         backend.name().to_uppercase(),
-                        if linear { "linear" } else { "nearest" }
+                        interpolation.name()
                     ),
                     sweep: Sweep::Step,
                     members,
@@ -367,11 +374,7 @@ impl Config {
     fn settings_for(&self, s: &Setting) -> RenderSettings {
         RenderSettings {
             step: s.step,
-            interpolation: if s.linear {
-                Interpolation::Linear
-            } else {
-                Interpolation::Nearest
-            },
+            interpolation: s.interpolation,
             opacity_correction: s.opacity_correction,
             preintegrated: s.preintegrated,
             ..self.base.clone()
@@ -444,6 +447,9 @@ pub struct Reference {
     pub image: String,
     /// Its detail region at 1×, relative to the report's folder.
     pub detail: String,
+    /// The volume it was rendered from when not the studied one
+    /// (`Config::reference_volume`): its name and voxels per axis.
+    pub volume: Option<(String, [usize; 3])>,
 }
 
 /// A finished study: what was run, on what, and the figures.
@@ -564,13 +570,29 @@ pub fn run(
     let ref_setting = config.reference();
     progress(done, total, "reference");
     let t = Instant::now();
-    let (ref_image, _) = renderers.frame(
-        volume,
-        Backend::Cpu,
-        &config.settings_for(&ref_setting),
-        &camera,
-        n,
-    )?;
+    let (ref_image, _) = match &config.reference_volume {
+        Some(rv) => {
+            let (a, b) = (volume.box_size(), rv.box_size());
+            if (a - b).length() > 1e-3 * a.length() {
+                return Err(Error::invalid(format!(
+                    "the reference volume {} spans {:.4}×{:.4}×{:.4}, not the studied volume's {:.4}×{:.4}×{:.4}: it must be the same field sampled on the same box",
+                    rv.name, b.x, b.y, b.z, a.x, a.y, a.z
+                )));
+            }
+            let r = Renderers {
+                cpu: Box::new(voxray_cpu::CpuRenderer::new(rv.clone())?),
+                gpu: None,
+            };
+            r.frame(rv, Backend::Cpu, &config.settings_for(&ref_setting), &camera, n)?
+        }
+        None => renderers.frame(
+            volume,
+            Backend::Cpu,
+            &config.settings_for(&ref_setting),
+            &camera,
+            n,
+        )?,
+    };
     let ref_ms = t.elapsed().as_secs_f64() * 1e3;
     done += 1;
     let ref_rgb = ref_image.to_rgb8();
@@ -594,6 +616,10 @@ pub fn run(
         mean_alpha: ref_alpha,
         image: write("reference.png", n, n, &ref_rgb)?,
         detail: write_detail("reference-detail.png", &ref_rgb)?,
+        volume: config
+            .reference_volume
+            .as_ref()
+            .map(|v| (v.name.clone(), v.dims)),
     };
 
     let mut measurements = Vec::with_capacity(settings.len());

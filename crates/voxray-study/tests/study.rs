@@ -1,7 +1,7 @@
 //! The study end to end on a small volume with detail (Marschner–Lobb),
 //! quick grid: metrics, series, report and files; and the gallery presets.
 
-use voxray_core::{RenderSettings, View};
+use voxray_core::{Interpolation, RenderSettings, View};
 use voxray_study::{gallery, metrics, report, Backend, Config, Sweep};
 use voxray_testkit::TempDir;
 
@@ -168,12 +168,14 @@ fn the_grid_holds_each_setting_once() {
     let (settings, series) = c.grid(true);
     let ids: std::collections::BTreeSet<String> = settings.iter().map(|s| s.id()).collect();
     assert_eq!(ids.len(), settings.len());
-    // Steps 0.1..5 for CPU and GPU, linear and nearest; pre-integrated;
-    // uncorrected; 4 sizes each.
+    // Steps 0.1..5 for CPU and GPU, linear, nearest and cubic;
+    // pre-integrated; uncorrected; 4 sizes each.
     assert_eq!(c.steps, vec![0.1, 0.25, 0.5, 1.0, 2.0, 5.0]);
-    assert_eq!(series.len(), 4 + 1 + 1 + 2);
-    assert_eq!(series[4].name, "CPU linear pre-integrated");
-    let pre: Vec<(f32, bool)> = series[4]
+    assert_eq!(series.len(), 6 + 1 + 1 + 2);
+    assert_eq!(series[2].name, "CPU cubic");
+    assert!(series[2].members.iter().all(|&i| settings[i].interpolation == Interpolation::Cubic));
+    assert_eq!(series[6].name, "CPU linear pre-integrated");
+    let pre: Vec<(f32, bool)> = series[6]
         .members
         .iter()
         .map(|&i| (settings[i].step, settings[i].preintegrated))
@@ -190,16 +192,16 @@ fn the_grid_holds_each_setting_once() {
         100,
     );
     let (ps, pseries) = pre_base.grid(false);
-    assert_eq!(pseries[2].name, "CPU linear sampled");
+    assert_eq!(pseries[3].name, "CPU linear sampled");
     assert!(pseries[0].members.iter().all(|&i| ps[i].preintegrated));
-    assert!(pseries[2].members.iter().all(|&i| !ps[i].preintegrated));
-    let sizes: Vec<u32> = series[6]
+    assert!(pseries[3].members.iter().all(|&i| !ps[i].preintegrated));
+    let sizes: Vec<u32> = series[8]
         .members
         .iter()
         .map(|&i| settings[i].size)
         .collect();
     assert_eq!(sizes, vec![25, 50, 100, 200]);
-    assert_eq!(c.grid(false).1.len(), 2 + 1 + 1 + 1);
+    assert_eq!(c.grid(false).1.len(), 3 + 1 + 1 + 1);
 }
 
 #[test]
@@ -270,4 +272,43 @@ fn gallery_renders_the_sample_and_the_shared_volumes() {
             voxray_core::TransferFunction::load_paraview(out.join(t), None).unwrap();
         }
     }
+}
+
+#[test]
+fn a_finer_volume_can_stand_for_the_field() {
+    // The same distance field on the same box, twice as finely sampled: the
+    // reference comes from it, and the studied linear images score better
+    // against it than against themselves would allow (finite PSNR at the
+    // reference's own step); a volume on another box is refused by name.
+    use voxray_core::synth::sphere_distance;
+    let coarse = std::sync::Arc::new(sphere_distance([17; 3], [1.0; 3], 6.0).unwrap());
+    let fine = std::sync::Arc::new(sphere_distance([33; 3], [0.5; 3], 6.0).unwrap());
+    let mut config = Config::quick(
+        RenderSettings {
+            mode: voxray_core::Mode::Iso,
+            iso_value: Some(0.0),
+            ..RenderSettings::default()
+        },
+        View::default(),
+        32,
+    );
+    config.frames = 1;
+    config.gpu = false;
+    config.steps = vec![0.5, 2.0];
+    config.size_factors = vec![1.0];
+    config.reference_volume = Some(fine.clone());
+    let dir = TempDir::new("study-reference");
+    let study = voxray_study::run(&coarse, &config, None, dir.root(), &|_, _, _| {}).unwrap();
+    assert_eq!(study.reference.volume, Some(("sphere".to_string(), [33; 3])));
+    let narrative = report::write(&study, dir.root(), None).unwrap();
+    assert!(narrative.iter().any(|s| s.contains("rendered from sphere (33×33×33)")), "{narrative:?}");
+    for m in &study.measurements {
+        assert!(m.psnr_db.is_finite() && m.psnr_db > 10.0, "{}: {}", m.id, m.psnr_db);
+    }
+
+    config.reference_volume = Some(std::sync::Arc::new(sphere_distance([33; 3], [1.0; 3], 6.0).unwrap()));
+    let e = voxray_study::run(&coarse, &config, None, dir.root(), &|_, _, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("reference volume sphere") && e.contains("same box"), "{e}");
 }

@@ -165,7 +165,11 @@ pub fn settings(nasty: u32) -> impl Strategy<Value = RenderSettings> {
     );
     let modes = (
         prop::sample::select(Mode::ALL.to_vec()),
-        prop::sample::select(vec![Interpolation::Linear, Interpolation::Nearest]),
+        prop::sample::select(vec![
+            Interpolation::Linear,
+            Interpolation::Nearest,
+            Interpolation::Cubic,
+        ]),
         step,
         range(nasty),
         range(nasty),

@@ -294,6 +294,9 @@ impl ViewModel {
         // whole volume must not fail the bricked frame.
         if self.bricked.is_some() {
             s.preintegrated = false;
+            if s.interpolation == voxray_core::Interpolation::Cubic {
+                s.interpolation = voxray_core::Interpolation::Linear;
+            }
         }
         s
     }

@@ -151,6 +151,14 @@ fn interpolation_and_renderer_menus() {
         mean_difference(&linear, &nearest) > 0.05,
         "nearest looks different"
     );
+    click_menu(&mut h, "Interpolation", "Cubic B-spline");
+    assert_eq!(h.state().settings().interpolation, Interpolation::Cubic);
+    assert_eq!(h.state().state_json()["interpolation"], serde_json::json!("cubic"));
+    let cubic = view_pixels(&mut h);
+    assert!(
+        mean_difference(&linear, &cubic) > 0.05,
+        "cubic looks different"
+    );
     click_menu(&mut h, "Interpolation", "Linear");
     assert_eq!(h.state().settings().interpolation, Interpolation::Linear);
     let gpu = view_pixels(&mut h);

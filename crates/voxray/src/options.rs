@@ -269,12 +269,13 @@ pub fn parse_mode(s: &str) -> Result<Mode> {
         .ok_or_else(|| unknown("--mode", s, &Mode::ALL.map(Mode::name)))
 }
 
-/// `--interp`: nearest or linear.
+/// `--interp`: nearest, linear or cubic.
 pub fn parse_interp(s: &str) -> Result<Interpolation> {
     match s {
         "nearest" => Ok(Interpolation::Nearest),
         "linear" => Ok(Interpolation::Linear),
-        _ => Err(unknown("--interp", s, &["nearest", "linear"])),
+        "cubic" => Ok(Interpolation::Cubic),
+        _ => Err(unknown("--interp", s, &["nearest", "linear", "cubic"])),
     }
 }
 

@@ -131,7 +131,7 @@ def render(
       half-space n·x < d is kept (world coordinates: voxel (i, j, k) at
       (i·sx, j·sy, k·sz)); crop: ((x0, x1), (y0, y1), (z0, z1)) or
       "X0:X1,Y0:Y1,Z0:Z1" in voxel indices.
-    - step (voxels, default 0.5), interp ("linear" or "nearest"; interpolation
+    - step (voxels, default 0.5), interp ("linear", "nearest" or "cubic"; interpolation
       is the same), shade (composite), ambient, diffuse, specular, shininess;
       preintegrated (composite: each segment between two samples looked up in
       a pre-integrated table, so thin features show at coarse steps).

@@ -62,8 +62,21 @@ impl ViewerApp {
                 for (m, label) in [
                     (Interpolation::Nearest, "Nearest Neighbor"),
                     (Interpolation::Linear, "Linear"),
+                    (Interpolation::Cubic, "Cubic B-spline"),
                 ] {
-                    let r = ui.radio(self.model.settings.interpolation == m, label);
+                    // Its fetches reach past a brick's apron (`bricks::check_settings`).
+                    let enabled = m != Interpolation::Cubic || self.model.bricked.is_none();
+                    let r = ui
+                        .add_enabled(
+                            enabled,
+                            egui::RadioButton::new(self.model.settings.interpolation == m, label),
+                        )
+                        .on_hover_text(if m == Interpolation::Cubic {
+                            "Smooth cubic B-spline reconstruction (eight trilinear fetches a sample): no trilinear creases, at several times the cost"
+                        } else {
+                            label
+                        })
+                        .on_disabled_hover_text("Not available for bricked volumes yet");
                     self.widget_rects.insert(label, r.rect);
                     if r.clicked() {
                         self.model.settings.interpolation = m;
