@@ -955,12 +955,14 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 table,
                 ray,
                 prev: st.prev_coord,
+                prev_terms: st.prev_terms,
                 base: op,
             };
             stats.evaluated += self.march(seg, ray, skip, &mut op);
             st.rgb = op.base.rgb;
             st.trans = op.base.trans;
             st.prev_coord = op.prev;
+            st.prev_terms = op.prev_terms;
             return;
         }
         stats.evaluated += self.march(seg, ray, skip, &mut op);
@@ -1049,8 +1051,10 @@ struct RayState {
     /// Composite: colour (premultiplied) and transmittance (1 − opacity).
     rgb: [f32; 3],
     trans: f32,
-    /// Pre-integrated composite: the previous sample's table coordinate.
+    /// Pre-integrated composite: the previous sample's table coordinate
+    /// and (shaded) Phong terms.
     prev_coord: Option<f32>,
+    prev_terms: Option<(f32, f32)>,
     /// Iso: the previous sample's distance and side, and the hit.
     prev: Option<(f32, bool)>,
     hit: Option<[f32; 4]>,
@@ -1068,6 +1072,7 @@ impl RayState {
             rgb: [0.0; 3],
             trans: 1.0,
             prev_coord: None,
+            prev_terms: None,
             prev: None,
             hit: None,
         }
@@ -1507,6 +1512,9 @@ struct PreintOp<'c, 'a, S> {
     /// The previous sample's table coordinate; None at the ray's start and
     /// after a skipped stretch.
     prev: Option<f32>,
+    /// Shaded: the previous sample's Phong terms, where it computed them
+    /// (else they are computed at its point when needed).
+    prev_terms: Option<(f32, f32)>,
 }
 
 impl<S: Sampler> RayOp for PreintOp<'_, '_, S> {
@@ -1518,6 +1526,7 @@ impl<S: Sampler> RayOp for PreintOp<'_, '_, S> {
     #[inline(always)]
     fn skipped(&mut self, _seg: &RaySegments, _last: u32) {
         self.prev = None;
+        self.prev_terms = None;
     }
     #[inline(always)]
     fn visit(&mut self, k: u32, p: Point) -> bool {
@@ -1530,6 +1539,7 @@ impl<S: Sampler> RayOp for PreintOp<'_, '_, S> {
         let ctx = op.ctx;
         let r = ctx.r;
         let x = op.map.coord(v);
+        let prev_terms = self.prev_terms.take();
         let front = match self.prev {
             Some(f) => f,
             None if k == 0 => x,
@@ -1555,7 +1565,21 @@ impl<S: Sampler> RayOp for PreintOp<'_, '_, S> {
         }
         let (a, mut c) = (e[3], [e[0], e[1], e[2]]);
         if r.shade {
-            let (kd, sp) = r.phong.terms(ctx.sampler.gradient(p.vec3(), ctx.inv_spacing), op.d);
+            // The segment is lit halfway between its ends (the mean of their
+            // Phong terms), not at one end: half a step off would be a
+            // first-order error in the lighting.
+            let back = r.phong.terms(ctx.sampler.gradient(p.vec3(), ctx.inv_spacing), op.d);
+            let front = match prev_terms {
+                Some(t) => t,
+                None if k == 0 => back,
+                None => {
+                    let q = Point::along(self.ray.base, self.ray.dp, (k - 1) as f32);
+                    r.phong.terms(ctx.sampler.gradient(q.vec3(), ctx.inv_spacing), op.d)
+                }
+            };
+            self.prev_terms = Some(back);
+            let kd = 0.5 * (front.0 + back.0);
+            let sp = 0.5 * (front.1 + back.1);
             c = [c[0] * kd + a * sp, c[1] * kd + a * sp, c[2] * kd + a * sp];
         }
         let t = op.trans;

@@ -694,6 +694,9 @@ struct Ray {
     // start and after a skipped stretch: then it is read again)
     has_prev_x: bool,
     prev_x: f32,
+    // and (shaded) its Phong terms, where it computed them
+    has_prev_terms: bool,
+    prev_terms: vec2<f32>,
     // iso
     has_prev: bool,
     prev_t: f32,
@@ -731,8 +734,27 @@ fn skippable(st: Ray, b: u32) -> bool {
 }
 
 // PreintOp::visit_sampled: the segment from the sample before to sample k.
+// Phong::terms: (ambient + diffuse·cos, specular·cos^shininess), or fully
+// lit without a highlight where the gradient vanishes.
+fn phong_terms(g: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
+    let g2 = dot(g, g);
+    var diffuse = 1.0;
+    var specular = 0.0;
+    if (g2 > 1e-12) {
+        let cs = min(abs(dot(g, d) / sqrt(g2)), 1.0);
+        diffuse = cs;
+        if (P.phong.z > 0.0) {
+            specular = specular_power(cs, P.phong.w);
+        }
+    }
+    return vec2<f32>(P.phong.x + P.phong.y * diffuse, P.phong.z * specular);
+}
+
 fn visit_preint(st: ptr<function, Ray>, s: Segments, r: IndexRay, k: u32, p: vec3<f32>, v: f32, d: vec3<f32>) -> bool {
     let x = window_coord(v);
+    let had_terms = (*st).has_prev_terms;
+    let prev_terms = (*st).prev_terms;
+    (*st).has_prev_terms = false;
     var front = x;
     if ((*st).has_prev_x) {
         front = (*st).prev_x;
@@ -755,19 +777,20 @@ fn visit_preint(st: ptr<function, Ray>, s: Segments, r: IndexRay, k: u32, p: vec
     }
     var c = e.rgb;
     if (SHADE) {
-        // Phong::terms on a premultiplied colour: C·k + α·s.
-        let g = gradient(p);
-        let g2 = dot(g, g);
-        var diffuse = 1.0;
-        var specular = 0.0;
-        if (g2 > 1e-12) {
-            let cs = min(abs(dot(g, d) / sqrt(g2)), 1.0);
-            diffuse = cs;
-            if (P.phong.z > 0.0) {
-                specular = specular_power(cs, P.phong.w);
-            }
+        // Lit halfway between the segment's ends: the mean of their Phong
+        // terms (PreintOp), C·k + α·s on the premultiplied colour.
+        let back = phong_terms(gradient(p), d);
+        var front_terms = back;
+        if (had_terms) {
+            front_terms = prev_terms;
+        } else if (k > 0u) {
+            front_terms = phong_terms(gradient(r.base + r.dp * f32(k - 1u)), d);
         }
-        c = c * (P.phong.x + P.phong.y * diffuse) + vec3<f32>(e.a * (P.phong.z * specular));
+        (*st).has_prev_terms = true;
+        (*st).prev_terms = back;
+        let kd = 0.5 * (front_terms.x + back.x);
+        let sp = 0.5 * (front_terms.y + back.y);
+        c = c * kd + vec3<f32>(e.a * sp);
     }
     (*st).rgb += (*st).trans * c;
     (*st).trans *= 1.0 - e.a;
@@ -845,7 +868,7 @@ fn run(st: ptr<function, Ray>, s: Segments, r: IndexRay, k0: u32, end: u32, d: v
 // RayContext::march: block by block along the ray (3-D DDA), jumping over
 // the blocks `skippable` allows. The same samples as a walk without skipping.
 fn fresh_ray() -> Ray {
-    return Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 1.0, false, 0.0, false, 0.0, false, 0.0, false);
+    return Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 1.0, false, 0.0, false, vec2<f32>(0.0), false, 0.0, false, 0.0, false);
 }
 
 fn march(st0: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
@@ -924,6 +947,7 @@ fn march(st0: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
                             st.prev_t = seg_t(s, end - 1u);
                         }
                         st.has_prev_x = false;
+                        st.has_prev_terms = false;
                         k = end;
                         continue;
                     }

@@ -35,15 +35,18 @@ fn warm_up_with(ctx: &GpuContext, v: &Volume) {
     let r = GpuRenderer::new(ctx, v).unwrap();
     let cam = Camera::orbit(v.box_size(), &View::default(), 1.0).unwrap();
     for mode in Mode::ALL {
-        for interpolation in [Interpolation::Linear, Interpolation::Nearest] {
+        for interpolation in [Interpolation::Linear, Interpolation::Nearest, Interpolation::Cubic] {
             for shade in [false, true] {
-                let s = RenderSettings {
-                    mode,
-                    interpolation,
-                    shade,
-                    ..Default::default()
-                };
-                r.render(&s, &cam, 4, 4).unwrap();
+                for preintegrated in [false, mode == Mode::Composite] {
+                    let s = RenderSettings {
+                        mode,
+                        interpolation,
+                        shade,
+                        preintegrated,
+                        ..Default::default()
+                    };
+                    r.render(&s, &cam, 4, 4).unwrap();
+                }
             }
         }
     }
