@@ -347,19 +347,8 @@ fn specular_power(c: f32, shininess: f32) -> f32 {
 
 // Phong::shade: headlight, two-sided.
 fn shade(color: vec3<f32>, g: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
-    let g2 = dot(g, g);
-    var diffuse = 1.0;
-    var specular = 0.0;
-    if (g2 > 1e-12) {
-        let c = min(abs(dot(g, d) / sqrt(g2)), 1.0);
-        diffuse = c;
-        if (P.phong.z > 0.0) {
-            specular = specular_power(c, P.phong.w);
-        }
-    }
-    let k = P.phong.x + P.phong.y * diffuse;
-    let s = P.phong.z * specular;
-    return color * k + vec3<f32>(s);
+    let t = phong_terms(g, d);
+    return color * t.x + vec3<f32>(t.y);
 }
 
 // ---------------------------------------------------------------- sampling
@@ -481,17 +470,10 @@ fn sample(p: vec3<f32>) -> f32 {
         }
         return voxel(pl.at);
     }
-    let c = clamp(p, vec3<f32>(0.0), max_coord());
-    if (LINEAR && HW_FILTER) {
-        // Texel centres sit at (i + 0.5) / n.
-        let uvw = (c + vec3<f32>(0.5)) / vec3<f32>(P.dims);
-        return textureSampleLevel(volume, volume_sampler, uvw, 0.0).r * P.value_scale;
-    }
     if (LINEAR) {
-        // floor(min(x, n − 1.5)) = min(floor(x), n − 2) on [0, n − 1]
-        let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
-        return cell(corner, c - vec3<f32>(corner));
+        return linear_fetch(p);
     }
+    let c = clamp(p, vec3<f32>(0.0), max_coord());
     let i = min(vec3<u32>(c + vec3<f32>(0.5)), P.dims - vec3<u32>(1u));
     return voxel(vec3<i32>(i));
 }
@@ -591,13 +573,16 @@ fn bspline_derivative(p: vec3<f32>) -> Bspline {
     return Bspline(i - vec3<f32>(1.0) + d1 / g0, i + vec3<f32>(1.0) + d3 / g1, g0, g1);
 }
 
-// One trilinear fetch of the spline (the linear sample() of a dense volume).
+// The trilinear sample of a dense volume (Grid::sample_scalar), and each
+// fetch of the cubic spline.
 fn linear_fetch(q: vec3<f32>) -> f32 {
     let c = clamp(q, vec3<f32>(0.0), max_coord());
     if (HW_FILTER) {
+        // Texel centres sit at (i + 0.5) / n.
         let uvw = (c + vec3<f32>(0.5)) / vec3<f32>(P.dims);
         return textureSampleLevel(volume, volume_sampler, uvw, 0.0).r * P.value_scale;
     }
+    // floor(min(x, n − 1.5)) = min(floor(x), n − 2) on [0, n − 1]
     let corner = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
     return cell(corner, c - vec3<f32>(corner));
 }
