@@ -37,9 +37,14 @@ pub struct VolumeArgs {
     /// OME-Zarr: the resolution level (0, the default, is the finest).
     #[arg(long, value_name = "N")]
     pub level: Option<usize>,
-    /// Multi-channel files (OME-Zarr, TIFF hyperstacks): the channel (default 0).
-    #[arg(long, value_name = "N")]
-    pub channel: Option<usize>,
+    /// Multi-channel files (OME-Zarr, TIFF hyperstacks): the channel N (default 0). Repeat it to mix up to
+    /// four channels in one ray (composite, mip, minip); a FILE of the same grid adds that volume as a channel.
+    #[arg(long, value_name = "N|FILE")]
+    pub channel: Vec<String>,
+    /// A label volume (integer segmentation) of the same grid, drawn inside the volume with a colour per
+    /// label (composite; see --hide-label, --label-opacity).
+    #[arg(long, value_name = "FILE")]
+    pub labels: Option<PathBuf>,
     /// Time series (OME-Zarr, TIFF hyperstacks): the time point (default 0).
     #[arg(long, value_name = "N")]
     pub time: Option<usize>,
@@ -95,6 +100,61 @@ pub enum Endian {
 }
 
 impl VolumeArgs {
+    /// The `--channel` values that are channel numbers of INPUT, in order.
+    pub fn channel_indices(&self) -> Vec<usize> {
+        self.channel.iter().filter_map(|c| channel_number(c)).collect()
+    }
+
+    /// The `--channel` values that are files, in order.
+    pub fn channel_files(&self) -> Vec<PathBuf> {
+        self.channel
+            .iter()
+            .filter(|c| channel_number(c).is_none())
+            .map(PathBuf::from)
+            .collect()
+    }
+
+    /// How many intensity channels there are beyond the first.
+    pub fn extra_intensity_channels(&self) -> usize {
+        self.channel_indices().len().saturating_sub(1) + self.channel_files().len()
+    }
+
+    /// The channels beyond the first that the flags name (INPUT's further
+    /// channel numbers, then the files, then the label volume), read, with
+    /// `main` as channel 0; None when there are none.
+    pub fn load_channels(
+        &self,
+        main: &Volume,
+    ) -> Result<Option<voxray_core::channels::Channels>> {
+        use voxray_core::channels::{Channel, Channels, LabelVolume};
+        let mut extra = Vec::new();
+        let indices = self.channel_indices();
+        if indices.len() > 1 {
+            let Some(path) = &self.input else {
+                return Err(Error::invalid("--channel N picks a channel of INPUT: give INPUT"));
+            };
+            for &i in &indices[1..] {
+                let mut options = self.read_options(path)?;
+                options.channel = Some(i);
+                extra.push(Channel::Intensity(voxray_core::formats::load_with(path, &options, &|_, _| {})?));
+            }
+        }
+        for f in self.channel_files() {
+            if !f.exists() {
+                return Err(Error::file(&f, "--channel: no such file (a channel is a number N or a FILE)"));
+            }
+            extra.push(Channel::Intensity(voxray_core::formats::load(&f)?));
+        }
+        if let Some(f) = &self.labels {
+            let v = voxray_core::formats::load(f)?;
+            extra.push(Channel::Labels(LabelVolume::from_volume(&v)?));
+        }
+        if extra.is_empty() {
+            return Ok(None);
+        }
+        Channels::new(main, extra).map(Some)
+    }
+
     pub fn has_input(&self) -> bool {
         self.input.is_some() || self.sample
     }
@@ -139,10 +199,17 @@ impl VolumeArgs {
             offset: self.offset,
             series: self.series.clone(),
             level: self.level,
-            channel: self.channel,
+            channel: self.channel_indices().first().copied(),
             time: self.time,
         }
     }
+}
+
+/// A `--channel` value that is a channel number (digits only).
+fn channel_number(s: &str) -> Option<usize> {
+    (!s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()))
+        .then(|| s.parse().ok())
+        .flatten()
 }
 
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
@@ -250,6 +317,19 @@ pub struct RenderArgs {
     /// Transfer function: a preset name (see `voxray tf list`) or a ParaView JSON file[:PresetName].
     #[arg(long)]
     pub tf: Option<String>,
+    /// Several channels: the transfer function of each channel beyond the first, in order (default a ramp
+    /// to green, magenta, cyan).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub channel_tf: Vec<String>,
+    /// Several channels: the window MIN:MAX of each channel beyond the first, in order.
+    #[arg(long, allow_hyphen_values = true, value_name = "MIN:MAX")]
+    pub channel_window: Vec<String>,
+    /// --labels: labels not drawn, by value (repeatable, or a comma list).
+    #[arg(long, value_name = "N[,N...]", allow_hyphen_values = true)]
+    pub hide_label: Vec<String>,
+    /// --labels: each label's opacity per unit step (default 0.5).
+    #[arg(long, value_name = "A")]
+    pub label_opacity: Option<f32>,
     /// Isovalue in data units (iso mode; default the middle of the value range).
     #[arg(long, allow_hyphen_values = true)]
     pub iso: Option<f32>,
@@ -287,6 +367,10 @@ pub struct RenderArgs {
     /// (thin features of the transfer function show at coarse steps).
     #[arg(long)]
     pub preintegrated: bool,
+    /// Iso and shaded composite: light the cut faces that --clip-plane and --crop make with their
+    /// normal (the cut looks solid).
+    #[arg(long)]
+    pub cap: bool,
     #[arg(long, default_value_t = Phong::default().ambient)]
     pub ambient: f32,
     #[arg(long, default_value_t = Phong::default().diffuse)]
@@ -333,6 +417,55 @@ pub fn given_of(m: &clap::ArgMatches) -> Given {
 impl RenderArgs {
     /// The options as values (the library's `RenderOptions`, which every
     /// front end maps its arguments onto), text parsed, with what was given.
+    /// How the channels beyond the first are drawn, from --channel-tf,
+    /// --channel-window, --hide-label and --label-opacity: `intensities`
+    /// intensity channels, then the label volume when there is one.
+    pub fn channel_settings(
+        &self,
+        intensities: usize,
+        labels: bool,
+    ) -> Result<Vec<voxray_core::channels::ChannelSettings>> {
+        use voxray_core::channels::ChannelSettings;
+        for (flag, n) in [("--channel-tf", self.channel_tf.len()), ("--channel-window", self.channel_window.len())] {
+            if n > intensities {
+                return Err(Error::invalid(format!(
+                    "{flag} given {n} times, but there are {intensities} channels beyond the first (--channel)"
+                )));
+            }
+        }
+        if !labels && (!self.hide_label.is_empty() || self.label_opacity.is_some()) {
+            return Err(Error::invalid("--hide-label and --label-opacity act with --labels FILE"));
+        }
+        let mut out = Vec::new();
+        for i in 0..intensities {
+            out.push(ChannelSettings {
+                transfer_function: self.channel_tf.get(i).map(|t| TransferFunction::resolve(t)).transpose()?,
+                window: self
+                    .channel_window
+                    .get(i)
+                    .map(|w| parse_range(w, "--channel-window"))
+                    .transpose()?,
+                ..ChannelSettings::default()
+            });
+        }
+        if labels {
+            let mut hidden = Vec::new();
+            for h in &self.hide_label {
+                for part in h.split(',') {
+                    hidden.push(part.trim().parse::<i64>().map_err(|_| {
+                        Error::invalid(format!("--hide-label takes whole numbers, got '{part}'"))
+                    })?);
+                }
+            }
+            out.push(ChannelSettings {
+                label_opacity: self.label_opacity.unwrap_or(ChannelSettings::default().label_opacity),
+                hidden_labels: hidden,
+                ..ChannelSettings::default()
+            });
+        }
+        Ok(out)
+    }
+
     pub fn options(&self, mode: Mode, given: &Given) -> Result<RenderOptions> {
         Ok(RenderOptions {
             mode,
@@ -386,6 +519,9 @@ impl RenderArgs {
             background: parse_color(&self.background, "--background")?,
             shade: self.shade,
             preintegrated: self.preintegrated,
+            cap: self.cap,
+            // Filled in with the volume's flags (`channel_settings`).
+            channels: Vec::new(),
             phong: Phong {
                 ambient: self.ambient,
                 diffuse: self.diffuse,

@@ -92,6 +92,7 @@ pub fn scene_settings(mode: BenchMode) -> RenderSettings {
 const SCENE_FIXES: &[&str] = &[
     "interp",
     "preintegrated",
+    "cap",
     "step",
     "window",
     "clip_range",

@@ -190,8 +190,10 @@ fn render_command(
 ) -> Result<()> {
     let (settings, view, (w, h)) = render_setup(volume_args, output, mode, args, given)?;
     let volume = volume_args.load()?;
+    let channels = volume_args.load_channels(&volume)?;
     let camera = args::camera(&volume, &view, w, h)?;
-    let renderer = backend::choose(args.backend, args.quiet)?.renderer(volume.into())?;
+    let renderer = backend::choose(args.backend, args.quiet)?
+        .renderer_with_channels(volume.into(), channels.map(Into::into))?;
     let bar = progress::Progress::new("rendering", args.quiet);
     let frame = renderer.render_with_progress(&settings, &camera, w, h, &|done, total| {
         bar.update(done, total)
@@ -218,6 +220,7 @@ fn turntable_command(
     animation::Format::of(output)?;
     let (settings, view, (w, h)) = settings_for(volume_args, mode, args, given)?;
     let volume = volume_args.load()?;
+    let channels = volume_args.load_channels(&volume)?;
     let cameras = animation::azimuths(view.azimuth, frames)
         .into_iter()
         .enumerate()
@@ -231,7 +234,8 @@ fn turntable_command(
             }
         })
         .collect::<Result<Vec<_>>>()?;
-    let renderer = backend::choose(args.backend, args.quiet)?.renderer(volume.into())?;
+    let renderer = backend::choose(args.backend, args.quiet)?
+        .renderer_with_channels(volume.into(), channels.map(Into::into))?;
     let mut writer = animation::Writer::create(output, w, h, frames, fps)?;
     let bar = progress::Progress::new("turntable", args.quiet);
     for (i, camera) in cameras.iter().enumerate() {
@@ -272,7 +276,8 @@ fn settings_for(
     given: &args::Given,
 ) -> Result<(voxray_core::RenderSettings, voxray_core::View, (u32, u32))> {
     let preset = volume_args.preset(given, mode)?;
-    let options = args.options(mode, given)?;
+    let mut options = args.options(mode, given)?;
+    options.channels = args.channel_settings(volume_args.extra_intensity_channels(), volume_args.labels.is_some())?;
     let (settings, view) = options.settings_over(preset);
     options.check(&settings, &view)?;
     args.install_threads()?;

@@ -82,7 +82,8 @@ pub fn run(a: &ViewArgs, given: &args::Given) -> Result<()> {
         || v.scalar_type.is_some()
         || v.series.is_some()
         || v.level.is_some()
-        || v.channel.is_some()
+        || !v.channel.is_empty()
+        || v.labels.is_some()
         || v.time.is_some()
     {
         // Raw files and reader choices need the CLI's flags: read here, before the window opens.
@@ -96,7 +97,22 @@ pub fn run(a: &ViewArgs, given: &args::Given) -> Result<()> {
             None => Source::Sample,
         }
     };
+    // Several channels: read with the first volume, before the window opens.
+    let channels = match (&source, a.bricks.bricked) {
+        (_, true) if !v.channel.is_empty() || v.labels.is_some() => {
+            return Err(voxray_core::Error::invalid(
+                "several channels (--channel, --labels) are not available for bricked volumes yet",
+            ))
+        }
+        (Source::Volume(vol), _) => v.load_channels(vol)?.map(std::sync::Arc::new),
+        _ => None,
+    };
+    let mut settings = settings;
+    settings.channels = a
+        .render
+        .channel_settings(v.extra_intensity_channels(), v.labels.is_some())?;
     voxray_viewer::run(Options {
+        channels,
         source,
         settings,
         view,

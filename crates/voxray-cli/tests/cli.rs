@@ -227,6 +227,82 @@ fn render_cubic() {
 }
 
 #[test]
+fn render_capped() {
+    // --cap lights the cut of an iso render; it does nothing in mip (refused, named),
+    // and bricked volumes refuse it.
+    let dir = TempDir::new("render-cap");
+    let (open, capped) = (dir.path("open.png"), dir.path("capped.png"));
+    let base = ["render", "--sample", "--mode", "iso", "--size", "40x40", "--clip-plane", "1,0,0,150", "--quiet"];
+    ok(&[&base[..], &["-o", s(&open)]].concat());
+    ok(&[&base[..], &["-o", s(&capped), "--cap"]].concat());
+    assert_ne!(std::fs::read(&open).unwrap(), std::fs::read(&capped).unwrap());
+    fails(
+        &["render", "--sample", "--mode", "mip", "--cap", "-o", s(&open), "--quiet"],
+        &["--cap", "mip"],
+    );
+    fails(&[&base[..], &["-o", s(&capped), "--cap", "--bricked"]].concat(), &["--cap", "bricked"]);
+}
+
+#[test]
+fn render_channels_and_labels() {
+    // Two files of one grid mix in one ray; a label volume draws inside the
+    // first; the options say what is wrong (a grid that differs, a mode that
+    // draws one volume, a flag without what it acts on).
+    let dir = TempDir::new("render-channels");
+    let lobster = voxray_core::sample::lobster();
+    let voxray_core::VoxelData::U8(d) = &lobster.data else { panic!("the lobster is 8-bit") };
+    let shifted: Vec<u8> = d.iter().map(|&x| 255 - x).collect();
+    let other = voxray_core::Volume::new("other", lobster.dims, lobster.spacing, voxray_core::VoxelData::U8(shifted.into())).unwrap();
+    let bands: Vec<u8> = d.iter().map(|&x| if x > 150 { 9 } else if x > 60 { 4 } else { 0 }).collect();
+    let seg = voxray_core::Volume::new("seg", lobster.dims, lobster.spacing, voxray_core::VoxelData::U8(bands.into())).unwrap();
+    let (other_p, seg_p) = (dir.path("other.nrrd"), dir.path("seg.nrrd"));
+    voxray_core::formats::write(&other_p, &other, &|_, _| {}).unwrap();
+    voxray_core::formats::write(&seg_p, &seg, &|_, _| {}).unwrap();
+    let (one, two, labels, hidden) = (dir.path("one.png"), dir.path("two.png"), dir.path("labels.png"), dir.path("hidden.png"));
+    let base = ["render", "--sample", "--size", "40x40", "--quiet", "--tf", "ct-bone", "--window", "40:255"];
+    ok(&[&base[..], &["-o", s(&one)]].concat());
+    ok(&[&base[..], &["-o", s(&two), "--channel", s(&other_p), "--channel-window", "100:255", "--channel-tf", "viridis"]].concat());
+    ok(&[&base[..], &["-o", s(&labels), "--labels", s(&seg_p)]].concat());
+    ok(&[&base[..], &["-o", s(&hidden), "--labels", s(&seg_p), "--hide-label", "4,9"]].concat());
+    let read = |p: &Path| voxray_core::image::read_png_rgb8(p).unwrap().2;
+    assert_ne!(read(&one), read(&two));
+    assert_ne!(read(&one), read(&labels));
+    // Every label hidden: the first volume's own picture (sampled from the
+    // packed channels, so within a rounding of it).
+    let c = voxray_core::image::compare_rgb8(&read(&one), &read(&hidden), 1);
+    assert!(c.share_over == 0.0, "{c:?}");
+    let mip = ["render", "--sample", "--size", "40x40", "--quiet", "--mode", "mip"];
+    ok(&[&mip[..], &["-o", s(&two), "--channel", s(&other_p)]].concat());
+    fails(&[&mip[..], &["-o", s(&two), "--labels", s(&seg_p)]].concat(), &["label", "--mode mip"]);
+    fails(&[&base[..], &["-o", s(&two), "--channel", s(&other_p), "--mode", "iso"]].concat(), &["--mode iso"]);
+    fails(&[&base[..], &["-o", s(&two), "--channel-tf", "viridis"]].concat(), &["--channel-tf", "0 channels"]);
+    fails(&[&base[..], &["-o", s(&two), "--hide-label", "3"]].concat(), &["--hide-label", "--labels"]);
+    fails(&[&base[..], &["-o", s(&two), "--channel", "no-such.nrrd"]].concat(), &["no-such.nrrd"]);
+    // Channels of one file: a 4-D NRRD whose first axis holds two.
+    let mut nrrd = b"NRRD0004\ntype: uint8\ndimension: 4\nsizes: 2 12 12 12\nkinds: vector domain domain domain\nencoding: raw\n\n".to_vec();
+    for z in 0..12i32 {
+        for y in 0..12i32 {
+            for x in 0..12i32 {
+                let r = |c: i32| ((x - c) * (x - c) + (y - 6) * (y - 6) + (z - 6) * (z - 6)) < 9;
+                nrrd.extend([if r(3) { 200 } else { 0 }, if r(8) { 180 } else { 0 }]);
+            }
+        }
+    }
+    let two_ch = dir.path("two.nrrd");
+    std::fs::write(&two_ch, nrrd).unwrap();
+    let (c0, c01) = (dir.path("c0.png"), dir.path("c01.png"));
+    let file = ["render", s(&two_ch), "--size", "32x32", "--quiet", "--mode", "mip", "--tf", "hot-metal"];
+    ok(&[&file[..], &["-o", s(&c0), "--channel", "0"]].concat());
+    ok(&[&file[..], &["-o", s(&c01), "--channel", "0", "--channel", "1"]].concat());
+    assert_ne!(read(&c0), read(&c01), "the second channel of the file shows");
+    fails(&[&file[..], &["-o", s(&c01), "--channel", "0", "--channel", "5"]].concat(), &["--channel", "5"]);
+    let odd = dir.path("odd.nrrd");
+    voxray_core::formats::write(&odd, &voxray_core::synth::constant([4, 4, 4], [1.0; 3], 1.0).unwrap(), &|_, _| {}).unwrap();
+    fails(&[&base[..], &["-o", s(&two), "--channel", s(&odd)]].concat(), &["one grid"]);
+    fails(&[&base[..], &["-o", s(&two), "--labels", s(&other_p), "--channel", s(&other_p), "--channel", s(&other_p), "--channel", s(&other_p)]].concat(), &["at most 4"]);
+}
+
+#[test]
 fn render_with_clip_planes_and_a_crop_box() {
     // The sample is 301 × 324 × 56 voxels: repeated planes and a crop cut it.
     let dir = TempDir::new("render-clip");

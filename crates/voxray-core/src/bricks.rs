@@ -947,6 +947,16 @@ pub fn check_settings(settings: &crate::RenderSettings) -> crate::Result<()> {
             "pre-integration (--preintegrated) is not available for bricked volumes yet: render without it, or the volume whole",
         ));
     }
+    if !settings.channels.is_empty() {
+        return Err(crate::Error::invalid(
+            "several channels are not available for bricked volumes yet: render the volume whole",
+        ));
+    }
+    if settings.cap {
+        return Err(crate::Error::invalid(
+            "capping the cut (--cap) is not available for bricked volumes yet: render without it, or the volume whole",
+        ));
+    }
     if settings.interpolation == crate::Interpolation::Cubic {
         return Err(crate::Error::invalid(
             "cubic interpolation (--interp cubic) is not available for bricked volumes yet: use --interp linear, or render the volume whole",

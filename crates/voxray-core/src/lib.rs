@@ -9,6 +9,7 @@ pub mod blocks;
 pub mod bricks;
 pub mod bspline;
 pub mod cache;
+pub mod channels;
 pub mod camera;
 pub mod error;
 pub mod formats;

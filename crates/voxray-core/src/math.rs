@@ -125,8 +125,16 @@ impl Neg for Vec3 {
 /// `[lo, hi]` (slab method), clipped to `t ≥ 0` so an eye inside the box
 /// starts at the eye. `None` when the ray misses or only grazes the box.
 pub fn ray_box(origin: Vec3, dir: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32)> {
+    ray_box_face(origin, dir, lo, hi).map(|(a, b, _)| (a, b))
+}
+
+/// `ray_box` with the face the ray enters through: `2·axis` for the low
+/// face of that axis, `2·axis + 1` for the high one, −1 when the entry is
+/// the eye (t = 0). The face is the last that raised the entry distance.
+pub fn ray_box_face(origin: Vec3, dir: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32, i32)> {
     let mut t_entry = 0.0f32;
     let mut t_exit = f32::INFINITY;
+    let mut face = -1;
     for axis in 0..3 {
         let o = origin.get(axis);
         let d = dir.get(axis);
@@ -139,14 +147,24 @@ pub fn ray_box(origin: Vec3, dir: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32)
             continue;
         }
         let (mut t1, mut t2) = ((l - o) / d, (h - o) / d);
+        let mut side = 0;
         if t1 > t2 {
             std::mem::swap(&mut t1, &mut t2);
+            side = 1;
         }
-        t_entry = t_entry.max(t1);
+        // `t_entry.max(t1)`, noting the face (a NaN leaves both as they are).
+        if t1 > t_entry {
+            t_entry = t1;
+            face = 2 * axis as i32 + side;
+        }
         t_exit = t_exit.min(t2);
     }
-    (t_exit > t_entry).then_some((t_entry, t_exit))
+    (t_exit > t_entry).then_some((t_entry, t_exit, face))
 }
+
+/// How deep below a cut surface the cap lights samples with the surface's
+/// normal (`RenderSettings::cap`), in unit steps: one voxel.
+pub const CAP_DEPTH: f32 = 1.0;
 
 /// Where rays take samples: a box (the volume's, or its crop box) cut by up
 /// to six half-spaces n·x < d (`RenderSettings::clip_planes`), in world
@@ -161,6 +179,9 @@ pub struct Clip {
     pub hi: Vec3,
     /// `[nx, ny, nz, d]`: n·x < d is kept.
     pub planes: Vec<[f32; 4]>,
+    /// Which faces of the box cut the volume (a crop face inside the
+    /// volume's own box): bit `2·axis` the low face, `2·axis + 1` the high.
+    pub cut_faces: u32,
 }
 
 impl Clip {
@@ -170,13 +191,29 @@ impl Clip {
             lo: Vec3::ZERO,
             hi: size,
             planes: Vec::new(),
+            cut_faces: 0,
         }
     }
 
     /// Entry and exit distances of the ray `origin + t·dir` (t ≥ 0) through
     /// the box and every plane's half-space; None when nothing is left.
     pub fn ray(&self, origin: Vec3, dir: Vec3) -> Option<(f32, f32)> {
-        let (mut t_entry, mut t_exit) = ray_box(origin, dir, self.lo, self.hi)?;
+        self.ray_cut(origin, dir).map(|(a, b, _)| (a, b))
+    }
+
+    /// `ray` with the outward unit normal of the cut surface the ray enters
+    /// through: a clip plane's, or a crop face's that lies inside the
+    /// volume's box; None where it enters through the volume's own face or
+    /// starts at the eye. What the cap (`RenderSettings::cap`) lights with.
+    pub fn ray_cut(&self, origin: Vec3, dir: Vec3) -> Option<(f32, f32, Option<Vec3>)> {
+        let (mut t_entry, mut t_exit, face) = ray_box_face(origin, dir, self.lo, self.hi)?;
+        let mut cut = if face >= 0 && self.cut_faces & (1 << face) != 0 {
+            let mut n = [0.0f32; 3];
+            n[face as usize / 2] = if face % 2 == 0 { -1.0 } else { 1.0 };
+            Some(Vec3::from_array(n))
+        } else {
+            None
+        };
         for p in &self.planes {
             // Written out (not `dot`) in the order the shader uses.
             let facing = p[0] * dir.x + p[1] * dir.y + p[2] * dir.z;
@@ -191,12 +228,19 @@ impl Clip {
             let t = room / facing;
             if facing > 0.0 {
                 t_exit = t_exit.min(t);
-            } else {
-                t_entry = t_entry.max(t);
+            } else if t > t_entry {
+                t_entry = t;
+                cut = Some(plane_normal(p));
             }
         }
-        (t_exit > t_entry).then_some((t_entry, t_exit))
+        (t_exit > t_entry).then_some((t_entry, t_exit, cut))
     }
+}
+
+/// A clip plane's unit normal, pointing out of the half-space it keeps.
+pub fn plane_normal(p: &[f32; 4]) -> Vec3 {
+    let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+    Vec3::new(p[0] / l, p[1] / l, p[2] / l)
 }
 
 /// The samples of one ray. The stretch from entry to exit is cut into segments
@@ -259,6 +303,17 @@ impl RaySegments {
         } else {
             self.last
         }
+    }
+    /// How many of the first samples lie within `depth` (world units) of
+    /// the entry point, and at least the first: those the cap lights with
+    /// the cut's normal (so a coarse step still caps).
+    #[inline]
+    pub fn samples_within(&self, depth: f32) -> u32 {
+        let mut k = 1;
+        while k < self.count && self.t(k) - self.t_entry <= depth {
+            k += 1;
+        }
+        k
     }
     /// The first index k whose full-segment sample distance
     /// `t_entry + (k + offset)·dt` is at or beyond `t` (used to split a ray's
@@ -670,12 +725,52 @@ mod tests {
             lo: Vec3::new(0.0, 0.0, 3.0),
             hi: Vec3::new(10.0, 20.0, 9.0),
             planes: Vec::new(),
+            cut_faces: 0b11_0000,
         };
         assert_eq!(c.ray(o, d), Some((13.0, 19.0)));
         // An oblique plane x + z < 20 along a ray at x = 4: z < 16.
         let mut c = Clip::whole(size);
         c.planes.push([1.0, 0.0, 1.0, 20.0]);
         assert_eq!(c.ray(o, d), Some((10.0, 26.0)));
+    }
+
+    #[test]
+    fn the_cut_a_ray_enters_through_is_the_plane_or_crop_face_that_set_its_entry() {
+        let size = Vec3::new(10.0, 20.0, 30.0);
+        let o = Vec3::new(4.0, 5.0, -10.0);
+        let d = Vec3::new(0.0, 0.0, 1.0);
+        // The volume's own face is no cut; a plane z > 5 is, with its outward normal.
+        let mut c = Clip::whole(size);
+        assert_eq!(c.ray_cut(o, d), Some((10.0, 40.0, None)));
+        c.planes.push([0.0, 0.0, -2.0, -10.0]);
+        assert_eq!(c.ray_cut(o, d), Some((15.0, 40.0, Some(Vec3::new(0.0, 0.0, -1.0)))));
+        // A plane the ray leaves through changes nothing at the entry.
+        c.planes.push([0.0, 0.0, 1.0, 25.0]);
+        assert_eq!(c.ray_cut(o, d), Some((15.0, 35.0, Some(Vec3::new(0.0, 0.0, -1.0)))));
+        // A crop face inside the volume's box is a cut; the same face at the box is not.
+        let crop = |cut_faces| Clip {
+            lo: Vec3::new(0.0, 0.0, 3.0),
+            hi: size,
+            planes: Vec::new(),
+            cut_faces,
+        };
+        assert_eq!(crop(0b01_0000).ray_cut(o, d), Some((13.0, 40.0, Some(Vec3::new(0.0, 0.0, -1.0)))));
+        assert_eq!(crop(0).ray_cut(o, d), Some((13.0, 40.0, None)));
+        // Entering through the high face: the normal points up the axis.
+        let back = Vec3::new(4.0, 5.0, 50.0);
+        let c = Clip {
+            lo: Vec3::ZERO,
+            hi: Vec3::new(10.0, 20.0, 25.0),
+            planes: Vec::new(),
+            cut_faces: 0b10_0000,
+        };
+        assert_eq!(c.ray_cut(back, -d), Some((25.0, 50.0, Some(Vec3::new(0.0, 0.0, 1.0)))));
+        // An eye inside starts at t = 0: no cut.
+        assert_eq!(c.ray_cut(Vec3::new(4.0, 5.0, 10.0), d), Some((0.0, 15.0, None)));
+        // Samples within one unit of the entry (step 0.4, sample in the middle: 0.2, 0.6, 1.0).
+        let s = RaySegments::new(2.0, 12.0, 0.4, 0.5, 1000);
+        assert_eq!(s.samples_within(1.1), 3);
+        assert_eq!(s.samples_within(0.1), 1);
     }
 
     #[test]

@@ -144,6 +144,17 @@ pub struct RenderSettings {
     /// The crop box in voxel indices, `[[x0, x1], [y0, y1], [z0, z1]]`
     /// (fractions allowed, within 0..=n−1 per axis); None: the whole volume.
     pub crop: Option<[[f32; 2]; 3]>,
+    /// Cap the cut: where a ray enters through a clip plane or a crop face
+    /// (not the volume's own face), light what lies there with that
+    /// surface's normal, so the cut face looks solid. Iso: a ray that
+    /// enters at or above the isovalue hits the cut face itself. Shaded
+    /// composite: the first sample and those within `math::CAP_DEPTH` of the cut are lit
+    /// with its normal instead of the gradient. Other modes ignore it.
+    pub cap: bool,
+    /// How the channels beyond the renderer's own volume are drawn, in the
+    /// order it holds them (`channels`); missing ones take the defaults.
+    /// The first channel is drawn with the settings above.
+    pub channels: Vec<crate::channels::ChannelSettings>,
 }
 
 impl Default for RenderSettings {
@@ -168,6 +179,8 @@ impl Default for RenderSettings {
             empty_space_skipping: true,
             clip_planes: Vec::new(),
             crop: None,
+            cap: false,
+            channels: Vec::new(),
         }
     }
 }
@@ -249,6 +262,11 @@ pub struct Resolved {
     /// Where rays take samples: the crop box (the volume's box without one)
     /// and the clip planes, in world coordinates.
     pub clip: crate::math::Clip,
+    /// Light the cut surfaces (`RenderSettings::cap`): iso and shaded composite.
+    pub cap: bool,
+    /// Several channels (`channels::resolve`, filled in by a renderer that
+    /// holds them): each channel's window and table; empty for one volume.
+    pub channels: Vec<crate::channels::ResolvedChannel>,
 }
 
 impl RenderSettings {
@@ -338,6 +356,16 @@ impl RenderSettings {
                     "crop: the {axis} range must be LO:HI with 0 ≤ LO < HI (voxel indices), got {lo}:{hi}"
                 )));
             }
+        }
+        if self.channels.len() + 1 > crate::channels::MAX_CHANNELS {
+            return Err(Error::invalid(format!(
+                "channels: at most {} render together, the settings describe {}",
+                crate::channels::MAX_CHANNELS,
+                self.channels.len() + 1
+            )));
+        }
+        for (i, c) in self.channels.iter().enumerate() {
+            c.validate(i + 1)?;
         }
         let p = self.phong;
         for (what, v, max) in [
@@ -481,6 +509,8 @@ impl RenderSettings {
             empty_space_skipping: self.empty_space_skipping,
             max_samples,
             clip,
+            cap: self.cap && (self.mode == Mode::Iso || (self.mode == Mode::Composite && self.shade)),
+            channels: Vec::new(),
         })
     }
 
@@ -492,6 +522,7 @@ impl RenderSettings {
         let size = [0, 1, 2].map(|a| (volume.dims[a].saturating_sub(1)) as f64 * volume.spacing[a]);
         let mut lo = [0.0f32; 3];
         let mut hi = size.map(|v| v as f32);
+        let mut cut_faces = 0;
         if let Some(c) = self.crop {
             for a in 0..3 {
                 let last = volume.dims[a] as f32 - 1.0;
@@ -505,12 +536,16 @@ impl RenderSettings {
                 }
                 lo[a] = (l as f64 * volume.spacing[a]) as f32;
                 hi[a] = (h as f64 * volume.spacing[a]) as f32;
+                // A crop face inside the volume's box cuts it (the cap lights it).
+                cut_faces |= ((l > 0.0) as u32) << (2 * a);
+                cut_faces |= ((h < last) as u32) << (2 * a + 1);
             }
         }
         Ok(crate::math::Clip {
             lo: crate::math::Vec3::from_array(lo),
             hi: crate::math::Vec3::from_array(hi),
             planes: self.clip_planes.clone(),
+            cut_faces,
         })
     }
 

@@ -6,6 +6,7 @@
 
 pub use voxray_core::blocks;
 pub mod bricked;
+mod channels;
 pub mod cubic;
 pub mod pick;
 pub mod sampler;
@@ -15,7 +16,7 @@ use rayon::prelude::*;
 use sampler::{Grid, Point, Sampler};
 use std::ops::{Deref, Range};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use voxray_core::math::{jitter_fraction, window_unit, RaySegments, WindowMap};
+use voxray_core::math::{jitter_fraction, window_unit, RaySegments, WindowMap, CAP_DEPTH};
 use voxray_core::{
     with_voxels, Camera, Image, Mode, RenderSettings, Resolved, Result, ScalarType, Vec3, Volume,
 };
@@ -45,6 +46,8 @@ pub struct CpuRenderer<V: Deref<Target = Volume> = std::sync::Arc<Volume>> {
     /// Whether rays take their samples eight at a time where the CPU can
     /// (AVX2); the same bytes either way.
     wide: bool,
+    /// Several channels on the volume's grid (`set_channels`): frames mix them.
+    channels: Option<std::sync::Arc<voxray_core::channels::Channels>>,
 }
 
 impl<V: Deref<Target = Volume>> CpuRenderer<V> {
@@ -57,6 +60,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             blocks,
             cubic_blocks: std::sync::OnceLock::new(),
             wide: true,
+            channels: None,
         })
     }
 
@@ -65,6 +69,25 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
     /// off exists to show that, and to time the difference.
     pub fn set_wide(&mut self, on: bool) {
         self.wide = on;
+    }
+
+    /// Renders `channels` (whose channel 0 is this renderer's volume) mixed
+    /// in every frame from here on (`voxray_core::channels`); errors when
+    /// their grid is not the volume's.
+    pub fn set_channels(&mut self, channels: std::sync::Arc<voxray_core::channels::Channels>) -> Result<()> {
+        if channels.dims != self.volume.dims {
+            return Err(voxray_core::Error::invalid(format!(
+                "{}: the channels' grid is not the volume's",
+                self.volume.name
+            )));
+        }
+        self.channels = Some(channels);
+        Ok(())
+    }
+
+    /// The channels it mixes, if it was given several (`set_channels`).
+    pub fn channels(&self) -> Option<&std::sync::Arc<voxray_core::channels::Channels>> {
+        self.channels.as_ref()
     }
 
     /// The volume it renders.
@@ -221,7 +244,15 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         cancel: Option<&AtomicBool>,
         finish: bool,
     ) -> Result<Rendered> {
-        let r = settings.resolve_frame(&self.volume, camera, width, height)?;
+        let mut r = settings.resolve_frame(&self.volume, camera, width, height)?;
+        if let Some(ch) = &self.channels {
+            r.channels = voxray_core::channels::resolve(settings, &r, ch)?;
+        } else if !settings.channels.is_empty() {
+            return Err(voxray_core::Error::invalid(format!(
+                "the settings describe {} channels beyond the first, the renderer holds one volume",
+                settings.channels.len()
+            )));
+        }
         let dims = self.volume.dims;
         let frame = FrameParams {
             r: &r,
@@ -233,7 +264,20 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
             cancel,
         };
         let out = with_voxels!(&self.volume.data, v => {
-            if r.cubic {
+            if let (false, Some(ch)) = (r.channels.is_empty(), &self.channels) {
+                let grid = channels::ChannelGrid::new(ch);
+                let transparent = if r.mode == Mode::Composite && r.empty_space_skipping {
+                    voxray_core::channels::transparent_mask(ch, &r.channels)
+                } else {
+                    Vec::new()
+                };
+                // The volume's own sampler stands in for the one a ray context
+                // holds; the channel ops sample the packed grid.
+                let s = Grid::<_, true>::new(v, dims)?;
+                let mut ctx = RayContext::new(&Geometry::of(&self.volume), &self.blocks, &transparent, &r, &s);
+                ctx.channels = Some(&grid);
+                render_tiles(&frame, finish, |o, d, offset, stats| ctx.trace(o, d, offset, stats))
+            } else if r.cubic {
                 let cubic = cubic::Cubic::new(Grid::<_, true>::new(v, dims)?, dims);
                 let blocks = self.cubic_blocks.get_or_init(|| self.blocks.dilated());
                 self.run(&cubic, blocks, &frame, finish)
@@ -557,6 +601,8 @@ struct RayContext<'a, S> {
     value_range: Option<(f32, f32)>,
     /// The CPU has AVX2 (`avx2`).
     wide: bool,
+    /// Several channels: the packed grid the channel ops sample.
+    channels: Option<&'a channels::ChannelGrid<'a>>,
 }
 
 impl<'a, S: Sampler> RayContext<'a, S> {
@@ -586,6 +632,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 (lo as f32, hi as f32)
             }),
             wide: avx2(),
+            channels: None,
         }
     }
 
@@ -593,11 +640,14 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     #[inline(always)]
     fn trace(&self, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> [f32; 4] {
         // The box, cropped and cut by the clip planes (`Clip::ray`).
-        let Some((t0, t1)) = self.r.clip.ray(o, d) else {
+        let Some((t0, t1, cut)) = self.r.clip.ray_cut(o, d) else {
             return self.r.background_pixel();
         };
         stats.rays += 1;
         let mut st = RayState::new(self.r);
+        if self.r.cap {
+            st.cut = cut;
+        }
         self.span_any(o, d, t0, t1, offset, &mut st, stats);
         self.finish(&st)
     }
@@ -665,7 +715,13 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         );
         match self.r.mode {
             Mode::Xray => self.xray(&seg, &ray, st, stats),
+            Mode::Mip | Mode::Minip if self.channels.is_some() => {
+                self.extremum_channels(&seg, &ray, st, stats)
+            }
             Mode::Mip | Mode::Minip => self.extremum(&seg, &ray, st, stats),
+            Mode::Composite if self.channels.is_some() => {
+                self.composite_channels(&seg, &ray, d, st, stats)
+            }
             Mode::Composite => self.composite(&seg, &ray, d, st, stats),
             Mode::Iso => self.iso(&seg, &ray, d, st, stats),
         }
@@ -676,6 +732,9 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         let r = self.r;
         match r.mode {
             Mode::Xray => [st.sum, 0.0, 0.0, 1.0],
+            Mode::Mip | Mode::Minip if !r.channels.is_empty() => {
+                channels::extremum_pixel(&r.channels, &st.best4)
+            }
             Mode::Mip | Mode::Minip => {
                 // No sample in the clip range: the ray shows the bottom of the window.
                 let (wlo, whi) = r.window.unwrap_or((0.0, 1.0));
@@ -947,6 +1006,12 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             trans: st.trans,
             keep: 1.0 - r.early_termination,
             check_window,
+            // The cap: the first samples, within CAP_DEPTH of the cut, are
+            // lit with its normal. Only at the ray's entry (its first stretch).
+            cap: match st.cut.take() {
+                Some(n) => (n, seg.samples_within(CAP_DEPTH * self.unit)),
+                None => (Vec3::ZERO, 0),
+            },
         };
         let skip = r.empty_space_skipping && !self.transparent.is_empty();
         if let Some(table) = &r.preintegrated {
@@ -970,6 +1035,48 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         st.trans = op.trans;
     }
 
+    /// Composite of several channels (`channels::ChannelsCompositeOp`).
+    fn composite_channels(
+        &self,
+        seg: &RaySegments,
+        ray: &IndexRay,
+        d: Vec3,
+        st: &mut RayState,
+        stats: &mut Stats,
+    ) {
+        let Some(grid) = self.channels else { return };
+        let mut op = channels::ChannelsCompositeOp {
+            ctx: self,
+            grid,
+            seg,
+            d,
+            rgb: st.rgb,
+            trans: st.trans,
+            keep: 1.0 - self.r.early_termination,
+            cap: match st.cut.take() {
+                Some(n) => (n, seg.samples_within(CAP_DEPTH * self.unit)),
+                None => (Vec3::ZERO, 0),
+            },
+        };
+        let skip = self.r.empty_space_skipping && !self.transparent.is_empty();
+        stats.evaluated += self.march(seg, ray, skip, &mut op);
+        st.rgb = op.rgb;
+        st.trans = op.trans;
+    }
+
+    /// MIP or MinIP of several channels (`channels::ChannelsExtremumOp`).
+    fn extremum_channels(&self, seg: &RaySegments, ray: &IndexRay, st: &mut RayState, stats: &mut Stats) {
+        let Some(grid) = self.channels else { return };
+        let mut op = channels::ChannelsExtremumOp {
+            grid,
+            channels: &self.r.channels,
+            max_mode: self.r.mode == Mode::Mip,
+            best: st.best4,
+        };
+        stats.evaluated += self.march(seg, ray, false, &mut op);
+        st.best4 = op.best;
+    }
+
     #[inline(always)]
     fn iso(
         &self,
@@ -979,6 +1086,15 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         st: &mut RayState,
         stats: &mut Stats,
     ) {
+        if let Some(n) = st.cut.take() {
+            // The cap: a ray that enters the object through the cut hits
+            // the cut face, lit with its normal.
+            if self.sampler.sample(ray.at(seg.t_entry)) >= self.r.iso_value {
+                let c = self.r.phong.shade(self.r.iso_color, n, d);
+                st.hit = Some([c[0].clamp(0.0, 1.0), c[1].clamp(0.0, 1.0), c[2].clamp(0.0, 1.0), 1.0]);
+                return;
+            }
+        }
         let mut op = IsoOp {
             ctx: self,
             seg,
@@ -1058,6 +1174,11 @@ struct RayState {
     /// Iso: the previous sample's distance and side, and the hit.
     prev: Option<(f32, bool)>,
     hit: Option<[f32; 4]>,
+    /// Capped (`Resolved::cap`): the outward normal of the cut the ray
+    /// entered through, if it did.
+    cut: Option<Vec3>,
+    /// MIP, MinIP of several channels: each one's extremum so far.
+    best4: [f32; 4],
 }
 
 impl RayState {
@@ -1075,6 +1196,8 @@ impl RayState {
             prev_terms: None,
             prev: None,
             hit: None,
+            cut: None,
+            best4: channels::no_extremum(r.mode),
         }
     }
 
@@ -1254,6 +1377,8 @@ struct CompositeOp<'c, 'a, S> {
     keep: f32,
     /// False when the window holds every value the volume has: no sample can fall outside it.
     check_window: bool,
+    /// Samples `k < cap.1` are lit with the normal `cap.0` (the cap) rather than the gradient.
+    cap: (Vec3, u32),
 }
 
 impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
@@ -1278,7 +1403,7 @@ impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
     #[inline(always)]
     fn visit8(&mut self, k: u32, ray: &IndexRay, values: [f32; 8], n: u32) -> Option<u32> {
         #[cfg(target_arch = "x86_64")]
-        if self.ctx.wide {
+        if self.ctx.wide && k >= self.cap.1 {
             // SAFETY: `wide` is set only where the CPU has AVX2.
             return unsafe { self.visit8_avx2(k, ray, values, n) };
         }
@@ -1484,7 +1609,8 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
             a = 1.0 - (1.0 - a).powf(self.seg.last / self.seg.dt);
         }
         let c = if r.shade {
-            r.phong.shade([e[0], e[1], e[2]], gradient(), self.d)
+            let g = if k < self.cap.1 { self.cap.0 } else { gradient() };
+            r.phong.shade([e[0], e[1], e[2]], g, self.d)
         } else {
             [e[0], e[1], e[2]]
         };
@@ -1568,13 +1694,21 @@ impl<S: Sampler> RayOp for PreintOp<'_, '_, S> {
             // The segment is lit halfway between its ends (the mean of their
             // Phong terms), not at one end: half a step off would be a
             // first-order error in the lighting.
-            let back = r.phong.terms(ctx.sampler.gradient(p.vec3(), ctx.inv_spacing), op.d);
+            // The cap lights the samples near the cut with its normal.
+            let normal = |k: u32, q: Point| {
+                if k < op.cap.1 {
+                    op.cap.0
+                } else {
+                    ctx.sampler.gradient(q.vec3(), ctx.inv_spacing)
+                }
+            };
+            let back = r.phong.terms(normal(k, p), op.d);
             let front = match prev_terms {
                 Some(t) => t,
                 None if k == 0 => back,
                 None => {
                     let q = Point::along(self.ray.base, self.ray.dp, (k - 1) as f32);
-                    r.phong.terms(ctx.sampler.gradient(q.vec3(), ctx.inv_spacing), op.d)
+                    r.phong.terms(normal(k - 1, q), op.d)
                 }
             };
             self.prev_terms = Some(back);

@@ -151,6 +151,99 @@ fn xray_of_a_clipped_constant_box_is_its_clipped_length() {
 }
 
 #[test]
+fn the_cap_lights_the_cut_face_with_its_normal() {
+    // A constant box (value 1) seen straight on, cut by a plane tilted 40°
+    // from the view and, on its own, by a crop face square to it. Iso at 0.5:
+    // every ray starts inside, and without the cap finds no crossing (the
+    // background); with it, a ray entering through the cut shows the iso
+    // colour lit at the cut's angle, c·(ambient + diffuse·cos) + specular·cosⁿ,
+    // and one entering through the volume's own face still shows nothing.
+    // Shaded composite with an opaque transfer function shows its first
+    // sample alone: the gradient vanishes (lit flat, c·(ambient + diffuse))
+    // unless the cap lights it at the cut's angle.
+    let v = synth::constant([21, 21, 21], [1.0; 3], 1.0).unwrap();
+    let cam = ortho(&v, 0.0, 0.0);
+    let (w, h) = (40, 40);
+    let d = cam.forward;
+    let centre = v.box_size() * 0.5;
+    let phong = Phong { ambient: 0.2, diffuse: 0.6, specular: 0.3, shininess: 8.0 };
+    let tilt = 40f32.to_radians();
+    // n = −d turned by 40° about y: n·d = −cos 40°, so rays enter through it.
+    let side = Vec3::new(0.0, 1.0, 0.0).cross(d).normalize();
+    let n = (-d * tilt.cos() + side * tilt.sin()).normalize();
+    let plane = [n.x, n.y, n.z, n.dot(centre)];
+    let iso_color = [0.9, 0.6, 0.3];
+    let lit = |c: [f32; 3], cos: f32| c.map(|c| (c * (phong.ambient + phong.diffuse * cos) + phong.specular * cos.powi(8)).clamp(0.0, 1.0));
+    // The crop face the eye looks at, 6 voxels in from the volume's face.
+    let axis = (0..3).max_by(|&a, &b| d.get(a).abs().total_cmp(&d.get(b).abs())).unwrap();
+    let mut crop = [[0.0, 20.0]; 3];
+    crop[axis] = if d.get(axis) < 0.0 { [0.0, 14.0] } else { [6.0, 20.0] };
+    for (what, planes, crop, cos) in [
+        ("plane", vec![plane], None, tilt.cos()),
+        ("crop face", vec![], Some(crop), 1.0),
+    ] {
+        for step in [0.25, 0.5, 1.0, 2.0] {
+            let iso = RenderSettings {
+                mode: Mode::Iso,
+                step,
+                iso_value: Some(0.5),
+                iso_color: Some(iso_color),
+                phong,
+                clip_planes: planes.clone(),
+                crop,
+                ..Default::default()
+            };
+            let composite = RenderSettings {
+                mode: Mode::Composite,
+                shade: true,
+                window: Some((0.0, 2.0)),
+                transfer_function: Some(flat_tf(iso_color, 1.0)),
+                ..iso.clone()
+            };
+            // Where the gradient vanishes: fully lit, no highlight (`Phong::shade`).
+            let flat = iso_color.map(|c| c * (phong.ambient + phong.diffuse));
+            for (s, uncapped) in [(&iso, None), (&composite, Some(flat))] {
+                let off = render(&v, s, &cam, w, h).unwrap().image;
+                let on = render(&v, &RenderSettings { cap: true, ..s.clone() }, &cam, w, h).unwrap().image;
+                let clip = s.resolve(&v).unwrap().clip;
+                let mut capped = 0;
+                for y in 0..h {
+                    for x in 0..w {
+                        let (o, dir) = cam.ray(x, y, w, h);
+                        let (a, b) = (off.pixels[(y * w + x) as usize], on.pixels[(y * w + x) as usize]);
+                        let Some((_, _, cut)) = clip.ray_cut(o, dir) else {
+                            assert_eq!((a[3], b[3]), (0.0, 0.0), "{what} {:?}: a ray that misses drew", s.mode);
+                            continue;
+                        };
+                        // The pixel's colour as 8 bits: both sides rounded alike.
+                        let rgb = |p: [f32; 4]| [p[0], p[1], p[2]];
+                        match (cut, uncapped) {
+                            (Some(_), _) => {
+                                capped += 1;
+                                let want = lit(iso_color, cos);
+                                for c in 0..3 {
+                                    assert!((b[c] - want[c]).abs() < 1e-5, "{what} {:?} step {step} pixel {x},{y}: {:?} against {want:?}", s.mode, rgb(b));
+                                }
+                            }
+                            (None, _) => assert_eq!(a, b, "{what} {:?}: the cap changed a ray that enters through the volume's face", s.mode),
+                        }
+                        match uncapped {
+                            None => assert_eq!(a[3], 0.0, "{what} iso step {step} pixel {x},{y}: found a crossing in a constant box"),
+                            Some(want) => {
+                                for c in 0..3 {
+                                    assert!((a[c] - want[c]).abs() < 1e-5, "{what} composite step {step} pixel {x},{y}: {:?} against {want:?}", rgb(a));
+                                }
+                            }
+                        }
+                    }
+                }
+                assert!(capped > 200, "{what} {:?}: {capped} rays entered through the cut", s.mode);
+            }
+        }
+    }
+}
+
+#[test]
 fn clipping_keeps_skipping_exact_and_cuts_every_mode() {
     // A sphere cut in half by x < c and cropped in z: skipping on or off gives
     // the same bytes in every mode, and nothing is drawn where everything is cut.

@@ -640,7 +640,7 @@ impl GpuContext {
     }
 
     /// The shader's override constants for one pipeline.
-    fn constants(&self, v: Variant) -> [(&'static str, f64); 7] {
+    fn constants(&self, v: Variant) -> [(&'static str, f64); 8] {
         [
             ("MODE", v.mode as f64),
             ("SHADE", v.shade as u32 as f64),
@@ -649,6 +649,7 @@ impl GpuContext {
             ("BRICKED", v.bricked as u32 as f64),
             ("PREINT", v.preint as u32 as f64),
             ("CUBIC", v.cubic as u32 as f64),
+            ("CHANNELS", v.channels as f64),
         ]
     }
 
@@ -779,6 +780,8 @@ struct Variant {
     preint: bool,
     /// The cubic B-spline (over trilinear fetches: `linear` is true too).
     cubic: bool,
+    /// Channels mixed (0: one volume).
+    channels: u32,
 }
 
 impl Variant {
@@ -791,6 +794,7 @@ impl Variant {
             bricked,
             preint: r.preintegrated.is_some() && composite,
             cubic: r.cubic && !bricked,
+            channels: if bricked { 0 } else { r.channels.len() as u32 },
         }
     }
 }
@@ -799,9 +803,47 @@ impl std::fmt::Display for Variant {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "mode {}, shade {}, linear {}, bricked {}, pre-integrated {}, cubic {}",
-            self.mode, self.shade, self.linear, self.bricked, self.preint, self.cubic
+            "mode {}, shade {}, linear {}, bricked {}, pre-integrated {}, cubic {}, channels {}",
+            self.mode, self.shade, self.linear, self.bricked, self.preint, self.cubic, self.channels
         )
+    }
+}
+
+/// Writes a 3-D texture of `dims` texels, `texel_bytes` each, a slab of
+/// z-slices at a time (about 16 MiB): `slab(k, n)` gives the bytes of slices
+/// k..k + n, so a converted copy never doubles a large volume in memory.
+fn write_slabs(
+    ctx: &GpuContext,
+    texture: &wgpu::Texture,
+    dims: [usize; 3],
+    texel_bytes: u32,
+    slab: &dyn Fn(usize, usize) -> Vec<u8>,
+) {
+    let [x, y, z] = dims;
+    let slabs = ((16 << 20) / (x * y * texel_bytes as usize).max(1)).max(1);
+    let mut k = 0;
+    while k < z {
+        let n = slabs.min(z - k);
+        ctx.queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d { x: 0, y: 0, z: k as u32 },
+                aspect: wgpu::TextureAspect::All,
+            },
+            &slab(k, n),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(x as u32 * texel_bytes),
+                rows_per_image: Some(y as u32),
+            },
+            wgpu::Extent3d {
+                width: x as u32,
+                height: y as u32,
+                depth_or_array_layers: n as u32,
+            },
+        );
+        k += n;
     }
 }
 
@@ -865,6 +907,8 @@ where
     /// `field` with the blocks dilated for the cubic B-spline's reach
     /// (`Blocks::dilated`): the same texture, made on the first cubic frame.
     cubic_field: std::sync::OnceLock<Field>,
+    /// Several channels (`set_channels`), packed four to an `Rgba32Float` texel.
+    channel_field: Option<Field>,
 }
 
 /// What draws frames on a context: the cache frames reuse, and the count of
@@ -894,6 +938,8 @@ pub(crate) struct Field {
     blocks: Arc<voxray_core::blocks::Blocks>,
     /// Bricked: the page table and the brick layout.
     pages: Option<Pages>,
+    /// Several channels packed in the texture, whose blocks decide skipping together.
+    channels: Option<Arc<voxray_core::channels::Channels>>,
 }
 
 impl Field {
@@ -913,6 +959,7 @@ impl Field {
             value_scale,
             blocks,
             pages,
+            channels: None,
         }
     }
 }
@@ -1077,12 +1124,91 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
             volume,
             field,
             cubic_field: std::sync::OnceLock::new(),
+            channel_field: None,
         })
+    }
+
+    /// Renders `channels` (whose channel 0 is this renderer's volume) mixed
+    /// in every frame from here on (`voxray_core::channels`): uploads them
+    /// packed, 16 bytes a voxel. Errors when their grid is not the volume's,
+    /// or the upload fails.
+    pub fn set_channels(&mut self, channels: Arc<voxray_core::channels::Channels>) -> Result<()> {
+        let ctx = &self.frames.ctx;
+        if channels.dims != self.volume.dims {
+            return Err(Error::invalid(format!(
+                "{}: the channels' grid is not the volume's",
+                self.volume.name
+            )));
+        }
+        let [x, y, z] = channels.dims;
+        let bytes = (x * y * z) as u64 * 16;
+        if bytes > ctx.limits.max_buffer_size {
+            return Err(Error::invalid(format!(
+                "{}: {} channels take {bytes} bytes, more than this GPU's largest buffer ({} bytes); use --backend cpu",
+                self.volume.name, channels.count, ctx.limits.max_buffer_size
+            )));
+        }
+        let what = format!("uploading {} channels of {} ({x}×{y}×{z})", channels.count, self.volume.name);
+        let view = ctx.scoped(&what, || Ok(Self::upload_channels(ctx, &channels)))?;
+        self.frames.uploaded.fetch_add(bytes, Ordering::Relaxed);
+        let f = &self.field;
+        let mut field = Field::new(VolumeInfo { ..f.info }, view, 1.0, f.blocks.clone(), None);
+        field.channels = Some(channels);
+        self.channel_field = Some(field);
+        Ok(())
+    }
+
+    /// The packed channels' 3-D texture, written slab by slab.
+    fn upload_channels(ctx: &GpuContext, channels: &voxray_core::channels::Channels) -> wgpu::TextureView {
+        let [x, y, z] = channels.dims;
+        let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("channels"),
+            size: wgpu::Extent3d {
+                width: x as u32,
+                height: y as u32,
+                depth_or_array_layers: z as u32,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        let slice = x * y;
+        write_slabs(ctx, &texture, channels.dims, 16, &|k, n| {
+            bytemuck::cast_slice(&channels.data[k * slice..(k + n) * slice]).to_vec()
+        });
+        texture.create_view(&Default::default())
+    }
+
+    /// The channels it mixes, if it was given several (`set_channels`).
+    pub fn channels(&self) -> Option<&Arc<voxray_core::channels::Channels>> {
+        self.channel_field.as_ref().and_then(|f| f.channels.as_ref())
+    }
+
+    /// `RenderSettings::resolve_frame`, with the channels it holds resolved too.
+    fn resolve(&self, settings: &RenderSettings, camera: &Camera, width: u32, height: u32) -> Result<Resolved> {
+        let mut r = settings.resolve_frame(&self.volume, camera, width, height)?;
+        match self.channels() {
+            Some(ch) => r.channels = voxray_core::channels::resolve(settings, &r, ch)?,
+            None if !settings.channels.is_empty() => {
+                return Err(Error::invalid(format!(
+                    "the settings describe {} channels beyond the first, the renderer holds one volume",
+                    settings.channels.len()
+                )))
+            }
+            None => {}
+        }
+        Ok(r)
     }
 
     /// The field a frame of `r` samples: the cubic B-spline reads two voxels
     /// away, so its skipping needs the dilated blocks.
     fn field_for(&self, r: &Resolved) -> &Field {
+        if let (false, Some(f)) = (r.channels.is_empty(), &self.channel_field) {
+            return f;
+        }
         if !r.cubic {
             return &self.field;
         }
@@ -1182,43 +1308,13 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         });
         // Upload slab by slab so the f32 copy never doubles a large volume in memory.
         let slice = x * y;
-        let slabs = (16 << 20) / (slice * 4).max(1);
-        let slabs = slabs.max(1);
-        let mut k = 0;
-        while k < z {
-            let n = slabs.min(z - k);
-            let bytes: Vec<u8> = match &volume.data {
-                voxray_core::VoxelData::U8(v) if unorm8 => v[k * slice..(k + n) * slice].to_vec(),
-                data => {
-                    let values: Vec<f32> = with_voxels!(data, v => v[k * slice..(k + n) * slice].iter().map(|s| s.to_f32()).collect());
-                    bytemuck::cast_slice(&values).to_vec()
-                }
-            };
-            ctx.queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &texture,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d {
-                        x: 0,
-                        y: 0,
-                        z: k as u32,
-                    },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                &bytes,
-                wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(x as u32 * texel_bytes),
-                    rows_per_image: Some(y as u32),
-                },
-                wgpu::Extent3d {
-                    width: x as u32,
-                    height: y as u32,
-                    depth_or_array_layers: n as u32,
-                },
-            );
-            k += n;
-        }
+        write_slabs(ctx, &texture, volume.dims, texel_bytes, &|k, n| match &volume.data {
+            voxray_core::VoxelData::U8(v) if unorm8 => v[k * slice..(k + n) * slice].to_vec(),
+            data => {
+                let values: Vec<f32> = with_voxels!(data, v => v[k * slice..(k + n) * slice].iter().map(|s| s.to_f32()).collect());
+                bytemuck::cast_slice(&values).to_vec()
+            }
+        });
         texture.create_view(&Default::default())
     }
 
@@ -1243,7 +1339,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
                 target.format()
             )));
         }
-        let r = settings.resolve_frame(&self.volume, camera, width, height)?;
+        let r = self.resolve(settings, camera, width, height)?;
         self.frames
             .to_texture(self.field_for(&r), None, &r, camera, target)
     }
@@ -1269,7 +1365,7 @@ impl<C: Deref<Target = GpuContext>, V: Deref<Target = Volume>> GpuRenderer<C, V>
         width: u32,
         height: u32,
     ) -> Result<Image> {
-        let r = settings.resolve_frame(&self.volume, camera, width, height)?;
+        let r = self.resolve(settings, camera, width, height)?;
         self.frames
             .render_resolved(self.field_for(&r), None, stage, &r, camera, width, height)
     }
@@ -1327,6 +1423,10 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         if let Some(b) = bands {
             b.fill(&mut params);
         }
+        if !r.channels.is_empty() && r.mode != Mode::Composite {
+            // Several channels' MIP walks every sample (`channels::ChannelsExtremumOp`).
+            params.skip = 0;
+        }
         if self.ctx.take_fault(Fault::Frame) {
             // A uniform buffer that cannot be bound as one, bound afresh: the
             // frame fails, and the cache with it.
@@ -1356,7 +1456,11 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         // the opacity its own way).
         // A pre-integrated frame's segment table follows as rows
         // PREINT_ROW.. (256×256; bricked frames have none, `bricks::check_settings`).
+        // Several channels: channel c's table in row c.
         let banded: Option<Vec<[f32; 4]>> = match (bands, &r.preintegrated) {
+            (None, None) if !r.channels.is_empty() => {
+                Some(r.channels.iter().flat_map(|c| c.table.iter().copied()).collect())
+            }
             (Some(b), _) => Some(b.tables.iter().flat_map(|t| t.iter().copied()).collect()),
             (None, Some(p)) => Some(r.table.iter().chain(&p.entries).copied().collect()),
             (None, None) => None,
@@ -1402,9 +1506,23 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
             _ => None,
         };
         // Pre-integrated: the verdicts of its segments (`Blocks::segment_mask`), from its base table.
-        let (verdict_table, reach) = match &r.preintegrated {
-            Some(p) => (&p.base, Some(r.step.to_bits())),
-            None => (&r.table, None),
+        // Several channels: every visible channel's table and window, as one key.
+        let channel_key: Option<Vec<[f32; 4]>> = (!r.channels.is_empty()).then(|| {
+            r.channels
+                .iter()
+                .flat_map(|c| {
+                    let tag = [c.window.0, c.window.1, c.visible as u32 as f32, 0.0];
+                    c.table.iter().copied().chain(std::iter::once(tag))
+                })
+                .collect()
+        });
+        let (verdict_table, reach): (Vec<[f32; 4]>, Option<u32>) = match (&r.preintegrated, channel_key) {
+            (_, Some(k)) => (k, Some(u32::MAX - r.channels.len() as u32)),
+            (Some(p), None) => (p.base.to_vec(), Some(r.step.to_bits())),
+            (None, None) => (r.table.to_vec(), None),
+        };
+        let table_of = |t: &[[f32; 4]]| -> [[f32; 4]; voxray_core::tf::TABLE_SIZE] {
+            t.try_into().expect("a one-channel verdict table has 256 entries")
         };
         let current = |(id, k): &BlockKey| {
             *id == field.blocks_id
@@ -1421,12 +1539,15 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
                 field.blocks_id,
                 window.map(|w| (verdict_table.to_vec(), w, reach)),
             );
-            let transparent = match (&key.1, &r.preintegrated) {
-                (Some((_, w, _)), Some(_)) => {
-                    field.blocks.segment_mask(verdict_table, *w, r.step)
+            let transparent = match (&key.1, &r.preintegrated, &field.channels) {
+                (Some(_), _, Some(ch)) if !r.channels.is_empty() => {
+                    voxray_core::channels::transparent_mask(ch, &r.channels)
                 }
-                (Some((_, w, _)), None) => field.blocks.transparent_mask(verdict_table, *w),
-                (None, _) => Vec::new(),
+                (Some((_, w, _)), Some(_), _) => {
+                    field.blocks.segment_mask(&table_of(&verdict_table), *w, r.step)
+                }
+                (Some((_, w, _)), None, _) => field.blocks.transparent_mask(&table_of(&verdict_table), *w),
+                (None, _, _) => Vec::new(),
             };
             let info: Vec<[f32; 4]> = (0..field.blocks.min.len())
                 .map(|i| {

@@ -111,15 +111,34 @@ pub struct Params {
     pub clip_count: u32,
     /// The crop box's low corner (world; the volume's box without a crop),
     pub clip_lo: [f32; 3],
-    /// (padding)
-    pub _pad0: u32,
+    /// `Clip::cut_faces`: which crop faces cut the volume (the cap lights them).
+    pub cut_faces: u32,
     /// and its high corner.
     pub clip_hi: [f32; 3],
     /// (padding)
     pub _pad1: u32,
     /// The clip planes `[nx, ny, nz, d]`, n·x < d kept; unused ones zero.
     pub planes: [[f32; 4]; voxray_core::settings::MAX_CLIP_PLANES],
+    /// Several channels (`Resolved::channels`): each one's window,
+    pub ch_lo: [f32; 4],
+    /// (the window's high end),
+    pub ch_hi: [f32; 4],
+    /// its `WindowMap::scale`,
+    pub ch_scale: [f32; 4],
+    /// its MIP/MinIP clip range,
+    pub ch_clip_lo: [f32; 4],
+    /// (its high end),
+    pub ch_clip_hi: [f32; 4],
+    /// and `CH_*` flags.
+    pub ch_flags: [u32; 4],
 }
+
+/// A label channel: nearest samples, looked up by index.
+pub const CH_LABELS: u32 = 1;
+/// The channel takes part.
+pub const CH_VISIBLE: u32 = 2;
+/// MIP/MinIP: colour through its table.
+pub const CH_COLORIZE: u32 = 4;
 
 /// Composite: gradient Phong shading.
 pub const FLAG_SHADE: u32 = 1;
@@ -129,6 +148,8 @@ pub const FLAG_CORRECTION: u32 = 2;
 pub const FLAG_COLORIZE: u32 = 4;
 /// Offset each ray's first sample by `jitter_seed`'s hash.
 pub const FLAG_JITTER: u32 = 8;
+/// Light the cut the ray enters through (`Resolved::cap`).
+pub const FLAG_CAP: u32 = 16;
 
 impl Params {
     /// The block for one frame of `r` through `camera`, `width`×`height` pixels, for a
@@ -146,10 +167,14 @@ impl Params {
         height: u32,
     ) -> Params {
         let (lo, hi) = r.window.unwrap_or((0.0, 1.0));
+        let ch = |f: fn(&voxray_core::channels::ResolvedChannel) -> f32| -> [f32; 4] {
+            std::array::from_fn(|i| r.channels.get(i).map_or(0.0, f))
+        };
         let flags = (r.shade as u32 * FLAG_SHADE)
             | (r.opacity_correction as u32 * FLAG_CORRECTION)
             | (r.colorize as u32 * FLAG_COLORIZE)
-            | (r.jitter_seed.is_some() as u32 * FLAG_JITTER);
+            | (r.jitter_seed.is_some() as u32 * FLAG_JITTER)
+            | (r.cap as u32 * FLAG_CAP);
         Params {
             eye: camera.eye.to_array(),
             half_height: camera.half_height,
@@ -204,10 +229,22 @@ impl Params {
             mip_dim: r.mip_dim(),
             clip_count: r.clip.planes.len() as u32,
             clip_lo: r.clip.lo.to_array(),
-            _pad0: 0,
+            cut_faces: r.clip.cut_faces,
             clip_hi: r.clip.hi.to_array(),
             _pad1: 0,
             planes: std::array::from_fn(|i| r.clip.planes.get(i).copied().unwrap_or([0.0; 4])),
+            ch_lo: ch(|c| c.window.0),
+            ch_hi: ch(|c| c.window.1),
+            ch_scale: ch(|c| c.map.scale),
+            ch_clip_lo: ch(|c| c.clip_range.0),
+            ch_clip_hi: ch(|c| c.clip_range.1),
+            ch_flags: std::array::from_fn(|i| {
+                r.channels.get(i).map_or(0, |c| {
+                    (c.kind == voxray_core::channels::ChannelKind::Labels) as u32 * CH_LABELS
+                        | c.visible as u32 * CH_VISIBLE
+                        | c.colorize as u32 * CH_COLORIZE
+                })
+            }),
         }
     }
 }
@@ -281,10 +318,16 @@ mod tests {
             ("mip_dim", offset_of!(Params, mip_dim)),
             ("clip_count", offset_of!(Params, clip_count)),
             ("clip_lo", offset_of!(Params, clip_lo)),
-            ("_pad0", offset_of!(Params, _pad0)),
+            ("cut_faces", offset_of!(Params, cut_faces)),
             ("clip_hi", offset_of!(Params, clip_hi)),
             ("_pad1", offset_of!(Params, _pad1)),
             ("planes", offset_of!(Params, planes)),
+            ("ch_lo", offset_of!(Params, ch_lo)),
+            ("ch_hi", offset_of!(Params, ch_hi)),
+            ("ch_scale", offset_of!(Params, ch_scale)),
+            ("ch_clip_lo", offset_of!(Params, ch_clip_lo)),
+            ("ch_clip_hi", offset_of!(Params, ch_clip_hi)),
+            ("ch_flags", offset_of!(Params, ch_flags)),
         ];
         assert_eq!(members.len(), rust.len(), "member count");
         for (m, (name, offset)) in members.iter().zip(rust) {

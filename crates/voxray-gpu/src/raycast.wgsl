@@ -52,13 +52,23 @@ struct Params {
     mip_dim: f32,           // Resolved::mip_dim
     clip_count: u32,        // clip planes in use (Resolved::clip)
     clip_lo: vec3<f32>,     // the crop box (the volume's box without one), world
-    _pad0: u32,
+    cut_faces: u32,         // Clip::cut_faces: the crop faces inside the volume's box
     clip_hi: vec3<f32>,
     _pad1: u32,
     planes: array<vec4<f32>, 6>, // n·x < d kept: (nx, ny, nz, d)
+    // Several channels (CHANNELS > 0, Resolved::channels): per channel its
+    // window, WindowMap scale, MIP/MinIP clip range and CH_* flags.
+    ch_lo: vec4<f32>,
+    ch_hi: vec4<f32>,
+    ch_scale: vec4<f32>,
+    ch_clip_lo: vec4<f32>,
+    ch_clip_hi: vec4<f32>,
+    ch_flags: vec4<u32>,
 };
 
 const BLOCK: f32 = 8.0;
+// math::CAP_DEPTH: how deep below a cut the cap lights with its normal, in unit steps.
+const CAP_DEPTH: f32 = 1.0;
 
 // Pipeline constants: each (mode, shading, interpolation) gets its own
 // pipeline, so the code of the others is not there at all. Software drivers
@@ -79,11 +89,18 @@ override PREINT: bool = false;
 // The cubic B-spline over trilinear fetches (dense volumes; LINEAR is true too).
 override CUBIC: bool = false;
 const PREINT_ROW: i32 = 1;
+// Several channels (voxray_core::channels), packed four to a texel of
+// `volume`, channel c's table in row c of `transfer_function`; 0: one volume.
+override CHANNELS: u32 = 0u;
+const CH_LABELS: u32 = 1u;
+const CH_VISIBLE: u32 = 2u;
+const CH_COLORIZE: u32 = 4u;
 
 const FLAG_SHADE: u32 = 1u;
 const FLAG_CORRECTION: u32 = 2u;
 const FLAG_COLORIZE: u32 = 4u;
 const FLAG_JITTER: u32 = 8u;
+const FLAG_CAP: u32 = 16u;
 
 @group(0) @binding(0) var<uniform> P: Params;
 @group(0) @binding(1) var volume: texture_3d<f32>;
@@ -203,39 +220,60 @@ fn jitter_fraction(seed: u32, x: u32, y: u32) -> f32 {
     return f32(h >> 8u) / 16777216.0;
 }
 
-// Entry and exit distances through the box [lo, hi] (math::ray_box); x > y means a miss.
-fn ray_box(o: vec3<f32>, d: vec3<f32>, lo: vec3<f32>, hi: vec3<f32>) -> vec2<f32> {
+// The outward normal of the cut the ray enters through (xyz; w = 1 when it
+// enters through one), set by `clip_ray` (Clip::ray_cut).
+var<private> CUT: vec4<f32>;
+// The cap: samples k < CAP_K are lit with CUT's normal (Resolved::cap).
+var<private> CAP_K: u32;
+
+// Entry and exit distances through the box [lo, hi] (math::ray_box_face);
+// x > y means a miss; .z the face entered through (2·axis + high), −1 the eye.
+fn ray_box(o: vec3<f32>, d: vec3<f32>, lo: vec3<f32>, hi: vec3<f32>) -> vec3<f32> {
     var t_entry = 0.0;
     var t_exit = 3.0e38;
+    var face = -1;
     for (var a = 0; a < 3; a++) {
         if (d[a] == 0.0) {
             if (o[a] < lo[a] || o[a] > hi[a]) {
-                return vec2<f32>(1.0, 0.0);
+                return vec3<f32>(1.0, 0.0, -1.0);
             }
             continue;
         }
         var t1 = (lo[a] - o[a]) / d[a];
         var t2 = (hi[a] - o[a]) / d[a];
+        var side = 0;
         if (t1 > t2) {
             let s = t1;
             t1 = t2;
             t2 = s;
+            side = 1;
         }
-        t_entry = max(t_entry, t1);
+        if (t1 > t_entry) {
+            t_entry = t1;
+            face = 2 * a + side;
+        }
         t_exit = min(t_exit, t2);
     }
     if (t_exit > t_entry) {
-        return vec2<f32>(t_entry, t_exit);
+        return vec3<f32>(t_entry, t_exit, f32(face));
     }
-    return vec2<f32>(1.0, 0.0);
+    return vec3<f32>(1.0, 0.0, -1.0);
 }
 
-// The crop box cut by the clip planes (math::Clip::ray, the same operations
-// in the same order); x > y means a miss.
+// The crop box cut by the clip planes (math::Clip::ray_cut, the same
+// operations in the same order); x > y means a miss. Sets CUT.
 fn clip_ray(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
-    var te = ray_box(o, d, P.clip_lo, P.clip_hi);
+    let bx = ray_box(o, d, P.clip_lo, P.clip_hi);
+    var te = bx.xy;
     if (!(te.y > te.x)) {
         return vec2<f32>(1.0, 0.0);
+    }
+    CUT = vec4<f32>(0.0);
+    let face = i32(bx.z);
+    if (face >= 0 && (P.cut_faces & (1u << u32(face))) != 0u) {
+        var n = vec3<f32>(0.0);
+        n[face / 2] = select(1.0, -1.0, face % 2 == 0);
+        CUT = vec4<f32>(n, 1.0);
     }
     for (var i = 0u; i < P.clip_count; i++) {
         let p = P.planes[i];
@@ -251,8 +289,11 @@ fn clip_ray(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
         let t = room / facing;
         if (facing > 0.0) {
             te.y = min(te.y, t);
-        } else {
-            te.x = max(te.x, t);
+        } else if (t > te.x) {
+            te.x = t;
+            // math::plane_normal
+            let l = sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
+            CUT = vec4<f32>(p.x / l, p.y / l, p.z / l, 1.0);
         }
     }
     if (te.y > te.x) {
@@ -276,6 +317,15 @@ fn segments(t_entry: f32, t_exit: f32, dt: f32, offset: f32, max_count: u32) -> 
     let count = clamp(u32(ceil(length / dt)), 1u, max(max_count, 1u));
     let last = clamp(length - f32(count - 1u) * dt, 0.0, dt);
     return Segments(t_entry, dt, count, last, offset);
+}
+
+// RaySegments::samples_within
+fn samples_within(s: Segments, depth: f32) -> u32 {
+    var k = 1u;
+    while (k < s.count && seg_t(s, k) - s.t_entry <= depth) {
+        k++;
+    }
+    return k;
 }
 
 fn seg_t(s: Segments, k: u32) -> f32 {
@@ -688,6 +738,9 @@ struct Ray {
     prev_above: bool,
     hit_t: f32,
     hit: bool,
+    // mip, minip of several channels: each one's extremum, and whether found (1)
+    best4: vec4<f32>,
+    found4: vec4<f32>,
 };
 
 // Whether nothing in block `b` can change this ray's pixel from here on.
@@ -764,12 +817,21 @@ fn visit_preint(st: ptr<function, Ray>, s: Segments, r: IndexRay, k: u32, p: vec
     if (SHADE) {
         // Lit halfway between the segment's ends: the mean of their Phong
         // terms (PreintOp), C·k + α·s on the premultiplied colour.
-        let back = phong_terms(gradient(p), d);
+        // The cap lights the samples near the cut with its normal.
+        var g = CUT.xyz;
+        if (k >= CAP_K) {
+            g = gradient(p);
+        }
+        let back = phong_terms(g, d);
         var front_terms = back;
         if (had_terms) {
             front_terms = prev_terms;
         } else if (k > 0u) {
-            front_terms = phong_terms(gradient(r.base + r.dp * f32(k - 1u)), d);
+            var gf = CUT.xyz;
+            if (k - 1u >= CAP_K) {
+                gf = gradient(r.base + r.dp * f32(k - 1u));
+            }
+            front_terms = phong_terms(gf, d);
         }
         (*st).has_prev_terms = true;
         (*st).prev_terms = back;
@@ -784,6 +846,9 @@ fn visit_preint(st: ptr<function, Ray>, s: Segments, r: IndexRay, k: u32, p: vec
 
 // Takes sample k; false ends the ray.
 fn visit(st: ptr<function, Ray>, s: Segments, r: IndexRay, k: u32, p: vec3<f32>, d: vec3<f32>) -> bool {
+    if (CHANNELS > 0u) {
+        return visit_channels(st, s, k, p, d);
+    }
     let v = sample(p);
     if (MODE == 3u && PREINT) {
         return visit_preint(st, s, r, k, p, v, d);
@@ -819,7 +884,11 @@ fn visit(st: ptr<function, Ray>, s: Segments, r: IndexRay, k: u32, p: vec3<f32>,
         }
         var c = e.rgb;
         if (SHADE) {
-            c = shade(c, gradient(p), d);
+            if (k < CAP_K) {
+                c = shade(c, CUT.xyz, d);
+            } else {
+                c = shade(c, gradient(p), d);
+            }
         }
         let w = (*st).trans * a;
         (*st).rgb += w * c;
@@ -839,6 +908,164 @@ fn visit(st: ptr<function, Ray>, s: Segments, r: IndexRay, k: u32, p: vec3<f32>,
     return true;
 }
 
+// ---------------------------------------------------------------- channels
+
+// channels::ChannelGrid::sample: every channel's value, trilinear per lane,
+// the nearest voxel's for a label lane.
+fn sample_channels(p: vec3<f32>) -> vec4<f32> {
+    let c = clamp(p, vec3<f32>(0.0), vec3<f32>(P.dims) - vec3<f32>(1.0));
+    let i = vec3<i32>(min(c, vec3<f32>(P.dims) - vec3<f32>(1.5)));
+    let f = c - vec3<f32>(i);
+    let c000 = textureLoad(volume, i, 0);
+    let c100 = textureLoad(volume, i + vec3<i32>(1, 0, 0), 0);
+    let c010 = textureLoad(volume, i + vec3<i32>(0, 1, 0), 0);
+    let c110 = textureLoad(volume, i + vec3<i32>(1, 1, 0), 0);
+    let c001 = textureLoad(volume, i + vec3<i32>(0, 0, 1), 0);
+    let c101 = textureLoad(volume, i + vec3<i32>(1, 0, 1), 0);
+    let c011 = textureLoad(volume, i + vec3<i32>(0, 1, 1), 0);
+    let c111 = textureLoad(volume, i + vec3<i32>(1, 1, 1), 0);
+    let c00 = c000 + (c100 - c000) * f.x;
+    let c10 = c010 + (c110 - c010) * f.x;
+    let c01 = c001 + (c101 - c001) * f.x;
+    let c11 = c011 + (c111 - c011) * f.x;
+    let c0 = c00 + (c10 - c00) * f.y;
+    let c1 = c01 + (c11 - c01) * f.y;
+    let lin = c0 + (c1 - c0) * f.z;
+    let n = min(vec3<u32>(c + vec3<f32>(0.5)), P.dims - vec3<u32>(1u));
+    let near = textureLoad(volume, vec3<i32>(n), 0);
+    return select(lin, near, (P.ch_flags & vec4<u32>(CH_LABELS)) != vec4<u32>(0u));
+}
+
+// ChannelGrid::gradient: per axis, every channel's central difference.
+struct Gradients {
+    x: vec4<f32>,
+    y: vec4<f32>,
+    z: vec4<f32>,
+};
+
+fn gradient_channels(p: vec3<f32>) -> Gradients {
+    let dx = vec3<f32>(1.0, 0.0, 0.0);
+    let dy = vec3<f32>(0.0, 1.0, 0.0);
+    let dz = vec3<f32>(0.0, 0.0, 1.0);
+    return Gradients(
+        (sample_channels(p + dx) - sample_channels(p - dx)) * (0.5 * P.inv_spacing.x),
+        (sample_channels(p + dy) - sample_channels(p - dy)) * (0.5 * P.inv_spacing.y),
+        (sample_channels(p + dz) - sample_channels(p - dz)) * (0.5 * P.inv_spacing.z),
+    );
+}
+
+// WindowMap::coord of channel c.
+fn channel_coord(v: f32, c: u32) -> f32 {
+    if (P.ch_scale[c] > 0.0) {
+        var x = (v - P.ch_lo[c]) * P.ch_scale[c];
+        x = select(0.0, x, x > 0.0);
+        return select(255.0, x, x < 255.0);
+    }
+    return select(0.0, 255.0, v >= P.ch_hi[c]);
+}
+
+fn table_lookup_row(x_in: f32, row: i32) -> vec4<f32> {
+    let x = clamp(x_in, 0.0, 255.0);
+    let i = min(i32(x), 254);
+    let f = x - f32(i);
+    let a = textureLoad(transfer_function, vec2<i32>(i, row), 0);
+    let b = textureLoad(transfer_function, vec2<i32>(i + 1, row), 0);
+    return a + (b - a) * f;
+}
+
+// ChannelsCompositeOp::visit and ChannelsExtremumOp::visit.
+fn visit_channels(st: ptr<function, Ray>, s: Segments, k: u32, p: vec3<f32>, d: vec3<f32>) -> bool {
+    let v = sample_channels(p);
+    if (MODE == 1u || MODE == 2u) {
+        for (var c = 0u; c < CHANNELS; c++) {
+            let x = v[c];
+            if (x >= P.ch_clip_lo[c] && x <= P.ch_clip_hi[c]) {
+                if ((*st).found4[c] == 0.0 || (MODE == 1u && x > (*st).best4[c]) || (MODE == 2u && x < (*st).best4[c])) {
+                    (*st).best4[c] = x;
+                    (*st).found4[c] = 1.0;
+                }
+            }
+        }
+        return true;
+    }
+    var a = vec4<f32>(0.0);
+    var col: array<vec3<f32>, 4>;
+    var sum = 0.0;
+    var have_g = false;
+    var g = Gradients(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
+    for (var c = 0u; c < CHANNELS; c++) {
+        let fl = P.ch_flags[c];
+        if ((fl & CH_VISIBLE) == 0u) {
+            continue;
+        }
+        var e: vec4<f32>;
+        if ((fl & CH_LABELS) != 0u) {
+            // ResolvedChannel::label_entry: the index's own entry.
+            e = textureLoad(transfer_function, vec2<i32>(min(i32(max(v[c], 0.0)), 255), i32(c)), 0);
+        } else {
+            if (!(v[c] >= P.ch_lo[c] && v[c] <= P.ch_hi[c])) {
+                continue;
+            }
+            e = table_lookup_row(channel_coord(v[c], c), i32(c));
+        }
+        var ac = e.a;
+        if (!(ac > 0.0)) {
+            continue;
+        }
+        if (k + 1u == s.count && (P.flags & FLAG_CORRECTION) != 0u) {
+            ac = 1.0 - pow(1.0 - ac, s.last / s.dt);
+        }
+        var rgb = e.rgb;
+        if (SHADE && (fl & CH_LABELS) == 0u) {
+            var n = CUT.xyz;
+            if (k >= CAP_K) {
+                if (!have_g) {
+                    g = gradient_channels(p);
+                    have_g = true;
+                }
+                n = vec3<f32>(g.x[c], g.y[c], g.z[c]);
+            }
+            rgb = shade(rgb, n, d);
+        }
+        a[c] = ac;
+        col[c] = rgb;
+        sum += ac;
+    }
+    if (!(sum > 0.0)) {
+        return true;
+    }
+    let scale = select(1.0, 1.0 / sum, sum > 1.0);
+    for (var c = 0u; c < CHANNELS; c++) {
+        if (a[c] > 0.0) {
+            let w = (*st).trans * (a[c] * scale);
+            (*st).rgb += w * col[c];
+        }
+    }
+    (*st).trans *= 1.0 - min(sum, 1.0);
+    return (*st).trans > 1.0 - P.early_termination;
+}
+
+// channels::extremum_pixel
+fn extremum_pixel(st: Ray) -> vec4<f32> {
+    var rgb = vec3<f32>(0.0);
+    for (var c = 0u; c < CHANNELS; c++) {
+        let fl = P.ch_flags[c];
+        if ((fl & CH_VISIBLE) == 0u) {
+            continue;
+        }
+        var t = 0.0;
+        if (st.found4[c] != 0.0) {
+            t = window_unit(st.best4[c], P.ch_lo[c], P.ch_hi[c]);
+        }
+        if ((fl & CH_COLORIZE) != 0u) {
+            rgb += table_lookup_row(t * 255.0, i32(c)).rgb;
+        } else {
+            rgb += vec3<f32>(t);
+        }
+    }
+    return vec4<f32>(min(rgb, vec3<f32>(1.0)), 1.0);
+}
+
 // Samples k..end; returns where it stopped (end unless the ray ended).
 fn run(st: ptr<function, Ray>, s: Segments, r: IndexRay, k0: u32, end: u32, d: vec3<f32>) -> u32 {
     var k = k0;
@@ -853,7 +1080,7 @@ fn run(st: ptr<function, Ray>, s: Segments, r: IndexRay, k0: u32, end: u32, d: v
 // RayContext::march: block by block along the ray (3-D DDA), jumping over
 // the blocks `skippable` allows. The same samples as a walk without skipping.
 fn fresh_ray() -> Ray {
-    return Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 1.0, false, 0.0, false, vec2<f32>(0.0), false, 0.0, false, 0.0, false);
+    return Ray(0.0, 0.0, false, 0.0, vec3<f32>(0.0), 1.0, false, 0.0, false, vec2<f32>(0.0), false, 0.0, false, 0.0, false, vec4<f32>(0.0), vec4<f32>(0.0));
 }
 
 fn march(st0: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
@@ -1059,6 +1286,9 @@ fn finish(st: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> vec4<f32> {
     if (MODE == 0u) {
         return vec4<f32>(st.full * P.step + st.last * (s.last / P.unit), 0.0, 0.0, 1.0);
     }
+    if ((MODE == 1u || MODE == 2u) && CHANNELS > 0u) {
+        return extremum_pixel(st);
+    }
     if (MODE == 1u || MODE == 2u) {
         var t = 0.0;
         if (st.found) {
@@ -1123,6 +1353,16 @@ fn render_pixel(x: u32, y: u32) -> vec4<f32> {
     let oi = (o - P.offset) * P.inv_spacing;
     let di = d * P.inv_spacing;
     let r = IndexRay(oi, di, oi + di * (s.t_entry + s.offset * s.dt), di * s.dt, oi + di * seg_t(s, s.count - 1u));
+    if ((P.flags & FLAG_CAP) != 0u && CUT.w > 0.0) {
+        if (MODE == 4u) {
+            // The cap: a ray entering the object through the cut hits the cut face.
+            if (sample(r.o + r.d * s.t_entry) >= P.iso_value) {
+                return vec4<f32>(clamp(shade(P.iso_color, CUT.xyz, d), vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
+            }
+        } else if (MODE == 3u && SHADE) {
+            CAP_K = samples_within(s, CAP_DEPTH * P.unit);
+        }
+    }
     if ((MODE == 1u || MODE == 2u) && P.skip != 0u && far_end_first(s, r)) {
         return finish(march_back(fresh_ray(), s, r), s, r, d);
     }

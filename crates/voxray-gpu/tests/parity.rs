@@ -583,7 +583,7 @@ fn exact_scenes(ctx: &GpuContext) {
 }
 
 /// Clip planes and a crop box: every mode on both filtering paths gives the
-/// CPU's picture within the usual tolerance.
+/// CPU's picture within the usual tolerance, capped (`cap`) or not.
 #[test]
 fn clipped_renders_match_the_cpu() {
     for ctx in [context(), shader_context()].into_iter().flatten() {
@@ -597,14 +597,26 @@ fn clipped_renders_match_the_cpu() {
         for (az, el) in [(30.0, 25.0), (-120.0, -15.0)] {
             let cam = Camera::orbit(size, &View { azimuth: az, elevation: el, ..View::default() }, 1.0).unwrap();
             for mode in Mode::ALL {
-                for shade in [false, true] {
-                    if shade && mode != Mode::Composite {
+                // (shade, cap, pre-integrated): the cap where it acts (iso,
+                // shaded composite), and capped pre-integration.
+                for (shade, cap, preintegrated) in [
+                    (false, false, false),
+                    (true, false, false),
+                    (false, true, false),
+                    (true, true, false),
+                    (true, true, true),
+                ] {
+                    let capped = mode == Mode::Iso || (mode == Mode::Composite && shade);
+                    // Pre-integration's texture-path tolerance is its own test's.
+                    if (shade && mode != Mode::Composite) || (cap && !capped) || (preintegrated && p == Path::Texture) {
                         continue;
                     }
                     let dims = v.dims;
                     let mut s = RenderSettings {
                         mode,
                         shade,
+                        cap,
+                        preintegrated,
                         window: Some((lo + 0.15 * (hi - lo), hi)),
                         transfer_function: Some(TransferFunction::resolve("viridis").unwrap()),
                         iso_value: Some(lo + 0.3 * (hi - lo)),
@@ -626,7 +638,7 @@ fn clipped_renders_match_the_cpu() {
                     }
                     let a = cpu.render(&s, &cam, 160, 128).unwrap().image;
                     let b = gpu.render(&s, &cam, 160, 128).unwrap();
-                    worst.add(&a, &b, tolerance(p, mode, shade), format!("clipped {mode:?} shade {shade} az {az}"));
+                    worst.add(&a, &b, tolerance(p, mode, shade), format!("clipped {mode:?} shade {shade} cap {cap} pre-integrated {preintegrated} az {az}"));
                 }
             }
         }
@@ -1062,4 +1074,87 @@ fn cubic_renders_match_the_cpu() {
         }
         worst.report(&format!("cubic, {p:?} ({})", ctx.describe()));
     }
+}
+
+/// Several channels (`voxray_core::channels`) mixed in one ray, and a label
+/// volume: composite shaded or not (capped under a clip plane too), MIP and
+/// MinIP, with the block table in a buffer and in a texture. The channels
+/// are sampled by the shader's own trilinear code on every context (the
+/// packed texture is not filtered), so the shader path's tolerance holds.
+#[test]
+fn channels_and_labels_match_the_cpu() {
+    use std::sync::Arc;
+    use voxray_core::channels::{Channel, ChannelSettings, Channels, LabelVolume};
+    let v = voxray_core::sample::lobster();
+    let dims = v.dims;
+    // A second channel on the lobster's grid: a ramp along x times the lobster
+    // (so the two overlap and differ), and labels by value bands.
+    let lob: Vec<f32> = match &v.data {
+        voxray_core::VoxelData::U8(d) => d.iter().map(|&x| x as f32).collect(),
+        _ => panic!("the lobster is 8-bit"),
+    };
+    let second = channels_second(&v);
+    let bands: Vec<f32> = lob.iter().map(|&x| if x > 150.0 { 9.0 } else if x > 90.0 { 4.0 } else if x > 50.0 { 2.0 } else { 0.0 }).collect();
+    let seg = Volume::new("bands", dims, v.spacing, voxray_core::VoxelData::F32(bands.into())).unwrap();
+    let channels = Arc::new(
+        Channels::new(&v, vec![Channel::Intensity(second), Channel::Labels(LabelVolume::from_volume(&seg).unwrap())]).unwrap(),
+    );
+    let mut cpu = voxray_cpu::CpuRenderer::new(&v).unwrap();
+    cpu.set_channels(channels.clone()).unwrap();
+    let size = v.box_size();
+    for ctx in [context(), shader_context(), texture_blocks_context()].into_iter().flatten() {
+        let mut gpu = GpuRenderer::new(ctx, &v).unwrap();
+        gpu.set_channels(channels.clone()).unwrap();
+        let t = if path_of(ctx) == Path::ShaderGl { tolerance(Path::ShaderGl, Mode::Composite, true) } else { tolerance(Path::Shader, Mode::Composite, true) };
+        let mut worst = Worst::default();
+        for (az, el) in [(30.0, 25.0), (-120.0, -15.0)] {
+            let cam = Camera::orbit(size, &View { azimuth: az, elevation: el, ..View::default() }, 1.0).unwrap();
+            for (mode, shade, cap, labels_shown) in [
+                (Mode::Composite, false, false, true),
+                (Mode::Composite, true, false, true),
+                (Mode::Composite, true, true, true),
+                (Mode::Composite, false, false, false),
+                (Mode::Mip, false, false, false),
+                (Mode::Minip, false, false, false),
+            ] {
+                let label = ChannelSettings { visible: labels_shown, hidden_labels: vec![4], label_opacity: 0.3, ..Default::default() };
+                let s = RenderSettings {
+                    mode,
+                    shade,
+                    cap,
+                    step: 0.7,
+                    transfer_function: Some(TransferFunction::resolve("viridis").unwrap()),
+                    clip_planes: if cap { vec![[0.6, 0.0, 0.8, 0.6 * 0.6 * size.x + 0.8 * 0.6 * size.z]] } else { Vec::new() },
+                    channels: vec![ChannelSettings { window: Some((30.0, 200.0)), ..Default::default() }, label],
+                    ..Default::default()
+                };
+                // Labels are drawn in composite only.
+                let s = if mode == Mode::Composite { s } else { RenderSettings { channels: s.channels[..1].to_vec(), ..s } };
+                if mode != Mode::Composite {
+                    // The two intensity channels alone.
+                    let two = Arc::new(Channels::new(&v, vec![Channel::Intensity(channels_second(&v))]).unwrap());
+                    let mut c2 = voxray_cpu::CpuRenderer::new(&v).unwrap();
+                    c2.set_channels(two.clone()).unwrap();
+                    let mut g2 = GpuRenderer::new(ctx, &v).unwrap();
+                    g2.set_channels(two).unwrap();
+                    let a = c2.render(&s, &cam, 120, 100).unwrap().image;
+                    let b = g2.render(&s, &cam, 120, 100).unwrap();
+                    worst.add(&a, &b, t, format!("channels {mode:?} az {az}"));
+                    continue;
+                }
+                let a = cpu.render(&s, &cam, 120, 100).unwrap().image;
+                let b = gpu.render(&s, &cam, 120, 100).unwrap();
+                worst.add(&a, &b, t, format!("channels {mode:?} shade {shade} cap {cap} labels {labels_shown} az {az}"));
+            }
+        }
+        worst.report(&format!("channels, {:?}", path_of(ctx)));
+    }
+}
+
+/// The second channel of `channels_and_labels_match_the_cpu`.
+fn channels_second(v: &Volume) -> Volume {
+    let dims = v.dims;
+    let voxray_core::VoxelData::U8(d) = &v.data else { panic!("the lobster is 8-bit") };
+    let ramp: Vec<f32> = d.iter().enumerate().map(|(i, &x)| x as f32 * ((i % dims[0]) as f32 / dims[0] as f32)).collect();
+    Volume::new("ramp", dims, v.spacing, voxray_core::VoxelData::F32(ramp.into())).unwrap()
 }

@@ -312,6 +312,15 @@ pub fn parse(
                     continue;
                 }
             }
+            "cap" => {
+                o.cap = v.extract::<bool>().map_err(|_| {
+                    type_error(format!("--cap must be True or False, got {}", repr(&v)))
+                })?;
+                // A switch, as `--shade`.
+                if !o.cap {
+                    continue;
+                }
+            }
             "ambient" => o.phong.ambient = number(&v, id)?,
             "diffuse" => o.phong.diffuse = number(&v, id)?,
             "specular" => o.phong.specular = number(&v, id)?,

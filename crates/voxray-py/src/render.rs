@@ -564,6 +564,7 @@ pub fn sample_preset<'py>(
     d.set_item("background", s.background)?;
     d.set_item("shade", s.shade)?;
     d.set_item("preintegrated", s.preintegrated)?;
+    d.set_item("cap", s.cap)?;
     d.set_item("ambient", s.phong.ambient)?;
     d.set_item("diffuse", s.phong.diffuse)?;
     d.set_item("specular", s.phong.specular)?;

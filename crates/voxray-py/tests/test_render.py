@@ -19,7 +19,7 @@ MODE_CASES = {
     "minip": ["--mode", "minip", "--elevation", "20", "--projection", "ortho"],
     "composite": ["--mode", "composite", "--tf", "viridis", "--shade", "--specular", "0.6",
                   "--step", "0.7", "--background", "0.1,0.2,0.3", "--jitter", "7",
-                  "--clip-plane", "1,0,0.5,20", "--crop", "2:25,0:25,1:18"],
+                  "--clip-plane", "1,0,0.5,20", "--crop", "2:25,0:25,1:18", "--cap"],
     "iso": ["--mode", "iso", "--iso", "40", "--iso-color", "0.9,0.6,0.3", "--zoom", "1.3",
             "--fov", "40", "--interp", "nearest"],
     "cubic": ["--mode", "composite", "--tf", "viridis", "--shade", "--interp", "cubic", "--step", "0.8",
@@ -211,6 +211,18 @@ def test_clip_planes_and_crop_in_python_values(ball_volume):
     assert np.asarray(two)[..., 3].sum() < np.asarray(a)[..., 3].sum()
     gone = voxray.render(ball_volume, clip_plane=(1, 0, 0, -1), **base)
     assert not np.asarray(gone)[..., 3].any()
+
+
+def test_cap_lights_a_cut_and_is_refused_where_it_does_nothing(ball_volume):
+    """cap=True changes a clipped isosurface; outside iso and composite it is refused."""
+    base = dict(mode="iso", clip_plane=(1, 0, 0, 14), size=(32, 32), backend="cpu", dtype="float32")
+    open_cut = voxray.render(ball_volume, **base)
+    capped = voxray.render(ball_volume, cap=True, **base)
+    assert not np.array_equal(np.asarray(open_cut), np.asarray(capped))
+    with pytest.raises(ValueError, match="--cap"):
+        voxray.render(ball_volume, "mip", cap=True, size=(8, 8))
+    with pytest.raises(TypeError, match="--cap must be True or False"):
+        voxray.render(ball_volume, cap=1.5, **base)
 
 
 def test_preintegrated_is_a_composite_switch(ball_volume):

@@ -221,7 +221,7 @@ pub fn settings(nasty: u32) -> impl Strategy<Value = RenderSettings> {
         1 => [(index(), index()), (index(), index()), (index(), index())].prop_map(Some),
     ];
     // Pre-integration builds a table per step (tens of milliseconds): now and then.
-    let clip = (planes, crop, prop::bool::weighted(0.1));
+    let clip = (planes, crop, prop::bool::weighted(0.1), any::<bool>());
     (modes, rest, clip).prop_map(
         |(
             (
@@ -236,7 +236,7 @@ pub fn settings(nasty: u32) -> impl Strategy<Value = RenderSettings> {
                 early_termination,
             ),
             (shade, phong, iso_value, iso_color, background, jitter, empty_space_skipping),
-            (clip_planes, crop, preintegrated),
+            (clip_planes, crop, preintegrated, cap),
         )| RenderSettings {
             mode,
             interpolation,
@@ -257,6 +257,9 @@ pub fn settings(nasty: u32) -> impl Strategy<Value = RenderSettings> {
             empty_space_skipping,
             clip_planes,
             crop: crop.map(|c| c.map(|(a, b)| [a, b])),
+            cap,
+            // Channels need a renderer that holds several (tests/channels.rs).
+            channels: Vec::new(),
         },
     )
 }

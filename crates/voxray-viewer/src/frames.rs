@@ -374,14 +374,27 @@ pub struct CpuWorker {
 }
 
 impl CpuWorker {
-    pub fn new(volume: Arc<Volume>, ctx: egui::Context) -> Self {
+    pub fn new(
+        volume: Arc<Volume>,
+        channels: Option<Arc<voxray_core::channels::Channels>>,
+        ctx: egui::Context,
+    ) -> Self {
+        // Several channels: the renderer mixes them (`set_channels`).
+        let make = move |volume: Arc<Volume>| {
+            voxray_cpu::CpuRenderer::new(volume).and_then(|mut r| {
+                if let Some(c) = channels {
+                    r.set_channels(c)?;
+                }
+                Ok(r)
+            })
+        };
         #[cfg(not(target_arch = "wasm32"))]
         let (tx, rx) = {
             let (tx, jobs) = mpsc::channel::<Job>();
             let (done, rx) = mpsc::channel();
             let repaint = ctx.clone();
             std::thread::spawn(move || {
-                let renderer = voxray_cpu::CpuRenderer::new(volume);
+                let renderer = make(volume);
                 for job in jobs {
                     if done.send(run_job(&renderer, job)).is_err() {
                         break;
@@ -398,7 +411,7 @@ impl CpuWorker {
             #[cfg(not(target_arch = "wasm32"))]
             rx,
             #[cfg(target_arch = "wasm32")]
-            renderer: Rc::new(voxray_cpu::CpuRenderer::new(volume.clone())),
+            renderer: Rc::new(make(volume.clone())),
             #[cfg(target_arch = "wasm32")]
             volume,
             #[cfg(target_arch = "wasm32")]

@@ -49,6 +49,8 @@ pub(crate) struct Prepared {
     pub(crate) gpu: Option<voxray_core::Result<ViewRenderer>>,
     /// A bricked volume's level 0 (the volume above is its coarsest level).
     pub(crate) bricked: Option<[usize; 3]>,
+    /// Several channels on the volume's grid, mixed by both renderers.
+    pub(crate) channels: Option<Arc<voxray_core::channels::Channels>>,
 }
 
 impl Prepared {
@@ -68,7 +70,19 @@ impl Prepared {
             volume,
             xray_max,
             bricked: None,
+            channels: None,
         }
+    }
+
+    /// The same volume with `channels` (channel 0 being it) mixed in.
+    pub(crate) fn with_channels(mut self, channels: Option<Arc<voxray_core::channels::Channels>>) -> Self {
+        if let (Some(ch), Some(Ok(ViewRenderer::Dense(r)))) = (&channels, &mut self.gpu) {
+            if let Err(e) = r.set_channels(ch.clone()) {
+                self.gpu = Some(Err(e));
+            }
+        }
+        self.channels = channels;
+        self
     }
 
     /// A bricked volume: its coarsest level in memory stands in for it

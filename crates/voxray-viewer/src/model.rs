@@ -104,6 +104,8 @@ pub struct ViewModel {
     /// so that tests, which step the clock, see the same settling as people.
     pub(crate) last_change: f64,
     pub(crate) now: f64,
+    /// Several channels mixed (the first being `volume`), if the view has them.
+    pub(crate) channels: Option<Arc<voxray_core::channels::Channels>>,
 }
 
 impl ViewModel {
@@ -127,6 +129,7 @@ impl ViewModel {
             cut: Cut::none(volume_dims),
             last_change: f64::NEG_INFINITY,
             now: 0.0,
+            channels: None,
         }
     }
 
@@ -153,6 +156,20 @@ impl ViewModel {
         };
         self.volume = volume;
         self.touch();
+    }
+
+    /// Takes the channels of a newly adopted volume: each one shown, with
+    /// its defaults.
+    pub(crate) fn set_channels(&mut self, channels: Option<Arc<voxray_core::channels::Channels>>) {
+        let extra = channels.as_ref().map_or(0, |c| c.count - 1);
+        self.settings.channels = vec![Default::default(); extra];
+        self.channels = channels;
+        self.touch();
+    }
+
+    /// The channels mixed in the view, if it has several.
+    pub fn channels(&self) -> Option<&Arc<voxray_core::channels::Channels>> {
+        self.channels.as_ref()
     }
 
     /// The cut (clip plane and crop box).
@@ -217,6 +234,10 @@ impl ViewModel {
             self.settings.crop = None;
         }
         self.set_cut(cut);
+        // The channels' settings, where they describe the channels held.
+        if initial.channels.len() == self.settings.channels.len() {
+            self.settings.channels = initial.channels.clone();
+        }
         if let Some(tf) = &initial.transfer_function {
             self.tf = tf.clone();
             self.colorize = !matches!(initial.mode, Mode::Composite | Mode::Iso);
@@ -290,10 +311,24 @@ impl ViewModel {
         if self.cut.crop {
             s.crop = Some(self.crop_for(renderer));
         }
+        // Channels mix in composite, MIP and MinIP, labels in composite:
+        // elsewhere the first channel shows alone.
+        if let Some(ch) = &self.channels {
+            for (i, c) in s.channels.iter_mut().enumerate() {
+                let labels = ch.kinds[i + 1] == voxray_core::channels::ChannelKind::Labels;
+                let mixes = match mode {
+                    Mode::Composite => true,
+                    Mode::Mip | Mode::Minip => !labels,
+                    _ => false,
+                };
+                c.visible &= mixes;
+            }
+        }
         // The checkbox is disabled there; a setting carried over from a
         // whole volume must not fail the bricked frame.
         if self.bricked.is_some() {
             s.preintegrated = false;
+            s.cap = false;
             if s.interpolation == voxray_core::Interpolation::Cubic {
                 s.interpolation = voxray_core::Interpolation::Linear;
             }

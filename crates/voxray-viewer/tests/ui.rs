@@ -670,6 +670,90 @@ fn clip_plane_and_crop_box_cut_the_view_and_their_handles_drag() {
 }
 
 #[test]
+fn cap_checkbox_shows_with_a_cut_and_lights_it() {
+    // Iso: the plane cuts the lobster through its shell; capped, the rays
+    // that enter the shell through the plane stop at the cut face.
+    let Some(mut h) = harness_with(Options {
+        settings: RenderSettings { mode: Mode::Iso, ..Default::default() },
+        view: View { azimuth: 60.0, elevation: 20.0, ..View::default() },
+        window_size: SIZE,
+        ..Options::default()
+    }) else {
+        return;
+    };
+    assert!(h.query_by_label("Cap the cut").is_none(), "no cap without a cut");
+    h.get_by_label("Clip plane").click();
+    h.run_steps(2);
+    settle(&mut h);
+    let open = view_pixels(&mut h);
+    h.get_by_label("Cap the cut").click();
+    h.run_steps(2);
+    settle(&mut h);
+    assert!(h.state().settings().cap, "the checkbox reaches the settings");
+    assert_eq!(h.state().state_json()["cap"], serde_json::json!(true));
+    let capped = view_pixels(&mut h);
+    let d = mean_difference(&open, &capped);
+    assert!(d > 0.02, "the cap changed the picture by {d}");
+    h.get_by_label("Cap the cut").click();
+    h.run_steps(2);
+    settle(&mut h);
+    assert!(mean_difference(&open, &view_pixels(&mut h)) < 0.05, "off again: the open cut");
+}
+
+#[test]
+fn channels_panel_shows_and_hides_a_label_volume_label_by_label() {
+    // The lobster with a label volume of its value bands: the Channels panel
+    // lists each label; hiding one, then the whole channel, reaches the
+    // settings and the picture.
+    use voxray_core::channels::{Channel, Channels, LabelVolume};
+    let lobster = voxray_core::sample::lobster();
+    let voxray_core::VoxelData::U8(d) = &lobster.data else { panic!("the lobster is 8-bit") };
+    let bands: Vec<f32> = d.iter().map(|&x| if x > 150 { 9.0 } else if x > 60 { 4.0 } else { 0.0 }).collect();
+    let seg = voxray_core::Volume::new("bands", lobster.dims, lobster.spacing, voxray_core::VoxelData::F32(bands.into())).unwrap();
+    let channels = Channels::new(&lobster, vec![Channel::Labels(LabelVolume::from_volume(&seg).unwrap())]).unwrap();
+    let Some(mut h) = harness_with(Options {
+        source: voxray_viewer::Source::Volume(lobster.clone()),
+        channels: Some(std::sync::Arc::new(channels)),
+        settings: RenderSettings {
+            transfer_function: Some(voxray_core::TransferFunction::resolve("ct-bone").unwrap()),
+            window: Some((40.0, 255.0)),
+            ..Default::default()
+        },
+        view: View { azimuth: 30.0, elevation: 30.0, zoom: 1.3, ..View::default() },
+        window_size: SIZE,
+        ..Options::default()
+    }) else {
+        return;
+    };
+    assert_eq!(h.state().settings().channels.len(), 1, "one channel beyond the lobster");
+    let all = view_pixels(&mut h);
+    h.get_by_label("Label 4").click();
+    h.run_steps(2);
+    settle(&mut h);
+    assert_eq!(h.state().settings().channels[0].hidden_labels, vec![4], "the checkbox hides label 4");
+    let one = view_pixels(&mut h);
+    let d = mean_difference(&all, &one);
+    assert!(d > 0.3, "hiding label 4 changed the picture by {d}");
+    h.get_by_label("bands").click();
+    h.run_steps(2);
+    settle(&mut h);
+    assert!(!h.state().settings().channels[0].visible, "the channel's checkbox hides it");
+    let none = view_pixels(&mut h);
+    assert!(mean_difference(&one, &none) > 0.1, "hiding the label volume changed the picture");
+    // Shown again, every mode draws: the labels mix in composite, the first
+    // channel shows alone elsewhere (no error).
+    h.get_by_label("bands").click();
+    h.run_steps(2);
+    for (mode, label) in MODES {
+        click_menu(&mut h, "Volume rendering", label);
+        settle(&mut h);
+        assert_eq!(h.state().settings().mode, mode);
+        assert!(h.state().error().is_none(), "{label}: {:?}", h.state().error());
+        assert!(view_pixels(&mut h).iter().any(|&v| v > 40), "{label}: drawn");
+    }
+}
+
+#[test]
 fn file_menu_exports_a_turntable_with_progress() {
     let Some(mut h) = harness() else { return };
     let dir = TempDir::new("viewer-turntable");

@@ -73,6 +73,29 @@ impl Chosen {
             Chosen::Gpu(ctx) => Box::new(GpuRenderer::new(ctx.clone(), volume)?),
         })
     }
+
+    /// `renderer`, mixing `channels` (channel 0 being `volume`) when given.
+    pub fn renderer_with_channels(
+        &self,
+        volume: Arc<Volume>,
+        channels: Option<Arc<voxray_core::channels::Channels>>,
+    ) -> Result<Box<dyn Renderer>> {
+        let Some(ch) = channels else {
+            return self.renderer(volume);
+        };
+        Ok(match self {
+            Chosen::Cpu => {
+                let mut r = CpuRenderer::new(volume)?;
+                r.set_channels(ch)?;
+                Box::new(r)
+            }
+            Chosen::Gpu(ctx) => {
+                let mut r = GpuRenderer::new(ctx.clone(), volume)?;
+                r.set_channels(ch)?;
+                Box::new(r)
+            }
+        })
+    }
 }
 
 /// `Gpu` fails with the reason when there is no adapter; `Auto` falls back

@@ -73,6 +73,11 @@ const MODE_RULES: &[(&str, &[Mode], &str)] = &[
         "pre-integrates composite segments",
     ),
     (
+        "cap",
+        &[Mode::Iso, Mode::Composite],
+        "caps the cut of --mode iso and of --mode composite with --shade",
+    ),
+    (
         "alpha_exponent",
         &[Mode::Composite],
         "shapes composite opacity",
@@ -91,6 +96,10 @@ const SHADING_TERMS: [&str; 4] = ["ambient", "diffuse", "specular", "shininess"]
 /// options of one mode (`--iso`, `--clip-range`, ...) and the shading
 /// terms act only there; every other option acts everywhere.
 pub fn acts(id: &str, mode: Mode, shade: bool) -> bool {
+    if id == "cap" {
+        // It lights the cut: where there is lighting.
+        return mode == Mode::Iso || (mode == Mode::Composite && shade);
+    }
     if let Some((_, modes, _)) = MODE_RULES.iter().find(|(r, _, _)| *r == id) {
         return modes.contains(&mode);
     }
@@ -343,6 +352,7 @@ pub const RENDER_OPTIONS: &[&str] = &[
     "specular",
     "shininess",
     "preintegrated",
+    "cap",
     "opacity_correction",
     "alpha_exponent",
     "early_termination",
@@ -398,6 +408,11 @@ pub struct RenderOptions {
     pub phong: Phong,
     /// `--preintegrated`: composite through the pre-integrated segment table.
     pub preintegrated: bool,
+    /// `--cap`: light the cut faces (iso, shaded composite).
+    pub cap: bool,
+    /// `--channel-tf`, `--channel-window`, `--hide-label`, `--label-opacity`:
+    /// how the channels beyond the first are drawn, in order.
+    pub channels: Vec<voxray_core::channels::ChannelSettings>,
     /// `--opacity-correction on|off`: correct the table's opacity for the step.
     pub opacity_correction: bool,
     /// `--alpha-exponent`: α^X before opacity correction.
@@ -440,6 +455,8 @@ impl Default for RenderOptions {
             shade: s.shade,
             phong: s.phong,
             preintegrated: s.preintegrated,
+            cap: s.cap,
+            channels: Vec::new(),
             opacity_correction: s.opacity_correction,
             alpha_exponent: s.alpha_exponent,
             early_termination: s.early_termination,
@@ -475,6 +492,8 @@ impl RenderOptions {
             empty_space_skipping: true,
             clip_planes: self.clip_planes.clone(),
             crop: self.crop,
+            cap: self.cap,
+            channels: self.channels.clone(),
         }
     }
 
@@ -519,6 +538,7 @@ impl RenderOptions {
             "background" => s.background, mine.background;
             "shade" => s.shade, mine.shade;
             "preintegrated" => s.preintegrated, mine.preintegrated;
+            "cap" => s.cap, mine.cap;
             "ambient" => s.phong.ambient, mine.phong.ambient;
             "diffuse" => s.phong.diffuse, mine.phong.diffuse;
             "specular" => s.phong.specular, mine.phong.specular;
@@ -533,6 +553,9 @@ impl RenderOptions {
             "azimuth" => v.azimuth, my_view.azimuth;
             "elevation" => v.elevation, my_view.elevation;
             "view" => v.anatomical, my_view.anatomical;
+        }
+        if !mine.channels.is_empty() {
+            s.channels = mine.channels.clone();
         }
         (s, v)
     }

@@ -94,6 +94,7 @@ def render(
     specular: Optional[float] = None,
     shininess: Optional[float] = None,
     preintegrated: Optional[bool] = None,
+    cap: Optional[bool] = None,
     iso: Optional[float] = None,
     iso_color: Any = None,
     azimuth: Optional[float] = None,
@@ -130,7 +131,8 @@ def render(
     - clip_plane: (nx, ny, nz, d) or "NX,NY,NZ,D", or a list of up to six: the
       half-space n·x < d is kept (world coordinates: voxel (i, j, k) at
       (i·sx, j·sy, k·sz)); crop: ((x0, x1), (y0, y1), (z0, z1)) or
-      "X0:X1,Y0:Y1,Z0:Z1" in voxel indices.
+      "X0:X1,Y0:Y1,Z0:Z1" in voxel indices; cap (iso and shaded composite:
+      the cut faces lit with their normal, so the cut looks solid).
     - step (voxels, default 0.5), interp ("linear", "nearest" or "cubic"; interpolation
       is the same), shade (composite), ambient, diffuse, specular, shininess;
       preintegrated (composite: each segment between two samples looked up in
@@ -204,6 +206,7 @@ class Renderer:
         specular: Optional[float] = None,
         shininess: Optional[float] = None,
         preintegrated: Optional[bool] = None,
+        cap: Optional[bool] = None,
         iso: Optional[float] = None,
         iso_color: Any = None,
         azimuth: Optional[float] = None,

@@ -44,6 +44,10 @@ pub struct Options {
     pub screenshot: Option<PathBuf>,
     /// Open the transfer-function editor at start.
     pub tf_editor: bool,
+    /// Channels beyond the first volume's (`voxray view --channel`, `--labels`),
+    /// on its grid, channel 0 being it: mixed in one ray, shown and hidden
+    /// in the Channels panel. For the first volume only.
+    pub channels: Option<Arc<voxray_core::channels::Channels>>,
 }
 
 impl Default for Options {
@@ -56,6 +60,7 @@ impl Default for Options {
             window_size: [1100.0, 720.0],
             screenshot: None,
             tf_editor: false,
+            channels: None,
         }
     }
 }
@@ -147,7 +152,10 @@ impl ViewerApp {
                 Prepared::new(voxray_core::sample::lobster(), &options.view, gpu_ctx),
                 None,
             ),
-            Source::Volume(v) => (Prepared::new(v, &options.view, gpu_ctx), None),
+            Source::Volume(v) => (
+                Prepared::new(v, &options.view, gpu_ctx).with_channels(options.channels.clone()),
+                None,
+            ),
             Source::File(p) => (
                 Prepared::new(voxray_core::sample::lobster(), &options.view, gpu_ctx),
                 Some(p),
@@ -170,7 +178,7 @@ impl ViewerApp {
             RendererKind::Cpu
         };
         let mut app = ViewerApp {
-            cpu: CpuWorker::new(volume.clone(), ctx.clone()),
+            cpu: CpuWorker::new(volume.clone(), None, ctx.clone()),
             model: ViewModel::new(volume, options.view, options.settings.clone(), renderer),
             motion: Motion::default(),
             cut_handles: CutHandles::default(),
@@ -231,10 +239,11 @@ impl ViewerApp {
     /// sliders at their defaults, the histogram.
     fn adopt_volume(&mut self, p: Prepared) {
         let volume = p.volume;
-        self.cpu = CpuWorker::new(volume.clone(), self.cpu.ctx());
+        self.cpu = CpuWorker::new(volume.clone(), p.channels.clone(), self.cpu.ctx());
         self.cpu_texture = None;
         self.shown = None;
         self.model.adopt(volume, p.hist, p.xray_max, p.bricked);
+        self.model.set_channels(p.channels);
         self.picker = Picker::default();
         match (&mut self.gpu, p.gpu) {
             (Some(g), Some(Ok(r))) => {

@@ -215,6 +215,7 @@ impl ViewerApp {
         }
         ui.separator();
         self.clipping(ui);
+        self.channels(ui);
         if !self.picker.markers().is_empty() {
             ui.separator();
             ui.horizontal(|ui| {
@@ -225,6 +226,58 @@ impl ViewerApp {
             });
         }
         if self.model.settings() != before {
+            self.model.touch();
+        }
+    }
+
+    /// Several channels: each one shown or hidden, an intensity channel's
+    /// window, a label volume's opacity and each label shown or hidden.
+    fn channels(&mut self, ui: &mut egui::Ui) {
+        let Some(ch) = self.model.channels.clone() else { return };
+        ui.separator();
+        ui.label("Channels");
+        let mut changed = false;
+        for i in 1..ch.count {
+            let Some(c) = self.model.settings.channels.get_mut(i - 1) else { break };
+            changed |= ui.checkbox(&mut c.visible, ch.names[i].as_str()).changed();
+            if !c.visible {
+                continue;
+            }
+            match ch.kinds[i] {
+                voxray_core::channels::ChannelKind::Intensity => {
+                    let (lo, hi, _) = ch.stats[i];
+                    let (lo, hi) = (lo as f32, (hi as f32).max(lo as f32 + 1e-6));
+                    let (mut a, mut b) = c.window.unwrap_or((lo, hi));
+                    changed |= ui.add(egui::Slider::new(&mut a, lo..=hi).text(format!("{} min", ch.names[i]))).changed();
+                    changed |= ui.add(egui::Slider::new(&mut b, lo..=hi).text(format!("{} max", ch.names[i]))).changed();
+                    if a != c.window.map_or(lo, |w| w.0) || b != c.window.map_or(hi, |w| w.1) {
+                        c.window = Some((a.min(b), b.max(a)));
+                    }
+                }
+                voxray_core::channels::ChannelKind::Labels => {
+                    changed |= ui
+                        .add(egui::Slider::new(&mut c.label_opacity, 0.0..=1.0).text("Label opacity"))
+                        .changed();
+                    for &label in &ch.labels[i] {
+                        let mut shown = !c.hidden_labels.contains(&label);
+                        ui.horizontal(|ui| {
+                            let [r, g, b] = voxray_core::channels::label_color(label).map(|v| (v * 255.0) as u8);
+                            let (rect, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
+                            ui.painter().rect_filled(rect, 2.0, egui::Color32::from_rgb(r, g, b));
+                            if ui.checkbox(&mut shown, format!("Label {label}")).changed() {
+                                changed = true;
+                                if shown {
+                                    c.hidden_labels.retain(|&l| l != label);
+                                } else {
+                                    c.hidden_labels.push(label);
+                                }
+                            }
+                        });
+                    }
+                }
+            }
+        }
+        if changed {
             self.model.touch();
         }
     }
@@ -269,6 +322,15 @@ impl ViewerApp {
                 ui.add(egui::Slider::new(&mut hi, 0.0..=last).text(format!("Crop {axis} max")));
                 cut.crop_box[a] = [lo, hi];
             }
+        }
+        if cut.plane || cut.crop {
+            // Iso and shaded composite light the cut with its normal
+            // (`RenderSettings::cap`); bricked frames do not yet.
+            ui.add_enabled_ui(self.model.bricked.is_none(), |ui| {
+                ui.checkbox(&mut self.model.settings.cap, "Cap the cut")
+                    .on_hover_text("Iso and shaded composite: light the cut face with its normal, so it looks solid")
+                    .on_disabled_hover_text("Not available for bricked volumes yet");
+            });
         }
         self.model.set_cut(cut);
     }

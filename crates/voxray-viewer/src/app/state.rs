@@ -26,6 +26,7 @@ impl ViewerApp {
             "iso_value": s.iso_value,
             "shade": s.shade,
             "preintegrated": s.preintegrated,
+            "cap": s.cap,
             "transfer_function": self.model.tf.name,
             "renderer": match self.model.renderer { RendererKind::Gpu => "gpu", RendererKind::Cpu => "cpu" },
             "gpu": self.gpu.as_ref().map(|g| g.describe()),
