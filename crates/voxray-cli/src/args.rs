@@ -100,6 +100,17 @@ pub enum Endian {
 }
 
 impl VolumeArgs {
+    /// For the commands that read one volume (info, convert, bench): the
+    /// flags that add channels are refused, named, rather than ignored.
+    pub fn check_one_volume(&self, command: &str) -> Result<()> {
+        if self.channel_indices().len() > 1 || !self.channel_files().is_empty() || self.labels.is_some() {
+            return Err(Error::invalid(format!(
+                "voxray {command} reads one volume: several --channel and --labels are for render and view"
+            )));
+        }
+        Ok(())
+    }
+
     /// The `--channel` values that are channel numbers of INPUT, in order.
     pub fn channel_indices(&self) -> Vec<usize> {
         self.channel.iter().filter_map(|c| channel_number(c)).collect()
@@ -425,45 +436,17 @@ impl RenderArgs {
         intensities: usize,
         labels: bool,
     ) -> Result<Vec<voxray_core::channels::ChannelSettings>> {
-        use voxray_core::channels::ChannelSettings;
-        for (flag, n) in [("--channel-tf", self.channel_tf.len()), ("--channel-window", self.channel_window.len())] {
-            if n > intensities {
-                return Err(Error::invalid(format!(
-                    "{flag} given {n} times, but there are {intensities} channels beyond the first (--channel)"
-                )));
-            }
-        }
-        if !labels && (!self.hide_label.is_empty() || self.label_opacity.is_some()) {
-            return Err(Error::invalid("--hide-label and --label-opacity act with --labels FILE"));
-        }
-        let mut out = Vec::new();
-        for i in 0..intensities {
-            out.push(ChannelSettings {
-                transfer_function: self.channel_tf.get(i).map(|t| TransferFunction::resolve(t)).transpose()?,
-                window: self
-                    .channel_window
-                    .get(i)
-                    .map(|w| parse_range(w, "--channel-window"))
-                    .transpose()?,
-                ..ChannelSettings::default()
-            });
-        }
-        if labels {
-            let mut hidden = Vec::new();
-            for h in &self.hide_label {
-                for part in h.split(',') {
-                    hidden.push(part.trim().parse::<i64>().map_err(|_| {
-                        Error::invalid(format!("--hide-label takes whole numbers, got '{part}'"))
-                    })?);
-                }
-            }
-            out.push(ChannelSettings {
-                label_opacity: self.label_opacity.unwrap_or(ChannelSettings::default().label_opacity),
-                hidden_labels: hidden,
-                ..ChannelSettings::default()
-            });
-        }
-        Ok(out)
+        voxray::options::channel_settings(
+            self.channel_tf.iter().map(|t| TransferFunction::resolve(t)).collect::<Result<_>>()?,
+            self.channel_window
+                .iter()
+                .map(|w| parse_range(w, "--channel-window"))
+                .collect::<Result<_>>()?,
+            voxray::options::parse_labels(&self.hide_label)?,
+            self.label_opacity,
+            intensities,
+            labels,
+        )
     }
 
     pub fn options(&self, mode: Mode, given: &Given) -> Result<RenderOptions> {

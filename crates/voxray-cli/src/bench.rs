@@ -204,6 +204,7 @@ fn modes(args: &BenchArgs, given: &Given, custom: bool) -> Result<Vec<BenchMode>
 }
 
 pub fn run(args: &BenchArgs, given: &Given) -> Result<()> {
+    args.volume.check_one_volume("bench")?;
     let custom = args.volume.has_input();
     let modes = modes(args, given, custom)?;
     args.render.install_threads()?;

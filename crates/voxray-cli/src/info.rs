@@ -7,6 +7,7 @@ use voxray_core::Result;
 const BINS: usize = 16;
 
 pub fn run(args: &VolumeArgs, as_json: bool, time: Option<u32>) -> Result<()> {
+    args.check_one_volume("info")?;
     let mut reads = Vec::new();
     let mut v = None;
     for _ in 0..time.unwrap_or(1).clamp(1, 1000) {

@@ -306,6 +306,7 @@ fn check_output(output: &std::path::Path) -> Result<()> {
 
 /// `voxray convert`: read with the reader flags, write by extension.
 fn convert(volume_args: &VolumeArgs, output: &std::path::Path, force: bool) -> Result<()> {
+    volume_args.check_one_volume("convert")?;
     check_writable(output, force)?;
     // A raw file into OME-Zarr streams plane by plane (never held whole).
     if let (false, Some(input)) = (volume_args.sample, &volume_args.input) {

@@ -296,6 +296,9 @@ fn render_channels_and_labels() {
     ok(&[&file[..], &["-o", s(&c01), "--channel", "0", "--channel", "1"]].concat());
     assert_ne!(read(&c0), read(&c01), "the second channel of the file shows");
     fails(&[&file[..], &["-o", s(&c01), "--channel", "0", "--channel", "5"]].concat(), &["--channel", "5"]);
+    for cmd in [&["info", "--sample"][..], &["convert", "--sample", s(&dir.path("x.nrrd"))]] {
+        fails(&[cmd, &["--labels", s(&seg_p)]].concat(), &["reads one volume", "--labels"]);
+    }
     let odd = dir.path("odd.nrrd");
     voxray_core::formats::write(&odd, &voxray_core::synth::constant([4, 4, 4], [1.0; 3], 1.0).unwrap(), &|_, _| {}).unwrap();
     fails(&[&base[..], &["-o", s(&two), "--channel", s(&odd)]].concat(), &["one grid"]);

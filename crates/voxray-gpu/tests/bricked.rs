@@ -277,7 +277,9 @@ fn moving_the_camera_uploads_no_bricks() {
     )
     .unwrap();
     let moved = b.bytes_uploaded() - before;
-    assert!(moved <= 512, "a camera move uploaded {moved} bytes");
+    // The uniform block only.
+    let uniforms = std::mem::size_of::<voxray_gpu::Params>() as u64;
+    assert!(moved <= uniforms, "a camera move uploaded {moved} bytes (the uniforms are {uniforms})");
     // Another level fills the pool again.
     b.render(
         &s,

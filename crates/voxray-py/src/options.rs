@@ -79,7 +79,7 @@ fn numbers(v: &Bound<'_, PyAny>, id: &str, n: usize) -> PyResult<Vec<f64>> {
     Ok(items)
 }
 
-fn range(v: &Bound<'_, PyAny>, id: &str) -> PyResult<(f32, f32)> {
+pub(crate) fn range(v: &Bound<'_, PyAny>, id: &str) -> PyResult<(f32, f32)> {
     let what = opt::flag(id);
     if let Ok(s) = v.extract::<String>() {
         return opt::parse_range(&s, &what).or_py();

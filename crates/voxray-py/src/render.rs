@@ -250,20 +250,96 @@ fn render_on(
 
 /// _voxray.render(volume, options) — `voxray.render`'s work: `options`
 /// holds the arguments given (name → value).
+/// The channels beyond the first that `voxray.render(channels=, labels=,
+/// channel_tf=, channel_window=, hide_label=, label_opacity=)` gave: their
+/// volumes packed with `main` (None without any), and how each is drawn
+/// (into `options.channels`), by the command line's rules and messages.
+fn channels_of(
+    py: Python<'_>,
+    main: &voxray::Volume,
+    d: &Bound<'_, PyDict>,
+    options: &mut voxray::options::RenderOptions,
+) -> PyResult<Option<Arc<voxray_core::channels::Channels>>> {
+    use voxray_core::channels::{Channel, Channels, LabelVolume};
+    let volume_of = |v: Bound<'_, PyAny>, what: &str| -> PyResult<voxray::Volume> {
+        let v: PyRef<'_, PyVolume> = v
+            .extract()
+            .map_err(|_| type_error(format!("{what} takes voxray.Volume objects, 3-D arrays or paths")))?;
+        Ok((*v.inner).clone())
+    };
+    let mut extra = Vec::new();
+    if let Some(list) = d.get_item("channels")? {
+        for item in list.try_iter()? {
+            extra.push(Channel::Intensity(volume_of(item?, "channels=")?));
+        }
+    }
+    let intensities = extra.len();
+    let labels = match d.get_item("labels")? {
+        Some(l) => {
+            let v = volume_of(l, "labels=")?;
+            extra.push(Channel::Labels(LabelVolume::from_volume(&v).or_py()?));
+            true
+        }
+        None => false,
+    };
+    let tfs = match d.get_item("channel_tf")? {
+        Some(l) => l
+            .try_iter()?
+            .map(|t| crate::tf::tf_of(py, &t?))
+            .collect::<PyResult<Vec<_>>>()?,
+        None => Vec::new(),
+    };
+    let windows = match d.get_item("channel_window")? {
+        Some(l) => l
+            .try_iter()?
+            .map(|w| options::range(&w?, "channel_window"))
+            .collect::<PyResult<Vec<_>>>()?,
+        None => Vec::new(),
+    };
+    let hidden: Vec<i64> = match d.get_item("hide_label")? {
+        Some(l) => match l.extract::<i64>() {
+            Ok(n) => vec![n],
+            Err(_) => l
+                .extract()
+                .map_err(|_| type_error("--hide-label takes whole numbers (one, or a list)"))?,
+        },
+        None => Vec::new(),
+    };
+    let label_opacity = match d.get_item("label_opacity")? {
+        Some(a) => Some(
+            a.extract::<f32>()
+                .map_err(|_| type_error("--label-opacity takes a number"))?,
+        ),
+        None => None,
+    };
+    options.channels =
+        voxray::options::channel_settings(tfs, windows, hidden, label_opacity, intensities, labels).or_py()?;
+    if extra.is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(Arc::new(Channels::new(main, extra).or_py()?)))
+}
+
 #[pyfunction]
+#[pyo3(signature = (volume, options, channels=None))]
 pub fn render<'py>(
     py: Python<'py>,
     volume: PyRef<'py, PyVolume>,
     options: &Bound<'py, PyDict>,
+    channels: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let p = options::parse(py, options, Backend::Auto, &|_| true, "render")?;
+    let mut p = options::parse(py, options, Backend::Auto, &|_| true, "render")?;
+    let extra = match channels {
+        Some(d) => channels_of(py, &volume.inner, d, &mut p.options)?,
+        None => None,
+    };
     let frame = frame_of(py, &volume.inner, volume.sample, &p)?;
     let threads = pool(p.options.threads)?;
     let chosen = choose(py, p.options.backend)?;
     let on_gpu = matches!(chosen, Chosen::Gpu(_));
     let v = volume.inner.clone();
     drop(volume);
-    let renderer = py.detach(|| chosen.renderer(v)).map_err(|e| {
+    let renderer = py.detach(|| chosen.renderer_with_channels(v, extra)).map_err(|e| {
         if on_gpu {
             errors::gpu(e)
         } else {

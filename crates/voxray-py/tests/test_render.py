@@ -238,3 +238,27 @@ def test_preintegrated_is_a_composite_switch(ball_volume):
         voxray.render(ball_volume, "mip", preintegrated=True, **base)
     with pytest.raises(TypeError, match="--preintegrated must be True or False"):
         voxray.render(ball_volume, preintegrated="yes", **base)
+
+
+def test_channels_and_labels_mix_in_one_ray(ball_array, ball_volume):
+    """channels= and labels= mix more volumes of the grid in one ray, as
+    ``voxray render --channel FILE --labels FILE`` does; the options say what is wrong."""
+    base = dict(size=(32, 32), backend="cpu", dtype="float32", window=(10, 200))
+    plain = np.asarray(voxray.render(ball_volume, **base))
+    other = np.ascontiguousarray(ball_array[:, :, ::-1])  # the ball mirrored in x
+    mixed = np.asarray(voxray.render(ball_volume, channels=[voxray.Volume(other, spacing=(1.0, 1.0, 1.5))],
+                                     channel_tf=["viridis"], channel_window=[(10, 200)], **base))
+    assert not np.array_equal(plain, mixed)
+    seg = (ball_array > 50).astype(np.uint8) * 5
+    labelled = np.asarray(voxray.render(ball_volume, labels=voxray.Volume(seg, spacing=(1.0, 1.0, 1.5)),
+                                        label_opacity=0.5, **base))
+    assert not np.array_equal(plain, labelled)
+    hidden = np.asarray(voxray.render(ball_volume, labels=voxray.Volume(seg, spacing=(1.0, 1.0, 1.5)),
+                                      hide_label=5, **base))
+    assert np.abs(hidden - plain).max() < 1 / 255
+    with pytest.raises(ValueError, match="--channel-tf given 1 times"):
+        voxray.render(ball_volume, channel_tf=["viridis"], **base)
+    with pytest.raises(ValueError, match="one grid"):
+        voxray.render(ball_volume, channels=[np.zeros((4, 4, 4), np.uint8)], **base)
+    with pytest.raises(ValueError, match="--mode mip"):
+        voxray.render(ball_volume, "mip", labels=voxray.Volume(seg, spacing=(1.0, 1.0, 1.5)), size=(8, 8))

@@ -707,3 +707,59 @@ mod tests {
         assert!(spec.big_endian);
     }
 }
+
+/// How the channels beyond the first are drawn, from what `--channel-tf`,
+/// `--channel-window`, `--hide-label` and `--label-opacity` gave (in
+/// order), for `intensities` intensity channels and, with `labels`, a label
+/// volume after them: the one rule every front end applies.
+pub fn channel_settings(
+    tfs: Vec<TransferFunction>,
+    windows: Vec<(f32, f32)>,
+    hidden_labels: Vec<i64>,
+    label_opacity: Option<f32>,
+    intensities: usize,
+    labels: bool,
+) -> Result<Vec<voxray_core::channels::ChannelSettings>> {
+    use voxray_core::channels::ChannelSettings;
+    for (id, n) in [("channel_tf", tfs.len()), ("channel_window", windows.len())] {
+        if n > intensities {
+            return Err(Error::invalid(format!(
+                "{} given {n} times, but there are {intensities} channels beyond the first (--channel)",
+                flag(id)
+            )));
+        }
+    }
+    if !labels && (!hidden_labels.is_empty() || label_opacity.is_some()) {
+        return Err(Error::invalid("--hide-label and --label-opacity act with --labels FILE"));
+    }
+    let mut tfs = tfs.into_iter();
+    let mut windows = windows.into_iter();
+    let mut out: Vec<ChannelSettings> = (0..intensities)
+        .map(|_| ChannelSettings {
+            transfer_function: tfs.next(),
+            window: windows.next(),
+            ..ChannelSettings::default()
+        })
+        .collect();
+    if labels {
+        out.push(ChannelSettings {
+            label_opacity: label_opacity.unwrap_or(ChannelSettings::default().label_opacity),
+            hidden_labels,
+            ..ChannelSettings::default()
+        });
+    }
+    Ok(out)
+}
+
+/// `--hide-label`'s values: whole numbers, each argument one or a comma list.
+pub fn parse_labels(values: &[String]) -> Result<Vec<i64>> {
+    let mut out = Vec::new();
+    for h in values {
+        for part in h.split(',') {
+            out.push(part.trim().parse::<i64>().map_err(|_| {
+                Error::invalid(format!("--hide-label takes whole numbers, got '{part}'"))
+            })?);
+        }
+    }
+    Ok(out)
+}

@@ -76,6 +76,29 @@ def _given(values: Dict[str, Any], *skip: str) -> Dict[str, Any]:
     return {k: v for k, v in values.items() if v is not None and k not in skip}
 
 
+_CHANNEL_OPTIONS = ("channels", "labels", "channel_tf", "channel_window", "hide_label", "label_opacity")
+
+
+def _split_channels(options: Dict[str, Any]) -> Optional[Dict[str, Any]]:
+    """The channel options taken out of ``options``, their volumes made Volumes."""
+    found = {k: options.pop(k) for k in _CHANNEL_OPTIONS if k in options}
+    if not found:
+        return None
+    if "channels" in found:
+        c = found["channels"]
+        found["channels"] = [_volume(v) for v in (c if isinstance(c, (list, tuple)) else [c])]
+    if "labels" in found:
+        found["labels"] = _volume(found["labels"])
+    tf = found.get("channel_tf")
+    if tf is not None and not isinstance(tf, (list, tuple)):
+        found["channel_tf"] = [tf]  # one transfer function, for the one channel
+    w = found.get("channel_window")
+    if isinstance(w, str) or (isinstance(w, (list, tuple)) and len(w) == 2
+                              and all(isinstance(x, (int, float)) for x in w)):
+        found["channel_window"] = [w]  # one window
+    return found
+
+
 def render(
     volume: Any,
     mode: Optional[str] = None,
@@ -95,6 +118,12 @@ def render(
     shininess: Optional[float] = None,
     preintegrated: Optional[bool] = None,
     cap: Optional[bool] = None,
+    channels: Any = None,
+    labels: Any = None,
+    channel_tf: Any = None,
+    channel_window: Any = None,
+    hide_label: Any = None,
+    label_opacity: Optional[float] = None,
     iso: Optional[float] = None,
     iso_color: Any = None,
     azimuth: Optional[float] = None,
@@ -133,6 +162,12 @@ def render(
       (i·sx, j·sy, k·sz)); crop: ((x0, x1), (y0, y1), (z0, z1)) or
       "X0:X1,Y0:Y1,Z0:Z1" in voxel indices; cap (iso and shaded composite:
       the cut faces lit with their normal, so the cut looks solid).
+    - channels: up to three more volumes (Volume, array or path) of the same
+      grid, mixed with ``volume`` in one ray (composite, mip, minip), each with
+      its own ``channel_tf`` and ``channel_window`` (lists, in order); labels:
+      an integer segmentation drawn inside them (composite), with
+      ``hide_label`` (a label or a list) and ``label_opacity``. As
+      ``voxray render --channel FILE --labels FILE``; ``voxray.render`` only.
     - step (voxels, default 0.5), interp ("linear", "nearest" or "cubic"; interpolation
       is the same), shade (composite), ambient, diffuse, specular, shininess;
       preintegrated (composite: each segment between two samples looked up in
@@ -154,7 +189,8 @@ def render(
     ``voxray render --sample`` does.
     """
     options = _given(locals(), "volume")
-    return _voxray.render(_volume(volume), options)
+    extra = _split_channels(options)
+    return _voxray.render(_volume(volume), options, extra)
 
 
 class Renderer:
