@@ -847,6 +847,28 @@ fn write_slabs(
     }
 }
 
+/// The row of channel parameters after the channels' tables (raycast.wgsl's
+/// `load_channel_params`): texel c is channel c's window, `WindowMap` scale
+/// and `CH_*` flags, texel 4 + c its MIP/MinIP clip range.
+fn channel_params(channels: &[voxray_core::channels::ResolvedChannel]) -> Vec<[f32; 4]> {
+    let mut row = vec![[0.0f32; 4]; voxray_core::tf::TABLE_SIZE];
+    for (c, ch) in channels.iter().enumerate() {
+        let flags = (ch.kind == voxray_core::channels::ChannelKind::Labels) as u32 * CH_LABELS
+            | ch.visible as u32 * CH_VISIBLE
+            | ch.colorize as u32 * CH_COLORIZE;
+        row[c] = [ch.window.0, ch.window.1, ch.map.scale, flags as f32];
+        row[4 + c] = [ch.clip_range.0, ch.clip_range.1, 0.0, 0.0];
+    }
+    row
+}
+
+/// A label channel: nearest samples, looked up by index (raycast.wgsl's `CH_LABELS`).
+pub(crate) const CH_LABELS: u32 = 1;
+/// The channel takes part.
+pub(crate) const CH_VISIBLE: u32 = 2;
+/// MIP/MinIP: colour through its table.
+pub(crate) const CH_COLORIZE: u32 = 4;
+
 /// One full-screen triangle of the fragment stage into `view`.
 fn draw(
     encoder: &mut wgpu::CommandEncoder,
@@ -1459,7 +1481,9 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
         // Several channels: channel c's table in row c.
         let banded: Option<Vec<[f32; 4]>> = match (bands, &r.preintegrated) {
             (None, None) if !r.channels.is_empty() => {
-                Some(r.channels.iter().flat_map(|c| c.table.iter().copied()).collect())
+                let mut rows: Vec<[f32; 4]> = r.channels.iter().flat_map(|c| c.table.iter().copied()).collect();
+                rows.extend(channel_params(&r.channels));
+                Some(rows)
             }
             (Some(b), _) => Some(b.tables.iter().flat_map(|t| t.iter().copied()).collect()),
             (None, Some(p)) => Some(r.table.iter().chain(&p.entries).copied().collect()),

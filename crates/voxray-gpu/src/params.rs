@@ -119,26 +119,7 @@ pub struct Params {
     pub _pad1: u32,
     /// The clip planes `[nx, ny, nz, d]`, n·x < d kept; unused ones zero.
     pub planes: [[f32; 4]; voxray_core::settings::MAX_CLIP_PLANES],
-    /// Several channels (`Resolved::channels`): each one's window,
-    pub ch_lo: [f32; 4],
-    /// (the window's high end),
-    pub ch_hi: [f32; 4],
-    /// its `WindowMap::scale`,
-    pub ch_scale: [f32; 4],
-    /// its MIP/MinIP clip range,
-    pub ch_clip_lo: [f32; 4],
-    /// (its high end),
-    pub ch_clip_hi: [f32; 4],
-    /// and `CH_*` flags.
-    pub ch_flags: [u32; 4],
 }
-
-/// A label channel: nearest samples, looked up by index.
-pub const CH_LABELS: u32 = 1;
-/// The channel takes part.
-pub const CH_VISIBLE: u32 = 2;
-/// MIP/MinIP: colour through its table.
-pub const CH_COLORIZE: u32 = 4;
 
 /// Composite: gradient Phong shading.
 pub const FLAG_SHADE: u32 = 1;
@@ -167,9 +148,6 @@ impl Params {
         height: u32,
     ) -> Params {
         let (lo, hi) = r.window.unwrap_or((0.0, 1.0));
-        let ch = |f: fn(&voxray_core::channels::ResolvedChannel) -> f32| -> [f32; 4] {
-            std::array::from_fn(|i| r.channels.get(i).map_or(0.0, f))
-        };
         let flags = (r.shade as u32 * FLAG_SHADE)
             | (r.opacity_correction as u32 * FLAG_CORRECTION)
             | (r.colorize as u32 * FLAG_COLORIZE)
@@ -233,18 +211,6 @@ impl Params {
             clip_hi: r.clip.hi.to_array(),
             _pad1: 0,
             planes: std::array::from_fn(|i| r.clip.planes.get(i).copied().unwrap_or([0.0; 4])),
-            ch_lo: ch(|c| c.window.0),
-            ch_hi: ch(|c| c.window.1),
-            ch_scale: ch(|c| c.map.scale),
-            ch_clip_lo: ch(|c| c.clip_range.0),
-            ch_clip_hi: ch(|c| c.clip_range.1),
-            ch_flags: std::array::from_fn(|i| {
-                r.channels.get(i).map_or(0, |c| {
-                    (c.kind == voxray_core::channels::ChannelKind::Labels) as u32 * CH_LABELS
-                        | c.visible as u32 * CH_VISIBLE
-                        | c.colorize as u32 * CH_COLORIZE
-                })
-            }),
         }
     }
 }
@@ -322,12 +288,6 @@ mod tests {
             ("clip_hi", offset_of!(Params, clip_hi)),
             ("_pad1", offset_of!(Params, _pad1)),
             ("planes", offset_of!(Params, planes)),
-            ("ch_lo", offset_of!(Params, ch_lo)),
-            ("ch_hi", offset_of!(Params, ch_hi)),
-            ("ch_scale", offset_of!(Params, ch_scale)),
-            ("ch_clip_lo", offset_of!(Params, ch_clip_lo)),
-            ("ch_clip_hi", offset_of!(Params, ch_clip_hi)),
-            ("ch_flags", offset_of!(Params, ch_flags)),
         ];
         assert_eq!(members.len(), rust.len(), "member count");
         for (m, (name, offset)) in members.iter().zip(rust) {
@@ -373,12 +333,20 @@ mod tests {
             ("FLAG_CORRECTION", FLAG_CORRECTION),
             ("FLAG_COLORIZE", FLAG_COLORIZE),
             ("FLAG_JITTER", FLAG_JITTER),
+            ("FLAG_CAP", FLAG_CAP),
+            ("CH_LABELS", crate::CH_LABELS),
+            ("CH_VISIBLE", crate::CH_VISIBLE),
+            ("CH_COLORIZE", crate::CH_COLORIZE),
         ] {
             assert!(
                 src.contains(&format!("const {name}: u32 = {v}u;")),
                 "{name}"
             );
         }
+        assert!(
+            src.contains(&format!("const CAP_DEPTH: f32 = {:?};", voxray_core::math::CAP_DEPTH)),
+            "CAP_DEPTH"
+        );
     }
 }
 

@@ -56,14 +56,6 @@ struct Params {
     clip_hi: vec3<f32>,
     _pad1: u32,
     planes: array<vec4<f32>, 6>, // n·x < d kept: (nx, ny, nz, d)
-    // Several channels (CHANNELS > 0, Resolved::channels): per channel its
-    // window, WindowMap scale, MIP/MinIP clip range and CH_* flags.
-    ch_lo: vec4<f32>,
-    ch_hi: vec4<f32>,
-    ch_scale: vec4<f32>,
-    ch_clip_lo: vec4<f32>,
-    ch_clip_hi: vec4<f32>,
-    ch_flags: vec4<u32>,
 };
 
 const BLOCK: f32 = 8.0;
@@ -90,8 +82,14 @@ override PREINT: bool = false;
 override CUBIC: bool = false;
 const PREINT_ROW: i32 = 1;
 // Several channels (voxray_core::channels), packed four to a texel of
-// `volume`, channel c's table in row c of `transfer_function`; 0: one volume.
+// `volume`, channel c's table in row c of `transfer_function` and its
+// parameters in row CHANNELS (texel c: window lo, hi, WindowMap scale,
+// CH_* flags; texel 4 + c: MIP/MinIP clip range), read once a ray into CHP
+// (they travel with the tables, so the uniforms stay small); 0: one volume.
 override CHANNELS: u32 = 0u;
+var<private> CHP: array<vec4<f32>, 8>;
+// Per lane: 1 where the channel is labels (read the nearest voxel).
+var<private> NEAREST: vec4<f32>;
 const CH_LABELS: u32 = 1u;
 const CH_VISIBLE: u32 = 2u;
 const CH_COLORIZE: u32 = 4u;
@@ -933,7 +931,7 @@ fn sample_channels(p: vec3<f32>) -> vec4<f32> {
     let lin = c0 + (c1 - c0) * f.z;
     let n = min(vec3<u32>(c + vec3<f32>(0.5)), P.dims - vec3<u32>(1u));
     let near = textureLoad(volume, vec3<i32>(n), 0);
-    return select(lin, near, (P.ch_flags & vec4<u32>(CH_LABELS)) != vec4<u32>(0u));
+    return select(lin, near, NEAREST > vec4<f32>(0.5));
 }
 
 // ChannelGrid::gradient: per axis, every channel's central difference.
@@ -956,12 +954,12 @@ fn gradient_channels(p: vec3<f32>) -> Gradients {
 
 // WindowMap::coord of channel c.
 fn channel_coord(v: f32, c: u32) -> f32 {
-    if (P.ch_scale[c] > 0.0) {
-        var x = (v - P.ch_lo[c]) * P.ch_scale[c];
+    if (CHP[c].z > 0.0) {
+        var x = (v - CHP[c].x) * CHP[c].z;
         x = select(0.0, x, x > 0.0);
         return select(255.0, x, x < 255.0);
     }
-    return select(0.0, 255.0, v >= P.ch_hi[c]);
+    return select(0.0, 255.0, v >= CHP[c].y);
 }
 
 fn table_lookup_row(x_in: f32, row: i32) -> vec4<f32> {
@@ -979,7 +977,7 @@ fn visit_channels(st: ptr<function, Ray>, s: Segments, k: u32, p: vec3<f32>, d: 
     if (MODE == 1u || MODE == 2u) {
         for (var c = 0u; c < CHANNELS; c++) {
             let x = v[c];
-            if (x >= P.ch_clip_lo[c] && x <= P.ch_clip_hi[c]) {
+            if (x >= CHP[4u + c].x && x <= CHP[4u + c].y) {
                 if ((*st).found4[c] == 0.0 || (MODE == 1u && x > (*st).best4[c]) || (MODE == 2u && x < (*st).best4[c])) {
                     (*st).best4[c] = x;
                     (*st).found4[c] = 1.0;
@@ -994,7 +992,7 @@ fn visit_channels(st: ptr<function, Ray>, s: Segments, k: u32, p: vec3<f32>, d: 
     var have_g = false;
     var g = Gradients(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
     for (var c = 0u; c < CHANNELS; c++) {
-        let fl = P.ch_flags[c];
+        let fl = u32(CHP[c].w);
         if ((fl & CH_VISIBLE) == 0u) {
             continue;
         }
@@ -1003,7 +1001,7 @@ fn visit_channels(st: ptr<function, Ray>, s: Segments, k: u32, p: vec3<f32>, d: 
             // ResolvedChannel::label_entry: the index's own entry.
             e = textureLoad(transfer_function, vec2<i32>(min(i32(max(v[c], 0.0)), 255), i32(c)), 0);
         } else {
-            if (!(v[c] >= P.ch_lo[c] && v[c] <= P.ch_hi[c])) {
+            if (!(v[c] >= CHP[c].x && v[c] <= CHP[c].y)) {
                 continue;
             }
             e = table_lookup_row(channel_coord(v[c], c), i32(c));
@@ -1045,17 +1043,27 @@ fn visit_channels(st: ptr<function, Ray>, s: Segments, k: u32, p: vec3<f32>, d: 
     return (*st).trans > 1.0 - P.early_termination;
 }
 
+// The channels' parameters, from their row of `transfer_function`.
+fn load_channel_params() {
+    for (var i = 0u; i < 8u; i++) {
+        CHP[i] = textureLoad(transfer_function, vec2<i32>(i32(i), i32(CHANNELS)), 0);
+    }
+    for (var c = 0u; c < 4u; c++) {
+        NEAREST[c] = select(0.0, 1.0, (u32(CHP[c].w) & CH_LABELS) != 0u);
+    }
+}
+
 // channels::extremum_pixel
 fn extremum_pixel(st: Ray) -> vec4<f32> {
     var rgb = vec3<f32>(0.0);
     for (var c = 0u; c < CHANNELS; c++) {
-        let fl = P.ch_flags[c];
+        let fl = u32(CHP[c].w);
         if ((fl & CH_VISIBLE) == 0u) {
             continue;
         }
         var t = 0.0;
         if (st.found4[c] != 0.0) {
-            t = window_unit(st.best4[c], P.ch_lo[c], P.ch_hi[c]);
+            t = window_unit(st.best4[c], CHP[c].x, CHP[c].y);
         }
         if ((fl & CH_COLORIZE) != 0u) {
             rgb += table_lookup_row(t * 255.0, i32(c)).rgb;
@@ -1341,6 +1349,9 @@ fn render_pixel(x: u32, y: u32) -> vec4<f32> {
     let te = clip_ray(o, d);
     if (!(te.y > te.x)) {
         return background_pixel();
+    }
+    if (CHANNELS > 0u) {
+        load_channel_params();
     }
     var offset = 0.5;
     if ((P.flags & FLAG_JITTER) != 0u) {

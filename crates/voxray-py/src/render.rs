@@ -259,8 +259,8 @@ fn channels_of(
     main: &voxray::Volume,
     d: &Bound<'_, PyDict>,
     options: &mut voxray::options::RenderOptions,
-) -> PyResult<Option<Arc<voxray_core::channels::Channels>>> {
-    use voxray_core::channels::{Channel, Channels, LabelVolume};
+) -> PyResult<Option<Arc<voxray::channels::Channels>>> {
+    use voxray::channels::{Channel, Channels, LabelVolume};
     let volume_of = |v: Bound<'_, PyAny>, what: &str| -> PyResult<voxray::Volume> {
         let v: PyRef<'_, PyVolume> = v
             .extract()

@@ -392,7 +392,7 @@ impl PyVolume {
         if !slf.borrow().sample {
             options.set_item("mode", "mip")?;
         }
-        let image = crate::render::render(py, slf.borrow(), &options)?;
+        let image = crate::render::render(py, slf.borrow(), &options, None)?;
         crate::render::encode_png(py, &image, "fast").map(|b| b.into_any())
     }
 
