@@ -334,6 +334,12 @@ pub fn render<'py>(
         None => None,
     };
     let frame = frame_of(py, &volume.inner, volume.sample, &p)?;
+    if let Some(ch) = &extra {
+        // What cannot be mixed is a settings error (ValueError) on either
+        // renderer, found before the frame.
+        let r = frame.0.resolve(&volume.inner).or_py()?;
+        voxray::channels::resolve(&frame.0, &r, ch).or_py()?;
+    }
     let threads = pool(p.options.threads)?;
     let chosen = choose(py, p.options.backend)?;
     let on_gpu = matches!(chosen, Chosen::Gpu(_));

@@ -115,9 +115,11 @@ def test_every_command_line_option_is_an_argument(voxray_bin):
                    "bricked", "brick", "memory_budget", "level_quality",
                    # A turntable is a sequence of renders (the CLI's), not a render option.
                    "turntable", "fps"}
-    wanted = {f.replace("-", "_") for f in flags} - not_options
+    # The channels are volumes beside the one rendered: voxray.render takes them (a Renderer holds one volume).
+    channel_options = {"labels", "channel_tf", "channel_window", "hide_label", "label_opacity"}
+    wanted = {f.replace("-", "_") for f in flags} - not_options - channel_options
     params = set(inspect.signature(voxray.render).parameters)
-    assert wanted <= params, sorted(wanted - params)
+    assert wanted | channel_options | {"channels"} <= params, sorted(wanted | channel_options - params)
     assert wanted == set(voxray.render_options()), sorted(wanted ^ set(voxray.render_options()))
     renderer = set(inspect.signature(voxray.Renderer.render).parameters)
     assert wanted - {"backend", "threads"} <= renderer
@@ -215,7 +217,8 @@ def test_clip_planes_and_crop_in_python_values(ball_volume):
 
 def test_cap_lights_a_cut_and_is_refused_where_it_does_nothing(ball_volume):
     """cap=True changes a clipped isosurface; outside iso and composite it is refused."""
-    base = dict(mode="iso", clip_plane=(1, 0, 0, 14), size=(32, 32), backend="cpu", dtype="float32")
+    # Seen from azimuth 60 the rays run toward −x, so they enter through the plane x < 14.
+    base = dict(mode="iso", clip_plane=(1, 0, 0, 14), azimuth=60, size=(32, 32), backend="cpu", dtype="float32")
     open_cut = voxray.render(ball_volume, **base)
     capped = voxray.render(ball_volume, cap=True, **base)
     assert not np.array_equal(np.asarray(open_cut), np.asarray(capped))
@@ -260,5 +263,7 @@ def test_channels_and_labels_mix_in_one_ray(ball_array, ball_volume):
         voxray.render(ball_volume, channel_tf=["viridis"], **base)
     with pytest.raises(ValueError, match="one grid"):
         voxray.render(ball_volume, channels=[np.zeros((4, 4, 4), np.uint8)], **base)
-    with pytest.raises(ValueError, match="--mode mip"):
-        voxray.render(ball_volume, "mip", labels=voxray.Volume(seg, spacing=(1.0, 1.0, 1.5)), size=(8, 8))
+    for backend in ("cpu", "auto"):  # a settings error is a ValueError on either renderer
+        with pytest.raises(ValueError, match="--mode mip"):
+            voxray.render(ball_volume, "mip", labels=voxray.Volume(seg, spacing=(1.0, 1.0, 1.5)), size=(8, 8),
+                          backend=backend)

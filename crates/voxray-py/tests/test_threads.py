@@ -45,7 +45,8 @@ CHILD = r"""
 import os, signal, sys, threading, time
 import voxray
 v = voxray.sample()
-opts = dict(mode="composite", shade=True, step=0.05, size=(1024, 1024), backend="cpu")
+# 2048² (about 2 s here): the interrupt must come before the frame is done.
+opts = dict(mode="composite", shade=True, step=0.05, size=(2048, 2048), backend="cpu")
 threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
 t0 = time.perf_counter()
 try:
@@ -59,10 +60,10 @@ except KeyboardInterrupt:
 
 
 def test_ctrl_c_stops_a_render_between_tiles():
-    # How long the whole frame takes here (a quarter of it, times four).
+    # How long the child's whole frame takes here (a sixteenth of it, times sixteen).
     t0 = time.perf_counter()
     voxray.render(voxray.sample(), **{**LONG, "size": (512, 512)})
-    full = 4 * (time.perf_counter() - t0)
+    full = 16 * (time.perf_counter() - t0)
     out = subprocess.run([sys.executable, "-c", CHILD], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     lines = out.stdout.split("\n")
