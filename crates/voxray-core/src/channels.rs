@@ -473,7 +473,22 @@ pub fn transparent_mask(channels: &Channels, resolved: &[ResolvedChannel]) -> Ve
         if !rc.visible {
             continue;
         }
-        let m = channels.blocks[c].transparent_mask(&rc.table, rc.window);
+        let blocks = &channels.blocks[c];
+        let m = match rc.kind {
+            ChannelKind::Intensity => blocks.transparent_mask(&rc.table, rc.window),
+            // Labels read one entry, their index's (no interpolation between
+            // entries, so no margin): transparent where every index the block
+            // holds has opacity 0.
+            ChannelKind::Labels => blocks
+                .min
+                .iter()
+                .zip(&blocks.max)
+                .map(|(&lo, &hi)| {
+                    let (lo, hi) = (lo.max(0.0).floor() as usize, (hi.max(0.0).ceil() as usize).min(TABLE_SIZE - 1));
+                    (lo..=hi).all(|i| rc.table[i][3] <= 0.0)
+                })
+                .collect(),
+        };
         for (a, b) in mask.iter_mut().zip(m) {
             *a &= b;
         }

@@ -207,6 +207,17 @@ fn a_label_volume_with_one_label_shown_draws_its_mask() {
             assert_close(&img, &want, 2e-5, &format!("step {step} skip {skip}"));
         }
     }
+    // Blocks of hidden labels and of none are skipped: far fewer samples taken.
+    let s = RenderSettings {
+        transfer_function: Some(tf([1.0; 3], 0.0)),
+        channels: vec![ChannelSettings { hidden_labels: vec![3, 1009], ..Default::default() }],
+        ..Default::default()
+    };
+    let taken = |skip: bool| {
+        both.render(&RenderSettings { empty_space_skipping: skip, ..s.clone() }, &cam, 48, 48).unwrap().stats.evaluated
+    };
+    let (with, without) = (taken(true), taken(false));
+    assert!(with * 2 < without, "skipping took {with} samples of {without}");
     // Every label shown draws more.
     let all = RenderSettings { transfer_function: Some(tf([1.0; 3], 0.0)), ..Default::default() };
     let one = RenderSettings { channels: vec![ChannelSettings { hidden_labels: vec![3, 1009], ..Default::default() }], ..all.clone() };
