@@ -44,9 +44,9 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 py="$venv/bin/python"
 # What the tests need, pinned loosely; pip does nothing when they are there already.
-need=(maturin==1.16.* numpy pytest anywidget nbclient nbformat ipykernel npe2 matplotlib pillow)
+need=(maturin==1.16.* numpy pytest anywidget nbclient nbformat ipykernel npe2 matplotlib pillow "dask[array]" distributed)
 if [ "${VOXRAY_E2E:-auto}" != 0 ]; then need+=(jupyterlab); fi
-if ! "$py" -c "import maturin, numpy, pytest, anywidget, nbclient, ipykernel, npe2, matplotlib, PIL" 2>/dev/null \
+if ! "$py" -c "import maturin, numpy, pytest, anywidget, nbclient, ipykernel, npe2, matplotlib, PIL, dask.array, distributed" 2>/dev/null \
    || { [ "${VOXRAY_E2E:-auto}" != 0 ] && ! "$py" -c "import jupyterlab" 2>/dev/null; }; then
   "$py" -m pip install -q --disable-pip-version-check "${need[@]}"
 fi

@@ -59,6 +59,59 @@ impl Blocks {
         Ok(Blocks::assemble(count, volume.scalar_type(), per_slab))
     }
 
+    /// The blocks of a grid of `dims` voxels of which a part is held
+    /// (`part`: `part.dims` voxels from voxel `origin`), for a sort-last
+    /// frame of that part: the blocks `held` (ranges of block indices per
+    /// axis) get the ranges `new` would find in the whole, read from the
+    /// part, which must hold them and their one-voxel apron (an error
+    /// otherwise); every other block an empty range (min +∞, max −∞; NaN
+    /// for the types with a rounding margin), which the part's walk never
+    /// consults (it passes over the blocks it does not own).
+    pub fn of_part(
+        dims: [usize; 3],
+        part: &Volume,
+        origin: [usize; 3],
+        held: [std::ops::Range<usize>; 3],
+    ) -> crate::Result<Blocks> {
+        let owned = held;
+        crate::volume::check_dims("the whole volume", dims)?;
+        let count = block_count(dims);
+        for a in 0..3 {
+            let r = &owned[a];
+            if r.start > r.end || r.end > count[a] {
+                return Err(crate::Error::invalid(format!(
+                    "blocks {}..{} along {} of a grid of {} blocks",
+                    r.start, r.end, ["x", "y", "z"][a], count[a]
+                )));
+            }
+            if r.start < r.end {
+                let (lo, _) = block_span(r.start, dims[a]);
+                let (_, hi) = block_span(r.end - 1, dims[a]);
+                if lo < origin[a] || hi >= origin[a] + part.dims[a] {
+                    return Err(crate::Error::invalid(format!(
+                        "{}: voxels {}..{} along {} do not hold blocks {}..{} (voxels {lo}..={hi})",
+                        part.name,
+                        origin[a],
+                        origin[a] + part.dims[a],
+                        ["x", "y", "z"][a],
+                        r.start,
+                        r.end
+                    )));
+                }
+            }
+        }
+        let local = part.dims;
+        let per_slab: Vec<Vec<(f32, f32, bool)>> = with_voxels!(&part.data, v => {
+            (0..count[2]).into_par_iter().map(|bz| {
+                let in_z = owned[2].contains(&bz);
+                slab_ranges_part(v, local, origin, dims, count, bz, |[bx, by]| {
+                    in_z && owned[0].contains(&bx) && owned[1].contains(&by)
+                })
+            }).collect()
+        });
+        Ok(Blocks::assemble(count, part.scalar_type(), per_slab))
+    }
+
     /// The blocks of one level of a bricked volume, from its bricks (`bricks[id]`
     /// for every brick of `grid`): the same ranges `new` finds in the dense
     /// level, since each block's cells and apron lie in its brick.
@@ -399,17 +452,39 @@ fn slab_ranges<T: Scalar>(
     count: [usize; 3],
     bz: usize,
 ) -> Vec<(f32, f32, bool)> {
-    let span = |b: usize, axis: usize| block_span(b, dims[axis]);
+    slab_ranges_part(v, dims, [0; 3], dims, count, bz, |_| true)
+}
+
+/// `slab_ranges` of the blocks of a grid of `dims` for which `owned([bx,
+/// by])` holds, from the part of it (`local` voxels from `origin`) that
+/// holds their voxels; the others get an empty range.
+fn slab_ranges_part<T: Scalar>(
+    v: &[T],
+    local: [usize; 3],
+    origin: [usize; 3],
+    dims: [usize; 3],
+    count: [usize; 3],
+    bz: usize,
+    owned: impl Fn([usize; 2]) -> bool,
+) -> Vec<(f32, f32, bool)> {
+    let span = |b: usize, axis: usize| {
+        let (a, b) = block_span(b, dims[axis]);
+        (a - origin[axis], b - origin[axis])
+    };
     let mut out = Vec::with_capacity(count[0] * count[1]);
-    let (z0, z1) = span(bz, 2);
     for by in 0..count[1] {
-        let (y0, y1) = span(by, 1);
         for bx in 0..count[0] {
+            if !owned([bx, by]) {
+                out.push((f32::INFINITY, f32::NEG_INFINITY, false));
+                continue;
+            }
+            let (z0, z1) = span(bz, 2);
+            let (y0, y1) = span(by, 1);
             let (x0, x1) = span(bx, 0);
             let (mut lo, mut hi, mut zero) = (f32::INFINITY, f32::NEG_INFINITY, true);
             for z in z0..=z1 {
                 for y in y0..=y1 {
-                    let row = (z * dims[1] + y) * dims[0];
+                    let row = (z * local[1] + y) * local[0];
                     for x in &v[row + x0..=row + x1] {
                         let x = x.to_f32();
                         lo = lo.min(x);

@@ -447,8 +447,8 @@ impl BrickSource for VolumeSource {
     }
 }
 
-/// The box `origin .. origin + size` of a dense grid of `dims`.
-fn copy_box(data: &VoxelData, dims: [usize; 3], origin: [usize; 3], size: [usize; 3]) -> VoxelData {
+/// The box `origin .. origin + size` of a dense grid of `dims` (which must hold it).
+pub fn copy_box(data: &VoxelData, dims: [usize; 3], origin: [usize; 3], size: [usize; 3]) -> VoxelData {
     fn rows<T: Scalar>(v: &[T], dims: [usize; 3], o: [usize; 3], s: [usize; 3]) -> Vec<T> {
         let mut out = Vec::with_capacity(s[0] * s[1] * s[2]);
         for z in o[2]..o[2] + s[2] {

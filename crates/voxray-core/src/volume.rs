@@ -789,6 +789,33 @@ pub fn check_dims(name: &str, dims: [usize; 3]) -> Result<()> {
     }
 }
 
+/// The smallest and largest finite value of `data` (None without one), as
+/// `Volume::value_range` finds them: what a volume held in parts (a
+/// cluster's chunks) combines into the whole one's.
+pub fn finite_range(data: &VoxelData) -> Option<(f64, f64)> {
+    let range = with_voxels!(data, v => v
+        .par_chunks(CHUNK)
+        .map(|c| {
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for x in c {
+                let x = x.to_f64();
+                if x.is_finite() {
+                    lo = lo.min(x);
+                    hi = hi.max(x);
+                }
+            }
+            (lo, hi)
+        })
+        .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1))));
+    (range.0 <= range.1).then_some(range)
+}
+
+/// `bins` equal bins over `range` (finite values only), as the threshold's
+/// histogram bins them; summed over a volume's parts, the whole one's.
+pub fn histogram_of(data: &VoxelData, range: (f64, f64), bins: usize) -> Vec<u64> {
+    histogram(data, range, bins)
+}
+
 /// A histogram of `bins` equal bins over `range` (finite values only), in parallel.
 fn histogram(data: &VoxelData, range: (f64, f64), bins: usize) -> Vec<u64> {
     let bins = bins.max(1);

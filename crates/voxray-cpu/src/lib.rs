@@ -8,6 +8,7 @@ pub use voxray_core::blocks;
 pub mod bricked;
 mod channels;
 pub mod cubic;
+pub mod part;
 pub mod pick;
 pub mod sampler;
 
@@ -603,6 +604,9 @@ struct RayContext<'a, S> {
     wide: bool,
     /// Several channels: the packed grid the channel ops sample.
     channels: Option<&'a channels::ChannelGrid<'a>>,
+    /// A part of a sort-last frame (`part`): the blocks whose samples this
+    /// part takes; every other block is passed over whatever it holds.
+    part: Option<&'a [bool]>,
 }
 
 impl<'a, S: Sampler> RayContext<'a, S> {
@@ -633,6 +637,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             }),
             wide: avx2(),
             channels: None,
+            part: None,
         }
     }
 
@@ -650,6 +655,31 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         }
         self.span_any(o, d, t0, t1, offset, &mut st, stats);
         self.finish(&st)
+    }
+
+    /// One ray of a part of a sort-last frame (`part`): what it gathered
+    /// from the part's samples, unfinished (`part::Partial` says what each
+    /// mode's four numbers are), and for iso the hit's distance.
+    #[inline(always)]
+    fn trace_part(&self, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> ([f32; 4], f32) {
+        let Some((t0, t1, cut)) = self.r.clip.ray_cut(o, d) else {
+            return ([0.0; 4], f32::INFINITY);
+        };
+        stats.rays += 1;
+        let mut st = RayState::new(self.r);
+        if self.r.cap {
+            st.cut = cut;
+        }
+        self.span_any(o, d, t0, t1, offset, &mut st, stats);
+        match self.r.mode {
+            Mode::Xray => ([st.sum, 0.0, 0.0, 1.0], f32::INFINITY),
+            Mode::Mip | Mode::Minip => ([st.best, 0.0, 0.0, 1.0], f32::INFINITY),
+            Mode::Composite => ([st.rgb[0], st.rgb[1], st.rgb[2], 1.0 - st.trans], f32::INFINITY),
+            Mode::Iso => match st.hit {
+                Some(h) => (h, st.depth),
+                None => ([0.0; 4], f32::INFINITY),
+            },
+        }
     }
 
     /// `span`, compiled for AVX2 where the CPU has it (`wide`): the whole
@@ -767,17 +797,19 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     #[inline(always)]
     fn march<O: RayOp>(&self, seg: &RaySegments, ray: &IndexRay, skip: bool, op: &mut O) -> u64 {
         let n = seg.count;
-        if !skip {
+        if !skip && self.part.is_none() {
             return self.run(seg, ray, 0, n, op).1;
         }
         let t_last = seg.t(n - 1);
         let mut evaluated = 0u64;
         let mut dda = Dda::new(self.blocks, ray.o, ray.d, seg.t_entry);
-        let mut skipping = op.skippable(dda.index());
+        let mut skipping = self.passes(op, skip, dda.index());
         let mut k = 0;
         loop {
             // Extend the stretch while the next block has the same verdict
             // (and the stretch has not passed the last sample).
+            let mut last_block = dda.index();
+            let mut foreign = self.foreign(last_block);
             let mut t_out = dda.exit();
             let mut inside = dda.advance();
             // An op whose verdicts change as it takes samples (mip, iso) is
@@ -785,8 +817,10 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             while inside
                 && t_out <= t_last
                 && (skipping || O::STATIC)
-                && op.skippable(dda.index()) == skipping
+                && self.passes(op, skip, dda.index()) == skipping
             {
+                last_block = dda.index();
+                foreign |= self.foreign(last_block);
                 t_out = dda.exit();
                 inside = dda.advance();
             }
@@ -799,6 +833,9 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             if end > k {
                 if skipping {
                     op.skipped(seg, end - 1);
+                    if foreign {
+                        op.foreign();
+                    }
                     k = end;
                 } else {
                     let (next, taken) = self.run(seg, ray, k, end, op);
@@ -813,15 +850,35 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 return evaluated;
             }
             if !inside {
-                // Rounding at the far face: take what is left without skipping.
+                // Rounding at the far face: take what is left without skipping
+                // (in a part, where the last block is its own).
+                if self.foreign(last_block) {
+                    return evaluated;
+                }
                 return evaluated + self.run(seg, ray, k, n, op).1;
             }
             skipping = if O::STATIC {
                 !skipping
             } else {
-                op.skippable(dda.index())
+                self.passes(op, skip, dda.index())
             };
         }
+    }
+
+    /// Whether `march` jumps over block `b`: `op` finds it skippable
+    /// (skipping on), or it is another part's.
+    #[inline(always)]
+    fn passes<O: RayOp>(&self, op: &O, skip: bool, b: usize) -> bool {
+        match self.part {
+            Some(owned) => !owned[b] || (skip && op.skippable(b)),
+            None => op.skippable(b),
+        }
+    }
+
+    /// Whether block `b` belongs to another part of a sort-last frame.
+    #[inline(always)]
+    fn foreign(&self, b: usize) -> bool {
+        self.part.is_some_and(|owned| !owned[b])
     }
 
     /// Whether a MIP (MinIP) ray should walk from its exit point back to its
@@ -975,7 +1032,10 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             best,
         };
         let skip = self.r.empty_space_skipping;
-        stats.evaluated += if skip && self.far_end_first(seg, ray, max_mode) {
+        // A part walks forward only: both walks put a sample at a block
+        // border in the same block only up to rounding, and each part must
+        // see the same borders.
+        stats.evaluated += if skip && self.part.is_none() && self.far_end_first(seg, ray, max_mode) {
             self.march_back(seg, ray, &mut op)
         } else {
             self.march(seg, ray, skip, &mut op)
@@ -1086,12 +1146,17 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         st: &mut RayState,
         stats: &mut Stats,
     ) {
-        if let Some(n) = st.cut.take() {
-            // The cap: a ray that enters the object through the cut hits
-            // the cut face, lit with its normal.
-            if self.sampler.sample(ray.at(seg.t_entry)) >= self.r.iso_value {
+        // The cap: a ray that enters the object through the cut hits the
+        // cut face, lit with its normal. In a sort-last frame only the part
+        // whose block holds the entry point can tell (the others walk on:
+        // its hit is nearer than any of theirs).
+        let cut = st.cut.take().filter(|_| !self.foreign(self.blocks.locate(ray.at(seg.t_entry)).1));
+        if let Some(n) = cut {
+            let entry = ray.at(seg.t_entry);
+            if self.sampler.sample(entry) >= self.r.iso_value {
                 let c = self.r.phong.shade(self.r.iso_color, n, d);
                 st.hit = Some([c[0].clamp(0.0, 1.0), c[1].clamp(0.0, 1.0), c[2].clamp(0.0, 1.0), 1.0]);
+                st.depth = seg.t_entry;
                 return;
             }
         }
@@ -1102,10 +1167,12 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             d,
             prev: st.prev,
             hit: None,
+            depth: f32::INFINITY,
         };
         stats.evaluated += self.march(seg, ray, self.r.empty_space_skipping, &mut op);
         st.prev = op.prev;
         st.hit = op.hit;
+        st.depth = op.depth;
     }
 }
 
@@ -1174,6 +1241,8 @@ struct RayState {
     /// Iso: the previous sample's distance and side, and the hit.
     prev: Option<(f32, bool)>,
     hit: Option<[f32; 4]>,
+    /// Iso: the hit's distance along the ray (+∞ without one).
+    depth: f32,
     /// Capped (`Resolved::cap`): the outward normal of the cut the ray
     /// entered through, if it did.
     cut: Option<Vec3>,
@@ -1196,6 +1265,7 @@ impl RayState {
             prev_terms: None,
             prev: None,
             hit: None,
+            depth: f32::INFINITY,
             cut: None,
             best4: channels::no_extremum(r.mode),
         }
@@ -1263,6 +1333,11 @@ trait RayOp {
     /// Samples up to `last` were jumped over.
     #[inline(always)]
     fn skipped(&mut self, _seg: &RaySegments, _last: u32) {}
+    /// The stretch just skipped held another part's blocks (a sort-last
+    /// frame): what the op carries from the samples before it is not this
+    /// part's to use.
+    #[inline(always)]
+    fn foreign(&mut self) {}
 }
 
 /// `RayOp::visit8` one sample at a time: `visit_sampled` of each, in order.
@@ -1733,6 +1808,8 @@ struct IsoOp<'c, 'a, S> {
     /// Distance of the previous sample and whether it was at or above the isovalue.
     prev: Option<(f32, bool)>,
     hit: Option<[f32; 4]>,
+    /// The hit's distance.
+    depth: f32,
 }
 
 impl<S: Sampler> RayOp for IsoOp<'_, '_, S> {
@@ -1754,9 +1831,20 @@ impl<S: Sampler> RayOp for IsoOp<'_, '_, S> {
         }
     }
     #[inline(always)]
+    fn foreign(&mut self) {
+        self.prev = None;
+    }
+    #[inline(always)]
     fn visit(&mut self, k: u32, p: Point) -> bool {
         let ctx = self.ctx;
         let iso = ctx.r.iso_value;
+        if self.prev.is_none() && k > 0 && ctx.part.is_some() {
+            // A part's first sample after another part's: the pair it ends
+            // is this part's, so the sample before it is read here (a full
+            // segment's, as every sample but the last is).
+            let q = Point::along(self.ray.base, self.ray.dp, (k - 1) as f32);
+            self.prev = Some((self.seg.t(k - 1), ctx.sampler.sample_at(q) >= iso));
+        }
         let above = ctx.sampler.sample_at(p) >= iso;
         let t = self.seg.t(k);
         match self.prev {
@@ -1771,7 +1859,8 @@ impl<S: Sampler> RayOp for IsoOp<'_, '_, S> {
                         b = m;
                     }
                 }
-                let hit = self.ray.at(0.5 * (a + b));
+                self.depth = 0.5 * (a + b);
+                let hit = self.ray.at(self.depth);
                 let g = ctx.sampler.gradient(hit, ctx.inv_spacing);
                 let c = ctx.r.phong.shade(ctx.r.iso_color, g, self.d);
                 self.hit = Some([

@@ -1040,6 +1040,152 @@ impl<T: CellLoad, const LINEAR: bool> Sampler for BrickedGrid<'_, T, LINEAR> {
     }
 }
 
+/// A part of a grid sampled in the whole grid's index coordinates: the
+/// voxels from `origin` on (a part of a sort-last frame, `crate::part`,
+/// with an apron around the cells it owns). Each sample finds its cell in
+/// the whole grid exactly as `Grid` does, then reads it from the part
+/// (`BrickedGrid`'s rule with one brick), so wherever a cell and, for the
+/// gradient, its neighbours lie in the part, the bits are those of a `Grid`
+/// over the whole. Outside the part it reads the part's nearest cell
+/// (never out of bounds); the caller's apron keeps samples away from there.
+pub struct PartGrid<'a, T, const LINEAR: bool> {
+    grid: Grid<'a, T, LINEAR>,
+    /// The whole grid's voxel of the part's first one.
+    origin: [usize; 3],
+    /// As f32, for the eight-wide paths (exact: below 2^21).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    origin_f: [f32; 3],
+    /// The whole grid's voxels, largest index and largest lower cell corner.
+    dims: [usize; 3],
+    max: [f32; 3],
+    max_cell: [i32; 3],
+}
+
+impl<'a, T: CellLoad, const LINEAR: bool> PartGrid<'a, T, LINEAR> {
+    /// The part `data` (`local` voxels, x fastest) of a grid of `dims`,
+    /// starting at voxel `origin`. Errors unless it lies inside the whole.
+    pub fn new(
+        data: &'a [T],
+        local: [usize; 3],
+        origin: [usize; 3],
+        dims: [usize; 3],
+        wide: bool,
+    ) -> voxray_core::Result<Self> {
+        if (0..3).any(|a| origin[a] + local[a] > dims[a] || dims[a] < 2 || dims[a] > MAX_AXIS) {
+            return Err(voxray_core::Error::invalid(format!(
+                "a part of {}×{}×{} voxels at ({}, {}, {}) does not lie in a grid of {}×{}×{}",
+                local[0], local[1], local[2], origin[0], origin[1], origin[2], dims[0], dims[1], dims[2]
+            )));
+        }
+        Ok(PartGrid {
+            grid: Grid::new(data, local)?.with_wide(wide),
+            origin,
+            origin_f: origin.map(|o| o as f32),
+            dims,
+            max: dims.map(|d| (d - 1) as f32),
+            max_cell: dims.map(|d| (d - 2) as i32),
+        })
+    }
+
+    /// The whole grid's clamped point, its cell's lower corner (as
+    /// `Grid::sample_scalar` finds it) and the fractions.
+    #[inline(always)]
+    fn cell_of(&self, p: Vec3) -> ([i32; 3], [f32; 3]) {
+        let c = [
+            clamp(p.x, self.max[0]),
+            clamp(p.y, self.max[1]),
+            clamp(p.z, self.max[2]),
+        ];
+        let i = [0, 1, 2].map(|a| floor_i32(c[a]).min(self.max_cell[a]));
+        (i, [0, 1, 2].map(|a| c[a] - i[a] as f32))
+    }
+
+    /// Whole-grid cell corner (or voxel) `i` in the part: its coordinates,
+    /// clamped to the part's cells (`last` = the largest allowed).
+    #[inline(always)]
+    fn local(&self, i: [usize; 3], last: [usize; 3]) -> [usize; 3] {
+        [0, 1, 2].map(|a| i[a].saturating_sub(self.origin[a]).min(last[a]))
+    }
+
+    #[inline(always)]
+    fn linear(&self, l: [usize; 3]) -> usize {
+        l[0] + l[1] * self.grid.sy + l[2] * self.grid.sz
+    }
+}
+
+impl<T: CellLoad, const LINEAR: bool> Sampler for PartGrid<'_, T, LINEAR> {
+    #[inline(always)]
+    fn sample8(&self, base: Point, dp: Point, k: u32) -> Option<[f32; 8]> {
+        #[cfg(target_arch = "x86_64")]
+        if LINEAR && self.grid.wide {
+            // The points are made in the whole grid's coordinates, then moved
+            // by the integer origin (exact), as `BrickedGrid` does.
+            // SAFETY: `wide` is set only where the CPU has AVX2 (`with_wide`).
+            return unsafe { self.grid.sample8_avx2(base.v, dp.v, k, self.origin_f) };
+        }
+        let _ = (base, dp, k);
+        None
+    }
+    #[inline(always)]
+    fn gradient8(&self, base: Point, dp: Point, k: u32, inv_spacing: Vec3) -> Option<[Vec3; 8]> {
+        #[cfg(target_arch = "x86_64")]
+        if LINEAR && self.grid.wide {
+            // SAFETY: as in `sample8`.
+            return unsafe {
+                self.grid
+                    .gradient8_avx2(base.v, dp.v, k, inv_spacing, self.origin_f)
+            };
+        }
+        let _ = (base, dp, k, inv_spacing);
+        None
+    }
+    #[inline(always)]
+    fn sample(&self, p: Vec3) -> f32 {
+        if LINEAR {
+            let (i, f) = self.cell_of(p);
+            let l = self.local(i.map(|v| v as usize), self.grid.max_cell_u);
+            self.grid.cell(self.linear(l), f)
+        } else {
+            let x = clamp(p.x, self.max[0]);
+            let y = clamp(p.y, self.max[1]);
+            let z = clamp(p.z, self.max[2]);
+            let i = [
+                floor_index(x + 0.5).min(self.dims[0] - 1),
+                floor_index(y + 0.5).min(self.dims[1] - 1),
+                floor_index(z + 0.5).min(self.dims[2] - 1),
+            ];
+            let last = self.grid.dims.map(|d| d - 1);
+            self.grid.at(self.linear(self.local(i, last)))
+        }
+    }
+    #[inline(always)]
+    fn gradient(&self, p: Vec3, inv_spacing: Vec3) -> Vec3 {
+        if !LINEAR {
+            // Taps in the whole grid's coordinates, as `Grid` takes them.
+            return central_differences(self, p, inv_spacing);
+        }
+        // `Grid::gradient_linear` with the whole grid's border rule; a
+        // neighbour past the part's own cells is not read (the apron should
+        // hold it: then both conditions agree).
+        let (i, f) = self.cell_of(p);
+        let l = self.local(i.map(|v| v as usize), self.grid.max_cell_u);
+        let b = self.linear(l);
+        let strides = [1, self.grid.sy, self.grid.sz];
+        let inv = [inv_spacing.x, inv_spacing.y, inv_spacing.z];
+        let d = [0, 1, 2].map(|a| {
+            let down = (i[a] > 0 && l[a] > 0) as usize;
+            let up = (i[a] < self.max_cell[a] && l[a] < self.grid.max_cell_u[a]) as usize;
+            if down + up == 0 {
+                return 0.0;
+            }
+            let hi = self.grid.cell(b + up * strides[a], f);
+            let lo = self.grid.cell(b - down * strides[a], f);
+            (hi - lo) * inv[a] / (down + up) as f32
+        });
+        Vec3::new(d[0], d[1], d[2])
+    }
+}
+
 /// `v` clamped to [0, hi]; NaN becomes 0. Written as comparisons so it
 /// compiles to one max and one min instruction.
 #[inline(always)]

@@ -12,6 +12,7 @@
 use pyo3::prelude::*;
 
 mod camera;
+mod dask;
 mod errors;
 mod options;
 mod render;
@@ -37,5 +38,18 @@ fn _voxray(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<camera::PyArcball>()?;
     m.add_function(wrap_pyfunction!(study::study, m)?)?;
     m.add_function(wrap_pyfunction!(study::gallery, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::dask_frame, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::dask_frame_of_view, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::dask_apron, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::dask_render_part, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::dask_merge, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::dask_empty, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::dask_finish, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::dask_low_side_first, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::dask_range, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::dask_histogram, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::dask_otsu, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::zarr_info, m)?)?;
+    m.add_function(wrap_pyfunction!(dask::zarr_read, m)?)?;
     Ok(())
 }

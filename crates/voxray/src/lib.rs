@@ -29,6 +29,8 @@ pub mod options;
 
 pub use voxray_core::*;
 pub use voxray_cpu::CpuRenderer;
+/// Sort-last frames: a volume rendered in parts, the partials merged (`voxray_cpu::part`).
+pub use voxray_cpu::part;
 pub use voxray_gpu::{GpuContext, GpuOptions, GpuRenderer, Stage};
 
 /// Which raycaster renders.

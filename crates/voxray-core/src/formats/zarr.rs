@@ -1486,6 +1486,19 @@ impl ZarrImage {
     pub fn translation(&self, l: usize) -> [f64; 3] {
         self.levels[l].translation
     }
+    /// Level `l`'s chunk shape along x, y and z (a shard's inner chunks
+    /// where sharded; 1 along an axis the image lacks).
+    pub fn chunk_shape(&self, l: usize) -> [usize; 3] {
+        let meta = &self.levels[l].meta;
+        let chunks = meta.shard.as_ref().map_or(&meta.chunks, |s| &s.inner);
+        [Role::X, Role::Y, Role::Z].map(|r| {
+            self.axes
+                .iter()
+                .position(|&a| a == r)
+                .and_then(|i| chunks.get(i))
+                .map_or(1, |&c| c as usize)
+        })
+    }
     /// The voxels `origin .. origin + dims` of level `l`, which must lie inside it.
     pub fn read_box(&self, l: usize, origin: [usize; 3], dims: [usize; 3]) -> Result<VoxelData> {
         let level = self.levels.get(l).ok_or_else(|| {
