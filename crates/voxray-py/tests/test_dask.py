@@ -107,6 +107,18 @@ def test_an_ome_zarr_path_is_read_by_the_tasks(client, tmp_path, voxray_bin):
     got = vdask.render(out, client, **opts)
     want = voxray.render(v, backend="cpu", **opts)
     assert _diff(got, want) <= 1
+    # The command line's form: python -m voxray.dask INPUT SCHEDULER -o OUT --OPTION VALUE.
+    import sys
+    from PIL import Image as PILImage
+    png = tmp_path / "mip.png"
+    r = subprocess.run([sys.executable, "-m", "voxray.dask", str(out), client.scheduler.address, "-o", str(png),
+                        "--mode", "mip", "--size", "64x48", "--azimuth", "40", "--elevation", "20"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert _diff(np.asarray(PILImage.open(png).convert("RGB")), want[..., :3]) <= 1
+    r = subprocess.run([sys.executable, "-m", "voxray.dask", str(out), client.scheduler.address, "-o", str(png),
+                        "--step", "-2"], capture_output=True, text=True)
+    assert r.returncode == 2 and "step" in r.stderr, r.stderr
 
 
 def test_a_worker_killed_mid_frame_is_recovered(lobster):
