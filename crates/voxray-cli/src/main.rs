@@ -52,6 +52,11 @@ enum Command {
         /// Frames per second of a --turntable (GIF, MP4).
         #[arg(long, default_value_t = 24.0)]
         fps: f32,
+        /// Render an OME-Zarr INPUT on the Dask cluster whose scheduler is at SCHEDULER (tcp://host:8786):
+        /// each worker renders the chunks it reads, the partial images composited by a tree of Dask tasks.
+        /// Runs the Python package (`python3 -m voxray.dask`; $VOXRAY_PYTHON picks the interpreter).
+        #[arg(long, value_name = "SCHEDULER")]
+        dask: Option<String>,
         #[command(flatten)]
         mode: args::ModeOpt,
         #[command(flatten)]
@@ -114,10 +119,20 @@ fn run(cli: Cli, given: &args::Given) -> Result<()> {
             output,
             turntable,
             fps,
+            dask,
             mode,
             render,
             bricks,
         } => {
+            if let Some(scheduler) = dask {
+                if turntable.is_some() || bricks.bricked {
+                    return Err(voxray_core::Error::invalid(
+                        "--dask renders one frame of the whole volume: it does not take --turntable or --bricked",
+                    ));
+                }
+                bricks.check_unused(given)?;
+                return dask_command(&volume, &output, mode.mode.into(), &render, given, &scheduler);
+            }
             if given.has("fps") && turntable.is_none() {
                 return Err(voxray_core::Error::invalid(
                     "--fps is the frame rate of a --turntable; it does nothing without one",
@@ -200,6 +215,66 @@ fn render_command(
     })?;
     bar.finish();
     frame.image.save(output)
+}
+
+/// `render --dask SCHEDULER`: the frame described here (every option
+/// checked as for a render in memory), rendered by `voxray.dask` on the
+/// cluster: `python3 -m voxray.dask INPUT SCHEDULER -o OUTPUT --frame-json
+/// FRAME` (the settings, view and size as JSON; the camera is made there
+/// from the volume's box, as here).
+fn dask_command(
+    volume_args: &VolumeArgs,
+    output: &std::path::Path,
+    mode: voxray_core::Mode,
+    args: &RenderArgs,
+    given: &args::Given,
+    scheduler: &str,
+) -> Result<()> {
+    let input = match (&volume_args.input, volume_args.sample) {
+        (Some(p), false) if volume_args.channel.is_empty() && volume_args.labels.is_none() => p.clone(),
+        _ => {
+            return Err(voxray_core::Error::invalid(
+                "--dask renders one OME-Zarr INPUT (voxray convert IN OUT.ome.zarr makes one): not --sample, --channel or --labels",
+            ))
+        }
+    };
+    if !output.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
+        return Err(voxray_core::Error::file(output, "--dask writes a .png"));
+    }
+    if given.has("backend") || given.has("threads") {
+        return Err(voxray_core::Error::invalid(
+            "--dask renders on the cluster's workers: --backend and --threads do nothing there",
+        ));
+    }
+    let (settings, view, (w, h)) = settings_for(volume_args, mode, args, given)?;
+    // What needs no volume is checked here; the rest (a crop past the
+    // volume's end) by voxray.dask against its facts, with core's messages.
+    settings.validate()?;
+    voxray_core::settings::check_image_size(w, h)?;
+    let frame = serde_json::json!({ "settings": settings, "view": view, "width": w, "height": h }).to_string();
+    let python = std::env::var_os("VOXRAY_PYTHON").unwrap_or_else(|| "python3".into());
+    let status = std::process::Command::new(&python)
+        .args(["-m", "voxray.dask"])
+        .arg(&input)
+        .arg(scheduler)
+        .arg("-o")
+        .arg(output)
+        .arg("--frame-json")
+        .arg(&frame)
+        .status()
+        .map_err(|e| {
+            voxray_core::Error::invalid(format!(
+                "--dask runs the Python package through {} ($VOXRAY_PYTHON): {e}",
+                python.to_string_lossy()
+            ))
+        })?;
+    if !status.success() {
+        return Err(voxray_core::Error::invalid(format!(
+            "--dask: {} -m voxray.dask failed ({status}); it needs `pip install .` (the voxray package) with dask and distributed",
+            python.to_string_lossy()
+        )));
+    }
+    Ok(())
 }
 
 /// `render --turntable N`: N frames a full turn about the vertical axis

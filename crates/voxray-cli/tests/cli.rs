@@ -244,6 +244,30 @@ fn render_capped() {
 }
 
 #[test]
+fn render_dask_checks_its_options_before_calling_python() {
+    // What --dask cannot take is refused here, named, before any Python
+    // runs (the Python tests render through it on a LocalCluster); an
+    // interpreter that is not there is an error naming it.
+    let dir = TempDir::new("render-dask");
+    let zarr = dir.path("v.ome.zarr");
+    ok(&["convert", "--sample", s(&zarr)]);
+    let png = dir.path("out.png");
+    let at = "tcp://127.0.0.1:1";
+    fails(&["render", "--sample", "--dask", at, "-o", s(&png)], &["--dask", "OME-Zarr"]);
+    fails(&["render", s(&zarr), "--dask", at, "-o", s(&dir.path("out.npy"))], &["--dask", ".png"]);
+    fails(&["render", s(&zarr), "--dask", at, "--turntable", "4", "-o", s(&png)], &["--dask", "--turntable"]);
+    fails(&["render", s(&zarr), "--dask", at, "--backend", "gpu", "-o", s(&png)], &["--dask", "--backend"]);
+    fails(&["render", s(&zarr), "--dask", at, "--step=-1", "-o", s(&png)], &["step"]);
+    let out = VOXRAY
+        .command(&["render", s(&zarr), "--dask", at, "-o", s(&png)])
+        .env("VOXRAY_PYTHON", dir.path("no-such-python"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("no-such-python") && err.contains("VOXRAY_PYTHON"), "{err}");
+}
+
+#[test]
 fn render_channels_and_labels() {
     // Two files of one grid mix in one ray; a label volume draws inside the
     // first; the options say what is wrong (a grid that differs, a mode that

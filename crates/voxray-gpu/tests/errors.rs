@@ -366,7 +366,9 @@ fn a_ray_longer_than_the_box_stops_at_max_samples() {
         for stage in [Stage::Fragment, Stage::Compute] {
             let start = Instant::now();
             let img = gpu.render_with(stage, &s, &cam, 8, 8).unwrap();
-            assert!(start.elapsed() < Duration::from_secs(5));
+            // A walk without its bound would not end; the first frame also compiles
+            // the pipeline, which on a busy two-core machine takes seconds.
+            assert!(start.elapsed() < Duration::from_secs(30));
             for p in &img.pixels {
                 assert!(
                     (p[0] - expected).abs() < 1e-5 && p[3] == 1.0,

@@ -119,6 +119,13 @@ def test_an_ome_zarr_path_is_read_by_the_tasks(client, tmp_path, voxray_bin):
     r = subprocess.run([sys.executable, "-m", "voxray.dask", str(out), client.scheduler.address, "-o", str(png),
                         "--step", "-2"], capture_output=True, text=True)
     assert r.returncode == 2 and "step" in r.stderr, r.stderr
+    # And the binary's: voxray render INPUT --dask SCHEDULER -o OUT.png (through this interpreter).
+    png2 = tmp_path / "mip2.png"
+    r = subprocess.run([str(voxray_bin), "render", str(out), "--dask", client.scheduler.address, "-o", str(png2),
+                        "--mode", "mip", "--size", "64x48", "--azimuth", "40", "--elevation", "20"],
+                       capture_output=True, text=True, env={**os.environ, "VOXRAY_PYTHON": sys.executable})
+    assert r.returncode == 0, r.stderr
+    assert png2.read_bytes() == png.read_bytes()
 
 
 def test_a_worker_killed_mid_frame_is_recovered(lobster):

@@ -226,7 +226,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("input")
     ap.add_argument("scheduler")
     ap.add_argument("-o", "--output", required=True)
+    ap.add_argument("--frame-json", help="the frame as `voxray render --dask` describes it (settings, view, size)")
     args, rest = ap.parse_known_args(argv)
+    if args.frame_json and rest:
+        ap.error("--frame-json holds every option; give no others")
     options: Dict[str, Any] = {}
     i = 0
     while i < len(rest):
@@ -244,7 +247,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     try:
         with Client(args.scheduler) as client:
-            image = render(args.input, client, **options)
+            if args.frame_json:
+                vol = DaskVolume(args.input, client)
+                frame = _voxray.dask_frame_of_view(vol.facts(), args.frame_json)
+                (merged,) = vol._compute([vol.graph(frame)])
+                image = vol.finish(merged, frame)
+            else:
+                image = render(args.input, client, **options)
     except (ValueError, TypeError, OSError) as e:
         print(f"voxray.dask: {e}", file=sys.stderr)
         return 2
