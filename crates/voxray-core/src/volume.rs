@@ -707,21 +707,7 @@ impl Stats {
             VoxelData::U16(v) => exact!(v, u16),
             VoxelData::I16(v) => exact!(v, i16),
             _ => {
-                let range = with_voxels!(data, v => v
-                    .par_chunks(CHUNK)
-                    .map(|c| {
-                        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-                        for x in c {
-                            let x = x.to_f64();
-                            if x.is_finite() {
-                                lo = lo.min(x);
-                                hi = hi.max(x);
-                            }
-                        }
-                        (lo, hi)
-                    })
-                    .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1))));
-                let range = if range.0 > range.1 { (0.0, 0.0) } else { range };
+                let range = finite_range(data).unwrap_or((0.0, 0.0));
                 Stats {
                     range,
                     threshold: otsu(&histogram(data, range, 256), range),

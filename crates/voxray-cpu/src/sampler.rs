@@ -917,14 +917,19 @@ impl<'a, T: CellLoad, const LINEAR: bool> BrickedGrid<'a, T, LINEAR> {
     /// finds it) and the fractions.
     #[inline(always)]
     fn cell_of(&self, p: Vec3) -> ([i32; 3], [f32; 3]) {
-        let c = [
-            clamp(p.x, self.max[0]),
-            clamp(p.y, self.max[1]),
-            clamp(p.z, self.max[2]),
-        ];
-        let i = [0, 1, 2].map(|a| floor_i32(c[a]).min(self.max_cell[a]));
-        (i, [0, 1, 2].map(|a| c[a] - i[a] as f32))
+        cell_in(p, self.max, self.max_cell)
     }
+}
+
+/// `p` clamped to a grid whose largest index is `max` and largest lower cell
+/// corner `max_cell`: its cell's lower corner (as `Grid::sample_scalar` finds
+/// it) and the fractions. What the samplers of a grid held in pieces
+/// (`BrickedGrid`, `PartGrid`) find a point's cell by in the whole grid.
+#[inline(always)]
+fn cell_in(p: Vec3, max: [f32; 3], max_cell: [i32; 3]) -> ([i32; 3], [f32; 3]) {
+    let c = [clamp(p.x, max[0]), clamp(p.y, max[1]), clamp(p.z, max[2])];
+    let i = [0, 1, 2].map(|a| floor_i32(c[a]).min(max_cell[a]));
+    (i, [0, 1, 2].map(|a| c[a] - i[a] as f32))
 }
 
 impl<'a, T: CellLoad, const LINEAR: bool> BrickedGrid<'a, T, LINEAR> {
@@ -1087,17 +1092,10 @@ impl<'a, T: CellLoad, const LINEAR: bool> PartGrid<'a, T, LINEAR> {
         })
     }
 
-    /// The whole grid's clamped point, its cell's lower corner (as
-    /// `Grid::sample_scalar` finds it) and the fractions.
+    /// The whole grid's clamped point, its cell's lower corner and the fractions.
     #[inline(always)]
     fn cell_of(&self, p: Vec3) -> ([i32; 3], [f32; 3]) {
-        let c = [
-            clamp(p.x, self.max[0]),
-            clamp(p.y, self.max[1]),
-            clamp(p.z, self.max[2]),
-        ];
-        let i = [0, 1, 2].map(|a| floor_i32(c[a]).min(self.max_cell[a]));
-        (i, [0, 1, 2].map(|a| c[a] - i[a] as f32))
+        cell_in(p, self.max, self.max_cell)
     }
 
     /// Whole-grid cell corner (or voxel) `i` in the part: its coordinates,
