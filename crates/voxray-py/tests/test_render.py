@@ -114,7 +114,9 @@ def test_every_command_line_option_is_an_argument(voxray_bin):
                    "offset", "series", "level", "channel", "time",
                    "bricked", "brick", "memory_budget", "level_quality",
                    # A turntable is a sequence of renders (the CLI's), not a render option.
-                   "turntable", "fps"}
+                   "turntable", "fps",
+                   # Where the frame is rendered (a Dask cluster: voxray.dask), not how.
+                   "dask"}
     # The channels are volumes beside the one rendered: voxray.render takes them (a Renderer holds one volume).
     channel_options = {"labels", "channel_tf", "channel_window", "hide_label", "label_opacity"}
     wanted = {f.replace("-", "_") for f in flags} - not_options - channel_options
