@@ -607,6 +607,10 @@ struct RayContext<'a, S> {
     /// A part of a sort-last frame (`part`): the blocks whose samples this
     /// part takes; every other block is passed over whatever it holds.
     part: Option<&'a [bool]>,
+    /// The part's blocks and one more around them, as a box in world
+    /// coordinates: a ray that misses it takes none of the part's samples,
+    /// and one that has left it takes no more.
+    part_box: (Vec3, Vec3),
 }
 
 impl<'a, S: Sampler> RayContext<'a, S> {
@@ -638,6 +642,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             wide: avx2(),
             channels: None,
             part: None,
+            part_box: (Vec3::ZERO, Vec3::ZERO),
         }
     }
 
@@ -662,11 +667,22 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     /// mode's four numbers are), and for iso the hit's distance.
     #[inline(always)]
     fn trace_part(&self, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> ([f32; 4], f32) {
+        // What a part with none of the ray's samples gives (`Partial::empty`).
+        let none = match self.r.mode {
+            Mode::Mip => [f32::NEG_INFINITY, 0.0, 0.0, 0.0],
+            Mode::Minip => [f32::INFINITY, 0.0, 0.0, 0.0],
+            _ => [0.0; 4],
+        };
         let Some((t0, t1, cut)) = self.r.clip.ray_cut(o, d) else {
-            return ([0.0; 4], f32::INFINITY);
+            return (none, f32::INFINITY);
+        };
+        let Some((_, part_end)) = voxray_core::math::ray_box(o, d, self.part_box.0, self.part_box.1) else {
+            // The ray meets the box (another part says so) but not this part.
+            return (none, f32::INFINITY);
         };
         stats.rays += 1;
         let mut st = RayState::new(self.r);
+        st.part_end = part_end;
         if self.r.cap {
             st.cut = cut;
         }
@@ -738,11 +754,12 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     ) {
         let seg = RaySegments::new(t0, t1, self.r.step * self.unit, offset, self.r.max_samples);
         stats.samples += seg.count as u64;
-        let ray = IndexRay::new(
+        let mut ray = IndexRay::new(
             (o - self.offset).mul_elem(self.inv_spacing),
             d.mul_elem(self.inv_spacing),
             &seg,
         );
+        ray.part_end = st.part_end;
         match self.r.mode {
             Mode::Xray => self.xray(&seg, &ray, st, stats),
             Mode::Mip | Mode::Minip if self.channels.is_some() => {
@@ -816,6 +833,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             // asked again after each block it takes.
             while inside
                 && t_out <= t_last
+                && t_out <= ray.part_end
                 && (skipping || O::STATIC)
                 && self.passes(op, skip, dda.index()) == skipping
             {
@@ -823,6 +841,11 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 foreign |= self.foreign(last_block);
                 t_out = dda.exit();
                 inside = dda.advance();
+            }
+            if skipping && t_out > ray.part_end {
+                // Past this part's box (a block beyond its own): every later
+                // sample is another part's.
+                return evaluated;
             }
             // Samples before the stretch's end: the full segments by the index
             // formula, the last one by its own distance.
@@ -1248,6 +1271,9 @@ struct RayState {
     cut: Option<Vec3>,
     /// MIP, MinIP of several channels: each one's extremum so far.
     best4: [f32; 4],
+    /// A part of a sort-last frame: where the ray leaves the part's box
+    /// (`RayContext::part_box`; +∞ otherwise).
+    part_end: f32,
 }
 
 impl RayState {
@@ -1268,6 +1294,7 @@ impl RayState {
             depth: f32::INFINITY,
             cut: None,
             best4: channels::no_extremum(r.mode),
+            part_end: f32::INFINITY,
         }
     }
 
@@ -1290,6 +1317,8 @@ struct IndexRay {
     base: Point,
     dp: Point,
     last: Point,
+    /// `RayState::part_end`.
+    part_end: f32,
 }
 
 impl IndexRay {
@@ -1300,6 +1329,7 @@ impl IndexRay {
             base: Point::new(o + d * (seg.t_entry + seg.offset * seg.dt)),
             dp: Point::new(d * seg.dt),
             last: Point::new(o + d * seg.t(seg.count - 1)),
+            part_end: f32::INFINITY,
         }
     }
     #[inline(always)]

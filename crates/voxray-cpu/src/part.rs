@@ -379,6 +379,15 @@ pub fn render_part(
     let blocks = Blocks::of_part(dims, part.volume, part.origin, held)?;
     let blocks = if r.cubic { blocks.dilated() } else { blocks };
     let s = whole.spacing;
+    // The part's blocks and one more around them, in world coordinates.
+    let part_box = {
+        let lo = [0, 1, 2].map(|a| (owned[a].start.saturating_sub(1) * BLOCK) as f64 * s[a]);
+        let hi = [0, 1, 2].map(|a| ((owned[a].end + 1) * BLOCK).min(dims[a] + BLOCK) as f64 * s[a]);
+        (
+            Vec3::new(lo[0] as f32, lo[1] as f32, lo[2] as f32),
+            Vec3::new(hi[0] as f32, hi[1] as f32, hi[2] as f32),
+        )
+    };
     let geometry = Geometry::new(
         Vec3::new(s[0] as f32, s[1] as f32, s[2] as f32),
         Vec3::ZERO,
@@ -400,11 +409,13 @@ pub fn render_part(
         geometry: &Geometry,
         blocks: &Blocks,
         mask: &[bool],
+        part_box: (Vec3, Vec3),
         frame: &FrameParams,
     ) -> (Vec<[f32; 4]>, Stats) {
         let transparent = transparent_blocks(blocks, frame.r);
         let mut ctx = RayContext::new(geometry, blocks, &transparent, frame.r, sampler);
         ctx.part = Some(mask);
+        ctx.part_box = part_box;
         let iso = frame.r.mode == Mode::Iso;
         let out = render_tiles(frame, false, |o, d, offset, stats| {
             let (p, depth) = ctx.trace_part(o, d, offset, stats);
@@ -424,23 +435,24 @@ pub fn render_part(
         geometry: &Geometry,
         blocks: &Blocks,
         mask: &[bool],
+        part_box: (Vec3, Vec3),
         frame: &FrameParams,
     ) -> Result<(Vec<[f32; 4]>, Stats)> {
         let (local, origin) = (part.volume.dims, part.origin);
         let r = frame.r;
         Ok(if r.cubic {
             let g = PartGrid::<T, true>::new(v, local, origin, dims, false)?;
-            go(&crate::cubic::Cubic::new(g, dims), geometry, blocks, mask, frame)
+            go(&crate::cubic::Cubic::new(g, dims), geometry, blocks, mask, part_box, frame)
         } else if r.linear {
             let g = PartGrid::<T, true>::new(v, local, origin, dims, true)?;
-            go(&g, geometry, blocks, mask, frame)
+            go(&g, geometry, blocks, mask, part_box, frame)
         } else {
             let g = PartGrid::<T, false>::new(v, local, origin, dims, false)?;
-            go(&g, geometry, blocks, mask, frame)
+            go(&g, geometry, blocks, mask, part_box, frame)
         })
     }
     let (mut pixels, stats) = with_voxels!(&part.volume.data, v => {
-        typed(v, part, dims, &geometry, &blocks, &mask, &frame)?
+        typed(v, part, dims, &geometry, &blocks, &mask, part_box, &frame)?
     });
     let depth = if r.mode == Mode::Iso {
         pixels

@@ -13,7 +13,9 @@ work; ARCHITECTURE.md says why the image is the single render's)::
 store) or a dask array indexed (z, y, x) with ``spacing=(sx, sy, sz)``.
 The render options are ``voxray.render``'s. ``DaskVolume`` keeps a volume
 (and its statistics) for many frames; ``persist=True`` keeps the chunks in
-the workers' memory between frames.
+the workers' memory between frames. Parts are the chunks (borders moved down
+to multiples of 8 voxels), or unions of them at least ``part_edge`` voxels a
+side (an OME-Zarr's default: 256): each part costs a partial image.
 """
 
 from __future__ import annotations
@@ -56,14 +58,15 @@ class _ZarrBoxes:
         return _voxray.zarr_read(self.path, (x0, y0, z0), (nx, ny, nz))
 
 
-def _borders(chunks: Sequence[int], n: int) -> List[int]:
+def _borders(chunks: Sequence[int], n: int, edge: int = 1) -> List[int]:
     """Part borders along an axis: the chunk borders, each moved down to a
-    multiple of BLOCK (parts are whole skipping blocks)."""
+    multiple of BLOCK (parts are whole skipping blocks), skipping those that
+    would leave a part shorter than `edge` voxels (parts of several chunks)."""
     out, at = [0], 0
     for c in chunks:
         at += c
         b = n if at >= n else (at // BLOCK) * BLOCK
-        if b > out[-1]:
+        if b > out[-1] and (b - out[-1] >= edge or b == n):
             out.append(b)
     if out[-1] != n:
         out.append(n)
@@ -76,6 +79,16 @@ def _part_range(block: np.ndarray) -> Optional[Tuple[float, float]]:
 
 def _part_histogram(block: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return np.asarray(_voxray.dask_histogram(_voxray.Volume(block), lo, hi), dtype=np.int64)
+
+
+def _read_part(path: str, origin, size):
+    """A part's voxels and apron, read from the store by the task (on its worker)."""
+    return _voxray.zarr_read(path, tuple(origin), tuple(size))
+
+
+def _gather_part(block):
+    """A part's voxels and apron from the dask array's chunks (one array)."""
+    return np.ascontiguousarray(block)
 
 
 def _render_part(block, origin, cells, whole, frame):
@@ -94,19 +107,23 @@ class DaskVolume:
     finds them) are computed on the workers once, or read from the store."""
 
     def __init__(self, source: Any, client: Any = None, *, spacing: Any = None,
-                 name: Optional[str] = None, persist: bool = False):
+                 name: Optional[str] = None, persist: bool = False, part_edge: Optional[int] = None):
         import dask.array as da
 
         self.client = client
         stats = None
+        self.path = None
         if isinstance(source, (str, os.PathLike)):
+            self.path = os.fspath(source)
             boxes = _ZarrBoxes(source)
             cz, cy, cx = boxes.info["chunks"][2], boxes.info["chunks"][1], boxes.info["chunks"][0]
-            # Parts of at least 64 voxels: a chunk smaller than that would
-            # make a task (and a partial image) per few voxels.
+            # Read a few of the file's chunks at a time.
             grow = [max(1, math.ceil(64 / c)) for c in (cz, cy, cx)]
             arr = da.from_array(boxes, chunks=(cz * grow[0], cy * grow[1], cx * grow[2]),
                                 asarray=False, fancy=False, lock=False)
+            # Each part costs a whole partial image, so a file's parts are
+            # its chunks put together to at least 256 voxels a side.
+            part_edge = 256 if part_edge is None else part_edge
             spacing = spacing if spacing is not None else boxes.info["spacing"]
             name = name or boxes.info["name"]
             stats = boxes.info["statistics"]
@@ -114,16 +131,49 @@ class DaskVolume:
             arr = source
             if not hasattr(arr, "chunks") or getattr(arr, "ndim", 0) != 3:
                 raise TypeError("voxray.dask takes an OME-Zarr path or a 3-D dask array indexed (z, y, x)")
-        if persist and client is not None:
-            arr = client.persist(arr)
         self.array = arr
         self.spacing = tuple(float(s) for s in (spacing if spacing is not None else (1.0, 1.0, 1.0)))
         z, y, x = arr.shape
         self.dims = (int(x), int(y), int(z))
         self.name = name or "dask array"
         # Part borders per axis x, y, z.
-        self.borders = [_borders(arr.chunks[2 - a], self.dims[a]) for a in range(3)]
+        self.borders = [_borders(arr.chunks[2 - a], self.dims[a], part_edge or 1) for a in range(3)]
         self._stats = stats
+        # Each part's voxels with an apron for steps up to 4 (`part::apron`):
+        # one task's value each, kept on its worker with persist=True, so that
+        # a frame moves partial images only, never voxels.
+        self.apron = 4 + 4
+        self._blocks = self._part_blocks(self.apron)
+        if persist and client is not None:
+            keys = list(self._blocks)
+            self._blocks = dict(zip(keys, client.persist([self._blocks[k] for k in keys])))
+
+    def _cells(self, i: int, j: int, k: int):
+        b = self.borders
+        return [(b[0][i], b[0][i + 1]), (b[1][j], b[1][j + 1]), (b[2][k], b[2][k + 1])]
+
+    def _box(self, cells, apron: int):
+        lo = [max(c[0] - apron, 0) for c in cells]
+        hi = [min(c[1] + 1 + apron, n) for c, n in zip(cells, self.dims)]
+        return lo, hi
+
+    def _part_blocks(self, apron: int) -> Dict[Tuple[int, int, int], Any]:
+        """Each part's voxels and `apron`, as a dask Delayed per part."""
+        import dask
+
+        out = {}
+        for i in range(len(self.borders[0]) - 1):
+            for j in range(len(self.borders[1]) - 1):
+                for k in range(len(self.borders[2]) - 1):
+                    lo, hi = self._box(self._cells(i, j, k), apron)
+                    key = f"voxray-voxels-{dask.base.tokenize(self.path or self.array.name, lo, hi)}"
+                    if self.path is not None:
+                        size = [h - l for l, h in zip(lo, hi)]
+                        out[i, j, k] = dask.delayed(_read_part, pure=True)(self.path, lo, size, dask_key_name=key)
+                    else:
+                        block = self.array[lo[2]:hi[2], lo[1]:hi[1], lo[0]:hi[0]]
+                        out[i, j, k] = dask.delayed(_gather_part, pure=True)(block, dask_key_name=key)
+        return out
 
     # -- statistics -------------------------------------------------------------------
     def _compute(self, tasks):
@@ -163,16 +213,16 @@ class DaskVolume:
         whole = self.facts()
         apron = _voxray.dask_apron(frame)
         b = self.borders
-        arr = self.array
+        # A frame whose step needs more apron than the parts hold reads its own.
+        blocks = self._blocks if apron <= self.apron else self._part_blocks(apron)
+        held = self.apron if apron <= self.apron else apron
 
         def leaf(i, j, k):
-            cells = [(b[0][i], b[0][i + 1]), (b[1][j], b[1][j + 1]), (b[2][k], b[2][k + 1])]
-            lo = [max(c[0] - apron, 0) for c in cells]
-            hi = [min(c[1] + 1 + apron, n) for c, n in zip(cells, self.dims)]
-            block = arr[lo[2]:hi[2], lo[1]:hi[1], lo[0]:hi[0]]
+            cells = self._cells(i, j, k)
+            lo, _ = self._box(cells, held)
             return dask.delayed(_render_part, pure=True)(
-                block, tuple(lo), tuple(cells), whole, frame,
-                dask_key_name=f"voxray-part-{dask.base.tokenize(frame, self.name, i, j, k, apron)}")
+                blocks[i, j, k], tuple(lo), tuple(cells), whole, frame,
+                dask_key_name=f"voxray-part-{dask.base.tokenize(frame, self.name, i, j, k, held)}")
 
         def tree(r):
             a = max(range(3), key=lambda ax: len(r[ax]))
