@@ -33,7 +33,15 @@ def main() -> None:
     ap.add_argument("--mode", default="composite")
     ap.add_argument("--out", default="docs/dask-scale")
     ap.add_argument("--data", default=None, help="where the OME-Zarr lives (default a temporary folder)")
+    ap.add_argument("--replot", action="store_true", help="redraw OUT.png (and the model) from OUT.json")
     a = ap.parse_args()
+    path = pathlib.Path(a.out)
+    if a.replot:
+        out = json.loads(path.with_suffix(".json").read_text())
+        model(out)
+        path.with_suffix(".json").write_text(json.dumps(out, indent=1) + "\n")
+        plot(out, path)
+        return
 
     import distributed
     import voxray
@@ -88,43 +96,64 @@ def main() -> None:
                   f"between workers ({parts} parts), {max(held.values()) / 2**20:.0f} MiB held by the busiest "
                   f"worker, max difference {diff}", flush=True)
 
-    # The model: parts render in parallel over min(workers, cores) cores; each
-    # of the P - 1 merges takes one partial (W·H·16 bytes) from another worker
-    # unless both inputs sit on one (at most P - 1 transfers, at least w - 1).
     cores = os.cpu_count() or 1
     t1 = min(single)
-    for row in rows:
-        row["model_ms"] = t1 * 1e3 / min(row["workers"], cores)
-        row["model_moved_max"] = (row["parts"] - 1) * partial_bytes
-        row["model_moved_min"] = (row["workers"] - 1) * partial_bytes
     out = dict(size=a.size, image=a.image, step=0.5, mode=a.mode, frames=a.frames, cores=cores,
                machine=platform.processor() or platform.machine(), single_ms=t1 * 1e3,
                partial_bytes=partial_bytes, rows=rows)
-    path = pathlib.Path(a.out)
+    model(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.with_suffix(".json").write_text(json.dumps(out, indent=1) + "\n")
+    plot(out, path)
 
+
+def model(out) -> None:
+    """The model, fitted on one worker and checked on the others. Time: the
+    single render's work plus a fixed cost per part (its blocks' table over the
+    whole grid, a whole-frame partial, its merge), spread over min(workers,
+    cores) cores: T(w) = (T_single + P·c) / min(w, cores), c from T(1). Bytes:
+    each of the P − 1 merges takes one partial (W·H·16 bytes) from another
+    worker unless both inputs sit on one; parts placed at random over w workers
+    put them on different ones with chance 1 − 1/w: (P − 1)(1 − 1/w) partials,
+    between (w − 1) and (P − 1). Both grow with W·H (the partial) and P."""
+    rows, cores, t1, pb = out["rows"], out["cores"], out["single_ms"], out["partial_bytes"]
+    one = next((r for r in rows if r["workers"] == 1), rows[0])
+    c = max(one["ms"] - t1, 0.0) / one["parts"]
+    out["model_part_ms"] = c
+    for row in rows:
+        w, p = row["workers"], row["parts"]
+        row["model_ms"] = (t1 + p * c) / min(w, cores)
+        row["model_moved"] = (p - 1) * (1 - 1 / w) * pb
+        row["model_moved_max"] = (p - 1) * pb
+        row["model_moved_min"] = (w - 1) * pb
+
+
+def plot(out, path: pathlib.Path) -> None:
+    rows, cores, t1, partial_bytes = out["rows"], out["cores"], out["single_ms"] / 1e3, out["partial_bytes"]
+    size, image, mode = out["size"], out["image"], out["mode"]
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.4))
     ws = [row["workers"] for row in rows]
     ax1.plot(ws, [row["ms"] for row in rows], "o-", label="voxray.dask (measured)")
-    ax1.plot(ws, [row["model_ms"] for row in rows], "--", label=f"model: single / min(workers, {cores} cores)")
+    ax1.plot(ws, [row["model_ms"] for row in rows], "--",
+             label=f"model: (single + P·{out['model_part_ms']:.0f} ms) / min(w, {cores} cores)")
     ax1.axhline(t1 * 1e3, color="grey", lw=0.8, label="single machine")
     ax1.set_xlabel("worker processes")
     ax1.set_ylabel("ms per frame")
     ax1.set_xticks(ws)
     ax1.legend(fontsize=7)
-    ax1.set_title(f"{a.size}³ uint8, {a.image}², {a.mode}, step 0.5", fontsize=9)
+    ax1.set_title(f"{size}³ uint8, {image}², {mode}, step 0.5, {cores} cores", fontsize=9)
     ax2.plot(ws, [row["moved_bytes"] / 2**20 for row in rows], "o-", label="moved between workers")
-    ax2.plot(ws, [row["model_moved_max"] / 2**20 for row in rows], "--", label="bound: (parts − 1) partials")
+    ax2.plot(ws, [row["model_moved"] / 2**20 for row in rows], "--", label="model: (P − 1)(1 − 1/w) partials")
+    ax2.plot(ws, [row["model_moved_max"] / 2**20 for row in rows], "-.", label="bound: (P − 1) partials")
     ax2.plot(ws, [row["model_moved_min"] / 2**20 for row in rows], ":", label="(workers − 1) partials")
     ax2.set_xlabel("worker processes")
     ax2.set_ylabel("MiB per frame")
     ax2.set_xticks(ws)
     ax2.legend(fontsize=7)
-    ax2.set_title(f"one partial = {partial_bytes / 2**20:.0f} MiB; the volume = {a.size**3 / 2**20:.0f} MiB", fontsize=9)
+    ax2.set_title(f"one partial = {partial_bytes / 2**20:.0f} MiB; the volume = {size**3 / 2**20:.0f} MiB", fontsize=9)
     fig.tight_layout()
     fig.savefig(path.with_suffix(".png"), dpi=110)
     print(f"wrote {path.with_suffix('.json')} and {path.with_suffix('.png')}")
