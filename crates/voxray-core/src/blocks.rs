@@ -73,11 +73,10 @@ impl Blocks {
         origin: [usize; 3],
         held: [std::ops::Range<usize>; 3],
     ) -> crate::Result<Blocks> {
-        let owned = held;
         crate::volume::check_dims("the whole volume", dims)?;
         let count = block_count(dims);
         for a in 0..3 {
-            let r = &owned[a];
+            let r = &held[a];
             if r.start > r.end || r.end > count[a] {
                 return Err(crate::Error::invalid(format!(
                     "blocks {}..{} along {} of a grid of {} blocks",
@@ -103,9 +102,9 @@ impl Blocks {
         let local = part.dims;
         let per_slab: Vec<Vec<(f32, f32, bool)>> = with_voxels!(&part.data, v => {
             (0..count[2]).into_par_iter().map(|bz| {
-                let in_z = owned[2].contains(&bz);
+                let in_z = held[2].contains(&bz);
                 slab_ranges_part(v, local, origin, dims, count, bz, |[bx, by]| {
-                    in_z && owned[0].contains(&bx) && owned[1].contains(&by)
+                    in_z && held[0].contains(&bx) && held[1].contains(&by)
                 })
             }).collect()
         });

@@ -796,14 +796,9 @@ pub fn finite_range(data: &VoxelData) -> Option<(f64, f64)> {
     (range.0 <= range.1).then_some(range)
 }
 
-/// `bins` equal bins over `range` (finite values only), as the threshold's
-/// histogram bins them; summed over a volume's parts, the whole one's.
-pub fn histogram_of(data: &VoxelData, range: (f64, f64), bins: usize) -> Vec<u64> {
-    histogram(data, range, bins)
-}
-
-/// A histogram of `bins` equal bins over `range` (finite values only), in parallel.
-fn histogram(data: &VoxelData, range: (f64, f64), bins: usize) -> Vec<u64> {
+/// A histogram of `bins` equal bins over `range` (finite values only), in
+/// parallel: the threshold's; summed over a volume's parts, the whole one's.
+pub fn histogram(data: &VoxelData, range: (f64, f64), bins: usize) -> Vec<u64> {
     let bins = bins.max(1);
     let scale = bin_scale(range, bins);
     with_voxels!(data, v => v

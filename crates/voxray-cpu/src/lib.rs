@@ -667,12 +667,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     /// mode's four numbers are), and for iso the hit's distance.
     #[inline(always)]
     fn trace_part(&self, o: Vec3, d: Vec3, offset: f32, stats: &mut Stats) -> ([f32; 4], f32) {
-        // What a part with none of the ray's samples gives (`Partial::empty`).
-        let none = match self.r.mode {
-            Mode::Mip => [f32::NEG_INFINITY, 0.0, 0.0, 0.0],
-            Mode::Minip => [f32::INFINITY, 0.0, 0.0, 0.0],
-            _ => [0.0; 4],
-        };
+        let none = part::no_samples(self.r.mode);
         let Some((t0, t1, cut)) = self.r.clip.ray_cut(o, d) else {
             return (none, f32::INFINITY);
         };
@@ -857,7 +852,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
                 if skipping {
                     op.skipped(seg, end - 1);
                     if foreign {
-                        op.foreign();
+                        op.foreign(seg, end - 1);
                     }
                     k = end;
                 } else {
@@ -1363,11 +1358,11 @@ trait RayOp {
     /// Samples up to `last` were jumped over.
     #[inline(always)]
     fn skipped(&mut self, _seg: &RaySegments, _last: u32) {}
-    /// The stretch just skipped held another part's blocks (a sort-last
-    /// frame): what the op carries from the samples before it is not this
-    /// part's to use.
+    /// The stretch just skipped (samples up to `last`) held another part's
+    /// blocks (a sort-last frame): what the op carries from the samples
+    /// before it is not this part's to use.
     #[inline(always)]
-    fn foreign(&mut self) {}
+    fn foreign(&mut self, _seg: &RaySegments, _last: u32) {}
 }
 
 /// `RayOp::visit8` one sample at a time: `visit_sampled` of each, in order.
@@ -1861,20 +1856,21 @@ impl<S: Sampler> RayOp for IsoOp<'_, '_, S> {
         }
     }
     #[inline(always)]
-    fn foreign(&mut self) {
-        self.prev = None;
+    fn foreign(&mut self, seg: &RaySegments, last: u32) {
+        // The pair that the next sample taken ends is this part's: the
+        // sample before it (`last`, within the part's apron) is read here.
+        let q = if last + 1 < seg.count {
+            Point::along(self.ray.base, self.ray.dp, last as f32)
+        } else {
+            self.ray.last
+        };
+        let ctx = self.ctx;
+        self.prev = Some((seg.t(last), ctx.sampler.sample_at(q) >= ctx.r.iso_value));
     }
     #[inline(always)]
     fn visit(&mut self, k: u32, p: Point) -> bool {
         let ctx = self.ctx;
         let iso = ctx.r.iso_value;
-        if self.prev.is_none() && k > 0 && ctx.part.is_some() {
-            // A part's first sample after another part's: the pair it ends
-            // is this part's, so the sample before it is read here (a full
-            // segment's, as every sample but the last is).
-            let q = Point::along(self.ray.base, self.ray.dp, (k - 1) as f32);
-            self.prev = Some((self.seg.t(k - 1), ctx.sampler.sample_at(q) >= iso));
-        }
         let above = ctx.sampler.sample_at(p) >= iso;
         let t = self.seg.t(k);
         match self.prev {

@@ -120,16 +120,11 @@ impl Partial {
     /// The partial of a part that holds nothing: what merging leaves alone.
     pub fn empty(mode: Mode, width: u32, height: u32) -> Partial {
         let n = width as usize * height as usize;
-        let none = match mode {
-            Mode::Mip => [f32::NEG_INFINITY, 0.0, 0.0, 0.0],
-            Mode::Minip => [f32::INFINITY, 0.0, 0.0, 0.0],
-            _ => [0.0; 4],
-        };
         Partial {
             mode,
             width,
             height,
-            pixels: vec![none; n],
+            pixels: vec![no_samples(mode); n],
             depth: if mode == Mode::Iso {
                 vec![f32::INFINITY; n]
             } else {
@@ -260,6 +255,16 @@ impl Partial {
     }
 }
 
+/// A pixel of a part that took none of its ray's samples: what merging
+/// leaves alone (no extremum yet for MIP and MinIP, nothing elsewhere).
+pub(crate) fn no_samples(mode: Mode) -> [f32; 4] {
+    match mode {
+        Mode::Mip => [f32::NEG_INFINITY, 0.0, 0.0, 0.0],
+        Mode::Minip => [f32::INFINITY, 0.0, 0.0, 0.0],
+        _ => [0.0; 4],
+    }
+}
+
 /// Whether the part below the plane between voxel planes `voxel` along
 /// `axis` (world `voxel · spacing`) lies in front of the part above it for
 /// every ray of `camera`: a ray crosses the plane at most once, from the
@@ -357,18 +362,16 @@ pub fn render_part(
             )));
         }
     }
-    let count = block_count(dims);
-    let n = count[0] * count[1] * count[2];
-    let mut mask = vec![false; n];
-    if owned.iter().all(|o| !o.is_empty()) {
-        for z in owned[2].clone() {
-            for y in owned[1].clone() {
-                let row = count[0] * (y + count[1] * z);
-                mask[row + owned[0].start..row + owned[0].end].fill(true);
-            }
-        }
-    } else {
+    if owned.iter().any(|o| o.is_empty()) {
         return Ok(Partial::empty(r.mode, width, height));
+    }
+    let count = block_count(dims);
+    let mut mask = vec![false; count[0] * count[1] * count[2]];
+    for z in owned[2].clone() {
+        for y in owned[1].clone() {
+            let row = count[0] * (y + count[1] * z);
+            mask[row + owned[0].start..row + owned[0].end].fill(true);
+        }
     }
     // The cubic spline's blocks are dilated by their neighbours: those
     // around the part's own are read too.

@@ -68,10 +68,23 @@ fn frame_json(f: &Frame) -> String {
     .to_string()
 }
 
-fn frame_of_json(text: &str) -> PyResult<Frame> {
+/// A frame's JSON and its settings.
+fn json_and_settings(text: &str) -> PyResult<(Value, RenderSettings)> {
     let v: Value = serde_json::from_str(text).map_err(|e| value_error(format!("a frame that is not JSON: {e}")))?;
-    let settings: RenderSettings = serde_json::from_value(v["settings"].clone())
+    let settings = serde_json::from_value(v["settings"].clone())
         .map_err(|e| value_error(format!("the frame's settings: {e}")))?;
+    Ok((v, settings))
+}
+
+/// The orbit camera of `view` for the whole volume's box (as
+/// `Camera::for_volume` makes it; no orientation: a dask array has none).
+fn orbit_camera(facts: &VolumeFacts, view: &voxray::View, width: u32, height: u32) -> PyResult<Camera> {
+    let size = [0, 1, 2].map(|a| ((facts.dims[a] - 1) as f64 * facts.spacing[a]) as f32);
+    Camera::oriented(Vec3::new(size[0], size[1], size[2]), None, view, width as f32 / height as f32).or_py()
+}
+
+fn frame_of_json(text: &str) -> PyResult<Frame> {
+    let (v, settings) = json_and_settings(text)?;
     let c = &v["camera"];
     let projection: Projection = serde_json::from_value(c["projection"].clone())
         .map_err(|e| value_error(format!("the frame's projection: {e}")))?;
@@ -110,12 +123,11 @@ pub fn dask_frame(py: Python<'_>, whole: &Bound<'_, PyDict>, options: &Bound<'_,
         return Err(value_error("voxray.dask renders one channel"));
     }
     let (width, height) = o.size;
-    let size = [0, 1, 2].map(|a| ((facts.dims[a] - 1) as f64 * facts.spacing[a]) as f32);
+    voxray::settings::check_image_size(width, height).or_py()?;
     let camera = match p.camera {
         Some(c) => c,
-        None => Camera::oriented(Vec3::new(size[0], size[1], size[2]), None, &view, width as f32 / height as f32).or_py()?,
+        None => orbit_camera(&facts, &view, width, height)?,
     };
-    voxray::settings::check_image_size(width, height).or_py()?;
     settings.resolve_facts(&facts).or_py()?;
     Ok(frame_json(&Frame { settings, camera, width, height }))
 }
@@ -126,9 +138,7 @@ pub fn dask_frame(py: Python<'_>, whole: &Bound<'_, PyDict>, options: &Bound<'_,
 #[pyfunction]
 pub fn dask_frame_of_view(whole: &Bound<'_, PyDict>, text: &str) -> PyResult<String> {
     let facts = facts_of(whole)?;
-    let v: Value = serde_json::from_str(text).map_err(|e| value_error(format!("a frame that is not JSON: {e}")))?;
-    let settings: RenderSettings = serde_json::from_value(v["settings"].clone())
-        .map_err(|e| value_error(format!("the frame's settings: {e}")))?;
+    let (v, settings) = json_and_settings(text)?;
     let view: voxray::View = serde_json::from_value(v["view"].clone())
         .map_err(|e| value_error(format!("the frame's view: {e}")))?;
     let (width, height) = (
@@ -136,8 +146,7 @@ pub fn dask_frame_of_view(whole: &Bound<'_, PyDict>, text: &str) -> PyResult<Str
         v["height"].as_u64().unwrap_or(0) as u32,
     );
     voxray::settings::check_image_size(width, height).or_py()?;
-    let size = [0, 1, 2].map(|a| ((facts.dims[a] - 1) as f64 * facts.spacing[a]) as f32);
-    let camera = Camera::oriented(Vec3::new(size[0], size[1], size[2]), None, &view, width as f32 / height as f32).or_py()?;
+    let camera = orbit_camera(&facts, &view, width, height)?;
     settings.resolve_facts(&facts).or_py()?;
     Ok(frame_json(&Frame { settings, camera, width, height }))
 }
@@ -255,7 +264,7 @@ pub fn dask_low_side_first(frame: &str, spacing: [f64; 3], axis: usize, voxel: u
     Ok(part::low_side_first(&frame_of_json(frame)?.camera, spacing, axis, voxel))
 }
 
-/// _voxray.dask_statistics(part) -> (lo, hi): the finite value range of a
+/// _voxray.dask_range(part) -> (lo, hi): the finite value range of a
 /// chunk (None for none), as `Volume::value_range` finds it.
 #[pyfunction]
 pub fn dask_range(part: PyRef<'_, PyVolume>) -> Option<(f64, f64)> {
@@ -266,7 +275,7 @@ pub fn dask_range(part: PyRef<'_, PyVolume>) -> Option<(f64, f64)> {
 /// `Volume::threshold` bins them.
 #[pyfunction]
 pub fn dask_histogram(part: PyRef<'_, PyVolume>, lo: f64, hi: f64) -> Vec<u64> {
-    voxray::volume::histogram_of(&part.inner.data, (lo, hi), 256)
+    voxray::volume::histogram(&part.inner.data, (lo, hi), 256)
 }
 
 /// _voxray.dask_otsu(counts, lo, hi) -> float (`volume::otsu`).

@@ -66,6 +66,10 @@ def test_every_mode_matches_the_single_render(client, lobster, case):
         assert got.shape == want.shape
         assert (want[..., 3] > 0).sum() > 200, f"{case} {view}: the frame shows too little"
         assert _diff(got, want) <= 1, f"{case} {view}: differs by {_diff(got, want)}"
+    # dtype="float32" gives the float image, as voxray.render does.
+    f = vol.render(dtype="float32", **opts)
+    assert f.dtype == np.float32
+    assert np.abs(f - voxray.render(single_volume, backend="cpu", dtype="float32", **opts)).max() < 1e-4
 
 
 def test_early_termination_stays_within_three_levels(client, lobster):

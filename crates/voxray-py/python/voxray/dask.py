@@ -92,7 +92,7 @@ def _gather_part(block):
 
 
 def _render_part(block, origin, cells, whole, frame):
-    part = _voxray.Volume(np.ascontiguousarray(block), spacing=whole["spacing"])
+    part = _voxray.Volume(block, spacing=whole["spacing"])
     return _voxray.dask_render_part(part, origin, cells, whole, frame)
 
 
@@ -240,16 +240,16 @@ class DaskVolume:
 
     def render(self, **options: Any) -> Image:
         """The frame of ``voxray.render(volume, **options)``, rendered in parts
-        on the workers; the options are checked on the client first."""
-        out = options.pop("out", None)
+        on the workers; the options are checked on the client first
+        (``dtype="float32"`` as there: the float image)."""
         frame = self.frame(**options)
         (merged,) = self._compute([self.graph(frame)])
-        return self.finish(merged, frame, out)
+        return self.finish(merged, frame, options.get("dtype"))
 
-    def finish(self, merged, frame: str, out: Any = None) -> Image:
+    def finish(self, merged, frame: str, dtype: Any = None) -> Image:
         """The image from the merged partial (on the client: it is one frame)."""
         pixels = _voxray.dask_finish(merged, self.facts(), frame)
-        if out in (np.float32, "float32"):
+        if dtype is not None and np.dtype(dtype) == np.float32:
             return pixels.view(Image)
         # Rounded as the command line's PNG rounds (`image::to_u8`: half up, in f32).
         y = np.clip(pixels, np.float32(0), np.float32(1)) * np.float32(255)
