@@ -492,23 +492,28 @@ impl Phong {
     }
 
     /// `shade` of eight samples, each with the bits `shade` gives, written
-    /// lane by lane without branches so that it compiles to vector code.
-    /// None for a shininess that is not a whole number (`specular_power`'s
-    /// powf path), which the caller shades one sample at a time.
+    /// lane by lane without branches so that it compiles to vector code:
+    /// the colours and gradients as their eight x (red), y (green) and z
+    /// (blue) components, lane i of each being sample i's, and so the
+    /// result. None for a shininess that is not a whole number
+    /// (`specular_power`'s powf path), which the caller shades one sample at
+    /// a time.
     #[inline(always)]
     pub fn shade8(
         &self,
-        color: &[[f32; 3]; 8],
-        gradient: &[Vec3; 8],
+        color: &[[f32; 8]; 3],
+        gradient: &[[f32; 8]; 3],
         dir: Vec3,
-    ) -> Option<[[f32; 3]; 8]> {
+    ) -> Option<[[f32; 8]; 3]> {
         let n = whole_exponent(self.shininess)?;
+        let [gx, gy, gz] = gradient;
         let (mut cos, mut lit) = ([0.0f32; 8], [false; 8]);
         for i in 0..8 {
-            let g = gradient[i];
-            let g2 = g.dot(g);
+            // Vec3::dot's order.
+            let g2 = gx[i] * gx[i] + gy[i] * gy[i] + gz[i] * gz[i];
+            let gd = gx[i] * dir.x + gy[i] * dir.y + gz[i] * dir.z;
             lit[i] = g2 > 1e-12;
-            cos[i] = (g.dot(dir) / g2.sqrt()).abs().min(1.0);
+            cos[i] = (gd / g2.sqrt()).abs().min(1.0);
         }
         // powi_by_squaring, the eight lanes in step (one exponent for all).
         let (mut a, mut e, mut spec) = (cos, n, [1.0f32; 8]);
@@ -526,7 +531,7 @@ impl Phong {
                 *x *= *x;
             }
         }
-        let mut out = [[0.0f32; 3]; 8];
+        let mut out = [[0.0f32; 8]; 3];
         for i in 0..8 {
             let diffuse = if lit[i] { cos[i] } else { 1.0 };
             let specular = if lit[i] && self.specular > 0.0 {
@@ -536,11 +541,9 @@ impl Phong {
             };
             let k = self.ambient + self.diffuse * diffuse;
             let s = self.specular * specular;
-            out[i] = [
-                color[i][0] * k + s,
-                color[i][1] * k + s,
-                color[i][2] * k + s,
-            ];
+            for c in 0..3 {
+                out[c][i] = color[c][i] * k + s;
+            }
         }
         Some(out)
     }
@@ -649,11 +652,16 @@ mod shade8_tests {
                             Vec3::new(r(), r(), r()) * (10.0 * r())
                         }
                     });
-                    let wide = p.shade8(&color, &g, dir).unwrap();
+                    let lanes = |v: [[f32; 3]; 8]| -> [[f32; 8]; 3] {
+                        std::array::from_fn(|c| std::array::from_fn(|i| v[i][c]))
+                    };
+                    let wide = p
+                        .shade8(&lanes(color), &lanes(g.map(|g| [g.x, g.y, g.z])), dir)
+                        .unwrap();
                     for i in 0..8 {
                         let one = p.shade(color[i], g[i], dir);
                         assert_eq!(
-                            wide[i].map(f32::to_bits),
+                            [wide[0][i], wide[1][i], wide[2][i]].map(f32::to_bits),
                             one.map(f32::to_bits),
                             "{p:?} {:?}",
                             g[i]
@@ -667,7 +675,7 @@ mod shade8_tests {
             ..Phong::default()
         };
         assert!(odd
-            .shade8(&[[0.5; 3]; 8], &[Vec3::new(1.0, 0.0, 0.0); 8], dir)
+            .shade8(&[[0.5; 8]; 3], &[[1.0; 8], [0.0; 8], [0.0; 8]], dir)
             .is_none());
     }
 }
@@ -743,10 +751,16 @@ mod tests {
         let mut c = Clip::whole(size);
         assert_eq!(c.ray_cut(o, d), Some((10.0, 40.0, None)));
         c.planes.push([0.0, 0.0, -2.0, -10.0]);
-        assert_eq!(c.ray_cut(o, d), Some((15.0, 40.0, Some(Vec3::new(0.0, 0.0, -1.0)))));
+        assert_eq!(
+            c.ray_cut(o, d),
+            Some((15.0, 40.0, Some(Vec3::new(0.0, 0.0, -1.0))))
+        );
         // A plane the ray leaves through changes nothing at the entry.
         c.planes.push([0.0, 0.0, 1.0, 25.0]);
-        assert_eq!(c.ray_cut(o, d), Some((15.0, 35.0, Some(Vec3::new(0.0, 0.0, -1.0)))));
+        assert_eq!(
+            c.ray_cut(o, d),
+            Some((15.0, 35.0, Some(Vec3::new(0.0, 0.0, -1.0))))
+        );
         // A crop face inside the volume's box is a cut; the same face at the box is not.
         let crop = |cut_faces| Clip {
             lo: Vec3::new(0.0, 0.0, 3.0),
@@ -754,7 +768,10 @@ mod tests {
             planes: Vec::new(),
             cut_faces,
         };
-        assert_eq!(crop(0b01_0000).ray_cut(o, d), Some((13.0, 40.0, Some(Vec3::new(0.0, 0.0, -1.0)))));
+        assert_eq!(
+            crop(0b01_0000).ray_cut(o, d),
+            Some((13.0, 40.0, Some(Vec3::new(0.0, 0.0, -1.0))))
+        );
         assert_eq!(crop(0).ray_cut(o, d), Some((13.0, 40.0, None)));
         // Entering through the high face: the normal points up the axis.
         let back = Vec3::new(4.0, 5.0, 50.0);
@@ -764,9 +781,15 @@ mod tests {
             planes: Vec::new(),
             cut_faces: 0b10_0000,
         };
-        assert_eq!(c.ray_cut(back, -d), Some((25.0, 50.0, Some(Vec3::new(0.0, 0.0, 1.0)))));
+        assert_eq!(
+            c.ray_cut(back, -d),
+            Some((25.0, 50.0, Some(Vec3::new(0.0, 0.0, 1.0))))
+        );
         // An eye inside starts at t = 0: no cut.
-        assert_eq!(c.ray_cut(Vec3::new(4.0, 5.0, 10.0), d), Some((0.0, 15.0, None)));
+        assert_eq!(
+            c.ray_cut(Vec3::new(4.0, 5.0, 10.0), d),
+            Some((0.0, 15.0, None))
+        );
         // Samples within one unit of the entry (step 0.4, sample in the middle: 0.2, 0.6, 1.0).
         let s = RaySegments::new(2.0, 12.0, 0.4, 0.5, 1000);
         assert_eq!(s.samples_within(1.1), 3);

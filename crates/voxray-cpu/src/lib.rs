@@ -75,7 +75,10 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
     /// Renders `channels` (whose channel 0 is this renderer's volume) mixed
     /// in every frame from here on (`voxray_core::channels`); errors when
     /// their grid is not the volume's.
-    pub fn set_channels(&mut self, channels: std::sync::Arc<voxray_core::channels::Channels>) -> Result<()> {
+    pub fn set_channels(
+        &mut self,
+        channels: std::sync::Arc<voxray_core::channels::Channels>,
+    ) -> Result<()> {
         if channels.dims != self.volume.dims {
             return Err(voxray_core::Error::invalid(format!(
                 "{}: the channels' grid is not the volume's",
@@ -301,13 +304,7 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
         frame: &FrameParams,
         finish: bool,
     ) -> Rendered {
-        render_frame(
-            &Geometry::of(&self.volume),
-            blocks,
-            sampler,
-            frame,
-            finish,
-        )
+        render_frame(&Geometry::of(&self.volume), blocks, sampler, frame, finish)
     }
 }
 
@@ -671,7 +668,9 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         let Some((t0, t1, cut)) = self.r.clip.ray_cut(o, d) else {
             return (none, f32::INFINITY);
         };
-        let Some((_, part_end)) = voxray_core::math::ray_box(o, d, self.part_box.0, self.part_box.1) else {
+        let Some((_, part_end)) =
+            voxray_core::math::ray_box(o, d, self.part_box.0, self.part_box.1)
+        else {
             // The ray meets the box (another part says so) but not this part.
             return (none, f32::INFINITY);
         };
@@ -685,7 +684,10 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         match self.r.mode {
             Mode::Xray => ([st.sum, 0.0, 0.0, 1.0], f32::INFINITY),
             Mode::Mip | Mode::Minip => ([st.best, 0.0, 0.0, 1.0], f32::INFINITY),
-            Mode::Composite => ([st.rgb[0], st.rgb[1], st.rgb[2], 1.0 - st.trans], f32::INFINITY),
+            Mode::Composite => (
+                [st.rgb[0], st.rgb[1], st.rgb[2], 1.0 - st.trans],
+                f32::INFINITY,
+            ),
             Mode::Iso => match st.hit {
                 Some(h) => (h, st.depth),
                 None => ([0.0; 4], f32::INFINITY),
@@ -1053,7 +1055,8 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         // A part walks forward only: both walks put a sample at a block
         // border in the same block only up to rounding, and each part must
         // see the same borders.
-        stats.evaluated += if skip && self.part.is_none() && self.far_end_first(seg, ray, max_mode) {
+        stats.evaluated += if skip && self.part.is_none() && self.far_end_first(seg, ray, max_mode)
+        {
             self.march_back(seg, ray, &mut op)
         } else {
             self.march(seg, ray, skip, &mut op)
@@ -1143,7 +1146,13 @@ impl<'a, S: Sampler> RayContext<'a, S> {
     }
 
     /// MIP or MinIP of several channels (`channels::ChannelsExtremumOp`).
-    fn extremum_channels(&self, seg: &RaySegments, ray: &IndexRay, st: &mut RayState, stats: &mut Stats) {
+    fn extremum_channels(
+        &self,
+        seg: &RaySegments,
+        ray: &IndexRay,
+        st: &mut RayState,
+        stats: &mut Stats,
+    ) {
         let Some(grid) = self.channels else { return };
         let mut op = channels::ChannelsExtremumOp {
             grid,
@@ -1168,12 +1177,20 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         // cut face, lit with its normal. In a sort-last frame only the part
         // whose block holds the entry point can tell (the others walk on:
         // its hit is nearer than any of theirs).
-        let cut = st.cut.take().filter(|_| !self.foreign(self.blocks.locate(ray.at(seg.t_entry)).1));
+        let cut = st
+            .cut
+            .take()
+            .filter(|_| !self.foreign(self.blocks.locate(ray.at(seg.t_entry)).1));
         if let Some(n) = cut {
             let entry = ray.at(seg.t_entry);
             if self.sampler.sample(entry) >= self.r.iso_value {
                 let c = self.r.phong.shade(self.r.iso_color, n, d);
-                st.hit = Some([c[0].clamp(0.0, 1.0), c[1].clamp(0.0, 1.0), c[2].clamp(0.0, 1.0), 1.0]);
+                st.hit = Some([
+                    c[0].clamp(0.0, 1.0),
+                    c[1].clamp(0.0, 1.0),
+                    c[2].clamp(0.0, 1.0),
+                    1.0,
+                ]);
                 st.depth = seg.t_entry;
                 return;
             }
@@ -1523,7 +1540,13 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn visit8_avx2(&mut self, k: u32, ray: &IndexRay, values: [f32; 8], n: u32) -> Option<u32> {
+    unsafe fn visit8_avx2(
+        &mut self,
+        k: u32,
+        ray: &IndexRay,
+        values: [f32; 8],
+        n: u32,
+    ) -> Option<u32> {
         use std::arch::x86_64::*;
         let ctx = self.ctx;
         let r = ctx.r;
@@ -1562,15 +1585,42 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
             return None;
         }
         if r.shade {
-            let mut c = [[0.0f32; 3]; 8];
-            for i in 0..8 {
-                let mut t = [0.0f32; 4];
-                _mm_storeu_ps(t.as_mut_ptr(), e[i]);
-                c[i] = [t[0], t[1], t[2]];
+            // The eight entries' colours as red, green and blue lanes, and
+            // the shaded ones back (opacity lane 0), by shuffles.
+            let [cr, cg, cb] = {
+                let t: [__m256; 4] = std::array::from_fn(|i| _mm256_set_m128(e[i + 4], e[i]));
+                let (u0, u1) = (
+                    _mm256_unpacklo_ps(t[0], t[1]),
+                    _mm256_unpackhi_ps(t[0], t[1]),
+                );
+                let (u2, u3) = (
+                    _mm256_unpacklo_ps(t[2], t[3]),
+                    _mm256_unpackhi_ps(t[2], t[3]),
+                );
+                [
+                    _mm256_shuffle_ps::<0x44>(u0, u2),
+                    _mm256_shuffle_ps::<0xEE>(u0, u2),
+                    _mm256_shuffle_ps::<0x44>(u1, u3),
+                ]
+            };
+            let mut c = [[0.0f32; 8]; 3];
+            for (lane, v) in c.iter_mut().zip([cr, cg, cb]) {
+                _mm256_storeu_ps(lane.as_mut_ptr(), v);
             }
             let c = self.shade8(k, ray, live, &c);
-            for i in 0..8 {
-                e[i] = _mm_set_ps(0.0, c[i][2], c[i][1], c[i][0]);
+            let [cr, cg, cb] = c.map(|lane| _mm256_loadu_ps(lane.as_ptr()));
+            let z = _mm256_setzero_ps();
+            let (u0, u1) = (_mm256_unpacklo_ps(cr, cg), _mm256_unpackhi_ps(cr, cg));
+            let (u2, u3) = (_mm256_unpacklo_ps(cb, z), _mm256_unpackhi_ps(cb, z));
+            let t = [
+                _mm256_shuffle_ps::<0x44>(u0, u2),
+                _mm256_shuffle_ps::<0xEE>(u0, u2),
+                _mm256_shuffle_ps::<0x44>(u1, u3),
+                _mm256_shuffle_ps::<0xEE>(u1, u3),
+            ];
+            for i in 0..4 {
+                e[i] = _mm256_castps256_ps128(t[i]);
+                e[i + 4] = _mm256_extractf128_ps::<1>(t[i]);
             }
         }
         let mut rgb = _mm_set_ps(0.0, self.rgb[2], self.rgb[1], self.rgb[0]);
@@ -1593,37 +1643,42 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
     }
 
     /// The shaded colours of samples `k..k + 8` whose bits are set in
-    /// `live` (the others are left as they are): the eight gradients and
-    /// the Phong terms in one go where the sampler and the shininess allow,
-    /// else one at a time; the bits of `take`'s either way.
+    /// `live` (the others are left as they are), as red, green and blue
+    /// lanes: the eight gradients and the Phong terms in one go where the
+    /// sampler and the shininess allow, else one at a time; the bits of
+    /// `take`'s either way.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    fn shade8(&self, k: u32, ray: &IndexRay, live: u32, c: &[[f32; 3]; 8]) -> [[f32; 3]; 8] {
+    fn shade8(&self, k: u32, ray: &IndexRay, live: u32, c: &[[f32; 8]; 3]) -> [[f32; 8]; 3] {
         let ctx = self.ctx;
         let phong = &ctx.r.phong;
         let g8 = ctx.sampler.gradient8(ray.base, ray.dp, k, ctx.inv_spacing);
+        let mut out = *c;
         if let Some(g) = &g8 {
             if let Some(shaded) = phong.shade8(c, g, self.d) {
-                let mut out = *c;
-                for i in 0..8 {
-                    if live & (1 << i) != 0 {
-                        out[i] = shaded[i];
+                for (o, s) in out.iter_mut().zip(&shaded) {
+                    for i in 0..8 {
+                        if live & (1 << i) != 0 {
+                            o[i] = s[i];
+                        }
                     }
                 }
                 return out;
             }
         }
-        let mut out = *c;
-        for (i, o) in out.iter_mut().enumerate() {
+        for i in 0..8 {
             if live & (1 << i) != 0 {
                 let g = match &g8 {
-                    Some(g) => g[i],
+                    Some(g) => Vec3::new(g[0][i], g[1][i], g[2][i]),
                     None => {
                         let p = Point::along(ray.base, ray.dp, (k + i as u32) as f32);
                         ctx.sampler.gradient(p.vec3(), ctx.inv_spacing)
                     }
                 };
-                *o = phong.shade(c[i], g, self.d);
+                let s = phong.shade([c[0][i], c[1][i], c[2][i]], g, self.d);
+                for a in 0..3 {
+                    out[a][i] = s[a];
+                }
             }
         }
         out
@@ -1637,7 +1692,12 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
 /// window of positive width).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn coords8(map: &WindowMap, v: [f32; 8], opaque: (f32, f32), check_window: bool) -> ([f32; 8], u32) {
+fn coords8(
+    map: &WindowMap,
+    v: [f32; 8],
+    opaque: (f32, f32),
+    check_window: bool,
+) -> ([f32; 8], u32) {
     let mut x = [0.0f32; 8];
     let mut live = 0u32;
     for i in 0..8 {
@@ -1709,7 +1769,11 @@ impl<S: Sampler> CompositeOp<'_, '_, S> {
             a = 1.0 - (1.0 - a).powf(self.seg.last / self.seg.dt);
         }
         let c = if r.shade {
-            let g = if k < self.cap.1 { self.cap.0 } else { gradient() };
+            let g = if k < self.cap.1 {
+                self.cap.0
+            } else {
+                gradient()
+            };
             r.phong.shade([e[0], e[1], e[2]], g, self.d)
         } else {
             [e[0], e[1], e[2]]

@@ -31,7 +31,8 @@ pub trait Sampler: Sync {
         None
     }
     /// `gradient` at the same eight points as `sample8`, each with the bits
-    /// `gradient(Point::along(base, dp, k + i).vec3(), inv_spacing)` gives;
+    /// `gradient(Point::along(base, dp, k + i).vec3(), inv_spacing)` gives,
+    /// as the eight x, y and z components (lane i of each is point i's);
     /// None where there is no wide path (or not for these points).
     #[inline(always)]
     fn gradient8(
@@ -40,7 +41,7 @@ pub trait Sampler: Sync {
         _dp: Point,
         _k: u32,
         _inv_spacing: Vec3,
-    ) -> Option<[Vec3; 8]> {
+    ) -> Option<[[f32; 8]; 3]> {
         None
     }
 }
@@ -233,7 +234,13 @@ impl<T: CellLoad, const LINEAR: bool> Sampler for Grid<'_, T, LINEAR> {
         None
     }
     #[inline(always)]
-    fn gradient8(&self, base: Point, dp: Point, k: u32, inv_spacing: Vec3) -> Option<[Vec3; 8]> {
+    fn gradient8(
+        &self,
+        base: Point,
+        dp: Point,
+        k: u32,
+        inv_spacing: Vec3,
+    ) -> Option<[[f32; 8]; 3]> {
         #[cfg(target_arch = "x86_64")]
         if LINEAR && self.wide {
             // SAFETY: `wide` is set only where the CPU has AVX2 (`with_wide`).
@@ -458,7 +465,7 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
         k: u32,
         inv_spacing: Vec3,
         origin: [f32; 3],
-    ) -> Option<[Vec3; 8]> {
+    ) -> Option<[[f32; 8]; 3]> {
         let c = self.points8(base, dp, k, origin);
         let zero = _mm256_setzero_si256();
         let (mut fr, mut idx) = ([_mm256_setzero_ps(); 3], [zero; 3]);
@@ -512,15 +519,55 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
         let pick = |m: __m256i, set: __m256, clear: __m256| {
             _mm256_blendv_ps(clear, set, _mm256_castsi256_ps(_mm256_cmpgt_epi32(m, zero)))
         };
-        let (r00, r10, r01, r11) = (
-            row(b),
-            row(off(b, sy)),
-            row(off(b, sz)),
-            row(off(b, sz + sy)),
-        );
+        // The 8- and 16-bit types read each of the cell's four x rows once,
+        // as a window of four voxels from the lower x neighbour on (two
+        // 32-bit loads for 16 bits), which holds the row's pair and both x
+        // neighbours' pairs: 4 loads a lane for what took 12. The pairs are
+        // picked from it per lane, so each row is `row`'s arithmetic on the
+        // same values.
+        let low = _mm256_sub_epi32(b, down[0]);
+        let windowed = T::WINDOW && self.windowable8(low);
+        let (r00, r10, r01, r11, x_cells) = if windowed {
+            let take_own = _mm256_castsi256_ps(_mm256_cmpgt_epi32(down[0], zero));
+            let reach = _mm256_add_epi32(down[0], up[0]);
+            let far1 = _mm256_castsi256_ps(_mm256_cmpgt_epi32(reach, zero));
+            let far2 = _mm256_castsi256_ps(_mm256_cmpgt_epi32(reach, one));
+            let lerp = |lo: __m256, hi: __m256| {
+                _mm256_add_ps(lo, _mm256_mul_ps(_mm256_sub_ps(hi, lo), fr[0]))
+            };
+            // (own, lower, upper) rows of the window at `at`.
+            let rows = |at: __m256i| -> (__m256, __m256, __m256) {
+                let [v0, v1, v2, v3] = windows8(ptr, at);
+                let own = lerp(
+                    _mm256_blendv_ps(v0, v1, take_own),
+                    _mm256_blendv_ps(v1, v2, take_own),
+                );
+                let h0 = _mm256_blendv_ps(_mm256_blendv_ps(v0, v1, far1), v2, far2);
+                let h1 = _mm256_blendv_ps(_mm256_blendv_ps(v1, v2, far1), v3, far2);
+                (own, lerp(v0, v1), lerp(h0, h1))
+            };
+            let (w00, w10, w01, w11) = (
+                rows(low),
+                rows(off(low, sy)),
+                rows(off(low, sz)),
+                rows(off(low, sz + sy)),
+            );
+            let hi = cell(w00.2, w10.2, w01.2, w11.2);
+            let lo = cell(w00.1, w10.1, w01.1, w11.1);
+            (w00.0, w10.0, w01.0, w11.0, Some((hi, lo)))
+        } else {
+            (
+                row(b),
+                row(off(b, sy)),
+                row(off(b, sz)),
+                row(off(b, sz + sy)),
+                None,
+            )
+        };
         let step = |m: __m256i, s: i32| _mm256_mullo_epi32(m, _mm256_set1_epi32(s));
         let cells_along = |a: usize| -> (__m256, __m256) {
             match a {
+                0 if x_cells.is_some() => x_cells.unwrap(),
                 0 => {
                     let (h, l) = (_mm256_add_epi32(b, up[0]), _mm256_sub_epi32(b, down[0]));
                     (
@@ -592,9 +639,7 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
         for a in 0..3 {
             _mm256_storeu_ps(xyz[a].as_mut_ptr(), g[a]);
         }
-        Some(std::array::from_fn(|i| {
-            Vec3::new(xyz[0][i], xyz[1][i], xyz[2][i])
-        }))
+        Some(xyz)
     }
 
     /// The eight points `base + dp·(k + i)` per axis, clamped to [0, n − 1]
@@ -657,6 +702,17 @@ impl<T: CellLoad, const LINEAR: bool> Grid<'_, T, LINEAR> {
             self.data.len() as i64 - 2 - T::OVERREAD as i64 - self.sy as i64 - self.sz as i64;
         last >= 0
             && _mm256_movemask_epi8(_mm256_cmpgt_epi32(b, _mm256_set1_epi32(last as i32))) == 0
+    }
+
+    /// Whether `windows8` may read the four voxels from `low` on in each
+    /// of a cell's four x rows, for every lane.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn windowable8(&self, low: __m256i) -> bool {
+        let last = self.data.len() as i64 - 4 - self.sy as i64 - self.sz as i64;
+        last >= 0
+            && _mm256_movemask_epi8(_mm256_cmpgt_epi32(low, _mm256_set1_epi32(last as i32))) == 0
     }
 
     /// `cell_sse` for eight cells (lower corners `b`) at fractions `fr`.
@@ -767,12 +823,80 @@ unsafe fn pairs8<T: CellLoad>(data: *const T, idx: __m256i) -> (__m256, __m256) 
     }
 }
 
+/// The four voxels v[i], …, v[i + 3] at the eight indices `idx` into
+/// `data`, as four vectors of f32 (exact for these types): one 32-bit load a
+/// lane for the 8-bit types, two for the 16-bit ones.
+///
+/// # Safety
+/// AVX2; `T::WINDOW`; the four voxels in bounds.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn windows8<T: CellLoad>(data: *const T, idx: __m256i) -> [__m256; 4] {
+    let mut at = [0i32; 8];
+    _mm256_storeu_si256(at.as_mut_ptr() as *mut __m256i, idx);
+    let p = data as *const u8;
+    let word = |scale_bytes: i32, plus: i32| -> __m256i {
+        let w = |i: usize| {
+            (p.offset(((at[i] + plus) * scale_bytes) as isize) as *const i32).read_unaligned()
+        };
+        _mm256_setr_epi32(w(0), w(1), w(2), w(3), w(4), w(5), w(6), w(7))
+    };
+    let cvt = _mm256_cvtepi32_ps;
+    match T::GATHER {
+        Gather::U8 => {
+            let g = word(1, 0);
+            let m = _mm256_set1_epi32(0xFF);
+            [
+                cvt(_mm256_and_si256(g, m)),
+                cvt(_mm256_and_si256(_mm256_srli_epi32::<8>(g), m)),
+                cvt(_mm256_and_si256(_mm256_srli_epi32::<16>(g), m)),
+                cvt(_mm256_srli_epi32::<24>(g)),
+            ]
+        }
+        Gather::I8 => {
+            let g = word(1, 0);
+            [
+                cvt(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<24>(g))),
+                cvt(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<16>(g))),
+                cvt(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<8>(g))),
+                cvt(_mm256_srai_epi32::<24>(g)),
+            ]
+        }
+        Gather::U16 => {
+            let (g, h) = (word(2, 0), word(2, 2));
+            let m = _mm256_set1_epi32(0xFFFF);
+            [
+                cvt(_mm256_and_si256(g, m)),
+                cvt(_mm256_srli_epi32::<16>(g)),
+                cvt(_mm256_and_si256(h, m)),
+                cvt(_mm256_srli_epi32::<16>(h)),
+            ]
+        }
+        Gather::I16 => {
+            let (g, h) = (word(2, 0), word(2, 2));
+            [
+                cvt(_mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(g))),
+                cvt(_mm256_srai_epi32::<16>(g)),
+                cvt(_mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(h))),
+                cvt(_mm256_srai_epi32::<16>(h)),
+            ]
+        }
+        Gather::F32 | Gather::None => [_mm256_setzero_ps(); 4],
+    }
+}
+
 /// A voxel type whose eight cell corners can be loaded as two SSE vectors.
 pub trait CellLoad: Scalar {
     /// How `sample8` gathers this type's voxels.
     const GATHER: Gather = Gather::None;
     /// Bytes its gather reads past a pair.
     const OVERREAD: usize = 0;
+    /// Whether `windows8` reads this type.
+    const WINDOW: bool = matches!(
+        Self::GATHER,
+        Gather::U8 | Gather::I8 | Gather::U16 | Gather::I16
+    );
     /// The corners of the cell at `p` (its lower corner) as lo = [c000, c010,
     /// c001, c011] and hi = [c100, c110, c101, c111], with y stride `sy` and z
     /// stride `sz`.
@@ -988,7 +1112,13 @@ impl<T: CellLoad, const LINEAR: bool> Sampler for BrickedGrid<'_, T, LINEAR> {
         None
     }
     #[inline(always)]
-    fn gradient8(&self, base: Point, dp: Point, k: u32, inv_spacing: Vec3) -> Option<[Vec3; 8]> {
+    fn gradient8(
+        &self,
+        base: Point,
+        dp: Point,
+        k: u32,
+        inv_spacing: Vec3,
+    ) -> Option<[[f32; 8]; 3]> {
         #[cfg(target_arch = "x86_64")]
         if LINEAR {
             // One voxel in from the border: every cell has both neighbours,
@@ -1079,7 +1209,15 @@ impl<'a, T: CellLoad, const LINEAR: bool> PartGrid<'a, T, LINEAR> {
         if (0..3).any(|a| origin[a] + local[a] > dims[a] || dims[a] < 2 || dims[a] > MAX_AXIS) {
             return Err(voxray_core::Error::invalid(format!(
                 "a part of {}×{}×{} voxels at ({}, {}, {}) does not lie in a grid of {}×{}×{}",
-                local[0], local[1], local[2], origin[0], origin[1], origin[2], dims[0], dims[1], dims[2]
+                local[0],
+                local[1],
+                local[2],
+                origin[0],
+                origin[1],
+                origin[2],
+                dims[0],
+                dims[1],
+                dims[2]
             )));
         }
         Ok(PartGrid {
@@ -1125,7 +1263,13 @@ impl<T: CellLoad, const LINEAR: bool> Sampler for PartGrid<'_, T, LINEAR> {
         None
     }
     #[inline(always)]
-    fn gradient8(&self, base: Point, dp: Point, k: u32, inv_spacing: Vec3) -> Option<[Vec3; 8]> {
+    fn gradient8(
+        &self,
+        base: Point,
+        dp: Point,
+        k: u32,
+        inv_spacing: Vec3,
+    ) -> Option<[[f32; 8]; 3]> {
         #[cfg(target_arch = "x86_64")]
         if LINEAR && self.grid.wide {
             // SAFETY: as in `sample8`.
@@ -1320,7 +1464,8 @@ mod tests {
                 }
                 let inv = Vec3::new(1.0, 0.5, 0.25);
                 if let Some(got) = g.gradient8(b, d, k, inv) {
-                    for (j, x) in got.into_iter().enumerate() {
+                    for j in 0..8 {
+                        let x = Vec3::new(got[0][j], got[1][j], got[2][j]);
                         let p = Point::along(b, d, (k + j as u32) as f32).vec3();
                         let want = g.gradient(p, inv);
                         for (u, w) in [(x.x, want.x), (x.y, want.y), (x.z, want.z)] {

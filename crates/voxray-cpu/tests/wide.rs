@@ -84,18 +84,21 @@ fn eight_samples_at_a_time_give_the_same_bytes() {
             .unwrap();
             // A window inside the data's range, so that samples fall outside it.
             let (lo, hi) = volume.value_range();
-            let window = Some((
-                (lo + 0.3 * (hi - lo)) as f32,
-                (lo + 0.8 * (hi - lo)) as f32,
-            ));
-            for (shade, jitter, skipping, window) in [
-                (false, None, true, None),
-                (true, Some(5), true, None),
-                (false, None, false, None),
-                (false, None, true, window),
-                (true, None, true, window),
+            let window = Some(((lo + 0.3 * (hi - lo)) as f32, (lo + 0.8 * (hi - lo)) as f32));
+            let ends = RenderSettings::default().early_termination;
+            for (shade, jitter, skipping, window, ends) in [
+                (false, None, true, None, ends),
+                (true, Some(5), true, None, ends),
+                (false, None, false, None, ends),
+                (false, None, true, window, ends),
+                (true, None, true, window, ends),
                 // A window of no width: every value is below or above it.
-                (false, None, true, window.map(|(lo, _)| (lo, lo))),
+                (false, None, true, window.map(|(lo, _)| (lo, lo)), ends),
+                // Rays that end a few samples in, or at the first sample
+                // with any opacity (the eight-wide test of where a ray ends).
+                (false, None, true, None, 0.3),
+                (true, None, true, None, 0.3),
+                (false, None, true, None, 0.01),
             ] {
                 let s = RenderSettings {
                     mode,
@@ -104,6 +107,7 @@ fn eight_samples_at_a_time_give_the_same_bytes() {
                     empty_space_skipping: skipping,
                     step: if jitter.is_some() { 0.37 } else { 0.5 },
                     window,
+                    early_termination: ends,
                     ..RenderSettings::default()
                 };
                 let a = wide.render(&s, &cam, w, h).unwrap();
@@ -115,7 +119,7 @@ fn eight_samples_at_a_time_give_the_same_bytes() {
                 };
                 assert!(
                     bits(&a.image.pixels) == bits(&b.image.pixels),
-                    "{} {mode:?} shade {shade} jitter {jitter:?} skipping {skipping} window {window:?}: the wide path differs",
+                    "{} {mode:?} shade {shade} jitter {jitter:?} skipping {skipping} window {window:?} early termination {ends}: the wide path differs",
                     volume.name
                 );
                 // Compositing through a window of no width keeps only the
