@@ -760,17 +760,9 @@ pub enum Gather {
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn pairs8<T: CellLoad>(data: *const T, idx: __m256i) -> (__m256, __m256) {
-    // Eight loads rather than a gather instruction: on the processors
-    // measured here (Sapphire Rapids, gathers microcoded) they take half the
-    // time, and they read the same words.
     let mut at = [0i32; 8];
     _mm256_storeu_si256(at.as_mut_ptr() as *mut __m256i, idx);
-    let word = |scale_bytes: i32| -> __m256i {
-        let p = data as *const u8;
-        let w =
-            |i: usize| (p.offset((at[i] * scale_bytes) as isize) as *const i32).read_unaligned();
-        _mm256_setr_epi32(w(0), w(1), w(2), w(3), w(4), w(5), w(6), w(7))
-    };
+    let word = |scale_bytes: i32| words8(data as *const u8, &at, 0, scale_bytes);
     let cvt = _mm256_cvtepi32_ps;
     match T::GATHER {
         Gather::U8 => {
@@ -823,6 +815,21 @@ unsafe fn pairs8<T: CellLoad>(data: *const T, idx: __m256i) -> (__m256, __m256) 
     }
 }
 
+/// The 32-bit words at bytes `(at[i] + plus) · scale_bytes` of `p`, one a
+/// lane. Eight loads rather than a gather instruction: on the processors
+/// measured here (Sapphire Rapids, gathers microcoded) they take half the
+/// time, and they read the same words.
+///
+/// # Safety
+/// AVX2; every word in bounds.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn words8(p: *const u8, at: &[i32; 8], plus: i32, scale_bytes: i32) -> __m256i {
+    let w = |i: usize| (p.offset(((at[i] + plus) * scale_bytes) as isize) as *const i32).read_unaligned();
+    _mm256_setr_epi32(w(0), w(1), w(2), w(3), w(4), w(5), w(6), w(7))
+}
+
 /// The four voxels v[i], …, v[i + 3] at the eight indices `idx` into
 /// `data`, as four vectors of f32 (exact for these types): one 32-bit load a
 /// lane for the 8-bit types, two for the 16-bit ones.
@@ -835,13 +842,7 @@ unsafe fn pairs8<T: CellLoad>(data: *const T, idx: __m256i) -> (__m256, __m256) 
 unsafe fn windows8<T: CellLoad>(data: *const T, idx: __m256i) -> [__m256; 4] {
     let mut at = [0i32; 8];
     _mm256_storeu_si256(at.as_mut_ptr() as *mut __m256i, idx);
-    let p = data as *const u8;
-    let word = |scale_bytes: i32, plus: i32| -> __m256i {
-        let w = |i: usize| {
-            (p.offset(((at[i] + plus) * scale_bytes) as isize) as *const i32).read_unaligned()
-        };
-        _mm256_setr_epi32(w(0), w(1), w(2), w(3), w(4), w(5), w(6), w(7))
-    };
+    let word = |scale_bytes: i32, plus: i32| words8(data as *const u8, &at, plus, scale_bytes);
     let cvt = _mm256_cvtepi32_ps;
     match T::GATHER {
         Gather::U8 => {
