@@ -32,6 +32,56 @@ pub fn block_count(dims: [usize; 3]) -> [usize; 3] {
     dims.map(|d| (d.max(2) - 1).div_ceil(BLOCK))
 }
 
+/// Per block, how far its verdict in `mask` (`count` blocks a side, x
+/// fastest) reaches: the L∞ distance in blocks to the nearest block of the
+/// other verdict, at most `cap` (so at least 1). Every block within
+/// radius − 1 of a block shares its verdict, so the GPU's composite walk
+/// (raycast.wgsl, `march_radius`) crosses that many blocks with one look-up
+/// where a DDA looks at each. Blocks past the grid's faces count as sharing
+/// the verdict: a sample beyond a face reads the edge's block.
+pub fn verdict_radii(count: [usize; 3], mask: &[bool], cap: u8) -> Vec<u8> {
+    let [nx, ny, nz] = count;
+    assert_eq!(mask.len(), nx * ny * nz, "one verdict per block");
+    let cap = cap.max(1);
+    // L∞ distance to the nearest block whose verdict is `to`, capped: along
+    // x by two sweeps, then y and z by the separable min-max rule
+    // d(p) = min over q of max(|p − q| on this axis, d so far at q).
+    let distance = |to: bool| -> Vec<u8> {
+        let mut d: Vec<u8> = mask.iter().map(|&m| if m == to { 0 } else { cap }).collect();
+        for row in d.chunks_mut(nx) {
+            for x in 1..nx {
+                row[x] = row[x].min(row[x - 1].saturating_add(1).min(cap));
+            }
+            for x in (0..nx.saturating_sub(1)).rev() {
+                row[x] = row[x].min(row[x + 1].saturating_add(1).min(cap));
+            }
+        }
+        let reach = cap as usize - 1;
+        for (n, stride) in [(ny, nx), (nz, nx * ny)] {
+            let before = d.clone();
+            for (i, v) in d.iter_mut().enumerate() {
+                if *v <= 1 {
+                    continue;
+                }
+                let c = (i / stride) % n;
+                let base = i - c * stride;
+                let (lo, hi) = (c.saturating_sub(reach), (c + reach).min(n - 1));
+                for cc in lo..=hi {
+                    let far = c.abs_diff(cc) as u8;
+                    let w = before[base + cc * stride].max(far);
+                    *v = (*v).min(w);
+                }
+            }
+        }
+        d
+    };
+    let (to_true, to_false) = rayon::join(|| distance(true), || distance(false));
+    mask.iter()
+        .enumerate()
+        .map(|(i, &m)| if m { to_false[i] } else { to_true[i] })
+        .collect()
+}
+
 /// The volume's blocks, `BLOCK` cells a side, with each block's value range
 /// (x fastest, then y, then z); see the module docs.
 #[derive(Debug)]
@@ -797,4 +847,50 @@ pub fn fuzz_ranges(data: &[u8]) -> crate::Result<usize> {
         })
     });
     Ranges::from_bytes(std::path::Path::new("fuzz.ranges"), data, dims).map(|r| r.min.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::verdict_radii;
+
+    /// `verdict_radii` against its definition, block by block, on masks of
+    /// every density (runs, speckle, one verdict only) and odd grid sizes.
+    #[test]
+    fn verdict_radii_are_the_distance_to_the_other_verdict() {
+        let mut seed = 0x9e37_79b9_u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        for (count, density, cap) in [
+            ([7, 5, 3], 50, 8),
+            ([16, 9, 11], 3, 8),
+            ([16, 9, 11], 97, 8),
+            ([1, 13, 6], 20, 4),
+            ([12, 12, 12], 0, 8),
+            ([12, 1, 1], 30, 1),
+        ] {
+            let [nx, ny, nz] = count;
+            let mask: Vec<bool> = (0..nx * ny * nz).map(|_| next() % 100 < density).collect();
+            let radii = verdict_radii(count, &mask, cap);
+            for z in 0..nz {
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let i = x + nx * (y + ny * z);
+                        let mut want = cap as usize;
+                        for (j, &m) in mask.iter().enumerate() {
+                            if m != mask[i] {
+                                let (cx, cy, cz) = (j % nx, (j / nx) % ny, j / (nx * ny));
+                                let d = x.abs_diff(cx).max(y.abs_diff(cy)).max(z.abs_diff(cz));
+                                want = want.min(d);
+                            }
+                        }
+                        assert_eq!(radii[i] as usize, want, "block {x},{y},{z} of {count:?}, cap {cap}");
+                    }
+                }
+            }
+        }
+    }
 }

@@ -507,14 +507,20 @@ pub fn fuzz_mapped(data: &[u8]) -> Result<usize> {
     let dir = std::env::temp_dir().join(format!("voxray-fuzz-mapped-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let path = dir.join(format!("input.{ext}"));
-    std::fs::write(&path, rest).map_err(|e| Error::io(&path, e))?;
-    let Some((layout, map)) = map_raw(&path, &ReadOptions::default())? else {
-        return Ok(0);
+    let read = || -> Result<usize> {
+        std::fs::write(&path, rest).map_err(|e| Error::io(&path, e))?;
+        let Some((layout, map)) = map_raw(&path, &ReadOptions::default())? else {
+            return Ok(0);
+        };
+        fn planes<T: Pixel>(layout: &RawLayout, map: &[u8]) -> usize {
+            (0..layout.dims[2])
+                .map(|z| plane_of::<T>(layout, map, z).len())
+                .sum()
+        }
+        Ok(for_type!(layout.scalar_type, T => planes::<T>(&layout, &map)))
     };
-    fn planes<T: Pixel>(layout: &RawLayout, map: &[u8]) -> usize {
-        (0..layout.dims[2])
-            .map(|z| plane_of::<T>(layout, map, z).len())
-            .sum()
-    }
-    Ok(for_type!(layout.scalar_type, T => planes::<T>(&layout, &map)))
+    let out = read();
+    // The folder goes with the input (the map is dropped by then).
+    let _ = std::fs::remove_dir_all(&dir);
+    out
 }

@@ -20,8 +20,11 @@ const COARSEST: usize = 2;
 fn cache() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let d = std::env::temp_dir().join(format!("voxray-mapped-cache-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
+        // In the build folder, emptied each run (the tests' other folders,
+        // `cache().with_extension(…)`, lie beside it), not left in /tmp.
+        let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("mapped");
+        let _ = std::fs::remove_dir_all(&root);
+        let d = root.join("cache");
         std::env::set_var("VOXRAY_CACHE_DIR", &d);
         d
     })

@@ -168,6 +168,9 @@ fn scopes_can_block() -> bool {
 /// `b` is texel (b mod BLOCK_ROW, b / BLOCK_ROW). The shader's copy is in
 /// `shader_source`.
 const BLOCK_ROW: usize = 1024;
+/// The largest radius a block's composite verdict is given (blocks), so
+/// that its distance transform stays a few passes over the blocks.
+const RADIUS_CAP: u8 = 8;
 /// Page-table entries per row of its texture (the shader's `PAGE_ROW`).
 pub(crate) const PAGE_ROW: usize = 1024;
 
@@ -1573,14 +1576,24 @@ impl<C: Deref<Target = GpuContext>> Frames<C> {
                 (Some((_, w, _)), None, _) => field.blocks.transparent_mask(&table_of(&verdict_table), *w),
                 (None, _, _) => Vec::new(),
             };
+            // The composite verdict as a signed radius (raycast.wgsl's
+            // `march_radius`): +r transparent, −r not, r blocks around
+            // sharing it; ±1 for a bricked pool, whose levels lie end to end.
+            let radii = match &field.pages {
+                None if !transparent.is_empty() => {
+                    voxray_core::blocks::verdict_radii(field.blocks.count, &transparent, RADIUS_CAP)
+                }
+                _ => Vec::new(),
+            };
             let info: Vec<[f32; 4]> = (0..field.blocks.min.len())
                 .map(|i| {
                     let t = transparent.get(i).copied().unwrap_or(false);
+                    let r = radii.get(i).map_or(1.0, |&r| r as f32);
                     [
                         field.blocks.min[i],
                         field.blocks.max[i],
                         field.blocks.zero[i] as u32 as f32,
-                        t as u32 as f32,
+                        if t { r } else { -r },
                     ]
                 })
                 .collect();

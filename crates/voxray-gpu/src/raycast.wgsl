@@ -758,7 +758,8 @@ fn skippable(st: Ray, b: u32) -> bool {
             || (MODE == 2u && st.found && bmin >= st.best);
     }
     if (MODE == 3u) {
-        return info.w != 0.0;
+        // A signed radius (march_radius): transparent above 0.
+        return info.w > 0.0;
     }
     if (!st.has_prev) {
         return false;
@@ -1098,11 +1099,14 @@ fn march(st0: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
         run(&st, s, r, 0u, n, d);
         return st;
     }
+    if (MODE == 3u && !BRICKED) {
+        return march_radius(st, s, r, d);
+    }
     let t_last = seg_t(s, n - 1u);
     // Dda::new
     let p0 = r.o + r.d * s.t_entry;
     let blocks = lv_blocks();
-    var b = vec3<i32>(vec3<u32>(block_of(p0.x, blocks.x), block_of(p0.y, blocks.y), block_of(p0.z, blocks.z)));
+    var b = vec3<i32>(block_coords(p0));
     var step = vec3<i32>(0);
     var t_max = vec3<f32>(3.0e38);
     var t_delta = vec3<f32>(3.0e38);
@@ -1182,10 +1186,75 @@ fn march(st0: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
     return st;
 }
 
-fn block_at(p: vec3<f32>) -> u32 {
+// Composite on a dense volume: from the block holding sample k, the block
+// table's radius r (Blocks::verdict_radii) says that every block within r − 1
+// shares its verdict, so the samples that stay in that box are all skipped
+// (transparent) or all taken without another look. A DDA looks at every
+// block, and software GPUs pay for it at every sample where any lane of the
+// group crosses a face. The box is shrunk by RADIUS_MARGIN voxels against
+// rounding; skipping only ever passes over transparent samples, so the
+// image is the DDA's bit for bit.
+const RADIUS_MARGIN: f32 = 0.01;
+
+fn march_radius(st0: Ray, s: Segments, r: IndexRay, d: vec3<f32>) -> Ray {
+    var st = st0;
+    let n = s.count;
+    let top = vec3<f32>(lv_blocks());
+    // Where each axis's position reaches the box's face ahead: k = (face − base) / dp.
+    let ahead = r.dp > vec3<f32>(0.0);
+    let moving = r.dp != vec3<f32>(0.0);
+    var k = 0u;
+    var end = 0u;
+    loop {
+        if (k >= n) {
+            break;
+        }
+        if (k >= end) {
+            let bi = block_coords(point(r, s, k));
+            let info = block_info_at(block_entry(bi));
+            let rad = max(abs(info.w), 1.0);
+            let b = vec3<f32>(bi);
+            // The box's faces in voxels; one on the grid's edge is open, since
+            // a sample past it reads the edge's block.
+            let lo = select((b - vec3<f32>(rad - 1.0)) * BLOCK + RADIUS_MARGIN, vec3<f32>(-3.0e38), b - vec3<f32>(rad - 1.0) <= vec3<f32>(0.0));
+            let hi = select((b + vec3<f32>(rad)) * BLOCK - RADIUS_MARGIN, vec3<f32>(3.0e38), b + vec3<f32>(rad) >= top);
+            let kf = select(vec3<f32>(3.0e38), (select(lo, hi, ahead) - r.base) / r.dp, moving);
+            let km = min(min(kf.x, kf.y), kf.z);
+            // Samples before km stay inside (the last one, between the one
+            // before and where base + dp·k puts it, too: the box is convex).
+            var e = n;
+            if (km < f32(n)) {
+                e = u32(max(ceil(km), 0.0));
+            }
+            end = max(e, k + 1u);
+            if (info.w > 0.0) {
+                st.has_prev_x = false;
+                st.has_prev_terms = false;
+                k = end;
+                continue;
+            }
+        }
+        if (!visit(&st, s, r, k, point(r, s, k), d)) {
+            break;
+        }
+        k++;
+    }
+    return st;
+}
+
+// The block holding point p (index space), and its entry in the block table.
+fn block_coords(p: vec3<f32>) -> vec3<u32> {
     let blocks = lv_blocks();
-    let b = vec3<u32>(block_of(p.x, blocks.x), block_of(p.y, blocks.y), block_of(p.z, blocks.z));
+    return vec3<u32>(block_of(p.x, blocks.x), block_of(p.y, blocks.y), block_of(p.z, blocks.z));
+}
+
+fn block_entry(b: vec3<u32>) -> u32 {
+    let blocks = lv_blocks();
     return lv_block_base() + b.x + blocks.x * (b.y + blocks.y * b.z);
+}
+
+fn block_at(p: vec3<f32>) -> u32 {
+    return block_entry(block_coords(p));
 }
 
 // RayContext::far_end_first: MIP (MinIP) walks from the end whose block holds
@@ -1217,7 +1286,7 @@ fn march_back(st0: Ray, s: Segments, r: IndexRay) -> Ray {
     let o = r.o + r.d * t_exit;
     let rd = -r.d;
     let blocks = lv_blocks();
-    var b = vec3<i32>(vec3<u32>(block_of(o.x, blocks.x), block_of(o.y, blocks.y), block_of(o.z, blocks.z)));
+    var b = vec3<i32>(block_coords(o));
     var step = vec3<i32>(0);
     var t_max = vec3<f32>(3.0e38);
     var t_delta = vec3<f32>(3.0e38);

@@ -1158,3 +1158,131 @@ fn channels_second(v: &Volume) -> Volume {
     let ramp: Vec<f32> = d.iter().enumerate().map(|(i, &x)| x as f32 * ((i % dims[0]) as f32 / dims[0] as f32)).collect();
     Volume::new("ramp", dims, v.spacing, voxray_core::VoxelData::F32(ramp.into())).unwrap()
 }
+
+/// Cubes of 200 on 0, each a skipping block's cells, one block in 16 set:
+/// opacity begins right past a transparent block's apron, so a walk that
+/// skipped one sample too far would lose it.
+fn block_cubes() -> Volume {
+    let dims = [97, 81, 73];
+    let nb = dims.map(|d| (d - 1) / 8);
+    let set = |b: [usize; 3]| {
+        let h = (b[0] as u32).wrapping_mul(73_856_093)
+            ^ (b[1] as u32).wrapping_mul(19_349_663)
+            ^ (b[2] as u32).wrapping_mul(83_492_791);
+        h.wrapping_mul(2_654_435_761) >> 28 == 0
+    };
+    let mut v = Vec::with_capacity(dims.iter().product());
+    for k in 0..dims[2] {
+        for j in 0..dims[1] {
+            for i in 0..dims[0] {
+                let b = [i, j, k];
+                let b = [0, 1, 2].map(|a| (b[a] / 8).min(nb[a] - 1));
+                v.push(if set(b) { 200u8 } else { 0 });
+            }
+        }
+    }
+    Volume::new("block_cubes", dims, [1.0, 1.0, 1.25], voxray_core::VoxelData::U8(v.into())).unwrap()
+}
+
+/// The composite walk by block radii (raycast.wgsl's `march_radius`) passes
+/// over transparent samples only: with skipping, the bytes of the walk
+/// without, on volumes whose sparse windows give radii from 1 up, from views
+/// along the axes (rays parallel to block faces, steps landing on faces) and
+/// oblique ones, perspective and orthographic, shaded and pre-integrated, at
+/// steps below and past a block's edge; through the compute stage and the
+/// fragment stage with the block table in a texture.
+#[test]
+fn composite_skipping_by_block_radius_gives_the_bytes_of_no_skipping() {
+    let volumes = [
+        voxray_core::sample::lobster(),
+        synth::marschner_lobb(40).unwrap(),
+        block_cubes(),
+        synth::sphere_distance([80, 72, 64], [1.0, 1.0, 1.25], 26.0).unwrap(),
+    ];
+    for ctx in [context(), texture_blocks_context()].into_iter().flatten() {
+        for v in &volumes {
+            let gpu = GpuRenderer::new(ctx, v).unwrap();
+            let (lo, hi) = (v.value_range().0 as f32, v.value_range().1 as f32);
+            let window = Some((lo + 0.6 * (hi - lo), hi));
+            // The radii this window gives: some transparent, some wider than one block.
+            let blocks = voxray_core::blocks::Blocks::new(v).unwrap();
+            let tf = TransferFunction::resolve("viridis").unwrap();
+            let table = tf.bake();
+            let mask = blocks.transparent_mask(&table, window.unwrap());
+            let radii = voxray_core::blocks::verdict_radii(blocks.count, &mask, 8);
+            // (The Marschner–Lobb field's ripples leave narrow stretches only.)
+            assert!(
+                v.name.starts_with("marschner")
+                    || mask.iter().zip(&radii).any(|(&t, &r)| t && r > 1)
+                    && mask.iter().zip(&radii).any(|(&t, &r)| !t && r > 1),
+                "{}: the scene should have wide transparent and opaque stretches ({} transparent blocks of {}, radii {:?})",
+                v.name,
+                mask.iter().filter(|&&t| t).count(),
+                mask.len(),
+                radii.iter().fold([0usize; 9], |mut h, &r| {
+                    h[r as usize] += 1;
+                    h
+                })
+            );
+            for (az, el, proj, step) in [
+                (0.0, 0.0, Projection::Orthographic, 0.5),
+                (90.0, 0.0, Projection::Perspective, 1.0),
+                (0.0, 90.0, Projection::Orthographic, 2.0),
+                (33.0, 21.0, Projection::Perspective, 0.37),
+                (-128.0, -47.0, Projection::Orthographic, 11.0),
+            ] {
+                let cam = Camera::orbit(
+                    v.box_size(),
+                    &View {
+                        azimuth: az,
+                        elevation: el,
+                        projection: proj,
+                        ..View::default()
+                    },
+                    1.0,
+                )
+                .unwrap();
+                for (shade, preintegrated) in [(false, false), (true, false), (false, true)] {
+                    // The fragment stage walks the same way: one setting there.
+                    if ctx.texture_blocks && (shade || preintegrated) {
+                        continue;
+                    }
+                    let s = RenderSettings {
+                        mode: Mode::Composite,
+                        window,
+                        transfer_function: Some(tf.clone()),
+                        shade,
+                        preintegrated,
+                        step,
+                        ..Default::default()
+                    };
+                    let off = RenderSettings {
+                        empty_space_skipping: false,
+                        ..s.clone()
+                    };
+                    let (a, b) = if ctx.texture_blocks {
+                        (
+                            gpu.render_with(voxray_gpu::Stage::Fragment, &s, &cam, 56, 48).unwrap(),
+                            gpu.render_with(voxray_gpu::Stage::Fragment, &off, &cam, 56, 48).unwrap(),
+                        )
+                    } else {
+                        (
+                            gpu.render(&s, &cam, 56, 48).unwrap(),
+                            gpu.render(&off, &cam, 56, 48).unwrap(),
+                        )
+                    };
+                    assert!(
+                        a.pixels.iter().any(|p| p[3] > 0.05),
+                        "{}: az {az} el {el}: nothing drawn",
+                        v.name
+                    );
+                    assert_eq!(
+                        a.pixels, b.pixels,
+                        "{} az {az} el {el} {proj:?} step {step} shade {shade} preint {preintegrated}, texture blocks {}",
+                        v.name, ctx.texture_blocks
+                    );
+                }
+            }
+        }
+    }
+}
