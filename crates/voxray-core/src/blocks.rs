@@ -47,7 +47,10 @@ pub fn verdict_radii(count: [usize; 3], mask: &[bool], cap: u8) -> Vec<u8> {
     // x by two sweeps, then y and z by the separable min-max rule
     // d(p) = min over q of max(|p − q| on this axis, d so far at q).
     let distance = |to: bool| -> Vec<u8> {
-        let mut d: Vec<u8> = mask.iter().map(|&m| if m == to { 0 } else { cap }).collect();
+        let mut d: Vec<u8> = mask
+            .iter()
+            .map(|&m| if m == to { 0 } else { cap })
+            .collect();
         for row in d.chunks_mut(nx) {
             for x in 1..nx {
                 row[x] = row[x].min(row[x - 1].saturating_add(1).min(cap));
@@ -887,7 +890,10 @@ mod tests {
                                 want = want.min(d);
                             }
                         }
-                        assert_eq!(radii[i] as usize, want, "block {x},{y},{z} of {count:?}, cap {cap}");
+                        assert_eq!(
+                            radii[i] as usize, want,
+                            "block {x},{y},{z} of {count:?}, cap {cap}"
+                        );
                     }
                 }
             }
