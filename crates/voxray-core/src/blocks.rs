@@ -32,12 +32,16 @@ pub fn block_count(dims: [usize; 3]) -> [usize; 3] {
     dims.map(|d| (d.max(2) - 1).div_ceil(BLOCK))
 }
 
+/// The largest radius `verdict_radii` gives the renderers' walks (blocks),
+/// so that its distance transform stays a few passes over the blocks.
+pub const RADIUS_CAP: u8 = 8;
+
 /// Per block, how far its verdict in `mask` (`count` blocks a side, x
 /// fastest) reaches: the L∞ distance in blocks to the nearest block of the
 /// other verdict, at most `cap` (so at least 1). Every block within
-/// radius − 1 of a block shares its verdict, so the GPU's composite walk
-/// (raycast.wgsl, `march_radius`) crosses that many blocks with one look-up
-/// where a DDA looks at each. Blocks past the grid's faces count as sharing
+/// radius − 1 of a block shares its verdict, so the composite walks
+/// (raycast.wgsl `march_radius`, voxray-cpu `RayContext::march_radius`)
+/// cross that many blocks with one look-up where a DDA looks at each. Blocks past the grid's faces count as sharing
 /// the verdict: a sample beyond a face reads the edge's block.
 pub fn verdict_radii(count: [usize; 3], mask: &[bool], cap: u8) -> Vec<u8> {
     let [nx, ny, nz] = count;
@@ -452,6 +456,12 @@ impl Dda {
             }
         }
         dda
+    }
+
+    /// The current block, per axis.
+    #[inline(always)]
+    pub fn coords(&self) -> [i32; 3] {
+        self.b
     }
 
     /// Linear index of the current block.

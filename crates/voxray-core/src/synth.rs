@@ -26,6 +26,40 @@ pub fn sphere_distance(dims: [usize; 3], spacing: [f64; 3], radius: f32) -> Resu
     })
 }
 
+/// Cubes of 200 on 0 (uint8), each an empty-space-skipping block's cells
+/// (`blocks::BLOCK` a side; the last of an axis takes the voxels left), set
+/// where a hash of the block's coordinates says, about one block in `one_in`
+/// (a power of two): opacity right past a transparent block's apron, and
+/// skipping radii from 1 up (sparser cubes, wider radii), for the tests that
+/// hold the skipping walks to the walk without.
+pub fn block_cubes(dims: [usize; 3], spacing: [f64; 3], one_in: u32) -> Result<Volume> {
+    crate::volume::check_dims("block cubes", dims)?;
+    if !one_in.is_power_of_two() || one_in < 2 {
+        return Err(Error::invalid(format!(
+            "block cubes: one in {one_in} blocks set; give a power of two from 2"
+        )));
+    }
+    let shift = 32 - one_in.trailing_zeros();
+    let nb = crate::blocks::block_count(dims);
+    let set = |b: [usize; 3]| {
+        let h = (b[0] as u32).wrapping_mul(73_856_093)
+            ^ (b[1] as u32).wrapping_mul(19_349_663)
+            ^ (b[2] as u32).wrapping_mul(83_492_791);
+        h.wrapping_mul(2_654_435_761) >> shift == 0
+    };
+    let mut v = Vec::with_capacity(dims.iter().product());
+    for k in 0..dims[2] {
+        for j in 0..dims[1] {
+            for i in 0..dims[0] {
+                let b = [i, j, k];
+                let b = [0, 1, 2].map(|a| (b[a] / crate::blocks::BLOCK).min(nb[a] - 1));
+                v.push(if set(b) { 200u8 } else { 0 });
+            }
+        }
+    }
+    Volume::new("block_cubes", dims, spacing, VoxelData::U8(v.into()))
+}
+
 /// A linear ramp along `axis`: the voxel index along that axis times `slope`, plus `offset`.
 pub fn ramp(dims: [usize; 3], axis: usize, slope: f32, offset: f32) -> Result<Volume> {
     Volume::from_f32("ramp", dims, [1.0; 3], |i, j, k| {

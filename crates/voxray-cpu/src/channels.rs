@@ -111,6 +111,7 @@ pub(crate) struct ChannelsCompositeOp<'c, 'a, S> {
 
 impl<S: crate::Sampler> RayOp for ChannelsCompositeOp<'_, '_, S> {
     const STATIC: bool = true;
+    const MASKED: bool = true;
     #[inline(always)]
     fn skippable(&self, b: usize) -> bool {
         self.ctx.transparent[b]

@@ -278,8 +278,10 @@ impl<V: Deref<Target = Volume>> CpuRenderer<V> {
                 // The volume's own sampler stands in for the one a ray context
                 // holds; the channel ops sample the packed grid.
                 let s = Grid::<_, true>::new(v, dims)?;
+                let radii = skip_radii(&self.blocks, &transparent);
                 let mut ctx = RayContext::new(&Geometry::of(&self.volume), &self.blocks, &transparent, &r, &s);
                 ctx.channels = Some(&grid);
+                ctx.radii = &radii;
                 render_tiles(&frame, finish, |o, d, offset, stats| ctx.trace(o, d, offset, stats))
             } else if r.cubic {
                 let cubic = cubic::Cubic::new(Grid::<_, true>::new(v, dims)?, dims);
@@ -363,7 +365,9 @@ pub(crate) fn render_frame<S: Sampler>(
     finish: bool,
 ) -> Rendered {
     let transparent = transparent_blocks(blocks, frame.r);
-    let ctx = RayContext::new(geometry, blocks, &transparent, frame.r, sampler);
+    let radii = skip_radii(blocks, &transparent);
+    let mut ctx = RayContext::new(geometry, blocks, &transparent, frame.r, sampler);
+    ctx.radii = &radii;
     render_tiles(frame, finish, |o, d, offset, stats| {
         ctx.trace(o, d, offset, stats)
     })
@@ -381,6 +385,14 @@ fn transparent_blocks(blocks: &Blocks, r: &Resolved) -> Vec<bool> {
         }
         _ => Vec::new(),
     }
+}
+
+/// The verdict radii of a frame's `transparent` blocks (none without them).
+fn skip_radii(blocks: &Blocks, transparent: &[bool]) -> Vec<u8> {
+    if transparent.is_empty() {
+        return Vec::new();
+    }
+    voxray_core::blocks::verdict_radii(blocks.count, transparent, voxray_core::blocks::RADIUS_CAP)
 }
 
 /// One level of a banded frame (`render_banded`): where it lies, its
@@ -407,10 +419,19 @@ pub(crate) fn render_banded<S: Sampler>(
         .iter()
         .map(|p| transparent_blocks(p.blocks, p.r))
         .collect();
-    let ctxs: Vec<RayContext<S>> = parts
+    let radii: Vec<Vec<u8>> = parts
         .iter()
         .zip(&transparent)
-        .map(|(p, t)| RayContext::new(&p.geometry, p.blocks, t, p.r, p.sampler))
+        .map(|(p, t)| skip_radii(p.blocks, t))
+        .collect();
+    let ctxs: Vec<RayContext<S>> = parts
+        .iter()
+        .zip(transparent.iter().zip(&radii))
+        .map(|(p, (t, radii))| {
+            let mut ctx = RayContext::new(&p.geometry, p.blocks, t, p.r, p.sampler);
+            ctx.radii = radii;
+            ctx
+        })
         .collect();
     let camera = frame.camera;
     let perspective = camera.projection == voxray_core::camera::Projection::Perspective;
@@ -583,6 +604,9 @@ struct RayContext<'a, S> {
     sampler: &'a S,
     blocks: &'a Blocks,
     transparent: &'a [bool],
+    /// `transparent`'s verdict radii (`Blocks::verdict_radii`), for the
+    /// composite walk (`march_radius`); empty: walk the DDA.
+    radii: &'a [u8],
     r: &'a Resolved,
     /// World → index space: subtract `offset`, divide by the spacing.
     inv_spacing: Vec3,
@@ -622,6 +646,7 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             sampler,
             blocks,
             transparent,
+            radii: &[],
             r,
             inv_spacing: g.inv_spacing,
             offset: g.offset,
@@ -814,6 +839,9 @@ impl<'a, S: Sampler> RayContext<'a, S> {
         if !skip && self.part.is_none() {
             return self.run(seg, ray, 0, n, op).1;
         }
+        if O::MASKED && !self.radii.is_empty() && self.part.is_none() {
+            return self.march_radius(seg, ray, op);
+        }
         let t_last = seg.t(n - 1);
         let mut evaluated = 0u64;
         let mut dda = Dda::new(self.blocks, ray.o, ray.d, seg.t_entry);
@@ -882,6 +910,73 @@ impl<'a, S: Sampler> RayContext<'a, S> {
             } else {
                 self.passes(op, skip, dda.index())
             };
+        }
+    }
+
+    /// `march` for an op whose verdicts are the context's `transparent`
+    /// blocks (no parts): the DDA's walk, except that from a block whose
+    /// verdict radius is at least `JUMP_RADIUS` it jumps to where the ray
+    /// leaves the box of blocks within radius − 1 (all of that verdict) and
+    /// starts the DDA again there, where it would step through each block.
+    /// Skipping only passes over transparent samples, so the image is the
+    /// DDA's bit for bit.
+    #[inline(always)]
+    fn march_radius<O: RayOp>(&self, seg: &RaySegments, ray: &IndexRay, op: &mut O) -> u64 {
+        let n = seg.count;
+        let t_last = seg.t(n - 1);
+        let walk = BoxWalk::new(ray, self.blocks.count);
+        let mut evaluated = 0u64;
+        let mut dda = Dda::new(self.blocks, ray.o, ray.d, seg.t_entry);
+        let mut k = 0;
+        loop {
+            let skipping = self.transparent[dda.index()];
+            // Extend the stretch while the next block (box) has the same verdict.
+            let (mut t_out, mut inside);
+            loop {
+                let r = self.radii[dda.index()];
+                if r >= JUMP_RADIUS {
+                    t_out = walk.exit(dda.coords(), r);
+                    if t_out > t_last {
+                        // The box holds every sample left.
+                        inside = true;
+                        break;
+                    }
+                    dda = Dda::new(self.blocks, ray.o, ray.d, t_out);
+                    inside = true;
+                } else {
+                    t_out = dda.exit();
+                    inside = dda.advance();
+                }
+                if !(inside && t_out <= t_last && self.transparent[dda.index()] == skipping) {
+                    break;
+                }
+            }
+            // Samples before the stretch's end: the full segments by the index
+            // formula, the last one by its own distance.
+            let mut end = seg.first_at_or_after(t_out).min(n - 1);
+            if end == n - 1 && t_last < t_out {
+                end = n;
+            }
+            if end > k {
+                if skipping {
+                    op.skipped(seg, end - 1);
+                    k = end;
+                } else {
+                    let (next, taken) = self.run(seg, ray, k, end, op);
+                    evaluated += taken;
+                    if next < end {
+                        return evaluated; // the ray ended (early termination)
+                    }
+                    k = next;
+                }
+            }
+            if k >= n {
+                return evaluated;
+            }
+            if !inside {
+                // Rounding at the far face: take what is left without skipping.
+                return evaluated + self.run(seg, ray, k, n, op).1;
+            }
         }
     }
 
@@ -1350,10 +1445,70 @@ impl IndexRay {
     }
 }
 
+/// The smallest verdict radius from which `RayContext::march_radius` jumps
+/// over its box of blocks instead of stepping through them: a jump costs
+/// about what a few DDA steps do (2, 3 and 4 measured; 3 was fastest on the
+/// bench scene and the foot CT). At least 2, so that a jump always moves on
+/// past a whole block.
+const JUMP_RADIUS: u8 = 3;
+
+/// How far a radius box is shrunk against rounding, in voxels.
+const RADIUS_MARGIN: f32 = 0.01;
+const BLOCK_I: i32 = voxray_core::blocks::BLOCK as i32;
+
+/// What `BoxWalk::exit` needs of a ray, per axis: its origin (index
+/// space), 1 / its direction (0 where it does not move along the axis: the
+/// box is then open that way), whether it moves up the axis, and the
+/// blocks along it.
+struct BoxWalk {
+    o: [f32; 3],
+    inv: [f32; 3],
+    ahead: [bool; 3],
+    top: [i32; 3],
+}
+
+impl BoxWalk {
+    fn new(ray: &IndexRay, count: [usize; 3]) -> Self {
+        let d = ray.d;
+        BoxWalk {
+            o: [ray.o.x, ray.o.y, ray.o.z],
+            inv: [0, 1, 2].map(|a| if d.get(a) != 0.0 { 1.0 / d.get(a) } else { 0.0 }),
+            ahead: [0, 1, 2].map(|a| d.get(a) >= 0.0),
+            // A ray that does not move along an axis never reaches its face.
+            top: [0, 1, 2].map(|a| if d.get(a) != 0.0 { count[a] as i32 } else { i32::MIN }),
+        }
+    }
+
+    /// The distance at which the ray leaves the box of blocks within
+    /// `radius` − 1 of block `b` (shrunk by `RADIUS_MARGIN`, open at the
+    /// grid's faces, where a sample past a face reads the edge's block):
+    /// infinite where it never does.
+    #[inline(always)]
+    fn exit(&self, b: [i32; 3], radius: u8) -> f32 {
+        let r = radius as i32;
+        let mut t = f32::INFINITY;
+        for a in 0..3 {
+            let (face, open) = if self.ahead[a] {
+                let hi = b[a] + r;
+                ((hi * BLOCK_I) as f32 - RADIUS_MARGIN, hi >= self.top[a])
+            } else {
+                let lo = b[a] - (r - 1);
+                ((lo * BLOCK_I) as f32 + RADIUS_MARGIN, lo <= 0)
+            };
+            let ta = (face - self.o[a]) * self.inv[a];
+            t = if open { t } else { t.min(ta) };
+        }
+        t
+    }
+}
+
 /// What a mode does with the samples of one ray; `RayContext::march` drives it.
 trait RayOp {
     /// Whether `skippable` depends only on the block, not on the samples taken.
     const STATIC: bool;
+    /// Whether `skippable(b)` is the context's `transparent[b]`, so that its
+    /// radii (`march_radius`) hold for it.
+    const MASKED: bool = false;
     /// Nothing in block `b` can change this ray's result from here on.
     fn skippable(&self, b: usize) -> bool;
     /// Takes sample `k` at index-space point `p`; false ends the ray.
@@ -1500,6 +1655,7 @@ struct CompositeOp<'c, 'a, S> {
 
 impl<S: Sampler> RayOp for CompositeOp<'_, '_, S> {
     const STATIC: bool = true;
+    const MASKED: bool = true;
     #[inline(always)]
     fn skippable(&self, b: usize) -> bool {
         self.ctx.transparent[b]
@@ -1809,6 +1965,7 @@ struct PreintOp<'c, 'a, S> {
 
 impl<S: Sampler> RayOp for PreintOp<'_, '_, S> {
     const STATIC: bool = true;
+    const MASKED: bool = true;
     #[inline(always)]
     fn skippable(&self, b: usize) -> bool {
         self.base.ctx.transparent[b]

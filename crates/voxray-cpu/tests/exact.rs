@@ -867,3 +867,78 @@ fn mip_and_minip_walk_from_the_end_that_holds_the_extremum() {
         }
     }
 }
+
+/// The composite walk by block radii (`RayContext::march_radius`) passes
+/// over transparent samples only: with skipping, the bytes of the walk
+/// without, on volumes whose sparse windows give radii from 1 up, from views
+/// along the axes (rays parallel to block faces, steps landing on faces) and
+/// oblique ones, perspective and orthographic, shaded and pre-integrated, at
+/// steps below and past a block's edge, trilinear and nearest.
+#[test]
+fn composite_skipping_by_block_radius_gives_the_bytes_of_no_skipping() {
+    let volumes = [
+        voxray_core::sample::lobster(),
+        synth::marschner_lobb(40).unwrap(),
+        synth::block_cubes([97, 81, 73], [1.0, 1.0, 1.25], 16).unwrap(),
+        // Sparse: transparent radii of 3 and more, where the walk jumps.
+        synth::block_cubes([161, 153, 145], [1.0, 1.0, 1.0], 256).unwrap(),
+        synth::sphere_distance([80, 72, 64], [1.0, 1.0, 1.25], 26.0).unwrap(),
+    ];
+    let tf = TransferFunction::resolve("viridis").unwrap();
+    // The widest transparent radius met: the walk jumps from 3 (`JUMP_RADIUS`).
+    let mut widest = 0;
+    for v in &volumes {
+        let (lo, hi) = (v.value_range().0 as f32, v.value_range().1 as f32);
+        let window = (lo + 0.6 * (hi - lo), hi);
+        // The radii this window gives: some transparent, some opaque, wider than one block.
+        let blocks = voxray_core::blocks::Blocks::new(v).unwrap();
+        let mask = blocks.transparent_mask(&tf.bake(), window);
+        let radii = voxray_core::blocks::verdict_radii(blocks.count, &mask, voxray_core::blocks::RADIUS_CAP);
+        let wide = |verdict: bool| mask.iter().zip(&radii).any(|(&t, &r)| t == verdict && r > 1);
+        widest = mask.iter().zip(&radii).filter(|(&t, _)| t).fold(widest, |w, (_, &r)| w.max(r));
+        // (The Marschner–Lobb field's ripples leave narrow stretches only.)
+        assert!(
+            v.name.starts_with("marschner") || (wide(true) && wide(false)),
+            "{}: the scene should have wide transparent and opaque stretches",
+            v.name
+        );
+        for (az, el, projection, step) in [
+            (0.0, 0.0, Projection::Orthographic, 0.5),
+            (90.0, 0.0, Projection::Perspective, 1.0),
+            (0.0, 90.0, Projection::Orthographic, 2.0),
+            (33.0, 21.0, Projection::Perspective, 0.37),
+            (-128.0, -47.0, Projection::Orthographic, 11.0),
+        ] {
+            let view = View {
+                azimuth: az,
+                elevation: el,
+                projection,
+                ..View::default()
+            };
+            let cam = Camera::orbit(v.box_size(), &view, 1.0).unwrap();
+            for (shade, preintegrated, interpolation) in [
+                (false, false, Interpolation::Linear),
+                (true, false, Interpolation::Linear),
+                (false, true, Interpolation::Linear),
+                (false, false, Interpolation::Nearest),
+            ] {
+                let s = RenderSettings {
+                    mode: Mode::Composite,
+                    window: Some(window),
+                    transfer_function: Some(tf.clone()),
+                    shade,
+                    preintegrated,
+                    interpolation,
+                    step,
+                    ..Default::default()
+                };
+                let what = format!(
+                    "{} az {az} el {el} {projection:?} step {step} shade {shade} preint {preintegrated} {interpolation:?}",
+                    v.name
+                );
+                common::skipping_is_exact(v, &s, &cam, 56, 5, &what);
+            }
+        }
+    }
+    assert!(widest >= 3, "no transparent radius of 3 or more: the jumps went untested");
+}

@@ -33,6 +33,7 @@ use std::collections::HashMap;
 use std::ops::Deref;
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::sync::{mpsc, Arc, Mutex, OnceLock};
+use voxray_core::blocks::RADIUS_CAP;
 use voxray_core::{
     with_voxels, Camera, Error, Image, Mode, RenderSettings, Resolved, Result, Scalar, Volume,
 };
@@ -168,9 +169,6 @@ fn scopes_can_block() -> bool {
 /// `b` is texel (b mod BLOCK_ROW, b / BLOCK_ROW). The shader's copy is in
 /// `shader_source`.
 const BLOCK_ROW: usize = 1024;
-/// The largest radius a block's composite verdict is given (blocks), so
-/// that its distance transform stays a few passes over the blocks.
-const RADIUS_CAP: u8 = 8;
 /// Page-table entries per row of its texture (the shader's `PAGE_ROW`).
 pub(crate) const PAGE_ROW: usize = 1024;
 

@@ -1159,31 +1159,6 @@ fn channels_second(v: &Volume) -> Volume {
     Volume::new("ramp", dims, v.spacing, voxray_core::VoxelData::F32(ramp.into())).unwrap()
 }
 
-/// Cubes of 200 on 0, each a skipping block's cells, one block in 16 set:
-/// opacity begins right past a transparent block's apron, so a walk that
-/// skipped one sample too far would lose it.
-fn block_cubes() -> Volume {
-    let dims = [97, 81, 73];
-    let nb = dims.map(|d| (d - 1) / 8);
-    let set = |b: [usize; 3]| {
-        let h = (b[0] as u32).wrapping_mul(73_856_093)
-            ^ (b[1] as u32).wrapping_mul(19_349_663)
-            ^ (b[2] as u32).wrapping_mul(83_492_791);
-        h.wrapping_mul(2_654_435_761) >> 28 == 0
-    };
-    let mut v = Vec::with_capacity(dims.iter().product());
-    for k in 0..dims[2] {
-        for j in 0..dims[1] {
-            for i in 0..dims[0] {
-                let b = [i, j, k];
-                let b = [0, 1, 2].map(|a| (b[a] / 8).min(nb[a] - 1));
-                v.push(if set(b) { 200u8 } else { 0 });
-            }
-        }
-    }
-    Volume::new("block_cubes", dims, [1.0, 1.0, 1.25], voxray_core::VoxelData::U8(v.into())).unwrap()
-}
-
 /// The composite walk by block radii (raycast.wgsl's `march_radius`) passes
 /// over transparent samples only: with skipping, the bytes of the walk
 /// without, on volumes whose sparse windows give radii from 1 up, from views
@@ -1196,7 +1171,7 @@ fn composite_skipping_by_block_radius_gives_the_bytes_of_no_skipping() {
     let volumes = [
         voxray_core::sample::lobster(),
         synth::marschner_lobb(40).unwrap(),
-        block_cubes(),
+        synth::block_cubes([97, 81, 73], [1.0, 1.0, 1.25], 16).unwrap(),
         synth::sphere_distance([80, 72, 64], [1.0, 1.0, 1.25], 26.0).unwrap(),
     ];
     for ctx in [context(), texture_blocks_context()].into_iter().flatten() {
@@ -1209,7 +1184,7 @@ fn composite_skipping_by_block_radius_gives_the_bytes_of_no_skipping() {
             let tf = TransferFunction::resolve("viridis").unwrap();
             let table = tf.bake();
             let mask = blocks.transparent_mask(&table, window.unwrap());
-            let radii = voxray_core::blocks::verdict_radii(blocks.count, &mask, 8);
+            let radii = voxray_core::blocks::verdict_radii(blocks.count, &mask, voxray_core::blocks::RADIUS_CAP);
             // (The Marschner–Lobb field's ripples leave narrow stretches only.)
             assert!(
                 v.name.starts_with("marschner")
