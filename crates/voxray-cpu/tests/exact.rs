@@ -908,6 +908,11 @@ fn composite_skipping_by_block_radius_gives_the_bytes_of_no_skipping() {
             (0.0, 90.0, Projection::Orthographic, 2.0),
             (33.0, 21.0, Projection::Perspective, 0.37),
             (-128.0, -47.0, Projection::Orthographic, 11.0),
+            // Travelling + along each axis, so that the boxes' upper faces bind.
+            (180.0, 0.0, Projection::Orthographic, 0.5),
+            (-90.0, 0.0, Projection::Perspective, 1.0),
+            (0.0, -90.0, Projection::Orthographic, 2.0),
+            (147.0, -21.0, Projection::Perspective, 0.37),
         ] {
             let view = View {
                 azimuth: az,
